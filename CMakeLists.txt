@@ -1,0 +1,130 @@
+# SPDX-License-Identifier: Apache-2.0
+cmake_minimum_required(VERSION 3.21)
+project(gvla VERSION 0.1.0 LANGUAGES CXX
+        DESCRIPTION "Header-only C++20 library for hierarchical vision-language-action robot pipelines")
+
+# ---------------------------------------------------------------------------
+# Options. Tests, examples and benchmarks are built only when gvla is the top-level
+# project, so add_subdirectory(gvla) in a consumer builds nothing but targets.
+# ---------------------------------------------------------------------------
+option(GVLA_BUILD_TESTS "Build the doctest suite" ${PROJECT_IS_TOP_LEVEL})
+option(GVLA_BUILD_EXAMPLES "Build the gvla CLI and the examples" ${PROJECT_IS_TOP_LEVEL})
+option(GVLA_BUILD_BENCHMARKS "Build the Google Benchmark programs" ${PROJECT_IS_TOP_LEVEL})
+option(GVLA_BUILD_FUZZERS "Build the libFuzzer targets (clang only)" OFF)
+option(GVLA_WITH_FCL "Provide gvla::collision (links FCL + libccd)" ON)
+option(GVLA_WITH_IO "Provide gvla::io (PNG via Debian's compiled stb)" ON)
+option(GVLA_WITH_HTTP "Provide gvla::http (OpenAI-compatible client via cpp-httplib)" ON)
+option(GVLA_WERROR "Treat warnings as errors in gvla's own tests and examples" OFF)
+option(GVLA_INSTALL "Generate the install target" ${PROJECT_IS_TOP_LEVEL})
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+# ---------------------------------------------------------------------------
+# Dependencies: Debian packages only; nothing is downloaded.
+# ---------------------------------------------------------------------------
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nanoflann 1.4 REQUIRED)  # Debian's nanoflann is the 1.4 API (reports 1.4.2)
+find_package(tl-expected REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(Threads REQUIRED)
+
+# gvla::core — every header except collision/, io/ and backends/http*.
+add_library(gvla_core INTERFACE)
+add_library(gvla::core ALIAS gvla_core)
+set_target_properties(gvla_core PROPERTIES EXPORT_NAME core)
+target_compile_features(gvla_core INTERFACE cxx_std_20)
+target_include_directories(gvla_core INTERFACE
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(gvla_core INTERFACE
+  Eigen3::Eigen nanoflann::nanoflann tl::expected nlohmann_json::nlohmann_json Threads::Threads)
+set(GVLA_EXPORTED_TARGETS gvla_core)
+
+# gvla::collision — the FCL-backed obstacle and swept-path checks. FCL is a compiled
+# library; a user who only wants geometry never needs it.
+if(GVLA_WITH_FCL)
+  find_package(fcl 0.7 REQUIRED)  # Debian's FCL target is a bare `fcl` (brings ccd, octomap)
+  add_library(gvla_collision INTERFACE)
+  add_library(gvla::collision ALIAS gvla_collision)
+  set_target_properties(gvla_collision PROPERTIES EXPORT_NAME collision)
+  target_link_libraries(gvla_collision INTERFACE gvla_core fcl)
+  list(APPEND GVLA_EXPORTED_TARGETS gvla_collision)
+endif()
+
+find_package(PkgConfig)
+# gvla::io — PNG / PLY / JSON readers and writers. PNG decoding uses Debian's compiled
+# libstb (so gvla never defines STB_*_IMPLEMENTATION in a consumer's build).
+if(GVLA_WITH_IO)
+  if(NOT PKG_CONFIG_FOUND)
+    message(FATAL_ERROR "gvla::io needs pkg-config to find stb (apt-get install pkg-config libstb-dev)")
+  endif()
+  pkg_check_modules(gvla_stb REQUIRED IMPORTED_TARGET GLOBAL stb)
+  add_library(gvla_io INTERFACE)
+  add_library(gvla::io ALIAS gvla_io)
+  set_target_properties(gvla_io PROPERTIES EXPORT_NAME io)
+  target_link_libraries(gvla_io INTERFACE gvla_core PkgConfig::gvla_stb)
+  list(APPEND GVLA_EXPORTED_TARGETS gvla_io)
+endif()
+
+# gvla::http — the OpenAI-compatible chat/embeddings client (cpp-httplib is compiled on Debian).
+if(GVLA_WITH_HTTP)
+  if(NOT PKG_CONFIG_FOUND)
+    message(FATAL_ERROR "gvla::http needs pkg-config to find cpp-httplib")
+  endif()
+  pkg_check_modules(gvla_httplib REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
+  add_library(gvla_http INTERFACE)
+  add_library(gvla::http ALIAS gvla_http)
+  set_target_properties(gvla_http PROPERTIES EXPORT_NAME http)
+  target_link_libraries(gvla_http INTERFACE gvla_core PkgConfig::gvla_httplib)
+  list(APPEND GVLA_EXPORTED_TARGETS gvla_http)
+endif()
+
+# gvla::gvla — everything this build provides.
+add_library(gvla_all INTERFACE)
+add_library(gvla::gvla ALIAS gvla_all)
+set_target_properties(gvla_all PROPERTIES EXPORT_NAME gvla)
+target_link_libraries(gvla_all INTERFACE ${GVLA_EXPORTED_TARGETS})
+list(APPEND GVLA_EXPORTED_TARGETS gvla_all)
+
+# Warnings for gvla's own programs (never propagated to consumers).
+add_library(gvla_warnings INTERFACE)
+target_compile_options(gvla_warnings INTERFACE
+  $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic>
+  # Eigen 3.4 under GCC 12 raises false -Warray-bounds / -Wmaybe-uninitialized /
+  # -Wstringop-overflow in its fixed-size kernels (Eigen issue #2506 and friends);
+  # they are silenced for GCC only.
+  $<$<CXX_COMPILER_ID:GNU>:-Wno-array-bounds -Wno-maybe-uninitialized -Wno-stringop-overflow>
+  $<$<BOOL:${GVLA_WERROR}>:-Werror>)
+
+# ---------------------------------------------------------------------------
+# Install: headers, exported targets, config + version file, pkg-config file.
+# ---------------------------------------------------------------------------
+if(GVLA_INSTALL)
+  install(DIRECTORY include/gvla DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(TARGETS ${GVLA_EXPORTED_TARGETS} EXPORT gvlaTargets)
+  set(GVLA_CMAKE_DIR ${CMAKE_INSTALL_DATADIR}/cmake/gvla)
+  install(EXPORT gvlaTargets NAMESPACE gvla:: DESTINATION ${GVLA_CMAKE_DIR})
+  configure_package_config_file(cmake/gvlaConfig.cmake.in ${PROJECT_BINARY_DIR}/gvlaConfig.cmake
+                                INSTALL_DESTINATION ${GVLA_CMAKE_DIR})
+  write_basic_package_version_file(${PROJECT_BINARY_DIR}/gvlaConfigVersion.cmake
+                                   COMPATIBILITY SameMajorVersion ARCH_INDEPENDENT)
+  install(FILES ${PROJECT_BINARY_DIR}/gvlaConfig.cmake ${PROJECT_BINARY_DIR}/gvlaConfigVersion.cmake
+          DESTINATION ${GVLA_CMAKE_DIR})
+  configure_file(cmake/gvla.pc.in ${PROJECT_BINARY_DIR}/gvla.pc @ONLY)
+  install(FILES ${PROJECT_BINARY_DIR}/gvla.pc DESTINATION ${CMAKE_INSTALL_DATADIR}/pkgconfig)
+endif()
+
+if(GVLA_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(GVLA_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()
+if(GVLA_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()
+if(GVLA_BUILD_FUZZERS)
+  add_subdirectory(tests/fuzz)
+endif()

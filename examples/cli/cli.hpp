@@ -1,0 +1,137 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+// The gvla CLI's small framework: a registry of subcommands, an argument parser, and
+// JSON error reporting. Each examples/cli/cmd_*.cpp registers its subcommands with a
+// static `gvla::cli::registrar`.
+//
+// Conventions for every subcommand:
+//  - `--help` prints usage to stdout and exits 0;
+//  - results are JSON on stdout (exit 0);
+//  - data errors are one JSON object on stderr,
+//    {"error": {"category", "code", "name", "message", "offset"?, "index"?}}, exit 1;
+//  - usage errors (unknown flag, missing value) are the same JSON with category
+//    "gvla.cli", exit 2.
+
+#include "gvla/core/result.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <charconv>
+#include <functional>
+#include <iostream>
+#include <map>
+#include <optional>
+#include <set>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace gvla::cli {
+
+/// Parsed command line: `--key value`, `--flag`, and positional arguments.
+class args {
+ public:
+  /// `flags` names the options that take no value.
+  static std::optional<args> parse(int argc, char** argv, const std::set<std::string>& flags, std::string& err) {
+    args a;
+    for (int i = 0; i < argc; ++i) {
+      std::string s = argv[i];
+      if (s.rfind("--", 0) == 0 && s.size() > 2) {
+        std::string key = s.substr(2), value;
+        if (auto eq = key.find('='); eq != std::string::npos) {
+          value = key.substr(eq + 1);
+          key = key.substr(0, eq);
+        } else if (flags.count(key) || key == "help") {
+          value = "1";
+        } else if (i + 1 < argc) {
+          value = argv[++i];
+        } else {
+          err = "option --" + key + " needs a value";
+          return std::nullopt;
+        }
+        a.options_[key] = value;
+      } else {
+        a.positional_.push_back(s);
+      }
+    }
+    return a;
+  }
+  [[nodiscard]] bool has(const std::string& k) const { return options_.count(k) != 0; }
+  [[nodiscard]] std::optional<std::string> get(const std::string& k) const {
+    auto it = options_.find(k);
+    if (it == options_.end()) return std::nullopt;
+    return it->second;
+  }
+  [[nodiscard]] std::string get_or(const std::string& k, std::string def) const { return get(k).value_or(def); }
+  /// Numeric option; `std::nullopt` when absent; sets `bad` when present but not a number.
+  template <class T>
+  [[nodiscard]] std::optional<T> number(const std::string& k, bool& bad) const {
+    auto s = get(k);
+    if (!s) return std::nullopt;
+    T v{};
+    const char* b = s->data();
+    const char* e = b + s->size();
+    auto [p, ec] = std::from_chars(b, e, v);
+    if (ec != std::errc() || p != e) {
+      bad = true;
+      return std::nullopt;
+    }
+    return v;
+  }
+  [[nodiscard]] const std::vector<std::string>& positional() const { return positional_; }
+  [[nodiscard]] std::vector<std::string> unknown(const std::set<std::string>& known) const {
+    std::vector<std::string> u;
+    for (const auto& [k, v] : options_)
+      if (!known.count(k) && k != "help") u.push_back(k);
+    return u;
+  }
+
+ private:
+  std::map<std::string, std::string> options_;
+  std::vector<std::string> positional_;
+};
+
+/// A subcommand. `run` gets the arguments after the subcommand's name.
+struct command {
+  std::string name;
+  std::string summary;  ///< one line for `gvla --help`
+  std::string usage;    ///< the full `--help` text
+  std::set<std::string> options;  ///< options that take a value
+  std::set<std::string> flags;    ///< options without a value
+  std::function<int(const args&, std::ostream& out, std::ostream& err)> run;
+};
+
+inline std::vector<command>& registry() {
+  static std::vector<command> r;
+  return r;
+}
+
+struct registrar {
+  explicit registrar(command c) { registry().push_back(std::move(c)); }
+};
+
+inline nlohmann::json error_json(const gvla::error& e) {
+  nlohmann::json j;
+  j["category"] = e.code.category().name();
+  j["code"] = e.code.value();
+  j["name"] = e.code.message();
+  j["message"] = e.message;
+  if (e.offset) j["offset"] = *e.offset;
+  if (e.index) j["index"] = *e.index;
+  return nlohmann::json{{"error", j}};
+}
+
+/// Reports a data error as JSON on `err`; returns exit code 1.
+inline int fail(std::ostream& err, const gvla::error& e) {
+  err << error_json(e).dump() << "\n";
+  return 1;
+}
+
+/// Reports a usage error as JSON on `err`; returns exit code 2.
+inline int usage_error(std::ostream& err, const std::string& message) {
+  nlohmann::json j{{"error", {{"category", "gvla.cli"}, {"code", 2}, {"name", "usage"}, {"message", message}}}};
+  err << j.dump() << "\n";
+  return 2;
+}
+
+}  // namespace gvla::cli

@@ -1,0 +1,53 @@
+// SPDX-License-Identifier: Apache-2.0
+// gvla: try each stage of the library on files, from scripts. `gvla --help` lists the
+// subcommands; `gvla <subcommand> --help` explains one.
+#include "cli.hpp"
+
+#include <algorithm>
+#include <exception>
+
+namespace {
+
+int print_help(std::ostream& out) {
+  out << "usage: gvla <subcommand> [options]\n\nsubcommands:\n";
+  auto cmds = gvla::cli::registry();
+  std::sort(cmds.begin(), cmds.end(), [](const auto& a, const auto& b) { return a.name < b.name; });
+  for (const auto& c : cmds) out << "  " << c.name << std::string(c.name.size() < 16 ? 16 - c.name.size() : 1, ' ') << c.summary << "\n";
+  out << "\n`gvla <subcommand> --help` explains one. Results are JSON on stdout; errors are JSON on\n"
+         "stderr with exit code 1 (bad data) or 2 (bad usage).\n";
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2) {
+    print_help(std::cerr);
+    return 2;
+  }
+  const std::string name = argv[1];
+  if (name == "--help" || name == "-h" || name == "help") return print_help(std::cout);
+  for (const auto& c : gvla::cli::registry()) {
+    if (c.name != name) continue;
+    std::string err;
+    auto a = gvla::cli::args::parse(argc - 2, argv + 2, c.flags, err);
+    if (!a) return gvla::cli::usage_error(std::cerr, err);
+    if (a->has("help")) {
+      std::cout << c.usage;
+      return 0;
+    }
+    std::set<std::string> known = c.options;
+    known.insert(c.flags.begin(), c.flags.end());
+    if (auto u = a->unknown(known); !u.empty()) return gvla::cli::usage_error(std::cerr, "unknown option --" + u.front());
+    try {
+      return c.run(*a, std::cout, std::cerr);
+    } catch (const std::bad_alloc&) {
+      return gvla::cli::usage_error(std::cerr, "out of memory");
+    } catch (const std::exception& e) {
+      nlohmann::json j{{"error", {{"category", "gvla.cli"}, {"code", 3}, {"name", "exception"}, {"message", e.what()}}}};
+      std::cerr << j.dump() << "\n";
+      return 3;
+    }
+  }
+  return gvla::cli::usage_error(std::cerr, "unknown subcommand '" + name + "' (see gvla --help)");
+}

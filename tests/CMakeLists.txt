@@ -1,0 +1,79 @@
+# SPDX-License-Identifier: Apache-2.0
+# One doctest executable per area (tests/<area>/*.cpp, one file per header), registered
+# with CTest. A new file in an area directory is picked up on the next configure.
+find_package(doctest REQUIRED)
+
+add_library(gvla_doctest_main OBJECT doctest_main.cpp)
+target_link_libraries(gvla_doctest_main PUBLIC doctest::doctest gvla_core gvla_warnings)
+
+# gvla_add_test_area(<area> [LIBS <targets>...])
+function(gvla_add_test_area area)
+  cmake_parse_arguments(ARG "" "" "LIBS" ${ARGN})
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/*.cpp)
+  if(NOT sources)
+    return()
+  endif()
+  add_executable(test_${area} ${sources} $<TARGET_OBJECTS:gvla_doctest_main>)
+  target_link_libraries(test_${area} PRIVATE doctest::doctest gvla_core gvla_warnings ${ARG_LIBS})
+  target_include_directories(test_${area} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(test_${area} PRIVATE GVLA_TEST_BINARY_DIR="${CMAKE_CURRENT_BINARY_DIR}"
+                                                  GVLA_TEST_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+  add_test(NAME ${area} COMMAND test_${area})
+  set_tests_properties(${area} PROPERTIES TIMEOUT 900)
+endfunction()
+
+gvla_add_test_area(core)
+gvla_add_test_area(geometry)
+gvla_add_test_area(sim)
+gvla_add_test_area(perception)
+gvla_add_test_area(planning)
+gvla_add_test_area(knowledge)
+gvla_add_test_area(grasp)
+if(TARGET gvla_io)
+  gvla_add_test_area(io LIBS gvla_io)
+endif()
+if(TARGET gvla_collision)
+  gvla_add_test_area(collision LIBS gvla_collision)
+endif()
+if(TARGET gvla_http)
+  gvla_add_test_area(http LIBS gvla_http)
+endif()
+set(pipeline_libs)
+foreach(t gvla_io gvla_collision)
+  if(TARGET ${t})
+    list(APPEND pipeline_libs ${t})
+  endif()
+endforeach()
+gvla_add_test_area(pipeline LIBS ${pipeline_libs})
+
+# Compile-only concept tests: building them is the test.
+file(GLOB static_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/static/*.cpp)
+if(static_sources)
+  add_library(gvla_static_tests OBJECT ${static_sources})
+  target_link_libraries(gvla_static_tests PRIVATE gvla_core gvla_warnings)
+endif()
+
+# Compile-fail tests: each tests/compile_fail/<name>.cpp holds one line
+# `// expect: <regex>`; the test compiles it with -fsyntax-only and passes when the
+# compiler fails with a diagnostic that matches.
+file(GLOB fail_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/*.cpp)
+get_target_property(eigen_inc Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
+foreach(src ${fail_sources})
+  get_filename_component(name ${src} NAME_WE)
+  add_test(NAME compile_fail.${name}
+           COMMAND ${CMAKE_COMMAND} -DCXX=${CMAKE_CXX_COMPILER} -DSRC=${src}
+                   "-DINCLUDES=${PROJECT_SOURCE_DIR}/include;${eigen_inc}"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/check.cmake)
+endforeach()
+
+# Packaging: a consumer that uses find_package against an install into a temporary
+# prefix, and one that uses add_subdirectory.
+add_test(NAME consumer.find_package
+         COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_fp
+                 -DMODE=find_package -DCXX=${CMAKE_CXX_COMPILER} -DGENERATOR=${CMAKE_GENERATOR}
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
+add_test(NAME consumer.add_subdirectory
+         COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_as
+                 -DMODE=add_subdirectory -DCXX=${CMAKE_CXX_COMPILER} -DGENERATOR=${CMAKE_GENERATOR}
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
+set_tests_properties(consumer.find_package consumer.add_subdirectory PROPERTIES TIMEOUT 600)

@@ -1,0 +1,8 @@
+cmake_minimum_required(VERSION 3.21)
+project(gvla_consumer_add_subdirectory LANGUAGES CXX)
+add_subdirectory(${GVLA_SOURCE_DIR} gvla)
+if(TARGET test_core OR TARGET gvla_cli)
+  message(FATAL_ERROR "gvla built its tests or examples as a subproject")
+endif()
+add_executable(consumer ../consumer.cpp)
+target_link_libraries(consumer PRIVATE gvla::core)
