@@ -1,0 +1,464 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+/// @file
+/// @brief Crash-safe persistence of knowledge items as JSON Lines.
+///
+/// One item per line, each line a JSON object with a format version `"v"`:
+/// ```
+/// {"v":1,"id":"9f0c...","title":"...","description":"...","content":"...","outcome":"success",
+///  "task":"...","tags":["..."],"created_unix_ms":1700000000000,"rev":0,"embedding":[...]}
+/// ```
+/// Writing is append-only: each append takes an advisory `flock` on the file (so two
+/// processes never interleave lines), repairs a torn tail left by a crashed writer
+/// (truncates back to the last newline, so a new line never glues onto it), issues one
+/// `write` for the whole line (or batch of lines), and `fsync`s (configurable). A line
+/// is complete only with its final `'\n'`; the writer never leaves a complete-looking
+/// line without it, so a last line without a newline is torn by definition.
+///
+/// Reading tolerates what crashes and hand edits leave: a torn last line is reported
+/// and skipped; a corrupt line in the middle is reported with its line number and the
+/// rest still load (or, strict mode, the load fails with that error); a line written by
+/// a newer format version fails the load (`unsupported_version`), in every mode.
+///
+/// POSIX only (open/flock/pwrite/fsync).
+
+#include "gvla/knowledge/item.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+#include <mutex>
+#include <span>
+#include <string>
+#include <string_view>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+#include <fcntl.h>
+#include <sys/file.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+namespace gvla {
+
+/// @brief The format version this code writes, and the newest it reads.
+inline constexpr int knowledge_format_version = 1;
+
+/// @brief When appends reach the disk.
+enum class fsync_mode : unsigned char {
+  each_write,  ///< every `append` call (one item, or one batch) ends with an fsync
+  none,        ///< leave it to the OS (call `jsonl_file::sync()` when it matters)
+};
+
+/// @brief Settings of the JSONL store.
+struct jsonl_options {
+  fsync_mode sync{fsync_mode::each_write};
+  bool store_embeddings{true};          ///< write the (normalised) embedding on each line
+  bool strict{false};                   ///< on load, a corrupt line fails the load
+  std::size_t max_line_bytes{1u << 22}; ///< longer lines are corrupt (too_large), bytes
+  std::size_t max_file_bytes{std::size_t{1} << 32};  ///< larger files are refused, bytes
+  std::size_t max_depth{4};             ///< JSON nesting limit per line (items need 2)
+  item_limits limits{};                 ///< field limits checked on every loaded line
+};
+
+/// @brief What a load found.
+struct load_report {
+  std::vector<knowledge_item> items;  ///< complete, valid items in file order (a later revision replaces)
+  std::vector<error> issues;          ///< skipped lines: code, message, `index` = line number (1-based), `offset` = byte offset of the line
+  std::size_t lines{0};               ///< lines seen (including the torn one)
+  bool torn_tail{false};              ///< the file ended inside a line
+  std::size_t valid_bytes{0};         ///< offset just past the last complete line
+};
+
+namespace detail {
+
+/// @brief Nesting depth of a JSON text, counting brackets outside strings (a cheap guard
+/// before handing the text to the parser).
+[[nodiscard]] inline std::size_t json_depth(std::string_view s) noexcept {
+  std::size_t depth = 0, max_depth = 0;
+  bool in_string = false, escape = false;
+  for (char c : s) {
+    if (in_string) {
+      if (escape) escape = false;
+      else if (c == '\\') escape = true;
+      else if (c == '"') in_string = false;
+      continue;
+    }
+    if (c == '"') in_string = true;
+    else if (c == '[' || c == '{') max_depth = std::max(max_depth, ++depth);
+    else if ((c == ']' || c == '}') && depth > 0) --depth;
+  }
+  return max_depth;
+}
+
+[[nodiscard]] inline std::string errno_text(std::string_view what, int err) {
+  return std::string(what) + ": " + std::strerror(err);
+}
+
+}  // namespace detail
+
+/// @brief Serialises one item as one JSON line, with the final `'\n'`.
+/// @pre `validate_item(item)` holds (valid UTF-8); invalid bytes would be replaced by U+FFFD.
+[[nodiscard]] inline std::string item_to_json_line(const knowledge_item& item, bool with_embedding = true) {
+  nlohmann::json j;
+  j["v"] = knowledge_format_version;
+  j["id"] = item.id;
+  j["title"] = item.title;
+  j["description"] = item.description;
+  j["content"] = item.content;
+  j["outcome"] = std::string(to_string(item.source_outcome));
+  j["task"] = item.source_task;
+  j["tags"] = item.tags;
+  j["created_unix_ms"] = item.created_unix_ms;
+  j["rev"] = item.revision;
+  if (with_embedding && !item.embedding.empty()) {
+    nlohmann::json e = nlohmann::json::array();
+    for (float v : item.embedding) e.push_back(static_cast<double>(v));
+    j["embedding"] = std::move(e);
+  }
+  std::string s = j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+  s.push_back('\n');
+  return s;
+}
+
+/// @brief Parses one line (without its newline) into an item.
+/// @return the item; `unsupported_version` when `"v"` is newer than
+/// `knowledge_format_version`; `too_large` for a line beyond the limits; `corrupt_line`
+/// for anything else (not JSON, a missing or mistyped field, a bad value). Errors carry
+/// `offset` relative to the line when known.
+[[nodiscard]] inline result<knowledge_item> item_from_json_line(std::string_view line, const jsonl_options& opt = {}) {
+  using nlohmann::json;
+  if (line.size() > opt.max_line_bytes)
+    return make_error(knowledge_errc::too_large, "line is " + std::to_string(line.size()) + " bytes");
+  if (detail::json_depth(line) > opt.max_depth) return make_error(knowledge_errc::corrupt_line, "nesting too deep");
+  json j = json::parse(line.begin(), line.end(), nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded()) return make_error(knowledge_errc::corrupt_line, "not a JSON document");
+  if (!j.is_object()) return make_error(knowledge_errc::corrupt_line, "not a JSON object");
+  const auto v = j.find("v");
+  if (v == j.end() || !v->is_number_integer()) return make_error(knowledge_errc::corrupt_line, "no integer format version \"v\"");
+  const auto version = v->get<std::int64_t>();
+  if (version > knowledge_format_version)
+    return make_error(knowledge_errc::unsupported_version,
+                      "written by format version " + std::to_string(version) + "; this build reads up to " +
+                          std::to_string(knowledge_format_version));
+  if (version < 1) return make_error(knowledge_errc::corrupt_line, "format version " + std::to_string(version) + " is not valid");
+  knowledge_item it;
+  const auto str = [&](const char* key, std::string& out, bool required) -> result<void> {
+    const auto f = j.find(key);
+    if (f == j.end()) {
+      if (required) return make_error(knowledge_errc::corrupt_line, std::string("missing field \"") + key + "\"");
+      return {};
+    }
+    if (!f->is_string()) return make_error(knowledge_errc::corrupt_line, std::string("field \"") + key + "\" is not a string");
+    out = f->get<std::string>();
+    return {};
+  };
+  if (auto r = str("id", it.id, true); !r) return forward_error(r.error());
+  if (it.id.empty()) return make_error(knowledge_errc::corrupt_line, "empty id");
+  if (auto r = str("title", it.title, true); !r) return forward_error(r.error());
+  if (auto r = str("description", it.description, false); !r) return forward_error(r.error());
+  if (auto r = str("content", it.content, true); !r) return forward_error(r.error());
+  if (auto r = str("task", it.source_task, false); !r) return forward_error(r.error());
+  std::string oc;
+  if (auto r = str("outcome", oc, true); !r) return forward_error(r.error());
+  if (oc == "success") it.source_outcome = outcome::success;
+  else if (oc == "failure") it.source_outcome = outcome::failure;
+  else return make_error(knowledge_errc::corrupt_line, "outcome must be \"success\" or \"failure\"");
+  if (const auto f = j.find("tags"); f != j.end()) {
+    if (!f->is_array()) return make_error(knowledge_errc::corrupt_line, "tags is not an array");
+    for (const auto& t : *f) {
+      if (!t.is_string()) return make_error(knowledge_errc::corrupt_line, "a tag is not a string");
+      it.tags.push_back(t.get<std::string>());
+    }
+  }
+  if (const auto f = j.find("created_unix_ms"); f != j.end()) {
+    if (!f->is_number_integer()) return make_error(knowledge_errc::corrupt_line, "created_unix_ms is not an integer");
+    it.created_unix_ms = f->get<std::int64_t>();
+  }
+  if (const auto f = j.find("rev"); f != j.end()) {
+    if (!f->is_number_unsigned() || f->get<std::uint64_t>() > 0xffffffffull)
+      return make_error(knowledge_errc::corrupt_line, "rev is not a 32-bit unsigned integer");
+    it.revision = static_cast<std::uint32_t>(f->get<std::uint64_t>());
+  }
+  if (const auto f = j.find("embedding"); f != j.end()) {
+    if (!f->is_array()) return make_error(knowledge_errc::corrupt_line, "embedding is not an array");
+    it.embedding.reserve(f->size());
+    for (const auto& x : *f) {
+      if (!x.is_number()) return make_error(knowledge_errc::corrupt_line, "embedding holds a non-number");
+      const double d = x.get<double>();
+      if (!(d >= -3.4e38 && d <= 3.4e38)) return make_error(knowledge_errc::corrupt_line, "embedding value out of float range");
+      it.embedding.push_back(static_cast<float>(d));
+    }
+  }
+  if (auto r = validate_item(it, opt.limits); !r)
+    return make_error(knowledge_errc::corrupt_line, r.error().message);
+  return it;
+}
+
+/// @brief Parses a whole JSONL document (the bytes of a file).
+///
+/// Blank lines are skipped silently. A non-empty last segment without `'\n'` is a torn
+/// line: reported (`torn_line`) and skipped, in every mode. A line that repeats an id
+/// replaces the earlier item when its `rev` is higher, else it is reported
+/// (`duplicate_id`) and skipped.
+/// @return the report; or the first issue when `opt.strict` (torn tail excepted); or
+/// `unsupported_version` (always fatal) with `index` = line number.
+[[nodiscard]] inline result<load_report> parse_jsonl(std::string_view text, const jsonl_options& opt = {}) {
+  load_report rep;
+  std::unordered_map<std::string, std::size_t> by_id;
+  std::size_t pos = 0;
+  std::size_t line_no = 0;
+  while (pos < text.size()) {
+    const std::size_t nl = text.find('\n', pos);
+    ++line_no;
+    ++rep.lines;
+    if (nl == std::string_view::npos) {
+      rep.torn_tail = true;
+      rep.issues.push_back(error{make_error_code(knowledge_errc::torn_line),
+                                 "the last line has no newline (" + std::to_string(text.size() - pos) +
+                                     " bytes): an interrupted write, skipped",
+                                 pos, line_no});
+      break;
+    }
+    std::string_view line = text.substr(pos, nl - pos);
+    const std::size_t line_begin = pos;
+    pos = nl + 1;
+    rep.valid_bytes = pos;
+    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+    if (line.find_first_not_of(" \t") == std::string_view::npos) continue;
+    auto it = item_from_json_line(line, opt);
+    if (!it) {
+      error e = std::move(it.error());
+      e.message = "line " + std::to_string(line_no) + ": " + e.message;
+      e.offset = line_begin;
+      e.index = line_no;
+      if (e.code == knowledge_errc::unsupported_version || opt.strict) return forward_error(std::move(e));
+      rep.issues.push_back(std::move(e));
+      continue;
+    }
+    if (auto f = by_id.find(it->id); f != by_id.end()) {
+      knowledge_item& old = rep.items[f->second];
+      if (it->revision > old.revision) {
+        old = std::move(*it);
+        continue;
+      }
+      error e{make_error_code(knowledge_errc::duplicate_id),
+              "line " + std::to_string(line_no) + ": id " + it->id + " repeats (revision " +
+                  std::to_string(it->revision) + " <= " + std::to_string(old.revision) + "), skipped",
+              line_begin, line_no};
+      if (opt.strict) return forward_error(std::move(e));
+      rep.issues.push_back(std::move(e));
+      continue;
+    }
+    by_id.emplace(it->id, rep.items.size());
+    rep.items.push_back(std::move(*it));
+  }
+  return rep;
+}
+
+namespace detail {
+
+/// @brief Reads a whole file. A missing file is `io_error` (ENOENT in the message).
+[[nodiscard]] inline result<std::string> read_file_bytes(const std::string& path, std::size_t max_bytes) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return make_error(knowledge_errc::io_error, errno_text("open " + path, errno));
+  struct ::stat st {};
+  if (::fstat(fd, &st) != 0) {
+    const int e = errno;
+    ::close(fd);
+    return make_error(knowledge_errc::io_error, errno_text("fstat " + path, e));
+  }
+  if (static_cast<std::uint64_t>(st.st_size) > max_bytes) {
+    ::close(fd);
+    return make_error(knowledge_errc::too_large, path + " is " + std::to_string(st.st_size) + " bytes");
+  }
+  std::string data;
+  char buf[1 << 16];
+  for (;;) {
+    const ssize_t n = ::read(fd, buf, sizeof buf);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      const int e = errno;
+      ::close(fd);
+      return make_error(knowledge_errc::io_error, errno_text("read " + path, e));
+    }
+    if (n == 0) break;
+    data.append(buf, static_cast<std::size_t>(n));
+    if (data.size() > max_bytes) {
+      ::close(fd);
+      return make_error(knowledge_errc::too_large, path + " grew beyond the limit while reading");
+    }
+  }
+  ::close(fd);
+  return data;
+}
+
+}  // namespace detail
+
+/// @brief Loads a JSONL file (see `parse_jsonl`). Takes a shared `flock` while reading,
+/// so it never sees a line another process is writing.
+/// @return the report; `io_error` when the file cannot be read (missing included).
+[[nodiscard]] inline result<load_report> load_jsonl(const std::string& path, const jsonl_options& opt = {}) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return make_error(knowledge_errc::io_error, detail::errno_text("open " + path, errno));
+  while (::flock(fd, LOCK_SH) != 0 && errno == EINTR) {
+  }
+  auto bytes = detail::read_file_bytes(path, opt.max_file_bytes);
+  ::close(fd);  // releases the lock
+  if (!bytes) return forward_error(std::move(bytes.error()));
+  return parse_jsonl(*bytes, opt);
+}
+
+/// @brief An append-only JSONL file: the write side of the store.
+///
+/// Thread-safe (an internal mutex serialises appends of this object) and process-safe
+/// (an exclusive `flock` around each append). Move-only; closes the file on destruction.
+///
+/// Example:
+/// ```
+/// auto f = gvla::jsonl_file::open("bank.jsonl").value();
+/// if (auto r = f.append(items); !r) { /* r.error().code == knowledge_errc::io_error */ }
+/// ```
+class jsonl_file {
+ public:
+  jsonl_file() = default;
+  jsonl_file(const jsonl_file&) = delete;
+  jsonl_file& operator=(const jsonl_file&) = delete;
+  jsonl_file(jsonl_file&& o) noexcept : fd_(std::exchange(o.fd_, -1)), path_(std::move(o.path_)), opt_(o.opt_) {}
+  jsonl_file& operator=(jsonl_file&& o) noexcept {
+    if (this != &o) {
+      close();
+      fd_ = std::exchange(o.fd_, -1);
+      path_ = std::move(o.path_);
+      opt_ = o.opt_;
+    }
+    return *this;
+  }
+  ~jsonl_file() { close(); }
+
+  /// @brief Opens (creating, mode 0644) `path` for appending, and repairs a torn tail.
+  /// @return the file, or `io_error`.
+  [[nodiscard]] static result<jsonl_file> open(const std::string& path, const jsonl_options& opt = {}) {
+    jsonl_file f;
+    f.fd_ = ::open(path.c_str(), O_WRONLY | O_APPEND | O_CREAT | O_CLOEXEC, 0644);
+    if (f.fd_ < 0) return make_error(knowledge_errc::io_error, detail::errno_text("open " + path, errno));
+    f.path_ = path;
+    f.opt_ = opt;
+    if (auto r = f.append_bytes({}); !r) return forward_error(std::move(r.error()));
+    return f;
+  }
+
+  [[nodiscard]] bool is_open() const noexcept { return fd_ >= 0; }
+  [[nodiscard]] const std::string& path() const noexcept { return path_; }
+
+  /// @brief Appends items, one line each, in one `write`, then fsyncs (per `sync` mode).
+  /// @pre each item passes `validate_item`
+  /// @return nothing; or `io_error` (the file is truncated back, so no partial line stays).
+  [[nodiscard]] result<void> append(std::span<const knowledge_item> items) {
+    std::string buf;
+    for (const auto& it : items) buf += item_to_json_line(it, opt_.store_embeddings);
+    return append_bytes(buf);
+  }
+
+  /// @brief Appends pre-serialised complete lines (each ending in `'\n'`).
+  [[nodiscard]] result<void> append_bytes(std::string_view lines) {
+    std::scoped_lock lock(mutex_);
+    if (fd_ < 0) return make_error(knowledge_errc::io_error, "file is not open");
+    while (::flock(fd_, LOCK_EX) != 0) {
+      if (errno != EINTR) return make_error(knowledge_errc::io_error, detail::errno_text("flock " + path_, errno));
+    }
+    auto r = locked_append(lines);
+    ::flock(fd_, LOCK_UN);
+    return r;
+  }
+
+  /// @brief fsyncs the file.
+  [[nodiscard]] result<void> sync() {
+    std::scoped_lock lock(mutex_);
+    if (fd_ < 0) return make_error(knowledge_errc::io_error, "file is not open");
+    if (::fsync(fd_) != 0) return make_error(knowledge_errc::io_error, detail::errno_text("fsync " + path_, errno));
+    return {};
+  }
+
+ private:
+  void close() noexcept {
+    if (fd_ >= 0) ::close(fd_);
+    fd_ = -1;
+  }
+
+  // Truncates a torn tail (bytes after the last '\n') left by an interrupted writer.
+  [[nodiscard]] result<void> repair_tail() {
+    struct ::stat st {};
+    if (::fstat(fd_, &st) != 0) return make_error(knowledge_errc::io_error, detail::errno_text("fstat " + path_, errno));
+    off_t end = st.st_size;
+    if (end == 0) return {};
+    const int rfd = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC);  // fd_ is write-only
+    if (rfd < 0) return make_error(knowledge_errc::io_error, detail::errno_text("open " + path_, errno));
+    char last = 0;
+    if (::pread(rfd, &last, 1, end - 1) != 1) {
+      const int e = errno;
+      ::close(rfd);
+      return make_error(knowledge_errc::io_error, detail::errno_text("pread " + path_, e));
+    }
+    if (last == '\n') {
+      ::close(rfd);
+      return {};
+    }
+    off_t keep = 0;
+    char buf[4096];
+    off_t at = end;
+    while (at > 0 && keep == 0) {
+      const off_t from = at > static_cast<off_t>(sizeof buf) ? at - static_cast<off_t>(sizeof buf) : 0;
+      const auto len = static_cast<std::size_t>(at - from);
+      if (::pread(rfd, buf, len, from) != static_cast<ssize_t>(len)) {
+        const int e = errno;
+        ::close(rfd);
+        return make_error(knowledge_errc::io_error, detail::errno_text("pread " + path_, e));
+      }
+      for (std::size_t i = len; i-- > 0;)
+        if (buf[i] == '\n') {
+          keep = from + static_cast<off_t>(i) + 1;
+          break;
+        }
+      at = from;
+    }
+    ::close(rfd);
+    if (::ftruncate(fd_, keep) != 0) return make_error(knowledge_errc::io_error, detail::errno_text("ftruncate " + path_, errno));
+    return {};
+  }
+
+  [[nodiscard]] result<void> locked_append(std::string_view lines) {
+    if (auto r = repair_tail(); !r) return r;
+    if (lines.empty()) return {};
+    struct ::stat st {};
+    if (::fstat(fd_, &st) != 0) return make_error(knowledge_errc::io_error, detail::errno_text("fstat " + path_, errno));
+    const off_t before = st.st_size;
+    std::size_t done = 0;
+    while (done < lines.size()) {
+      const ssize_t n = ::write(fd_, lines.data() + done, lines.size() - done);
+      if (n < 0) {
+        if (errno == EINTR) continue;
+        const int e = errno;
+        [[maybe_unused]] const int t = ::ftruncate(fd_, before);
+        return make_error(knowledge_errc::io_error, detail::errno_text("write " + path_, e));
+      }
+      done += static_cast<std::size_t>(n);
+    }
+    if (opt_.sync == fsync_mode::each_write && ::fsync(fd_) != 0)
+      return make_error(knowledge_errc::io_error, detail::errno_text("fsync " + path_, errno));
+    return {};
+  }
+
+  int fd_{-1};
+  std::string path_;
+  jsonl_options opt_{};
+  std::mutex mutex_;
+};
+
+}  // namespace gvla
