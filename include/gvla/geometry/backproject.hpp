@@ -1,0 +1,687 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+/// @file
+/// @brief Back-projection: a depth image (and optionally a mask, an RGB image) to a
+/// point cloud in the camera (optical) frame or the world frame.
+///
+/// A pixel `(x, y)` with depth `z` metres becomes
+/// `p_camera = ((x - cx) / fx * z, (y - cy) / fy * z, z)` (pixel-centre convention,
+/// see camera.hpp), and `p_world = T_world_camera * p_camera` for `cloud_frame::world`.
+///
+/// **Valid depth.** `z = value / depth_scale` is valid when it is finite, `z > 0` and
+/// `min_depth <= z <= max_depth`. Everything else (0, NaN, +-inf, negative, out of
+/// range) never becomes a point (in the organised output it is a NaN point).
+///
+/// **Arithmetic.** Points are computed in `float`: `z = value / depth_scale`,
+/// `x = ((x_px - cx) * (1 / fx)) * z` (and y alike), the world transform in float.
+/// The result is within a few float ulps of the exact double computation. On x86-64
+/// with GCC or Clang the dense kernels are compiled twice (baseline and AVX2) and the
+/// AVX2 version is picked at run time when the CPU has it; both give identical results
+/// (no FMA contraction is enabled for the AVX2 version).
+///
+/// **Threading.** All functions are pure: concurrent calls on the same inputs are safe;
+/// concurrent calls must not share output buffers.
+
+#include "gvla/core/camera.hpp"
+#include "gvla/core/cloud.hpp"
+#include "gvla/core/image.hpp"
+#include "gvla/core/result.hpp"
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#include <optional>
+#include <span>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__)
+#define GVLA_DETAIL_X86_DISPATCH 1
+#else
+#define GVLA_DETAIL_X86_DISPATCH 0
+#endif
+
+namespace gvla {
+
+/// @brief A rectangle of pixels: columns `[x, x + width)`, rows `[y, y + height)`.
+/// It must lie inside the image (else `core_errc::out_of_range`) and be non-empty
+/// (`width, height >= 1`, else `core_errc::invalid_argument`).
+struct pixel_roi {
+  int x{0}, y{0}, width{0}, height{0};
+  friend constexpr bool operator==(const pixel_roi&, const pixel_roi&) = default;
+};
+
+/// @brief The frame back-projected points are expressed in.
+enum class cloud_frame : unsigned char {
+  camera,  ///< the optical frame of the camera (x right, y down, z forward)
+  world,   ///< `camera::T_world_camera * p_camera`
+};
+
+/// @brief Settings of the back-projection.
+struct backproject_options {
+  float min_depth{0.0f};  ///< metres; a depth d is valid when finite, d > 0, min_depth <= d <= max_depth
+  float max_depth{std::numeric_limits<float>::infinity()};  ///< metres (may be +inf)
+  int stride{1};                ///< sample every stride-th pixel in x and y (>= 1), starting at the roi corner
+  std::optional<pixel_roi> roi{};  ///< restrict to this rectangle (full image when unset)
+  cloud_frame frame{cloud_frame::camera};  ///< world uses cam.T_world_camera
+};
+
+namespace detail {
+
+/// @brief The validity test `lo < z && z < hi` equivalent to
+/// "finite, z > 0, min_depth <= z <= max_depth" (exact for floats; NaN fails both).
+struct depth_range {
+  float lo{0.0f};
+  float hi{std::numeric_limits<float>::infinity()};
+
+  [[nodiscard]] static result<depth_range> create(float min_depth, float max_depth) {
+    if (std::isnan(min_depth) || std::isnan(max_depth))
+      return make_error(core_errc::invalid_argument, "min_depth / max_depth must not be NaN");
+    if (min_depth > max_depth)
+      return make_error(core_errc::invalid_argument, "min_depth (" + std::to_string(min_depth) +
+                                                         ") is greater than max_depth (" +
+                                                         std::to_string(max_depth) + ")");
+    depth_range r;
+    // z >= m  <=>  z > nextafter(m, -inf) for floats; z > 0 is always required.
+    r.lo = min_depth > 0.0f ? std::nextafter(min_depth, -std::numeric_limits<float>::infinity()) : 0.0f;
+    if (r.lo < 0.0f) r.lo = 0.0f;
+    // z <= M  <=>  z < nextafter(M, +inf); M = +inf means "finite".
+    r.hi = max_depth < std::numeric_limits<float>::infinity()
+               ? std::nextafter(max_depth, std::numeric_limits<float>::infinity())
+               : std::numeric_limits<float>::infinity();
+    return r;
+  }
+  [[nodiscard]] bool operator()(float z) const noexcept { return z > lo && z < hi; }
+};
+
+/// @brief Depth value to metres (not yet checked for validity).
+template <class DepthT>
+[[nodiscard]] inline float to_metres(DepthT v, float scale) noexcept {
+  return static_cast<float>(v) / scale;
+}
+
+/// @brief `core_errc` unless the intrinsics are usable and match the depth image.
+template <class DepthT>
+[[nodiscard]] inline result<void> check_depth_and_intrinsics(const depth_view<DepthT>& depth, const pinhole& K) {
+  if (depth.width() > max_image_side || depth.height() > max_image_side)
+    return make_error(core_errc::too_large, "depth image side larger than gvla::max_image_side");
+  if (K.width > max_image_side || K.height > max_image_side)
+    return make_error(core_errc::too_large, "intrinsics image side larger than gvla::max_image_side");
+  if (!(std::isfinite(K.fx) && K.fx > 0.0 && std::isfinite(K.fy) && K.fy > 0.0 && std::isfinite(K.cx) &&
+        std::isfinite(K.cy)))
+    return make_error(core_errc::invalid_argument, "intrinsics must be finite with fx, fy > 0");
+  if (depth.width() != K.width || depth.height() != K.height)
+    return make_error(core_errc::shape_mismatch,
+                      "depth is " + std::to_string(depth.width()) + "x" + std::to_string(depth.height()) +
+                          " but the intrinsics say " + std::to_string(K.width) + "x" + std::to_string(K.height));
+  if (depth.width() <= 0 || depth.height() <= 0) return make_error(core_errc::empty_input, "depth image is empty");
+  if (!(std::isfinite(depth.depth_scale()) && depth.depth_scale() > 0.0f))
+    return make_error(core_errc::invalid_argument, "depth_scale must be finite and > 0");
+  return {};
+}
+
+/// @brief Everything the lift kernels need, validated.
+struct lift_plan {
+  int x0{0}, y0{0};    ///< first sampled pixel
+  int nx{0}, ny{0};    ///< sampled columns / rows
+  int stride{1};
+  int width{0};        ///< full image width (for pixel indices)
+  depth_range range{};
+  float scale{1.0f};
+  float cx{0}, cy{0}, ifx{1}, ify{1};  ///< rx = (x - cx) * ifx
+  bool world{false};
+  float R[9]{1, 0, 0, 0, 1, 0, 0, 0, 1};  ///< column-major rotation (world frame)
+  float t[3]{0, 0, 0};
+
+  [[nodiscard]] std::size_t candidates() const noexcept {
+    return static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny);
+  }
+};
+
+template <class DepthT>
+[[nodiscard]] inline result<lift_plan> make_lift_plan(const depth_view<DepthT>& depth, const camera& cam,
+                                                      const backproject_options& opt) {
+  const pinhole& K = cam.intrinsics;
+  if (auto ok = check_depth_and_intrinsics(depth, K); !ok) return forward_error(ok.error());
+  if (opt.stride < 1)
+    return make_error(core_errc::invalid_argument, "stride must be >= 1, got " + std::to_string(opt.stride));
+  auto range = depth_range::create(opt.min_depth, opt.max_depth);
+  if (!range) return forward_error(range.error());
+  lift_plan p;
+  p.range = *range;
+  pixel_roi roi{0, 0, depth.width(), depth.height()};
+  if (opt.roi) {
+    roi = *opt.roi;
+    if (roi.width <= 0 || roi.height <= 0)
+      return make_error(core_errc::invalid_argument, "roi must have width, height >= 1");
+    if (roi.x < 0 || roi.y < 0 || roi.x > depth.width() - roi.width || roi.y > depth.height() - roi.height)
+      return make_error(core_errc::out_of_range,
+                        "roi (" + std::to_string(roi.x) + ", " + std::to_string(roi.y) + ", " +
+                            std::to_string(roi.width) + "x" + std::to_string(roi.height) + ") is not inside the " +
+                            std::to_string(depth.width()) + "x" + std::to_string(depth.height()) + " image");
+  }
+  p.x0 = roi.x;
+  p.y0 = roi.y;
+  p.stride = opt.stride;
+  p.nx = (roi.width - 1) / opt.stride + 1;
+  p.ny = (roi.height - 1) / opt.stride + 1;
+  p.width = depth.width();
+  p.scale = depth.depth_scale();
+  p.cx = static_cast<float>(K.cx);
+  p.cy = static_cast<float>(K.cy);
+  p.ifx = static_cast<float>(1.0 / K.fx);
+  p.ify = static_cast<float>(1.0 / K.fy);
+  if (opt.frame == cloud_frame::world) {
+    const Eigen::Matrix4d& T = cam.T_world_camera.matrix();
+    if (!T.allFinite()) return make_error(core_errc::invalid_argument, "T_world_camera has a non-finite entry");
+    p.world = true;
+    for (int c = 0; c < 3; ++c) {
+      for (int r = 0; r < 3; ++r) p.R[c * 3 + r] = static_cast<float>(T(r, c));
+      p.t[c] = static_cast<float>(T(c, 3));
+    }
+  }
+  return p;
+}
+
+/// @brief Per-row constants: `p = z * (rx * a + b) + t` with `a = R.col(0)`,
+/// `b = ry * R.col(1) + R.col(2)` (camera frame: `a = (1,0,0)`, `b = (0, ry, 1)`, `t = 0`).
+struct row_consts {
+  float ry{0};
+  float b[3]{0, 0, 1};
+};
+
+[[nodiscard]] inline row_consts make_row_consts(const lift_plan& p, int y) noexcept {
+  row_consts rc;
+  rc.ry = (static_cast<float>(y) - p.cy) * p.ify;
+  if (p.world)
+    for (int i = 0; i < 3; ++i) rc.b[i] = rc.ry * p.R[3 + i] + p.R[6 + i];
+  return rc;
+}
+
+/// @brief One point, computed exactly as the dense kernel does.
+template <bool World>
+[[gnu::always_inline]] inline void lift_one(const lift_plan& p, const row_consts& rc, float xf, float z,
+                                            float* o) noexcept {
+  const float rx = (xf - p.cx) * p.ifx;
+  if constexpr (World) {
+    o[0] = z * (rx * p.R[0] + rc.b[0]) + p.t[0];
+    o[1] = z * (rx * p.R[1] + rc.b[1]) + p.t[1];
+    o[2] = z * (rx * p.R[2] + rc.b[2]) + p.t[2];
+  } else {
+    o[0] = rx * z;
+    o[1] = rc.ry * z;
+    o[2] = z;
+  }
+}
+
+/// @brief Dense span kernel: `count` pixels starting at `src` (element step `step`),
+/// pixel x coordinates `x_first + i * step`. Writes every candidate unconditionally at
+/// the running output position (overwritten when invalid), so `out` must have room for
+/// `count` points (and `pix` for `count` indices when `WithPixel`). Returns the number of
+/// valid points.
+template <class DepthT, bool World, bool WithPixel>
+[[gnu::always_inline]] inline std::size_t lift_span_body(const lift_plan& p, const row_consts& rc,
+                                                         const DepthT* src, int count, int step, int x_first,
+                                                         std::uint32_t pix_first, float* out,
+                                                         std::uint32_t* pix) noexcept {
+  constexpr int B = 16;
+  std::size_t n = 0;
+  const float lo = p.range.lo, hi = p.range.hi, scale = p.scale;
+  int i = 0;
+  for (; i + B <= count; i += B) {
+    alignas(64) float X[B], Y[B], Z[B];
+    alignas(64) std::uint32_t M[B];
+    const DepthT* s = src + static_cast<std::ptrdiff_t>(i) * step;
+    for (int k = 0; k < B; ++k) {
+      const float z = static_cast<float>(s[static_cast<std::ptrdiff_t>(k) * step]) / scale;
+      const float xf = static_cast<float>(x_first + (i + k) * step);
+      const float rx = (xf - p.cx) * p.ifx;
+      if constexpr (World) {
+        X[k] = z * (rx * p.R[0] + rc.b[0]) + p.t[0];
+        Y[k] = z * (rx * p.R[1] + rc.b[1]) + p.t[1];
+        Z[k] = z * (rx * p.R[2] + rc.b[2]) + p.t[2];
+      } else {
+        X[k] = rx * z;
+        Y[k] = rc.ry * z;
+        Z[k] = z;
+      }
+      M[k] = static_cast<std::uint32_t>(z > lo) & static_cast<std::uint32_t>(z < hi);
+    }
+    for (int k = 0; k < B; ++k) {
+      float* o = out + 3 * n;
+      o[0] = X[k];
+      o[1] = Y[k];
+      o[2] = Z[k];
+      if constexpr (WithPixel) pix[n] = pix_first + static_cast<std::uint32_t>((i + k) * step);
+      n += M[k];
+    }
+  }
+  for (; i < count; ++i) {
+    const float z = static_cast<float>(src[static_cast<std::ptrdiff_t>(i) * step]) / scale;
+    lift_one<World>(p, rc, static_cast<float>(x_first + i * step), z, out + 3 * n);
+    if constexpr (WithPixel) pix[n] = pix_first + static_cast<std::uint32_t>(i * step);
+    n += static_cast<std::size_t>(static_cast<std::uint32_t>(z > lo) & static_cast<std::uint32_t>(z < hi));
+  }
+  return n;
+}
+
+/// @brief Outcome of a capacity-bounded kernel run.
+struct lift_outcome {
+  std::size_t written{0};
+  bool overflow{false};
+};
+
+/// @brief Safe (capacity-checked) span: used near the end of the output buffer.
+template <class DepthT, bool World, bool WithPixel>
+[[nodiscard]] inline bool lift_span_checked(const lift_plan& p, const row_consts& rc, const DepthT* src, int count,
+                                            int step, int x_first, std::uint32_t pix_first, float* out,
+                                            std::uint32_t* pix, std::size_t cap, std::size_t& n) noexcept {
+  for (int i = 0; i < count; ++i) {
+    const float z = static_cast<float>(src[static_cast<std::ptrdiff_t>(i) * step]) / p.scale;
+    if (!p.range(z)) continue;
+    if (n >= cap) return false;
+    lift_one<World>(p, rc, static_cast<float>(x_first + i * step), z, out + 3 * n);
+    if constexpr (WithPixel) pix[n] = pix_first + static_cast<std::uint32_t>(i * step);
+    ++n;
+  }
+  return true;
+}
+
+/// @brief Runs one span with the unchecked kernel when it fits, else the checked one.
+template <class DepthT, bool World, bool WithPixel>
+[[gnu::always_inline]] inline bool lift_span_any(const lift_plan& p, const row_consts& rc, const DepthT* src,
+                                                 int count, int step, int x_first, std::uint32_t pix_first,
+                                                 float* out, std::uint32_t* pix, std::size_t cap,
+                                                 std::size_t& n) noexcept {
+  if (n + static_cast<std::size_t>(count) <= cap) {
+    n += lift_span_body<DepthT, World, WithPixel>(p, rc, src, count, step, x_first, pix_first, out + 3 * n,
+                                                  WithPixel ? pix + n : pix);
+    return true;
+  }
+  return lift_span_checked<DepthT, World, WithPixel>(p, rc, src, count, step, x_first, pix_first, out, pix, cap, n);
+}
+
+/// @brief The whole dense (unmasked) lift.
+template <class DepthT, bool World, bool WithPixel>
+[[gnu::always_inline]] inline lift_outcome lift_dense_body(const lift_plan& p, const image_view<DepthT>& img,
+                                                           float* out, std::uint32_t* pix,
+                                                           std::size_t cap) noexcept {
+  std::size_t n = 0;
+  for (int j = 0; j < p.ny; ++j) {
+    const int y = p.y0 + j * p.stride;
+    const row_consts rc = make_row_consts(p, y);
+    const DepthT* src = img.row(y) + p.x0;
+    const std::uint32_t pix0 = static_cast<std::uint32_t>(y) * static_cast<std::uint32_t>(p.width) +
+                               static_cast<std::uint32_t>(p.x0);
+    if (!lift_span_any<DepthT, World, WithPixel>(p, rc, src, p.nx, p.stride, p.x0, pix0, out, pix, cap, n))
+      return {n, true};
+  }
+  return {n, false};
+}
+
+template <class DepthT, bool World, bool WithPixel>
+[[nodiscard]] inline lift_outcome lift_dense_default(const lift_plan& p, const image_view<DepthT>& img, float* out,
+                                                     std::uint32_t* pix, std::size_t cap) noexcept {
+  return lift_dense_body<DepthT, World, WithPixel>(p, img, out, pix, cap);
+}
+
+#if GVLA_DETAIL_X86_DISPATCH
+template <class DepthT, bool World, bool WithPixel>
+[[nodiscard, gnu::target("avx2")]] inline lift_outcome lift_dense_avx2(const lift_plan& p,
+                                                                      const image_view<DepthT>& img, float* out,
+                                                                      std::uint32_t* pix, std::size_t cap) noexcept {
+  return lift_dense_body<DepthT, World, WithPixel>(p, img, out, pix, cap);
+}
+
+/// @brief True when the running CPU has AVX2 (read-only CPU feature query).
+[[nodiscard]] inline bool cpu_has_avx2() noexcept { return __builtin_cpu_supports("avx2"); }
+#endif
+
+template <class DepthT, bool World, bool WithPixel>
+[[nodiscard]] inline lift_outcome lift_dense(const lift_plan& p, const image_view<DepthT>& img, float* out,
+                                             std::uint32_t* pix, std::size_t cap) noexcept {
+#if GVLA_DETAIL_X86_DISPATCH
+  if (cpu_has_avx2()) return lift_dense_avx2<DepthT, World, WithPixel>(p, img, out, pix, cap);
+#endif
+  return lift_dense_default<DepthT, World, WithPixel>(p, img, out, pix, cap);
+}
+
+/// @brief Number of valid sampled pixels (no writes).
+template <class DepthT>
+[[nodiscard]] inline std::size_t count_dense(const lift_plan& p, const image_view<DepthT>& img) noexcept {
+  std::size_t n = 0;
+  for (int j = 0; j < p.ny; ++j) {
+    const DepthT* src = img.row(p.y0 + j * p.stride) + p.x0;
+    std::uint32_t c = 0;
+    for (int i = 0; i < p.nx; ++i) {
+      const float z = static_cast<float>(src[static_cast<std::ptrdiff_t>(i) * p.stride]) / p.scale;
+      c += static_cast<std::uint32_t>(z > p.range.lo) & static_cast<std::uint32_t>(z < p.range.hi);
+    }
+    n += c;
+  }
+  return n;
+}
+
+// ---------------------------------------------------------------------------------------
+// Masks: runs of set pixels. binary_mask and label_mask<uint8_t> scan bytes a word at a
+// time and read depth only inside runs; any other mask_like is asked pixel by pixel.
+// ---------------------------------------------------------------------------------------
+
+template <class M>
+inline constexpr bool is_byte_mask_v = std::is_same_v<M, binary_mask> || std::is_same_v<M, label_mask<std::uint8_t>>;
+
+/// @brief Byte value that a set pixel has (binary: any non-zero; label: the label).
+template <class M>
+[[nodiscard]] inline std::uint64_t byte_mask_pattern(const M& m) noexcept {
+  if constexpr (std::is_same_v<M, binary_mask>) {
+    (void)m;
+    return 0;  // unused: binary masks test "!= 0"
+  } else {
+    return 0x0101010101010101ull * m.label;
+  }
+}
+
+/// @brief For a byte mask row: first index >= x in [x, end) whose "set" state equals `want`.
+template <class M>
+[[nodiscard]] inline int next_state(const std::uint8_t* row, int x, int end, bool want, std::uint64_t pattern) noexcept {
+  constexpr bool binary = std::is_same_v<M, binary_mask>;
+  auto is_set = [&](std::uint8_t b) noexcept {
+    if constexpr (binary) return b != 0;
+    else return b == static_cast<std::uint8_t>(pattern & 0xFFu);
+  };
+  while (x < end && (x & 7) != 0) {
+    if (is_set(row[x]) == want) return x;
+    ++x;
+  }
+  for (; x + 8 <= end; x += 8) {
+    std::uint64_t w;
+    std::memcpy(&w, row + x, 8);
+    if constexpr (!binary) w ^= pattern;  // zero bytes are now "set" bytes
+    // Per-byte non-zero flag in the high bit of each byte.
+    constexpr std::uint64_t lo7 = 0x7F7F7F7F7F7F7F7Full;
+    const std::uint64_t nonzero = (((w & lo7) + lo7) | w) & ~lo7;
+    // For binary masks "set" = non-zero; for labels "set" = zero after the xor.
+    const std::uint64_t set_bits = binary ? nonzero : (~nonzero & ~lo7);
+    const std::uint64_t hit = want ? set_bits : (~set_bits & ~lo7);
+    if (hit != 0) {
+      int k = 0;
+      if constexpr (std::endian::native == std::endian::little) {
+        k = std::countr_zero(hit) >> 3;
+      } else {
+        k = std::countl_zero(hit) >> 3;
+      }
+      return x + k;
+    }
+  }
+  for (; x < end; ++x)
+    if (is_set(row[x]) == want) return x;
+  return end;
+}
+
+template <class DepthT, class M, bool World, bool WithPixel>
+[[gnu::always_inline]] inline lift_outcome lift_masked_body(const lift_plan& p, const image_view<DepthT>& img,
+                                                            const M& mask, float* out, std::uint32_t* pix,
+                                                            std::size_t cap) noexcept {
+  std::size_t n = 0;
+  for (int j = 0; j < p.ny; ++j) {
+    const int y = p.y0 + j * p.stride;
+    const row_consts rc = make_row_consts(p, y);
+    const DepthT* drow = img.row(y);
+    const std::uint32_t pix_row = static_cast<std::uint32_t>(y) * static_cast<std::uint32_t>(p.width);
+    if constexpr (is_byte_mask_v<M>) {
+      if (p.stride == 1) {
+        const std::uint8_t* mrow = mask.pixels.row(y);
+        const std::uint64_t pattern = byte_mask_pattern(mask);
+        const int end = p.x0 + p.nx;
+        int x = p.x0;
+        while (x < end) {
+          const int b = next_state<M>(mrow, x, end, true, pattern);
+          if (b >= end) break;
+          const int e = next_state<M>(mrow, b, end, false, pattern);
+          if (!lift_span_any<DepthT, World, WithPixel>(p, rc, drow + b, e - b, 1, b,
+                                                       pix_row + static_cast<std::uint32_t>(b), out, pix, cap, n))
+            return {n, true};
+          x = e;
+        }
+        continue;
+      }
+    }
+    // Generic: ask the predicate per sampled pixel.
+    for (int i = 0; i < p.nx; ++i) {
+      const int x = p.x0 + i * p.stride;
+      if (!static_cast<bool>(mask(x, y))) continue;
+      const float z = static_cast<float>(drow[x]) / p.scale;
+      if (!p.range(z)) continue;
+      if (n >= cap) return {n, true};
+      lift_one<World>(p, rc, static_cast<float>(x), z, out + 3 * n);
+      if constexpr (WithPixel) pix[n] = pix_row + static_cast<std::uint32_t>(x);
+      ++n;
+    }
+  }
+  return {n, false};
+}
+
+template <class DepthT, class M, bool World, bool WithPixel>
+[[nodiscard]] inline lift_outcome lift_masked_default(const lift_plan& p, const image_view<DepthT>& img,
+                                                      const M& mask, float* out, std::uint32_t* pix,
+                                                      std::size_t cap) noexcept {
+  return lift_masked_body<DepthT, M, World, WithPixel>(p, img, mask, out, pix, cap);
+}
+
+#if GVLA_DETAIL_X86_DISPATCH
+template <class DepthT, class M, bool World, bool WithPixel>
+[[nodiscard, gnu::target("avx2")]] inline lift_outcome lift_masked_avx2(const lift_plan& p,
+                                                                       const image_view<DepthT>& img, const M& mask,
+                                                                       float* out, std::uint32_t* pix,
+                                                                       std::size_t cap) noexcept {
+  return lift_masked_body<DepthT, M, World, WithPixel>(p, img, mask, out, pix, cap);
+}
+#endif
+
+template <class DepthT, class M, bool World, bool WithPixel>
+[[nodiscard]] inline lift_outcome lift_masked(const lift_plan& p, const image_view<DepthT>& img, const M& mask,
+                                              float* out, std::uint32_t* pix, std::size_t cap) noexcept {
+#if GVLA_DETAIL_X86_DISPATCH
+  if constexpr (is_byte_mask_v<M>) {
+    if (cpu_has_avx2()) return lift_masked_avx2<DepthT, M, World, WithPixel>(p, img, mask, out, pix, cap);
+  }
+#endif
+  return lift_masked_default<DepthT, M, World, WithPixel>(p, img, mask, out, pix, cap);
+}
+
+template <class DepthT, class M>
+[[nodiscard]] inline std::size_t count_masked(const lift_plan& p, const image_view<DepthT>& img,
+                                              const M& mask) noexcept {
+  std::size_t n = 0;
+  for (int j = 0; j < p.ny; ++j) {
+    const int y = p.y0 + j * p.stride;
+    const DepthT* drow = img.row(y);
+    for (int i = 0; i < p.nx; ++i) {
+      const int x = p.x0 + i * p.stride;
+      if (!static_cast<bool>(mask(x, y))) continue;
+      n += p.range(static_cast<float>(drow[x]) / p.scale) ? 1u : 0u;
+    }
+  }
+  return n;
+}
+
+[[nodiscard]] inline tl::unexpected<error> too_small_error(std::size_t needed, std::size_t have) {
+  return make_error(core_errc::buffer_too_small, "output buffer holds " + std::to_string(have) + " points but " +
+                                                     std::to_string(needed) + " are needed");
+}
+
+[[nodiscard]] inline result<std::size_t> output_capacity(std::span<Eigen::Vector3f> xyz_out,
+                                                         std::span<std::uint32_t> pixel_out) {
+  std::size_t cap = xyz_out.size();
+  if (!pixel_out.empty()) cap = std::min(cap, pixel_out.size());
+  return cap;
+}
+
+}  // namespace detail
+
+/// @brief Back-projects every valid sampled pixel into caller buffers (unorganised,
+/// row-major order). Allocates nothing.
+///
+/// @tparam DepthT `float` (metres / scale) or `std::uint16_t` (metres = value / scale).
+/// @param[in] depth the depth image; must have the size of `cam.intrinsics`.
+/// @param[in] cam intrinsics (and `T_world_camera` when `opt.frame == cloud_frame::world`).
+/// @param[in] opt depth range (metres), stride, roi, output frame.
+/// @param[out] xyz_out receives the points (metres, in `opt.frame`); entries past the
+///        returned count are unspecified (they may have been written).
+/// @param[out] pixel_out when non-empty, receives the source pixel index `y * width + x`
+///        of each point; it must then be at least as large as the count too.
+/// @return the number of points, or `core_errc::shape_mismatch` (depth vs intrinsics),
+///        `invalid_argument` (bad intrinsics, stride < 1, NaN or crossed depth range, empty
+///        roi, non-finite pose), `out_of_range` (roi not inside the image), `too_large`
+///        (image side > `max_image_side`), `empty_input` (0x0 image), `buffer_too_small`
+///        (the message says how many points are needed; buffer contents unspecified).
+/// Example:
+/// @code
+///   std::vector<Eigen::Vector3f> pts(depth.pixels().size());
+///   auto n = gvla::backproject_into(depth, cam, {}, pts);
+///   if (n) pts.resize(*n);
+/// @endcode
+template <class DepthT>
+[[nodiscard]] result<std::size_t> backproject_into(const depth_view<DepthT>& depth, const camera& cam,
+                                                   const backproject_options& opt,
+                                                   std::span<Eigen::Vector3f> xyz_out,
+                                                   std::span<std::uint32_t> pixel_out = {}) {
+  auto plan = detail::make_lift_plan(depth, cam, opt);
+  if (!plan) return forward_error(plan.error());
+  const std::size_t cap = *detail::output_capacity(xyz_out, pixel_out);
+  float* out = xyz_out.empty() ? nullptr : xyz_out.front().data();
+  std::uint32_t* pix = pixel_out.empty() ? nullptr : pixel_out.data();
+  const auto& img = depth.pixels();
+  detail::lift_outcome r;
+  if (plan->world) {
+    r = pix ? detail::lift_dense<DepthT, true, true>(*plan, img, out, pix, cap)
+            : detail::lift_dense<DepthT, true, false>(*plan, img, out, pix, cap);
+  } else {
+    r = pix ? detail::lift_dense<DepthT, false, true>(*plan, img, out, pix, cap)
+            : detail::lift_dense<DepthT, false, false>(*plan, img, out, pix, cap);
+  }
+  if (r.overflow) return detail::too_small_error(detail::count_dense(*plan, img), cap);
+  return r.written;
+}
+
+/// @brief As above, restricted to the pixels where `mask` is set.
+///
+/// @param[in] mask any `mask_like` of the depth's size (`binary_mask`, `label_mask`, ...);
+///        for `binary_mask` and `label_mask<std::uint8_t>` with stride 1, depth is read only
+///        where the mask is set.
+/// @return as above; a mask of another size is `core_errc::shape_mismatch`. An empty
+///        mask gives 0 points (not an error).
+template <class DepthT, mask_like M>
+[[nodiscard]] result<std::size_t> backproject_into(const depth_view<DepthT>& depth, const M& mask, const camera& cam,
+                                                   const backproject_options& opt,
+                                                   std::span<Eigen::Vector3f> xyz_out,
+                                                   std::span<std::uint32_t> pixel_out = {}) {
+  auto plan = detail::make_lift_plan(depth, cam, opt);
+  if (!plan) return forward_error(plan.error());
+  if (auto ok = check_same_shape(mask, depth, "mask and depth"); !ok) return forward_error(ok.error());
+  const std::size_t cap = *detail::output_capacity(xyz_out, pixel_out);
+  float* out = xyz_out.empty() ? nullptr : xyz_out.front().data();
+  std::uint32_t* pix = pixel_out.empty() ? nullptr : pixel_out.data();
+  const auto& img = depth.pixels();
+  detail::lift_outcome r;
+  if (plan->world) {
+    r = pix ? detail::lift_masked<DepthT, M, true, true>(*plan, img, mask, out, pix, cap)
+            : detail::lift_masked<DepthT, M, true, false>(*plan, img, mask, out, pix, cap);
+  } else {
+    r = pix ? detail::lift_masked<DepthT, M, false, true>(*plan, img, mask, out, pix, cap)
+            : detail::lift_masked<DepthT, M, false, false>(*plan, img, mask, out, pix, cap);
+  }
+  if (r.overflow) return detail::too_small_error(detail::count_masked(*plan, img, mask), cap);
+  return r.written;
+}
+
+/// @brief Owning back-projection: fills `point_cloud::xyz` and `pixel_index` (row-major).
+/// @return as `backproject_into` (never `buffer_too_small`).
+/// Example: `auto cloud = gvla::backproject(s.depth_view_m(), s.cam);`
+template <class DepthT>
+[[nodiscard]] result<point_cloud> backproject(const depth_view<DepthT>& depth, const camera& cam,
+                                              const backproject_options& opt = {}) {
+  auto plan = detail::make_lift_plan(depth, cam, opt);
+  if (!plan) return forward_error(plan.error());
+  const std::size_t n = detail::count_dense(*plan, depth.pixels());
+  point_cloud pc;
+  pc.xyz.resize(n);
+  pc.pixel_index.resize(n);
+  auto r = backproject_into(depth, cam, opt, std::span<Eigen::Vector3f>(pc.xyz),
+                            std::span<std::uint32_t>(pc.pixel_index));
+  if (!r) return forward_error(r.error());
+  return pc;
+}
+
+/// @brief Owning masked back-projection (see the masked `backproject_into`).
+template <class DepthT, mask_like M>
+[[nodiscard]] result<point_cloud> backproject(const depth_view<DepthT>& depth, const M& mask, const camera& cam,
+                                              const backproject_options& opt = {}) {
+  auto plan = detail::make_lift_plan(depth, cam, opt);
+  if (!plan) return forward_error(plan.error());
+  if (auto ok = check_same_shape(mask, depth, "mask and depth"); !ok) return forward_error(ok.error());
+  const std::size_t n = detail::count_masked(*plan, depth.pixels(), mask);
+  point_cloud pc;
+  pc.xyz.resize(n);
+  pc.pixel_index.resize(n);
+  auto r = backproject_into(depth, mask, cam, opt, std::span<Eigen::Vector3f>(pc.xyz),
+                            std::span<std::uint32_t>(pc.pixel_index));
+  if (!r) return forward_error(r.error());
+  return pc;
+}
+
+/// @brief Owning back-projection with colour: also fills `point_cloud::rgb` from the
+/// registered RGB image (same size as the depth, else `core_errc::shape_mismatch`).
+template <class DepthT>
+[[nodiscard]] result<point_cloud> backproject(const depth_view<DepthT>& depth, image_view<rgb8> rgb,
+                                              const camera& cam, const backproject_options& opt = {}) {
+  if (auto ok = check_same_shape(rgb, depth, "rgb and depth"); !ok) return forward_error(ok.error());
+  auto pc = backproject(depth, cam, opt);
+  if (!pc) return pc;
+  const auto W = static_cast<std::uint32_t>(depth.width());
+  pc->rgb.resize(pc->xyz.size());
+  for (std::size_t i = 0; i < pc->xyz.size(); ++i) {
+    const std::uint32_t idx = pc->pixel_index[i];
+    pc->rgb[i] = rgb(static_cast<int>(idx % W), static_cast<int>(idx / W));
+  }
+  return pc;
+}
+
+/// @brief Organised back-projection: an image of `ny x nx` points (the roi sampled with the
+/// stride), NaN xyz where the depth is invalid.
+/// @return as `backproject_into`.
+template <class DepthT>
+[[nodiscard]] result<image<Eigen::Vector3f>> backproject_organized(const depth_view<DepthT>& depth,
+                                                                   const camera& cam,
+                                                                   const backproject_options& opt = {}) {
+  auto plan = detail::make_lift_plan(depth, cam, opt);
+  if (!plan) return forward_error(plan.error());
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  image<Eigen::Vector3f> out(plan->nx, plan->ny, Eigen::Vector3f(nan, nan, nan));
+  for (int j = 0; j < plan->ny; ++j) {
+    const int y = plan->y0 + j * plan->stride;
+    const detail::row_consts rc = detail::make_row_consts(*plan, y);
+    const DepthT* src = depth.pixels().row(y);
+    for (int i = 0; i < plan->nx; ++i) {
+      const int x = plan->x0 + i * plan->stride;
+      const float z = static_cast<float>(src[x]) / plan->scale;
+      if (!plan->range(z)) continue;
+      if (plan->world)
+        detail::lift_one<true>(*plan, rc, static_cast<float>(x), z, out(i, j).data());
+      else
+        detail::lift_one<false>(*plan, rc, static_cast<float>(x), z, out(i, j).data());
+    }
+  }
+  return out;
+}
+
+}  // namespace gvla

@@ -1,0 +1,178 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+/// @file
+/// @brief Mask to points: `k` well-spread pixels of a segmentation mask that have valid
+/// depth (the ASM's ">= 3 points per object").
+///
+/// Candidates are the mask pixels with valid depth (finite, > 0, within
+/// `[min_depth, max_depth]` metres). With `prefer_interior`, the candidates are first
+/// restricted to the **interior**: pixels whose whole `(2m + 1) x (2m + 1)` neighbourhood
+/// (`m = interior_margin`, Chebyshev distance, pixels off the image count as outside the
+/// mask) lies in the mask; when fewer than `k` interior pixels have valid depth, all
+/// candidates are used instead. The points are then picked by farthest point sampling,
+/// in pixel space or in 3D (camera frame) as `spread` says.
+///
+/// **Deterministic choices.** The first pick is the candidate nearest (in pixel space) to
+/// the centroid of *all* mask pixels; ties go to the lowest row-major index. Every later
+/// pick is the candidate farthest from the picks so far (squared float distance), ties to
+/// the lowest row-major index. The result lists the picks in pick order.
+///
+/// Threading: a pure function; concurrent calls are safe.
+
+#include "gvla/core/camera.hpp"
+#include "gvla/core/image.hpp"
+#include "gvla/core/result.hpp"
+#include "gvla/geometry/backproject.hpp"
+#include "gvla/geometry/fps.hpp"
+
+#include <Eigen/Core>
+
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <string>
+#include <vector>
+
+namespace gvla {
+
+/// @brief Settings of the mask sampling.
+struct mask_sampling_options {
+  std::size_t k{3};             ///< how many points (the paper's minimum is 3); k = 0 is invalid_argument
+  bool prefer_interior{true};   ///< use pixels at least `interior_margin` px from the mask edge when >= k of them have valid depth
+  int interior_margin{2};       ///< pixels, in [0, 1024]
+  float min_depth{0.0f};        ///< metres
+  float max_depth{std::numeric_limits<float>::infinity()};  ///< metres
+  /// @brief Where distances are measured for the spread.
+  enum class space : unsigned char {
+    pixel,   ///< image plane distances
+    camera,  ///< 3D distances between the back-projected points (optical frame)
+  } spread{space::camera};
+};
+
+namespace detail {
+
+/// @brief Interior flags: out[i] = 1 when the (2m+1)^2 square around pixel i is all set in `m8`.
+[[nodiscard]] inline std::vector<std::uint8_t> erode_square(const std::vector<std::uint8_t>& m8, int W, int H,
+                                                            int m) {
+  const std::size_t N = static_cast<std::size_t>(W) * static_cast<std::size_t>(H);
+  if (m == 0) return m8;
+  const int span = 2 * m + 1;
+  std::vector<std::uint8_t> h(N, 0), out(N, 0);
+  for (int y = 0; y < H; ++y) {
+    const std::size_t r = static_cast<std::size_t>(y) * static_cast<std::size_t>(W);
+    int run = 0;  // consecutive set pixels ending at x
+    for (int x = 0; x < W; ++x) {
+      run = m8[r + static_cast<std::size_t>(x)] ? run + 1 : 0;
+      if (run >= span) h[r + static_cast<std::size_t>(x - m)] = 1;  // centre of a full run
+    }
+  }
+  std::vector<int> run(static_cast<std::size_t>(W), 0);
+  for (int y = 0; y < H; ++y) {
+    const std::size_t r = static_cast<std::size_t>(y) * static_cast<std::size_t>(W);
+    for (int x = 0; x < W; ++x) {
+      int& c = run[static_cast<std::size_t>(x)];
+      c = h[r + static_cast<std::size_t>(x)] ? c + 1 : 0;
+      if (c >= span) out[static_cast<std::size_t>(y - m) * static_cast<std::size_t>(W) + static_cast<std::size_t>(x)] = 1;
+    }
+  }
+  return out;
+}
+
+}  // namespace detail
+
+/// @brief Picks `opt.k` well-spread mask pixels with valid depth (see file doc).
+///
+/// @param[in] depth depth image (size of `K`).
+/// @param[in] mask any `mask_like` of the depth's size.
+/// @param[in] K intrinsics (for the 3D spread).
+/// @param[in] opt k, interior preference, depth range, spread space.
+/// @return exactly `k` distinct pixels in pick order, or `core_errc::shape_mismatch`
+///         (mask / depth / intrinsics sizes), `invalid_argument` (k = 0, bad margin or
+///         depth range), `empty_input` (no mask pixel), `too_few_points` (fewer valid
+///         mask pixels than k; the message gives the counts).
+/// Example: `auto px = gvla::sample_mask_points(depth, gvla::binary_mask{m}, K, {.k = 5});`
+template <class DepthT, mask_like M>
+[[nodiscard]] result<std::vector<pixel>> sample_mask_points(const depth_view<DepthT>& depth, const M& mask,
+                                                            const pinhole& K, const mask_sampling_options& opt = {}) {
+  if (auto ok = detail::check_depth_and_intrinsics(depth, K); !ok) return forward_error(ok.error());
+  if (auto ok = check_same_shape(mask, depth, "mask and depth"); !ok) return forward_error(ok.error());
+  if (opt.k == 0) return make_error(core_errc::invalid_argument, "k must be >= 1");
+  if (opt.interior_margin < 0 || opt.interior_margin > 1024)
+    return make_error(core_errc::invalid_argument,
+                      "interior_margin must be in [0, 1024], got " + std::to_string(opt.interior_margin));
+  auto range = detail::depth_range::create(opt.min_depth, opt.max_depth);
+  if (!range) return forward_error(range.error());
+
+  const int W = depth.width(), H = depth.height();
+  const std::size_t N = static_cast<std::size_t>(W) * static_cast<std::size_t>(H);
+  std::vector<std::uint8_t> m8(N, 0);
+  std::size_t mask_count = 0, valid_count = 0;
+  double sx = 0.0, sy = 0.0;
+  std::vector<float> z(N, 0.0f);
+  for (int y = 0; y < H; ++y) {
+    const DepthT* row = depth.pixels().row(y);
+    for (int x = 0; x < W; ++x) {
+      if (!static_cast<bool>(mask(x, y))) continue;
+      const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(W) + static_cast<std::size_t>(x);
+      m8[i] = 1;
+      ++mask_count;
+      sx += x;
+      sy += y;
+      const float d = static_cast<float>(row[x]) / depth.depth_scale();
+      if ((*range)(d)) {
+        z[i] = d;
+        ++valid_count;
+      }
+    }
+  }
+  if (mask_count == 0) return make_error(core_errc::empty_input, "the mask has no pixel set");
+  if (valid_count < opt.k)
+    return make_error(core_errc::too_few_points, "the mask has " + std::to_string(mask_count) + " pixels, " +
+                                                     std::to_string(valid_count) + " with valid depth; " +
+                                                     std::to_string(opt.k) + " needed");
+  // Candidate set: interior pixels with valid depth when there are enough of them.
+  std::vector<std::uint32_t> cand;
+  if (opt.prefer_interior && opt.interior_margin > 0) {
+    const std::vector<std::uint8_t> inner = detail::erode_square(m8, W, H, opt.interior_margin);
+    for (std::size_t i = 0; i < N; ++i)
+      if (inner[i] && z[i] > 0.0f) cand.push_back(static_cast<std::uint32_t>(i));
+    if (cand.size() < opt.k) cand.clear();
+  }
+  if (cand.empty()) {
+    cand.reserve(valid_count);
+    for (std::size_t i = 0; i < N; ++i)
+      if (z[i] > 0.0f) cand.push_back(static_cast<std::uint32_t>(i));
+  }
+  // Start: nearest to the mask centroid in pixel space, ties -> lowest index.
+  const double cxm = sx / static_cast<double>(mask_count), cym = sy / static_cast<double>(mask_count);
+  std::size_t start = 0;
+  double best = std::numeric_limits<double>::infinity();
+  const auto Wu = static_cast<std::uint32_t>(W);
+  for (std::size_t c = 0; c < cand.size(); ++c) {
+    const double dx = static_cast<double>(cand[c] % Wu) - cxm, dy = static_cast<double>(cand[c] / Wu) - cym;
+    const double d = dx * dx + dy * dy;
+    if (d < best) {
+      best = d;
+      start = c;
+    }
+  }
+  std::vector<Eigen::Vector3f> pts(cand.size());
+  for (std::size_t c = 0; c < cand.size(); ++c) {
+    const int x = static_cast<int>(cand[c] % Wu), y = static_cast<int>(cand[c] / Wu);
+    if (opt.spread == mask_sampling_options::space::pixel) {
+      pts[c] = Eigen::Vector3f(static_cast<float>(x), static_cast<float>(y), 0.0f);
+    } else {
+      pts[c] = K.unproject(Eigen::Vector2d(x, y), static_cast<double>(z[cand[c]])).template cast<float>();
+    }
+  }
+  auto idx = farthest_point_sampling(pts, opt.k, start);
+  if (!idx) return forward_error(idx.error());
+  std::vector<pixel> out;
+  out.reserve(idx->size());
+  for (const std::uint32_t c : *idx)
+    out.push_back(pixel{static_cast<int>(cand[c] % Wu), static_cast<int>(cand[c] / Wu)});
+  return out;
+}
+
+}  // namespace gvla
