@@ -1,0 +1,304 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+/// @file
+/// @brief The 3DAgent path parser: a model's answer text to the steps of its path
+/// (points in normalised workspace coordinates and gripper actions, in order), or a
+/// precise error with a code and a byte offset the model can be told about.
+///
+/// Accepted syntax of the answer body (see `locate_answer` for what surrounds it):
+/// ```
+/// body   := "[" [item ("," item)*] "]"          (outer brackets missing: warning unwrapped_list)
+/// item   := tuple | action
+/// tuple  := "(" number "," number "," number ")" ("[x, y, z]": warning square_tuple)
+/// action := "<action>" name "</action>"           (also ⟨action⟩...⟨/action⟩)
+/// name   := "Open Gripper" | "Close Gripper" | "Grasp"   (any letter case and spacing)
+/// ```
+/// Tolerated, each with a warning at its byte offset: a reasoning block before the
+/// answer (with or without `<think>`; numbers and gripper words in it never reach the
+/// path), prose and code fences around the answer, several answer blocks (the last
+/// wins), `⟨ans⟩`/`⟨action⟩` angle brackets, the paper's double comma
+/// `(0.23, 0.24, ,0.11)`, trailing commas, `[x, y, z]` tuples, newlines anywhere
+/// between tokens, full-width punctuation, U+2212 minus, integers, exponents, a
+/// leading `+` or `.`, and action names in another case / with odd spacing.
+///
+/// Errors (`gvla::parse_errc`, offset into the original text): `no_answer_block`,
+/// `unclosed_block` (an `<ans>` or `<action>` never closed), `empty_answer`,
+/// `bad_tuple` (not exactly 3 numbers, a wrong or missing closing bracket),
+/// `bad_number` (a token in a tuple that is not a number), `unknown_action`,
+/// `unexpected_character` (anything else out of place), `unexpected_end`,
+/// `too_large` (input over `limits.max_input_bytes`, default 1 MiB), `too_many_items`
+/// (more than `limits.max_items` steps, default 4096).
+///
+/// Bounds: the parser is a single left-to-right pass with no recursion (the grammar
+/// has a fixed depth of two brackets, so deep nesting is a `bad_tuple` at the third
+/// bracket, never a stack), linear in the input size; the warnings list is
+/// capped at `limits.max_warnings`.
+///
+/// Thread-safety: pure functions.
+
+#include "gvla/core/result.hpp"
+#include "gvla/planning/concepts.hpp"
+#include "gvla/planning/path.hpp"
+#include "gvla/text/answer.hpp"
+
+#include <array>
+#include <cstddef>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace gvla {
+
+/// @brief Settings of the path parser.
+struct path_parse_settings {
+  parse_limits limits{};
+  /// When true, a tolerated deviation is an error (`unexpected_character` at the first
+  /// warning's offset): the answer must be exactly canonical (what the grammar emits).
+  bool strict{false};
+};
+
+/// @brief A parsed path answer.
+struct parsed_path {
+  unit_path steps;                      ///< points and actions, in answer order
+  std::vector<parse_warning> warnings;  ///< every tolerated deviation, in the order found
+  answer_block block{};                 ///< where the answer body was
+};
+
+namespace detail {
+
+/// @brief The action named by `raw` (the text between the action tags), tolerant of
+/// case and spacing; warns through `sc` at `at`.
+[[nodiscard]] inline std::optional<gripper_action> match_action(std::string_view raw, std::size_t at, text_scanner& sc) {
+  // Words split on ASCII whitespace, '_' and '-'.
+  std::array<std::string_view, 4> words{};
+  std::size_t nw = 0;
+  bool odd_space = false;
+  std::size_t i = 0;
+  while (i < raw.size()) {
+    while (i < raw.size() && (is_ascii_space(raw[i]) || raw[i] == '_' || raw[i] == '-')) ++i;
+    const std::size_t b = i;
+    while (i < raw.size() && !(is_ascii_space(raw[i]) || raw[i] == '_' || raw[i] == '-')) ++i;
+    if (i > b) {
+      if (nw == words.size()) return std::nullopt;
+      words[nw++] = raw.substr(b, i - b);
+    }
+  }
+  if (nw == 0) return std::nullopt;
+  // Canonical spacing: words separated by exactly one ' ', nothing around.
+  {
+    std::size_t len = nw - 1;
+    for (std::size_t k = 0; k < nw; ++k) len += words[k].size();
+    odd_space = len != raw.size();
+    if (!odd_space)
+      for (char c : raw)
+        if (c != ' ' && (is_ascii_space(c) || c == '_' || c == '-')) odd_space = true;
+  }
+  auto lower_eq = [](std::string_view a, std::string_view b, bool& exact) {
+    return match_icase(a, 0, b, exact) && a.size() == b.size();
+  };
+  for (std::size_t a = 0; a < vocabulary::action_names.size(); ++a) {
+    const std::string_view canon = vocabulary::action_names[a];
+    // Split the canonical name into its words.
+    std::array<std::string_view, 2> cw{};
+    std::size_t nc = 0;
+    if (const auto sp = canon.find(' '); sp != std::string_view::npos) {
+      cw[0] = canon.substr(0, sp);
+      cw[1] = canon.substr(sp + 1);
+      nc = 2;
+    } else {
+      cw[0] = canon;
+      nc = 1;
+    }
+    bool exact_all = true, exact = true;
+    bool hit = false, joined = false;
+    if (nw == nc) {
+      hit = true;
+      for (std::size_t k = 0; k < nc && hit; ++k) {
+        hit = lower_eq(words[k], cw[k], exact);
+        exact_all = exact_all && exact;
+      }
+    } else if (nw == 1 && nc == 2) {
+      // "CloseGripper": the words run together.
+      std::string j(cw[0]);
+      j += cw[1];
+      hit = lower_eq(words[0], j, exact);
+      exact_all = exact;
+      joined = hit;
+    }
+    if (!hit) continue;
+    if (joined) sc.warn(warning_kind::missing_whitespace, at, "action words run together");
+    else if (odd_space) sc.warn(warning_kind::extra_whitespace, at, "odd spacing in the action name");
+    if (!exact_all) sc.warn(warning_kind::case_normalised, at, "action name in another letter case");
+    return static_cast<gripper_action>(a);
+  }
+  return std::nullopt;
+}
+
+/// @brief Consumes a run of commas; returns how many. Warns `double_comma` for two or more.
+inline std::size_t eat_commas(text_scanner& sc) {
+  std::size_t n = 0;
+  std::size_t first = 0;
+  while (true) {
+    sc.skip_space();
+    const std::size_t at = sc.offset();
+    if (!sc.consume(',')) break;
+    if (n == 0) first = at;
+    ++n;
+  }
+  if (n > 1) sc.warn(warning_kind::double_comma, first, "repeated commas");
+  return n;
+}
+
+[[nodiscard]] inline result<path_step> parse_tuple(text_scanner& sc) {
+  sc.skip_space();
+  const std::size_t open = sc.offset();
+  char closer = ')';
+  if (sc.consume('[')) {
+    closer = ']';
+    sc.warn(warning_kind::square_tuple, open, "[x, y, z] instead of (x, y, z)");
+  } else {
+    sc.consume('(');
+  }
+  std::array<double, 3> v{};
+  std::size_t n = 0;
+  std::size_t commas = eat_commas(sc);
+  if (commas > 0) sc.warn(warning_kind::double_comma, open, "comma before the first number");
+  while (true) {
+    sc.skip_space();
+    const std::size_t at = sc.offset();
+    if (sc.consume(closer)) {
+      if (commas > 0 && n > 0) sc.warn(warning_kind::trailing_comma, at, "comma before the closing bracket");
+      break;
+    }
+    if (sc.at_end())
+      return make_error(parse_errc::bad_tuple,
+                        std::string("the tuple is not closed with '") + closer + "' (" + std::to_string(n) +
+                            " numbers so far)",
+                        open);
+    if (n > 0 && commas == 0) {
+      if (sc.peek_number())
+        return make_error(parse_errc::bad_tuple, "expected ',' between the numbers of a tuple", at);
+      return make_error(parse_errc::bad_tuple,
+                        std::string("expected '") + closer + "' to close the tuple, or ',' before the next number", at);
+    }
+    if (!sc.peek_number()) {
+      const auto p = sc.peek_punct();
+      if (p && (*p == '(' || *p == ')' || *p == '[' || *p == ']' || *p == '<'))
+        return make_error(parse_errc::bad_tuple, "expected a number in the tuple", at);
+      return make_error(parse_errc::bad_number, "expected a number in the tuple", at);
+    }
+    auto x = sc.number();
+    if (!x) return forward_error(x.error());
+    if (n == 3) return make_error(parse_errc::bad_tuple, "a point has 3 numbers (x, y, z), this tuple has more", open);
+    v[n++] = *x;
+    commas = eat_commas(sc);
+  }
+  if (n != 3)
+    return make_error(parse_errc::bad_tuple,
+                      "a point has 3 numbers (x, y, z), this tuple has " + std::to_string(n), open);
+  return path_step::point({v[0], v[1], v[2]}, open);
+}
+
+[[nodiscard]] inline result<path_step> parse_action(text_scanner& sc, std::string_view text, std::size_t body_end) {
+  sc.skip_space();
+  const std::size_t tag = sc.offset();
+  sc.consume_tag("action", false);
+  const std::size_t name_begin = sc.offset();
+  const auto close = find_tag(text, name_begin, body_end, "action", true);
+  if (!close) return make_error(parse_errc::unclosed_block, "<action> is never closed with </action>", tag);
+  // An opening tag before the close means the first one was not closed.
+  if (const auto again = find_tag(text, name_begin, close->pos, "action", false))
+    return make_error(parse_errc::unclosed_block, "<action> is not closed before the next <action>", tag);
+  const std::string_view raw = text.substr(name_begin, close->pos - name_begin);
+  const auto a = match_action(raw, name_begin, sc);
+  if (!a) {
+    std::string shown(raw.substr(0, 40));
+    return make_error(parse_errc::unknown_action,
+                      "unknown action '" + shown + (raw.size() > 40 ? "...'" : "'") +
+                          "; use Open Gripper, Close Gripper or Grasp",
+                      name_begin);
+  }
+  sc.seek(close->pos);
+  sc.consume_tag("action", true);
+  return path_step::act(*a, tag);
+}
+
+}  // namespace detail
+
+/// @brief Parses a 3DAgent answer (see the file doc for the syntax, warnings and errors).
+/// @param text the model's whole output (any bytes are safe).
+/// @param settings limits and strictness.
+/// @return the steps and warnings, or the first error with its byte offset into `text`.
+/// Example: `auto p = gvla::parse_path("<ans>[(0.1, 0.2, 0.3), <action>Grasp</action>]</ans>");`
+[[nodiscard]] inline result<parsed_path> parse_path(std::string_view text, const path_parse_settings& settings = {}) {
+  parsed_path out;
+  auto block = locate_answer(text, out.warnings, settings.limits);
+  if (!block) return forward_error(block.error());
+  out.block = *block;
+  const std::size_t cap = settings.limits.max_warnings;
+  text_scanner sc(text, block->begin, block->end, out.warnings, cap);
+  sc.skip_space();
+  const std::size_t list_at = sc.offset();
+  bool wrapped = false;
+  if (sc.consume('[')) {
+    // "[0.1, 0.2, 0.3], ..." is an unwrapped list whose first item is a square tuple.
+    if (sc.peek_number()) sc.seek(list_at);
+    else wrapped = true;
+  }
+  if (!wrapped) sc.warn(warning_kind::unwrapped_list, list_at, "the steps are not enclosed in [ ]");
+  std::size_t commas = detail::eat_commas(sc);
+  if (commas > 0) sc.warn(warning_kind::double_comma, list_at, "comma before the first step");
+  bool closed = false;
+  while (true) {
+    sc.skip_space();
+    const std::size_t at = sc.offset();
+    if (wrapped && sc.consume(']')) {
+      if (commas > 0 && !out.steps.empty()) sc.warn(warning_kind::trailing_comma, at, "comma before ']'");
+      closed = true;
+      break;
+    }
+    if (sc.at_end()) {
+      if (wrapped) return make_error(parse_errc::unexpected_end, "the list of steps is not closed with ']'", sc.offset());
+      break;
+    }
+    if (!out.steps.empty() && commas == 0)
+      return make_error(parse_errc::unexpected_character, "expected ',' between steps", at);
+    if (out.steps.size() >= settings.limits.max_items)
+      return make_error(parse_errc::too_many_items,
+                        "more than " + std::to_string(settings.limits.max_items) + " steps", at);
+    const auto p = sc.peek_punct();
+    result<path_step> step = make_error(parse_errc::unexpected_character, "", at);
+    if (p && (*p == '(' || *p == '[')) {
+      step = detail::parse_tuple(sc);
+    } else if (detail::tag_at(text.substr(0, block->end), at, "action", false)) {
+      step = detail::parse_action(sc, text, block->end);
+    } else if (detail::tag_at(text.substr(0, block->end), at, "action", true)) {
+      return make_error(parse_errc::unexpected_character, "</action> without <action>", at);
+    } else {
+      return make_error(parse_errc::unexpected_character,
+                        "expected a point (x, y, z) or <action>...</action>", at);
+    }
+    if (!step) return forward_error(step.error());
+    out.steps.push_back(*step);
+    commas = detail::eat_commas(sc);
+  }
+  if (closed && !sc.at_end())
+    return make_error(parse_errc::unexpected_character, "text after the closing ']' of the steps", sc.offset());
+  if (out.steps.empty()) return make_error(parse_errc::empty_answer, "the answer holds no step", block->begin);
+  if (settings.strict && !out.warnings.empty())
+    return make_error(parse_errc::unexpected_character,
+                      "strict: " + std::string(to_string(out.warnings.front().kind)) + ": " + out.warnings.front().message,
+                      out.warnings.front().offset);
+  return out;
+}
+
+/// @brief Parses a completion's answer. When the backend returned the reasoning apart
+/// (`c.reasoning`), only `c.text` is read, so the reasoning can never leak into the
+/// path; a reasoning block inside `c.text` is dropped as usual.
+[[nodiscard]] inline result<parsed_path> parse_path(const completion& c, const path_parse_settings& settings = {}) {
+  return parse_path(std::string_view(c.text), settings);
+}
+
+}  // namespace gvla
