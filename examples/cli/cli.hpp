@@ -50,6 +50,7 @@ class args {
           return std::nullopt;
         }
         a.options_[key] = value;
+        a.all_[key].push_back(value);
       } else {
         a.positional_.push_back(s);
       }
@@ -78,6 +79,11 @@ class args {
     }
     return v;
   }
+  /// Every value of a repeatable option, in command-line order (`get` gives the last).
+  [[nodiscard]] std::vector<std::string> all(const std::string& k) const {
+    auto it = all_.find(k);
+    return it == all_.end() ? std::vector<std::string>{} : it->second;
+  }
   [[nodiscard]] const std::vector<std::string>& positional() const { return positional_; }
   [[nodiscard]] std::vector<std::string> unknown(const std::set<std::string>& known) const {
     std::vector<std::string> u;
@@ -88,6 +94,7 @@ class args {
 
  private:
   std::map<std::string, std::string> options_;
+  std::map<std::string, std::vector<std::string>> all_;
   std::vector<std::string> positional_;
 };
 
