@@ -9,11 +9,11 @@
 /// `p_camera = ((x - cx) / fx * z, (y - cy) / fy * z, z)` (pixel-centre convention,
 /// see camera.hpp), and `p_world = T_world_camera * p_camera` for `cloud_frame::world`.
 ///
-/// **Valid depth.** `z = value / depth_scale` is valid when it is finite, `z > 0` and
+/// **Valid depth.** `z = value * (1 / depth_scale)` is valid when it is finite, `z > 0` and
 /// `min_depth <= z <= max_depth`. Everything else (0, NaN, +-inf, negative, out of
 /// range) never becomes a point (in the organised output it is a NaN point).
 ///
-/// **Arithmetic.** Points are computed in `float`: `z = value / depth_scale`,
+/// **Arithmetic.** Points are computed in `float`: `z = value * (1 / depth_scale)`,
 /// `x = ((x_px - cx) * (1 / fx)) * z` (and y alike), the world transform in float.
 /// The result is within a few float ulps of the exact double computation. On x86-64
 /// with GCC or Clang the dense kernels are compiled twice (baseline and AVX2) and the
@@ -37,6 +37,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
+#include <array>
 #include <limits>
 #include <optional>
 #include <span>
@@ -46,6 +47,7 @@
 
 #if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__)
 #define GVLA_DETAIL_X86_DISPATCH 1
+#include <immintrin.h>
 #else
 #define GVLA_DETAIL_X86_DISPATCH 0
 #endif
@@ -103,10 +105,11 @@ struct depth_range {
   [[nodiscard]] bool operator()(float z) const noexcept { return z > lo && z < hi; }
 };
 
-/// @brief Depth value to metres (not yet checked for validity).
+/// @brief Depth value to metres as every lift kernel computes it: `value * (1 / scale)`
+/// in float (exact for float depth with scale 1; within an ulp of `value / scale` else).
 template <class DepthT>
-[[nodiscard]] inline float to_metres(DepthT v, float scale) noexcept {
-  return static_cast<float>(v) / scale;
+[[nodiscard]] inline float to_metres(DepthT v, float inv_scale) noexcept {
+  return static_cast<float>(v) * inv_scale;
 }
 
 /// @brief `core_errc` unless the intrinsics are usable and match the depth image.
@@ -124,8 +127,9 @@ template <class DepthT>
                       "depth is " + std::to_string(depth.width()) + "x" + std::to_string(depth.height()) +
                           " but the intrinsics say " + std::to_string(K.width) + "x" + std::to_string(K.height));
   if (depth.width() <= 0 || depth.height() <= 0) return make_error(core_errc::empty_input, "depth image is empty");
-  if (!(std::isfinite(depth.depth_scale()) && depth.depth_scale() > 0.0f))
-    return make_error(core_errc::invalid_argument, "depth_scale must be finite and > 0");
+  if (!(std::isfinite(depth.depth_scale()) && depth.depth_scale() > 0.0f &&
+        std::isfinite(1.0f / depth.depth_scale())))
+    return make_error(core_errc::invalid_argument, "depth_scale must be finite, > 0 and have a finite inverse");
   return {};
 }
 
@@ -136,7 +140,7 @@ struct lift_plan {
   int stride{1};
   int width{0};        ///< full image width (for pixel indices)
   depth_range range{};
-  float scale{1.0f};
+  float inv_scale{1.0f};  ///< metres = value * inv_scale
   float cx{0}, cy{0}, ifx{1}, ify{1};  ///< rx = (x - cx) * ifx
   bool world{false};
   float R[9]{1, 0, 0, 0, 1, 0, 0, 0, 1};  ///< column-major rotation (world frame)
@@ -175,7 +179,7 @@ template <class DepthT>
   p.nx = (roi.width - 1) / opt.stride + 1;
   p.ny = (roi.height - 1) / opt.stride + 1;
   p.width = depth.width();
-  p.scale = depth.depth_scale();
+  p.inv_scale = 1.0f / depth.depth_scale();
   p.cx = static_cast<float>(K.cx);
   p.cy = static_cast<float>(K.cy);
   p.ifx = static_cast<float>(1.0 / K.fx);
@@ -235,14 +239,14 @@ template <class DepthT, bool World, bool WithPixel>
                                                          std::uint32_t* pix) noexcept {
   constexpr int B = 16;
   std::size_t n = 0;
-  const float lo = p.range.lo, hi = p.range.hi, scale = p.scale;
+  const float lo = p.range.lo, hi = p.range.hi, inv_scale = p.inv_scale;
   int i = 0;
   for (; i + B <= count; i += B) {
     alignas(64) float X[B], Y[B], Z[B];
     alignas(64) std::uint32_t M[B];
     const DepthT* s = src + static_cast<std::ptrdiff_t>(i) * step;
     for (int k = 0; k < B; ++k) {
-      const float z = static_cast<float>(s[static_cast<std::ptrdiff_t>(k) * step]) / scale;
+      const float z = static_cast<float>(s[static_cast<std::ptrdiff_t>(k) * step]) * inv_scale;
       const float xf = static_cast<float>(x_first + (i + k) * step);
       const float rx = (xf - p.cx) * p.ifx;
       if constexpr (World) {
@@ -266,7 +270,7 @@ template <class DepthT, bool World, bool WithPixel>
     }
   }
   for (; i < count; ++i) {
-    const float z = static_cast<float>(src[static_cast<std::ptrdiff_t>(i) * step]) / scale;
+    const float z = static_cast<float>(src[static_cast<std::ptrdiff_t>(i) * step]) * inv_scale;
     lift_one<World>(p, rc, static_cast<float>(x_first + i * step), z, out + 3 * n);
     if constexpr (WithPixel) pix[n] = pix_first + static_cast<std::uint32_t>(i * step);
     n += static_cast<std::size_t>(static_cast<std::uint32_t>(z > lo) & static_cast<std::uint32_t>(z < hi));
@@ -286,7 +290,7 @@ template <class DepthT, bool World, bool WithPixel>
                                             int step, int x_first, std::uint32_t pix_first, float* out,
                                             std::uint32_t* pix, std::size_t cap, std::size_t& n) noexcept {
   for (int i = 0; i < count; ++i) {
-    const float z = static_cast<float>(src[static_cast<std::ptrdiff_t>(i) * step]) / p.scale;
+    const float z = static_cast<float>(src[static_cast<std::ptrdiff_t>(i) * step]) * p.inv_scale;
     if (!p.range(z)) continue;
     if (n >= cap) return false;
     lift_one<World>(p, rc, static_cast<float>(x_first + i * step), z, out + 3 * n);
@@ -296,13 +300,122 @@ template <class DepthT, bool World, bool WithPixel>
   return true;
 }
 
-/// @brief Runs one span with the unchecked kernel when it fits, else the checked one.
+#if GVLA_DETAIL_X86_DISPATCH
+/// @brief For each 8-bit lane mask, the lane indices of the set lanes first (3 bits each
+/// would do; one byte each here), for the AVX2 left-packing permute.
+[[nodiscard]] constexpr std::array<std::uint64_t, 256> make_compaction_table() noexcept {
+  std::array<std::uint64_t, 256> t{};
+  for (unsigned m = 0; m < 256; ++m) {
+    std::uint64_t v = 0;
+    unsigned k = 0;
+    for (unsigned lane = 0; lane < 8; ++lane)
+      if (m & (1u << lane)) v |= static_cast<std::uint64_t>(lane) << (8 * k++);
+    for (unsigned lane = 0; k < 8; ++lane) v |= static_cast<std::uint64_t>(lane) << (8 * k++);  // filler
+    t[m] = v;
+  }
+  return t;
+}
+inline constexpr std::array<std::uint64_t, 256> compaction_table = make_compaction_table();
+
+/// @brief AVX2 span kernel for step 1 (same contract and same arithmetic as
+/// `lift_span_body`): 8 pixels per step, valid lanes left-packed with one permute per
+/// channel fused with the SoA -> AoS interleave, three unconditional 32-byte stores.
 template <class DepthT, bool World, bool WithPixel>
+[[gnu::target("avx2")]] inline std::size_t lift_span_avx2(
+    const lift_plan& p, const row_consts& rc, const DepthT* src, int count, int x_first, std::uint32_t pix_first,
+    float* out, std::uint32_t* pix) noexcept {
+  std::size_t n = 0;
+  const __m256 lo = _mm256_set1_ps(p.range.lo), hi = _mm256_set1_ps(p.range.hi);
+  const __m256 inv_scale = _mm256_set1_ps(p.inv_scale);
+  const __m256 cx = _mm256_set1_ps(p.cx), ifx = _mm256_set1_ps(p.ifx), ry = _mm256_set1_ps(rc.ry);
+  const __m256 eight = _mm256_set1_ps(8.0f);
+  __m256 xf = _mm256_add_ps(_mm256_set1_ps(static_cast<float>(x_first)), _mm256_setr_ps(0, 1, 2, 3, 4, 5, 6, 7));
+  __m256i pv = _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(pix_first)), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+  const __m256i eight_i = _mm256_set1_epi32(8);
+  // AoS interleave: X' = x0 x3 x6 x1 x4 x7 x2 x5, Y' = y5 y0 y3 y6 y1 y4 y7 y2,
+  // Z' = z2 z5 z0 z3 z6 z1 z4 z7; then out0/1/2 are two blends each.
+  const __m256i ix = _mm256_setr_epi32(0, 3, 6, 1, 4, 7, 2, 5);
+  const __m256i iy = _mm256_setr_epi32(5, 0, 3, 6, 1, 4, 7, 2);
+  const __m256i iz = _mm256_setr_epi32(2, 5, 0, 3, 6, 1, 4, 7);
+  __m256 r0{}, r1{}, r2{}, tx{}, ty{}, tz{};
+  if constexpr (World) {
+    r0 = _mm256_set1_ps(p.R[0]);
+    r1 = _mm256_set1_ps(p.R[1]);
+    r2 = _mm256_set1_ps(p.R[2]);
+    tx = _mm256_set1_ps(p.t[0]);
+    ty = _mm256_set1_ps(p.t[1]);
+    tz = _mm256_set1_ps(p.t[2]);
+  }
+  const __m256 b0 = _mm256_set1_ps(rc.b[0]), b1 = _mm256_set1_ps(rc.b[1]), b2 = _mm256_set1_ps(rc.b[2]);
+  int i = 0;
+  for (; i + 8 <= count; i += 8) {
+    __m256 z;
+    if constexpr (std::is_same_v<DepthT, float>) {
+      z = _mm256_loadu_ps(src + i);
+    } else {
+      const __m128i raw = _mm_loadu_si128(reinterpret_cast<const __m128i*>(src + i));
+      z = _mm256_cvtepi32_ps(_mm256_cvtepu16_epi32(raw));
+    }
+    z = _mm256_mul_ps(z, inv_scale);
+    const __m256 valid = _mm256_and_ps(_mm256_cmp_ps(z, lo, _CMP_GT_OQ), _mm256_cmp_ps(z, hi, _CMP_LT_OQ));
+    const unsigned m = static_cast<unsigned>(_mm256_movemask_ps(valid));
+    const __m256 rx = _mm256_mul_ps(_mm256_sub_ps(xf, cx), ifx);
+    __m256 X, Y, Z;
+    if constexpr (World) {
+      X = _mm256_add_ps(_mm256_mul_ps(z, _mm256_add_ps(_mm256_mul_ps(rx, r0), b0)), tx);
+      Y = _mm256_add_ps(_mm256_mul_ps(z, _mm256_add_ps(_mm256_mul_ps(rx, r1), b1)), ty);
+      Z = _mm256_add_ps(_mm256_mul_ps(z, _mm256_add_ps(_mm256_mul_ps(rx, r2), b2)), tz);
+    } else {
+      X = _mm256_mul_ps(rx, z);
+      Y = _mm256_mul_ps(ry, z);
+      Z = z;
+    }
+    const __m256i c = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(static_cast<long long>(compaction_table[m])));
+    const __m256 Xp = _mm256_permutevar8x32_ps(X, _mm256_permutevar8x32_epi32(c, ix));
+    const __m256 Yp = _mm256_permutevar8x32_ps(Y, _mm256_permutevar8x32_epi32(c, iy));
+    const __m256 Zp = _mm256_permutevar8x32_ps(Z, _mm256_permutevar8x32_epi32(c, iz));
+    // out0: X' at {0,3,6}, Y' at {1,4,7}, Z' at {2,5}
+    const __m256 o0 = _mm256_blend_ps(_mm256_blend_ps(Xp, Yp, 0x92), Zp, 0x24);
+    // out1: X' at {1,4,7}, Y' at {2,5}, Z' at {0,3,6}
+    const __m256 o1 = _mm256_blend_ps(_mm256_blend_ps(Xp, Yp, 0x24), Zp, 0x49);
+    // out2: X' at {2,5}, Y' at {0,3,6}, Z' at {1,4,7}
+    const __m256 o2 = _mm256_blend_ps(_mm256_blend_ps(Xp, Yp, 0x49), Zp, 0x92);
+    float* o = out + 3 * n;
+    _mm256_storeu_ps(o, o0);
+    _mm256_storeu_ps(o + 8, o1);
+    _mm256_storeu_ps(o + 16, o2);
+    if constexpr (WithPixel)
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(pix + n), _mm256_permutevar8x32_epi32(pv, c));
+    n += static_cast<std::size_t>(__builtin_popcount(m));
+    xf = _mm256_add_ps(xf, eight);
+    pv = _mm256_add_epi32(pv, eight_i);
+  }
+  for (; i < count; ++i) {
+    const float z = static_cast<float>(src[i]) * p.inv_scale;
+    lift_one<World>(p, rc, static_cast<float>(x_first + i), z, out + 3 * n);
+    if constexpr (WithPixel) pix[n] = pix_first + static_cast<std::uint32_t>(i);
+    n += static_cast<std::size_t>(static_cast<std::uint32_t>(z > p.range.lo) & static_cast<std::uint32_t>(z < p.range.hi));
+  }
+  return n;
+}
+#endif
+
+/// @brief Runs one span with the unchecked kernel when it fits, else the checked one.
+template <class DepthT, bool World, bool WithPixel, bool Avx2>
 [[gnu::always_inline]] inline bool lift_span_any(const lift_plan& p, const row_consts& rc, const DepthT* src,
                                                  int count, int step, int x_first, std::uint32_t pix_first,
                                                  float* out, std::uint32_t* pix, std::size_t cap,
                                                  std::size_t& n) noexcept {
   if (n + static_cast<std::size_t>(count) <= cap) {
+#if GVLA_DETAIL_X86_DISPATCH
+    if constexpr (Avx2) {
+      if (step == 1) {
+        n += lift_span_avx2<DepthT, World, WithPixel>(p, rc, src, count, x_first, pix_first, out + 3 * n,
+                                                      WithPixel ? pix + n : pix);
+        return true;
+      }
+    }
+#endif
     n += lift_span_body<DepthT, World, WithPixel>(p, rc, src, count, step, x_first, pix_first, out + 3 * n,
                                                   WithPixel ? pix + n : pix);
     return true;
@@ -311,7 +424,7 @@ template <class DepthT, bool World, bool WithPixel>
 }
 
 /// @brief The whole dense (unmasked) lift.
-template <class DepthT, bool World, bool WithPixel>
+template <class DepthT, bool World, bool WithPixel, bool Avx2>
 [[gnu::always_inline]] inline lift_outcome lift_dense_body(const lift_plan& p, const image_view<DepthT>& img,
                                                            float* out, std::uint32_t* pix,
                                                            std::size_t cap) noexcept {
@@ -322,7 +435,7 @@ template <class DepthT, bool World, bool WithPixel>
     const DepthT* src = img.row(y) + p.x0;
     const std::uint32_t pix0 = static_cast<std::uint32_t>(y) * static_cast<std::uint32_t>(p.width) +
                                static_cast<std::uint32_t>(p.x0);
-    if (!lift_span_any<DepthT, World, WithPixel>(p, rc, src, p.nx, p.stride, p.x0, pix0, out, pix, cap, n))
+    if (!lift_span_any<DepthT, World, WithPixel, Avx2>(p, rc, src, p.nx, p.stride, p.x0, pix0, out, pix, cap, n))
       return {n, true};
   }
   return {n, false};
@@ -331,7 +444,7 @@ template <class DepthT, bool World, bool WithPixel>
 template <class DepthT, bool World, bool WithPixel>
 [[nodiscard]] inline lift_outcome lift_dense_default(const lift_plan& p, const image_view<DepthT>& img, float* out,
                                                      std::uint32_t* pix, std::size_t cap) noexcept {
-  return lift_dense_body<DepthT, World, WithPixel>(p, img, out, pix, cap);
+  return lift_dense_body<DepthT, World, WithPixel, false>(p, img, out, pix, cap);
 }
 
 #if GVLA_DETAIL_X86_DISPATCH
@@ -339,7 +452,7 @@ template <class DepthT, bool World, bool WithPixel>
 [[nodiscard, gnu::target("avx2")]] inline lift_outcome lift_dense_avx2(const lift_plan& p,
                                                                       const image_view<DepthT>& img, float* out,
                                                                       std::uint32_t* pix, std::size_t cap) noexcept {
-  return lift_dense_body<DepthT, World, WithPixel>(p, img, out, pix, cap);
+  return lift_dense_body<DepthT, World, WithPixel, true>(p, img, out, pix, cap);
 }
 
 /// @brief True when the running CPU has AVX2 (read-only CPU feature query).
@@ -363,7 +476,7 @@ template <class DepthT>
     const DepthT* src = img.row(p.y0 + j * p.stride) + p.x0;
     std::uint32_t c = 0;
     for (int i = 0; i < p.nx; ++i) {
-      const float z = static_cast<float>(src[static_cast<std::ptrdiff_t>(i) * p.stride]) / p.scale;
+      const float z = static_cast<float>(src[static_cast<std::ptrdiff_t>(i) * p.stride]) * p.inv_scale;
       c += static_cast<std::uint32_t>(z > p.range.lo) & static_cast<std::uint32_t>(z < p.range.hi);
     }
     n += c;
@@ -427,7 +540,7 @@ template <class M>
   return end;
 }
 
-template <class DepthT, class M, bool World, bool WithPixel>
+template <class DepthT, class M, bool World, bool WithPixel, bool Avx2>
 [[gnu::always_inline]] inline lift_outcome lift_masked_body(const lift_plan& p, const image_view<DepthT>& img,
                                                             const M& mask, float* out, std::uint32_t* pix,
                                                             std::size_t cap) noexcept {
@@ -447,7 +560,7 @@ template <class DepthT, class M, bool World, bool WithPixel>
           const int b = next_state<M>(mrow, x, end, true, pattern);
           if (b >= end) break;
           const int e = next_state<M>(mrow, b, end, false, pattern);
-          if (!lift_span_any<DepthT, World, WithPixel>(p, rc, drow + b, e - b, 1, b,
+          if (!lift_span_any<DepthT, World, WithPixel, Avx2>(p, rc, drow + b, e - b, 1, b,
                                                        pix_row + static_cast<std::uint32_t>(b), out, pix, cap, n))
             return {n, true};
           x = e;
@@ -459,7 +572,7 @@ template <class DepthT, class M, bool World, bool WithPixel>
     for (int i = 0; i < p.nx; ++i) {
       const int x = p.x0 + i * p.stride;
       if (!static_cast<bool>(mask(x, y))) continue;
-      const float z = static_cast<float>(drow[x]) / p.scale;
+      const float z = static_cast<float>(drow[x]) * p.inv_scale;
       if (!p.range(z)) continue;
       if (n >= cap) return {n, true};
       lift_one<World>(p, rc, static_cast<float>(x), z, out + 3 * n);
@@ -474,7 +587,7 @@ template <class DepthT, class M, bool World, bool WithPixel>
 [[nodiscard]] inline lift_outcome lift_masked_default(const lift_plan& p, const image_view<DepthT>& img,
                                                       const M& mask, float* out, std::uint32_t* pix,
                                                       std::size_t cap) noexcept {
-  return lift_masked_body<DepthT, M, World, WithPixel>(p, img, mask, out, pix, cap);
+  return lift_masked_body<DepthT, M, World, WithPixel, false>(p, img, mask, out, pix, cap);
 }
 
 #if GVLA_DETAIL_X86_DISPATCH
@@ -483,7 +596,7 @@ template <class DepthT, class M, bool World, bool WithPixel>
                                                                        const image_view<DepthT>& img, const M& mask,
                                                                        float* out, std::uint32_t* pix,
                                                                        std::size_t cap) noexcept {
-  return lift_masked_body<DepthT, M, World, WithPixel>(p, img, mask, out, pix, cap);
+  return lift_masked_body<DepthT, M, World, WithPixel, true>(p, img, mask, out, pix, cap);
 }
 #endif
 
@@ -508,7 +621,7 @@ template <class DepthT, class M>
     for (int i = 0; i < p.nx; ++i) {
       const int x = p.x0 + i * p.stride;
       if (!static_cast<bool>(mask(x, y))) continue;
-      n += p.range(static_cast<float>(drow[x]) / p.scale) ? 1u : 0u;
+      n += p.range(static_cast<float>(drow[x]) * p.inv_scale) ? 1u : 0u;
     }
   }
   return n;
@@ -531,7 +644,7 @@ template <class DepthT, class M>
 /// @brief Back-projects every valid sampled pixel into caller buffers (unorganised,
 /// row-major order). Allocates nothing.
 ///
-/// @tparam DepthT `float` (metres / scale) or `std::uint16_t` (metres = value / scale).
+/// @tparam DepthT `float` or `std::uint16_t`; metres = value * (1 / depth_scale).
 /// @param[in] depth the depth image; must have the size of `cam.intrinsics`.
 /// @param[in] cam intrinsics (and `T_world_camera` when `opt.frame == cloud_frame::world`).
 /// @param[in] opt depth range (metres), stride, roi, output frame.
@@ -673,7 +786,7 @@ template <class DepthT>
     const DepthT* src = depth.pixels().row(y);
     for (int i = 0; i < plan->nx; ++i) {
       const int x = plan->x0 + i * plan->stride;
-      const float z = static_cast<float>(src[x]) / plan->scale;
+      const float z = static_cast<float>(src[x]) * plan->inv_scale;
       if (!plan->range(z)) continue;
       if (plan->world)
         detail::lift_one<true>(*plan, rc, static_cast<float>(x), z, out(i, j).data());

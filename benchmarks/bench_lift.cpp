@@ -1,0 +1,305 @@
+// SPDX-License-Identifier: Apache-2.0
+// Lift kernels (BENCHMARKS.md W1, W2, W3a, W3b), each next to its reference in the same run.
+//
+//  W1  back-project all valid pixels (f32 / u16; 256x256, 640x480, 1024x768)
+//      vs a streaming pass that reads the same input bytes and writes the same output bytes.
+//  W2  1000 pixel queries, 5x5 median (5 % near holes) vs a copy-sort-median loop.
+//  W3a mask (the target box, ~10 % of 640x480) -> xyz vs a streaming pass over the same bytes.
+//  W3b FPS of 8 among the ~29k W3a points vs one streaming distance pass per pick.
+//
+// Counters: `points` (output count), `bytes` (bytes the reference streams), `ns_per_px`.
+// Compare a kernel's time with the reference of the same size in the same run.
+#include "gvla/geometry/backproject.hpp"
+#include "gvla/geometry/fps.hpp"
+#include "gvla/geometry/pixel_lookup.hpp"
+#include "gvla/sim/synthetic_scene.hpp"
+
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <cstdint>
+#include <cstring>
+#include <map>
+#include <random>
+#include <utility>
+#include <vector>
+
+namespace {
+
+using gvla::sim::scene;
+
+const scene& scene_for(int W, int H) {
+  static std::map<std::pair<int, int>, scene> cache;  // benchmark-local data cache
+  auto it = cache.find({W, H});
+  if (it == cache.end()) it = cache.emplace(std::make_pair(W, H), gvla::sim::render(gvla::sim::scene_config::benchmark(W, H))).first;
+  return it->second;
+}
+
+// ------------------------------------------------------------------------------------
+// References. Compiled for AVX2 and the baseline like the kernels, so the limit is the
+// best a plain loop achieves on this machine.
+// ------------------------------------------------------------------------------------
+
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__)
+#define BENCH_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define BENCH_CLONES
+#endif
+
+// Reads all N input values; writes `count` xyz triples (12 bytes each).
+BENCH_CLONES __attribute__((noinline)) std::uint32_t stream_f32(const float* d, std::size_t N, std::size_t count,
+                                                                 float* out) {
+  for (std::size_t i = 0; i < count; ++i) {
+    const float v = d[i];
+    out[3 * i] = v;
+    out[3 * i + 1] = v;
+    out[3 * i + 2] = v;
+  }
+  std::uint32_t acc = 0;
+  const auto* bits = reinterpret_cast<const std::uint32_t*>(d);
+  for (std::size_t i = count; i < N; ++i) acc |= bits[i];
+  return acc;
+}
+
+BENCH_CLONES __attribute__((noinline)) std::uint32_t stream_u16(const std::uint16_t* d, std::size_t N,
+                                                                 std::size_t count, float* out) {
+  for (std::size_t i = 0; i < count; ++i) {
+    const float v = static_cast<float>(d[i]);
+    out[3 * i] = v;
+    out[3 * i + 1] = v;
+    out[3 * i + 2] = v;
+  }
+  std::uint32_t acc = 0;
+  for (std::size_t i = count; i < N; ++i) acc |= d[i];
+  return acc;
+}
+
+// Reads all N mask bytes and `count` depth values, writes `count` xyz triples.
+BENCH_CLONES __attribute__((noinline)) std::uint32_t stream_mask(const std::uint8_t* m, std::size_t N,
+                                                                  const float* d, std::size_t count, float* out) {
+  std::uint32_t acc = 0;
+  for (std::size_t i = 0; i < N; ++i) acc |= m[i];
+  for (std::size_t i = 0; i < count; ++i) {
+    const float v = d[i];
+    out[3 * i] = v;
+    out[3 * i + 1] = v;
+    out[3 * i + 2] = v;
+  }
+  return acc;
+}
+
+// One pass per pick: squared distance of every point to a point, min-merged into dist.
+BENCH_CLONES __attribute__((noinline)) void distance_pass(const float* xyz, std::size_t n, const float* q,
+                                                          float* dist) {
+  const float qx = q[0], qy = q[1], qz = q[2];
+  for (std::size_t i = 0; i < n; ++i) {
+    const float dx = xyz[3 * i] - qx, dy = xyz[3 * i + 1] - qy, dz = xyz[3 * i + 2] - qz;
+    const float v = dx * dx + dy * dy + dz * dz;
+    dist[i] = v < dist[i] ? v : dist[i];
+  }
+}
+
+// ------------------------------------------------------------------------------------
+// W1
+// ------------------------------------------------------------------------------------
+
+template <class T>
+gvla::depth_view<T> depth_of(const scene& s) {
+  if constexpr (std::is_same_v<T, float>) return s.depth_view_m();
+  else return s.depth_view_mm();
+}
+
+template <class T>
+void W1_backproject(benchmark::State& state) {
+  const scene& s = scene_for(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+  const auto depth = depth_of<T>(s);
+  std::vector<Eigen::Vector3f> out(depth.pixels().size());
+  std::size_t n = 0;
+  for (auto _ : state) {
+    n = gvla::backproject_into(depth, s.cam, {}, std::span<Eigen::Vector3f>(out)).value();
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["points"] = static_cast<double>(n);
+  state.counters["ns_per_px"] = benchmark::Counter(static_cast<double>(depth.pixels().size()),
+                                                   benchmark::Counter::kIsIterationInvariantRate |
+                                                       benchmark::Counter::kInvert);
+}
+
+template <class T>
+void W1_limit(benchmark::State& state) {
+  const scene& s = scene_for(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+  const auto depth = depth_of<T>(s);
+  const std::size_t N = depth.pixels().size();
+  const std::size_t count = N - s.invalid_count;
+  std::vector<Eigen::Vector3f> out(N);
+  for (auto _ : state) {
+    std::uint32_t r = 0;
+    if constexpr (std::is_same_v<T, float>) r = stream_f32(depth.pixels().data(), N, count, out.front().data());
+    else r = stream_u16(depth.pixels().data(), N, count, out.front().data());
+    benchmark::DoNotOptimize(r);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["points"] = static_cast<double>(count);
+  state.counters["bytes"] = static_cast<double>(N * sizeof(T) + count * 12);
+  state.counters["ns_per_px"] = benchmark::Counter(static_cast<double>(N), benchmark::Counter::kIsIterationInvariantRate |
+                                                                               benchmark::Counter::kInvert);
+}
+
+void W1_sizes(benchmark::internal::Benchmark* b) {
+  b->Args({256, 256})->Args({640, 480})->Args({1024, 768});
+}
+
+BENCHMARK(W1_limit<float>)->Name("W1/limit/f32")->Apply(W1_sizes);
+BENCHMARK(W1_backproject<float>)->Name("W1/backproject/f32")->Apply(W1_sizes);
+BENCHMARK(W1_limit<std::uint16_t>)->Name("W1/limit/u16")->Apply(W1_sizes);
+BENCHMARK(W1_backproject<std::uint16_t>)->Name("W1/backproject/u16")->Apply(W1_sizes);
+
+// ------------------------------------------------------------------------------------
+// W2: 1000 queries, 5 % of them within 2 px of a hole pixel.
+// ------------------------------------------------------------------------------------
+
+std::vector<Eigen::Vector2d> w2_queries(const scene& s) {
+  std::mt19937 rng(42);
+  const int W = s.depth.width(), H = s.depth.height();
+  std::vector<std::size_t> holes;
+  for (std::size_t i = 0; i < s.depth.storage().size(); ++i)
+    if (s.depth.storage()[i] == 0.0f) holes.push_back(i);
+  std::uniform_real_distribution<double> u(-0.5, W - 0.5), v(-0.5, H - 0.5), off(-2.4, 2.4);
+  std::vector<Eigen::Vector2d> q;
+  for (int i = 0; i < 1000; ++i) {
+    if (i % 20 == 0) {
+      const std::size_t h = holes[rng() % holes.size()];
+      const double x = static_cast<double>(h % static_cast<std::size_t>(W)) + off(rng);
+      const double y = static_cast<double>(h / static_cast<std::size_t>(W)) + off(rng);
+      q.emplace_back(std::clamp(x, 0.0, W - 1.0), std::clamp(y, 0.0, H - 1.0));
+    } else {
+      q.emplace_back(u(rng), v(rng));
+    }
+  }
+  return q;
+}
+
+void W2_lookup(benchmark::State& state) {
+  const scene& s = scene_for(640, 480);
+  const auto q = w2_queries(s);
+  std::vector<Eigen::Vector3f> out(q.size());
+  std::size_t ok = 0;
+  for (auto _ : state) {
+    ok = gvla::lookup_points(s.depth_view_m(), s.cam.intrinsics, q, out).value();
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["ok"] = static_cast<double>(ok);
+}
+
+void W2_copy_sort_median(benchmark::State& state) {
+  const scene& s = scene_for(640, 480);
+  const auto q = w2_queries(s);
+  const auto& K = s.cam.intrinsics;
+  const auto depth = s.depth_view_m();
+  std::vector<Eigen::Vector3f> out(q.size());
+  std::vector<float> buf;
+  buf.reserve(25);
+  std::size_t ok = 0;
+  for (auto _ : state) {
+    ok = 0;
+    for (std::size_t i = 0; i < q.size(); ++i) {
+      const int px = static_cast<int>(std::floor(q[i].x() + 0.5)), py = static_cast<int>(std::floor(q[i].y() + 0.5));
+      buf.clear();
+      for (int y = std::max(0, py - 2); y <= std::min(K.height - 1, py + 2); ++y)
+        for (int x = std::max(0, px - 2); x <= std::min(K.width - 1, px + 2); ++x) {
+          const float z = depth.pixels()(x, y);
+          if (z > 0.0f && std::isfinite(z)) buf.push_back(z);
+        }
+      if (buf.size() < 3) {
+        out[i] = Eigen::Vector3f::Constant(std::numeric_limits<float>::quiet_NaN());
+        continue;
+      }
+      std::sort(buf.begin(), buf.end());
+      const std::size_t n = buf.size();
+      const double z = n % 2 ? buf[n / 2] : 0.5 * (double(buf[n / 2 - 1]) + double(buf[n / 2]));
+      out[i] = K.unproject(q[i], z).cast<float>();
+      ++ok;
+    }
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["ok"] = static_cast<double>(ok);
+}
+
+BENCHMARK(W2_copy_sort_median)->Name("W2/copy_sort_median");
+BENCHMARK(W2_lookup)->Name("W2/lookup_points");
+
+// ------------------------------------------------------------------------------------
+// W3a / W3b: the target box's label mask at 640x480.
+// ------------------------------------------------------------------------------------
+
+void W3a_mask_lift(benchmark::State& state) {
+  const scene& s = scene_for(640, 480);
+  const gvla::label_mask<std::uint8_t> mask{s.labels.view(), 1};
+  std::vector<Eigen::Vector3f> out(s.depth.storage().size());
+  std::size_t n = 0;
+  for (auto _ : state) {
+    n = gvla::backproject_into(s.depth_view_m(), mask, s.cam, {}, std::span<Eigen::Vector3f>(out)).value();
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  std::size_t set = 0;
+  for (auto l : s.labels.storage()) set += (l == 1);
+  state.counters["points"] = static_cast<double>(n);
+  state.counters["mask_fraction"] = static_cast<double>(set) / static_cast<double>(s.labels.storage().size());
+}
+
+void W3a_limit(benchmark::State& state) {
+  const scene& s = scene_for(640, 480);
+  const gvla::label_mask<std::uint8_t> mask{s.labels.view(), 1};
+  const std::size_t n =
+      gvla::backproject(s.depth_view_m(), mask, s.cam).value().size();
+  std::vector<Eigen::Vector3f> out(s.depth.storage().size());
+  for (auto _ : state) {
+    const std::uint32_t r = stream_mask(s.labels.data(), s.labels.storage().size(), s.depth.data(), n, out.front().data());
+    benchmark::DoNotOptimize(r);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["points"] = static_cast<double>(n);
+}
+
+BENCHMARK(W3a_limit)->Name("W3a/limit");
+BENCHMARK(W3a_mask_lift)->Name("W3a/mask_backproject");
+
+std::vector<Eigen::Vector3f> w3b_points() {
+  const scene& s = scene_for(640, 480);
+  return gvla::backproject(s.depth_view_m(), gvla::label_mask<std::uint8_t>{s.labels.view(), 1}, s.cam).value().xyz;
+}
+
+void W3b_fps(benchmark::State& state) {
+  const auto pts = w3b_points();
+  std::vector<std::uint32_t> idx;
+  for (auto _ : state) {
+    idx = gvla::farthest_point_sampling(pts, 8, 0).value();
+    benchmark::DoNotOptimize(idx.data());
+  }
+  state.counters["points"] = static_cast<double>(pts.size());
+}
+
+void W3b_passes(benchmark::State& state) {
+  const auto pts = w3b_points();
+  std::vector<float> dist(pts.size());
+  for (auto _ : state) {
+    std::fill(dist.begin(), dist.end(), std::numeric_limits<float>::infinity());
+    for (std::size_t k = 0; k < 8; ++k) distance_pass(pts.front().data(), pts.size(), pts[k * 97].data(), dist.data());
+    benchmark::DoNotOptimize(dist.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["points"] = static_cast<double>(pts.size());
+}
+
+BENCHMARK(W3b_passes)->Name("W3b/one_pass_per_pick");
+BENCHMARK(W3b_fps)->Name("W3b/farthest_point_sampling");
+
+}  // namespace
+
+BENCHMARK_MAIN();
