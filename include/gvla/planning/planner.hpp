@@ -1,0 +1,207 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+/// @file
+/// @brief The retrying 3DAgent planner: prompt -> complete -> parse -> validate; on a
+/// failure the model's answer and a user message that states the errors precisely are
+/// appended to the chat, and the model is asked again, at most `max_attempts` times.
+///
+/// Outcomes of one attempt:
+///  - a backend error (network, refusal, ...) ends the planning with that error;
+///  - a completion cut at the token limit (`finish_reason::length`) is a failed attempt
+///    (`planning_errc::truncated_answer`); the retry message says the answer was cut;
+///  - an answer that does not parse is a failed attempt (the `gvla.parse` error);
+///  - a path with validator findings is a failed attempt (every finding);
+///  - otherwise the path is returned, in unit and world coordinates.
+/// After the last failed attempt the result is `truncated_answer`, `invalid_answer` or
+/// `invalid_path` (the kind of the last failure), with the last errors in the message.
+/// The report always holds the log of every attempt (prompt, answer, errors, feedback).
+///
+/// Example:
+/// @code
+///   gvla::planner<gvla::scripted_llm> p;
+///   p.llm.then_text("<ans>[(0.5, 0.5, 0.2), <action>Grasp</action>]</ans>");
+///   auto report = p.plan(scene.objects, ws, "pick up the cube", knowledge_text);
+///   if (report.path) use(report.path->path_world);
+/// @endcode
+///
+/// Thread-safety: `plan` is const and thread-safe when the backend's `complete` is.
+
+#include "gvla/core/result.hpp"
+#include "gvla/core/scene.hpp"
+#include "gvla/core/workspace.hpp"
+#include "gvla/planning/concepts.hpp"
+#include "gvla/planning/path.hpp"
+#include "gvla/planning/path_parser.hpp"
+#include "gvla/planning/prompt.hpp"
+#include "gvla/planning/validator.hpp"
+
+#include <algorithm>
+#include <cstddef>
+#include <optional>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+namespace gvla {
+
+/// @brief Settings of the planner (all plain values; the sub-settings are the stages').
+struct planner_settings {
+  std::size_t max_attempts{3};          ///< attempts in total (>= 1)
+  agent_prompt_settings prompt{};       ///< the 3DAgent prompt
+  path_parse_settings parse{};          ///< the path parser
+  path_validation_settings validation{};  ///< the validator (its max_points should match prompt.max_points)
+  completion_options options{};         ///< sampling options (and an optional output constraint)
+};
+
+/// @brief One attempt of the planner.
+struct plan_attempt {
+  std::vector<chat_message> prompt;      ///< the messages sent
+  std::optional<completion> answer;      ///< the completion (none on a backend error)
+  std::vector<error> errors;             ///< the backend error, the parse error or every finding (index = step)
+  std::vector<parse_warning> warnings;   ///< the parser's warnings (when it parsed)
+  std::string feedback;                  ///< the retry message sent after this attempt (empty when none was sent)
+};
+
+/// @brief A planned path.
+struct planned_path {
+  unit_path path_unit;                  ///< normalised workspace coordinates (clamped where the policy clamps)
+  std::vector<world_step> path_world;   ///< the same path in the world frame, metres
+  std::vector<parse_warning> warnings;  ///< the parser's warnings on the accepted answer
+  std::vector<path_finding> notes;      ///< the validator's notes (clamped points)
+  std::size_t attempts{0};              ///< attempts used (1 = first answer accepted)
+};
+
+/// @brief The path (or the final error) and the log of every attempt.
+struct plan_report {
+  result<planned_path> path{tl::unexpect, error{}};
+  std::vector<plan_attempt> attempts;
+  [[nodiscard]] bool ok() const noexcept { return path.has_value(); }
+};
+
+namespace detail {
+
+/// @brief Up to 30 bytes of `text` from `offset`, quoted, for the retry message.
+[[nodiscard]] inline std::string excerpt_at(std::string_view text, std::size_t offset) {
+  if (offset >= text.size()) return "the end of the answer";
+  std::size_t b = offset;
+  std::size_t e = std::min(text.size(), offset + 30);
+  // Do not cut a UTF-8 sequence.
+  while (b > 0 && (static_cast<unsigned char>(text[b]) & 0xC0) == 0x80) --b;
+  while (e < text.size() && (static_cast<unsigned char>(text[e]) & 0xC0) == 0x80) ++e;
+  std::string s(text.substr(b, e - b));
+  for (char& c : s)
+    if (c == '\n' || c == '\r' || c == '\t') c = ' ';
+  return "\"" + s + "\"";
+}
+
+inline constexpr std::string_view retry_tail =
+    "Answer again with the whole path as a list of (x, y, z) tuples and <action>...</action> tags "
+    "enclosed by <ans> and </ans>.";
+
+}  // namespace detail
+
+/// @brief The retrying planner.
+/// @tparam L an `llm_backend`, held as a public member (configure by assignment).
+template <llm_backend L>
+class planner {
+ public:
+  L llm;
+  planner_settings settings;
+
+  planner() = default;
+  explicit planner(L backend, planner_settings s = {}) : llm(std::move(backend)), settings(std::move(s)) {}
+
+  /// @brief Plans a path for `task` over `objects`.
+  /// @param objects the task-related objects (world points); obstacles (`object_role::obstacle`)
+  /// are listed in the prompt and their points are the validator's obstacle cloud.
+  /// @param ws the workspace of the normalised coordinates.
+  /// @param task the task text.
+  /// @param knowledge an already rendered knowledge block (may be empty).
+  /// @return the report: the path or the final error, and every attempt.
+  /// @pre `settings.max_attempts >= 1` (else `std::invalid_argument`).
+  [[nodiscard]] plan_report plan(std::span<const scene_object> objects, const workspace& ws, std::string_view task,
+                                 std::string_view knowledge = {}) const {
+    if (settings.max_attempts < 1) throw std::invalid_argument("planner_settings::max_attempts must be >= 1");
+    plan_report report;
+    auto prompt = build_agent_prompt(objects, ws, task, knowledge, settings.prompt);
+    if (!prompt) {
+      report.path = forward_error(prompt.error());
+      return report;
+    }
+    std::vector<chat_message> msgs = std::move(*prompt);
+    const std::vector<Eigen::Vector3f> obstacles = obstacle_points(objects);
+    const path_validator<std::vector<Eigen::Vector3f>> validator(ws, obstacles, settings.validation);
+
+    error last{};
+    for (std::size_t attempt = 1; attempt <= settings.max_attempts; ++attempt) {
+      plan_attempt rec;
+      rec.prompt = msgs;
+      auto c = llm.complete(std::span<const chat_message>(msgs), settings.options);
+      if (!c) {
+        rec.errors.push_back(c.error());
+        report.attempts.push_back(std::move(rec));
+        report.path = forward_error(c.error());
+        return report;
+      }
+      rec.answer = *c;
+      std::string feedback;
+      if (c->finish == finish_reason::length) {
+        last = error{make_error_code(planning_errc::truncated_answer),
+                     "attempt " + std::to_string(attempt) + ": the answer was cut at the token limit"};
+        rec.errors.push_back(last);
+        feedback = "Your previous answer was cut off before it ended (it hit the length limit), so it cannot be used. "
+                   "Think less and keep the answer short. " + std::string(detail::retry_tail);
+      } else if (auto parsed = parse_path(*c, settings.parse); !parsed) {
+        const error& pe = parsed.error();
+        rec.errors.push_back(pe);
+        last = error{make_error_code(planning_errc::invalid_answer),
+                     "attempt " + std::to_string(attempt) + ": " + pe.what(), pe.offset};
+        feedback = "Your answer could not be read: " + std::string(pe.code.message()) + ": " + pe.message;
+        if (pe.offset) feedback += ", at " + detail::excerpt_at(c->text, *pe.offset);
+        feedback += ". " + std::string(detail::retry_tail);
+      } else {
+        rec.warnings = parsed->warnings;
+        path_validation v = validator.validate(parsed->steps);
+        if (v.ok()) {
+          planned_path out;
+          out.path_world = to_world(v.path, ws);
+          out.path_unit = std::move(v.path);
+          out.warnings = std::move(parsed->warnings);
+          out.notes = std::move(v.notes);
+          out.attempts = attempt;
+          report.attempts.push_back(std::move(rec));
+          report.path = std::move(out);
+          return report;
+        }
+        feedback = "Your path has " + std::to_string(v.findings.size()) +
+                   (v.findings.size() == 1 ? " problem:\n" : " problems:\n");
+        for (const auto& f : v.findings) {
+          rec.errors.push_back(error{make_error_code(f.code), f.message, std::nullopt, f.step});
+          feedback += "- " + f.message + "\n";
+        }
+        feedback += "Steps are counted from 0 in the order of your answer. Fix every problem. " +
+                    std::string(detail::retry_tail);
+        last = error{make_error_code(planning_errc::invalid_path),
+                     "attempt " + std::to_string(attempt) + ": " + v.findings.front().message +
+                         (v.findings.size() > 1 ? " (and " + std::to_string(v.findings.size() - 1) + " more)" : ""),
+                     std::nullopt, v.findings.front().step};
+      }
+      if (attempt < settings.max_attempts) {
+        msgs.push_back({chat_role::assistant, c->text});
+        msgs.push_back({chat_role::user, feedback});
+        rec.feedback = std::move(feedback);
+      }
+      report.attempts.push_back(std::move(rec));
+    }
+    last.message = "no valid path after " + std::to_string(settings.max_attempts) + " attempt" +
+                   (settings.max_attempts == 1 ? "" : "s") + "; last: " + last.message;
+    report.path = forward_error(std::move(last));
+    return report;
+  }
+};
+
+}  // namespace gvla
