@@ -1,0 +1,329 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+/// @file
+/// @brief An OpenAI-compatible chat client (llama.cpp server, vLLM, Ollama, DeepSeek, ...)
+/// that models `gvla::llm_backend`, and an `/v1/embeddings` client.
+///
+/// Target `gvla::http` (links Debian's compiled cpp-httplib; HTTPS works when that build
+/// has OpenSSL, which Debian's does).
+///
+/// Behaviour:
+///  - POST `{base_url}{chat_path}` with `model`, `messages`, and the options that are set
+///    (`temperature`, `max_tokens`, `stop`, `seed`). The API key is read from the
+///    environment variable named by `api_key_env` at each call (never stored), and sent
+///    as `Authorization: Bearer ...` when non-empty.
+///  - An output constraint goes into the server's own field (`constraint_dialect`):
+///    llama.cpp takes `grammar` (GBNF) and `json_schema`; vLLM takes `guided_grammar` and
+///    `guided_json`; OpenAI-style servers take `response_format: {type: json_schema}`.
+///  - Retries, bounded by `max_attempts`, with exponential backoff (`backoff_initial_s`,
+///    doubling, capped at `backoff_max_s`) on connection errors, time-outs, 429 and 5xx;
+///    a `Retry-After` header (seconds) replaces the backoff, capped at `retry_after_max_s`.
+///    Never retried: 400, 401, 403, 404, 422 and other 4xx, and malformed answers.
+///  - The answer: `choices[0].message.content`; the reasoning from `reasoning_content` or
+///    `reasoning`, else from an inline `<think>...</think>` at the start of the content
+///    (also an unopened one: everything before a lone `</think>`), which is then removed
+///    from the text. `finish_reason` "length" is `finish_reason::length` (truncated),
+///    "content_filter" is `finish_reason::filter`. Token usage when the server reports it.
+///
+/// Errors (`gvla::backend_errc`): `unavailable` (connection failed after the retries),
+/// `timeout`, `rate_limited` (429 after the retries), `server_error` (5xx after the
+/// retries), `bad_request` (4xx), `unauthorized` (401/403), `bad_response` (not JSON, or
+/// no `choices[0].message`). The message carries the status and the start of the body.
+///
+/// Thread-safety: `complete` is const and thread-safe (each call uses its own connection).
+
+#include "gvla/planning/concepts.hpp"
+
+#include <httplib.h>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <functional>
+#include <map>
+#include <string>
+#include <string_view>
+#include <thread>
+#include <vector>
+
+namespace gvla {
+
+/// @brief Where an output constraint goes in the request body.
+enum class constraint_dialect : unsigned char {
+  llama_cpp,  ///< `grammar` (GBNF) / `json_schema`
+  vllm,       ///< `guided_grammar` / `guided_json`
+  openai,     ///< `response_format: {type: "json_schema", json_schema: {name, schema, strict}}` (no GBNF)
+};
+
+/// @brief Settings of the HTTP clients. Plain data; copy and change freely.
+struct http_client_settings {
+  std::string base_url{"http://127.0.0.1:8080"};  ///< scheme://host[:port], no trailing slash
+  std::string chat_path{"/v1/chat/completions"};
+  std::string embeddings_path{"/v1/embeddings"};
+  std::string model{};                            ///< sent as "model" (may be empty for llama.cpp)
+  std::string api_key_env{"OPENAI_API_KEY"};      ///< environment variable holding the key; empty = none
+  constraint_dialect dialect{constraint_dialect::llama_cpp};
+  double connect_timeout_s{5.0};                  ///< seconds
+  double read_timeout_s{300.0};                   ///< seconds (reasoning models think for minutes)
+  double write_timeout_s{30.0};                   ///< seconds
+  int max_attempts{4};                            ///< total tries, >= 1
+  double backoff_initial_s{0.5};                  ///< seconds before the 2nd try
+  double backoff_max_s{8.0};                      ///< cap of the doubling backoff, seconds
+  double retry_after_max_s{30.0};                 ///< cap on an honoured Retry-After, seconds
+  std::map<std::string, std::string> extra_headers{};
+  /// How to wait between tries (tests replace it). Default: `std::this_thread::sleep_for`.
+  std::function<void(double seconds)> sleep{};
+};
+
+namespace detail {
+
+/// @brief Splits an inline reasoning block off `content`: `<think>R</think>A` or `R</think>A`.
+inline void split_inline_reasoning(std::string& content, std::string& reasoning) {
+  const std::string_view close = "</think>";
+  const auto pos = content.rfind(close);
+  if (pos == std::string::npos) return;
+  std::string r = content.substr(0, pos);
+  if (const auto open = r.find("<think>"); open != std::string::npos) r.erase(0, open + 7);
+  std::string a = content.substr(pos + close.size());
+  const auto first = a.find_first_not_of(" \t\r\n");
+  a.erase(0, first == std::string::npos ? a.size() : first);
+  if (reasoning.empty()) reasoning = std::move(r);
+  content = std::move(a);
+}
+
+inline std::string body_excerpt(const std::string& body) {
+  return body.size() <= 200 ? body : body.substr(0, 200) + "...";
+}
+
+inline finish_reason parse_finish(const nlohmann::json& j) {
+  if (!j.is_string()) return finish_reason::stop;
+  const auto s = j.get<std::string>();
+  if (s == "stop" || s == "eos" || s == "stop_sequence") return finish_reason::stop;
+  if (s == "length" || s == "max_tokens") return finish_reason::length;
+  if (s == "content_filter") return finish_reason::filter;
+  return finish_reason::other;
+}
+
+/// @brief One POST with bounded retries; returns the 2xx body or an error.
+inline result<std::string> post_with_retries(const http_client_settings& s, const std::string& path,
+                                             const std::string& body) {
+  if (s.max_attempts < 1) return make_error(backend_errc::bad_request, "max_attempts must be >= 1");
+  httplib::Headers headers;
+  for (const auto& [k, v] : s.extra_headers) headers.emplace(k, v);
+  if (!s.api_key_env.empty()) {
+    if (const char* key = std::getenv(s.api_key_env.c_str()); key != nullptr && *key != '\0')
+      headers.emplace("Authorization", std::string("Bearer ") + key);
+  }
+  auto wait = [&](double seconds) {
+    if (seconds <= 0) return;
+    if (s.sleep)
+      s.sleep(seconds);
+    else
+      std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
+  };
+  auto to_timeval = [](double seconds, auto setter) {
+    const double clamped = std::clamp(seconds, 0.0, 1e6);
+    const auto sec = static_cast<time_t>(clamped);
+    const auto usec = static_cast<time_t>((clamped - static_cast<double>(sec)) * 1e6);
+    setter(sec, usec);
+  };
+  double backoff = s.backoff_initial_s;
+  error last{make_error_code(backend_errc::unavailable), "no attempt made"};
+  for (int attempt = 1; attempt <= s.max_attempts; ++attempt) {
+    httplib::Client client(s.base_url);
+    if (!client.is_valid())
+      return make_error(backend_errc::bad_request, "invalid base_url '" + s.base_url + "'");
+    to_timeval(s.connect_timeout_s, [&](time_t a, time_t b) { client.set_connection_timeout(a, b); });
+    to_timeval(s.read_timeout_s, [&](time_t a, time_t b) { client.set_read_timeout(a, b); });
+    to_timeval(s.write_timeout_s, [&](time_t a, time_t b) { client.set_write_timeout(a, b); });
+    const std::string tries = " (attempt " + std::to_string(attempt) + " of " + std::to_string(s.max_attempts) + ")";
+    auto res = client.Post(path, headers, body, "application/json");
+    double delay = backoff;
+    if (!res) {
+      const auto e = res.error();
+      const bool timed_out = e == httplib::Error::ConnectionTimeout || e == httplib::Error::Read;
+      last = error{make_error_code(timed_out ? backend_errc::timeout : backend_errc::unavailable),
+                   "HTTP request to " + s.base_url + path + " failed: " + httplib::to_string(e) + tries};
+    } else {
+      const int status = res->status;
+      if (status >= 200 && status < 300) return res->body;
+      const std::string what = "HTTP " + std::to_string(status) + " from " + s.base_url + path + ": " +
+                               body_excerpt(res->body) + tries;
+      if (status == 429 || status >= 500) {
+        last = error{make_error_code(status == 429 ? backend_errc::rate_limited : backend_errc::server_error), what};
+        if (res->has_header("Retry-After")) {
+          const std::string ra = res->get_header_value("Retry-After");
+          char* end = nullptr;
+          const double v = std::strtod(ra.c_str(), &end);
+          if (end != ra.c_str() && std::isfinite(v) && v >= 0) delay = std::min(v, s.retry_after_max_s);
+        }
+      } else if (status == 401 || status == 403) {
+        return make_error(backend_errc::unauthorized, what);
+      } else {
+        return make_error(backend_errc::bad_request, what);
+      }
+    }
+    if (attempt < s.max_attempts) {
+      wait(delay);
+      backoff = std::min(backoff * 2.0, s.backoff_max_s);
+    }
+  }
+  return forward_error(std::move(last));
+}
+
+}  // namespace detail
+
+/// @brief The request body `openai_chat_client` sends (exposed for tests and logging).
+[[nodiscard]] inline nlohmann::json make_chat_request(const http_client_settings& s,
+                                                      std::span<const chat_message> messages,
+                                                      const completion_options& opt) {
+  nlohmann::json body;
+  if (!s.model.empty()) body["model"] = s.model;
+  nlohmann::json msgs = nlohmann::json::array();
+  for (const auto& m : messages) msgs.push_back({{"role", std::string(to_string(m.role))}, {"content", m.content}});
+  body["messages"] = std::move(msgs);
+  if (opt.temperature) body["temperature"] = *opt.temperature;
+  if (opt.max_tokens) body["max_tokens"] = *opt.max_tokens;
+  if (!opt.stop.empty()) body["stop"] = opt.stop;
+  if (opt.seed) body["seed"] = *opt.seed;
+  body["stream"] = false;
+  const auto& c = opt.constraint;
+  if (c.type != output_constraint::kind::none) {
+    const bool gbnf = c.type == output_constraint::kind::gbnf;
+    nlohmann::json schema;
+    if (!gbnf) {
+      schema = nlohmann::json::parse(c.text, nullptr, false);
+      if (schema.is_discarded()) schema = c.text;  // pass through as a string; the server decides
+    }
+    switch (s.dialect) {
+      case constraint_dialect::llama_cpp:
+        if (gbnf)
+          body["grammar"] = c.text;
+        else
+          body["json_schema"] = schema;
+        break;
+      case constraint_dialect::vllm:
+        if (gbnf)
+          body["guided_grammar"] = c.text;
+        else
+          body["guided_json"] = schema;
+        break;
+      case constraint_dialect::openai:
+        if (!gbnf)
+          body["response_format"] = {{"type", "json_schema"},
+                                     {"json_schema", {{"name", "answer"}, {"schema", schema}, {"strict", true}}}};
+        break;  // OpenAI-style servers take no grammar: the planner still parses and validates
+    }
+  }
+  return body;
+}
+
+/// @brief Parses an OpenAI-style chat completion body.
+[[nodiscard]] inline result<completion> parse_chat_response(std::string_view body) {
+  const auto j = nlohmann::json::parse(body, nullptr, false);
+  if (j.is_discarded() || !j.is_object())
+    return make_error(backend_errc::bad_response, "answer is not a JSON object: " + detail::body_excerpt(std::string(body)));
+  if (j.contains("error"))
+    return make_error(backend_errc::bad_response, "server reported an error: " + j["error"].dump());
+  const auto choices = j.find("choices");
+  if (choices == j.end() || !choices->is_array() || choices->empty() || !(*choices)[0].is_object())
+    return make_error(backend_errc::bad_response, "answer has no choices[0]");
+  const auto& choice = (*choices)[0];
+  const auto msg = choice.find("message");
+  if (msg == choice.end() || !msg->is_object())
+    return make_error(backend_errc::bad_response, "answer has no choices[0].message");
+  completion c;
+  if (auto it = msg->find("content"); it != msg->end() && it->is_string()) c.text = it->get<std::string>();
+  for (const char* key : {"reasoning_content", "reasoning"}) {
+    if (auto it = msg->find(key); it != msg->end() && it->is_string() && c.reasoning.empty())
+      c.reasoning = it->get<std::string>();
+  }
+  detail::split_inline_reasoning(c.text, c.reasoning);
+  if (auto it = choice.find("finish_reason"); it != choice.end()) c.finish = detail::parse_finish(*it);
+  if (auto u = j.find("usage"); u != j.end() && u->is_object()) {
+    if (auto p = u->find("prompt_tokens"); p != u->end() && p->is_number_integer()) c.usage.prompt_tokens = p->get<std::int64_t>();
+    if (auto p = u->find("completion_tokens"); p != u->end() && p->is_number_integer())
+      c.usage.completion_tokens = p->get<std::int64_t>();
+  }
+  if (c.finish == finish_reason::filter && c.text.empty())
+    return make_error(backend_errc::refused, "the server's content filter stopped the answer");
+  return c;
+}
+
+/// @brief OpenAI-compatible chat client. Models `llm_backend`.
+///
+/// Example:
+/// @code
+///   gvla::openai_chat_client llm({.base_url = "http://127.0.0.1:8080", .model = "deepseek-r1"});
+///   auto answer = llm.complete(messages, {.temperature = 0.0, .max_tokens = 4096});
+/// @endcode
+class openai_chat_client {
+ public:
+  openai_chat_client() = default;
+  explicit openai_chat_client(http_client_settings settings) : settings(std::move(settings)) {}
+
+  /// @brief One chat completion (with the documented retries).
+  [[nodiscard]] result<completion> complete(std::span<const chat_message> messages,
+                                            const completion_options& opt) const {
+    const std::string body = make_chat_request(settings, messages, opt).dump();
+    auto raw = detail::post_with_retries(settings, settings.chat_path, body);
+    if (!raw) return forward_error(std::move(raw).error());
+    return parse_chat_response(*raw);
+  }
+
+  http_client_settings settings{};
+};
+static_assert(llm_backend<openai_chat_client>, "openai_chat_client must model gvla::llm_backend");
+
+/// @brief `/v1/embeddings` client: text -> L2-normalised float vector of `dimension()`.
+///
+/// The dimension is fixed by the first successful answer (or preset with
+/// `expected_dimension`); an answer of another length is `backend_errc::bad_response`.
+/// Thread-safe after the dimension is known; set `expected_dimension` when several threads
+/// may make the first call.
+class openai_embedder {
+ public:
+  openai_embedder() = default;
+  explicit openai_embedder(http_client_settings settings, std::size_t expected_dimension = 0)
+      : settings(std::move(settings)), dimension_(expected_dimension) {}
+
+  [[nodiscard]] std::size_t dimension() const noexcept { return dimension_; }
+
+  [[nodiscard]] result<std::vector<float>> embed(std::string_view text) {
+    nlohmann::json body{{"input", std::string(text)}};
+    if (!settings.model.empty()) body["model"] = settings.model;
+    auto raw = detail::post_with_retries(settings, settings.embeddings_path, body.dump());
+    if (!raw) return forward_error(std::move(raw).error());
+    const auto j = nlohmann::json::parse(*raw, nullptr, false);
+    if (j.is_discarded() || !j.contains("data") || !j["data"].is_array() || j["data"].empty() ||
+        !j["data"][0].is_object() || !j["data"][0].contains("embedding") || !j["data"][0]["embedding"].is_array())
+      return make_error(backend_errc::bad_response, "answer has no data[0].embedding array");
+    std::vector<float> v;
+    double norm2 = 0;
+    for (const auto& x : j["data"][0]["embedding"]) {
+      if (!x.is_number()) return make_error(backend_errc::bad_response, "embedding has a non-number");
+      const double d = x.get<double>();
+      if (!std::isfinite(d)) return make_error(backend_errc::bad_response, "embedding has a non-finite value");
+      v.push_back(static_cast<float>(d));
+      norm2 += d * d;
+    }
+    if (v.empty() || norm2 <= 0) return make_error(backend_errc::bad_response, "embedding is empty or zero");
+    if (dimension_ == 0) dimension_ = v.size();
+    if (v.size() != dimension_)
+      return make_error(backend_errc::bad_response, "embedding has " + std::to_string(v.size()) +
+                                                        " values, expected " + std::to_string(dimension_));
+    const float inv = static_cast<float>(1.0 / std::sqrt(norm2));
+    for (float& x : v) x *= inv;
+    return v;
+  }
+
+  http_client_settings settings{};
+
+ private:
+  std::size_t dimension_{0};
+};
+
+}  // namespace gvla
