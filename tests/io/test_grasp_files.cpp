@@ -1,0 +1,220 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "gvla/io/grasp_files.hpp"
+
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cstring>
+#include <filesystem>
+#include <limits>
+#include <string>
+#include <vector>
+
+namespace {
+
+const char* kHeader =
+    "score,width_m,height_m,depth_m,r00,r01,r02,r10,r11,r12,r20,r21,r22,tx_m,ty_m,tz_m,object_id\n";
+// Approach = camera +z (column 0 = (0,0,1)), closing = (0.6, 0.8, 0), height = (-0.8, 0.6, 0)... row-major.
+const char* kRow1 = "0.3,0.05,0.02,0.02,0,0.6,-0.8,0,0.8,0.6,1,0,0,0.01,0.02,0.5,14\n";
+const char* kRow2 = "0.1, 0.08 ,0.02,0.02,0,1,0,0,0,1,1,0,0,-0.1,0.0,0.6,-1\r\n";
+
+std::vector<std::uint8_t> npy(const std::string& descr, const std::string& shape, std::size_t data_bytes,
+                              const void* data, int major = 1) {
+  std::string dict = "{'descr': '" + descr + "', 'fortran_order': False, 'shape': " + shape + ", }";
+  const std::size_t pre = major == 1 ? 10 : 12;
+  while ((pre + dict.size() + 1) % 64 != 0) dict += ' ';
+  dict += '\n';
+  std::vector<std::uint8_t> b{0x93, 'N', 'U', 'M', 'P', 'Y', static_cast<std::uint8_t>(major), 0};
+  if (major == 1) {
+    b.push_back(static_cast<std::uint8_t>(dict.size() & 0xFF));
+    b.push_back(static_cast<std::uint8_t>(dict.size() >> 8));
+  } else {
+    for (int i = 0; i < 4; ++i) b.push_back(static_cast<std::uint8_t>(dict.size() >> (8 * i)));
+  }
+  b.insert(b.end(), dict.begin(), dict.end());
+  const auto* d = static_cast<const std::uint8_t*>(data);
+  b.insert(b.end(), d, d + data_bytes);
+  return b;
+}
+
+std::vector<double> two_rows() {
+  return {0.3, 0.05, 0.02, 0.02, 0, 0.6, -0.8, 0, 0.8, 0.6, 1, 0, 0, 0.01, 0.02, 0.5, 14,
+          0.1, 0.08, 0.02, 0.02, 0, 1, 0, 0, 0, 1, 1, 0, 0, -0.1, 0.0, 0.6, -1};
+}
+
+}  // namespace
+
+TEST_CASE("GraspNet CSV: good files with and without a header") {
+  auto r = gvla::io::parse_graspnet_csv(std::string(kHeader) + kRow1 + "\n" + kRow2);
+  REQUIRE(r.has_value());
+  CHECK(r->rows() == 2);
+  CHECK(r->header.size() == 17);
+  CHECK(r->header.front() == "score");
+  CHECK(r->values == two_rows());
+  CHECK(r->object_id(0) == 14.0);
+  CHECK(r->object_id(1) == -1.0);
+  CHECK(r->row(1)[1] == 0.08);
+  auto no_header = gvla::io::parse_graspnet_csv(std::string(kRow1) + kRow2);
+  REQUIRE(no_header.has_value());
+  CHECK(no_header->header.empty());
+  CHECK(no_header->values == two_rows());
+  // No trailing newline, exponent and '+' forms.
+  auto exp = gvla::io::parse_graspnet_csv("3e-1,+5e-2,0.02,0.02,0,0.6,-0.8,0,0.8,0.6,1,0,0,0.01,0.02,0.5,14");
+  REQUIRE(exp.has_value());
+  CHECK(exp->values[0] == 0.3);
+  CHECK(exp->values[1] == 0.05);
+  // Empty file / header only: zero rows.
+  CHECK(gvla::io::parse_graspnet_csv("").value().rows() == 0);
+  CHECK(gvla::io::parse_graspnet_csv(kHeader).value().rows() == 0);
+  CHECK(gvla::io::parse_graspnet_csv("\n\n  \n").value().rows() == 0);
+}
+
+TEST_CASE("GraspNet CSV rows convert to world candidates") {
+  auto r = gvla::io::parse_graspnet_csv(std::string(kHeader) + kRow1);
+  REQUIRE(r.has_value());
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.translation() = Eigen::Vector3d(1, 2, 3);
+  auto c = gvla::io::graspnet_rows_to_candidates(*r, T);
+  REQUIRE(c.has_value());
+  REQUIRE(c->size() == 1);
+  // GraspNet x (approach) = (0,0,1) becomes canonical z; TCP = t + depth * approach, then moved by T.
+  CHECK(c->front().approach_world().isApprox(Eigen::Vector3d(0, 0, 1)));
+  CHECK(c->front().closing_world().isApprox(Eigen::Vector3d(0.6, 0.8, 0)));
+  CHECK(c->front().tcp_world().isApprox(Eigen::Vector3d(1.01, 2.02, 3.52)));
+  CHECK(c->front().width_m == 0.05);
+  CHECK(c->front().score == 0.3);
+  // A non-orthonormal rotation is the conversion's error, with the row index.
+  auto bad = gvla::io::parse_graspnet_csv(std::string(kRow1) + "0.3,0.05,0.02,0.02,0,2,0,0,0,1,1,0,0,0,0,0.5,1\n");
+  REQUIRE(bad.has_value());
+  auto e = gvla::io::graspnet_rows_to_candidates(*bad, T);
+  CHECK(e.error().code == gvla::grasp_errc::not_orthonormal);
+  CHECK(e.error().index == std::optional<std::size_t>{1});
+}
+
+TEST_CASE("GraspNet CSV: bad files are errors with specific codes") {
+  // Truncated in the middle of the second row.
+  const std::string full = std::string(kHeader) + kRow1 + kRow2;
+  const std::string truncated = full.substr(0, full.size() - 20);
+  auto t = gvla::io::parse_graspnet_csv(truncated);
+  CHECK(t.error().code == gvla::grasp_errc::bad_row);
+  CHECK(t.error().index == std::optional<std::size_t>{1});
+  CHECK(t.error().offset == std::optional<std::size_t>{std::strlen(kHeader) + std::strlen(kRow1)});
+  // Wrong column counts.
+  CHECK(gvla::io::parse_graspnet_csv("1,2,3\n").error().code == gvla::grasp_errc::bad_row);
+  auto more = gvla::io::parse_graspnet_csv(std::string(kRow1).substr(0, std::strlen(kRow1) - 1) + ",7\n");
+  CHECK(more.error().code == gvla::grasp_errc::bad_row);
+  CHECK(more.error().index == std::optional<std::size_t>{0});
+  CHECK(gvla::io::parse_graspnet_csv("a,b,c\n").error().code == gvla::grasp_errc::bad_row);  // short header
+  // Not a number / empty field / NaN / inf.
+  std::string row = kRow1;
+  // (A first line whose first field is not a number is a header; after a row it is a bad field.)
+  auto bad_field = gvla::io::parse_graspnet_csv(std::string(kRow1) + row.replace(4, 4, "abcd"));
+  CHECK(bad_field.error().code == gvla::grasp_errc::bad_row);
+  CHECK(bad_field.error().index == std::optional<std::size_t>{1});
+  CHECK(bad_field.error().offset == std::optional<std::size_t>{std::strlen(kRow1) + 4});
+  CHECK(gvla::io::parse_graspnet_csv(",0.05,0.02,0.02,0,0.6,-0.8,0,0.8,0.6,1,0,0,0.01,0.02,0.5,14\n0,0\n")
+            .error()
+            .code == gvla::grasp_errc::bad_row);
+  auto nan = gvla::io::parse_graspnet_csv(std::string(kRow1) + "nan,0.05,0.02,0.02,0,1,0,0,0,1,1,0,0,0,0,0.5,1\n");
+  CHECK(nan.error().code == gvla::grasp_errc::bad_row);
+  CHECK(nan.error().index == std::optional<std::size_t>{1});
+  CHECK(nan.error().message.find("not finite") != std::string::npos);
+  CHECK(gvla::io::parse_graspnet_csv("0.3,inf,0.02,0.02,0,1,0,0,0,1,1,0,0,0,0,0.5,1\n").error().code ==
+        gvla::grasp_errc::bad_row);
+  CHECK(gvla::io::parse_graspnet_csv("0.3,1e999,0.02,0.02,0,1,0,0,0,1,1,0,0,0,0,0.5,1\n").error().code ==
+        gvla::grasp_errc::bad_row);
+  CHECK(gvla::io::parse_graspnet_csv(std::string(kRow1) + "0.3 0.05,0.02,0.02,0,1,0,0,0,1,1,0,0,0,0,0.5,1,1\n").error().code ==
+        gvla::grasp_errc::bad_row);
+  // A huge header line.
+  const std::string huge(gvla::io::max_csv_line_bytes + 10, 'h');
+  CHECK(gvla::io::parse_graspnet_csv(huge + "\n" + kRow1).error().code == gvla::core_errc::bad_format);
+  // Embedded NUL bytes are just bad fields.
+  const std::string nul("0.3\0,1", 6);
+  CHECK(gvla::io::parse_graspnet_csv(nul).error().code == gvla::grasp_errc::bad_row);
+}
+
+TEST_CASE("GraspNet NPY: good f8 / f4 files, versions 1 and 2, one-row shape") {
+  const std::vector<double> d = two_rows();
+  auto r = gvla::io::decode_graspnet_npy(npy("<f8", "(2, 17)", d.size() * 8, d.data()));
+  REQUIRE(r.has_value());
+  CHECK(r->rows() == 2);
+  CHECK(r->values == d);
+  auto v2 = gvla::io::decode_graspnet_npy(npy("<f8", "(2, 17)", d.size() * 8, d.data(), 2));
+  REQUIRE(v2.has_value());
+  CHECK(v2->values == d);
+  std::vector<float> f(d.begin(), d.end());
+  auto rf = gvla::io::decode_graspnet_npy(npy("<f4", "(2, 17)", f.size() * 4, f.data()));
+  REQUIRE(rf.has_value());
+  CHECK(rf->values[1] == static_cast<double>(0.05f));
+  auto one = gvla::io::decode_graspnet_npy(npy("<f8", "(17,)", 17 * 8, d.data()));
+  REQUIRE(one.has_value());
+  CHECK(one->rows() == 1);
+  auto zero = gvla::io::decode_graspnet_npy(npy("<f8", "(0, 17)", 0, d.data()));
+  REQUIRE(zero.has_value());
+  CHECK(zero->rows() == 0);
+}
+
+TEST_CASE("GraspNet NPY: bad files are errors with specific codes") {
+  std::vector<double> d = two_rows();
+  auto code = [](const std::vector<std::uint8_t>& b) { return gvla::io::decode_graspnet_npy(b).error().code; };
+  // Truncated data, trailing data, truncated header.
+  auto good = npy("<f8", "(2, 17)", d.size() * 8, d.data());
+  CHECK(code(std::vector<std::uint8_t>(good.begin(), good.end() - 5)) == gvla::core_errc::bad_format);
+  auto longer = good;
+  longer.push_back(0);
+  CHECK(code(longer) == gvla::core_errc::bad_format);
+  CHECK(code(std::vector<std::uint8_t>(good.begin(), good.begin() + 40)) == gvla::core_errc::bad_format);
+  CHECK(code(std::vector<std::uint8_t>(good.begin(), good.begin() + 5)) == gvla::core_errc::bad_format);
+  // Wrong column count / rank.
+  CHECK(code(npy("<f8", "(2, 16)", 32 * 8, d.data())) == gvla::grasp_errc::bad_row);
+  CHECK(code(npy("<f8", "(34,)", 34 * 8, d.data())) == gvla::grasp_errc::bad_row);
+  CHECK(code(npy("<f8", "(1, 2, 17)", 34 * 8, d.data())) == gvla::grasp_errc::bad_row);
+  // Unsupported dtypes.
+  CHECK(code(npy(">f8", "(2, 17)", d.size() * 8, d.data())) == gvla::core_errc::bad_format);
+  CHECK(code(npy("<i8", "(2, 17)", d.size() * 8, d.data())) == gvla::core_errc::bad_format);
+  // NaN and inf values, with the row.
+  d[17 + 13] = std::numeric_limits<double>::quiet_NaN();
+  auto e = gvla::io::decode_graspnet_npy(npy("<f8", "(2, 17)", d.size() * 8, d.data()));
+  CHECK(e.error().code == gvla::grasp_errc::bad_row);
+  CHECK(e.error().index == std::optional<std::size_t>{1});
+  d[17 + 13] = std::numeric_limits<double>::infinity();
+  CHECK(code(npy("<f8", "(2, 17)", d.size() * 8, d.data())) == gvla::grasp_errc::bad_row);
+  // Huge header length and huge shapes.
+  auto huge = good;
+  huge[6] = 2;
+  huge.insert(huge.begin() + 10, {0, 0});
+  huge[8] = 0xFF;
+  huge[9] = 0xFF;
+  huge[10] = 0xFF;
+  huge[11] = 0x7F;
+  CHECK(code(huge) == gvla::core_errc::bad_format);
+  CHECK(code(npy("<f8", "(99999999999, 17)", 0, d.data())) == gvla::core_errc::too_large);
+  CHECK(!gvla::io::decode_graspnet_npy(npy("<f8", "(18446744073709551615, 17)", 0, d.data())).has_value());
+  // Fortran order.
+  auto fo = npy("<f8", "(2, 17)", d.size() * 8, d.data());
+  const std::string needle = "False";
+  auto it = std::search(fo.begin(), fo.end(), needle.begin(), needle.end());
+  REQUIRE(it != fo.end());
+  std::copy(std::string("True ").begin(), std::string("True ").end(), it);
+  CHECK(code(fo) == gvla::core_errc::bad_format);
+  // Not a .npy at all.
+  const std::string csv = kRow1;
+  CHECK(code(std::vector<std::uint8_t>(csv.begin(), csv.end())) == gvla::core_errc::bad_format);
+}
+
+TEST_CASE("grasp files on disk: CSV / NPY by extension, missing file") {
+  const std::filesystem::path dir = std::filesystem::path(GVLA_TEST_BINARY_DIR) / "grasp_files_test";
+  std::filesystem::create_directories(dir);
+  const std::string csv = std::string(kHeader) + kRow1 + kRow2;
+  REQUIRE(gvla::io::write_file_text(dir / "g.csv", csv).has_value());
+  const std::vector<double> d = two_rows();
+  const auto bytes = npy("<f8", "(2, 17)", d.size() * 8, d.data());
+  REQUIRE(gvla::io::write_file_bytes(dir / "g.npy", bytes).has_value());
+  auto a = gvla::io::read_graspnet_file(dir / "g.csv");
+  auto b = gvla::io::read_graspnet_file(dir / "g.npy");
+  REQUIRE(a.has_value());
+  REQUIRE(b.has_value());
+  CHECK(a->values == b->values);
+  CHECK(gvla::io::read_graspnet_file(dir / "missing.npy").error().code == gvla::core_errc::io_error);
+  CHECK(gvla::io::read_graspnet_csv(dir / "missing.csv").error().code == gvla::core_errc::io_error);
+}
