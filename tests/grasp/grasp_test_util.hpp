@@ -1,0 +1,71 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+// Shared helpers of the grasp tests (scenes and candidates with fixed seeds).
+
+#include "gvla/grasp/grasp.hpp"
+#include "gvla/sim/synthetic_scene.hpp"
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include <random>
+#include <vector>
+
+namespace gvla::test {
+
+inline grasp_candidate make_candidate(const Eigen::Matrix3d& R, const Eigen::Vector3d& tcp, double width,
+                                      double score = 0.5) {
+  grasp_candidate c;
+  c.T_world_grasp.linear() = R;
+  c.T_world_grasp.translation() = tcp;
+  c.width_m = width;
+  c.score = score;
+  return c;
+}
+
+inline Eigen::Matrix3d random_rotation(std::mt19937& rng) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  return Eigen::Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized().toRotationMatrix();
+}
+
+/// All valid pixels of a rendered scene back-projected to the world; `labels_out` gets each point's label.
+inline std::vector<Eigen::Vector3f> scene_cloud(const sim::scene& s, std::vector<std::uint8_t>* labels_out = nullptr) {
+  std::vector<Eigen::Vector3f> out;
+  for (int v = 0; v < s.depth.height(); ++v)
+    for (int u = 0; u < s.depth.width(); ++u) {
+      const float d = s.depth(u, v);
+      if (!(d > 0.0f)) continue;
+      const Eigen::Vector3d p_camera = s.cam.intrinsics.unproject({double(u), double(v)}, d);
+      out.push_back((s.cam.T_world_camera * p_camera).cast<float>());
+      if (labels_out) labels_out->push_back(s.labels(u, v));
+    }
+  return out;
+}
+
+/// Candidates around the target box of `scene_config::benchmark` (object 0): TCPs near its
+/// surface, approach directions mostly from above and the sides, random widths.
+inline std::vector<grasp_candidate> candidates_around_target(const sim::scene& s, std::size_t n, std::uint32_t seed) {
+  std::mt19937 rng{seed};
+  std::uniform_real_distribution<double> u(-1.0, 1.0), uw(0.0, 0.08);
+  const Eigen::Vector3d c = s.object_centre(0);
+  const Eigen::Vector3d half = s.config.objects[0].size / 2.0;
+  std::vector<grasp_candidate> out;
+  out.reserve(n);
+  while (out.size() < n) {
+    const Eigen::Vector3d local(u(rng) * (half.x() + 0.05), u(rng) * (half.y() + 0.05), u(rng) * (half.z() + 0.05));
+    const Eigen::Vector3d tcp = c + s.T_world_object(0).linear() * local;
+    Eigen::Vector3d approach(u(rng), u(rng), -std::abs(u(rng)) - 0.2);
+    approach.normalize();
+    Eigen::Vector3d closing = approach.unitOrthogonal();
+    const double a = u(rng) * 3.14159;
+    closing = Eigen::AngleAxisd(a, approach) * closing;
+    Eigen::Matrix3d R;
+    R.col(0) = closing;
+    R.col(1) = approach.cross(closing);
+    R.col(2) = approach;
+    out.push_back(make_candidate(R, tcp, uw(rng), 0.5 + 0.5 * u(rng)));
+  }
+  return out;
+}
+
+}  // namespace gvla::test
