@@ -153,3 +153,15 @@ TEST_CASE("planner: a bad prompt input never calls the backend") {
   CHECK(r.attempts.empty());
   CHECK(p.llm.calls() == 0);
 }
+
+TEST_CASE("planner: with a JSON-schema constraint the answer is read as JSON and the schema is sent") {
+  auto p = make_planner();
+  p.settings.options.constraint = gvla::path_constraint(gvla::output_constraint::kind::json_schema);
+  p.llm.then_text("{\"steps\": [{\"point\": [0.2, 0.2, 0.1]}, {\"action\": \"Grasp\"}]}");
+  const auto objs = scene();
+  const auto r = p.plan(objs, ws(), "t");
+  REQUIRE(r.ok());
+  CHECK(r.path->path_unit.size() == 2);
+  CHECK(p.llm.requests()[0].options.constraint.type == gvla::output_constraint::kind::json_schema);
+  CHECK(p.llm.requests()[0].options.constraint.text == gvla::path_json_schema().dump());
+}

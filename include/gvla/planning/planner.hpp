@@ -10,7 +10,9 @@
 ///  - a backend error (network, refusal, ...) ends the planning with that error;
 ///  - a completion cut at the token limit (`finish_reason::length`) is a failed attempt
 ///    (`planning_errc::truncated_answer`); the retry message says the answer was cut;
-///  - an answer that does not parse is a failed attempt (the `gvla.parse` error);
+///  - an answer that does not parse is a failed attempt (the `gvla.parse` error); with a
+///    JSON-schema output constraint the answer is read by `parse_path_json`, else by
+///    `parse_path`;
 ///  - a path with validator findings is a failed attempt (every finding);
 ///  - otherwise the path is returned, in unit and world coordinates.
 /// After the last failed attempt the result is `truncated_answer`, `invalid_answer` or
@@ -31,6 +33,7 @@
 #include "gvla/core/scene.hpp"
 #include "gvla/core/workspace.hpp"
 #include "gvla/planning/concepts.hpp"
+#include "gvla/planning/grammar.hpp"
 #include "gvla/planning/path.hpp"
 #include "gvla/planning/path_parser.hpp"
 #include "gvla/planning/prompt.hpp"
@@ -155,7 +158,10 @@ class planner {
         rec.errors.push_back(last);
         feedback = "Your previous answer was cut off before it ended (it hit the length limit), so it cannot be used. "
                    "Think less and keep the answer short. " + std::string(detail::retry_tail);
-      } else if (auto parsed = parse_path(*c, settings.parse); !parsed) {
+      } else if (auto parsed = settings.options.constraint.type == output_constraint::kind::json_schema
+                                     ? parse_path_json(c->text, settings.parse)
+                                     : parse_path(*c, settings.parse);
+                 !parsed) {
         const error& pe = parsed.error();
         rec.errors.push_back(pe);
         last = error{make_error_code(planning_errc::invalid_answer),
