@@ -10,10 +10,18 @@
 #include <concepts>
 #include <cstddef>
 #include <string_view>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
 namespace gvla {
+
+namespace detail {
+/// @brief `T` is exactly `R` after dropping references and cv: a plain value that merely
+/// converts to `result<...>` (and so has no error channel) does not qualify.
+template <class T, class R>
+concept returns_exactly = std::same_as<std::remove_cvref_t<T>, R>;
+}  // namespace detail
 
 /// @brief Text to a float vector of a fixed dimension (a sentence-embedding model, or
 /// the weight-free `hashing_embedder`).
@@ -21,7 +29,7 @@ namespace gvla {
 /// Requirements, for `const E& e` and `std::string_view text`:
 ///  1. `e.dimension()` returns the vector length (convertible to `std::size_t`), > 0, and
 ///     the same value for the whole lifetime of `e`.
-///  2. `e.embed(text)` returns `result<std::vector<float>>` (convertible) whose value has
+///  2. `e.embed(text)` returns `result<std::vector<float>>` (exactly: a plain vector has no error channel) whose value has
 ///     exactly `e.dimension()` finite elements.
 ///  3. A failure of the model (a remote embedder that cannot be reached) is an error,
 ///     never an exception and never a zero vector.
@@ -33,17 +41,17 @@ namespace gvla {
 template <class E>
 concept embedder = requires(const E& e, std::string_view text) {
   { e.dimension() } -> std::convertible_to<std::size_t>;
-  { e.embed(text) } -> std::convertible_to<result<std::vector<float>>>;
+  { e.embed(text) } -> detail::returns_exactly<result<std::vector<float>>>;
 };
 
 /// @brief A store of knowledge items that answers "which past experience is relevant".
 ///
 /// Requirements, for `R& r`, `const R& cr`, `std::string_view query`, `std::size_t k`
 /// and `knowledge_item item`:
-///  1. `cr.retrieve(query, k)` returns `result<std::vector<scored_item>>` (convertible):
+///  1. `cr.retrieve(query, k)` returns `result<std::vector<scored_item>>` (exactly):
 ///     at most `k` items, best first (descending score); equal scores in a fixed,
 ///     documented order. `k == 0` and an empty store give an empty vector, not an error.
-///  2. `r.add(item)` returns `result<add_report>` (convertible): the item is in the store
+///  2. `r.add(item)` returns `result<add_report>` (exactly): the item is in the store
 ///     (or deliberately not, as the report says) when it returns a value.
 ///  3. Failures (an embedder error, a persistence error, a bad item) are errors with a
 ///     specific code, never exceptions.
@@ -53,8 +61,8 @@ concept embedder = requires(const E& e, std::string_view text) {
 /// the model (`knowledge_bank`: yes). Returned items are copies: the caller owns them.
 template <class R>
 concept knowledge_retriever = requires(R& r, const R& cr, std::string_view query, std::size_t k, knowledge_item item) {
-  { cr.retrieve(query, k) } -> std::convertible_to<result<std::vector<scored_item>>>;
-  { r.add(std::move(item)) } -> std::convertible_to<result<add_report>>;
+  { cr.retrieve(query, k) } -> detail::returns_exactly<result<std::vector<scored_item>>>;
+  { r.add(std::move(item)) } -> detail::returns_exactly<result<add_report>>;
 };
 
 /// @brief The null retriever: retrieves nothing and keeps nothing. The pipeline uses it
