@@ -41,7 +41,8 @@ const scene& scene_for(int W, int H) {
 // ------------------------------------------------------------------------------------
 
 #if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__)
-#define BENCH_CLONES __attribute__((target_clones("avx2", "default")))
+// -O2's "very cheap" vectoriser model leaves these loops scalar; ask for -O3's model.
+#define BENCH_CLONES __attribute__((target_clones("avx2", "default"), optimize("vect-cost-model=dynamic")))
 #else
 #define BENCH_CLONES
 #endif
@@ -86,6 +87,14 @@ BENCH_CLONES __attribute__((noinline)) std::uint32_t stream_mask(const std::uint
     out[3 * i + 2] = v;
   }
   return acc;
+}
+
+// The same bytes through the C library: memcpy the input into the output (reads the
+// input, writes as many bytes), then memset the remaining output bytes.
+__attribute__((noinline)) void stream_memcpy(const void* in, std::size_t in_bytes, void* out, std::size_t out_bytes) {
+  const std::size_t c = std::min(in_bytes, out_bytes);
+  std::memcpy(out, in, c);
+  std::memset(static_cast<char*>(out) + c, 0x3f, out_bytes - c);
 }
 
 // One pass per pick: squared distance of every point to a point, min-merged into dist.
@@ -147,13 +156,32 @@ void W1_limit(benchmark::State& state) {
                                                                                benchmark::Counter::kInvert);
 }
 
+template <class T>
+void W1_limit_memcpy(benchmark::State& state) {
+  const scene& s = scene_for(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+  const auto depth = depth_of<T>(s);
+  const std::size_t N = depth.pixels().size();
+  const std::size_t count = N - s.invalid_count;
+  std::vector<Eigen::Vector3f> out(N);
+  for (auto _ : state) {
+    stream_memcpy(depth.pixels().data(), N * sizeof(T), out.data(), count * 12);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["bytes"] = static_cast<double>(N * sizeof(T) + count * 12);
+  state.counters["ns_per_px"] = benchmark::Counter(static_cast<double>(N), benchmark::Counter::kIsIterationInvariantRate |
+                                                                               benchmark::Counter::kInvert);
+}
+
 void W1_sizes(benchmark::internal::Benchmark* b) {
   b->Args({256, 256})->Args({640, 480})->Args({1024, 768});
 }
 
 BENCHMARK(W1_limit<float>)->Name("W1/limit/f32")->Apply(W1_sizes);
+BENCHMARK(W1_limit_memcpy<float>)->Name("W1/limit_memcpy/f32")->Apply(W1_sizes);
 BENCHMARK(W1_backproject<float>)->Name("W1/backproject/f32")->Apply(W1_sizes);
 BENCHMARK(W1_limit<std::uint16_t>)->Name("W1/limit/u16")->Apply(W1_sizes);
+BENCHMARK(W1_limit_memcpy<std::uint16_t>)->Name("W1/limit_memcpy/u16")->Apply(W1_sizes);
 BENCHMARK(W1_backproject<std::uint16_t>)->Name("W1/backproject/u16")->Apply(W1_sizes);
 
 // ------------------------------------------------------------------------------------

@@ -1,28 +1,458 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/geometry/backproject.hpp"
-#include "gvla/geometry/fps.hpp"
-#include "gvla/geometry/mask_sampling.hpp"
-#include "gvla/geometry/pixel_lookup.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
 
 #include <doctest/doctest.h>
 
+#include <cmath>
+#include <limits>
+#include <random>
+#include <vector>
+
 using namespace gvla;
 
-TEST_CASE("backproject: smoke") {
-  const sim::scene s = sim::render(sim::scene_config::benchmark(64, 48));
-  auto pc = backproject(s.depth_view_m(), s.cam);
+namespace {
+
+constexpr float kInf = std::numeric_limits<float>::infinity();
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+bool close(const Eigen::Vector3f& a, const Eigen::Vector3f& b, float tol = 2e-6f) {
+  return ((a - b).array().abs() <= tol * (1.0f + b.array().abs())).all();
+}
+
+/// The brute-force oracle: every sampled pixel in row-major order, the documented
+/// validity test, the point in double (then float).
+struct oracle_point {
+  Eigen::Vector3f p;
+  std::uint32_t pixel;
+};
+
+template <class DepthT, class Pred>
+std::vector<oracle_point> brute_force(const depth_view<DepthT>& depth, const camera& cam,
+                                      const backproject_options& opt, Pred in_mask) {
+  std::vector<oracle_point> out;
+  const pinhole& K = cam.intrinsics;
+  const pixel_roi roi = opt.roi.value_or(pixel_roi{0, 0, depth.width(), depth.height()});
+  for (int y = roi.y; y < roi.y + roi.height; y += opt.stride)
+    for (int x = roi.x; x < roi.x + roi.width; x += opt.stride) {
+      if (!in_mask(x, y)) continue;
+      const float z = static_cast<float>(depth.pixels()(x, y)) * (1.0f / depth.depth_scale());
+      if (!(std::isfinite(z) && z > 0.0f && z >= opt.min_depth && z <= opt.max_depth)) continue;
+      Eigen::Vector3d p = K.unproject(Eigen::Vector2d(x, y), z);
+      if (opt.frame == cloud_frame::world) p = cam.T_world_camera * p;
+      out.push_back({p.cast<float>(), static_cast<std::uint32_t>(y * depth.width() + x)});
+    }
+  return out;
+}
+
+template <class DepthT>
+std::vector<oracle_point> brute_force(const depth_view<DepthT>& depth, const camera& cam,
+                                      const backproject_options& opt) {
+  return brute_force(depth, cam, opt, [](int, int) { return true; });
+}
+
+void check_same(const point_cloud& pc, const std::vector<oracle_point>& want, float tol = 2e-6f) {
+  REQUIRE(pc.size() == want.size());
+  REQUIRE(pc.pixel_index.size() == want.size());
+  std::size_t bad = 0;
+  for (std::size_t i = 0; i < want.size(); ++i)
+    if (pc.pixel_index[i] != want[i].pixel || !close(pc.xyz[i], want[i].p, tol)) ++bad;
+  CHECK(bad == 0);
+}
+
+/// A depth image with every kind of invalid value, and valid values in [0.2, 3] m.
+image<float> nasty_depth(int W, int H, std::uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(0.2f, 3.0f);
+  image<float> d(W, H);
+  for (auto& v : d.storage()) {
+    switch (rng() % 10) {
+      case 0: v = 0.0f; break;
+      case 1: v = kNaN; break;
+      case 2: v = kInf; break;
+      case 3: v = -u(rng); break;
+      case 4: v = -kInf; break;
+      default: v = u(rng);
+    }
+  }
+  return d;
+}
+
+camera camera_for(int W, int H) {
+  camera cam;
+  cam.intrinsics = pinhole::create(0.9 * W + 1.0, 0.9 * W + 3.0, (W - 1) / 2.0 + 0.25, (H - 1) / 2.0 - 0.5, W, H).value();
+  cam.T_world_camera = Eigen::Translation3d(0.1, -0.2, 1.3) * Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized());
+  return cam;
+}
+
+struct every_third {  // a user mask model
+  int w, h;
+  [[nodiscard]] bool operator()(int x, int y) const { return (x + 2 * y) % 3 == 0; }
+  [[nodiscard]] int width() const { return w; }
+  [[nodiscard]] int height() const { return h; }
+};
+static_assert(mask_like<every_third>);
+static_assert(mask_like<binary_mask>);
+static_assert(mask_like<label_mask<std::uint16_t>>);
+
+}  // namespace
+
+TEST_CASE("backproject: points lie on the true surfaces of the synthetic scene") {
+  const sim::scene s = sim::render(sim::scene_config::benchmark(160, 120));
+  auto pc = backproject(s.depth_view_m(), s.cam, {.frame = cloud_frame::world});
   REQUIRE(pc);
-  CHECK(pc->size() == 64u * 48u - s.invalid_count);
-  auto pm = backproject(s.depth_view_mm(), binary_mask{s.labels.view()}, s.cam);
-  REQUIRE(pm);
-  auto o = backproject_organized(s.depth_view_m(), s.cam);
-  REQUIRE(o);
-  auto p = lookup_point(s.depth_view_m(), s.cam.intrinsics, {10.0, 10.0});
-  CHECK(p);
-  auto m = sample_mask_points(s.depth_view_m(), binary_mask{s.labels.view()}, s.cam.intrinsics);
-  REQUIRE(m);
-  CHECK(m->size() == 3);
-  auto f = farthest_point_sampling(pc->xyz, 5);
-  REQUIRE(f);
+  CHECK(pc->size() == 160u * 120u - s.invalid_count);
+  CHECK(pc->consistent());
+  double worst = 0.0;
+  for (std::size_t i = 0; i < pc->size(); ++i) {
+    const Eigen::Vector3d p = pc->xyz[i].cast<double>();
+    worst = std::max(worst, s.distance_to_surface(p));
+  }
+  // 1 mm depth noise (Box-Muller tails stay below ~6 sigma at this pixel count).
+  CHECK(worst < 0.007);
+  // Camera frame: z is the noisy depth, close to depth_true.
+  auto pcam = backproject(s.depth_view_m(), s.cam);
+  REQUIRE(pcam);
+  std::size_t far = 0;
+  for (std::size_t i = 0; i < pcam->size(); ++i) {
+    const std::uint32_t idx = pcam->pixel_index[i];
+    const float zt = s.depth_true.storage()[idx];
+    CHECK(pcam->xyz[i].z() == s.depth.storage()[idx]);
+    if (std::abs(pcam->xyz[i].z() - zt) > 0.006f) ++far;
+  }
+  CHECK(far == 0);
+}
+
+TEST_CASE("backproject: counts and points equal the brute-force loop (f32 and u16)") {
+  const sim::scene s = sim::render(sim::scene_config::benchmark(203, 151, 5));  // odd sizes: tails
+  for (const cloud_frame f : {cloud_frame::camera, cloud_frame::world}) {
+    const backproject_options opt{.frame = f};
+    auto a = backproject(s.depth_view_m(), s.cam, opt);
+    REQUIRE(a);
+    check_same(*a, brute_force(s.depth_view_m(), s.cam, opt));
+    auto b = backproject(s.depth_view_mm(), s.cam, opt);
+    REQUIRE(b);
+    check_same(*b, brute_force(s.depth_view_mm(), s.cam, opt));
+    // Same pixels; points within the millimetre quantisation.
+    REQUIRE(a->size() == b->size());
+    CHECK(a->pixel_index == b->pixel_index);
+    float worst = 0.0f;
+    for (std::size_t i = 0; i < a->size(); ++i) worst = std::max(worst, (a->xyz[i] - b->xyz[i]).norm());
+    CHECK(worst < 0.0006f);  // 0.5 mm along a ray of slope < 0.6
+  }
+}
+
+TEST_CASE("backproject: invalid depth values never become points") {
+  for (const int W : {1, 3, 7, 8, 9, 15, 16, 17, 31, 33, 64, 100}) {
+    const int H = 5;
+    const image<float> d = nasty_depth(W, H, static_cast<std::uint32_t>(W));
+    const camera cam = camera_for(W, H);
+    const depth_view<float> dv(d.view());
+    for (const backproject_options& opt :
+         {backproject_options{}, backproject_options{.min_depth = 0.5f, .max_depth = 2.0f},
+          backproject_options{.min_depth = 1.0f, .max_depth = 1.0f}, backproject_options{.frame = cloud_frame::world},
+          backproject_options{.min_depth = -5.0f}}) {
+      auto pc = backproject(dv, cam, opt);
+      REQUIRE(pc);
+      check_same(*pc, brute_force(dv, cam, opt));
+      for (const auto& p : pc->xyz) CHECK(p.allFinite());
+      // Also into an exactly sized buffer (the end of the buffer takes the checked path).
+      std::vector<Eigen::Vector3f> buf(pc->size());
+      std::vector<std::uint32_t> pix(pc->size());
+      auto n = backproject_into(dv, cam, opt, std::span<Eigen::Vector3f>(buf), std::span<std::uint32_t>(pix));
+      REQUIRE(n);
+      CHECK(*n == pc->size());
+      CHECK(buf == pc->xyz);
+      CHECK(pix == pc->pixel_index);
+    }
+  }
+}
+
+TEST_CASE("backproject: min/max depth bounds are inclusive") {
+  image<float> d(4, 1);
+  d.storage() = {0.5f, 1.0f, 1.5f, 2.0f};
+  const camera cam = camera_for(4, 1);
+  auto pc = backproject(depth_view<float>(d.view()), cam, {.min_depth = 1.0f, .max_depth = 1.5f});
+  REQUIRE(pc);
+  CHECK(pc->pixel_index == std::vector<std::uint32_t>{1, 2});
+  auto one = backproject(depth_view<float>(d.view()), cam, {.min_depth = 2.0f, .max_depth = 2.0f});
+  REQUIRE(one);
+  CHECK(one->pixel_index == std::vector<std::uint32_t>{3});
+  // uint16 with its scale: 1500 units at scale 1000 is 1.5 m.
+  image<std::uint16_t> u(3, 1);
+  u.storage() = {0, 1500, 65535};
+  auto pu = backproject(depth_view<std::uint16_t>(u.view(), 1000.0f), camera_for(3, 1), {.max_depth = 2.0f});
+  REQUIRE(pu);
+  REQUIRE(pu->size() == 1);
+  CHECK(pu->pixel_index[0] == 1);
+  CHECK(pu->xyz[0].z() == doctest::Approx(1.5).epsilon(1e-6));
+}
+
+TEST_CASE("backproject: roi and stride equal the brute-force loop") {
+  const sim::scene s = sim::render(sim::scene_config::benchmark(120, 90, 9));
+  std::mt19937 rng(42);
+  for (int t = 0; t < 60; ++t) {
+    const int w = 1 + static_cast<int>(rng() % 120), h = 1 + static_cast<int>(rng() % 90);
+    const int x = static_cast<int>(rng() % static_cast<unsigned>(120 - w + 1));
+    const int y = static_cast<int>(rng() % static_cast<unsigned>(90 - h + 1));
+    const int stride = 1 + static_cast<int>(rng() % 5);
+    const backproject_options opt{.stride = stride, .roi = pixel_roi{x, y, w, h},
+                                  .frame = t % 2 ? cloud_frame::world : cloud_frame::camera};
+    auto pc = backproject(s.depth_view_m(), s.cam, opt);
+    REQUIRE(pc);
+    check_same(*pc, brute_force(s.depth_view_m(), s.cam, opt));
+    auto pu = backproject(s.depth_view_mm(), s.cam, opt);
+    REQUIRE(pu);
+    check_same(*pu, brute_force(s.depth_view_mm(), s.cam, opt));
+    // Organised output has the sampled grid's shape and NaN where invalid.
+    auto org = backproject_organized(s.depth_view_m(), s.cam, opt);
+    REQUIRE(org);
+    CHECK(org->width() == (w - 1) / stride + 1);
+    CHECK(org->height() == (h - 1) / stride + 1);
+    std::size_t k = 0, bad = 0;
+    for (int j = 0; j < org->height(); ++j)
+      for (int i = 0; i < org->width(); ++i) {
+        const std::uint32_t idx = static_cast<std::uint32_t>((y + j * stride) * 120 + x + i * stride);
+        const Eigen::Vector3f& p = (*org)(i, j);
+        if (k < pc->size() && pc->pixel_index[k] == idx) {
+          if (!(p == pc->xyz[k])) ++bad;
+          ++k;
+        } else if (!std::isnan(p.x()) || !std::isnan(p.y()) || !std::isnan(p.z())) {
+          ++bad;
+        }
+      }
+    CHECK(k == pc->size());
+    CHECK(bad == 0);
+  }
+}
+
+TEST_CASE("backproject: world frame is T_world_camera times the camera frame") {
+  const sim::scene s = sim::render(sim::scene_config::tabletop(96, 72));
+  auto c = backproject(s.depth_view_m(), s.cam);
+  auto w = backproject(s.depth_view_m(), s.cam, {.frame = cloud_frame::world});
+  REQUIRE(c);
+  REQUIRE(w);
+  REQUIRE(c->size() == w->size());
+  double worst = 0;
+  for (std::size_t i = 0; i < c->size(); ++i)
+    worst = std::max(worst, (s.cam.T_world_camera * c->xyz[i].cast<double>() - w->xyz[i].cast<double>()).norm());
+  CHECK(worst < 1e-5);
+  // Table points are at world z = 0 within the noise.
+  for (std::size_t i = 0; i < w->size(); ++i)
+    if (s.labels.storage()[w->pixel_index[i]] == 0) CHECK(std::abs(w->xyz[i].z()) < 0.006f);
+}
+
+TEST_CASE("backproject: masks (binary, uint8 and uint16 labels, a user model) equal brute force") {
+  const sim::scene s = sim::render(sim::scene_config::benchmark(150, 110, 3));
+  const int W = 150, H = 110;
+  image<std::uint16_t> labels16(W, H);
+  for (std::size_t i = 0; i < labels16.storage().size(); ++i) labels16.storage()[i] = static_cast<std::uint16_t>(s.labels.storage()[i] * 300);
+  // A binary mask with ragged edges, single pixels and values other than 1.
+  image<std::uint8_t> bin(W, H);
+  std::mt19937 rng(42);
+  for (auto& b : bin.storage()) b = (rng() % 3 == 0) ? static_cast<std::uint8_t>(1 + rng() % 255) : 0;
+  for (int y = 20; y < 80; ++y)
+    for (int x = 30; x < 120; ++x) bin(x, y) = 255;
+  for (const backproject_options& opt :
+       {backproject_options{}, backproject_options{.stride = 2}, backproject_options{.roi = pixel_roi{17, 9, 101, 77}},
+        backproject_options{.stride = 3, .roi = pixel_roi{5, 5, 140, 100}, .frame = cloud_frame::world},
+        backproject_options{.min_depth = 0.9f, .max_depth = 1.1f}}) {
+    {
+      const binary_mask m{bin.view()};
+      auto pc = backproject(s.depth_view_m(), m, s.cam, opt);
+      REQUIRE(pc);
+      check_same(*pc, brute_force(s.depth_view_m(), s.cam, opt, [&](int x, int y) { return m(x, y); }));
+      auto pu = backproject(s.depth_view_mm(), m, s.cam, opt);
+      REQUIRE(pu);
+      check_same(*pu, brute_force(s.depth_view_mm(), s.cam, opt, [&](int x, int y) { return m(x, y); }));
+    }
+    for (std::uint8_t label = 0; label <= 4; ++label) {
+      const label_mask<std::uint8_t> m{s.labels.view(), label};
+      auto pc = backproject(s.depth_view_m(), m, s.cam, opt);
+      REQUIRE(pc);
+      check_same(*pc, brute_force(s.depth_view_m(), s.cam, opt, [&](int x, int y) { return m(x, y); }));
+      const label_mask<std::uint16_t> m16{labels16.view(), static_cast<std::uint16_t>(label * 300)};
+      auto p16 = backproject(s.depth_view_m(), m16, s.cam, opt);
+      REQUIRE(p16);
+      CHECK(p16->pixel_index == pc->pixel_index);
+    }
+    const every_third m{W, H};
+    auto pc = backproject(s.depth_view_m(), m, s.cam, opt);
+    REQUIRE(pc);
+    check_same(*pc, brute_force(s.depth_view_m(), s.cam, opt, [&](int x, int y) { return m(x, y); }));
+  }
+  // The labels partition the image: the per-label clouds add up to the full cloud.
+  std::size_t total = 0;
+  for (std::uint8_t label = 0; label <= 4; ++label)
+    total += backproject(s.depth_view_m(), label_mask<std::uint8_t>{s.labels.view(), label}, s.cam)->size();
+  CHECK(total == backproject(s.depth_view_m(), s.cam)->size());
+  // An empty mask gives no points, not an error.
+  const image<std::uint8_t> none(W, H, 0);
+  auto e = backproject(s.depth_view_m(), binary_mask{none.view()}, s.cam);
+  REQUIRE(e);
+  CHECK(e->empty());
+}
+
+TEST_CASE("backproject: strided (padded) image rows") {
+  const int W = 37, H = 11, pitch = 45;
+  const image<float> d = nasty_depth(W, H, 7);
+  std::vector<float> padded(static_cast<std::size_t>(pitch * H), 9.0f);  // padding is valid depth: must not leak
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) padded[static_cast<std::size_t>(y * pitch + x)] = d(x, y);
+  const depth_view<float> dv(image_view<float>(padded.data(), W, H, pitch * 4));
+  const camera cam = camera_for(W, H);
+  auto pc = backproject(dv, cam);
+  REQUIRE(pc);
+  check_same(*pc, brute_force(depth_view<float>(d.view()), cam, {}));
+}
+
+TEST_CASE("backproject: rgb fusion takes the colour of each point's pixel") {
+  const sim::scene s = sim::render(sim::scene_config::tabletop(80, 60));
+  auto pc = backproject(s.depth_view_mm(), s.rgb.view(), s.cam, {.stride = 2});
+  REQUIRE(pc);
+  REQUIRE(pc->has_rgb());
+  REQUIRE(pc->rgb.size() == pc->size());
+  auto plain = backproject(s.depth_view_mm(), s.cam, {.stride = 2});
+  REQUIRE(plain);
+  CHECK(plain->xyz == pc->xyz);
+  for (std::size_t i = 0; i < pc->size(); ++i) CHECK(pc->rgb[i] == s.rgb.storage()[pc->pixel_index[i]]);
+}
+
+TEST_CASE("backproject_into: writes pixel indices, reports the needed size") {
+  const sim::scene s = sim::render(sim::scene_config::benchmark(64, 48));
+  const std::size_t n = 64u * 48u - s.invalid_count;
+  std::vector<Eigen::Vector3f> xyz(64 * 48);
+  std::vector<std::uint32_t> pix(64 * 48);
+  auto r = backproject_into(s.depth_view_m(), s.cam, {}, std::span<Eigen::Vector3f>(xyz), std::span<std::uint32_t>(pix));
+  REQUIRE(r);
+  CHECK(*r == n);
+  for (std::size_t i = 0; i < n; ++i) {
+    CHECK(s.depth.storage()[pix[i]] > 0.0f);
+    if (i) CHECK(pix[i] > pix[i - 1]);
+  }
+  // Too small by one: an error that says how many are needed.
+  std::vector<Eigen::Vector3f> small(n - 1);
+  auto e = backproject_into(s.depth_view_m(), s.cam, {}, std::span<Eigen::Vector3f>(small));
+  REQUIRE_FALSE(e);
+  CHECK(e.error().code == core_errc::buffer_too_small);
+  CHECK(e.error().message.find(std::to_string(n)) != std::string::npos);
+  // The pixel buffer too small is the same error.
+  std::vector<std::uint32_t> pix_small(10);
+  auto e2 = backproject_into(s.depth_view_m(), s.cam, {}, std::span<Eigen::Vector3f>(xyz), std::span<std::uint32_t>(pix_small));
+  REQUIRE_FALSE(e2);
+  CHECK(e2.error().code == core_errc::buffer_too_small);
+  // Masked, too small.
+  const label_mask<std::uint8_t> m{s.labels.view(), 1};
+  const std::size_t nm = backproject(s.depth_view_m(), m, s.cam)->size();
+  REQUIRE(nm > 2);
+  std::vector<Eigen::Vector3f> msmall(nm - 2);
+  auto e3 = backproject_into(s.depth_view_m(), m, s.cam, {}, std::span<Eigen::Vector3f>(msmall));
+  REQUIRE_FALSE(e3);
+  CHECK(e3.error().code == core_errc::buffer_too_small);
+  CHECK(e3.error().message.find(std::to_string(nm)) != std::string::npos);
+  // An empty output is fine when nothing is valid.
+  const image<float> zeros(8, 8, 0.0f);
+  auto z = backproject_into(depth_view<float>(zeros.view()), camera_for(8, 8), {}, std::span<Eigen::Vector3f>{});
+  REQUIRE(z);
+  CHECK(*z == 0);
+}
+
+TEST_CASE("backproject: every bad input is an error with its code") {
+  const sim::scene s = sim::render(sim::scene_config::benchmark(64, 48));
+  const auto d = s.depth_view_m();
+  auto code = [](const auto& r) { return r.error().code; };
+
+  camera wrong = s.cam;
+  wrong.intrinsics.width = 65;
+  CHECK(code(backproject(d, wrong)) == core_errc::shape_mismatch);
+  CHECK(code(backproject_organized(d, wrong)) == core_errc::shape_mismatch);
+  const image<std::uint8_t> m_small(63, 48, 1);
+  CHECK(code(backproject(d, binary_mask{m_small.view()}, s.cam)) == core_errc::shape_mismatch);
+  const image<rgb8> rgb_small(64, 47);
+  CHECK(code(backproject(d, rgb_small.view(), s.cam)) == core_errc::shape_mismatch);
+
+  CHECK(code(backproject(d, s.cam, {.stride = 0})) == core_errc::invalid_argument);
+  CHECK(code(backproject(d, s.cam, {.stride = -3})) == core_errc::invalid_argument);
+  CHECK(code(backproject(d, s.cam, {.min_depth = 2.0f, .max_depth = 1.0f})) == core_errc::invalid_argument);
+  CHECK(code(backproject(d, s.cam, {.min_depth = kNaN})) == core_errc::invalid_argument);
+  CHECK(code(backproject(d, s.cam, {.max_depth = kNaN})) == core_errc::invalid_argument);
+  CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{-1, 0, 10, 10}})) == core_errc::out_of_range);
+  CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{60, 0, 5, 10}})) == core_errc::out_of_range);
+  CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{0, 40, 5, 9}})) == core_errc::out_of_range);
+  CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{0, 0, 0, 10}})) == core_errc::invalid_argument);
+  CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{0, 0, 4, -1}})) == core_errc::invalid_argument);
+  CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{std::numeric_limits<int>::max(), 0, 4, 4}})) ==
+        core_errc::out_of_range);
+  CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{2, 2, std::numeric_limits<int>::max(), 4}})) ==
+        core_errc::out_of_range);
+  CHECK(backproject(d, s.cam, {.roi = pixel_roi{0, 0, 64, 48}}));  // the whole image is fine
+
+  camera bad_k = s.cam;
+  bad_k.intrinsics.fx = 0.0;
+  CHECK(code(backproject(d, bad_k)) == core_errc::invalid_argument);
+  bad_k.intrinsics.fx = kNaN;
+  CHECK(code(backproject(d, bad_k)) == core_errc::invalid_argument);
+  camera bad_pose = s.cam;
+  bad_pose.T_world_camera.matrix()(0, 3) = kNaN;
+  CHECK(code(backproject(d, bad_pose, {.frame = cloud_frame::world})) == core_errc::invalid_argument);
+  CHECK(backproject(d, bad_pose));  // the pose is unused in the camera frame
+
+  // Absurd size: rejected before any pixel is read.
+  const float one = 1.0f;
+  const depth_view<float> huge(image_view<float>(&one, 40000, 1, 40000 * 4));
+  camera huge_cam;
+  huge_cam.intrinsics = pinhole{100, 100, 0, 0, 40000, 1};
+  CHECK(code(backproject(huge, huge_cam)) == core_errc::too_large);
+  std::vector<Eigen::Vector3f> buf(4);
+  CHECK(code(backproject_into(huge, huge_cam, {}, std::span<Eigen::Vector3f>(buf))) == core_errc::too_large);
+
+  // Empty depth with matching (invalid) intrinsics.
+  const depth_view<float> empty{};
+  CHECK(code(backproject(empty, camera{})) == core_errc::invalid_argument);
+}
+
+TEST_CASE("backproject: the baseline and the AVX2 kernels give identical output") {
+  for (const int W : {5, 8, 23, 64, 129}) {
+    const int H = 9;
+    const image<float> d = nasty_depth(W, H, static_cast<std::uint32_t>(100 + W));
+    image<std::uint16_t> u(W, H);
+    for (std::size_t i = 0; i < u.storage().size(); ++i) {
+      const float v = d.storage()[i];
+      u.storage()[i] = (std::isfinite(v) && v > 0.0f) ? static_cast<std::uint16_t>(v * 1000.0f) : std::uint16_t{0};
+    }
+    const camera cam = camera_for(W, H);
+    for (const cloud_frame f : {cloud_frame::camera, cloud_frame::world}) {
+      const backproject_options opt{.min_depth = 0.3f, .frame = f};
+      auto run = [&](auto depth, bool avx2) {
+        auto plan = detail::make_lift_plan(depth, cam, opt).value();
+        std::vector<Eigen::Vector3f> xyz(depth.pixels().size());
+        std::vector<std::uint32_t> pix(depth.pixels().size());
+        detail::lift_outcome r;
+        using T = typename decltype(depth)::value_type;
+#if GVLA_DETAIL_X86_DISPATCH
+        if (avx2 && detail::cpu_has_avx2()) {
+          r = plan.world ? detail::lift_dense_avx2<T, true, true>(plan, depth.pixels(), xyz.front().data(), pix.data(), xyz.size())
+                         : detail::lift_dense_avx2<T, false, true>(plan, depth.pixels(), xyz.front().data(), pix.data(), xyz.size());
+        } else
+#endif
+        {
+          (void)avx2;
+          r = plan.world ? detail::lift_dense_default<T, true, true>(plan, depth.pixels(), xyz.front().data(), pix.data(), xyz.size())
+                         : detail::lift_dense_default<T, false, true>(plan, depth.pixels(), xyz.front().data(), pix.data(), xyz.size());
+        }
+        REQUIRE_FALSE(r.overflow);
+        xyz.resize(r.written);
+        pix.resize(r.written);
+        return std::make_pair(xyz, pix);
+      };
+      const auto a = run(depth_view<float>(d.view()), false), b = run(depth_view<float>(d.view()), true);
+      CHECK(a.first == b.first);
+      CHECK(a.second == b.second);
+      const auto c = run(depth_view<std::uint16_t>(u.view(), 1000.0f), false),
+                 e = run(depth_view<std::uint16_t>(u.view(), 1000.0f), true);
+      CHECK(c.first == e.first);
+      CHECK(c.second == e.second);
+      CHECK(c.second.size() > 0);
+    }
+  }
 }

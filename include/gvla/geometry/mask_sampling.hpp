@@ -110,6 +110,7 @@ template <class DepthT, mask_like M>
   std::size_t mask_count = 0, valid_count = 0;
   double sx = 0.0, sy = 0.0;
   std::vector<float> z(N, 0.0f);
+  const float inv_scale = 1.0f / depth.depth_scale();
   for (int y = 0; y < H; ++y) {
     const DepthT* row = depth.pixels().row(y);
     for (int x = 0; x < W; ++x) {
@@ -119,7 +120,7 @@ template <class DepthT, mask_like M>
       ++mask_count;
       sx += x;
       sy += y;
-      const float d = static_cast<float>(row[x]) / depth.depth_scale();
+      const float d = static_cast<float>(row[x]) * inv_scale;
       if ((*range)(d)) {
         z[i] = d;
         ++valid_count;
