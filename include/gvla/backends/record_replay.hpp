@@ -1,0 +1,505 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+/// @file
+/// @brief Record / replay for backends: record what a model was asked and what it
+/// answered to a JSON Lines "tape", then replay the tape later without the model
+/// (deterministic tests, offline debugging, sharing a failing case).
+///
+/// Wrappers: `recording_llm<L>` / `replaying_llm` (`llm_backend`),
+/// `recording_segmenter<S>` / `replaying_segmenter` (`segmenter`),
+/// `recording_proposer<P>` / `replaying_proposer` (`grasp_proposer`). Each recording
+/// wrapper models its concept and forwards to the wrapped backend; each replaying one
+/// models it too and needs no model.
+///
+/// Tape format: one JSON object per line, `{"v": 1, "kind": "llm" | "segmenter" |
+/// "proposer", "key": "<16 hex digits>", "request": {...}, "response": {...}}` or
+/// `... "error": {"category", "value", "message"}` for a recorded failure (errors replay
+/// as errors). The key is a 64-bit FNV-1a hash of the request (for the segmenter, of the
+/// query and the image's pixels; for the proposer, of every cloud, point and the camera),
+/// so replay matches requests by content. The n-th identical request replays the n-th
+/// recording of it; a request that was never recorded (or asked more often than
+/// recorded) is `backend_errc::not_recorded`.
+///
+/// A recorded error keeps its category when it is one of gvla's; others replay as
+/// `backend_errc::internal` with the original text in the message.
+///
+/// Thread-safety: a tape is shared through `std::shared_ptr` and locks internally, so
+/// the wrappers are as thread-safe as the wrapped backend. Recording appends one line per
+/// call and flushes it (a crash loses at most the call in flight).
+
+#include "gvla/backends/color_segmenter.hpp"
+#include "gvla/grasp/concepts.hpp"
+#include "gvla/perception/concepts.hpp"
+#include "gvla/planning/concepts.hpp"
+#include "gvla/planning/path.hpp"
+#include "gvla/text/answer.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace gvla {
+
+namespace detail {
+
+struct fnv1a {
+  std::uint64_t h{1469598103934665603ull};
+  void bytes(const void* p, std::size_t n) noexcept {
+    const auto* b = static_cast<const unsigned char*>(p);
+    for (std::size_t i = 0; i < n; ++i) {
+      h ^= b[i];
+      h *= 1099511628211ull;
+    }
+  }
+  void text(std::string_view s) noexcept {
+    bytes(s.data(), s.size());
+    const unsigned char sep = 0xFF;
+    bytes(&sep, 1);
+  }
+  template <class T>
+  void pod(const T& v) noexcept {
+    bytes(&v, sizeof(T));
+  }
+  [[nodiscard]] std::string hex() const {
+    char buf[17];
+    std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+    return buf;
+  }
+};
+
+[[nodiscard]] inline const std::error_category* known_category(std::string_view name);
+
+}  // namespace detail
+
+/// @brief A record/replay tape (see the file doc). Create with `tape::record_to` or
+/// `tape::load`; share with `std::shared_ptr`.
+class tape {
+ public:
+  /// @brief A tape that appends to `path` (created or truncated).
+  /// @return `core_errc::io_error` when the file cannot be opened.
+  [[nodiscard]] static result<std::shared_ptr<tape>> record_to(const std::string& path) {
+    auto t = std::shared_ptr<tape>(new tape());
+    t->out_.open(path, std::ios::binary | std::ios::trunc);
+    if (!t->out_) return make_error(core_errc::io_error, "cannot open tape '" + path + "' for writing");
+    return t;
+  }
+
+  /// @brief A tape in memory only (recording without a file; replay from the same object).
+  [[nodiscard]] static std::shared_ptr<tape> in_memory() { return std::shared_ptr<tape>(new tape()); }
+
+  /// @brief Loads a recorded tape for replay.
+  /// @return `core_errc::io_error` (cannot open), `core_errc::bad_format` with the line number
+  /// in `index` (a line that is not a tape record; a torn last line is skipped, not an error).
+  [[nodiscard]] static result<std::shared_ptr<tape>> load(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) return make_error(core_errc::io_error, "cannot open tape '" + path + "'");
+    auto t = std::shared_ptr<tape>(new tape());
+    std::string line;
+    std::size_t n = 0;
+    while (std::getline(in, line)) {
+      ++n;
+      if (line.empty()) continue;
+      const bool last = in.peek() == std::char_traits<char>::eof();
+      auto j = nlohmann::json::parse(line, nullptr, false);
+      if (j.is_discarded() || !j.is_object() || !j.contains("kind") || !j.contains("key") || !j["kind"].is_string() ||
+          !j["key"].is_string() || (!j.contains("response") && !j.contains("error"))) {
+        if (last) break;  // a torn last line (a crash mid-write) is skipped
+        return make_error(core_errc::bad_format, "tape line " + std::to_string(n) + " is not a record", std::nullopt, n);
+      }
+      if (j.value("v", 1) > 1)
+        return make_error(core_errc::bad_format, "tape line " + std::to_string(n) + " has a newer format version",
+                          std::nullopt, n);
+      t->records_[{j["kind"].get<std::string>(), j["key"].get<std::string>()}].push_back(std::move(j));
+    }
+    return t;
+  }
+
+  /// @brief Appends a record (recording tapes) and keeps it for replay from this object.
+  void append(std::string_view kind, const std::string& key, nlohmann::json request, const result<nlohmann::json>& response) {
+    nlohmann::json j{{"v", 1}, {"kind", std::string(kind)}, {"key", key}, {"request", std::move(request)}};
+    if (response)
+      j["response"] = *response;
+    else
+      j["error"] = {{"category", response.error().code.category().name()},
+                    {"value", response.error().code.value()},
+                    {"message", response.error().message}};
+    std::scoped_lock lock(mutex_);
+    if (out_.is_open()) {
+      out_ << j.dump() << '\n';
+      out_.flush();
+    }
+    records_[{std::string(kind), key}].push_back(std::move(j));
+  }
+
+  /// @brief The next recorded answer for (kind, key): the response, its recorded error, or
+  /// `backend_errc::not_recorded`.
+  [[nodiscard]] result<nlohmann::json> next(std::string_view kind, const std::string& key) {
+    std::scoped_lock lock(mutex_);
+    const std::pair<std::string, std::string> k{std::string(kind), key};
+    auto it = records_.find(k);
+    std::size_t& used = used_[k];
+    if (it == records_.end() || used >= it->second.size())
+      return make_error(backend_errc::not_recorded,
+                        std::string(kind) + " request " + key + (it == records_.end() ? " was never recorded" : " was asked more often than recorded"));
+    const nlohmann::json& j = it->second[used++];
+    if (j.contains("response")) return j["response"];
+    const auto& e = j["error"];
+    const std::string cat = e.value("category", "");
+    const int value = e.value("value", 0);
+    const std::string msg = e.value("message", "");
+    if (const std::error_category* c = detail::known_category(cat))
+      return tl::unexpected<error>(error{std::error_code(value, *c), msg});
+    return make_error(backend_errc::internal, "recorded " + cat + " error " + std::to_string(value) + ": " + msg);
+  }
+
+  /// @brief Number of records (all kinds).
+  [[nodiscard]] std::size_t size() const {
+    std::scoped_lock lock(mutex_);
+    std::size_t n = 0;
+    for (const auto& [k, v] : records_) n += v.size();
+    return n;
+  }
+
+ private:
+  tape() = default;
+  mutable std::mutex mutex_;
+  std::ofstream out_;
+  std::map<std::pair<std::string, std::string>, std::vector<nlohmann::json>> records_;
+  std::map<std::pair<std::string, std::string>, std::size_t> used_;
+};
+
+// ---------------------------------------------------------------------------------
+// Codecs
+// ---------------------------------------------------------------------------------
+namespace detail {
+
+[[nodiscard]] inline nlohmann::json to_json(const completion& c) {
+  return {{"text", c.text},
+          {"reasoning", c.reasoning},
+          {"finish", std::string(to_string(c.finish))},
+          {"prompt_tokens", c.usage.prompt_tokens},
+          {"completion_tokens", c.usage.completion_tokens}};
+}
+
+[[nodiscard]] inline result<completion> completion_from_json(const nlohmann::json& j) {
+  if (!j.is_object() || !j.contains("text") || !j["text"].is_string())
+    return make_error(backend_errc::bad_response, "recorded completion has no text");
+  completion c;
+  c.text = j["text"].get<std::string>();
+  c.reasoning = j.value("reasoning", "");
+  const std::string f = j.value("finish", "stop");
+  c.finish = f == "length" ? finish_reason::length : f == "filter" ? finish_reason::filter : f == "other" ? finish_reason::other : finish_reason::stop;
+  c.usage.prompt_tokens = j.value("prompt_tokens", std::int64_t{0});
+  c.usage.completion_tokens = j.value("completion_tokens", std::int64_t{0});
+  return c;
+}
+
+[[nodiscard]] inline nlohmann::json llm_request(std::span<const chat_message> msgs, const completion_options& opt) {
+  nlohmann::json m = nlohmann::json::array();
+  for (const auto& x : msgs) m.push_back({{"role", std::string(to_string(x.role))}, {"content", x.content}});
+  nlohmann::json j{{"messages", std::move(m)}};
+  if (opt.temperature) j["temperature"] = *opt.temperature;
+  if (opt.max_tokens) j["max_tokens"] = *opt.max_tokens;
+  if (opt.seed) j["seed"] = *opt.seed;
+  if (!opt.stop.empty()) j["stop"] = opt.stop;
+  if (opt.constraint.type != output_constraint::kind::none)
+    j["constraint"] = {{"kind", opt.constraint.type == output_constraint::kind::gbnf ? "gbnf" : "json_schema"},
+                       {"text", opt.constraint.text}};
+  return j;
+}
+
+/// @brief Run-length code of a binary mask: [width, height, first value (0/1), runs...].
+[[nodiscard]] inline nlohmann::json encode_mask(const image<std::uint8_t>& m) {
+  nlohmann::json runs = nlohmann::json::array();
+  runs.push_back(m.width());
+  runs.push_back(m.height());
+  const auto& px = m.storage();
+  const int first = px.empty() ? 0 : (px[0] != 0);
+  runs.push_back(first);
+  std::size_t run = 0;
+  int cur = first;
+  for (const std::uint8_t v : px) {
+    const int b = v != 0;
+    if (b == cur) {
+      ++run;
+    } else {
+      runs.push_back(run);
+      run = 1;
+      cur = b;
+    }
+  }
+  runs.push_back(run);
+  return runs;
+}
+
+[[nodiscard]] inline result<image<std::uint8_t>> decode_mask(const nlohmann::json& j) {
+  if (!j.is_array() || j.size() < 4 || !j[0].is_number_integer() || !j[1].is_number_integer())
+    return make_error(backend_errc::bad_response, "recorded mask is not a run-length code");
+  const auto w = j[0].get<std::int64_t>(), h = j[1].get<std::int64_t>();
+  if (w < 0 || h < 0 || w > max_image_side || h > max_image_side)
+    return make_error(backend_errc::bad_response, "recorded mask has an impossible size");
+  image<std::uint8_t> m(static_cast<int>(w), static_cast<int>(h), 0);
+  std::size_t pos = 0;
+  int cur = j[2].get<int>() != 0;
+  for (std::size_t i = 3; i < j.size(); ++i) {
+    if (!j[i].is_number_unsigned() && !j[i].is_number_integer())
+      return make_error(backend_errc::bad_response, "recorded mask run is not a number");
+    const auto run = j[i].get<std::uint64_t>();
+    if (run > m.storage().size() - pos) return make_error(backend_errc::bad_response, "recorded mask runs overflow the mask");
+    std::fill_n(m.storage().begin() + static_cast<std::ptrdiff_t>(pos), run, static_cast<std::uint8_t>(cur));
+    pos += run;
+    cur ^= 1;
+  }
+  if (pos != m.storage().size()) return make_error(backend_errc::bad_response, "recorded mask runs do not cover the mask");
+  return m;
+}
+
+[[nodiscard]] inline nlohmann::json to_json(const std::vector<segment>& segs) {
+  nlohmann::json a = nlohmann::json::array();
+  for (const auto& s : segs)
+    a.push_back({{"label", s.label}, {"role", std::string(to_string(s.role))}, {"score", s.score}, {"mask", encode_mask(s.mask)}});
+  return a;
+}
+
+[[nodiscard]] inline result<std::vector<segment>> segments_from_json(const nlohmann::json& j) {
+  if (!j.is_array()) return make_error(backend_errc::bad_response, "recorded segments are not an array");
+  std::vector<segment> out;
+  for (const auto& x : j) {
+    if (!x.is_object()) return make_error(backend_errc::bad_response, "recorded segment is not an object");
+    segment s;
+    s.label = x.value("label", "");
+    const std::string role = x.value("role", "other");
+    s.role = role == "target" ? object_role::target : role == "obstacle" ? object_role::obstacle : object_role::other;
+    s.score = x.value("score", 1.0);
+    auto m = decode_mask(x.contains("mask") ? x["mask"] : nlohmann::json());
+    if (!m) return forward_error(std::move(m.error()));
+    s.mask = std::move(*m);
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+[[nodiscard]] inline nlohmann::json to_json(const std::vector<grasp_candidate>& cs) {
+  nlohmann::json a = nlohmann::json::array();
+  for (const auto& c : cs) {
+    nlohmann::json m = nlohmann::json::array();
+    for (int r = 0; r < 4; ++r)
+      for (int k = 0; k < 4; ++k) m.push_back(c.T_world_grasp.matrix()(r, k));
+    nlohmann::json x{{"T_world_grasp", m}, {"width_m", c.width_m}, {"score", c.score}, {"depth_m", c.depth_m}};
+    if (c.contact_world) x["contact_world"] = {c.contact_world->x(), c.contact_world->y(), c.contact_world->z()};
+    a.push_back(std::move(x));
+  }
+  return a;
+}
+
+[[nodiscard]] inline result<std::vector<grasp_candidate>> candidates_from_json(const nlohmann::json& j) {
+  if (!j.is_array()) return make_error(backend_errc::bad_response, "recorded candidates are not an array");
+  std::vector<grasp_candidate> out;
+  for (const auto& x : j) {
+    if (!x.is_object() || !x.contains("T_world_grasp") || !x["T_world_grasp"].is_array() || x["T_world_grasp"].size() != 16)
+      return make_error(backend_errc::bad_response, "recorded candidate has no 4x4 pose");
+    grasp_candidate c;
+    for (int r = 0; r < 4; ++r)
+      for (int k = 0; k < 4; ++k) c.T_world_grasp.matrix()(r, k) = x["T_world_grasp"][static_cast<std::size_t>(r * 4 + k)].get<double>();
+    c.width_m = x.value("width_m", 0.0);
+    c.score = x.value("score", 0.0);
+    c.depth_m = x.value("depth_m", 0.0);
+    if (x.contains("contact_world") && x["contact_world"].is_array() && x["contact_world"].size() == 3)
+      c.contact_world = Eigen::Vector3d(x["contact_world"][0].get<double>(), x["contact_world"][1].get<double>(),
+                                        x["contact_world"][2].get<double>());
+    out.push_back(c);
+  }
+  return out;
+}
+
+[[nodiscard]] inline std::string image_key(image_view<rgb8> rgb, std::string_view query) {
+  fnv1a h;
+  h.text(query);
+  h.pod(rgb.width());
+  h.pod(rgb.height());
+  for (int y = 0; y < rgb.height(); ++y) h.bytes(rgb.row(y), static_cast<std::size_t>(rgb.width()) * sizeof(rgb8));
+  return h.hex();
+}
+
+[[nodiscard]] inline std::string query_key(const grasp_query& q) {
+  fnv1a h;
+  auto cloud = [&](std::span<const Eigen::Vector3f> c) {
+    h.pod(c.size());
+    if (!c.empty()) h.bytes(c.data(), c.size() * sizeof(Eigen::Vector3f));
+  };
+  cloud(q.object_cloud_world);
+  cloud(q.scene_cloud_world);
+  h.pod(q.object_points_world.size());
+  for (const auto& p : q.object_points_world) h.bytes(p.data(), 3 * sizeof(double));
+  h.bytes(q.object_centre_world.data(), 3 * sizeof(double));
+  h.bytes(q.cam.T_world_camera.matrix().data(), 16 * sizeof(double));
+  const auto& K = q.cam.intrinsics;
+  for (const double v : {K.fx, K.fy, K.cx, K.cy}) h.pod(v);
+  h.pod(K.width);
+  h.pod(K.height);
+  return h.hex();
+}
+
+[[nodiscard]] inline const std::error_category* known_category(std::string_view name) {
+  // The categories of the areas whose backends can be recorded.
+  const std::error_category* cats[] = {
+      &detail::enum_category<core_errc>::instance(), &detail::enum_category<backend_errc>::instance(),
+      &detail::enum_category<perception_errc>::instance(), &detail::enum_category<grasp_errc>::instance(),
+      &detail::enum_category<planning_errc>::instance(), &detail::enum_category<parse_errc>::instance()};
+  for (const auto* c : cats)
+    if (name == c->name()) return c;
+  return nullptr;
+}
+
+}  // namespace detail
+
+// ---------------------------------------------------------------------------------
+// LLM
+// ---------------------------------------------------------------------------------
+
+/// @brief Forwards to `inner` and records every request and answer. Models `llm_backend`.
+template <llm_backend L>
+class recording_llm {
+ public:
+  L inner;
+  std::shared_ptr<tape> recording;
+
+  recording_llm(L backend, std::shared_ptr<tape> t) : inner(std::move(backend)), recording(std::move(t)) {}
+
+  [[nodiscard]] result<completion> complete(std::span<const chat_message> msgs, const completion_options& opt) const {
+    auto req = detail::llm_request(msgs, opt);
+    const std::string key = [&] {
+      detail::fnv1a h;
+      h.text(req.dump());
+      return h.hex();
+    }();
+    result<completion> c = inner.complete(msgs, opt);
+    if (recording) {
+      if (c)
+        recording->append("llm", key, std::move(req), detail::to_json(*c));
+      else
+        recording->append("llm", key, std::move(req), tl::unexpected<error>(c.error()));
+    }
+    return c;
+  }
+};
+
+/// @brief Replays recorded completions. Models `llm_backend`.
+class replaying_llm {
+ public:
+  std::shared_ptr<tape> recording;
+  explicit replaying_llm(std::shared_ptr<tape> t) : recording(std::move(t)) {}
+
+  [[nodiscard]] result<completion> complete(std::span<const chat_message> msgs, const completion_options& opt) const {
+    if (!recording) return make_error(backend_errc::not_recorded, "no tape");
+    detail::fnv1a h;
+    h.text(detail::llm_request(msgs, opt).dump());
+    auto j = recording->next("llm", h.hex());
+    if (!j) return forward_error(std::move(j.error()));
+    return detail::completion_from_json(*j);
+  }
+};
+static_assert(llm_backend<replaying_llm>, "replaying_llm must model gvla::llm_backend");
+static_assert(llm_backend<recording_llm<replaying_llm>>, "recording_llm must model gvla::llm_backend");
+
+// ---------------------------------------------------------------------------------
+// Segmenter
+// ---------------------------------------------------------------------------------
+
+/// @brief Forwards to `inner` and records every request and answer. Models `segmenter`.
+template <class S>
+class recording_segmenter {
+  static_assert(segmenter<S>, "recording_segmenter wraps a gvla::segmenter");
+
+ public:
+  S inner;
+  std::shared_ptr<tape> recording;
+
+  recording_segmenter(S backend, std::shared_ptr<tape> t) : inner(std::move(backend)), recording(std::move(t)) {}
+
+  [[nodiscard]] result<std::vector<gvla::segment>> segment(image_view<rgb8> rgb, std::string_view query) const {
+    result<std::vector<gvla::segment>> r = inner.segment(rgb, query);
+    if (recording) {
+      nlohmann::json req{{"query", std::string(query)}, {"width", rgb.width()}, {"height", rgb.height()}};
+      if (r)
+        recording->append("segmenter", detail::image_key(rgb, query), std::move(req), detail::to_json(*r));
+      else
+        recording->append("segmenter", detail::image_key(rgb, query), std::move(req), tl::unexpected<error>(r.error()));
+    }
+    return r;
+  }
+};
+
+/// @brief Replays recorded segments (masks included). Models `segmenter`.
+class replaying_segmenter {
+ public:
+  std::shared_ptr<tape> recording;
+  explicit replaying_segmenter(std::shared_ptr<tape> t) : recording(std::move(t)) {}
+
+  [[nodiscard]] result<std::vector<gvla::segment>> segment(image_view<rgb8> rgb, std::string_view query) const {
+    if (!recording) return make_error(backend_errc::not_recorded, "no tape");
+    auto j = recording->next("segmenter", detail::image_key(rgb, query));
+    if (!j) return forward_error(std::move(j.error()));
+    return detail::segments_from_json(*j);
+  }
+};
+static_assert(segmenter<replaying_segmenter>, "replaying_segmenter must model gvla::segmenter");
+static_assert(segmenter<recording_segmenter<color_segmenter>>, "recording_segmenter must model gvla::segmenter");
+
+// ---------------------------------------------------------------------------------
+// Grasp proposer
+// ---------------------------------------------------------------------------------
+
+/// @brief Forwards to `inner` and records every query (by content hash) and answer.
+/// Models `grasp_proposer` with the wrapped proposer's convention.
+template <class P>
+class recording_proposer {
+  static_assert(grasp_proposer<P>, "recording_proposer wraps a gvla::grasp_proposer");
+
+ public:
+  static constexpr grasp_convention convention = P::convention;
+  P inner;
+  std::shared_ptr<tape> recording;
+
+  recording_proposer(P backend, std::shared_ptr<tape> t) : inner(std::move(backend)), recording(std::move(t)) {}
+
+  [[nodiscard]] result<std::vector<grasp_candidate>> propose(const grasp_query& q) const {
+    result<std::vector<grasp_candidate>> r = inner.propose(q);
+    if (recording) {
+      nlohmann::json req{{"object_points", q.object_cloud_world.size()}, {"scene_points", q.scene_cloud_world.size()}};
+      if (r)
+        recording->append("proposer", detail::query_key(q), std::move(req), detail::to_json(*r));
+      else
+        recording->append("proposer", detail::query_key(q), std::move(req), tl::unexpected<error>(r.error()));
+    }
+    return r;
+  }
+};
+
+/// @brief Replays recorded candidates, in the convention `C` they were recorded in.
+template <grasp_convention C = grasp_convention::canonical>
+class replaying_proposer {
+ public:
+  static constexpr grasp_convention convention = C;
+  std::shared_ptr<tape> recording;
+  explicit replaying_proposer(std::shared_ptr<tape> t) : recording(std::move(t)) {}
+
+  [[nodiscard]] result<std::vector<grasp_candidate>> propose(const grasp_query& q) const {
+    if (!recording) return make_error(backend_errc::not_recorded, "no tape");
+    auto j = recording->next("proposer", detail::query_key(q));
+    if (!j) return forward_error(std::move(j.error()));
+    return detail::candidates_from_json(*j);
+  }
+};
+static_assert(grasp_proposer<replaying_proposer<>>, "replaying_proposer must model gvla::grasp_proposer");
+
+}  // namespace gvla
