@@ -130,7 +130,7 @@ inline nlohmann::json error_json(const gvla::error& e) {
 
 /// Reports a data error as JSON on `err`; returns exit code 1.
 inline int fail(std::ostream& err, const gvla::error& e) {
-  err << error_json(e).dump() << "\n";
+  err << error_json(e).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) << "\n";
   return 1;
 }
 

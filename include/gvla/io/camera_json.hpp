@@ -178,7 +178,11 @@ template <int Rows, int Cols>
     root = nlohmann::json::parse(text.begin(), text.end());
   } catch (const nlohmann::json::parse_error& e) {
     const std::size_t at = e.byte > 0 ? e.byte - 1 : 0;
-    return make_error(core_errc::bad_format, std::string("camera JSON is not valid JSON: ") + e.what(), at);
+    // The parser's text quotes the input; keep the message printable ASCII (valid UTF-8).
+    std::string what = e.what();
+    for (char& ch : what)
+      if (static_cast<unsigned char>(ch) < 0x20 || static_cast<unsigned char>(ch) > 0x7E) ch = '?';
+    return make_error(core_errc::bad_format, "camera JSON is not valid JSON: " + what, at);
   } catch (const nlohmann::json::exception& e) {  // e.g. out_of_range: a number that overflows a double
     return make_error(core_errc::bad_format, std::string("camera JSON could not be read: ") + e.what());
   }
