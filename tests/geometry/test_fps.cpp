@@ -1,0 +1,103 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "gvla/geometry/fps.hpp"
+
+#include <doctest/doctest.h>
+
+#include <limits>
+#include <random>
+#include <set>
+#include <span>
+#include <vector>
+
+using namespace gvla;
+
+namespace {
+
+/// Textbook FPS: squared float distances, ties -> lowest index, picked points excluded.
+std::vector<std::uint32_t> naive_fps(const std::vector<Eigen::Vector3f>& p, std::size_t k, std::size_t start) {
+  std::vector<std::uint32_t> out{static_cast<std::uint32_t>(start)};
+  std::vector<bool> taken(p.size(), false);
+  taken[start] = true;
+  while (out.size() < k) {
+    float best = -1.0f;
+    std::size_t arg = 0;
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      if (taken[i]) continue;
+      float d = std::numeric_limits<float>::infinity();
+      for (const std::uint32_t j : out) {
+        const Eigen::Vector3f e = p[i] - p[j];
+        d = std::min(d, e.x() * e.x() + e.y() * e.y() + e.z() * e.z());
+      }
+      if (d > best) {
+        best = d;
+        arg = i;
+      }
+    }
+    taken[arg] = true;
+    out.push_back(static_cast<std::uint32_t>(arg));
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("fps: equals the textbook algorithm, ties to the lowest index") {
+  std::mt19937 rng(42);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  for (const std::size_t n : {1u, 2u, 7u, 33u, 500u, 2001u}) {
+    std::vector<Eigen::Vector3f> pts(n);
+    for (auto& p : pts) p = Eigen::Vector3f(u(rng), u(rng), u(rng));
+    // A grid part makes exact ties.
+    for (std::size_t i = 0; i < n / 3; ++i) pts[i] = Eigen::Vector3f(float(i % 4), float((i / 4) % 4), 0.0f);
+    for (const std::size_t k : {std::size_t{1}, std::size_t{3}, std::size_t{8}, n}) {
+      if (k > n || k > 200) continue;
+      const std::size_t start = (n * 7) / 11;
+      auto got = farthest_point_sampling(pts, k, start);
+      REQUIRE(got);
+      CHECK(*got == naive_fps(pts, k, start));
+    }
+  }
+}
+
+TEST_CASE("fps: every cloud type gives the same picks") {
+  std::mt19937 rng(42);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::vector<Eigen::Vector3f> v(300);
+  for (auto& p : v) p = Eigen::Vector3f(u(rng), u(rng), u(rng));
+  const auto want = farthest_point_sampling(v, 10, 5).value();
+  point_cloud pc;
+  pc.xyz = v;
+  CHECK(farthest_point_sampling(pc, 10, 5).value() == want);
+  Eigen::Matrix3Xf m(3, 300);
+  for (int i = 0; i < 300; ++i) m.col(i) = v[static_cast<std::size_t>(i)];
+  CHECK(farthest_point_sampling(m, 10, 5).value() == want);
+  std::vector<Eigen::Vector3d> vd;
+  for (const auto& p : v) vd.push_back(p.cast<double>());
+  CHECK(farthest_point_sampling(vd, 10, 5).value() == want);
+  CHECK(farthest_point_sampling(std::span<const Eigen::Vector3f>(v), 10, 5).value() == want);
+}
+
+TEST_CASE("fps: duplicates still give distinct indices") {
+  const std::vector<Eigen::Vector3f> same(6, Eigen::Vector3f(1, 2, 3));
+  auto r = farthest_point_sampling(same, 6, 2);
+  REQUIRE(r);
+  CHECK(*r == std::vector<std::uint32_t>{2, 0, 1, 3, 4, 5});
+  const std::set<std::uint32_t> uniq(r->begin(), r->end());
+  CHECK(uniq.size() == 6);
+}
+
+TEST_CASE("fps: bad inputs") {
+  std::vector<Eigen::Vector3f> pts(5, Eigen::Vector3f::Zero());
+  for (int i = 0; i < 5; ++i) pts[static_cast<std::size_t>(i)].x() = float(i);
+  CHECK(farthest_point_sampling(pts, 0).value().empty());
+  CHECK(farthest_point_sampling(pts, 6).error().code == core_errc::too_few_points);
+  CHECK(farthest_point_sampling(std::vector<Eigen::Vector3f>{}, 1).error().code == core_errc::too_few_points);
+  CHECK(farthest_point_sampling(pts, 2, 5).error().code == core_errc::out_of_range);
+  pts[3].y() = std::numeric_limits<float>::quiet_NaN();
+  auto e = farthest_point_sampling(pts, 2);
+  REQUIRE_FALSE(e);
+  CHECK(e.error().code == core_errc::invalid_argument);
+  CHECK(e.error().index == std::optional<std::size_t>{3});
+  pts[3].y() = std::numeric_limits<float>::infinity();
+  CHECK(farthest_point_sampling(pts, 2).error().code == core_errc::invalid_argument);
+}

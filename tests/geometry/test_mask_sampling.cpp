@@ -1,0 +1,221 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "gvla/geometry/mask_sampling.hpp"
+#include "gvla/sim/synthetic_scene.hpp"
+
+#include <doctest/doctest.h>
+
+#include <limits>
+#include <random>
+#include <set>
+#include <vector>
+
+using namespace gvla;
+
+namespace {
+
+bool in_interior(const image<std::uint8_t>& m, int x, int y, int margin) {
+  for (int dy = -margin; dy <= margin; ++dy)
+    for (int dx = -margin; dx <= margin; ++dx) {
+      const int X = x + dx, Y = y + dy;
+      if (X < 0 || Y < 0 || X >= m.width() || Y >= m.height() || !m(X, Y)) return false;
+    }
+  return true;
+}
+
+/// Brute-force reference of the documented rule.
+std::vector<pixel> reference(const image<float>& d, const image<std::uint8_t>& m, const pinhole& K,
+                             const mask_sampling_options& opt) {
+  std::vector<pixel> all, inner;
+  double sx = 0, sy = 0;
+  std::size_t nm = 0;
+  for (int y = 0; y < m.height(); ++y)
+    for (int x = 0; x < m.width(); ++x) {
+      if (!m(x, y)) continue;
+      ++nm;
+      sx += x;
+      sy += y;
+      const float z = d(x, y);
+      if (!(std::isfinite(z) && z > 0 && z >= opt.min_depth && z <= opt.max_depth)) continue;
+      all.push_back({x, y});
+      if (in_interior(m, x, y, opt.interior_margin)) inner.push_back({x, y});
+    }
+  const std::vector<pixel>& c = (opt.prefer_interior && inner.size() >= opt.k) ? inner : all;
+  auto pt = [&](const pixel& p) -> Eigen::Vector3f {
+    if (opt.spread == mask_sampling_options::space::pixel) return {float(p.x), float(p.y), 0.0f};
+    return K.unproject(Eigen::Vector2d(p.x, p.y), d(p.x, p.y)).cast<float>();
+  };
+  std::size_t start = 0;
+  double best = 1e300;
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const double dx = c[i].x - sx / double(nm), dy = c[i].y - sy / double(nm);
+    if (dx * dx + dy * dy < best) {
+      best = dx * dx + dy * dy;
+      start = i;
+    }
+  }
+  std::vector<std::size_t> picks{start};
+  while (picks.size() < opt.k) {
+    float bd = -1;
+    std::size_t arg = 0;
+    for (std::size_t i = 0; i < c.size(); ++i) {
+      if (std::find(picks.begin(), picks.end(), i) != picks.end()) continue;
+      float dm = std::numeric_limits<float>::infinity();
+      for (const std::size_t j : picks) {
+        const Eigen::Vector3f e = pt(c[i]) - pt(c[j]);
+        dm = std::min(dm, e.x() * e.x() + e.y() * e.y() + e.z() * e.z());
+      }
+      if (dm > bd) {
+        bd = dm;
+        arg = i;
+      }
+    }
+    picks.push_back(arg);
+  }
+  std::vector<pixel> out;
+  for (const std::size_t i : picks) out.push_back(c[i]);
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("mask sampling: equals the brute-force rule on the scene's objects, deterministic") {
+  const sim::scene s = sim::render(sim::scene_config::tabletop(128, 96));
+  image<std::uint8_t> m(128, 96);
+  for (std::uint8_t label = 1; label <= 4; ++label) {
+    for (std::size_t i = 0; i < m.storage().size(); ++i) m.storage()[i] = s.labels.storage()[i] == label;
+    for (const auto spread : {mask_sampling_options::space::pixel, mask_sampling_options::space::camera})
+      for (const bool interior : {true, false})
+        for (const std::size_t k : {std::size_t{1}, std::size_t{3}, std::size_t{5}}) {
+          const mask_sampling_options opt{.k = k, .prefer_interior = interior, .spread = spread};
+          auto a = sample_mask_points(s.depth_view_m(), label_mask<std::uint8_t>{s.labels.view(), label}, s.cam.intrinsics, opt);
+          REQUIRE(a);
+          CHECK(*a == reference(s.depth, m, s.cam.intrinsics, opt));
+          auto b = sample_mask_points(s.depth_view_m(), binary_mask{m.view()}, s.cam.intrinsics, opt);
+          REQUIRE(b);
+          CHECK(*a == *b);
+          const std::set<std::pair<int, int>> uniq = [&] {
+            std::set<std::pair<int, int>> u;
+            for (const auto& p : *a) u.insert({p.x, p.y});
+            return u;
+          }();
+          CHECK(uniq.size() == k);
+          std::size_t inner_valid = 0;
+          for (int y = 0; y < 96; ++y)
+            for (int x = 0; x < 128; ++x) inner_valid += m(x, y) && s.depth(x, y) > 0.0f && in_interior(m, x, y, 2);
+          for (const auto& p : *a) {
+            CHECK(m(p.x, p.y));
+            CHECK(s.depth(p.x, p.y) > 0.0f);
+            if (interior && inner_valid >= k) CHECK(in_interior(m, p.x, p.y, 2));
+          }
+        }
+  }
+}
+
+TEST_CASE("mask sampling: the spread is at least half the best possible (brute force over triples)") {
+  std::mt19937 rng(42);
+  for (int t = 0; t < 20; ++t) {
+    const int W = 12, H = 10;
+    image<float> d(W, H, 0.0f);
+    image<std::uint8_t> m(W, H, 0);
+    std::vector<pixel> valid;
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        m(x, y) = (rng() % 3) != 0;
+        d(x, y) = (rng() % 4) ? 1.0f + 0.01f * float(rng() % 50) : 0.0f;
+        if (m(x, y) && d(x, y) > 0) valid.push_back({x, y});
+      }
+    if (valid.size() < 3) continue;
+    const mask_sampling_options opt{.k = 3, .prefer_interior = false, .spread = mask_sampling_options::space::pixel};
+    auto r = sample_mask_points(depth_view<float>(d.view()), binary_mask{m.view()}, pinhole::create(10, 10, 6, 5, W, H).value(), opt);
+    REQUIRE(r);
+    auto d2 = [](const pixel& a, const pixel& b) { return std::hypot(double(a.x - b.x), double(a.y - b.y)); };
+    const double got = std::min({d2((*r)[0], (*r)[1]), d2((*r)[0], (*r)[2]), d2((*r)[1], (*r)[2])});
+    double best = 0;
+    for (std::size_t i = 0; i < valid.size(); ++i)
+      for (std::size_t j = i + 1; j < valid.size(); ++j)
+        for (std::size_t k = j + 1; k < valid.size(); ++k)
+          best = std::max(best, std::min({d2(valid[i], valid[j]), d2(valid[i], valid[k]), d2(valid[j], valid[k])}));
+    CHECK(got >= 0.5 * best - 1e-9);
+  }
+}
+
+TEST_CASE("mask sampling: interior preference and its fallback") {
+  image<float> d(20, 20, 1.0f);
+  image<std::uint8_t> m(20, 20, 0);
+  for (int y = 2; y < 18; ++y)
+    for (int x = 2; x < 18; ++x) m(x, y) = 1;
+  const pinhole K = pinhole::create(20, 20, 10, 10, 20, 20).value();
+  auto r = sample_mask_points(depth_view<float>(d.view()), binary_mask{m.view()}, K, {.k = 4, .spread = mask_sampling_options::space::pixel});
+  REQUIRE(r);
+  for (const auto& p : *r) {
+    CHECK(p.x >= 4);
+    CHECK(p.x <= 15);
+    CHECK(p.y >= 4);
+    CHECK(p.y <= 15);
+  }
+  // Start (9, 9): the lowest of the four pixels nearest the centroid (9.5, 9.5); the
+  // farthest interior pixel from it is the far interior corner.
+  CHECK((*r)[0] == pixel{9, 9});
+  CHECK((*r)[1] == pixel{15, 15});
+  // Without the preference the mask corners are reachable.
+  auto all = sample_mask_points(depth_view<float>(d.view()), binary_mask{m.view()}, K,
+                                {.k = 4, .prefer_interior = false, .spread = mask_sampling_options::space::pixel});
+  REQUIRE(all);
+  CHECK((*all)[1] == pixel{17, 17});
+  // Interior pixels without depth do not count: kill the interior's depth -> fallback to the edge ring.
+  for (int y = 4; y < 16; ++y)
+    for (int x = 4; x < 16; ++x) d(x, y) = 0.0f;
+  auto fb = sample_mask_points(depth_view<float>(d.view()), binary_mask{m.view()}, K, {.k = 3});
+  REQUIRE(fb);
+  for (const auto& p : *fb) CHECK(d(p.x, p.y) > 0.0f);
+  // A thin (3 px) mask has no interior at margin 2: falls back, still k points.
+  image<std::uint8_t> thin(20, 20, 0);
+  for (int x = 0; x < 20; ++x)
+    for (int y = 9; y < 12; ++y) thin(x, y) = 1;
+  const image<float> ones(20, 20, 1.0f);
+  auto t = sample_mask_points(depth_view<float>(ones.view()), binary_mask{thin.view()}, K, {.k = 3, .spread = mask_sampling_options::space::pixel});
+  REQUIRE(t);
+  CHECK(t->size() == 3);
+  CHECK((*t)[0] == pixel{9, 10});  // centroid (9.5, 10): ties (9, 10) / (10, 10) -> lowest index
+  CHECK((*t)[1].x == 19);          // 10 px away beats x = 0 at 9 px
+  CHECK((*t)[2].x == 0);
+}
+
+TEST_CASE("mask sampling: uint16 depth and a depth range") {
+  image<std::uint16_t> d(10, 10, 1000);
+  for (int x = 0; x < 5; ++x)
+    for (int y = 0; y < 10; ++y) d(x, y) = 3000;
+  const image<std::uint8_t> m(10, 10, 1);
+  const pinhole K = pinhole::create(10, 10, 5, 5, 10, 10).value();
+  auto r = sample_mask_points(depth_view<std::uint16_t>(d.view(), 1000.0f), binary_mask{m.view()}, K,
+                              {.k = 5, .max_depth = 2.0f});
+  REQUIRE(r);
+  for (const auto& p : *r) CHECK(p.x >= 5);
+}
+
+TEST_CASE("mask sampling: errors") {
+  const image<float> d(10, 8, 1.0f);
+  const pinhole K = pinhole::create(10, 10, 5, 4, 10, 8).value();
+  const image<std::uint8_t> m(10, 8, 1), wrong(10, 9, 1), none(10, 8, 0);
+  auto code = [](const auto& r) { return r.error().code; };
+  const depth_view<float> dv(d.view());
+  CHECK(code(sample_mask_points(dv, binary_mask{wrong.view()}, K)) == core_errc::shape_mismatch);
+  pinhole K2 = K;
+  K2.width = 11;
+  CHECK(code(sample_mask_points(dv, binary_mask{m.view()}, K2)) == core_errc::shape_mismatch);
+  CHECK(code(sample_mask_points(dv, binary_mask{none.view()}, K)) == core_errc::empty_input);
+  CHECK(code(sample_mask_points(dv, binary_mask{m.view()}, K, {.k = 0})) == core_errc::invalid_argument);
+  CHECK(code(sample_mask_points(dv, binary_mask{m.view()}, K, {.interior_margin = -1})) == core_errc::invalid_argument);
+  CHECK(code(sample_mask_points(dv, binary_mask{m.view()}, K, {.min_depth = 2, .max_depth = 1})) == core_errc::invalid_argument);
+  CHECK(code(sample_mask_points(dv, binary_mask{m.view()}, K, {.k = 81})) == core_errc::too_few_points);
+  CHECK(sample_mask_points(dv, binary_mask{m.view()}, K, {.k = 80}));
+  // Mask over invalid depth only.
+  image<float> holes(10, 8, 0.0f);
+  holes(3, 3) = 1.0f;
+  holes(4, 4) = std::numeric_limits<float>::quiet_NaN();
+  holes(5, 5) = -1.0f;
+  auto e = sample_mask_points(depth_view<float>(holes.view()), binary_mask{m.view()}, K, {.k = 3});
+  REQUIRE_FALSE(e);
+  CHECK(e.error().code == core_errc::too_few_points);
+  CHECK(e.error().message.find("80 pixels, 1 with valid depth; 3 needed") != std::string::npos);
+}
