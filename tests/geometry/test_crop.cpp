@@ -419,9 +419,14 @@ TEST_CASE("crop kernels: the portable and the vectorised paths agree") {
   b.resize(nb);
   CHECK(a == b);
 #ifdef GVLA_CROP_HAS_AVX2_PATH
-  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("popcnt")) {
+  if (detail::crop_cpu_path() >= 1) {
     std::vector<std::uint32_t> c(pts.size());
-    c.resize(detail::crop_packed_avx2(pts.front().data(), pts.size(), lo, hi, c.data()));
+    c.resize(detail::crop_packed_avx2<false>(pts.front().data(), pts.size(), lo, hi, c.data()));
+    CHECK(c == a);
+  }
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("bmi2") && __builtin_cpu_supports("popcnt")) {
+    std::vector<std::uint32_t> c(pts.size());
+    c.resize(detail::crop_packed_avx2<true>(pts.front().data(), pts.size(), lo, hi, c.data()));
     CHECK(c == a);
   }
 #endif

@@ -108,20 +108,20 @@ void range_for_each_point(const P& p, F&& f) {
 }
 
 #ifdef GVLA_CROP_HAS_AVX2_PATH
-/// @brief For each 8-bit mask, the lane numbers of its set bits packed as 3-bit fields
-/// (lowest set bit first), for the AVX2 compaction.
-[[nodiscard]] consteval std::array<std::uint32_t, 256> make_crop_lane_table() {
-  std::array<std::uint32_t, 256> t{};
+/// @brief For each 8-bit mask, the lane numbers of its set bits, one per byte (lowest set
+/// bit first), for the AVX2 compaction (2 KiB, read-only).
+[[nodiscard]] consteval std::array<std::uint64_t, 256> make_crop_lane_table() {
+  std::array<std::uint64_t, 256> t{};
   for (unsigned m = 0; m < 256; ++m) {
-    std::uint32_t packed = 0;
+    std::uint64_t packed = 0;
     unsigned k = 0;
     for (unsigned b = 0; b < 8; ++b)
-      if (m & (1u << b)) packed |= b << (3 * k++);
+      if (m & (1u << b)) packed |= std::uint64_t{b} << (8 * k++);
     t[m] = packed;
   }
   return t;
 }
-inline constexpr std::array<std::uint32_t, 256> crop_lane_table = make_crop_lane_table();
+inline constexpr std::array<std::uint64_t, 256> crop_lane_table = make_crop_lane_table();
 
 /// @brief Gathers bits 0, 3, 6, ..., 21 of `m` into bits 0..7 (3-D Morton compaction).
 [[nodiscard]] constexpr std::uint32_t crop_every_third_bit(std::uint32_t m) noexcept {
@@ -132,20 +132,21 @@ inline constexpr std::array<std::uint32_t, 256> crop_lane_table = make_crop_lane
   return m;
 }
 
-/// @brief AVX2 closed-box crop: 8 points (24 floats, three registers) per step, the
-/// inside lanes compacted with one permute and written with one unaligned store.
+/// @brief AVX2 closed-box crop: 8 points (24 floats, three registers) per step. The 24
+/// comparison bits are reduced to one bit per point (BMI2 `pext` when `Pext`, else a
+/// shift-and-mask compaction), and the inside lanes are compacted with one permute and
+/// written with one unaligned 8-lane store (branch-free).
 /// @pre `out` holds `end` entries (the store writes 8 lanes at `out + n`, `n <= i`).
-__attribute__((target("avx2,popcnt"))) inline std::size_t crop_packed_avx2(const float* xyz, std::size_t end,
-                                                                          const float* lo, const float* hi,
-                                                                          std::uint32_t* out) noexcept {
+template <bool Pext>
+__attribute__((target("avx2,bmi2,popcnt"))) std::size_t crop_packed_avx2(const float* xyz, std::size_t end,
+                                                                         const float* lo, const float* hi,
+                                                                         std::uint32_t* out) noexcept {
   const __m256 lo0 = _mm256_setr_ps(lo[0], lo[1], lo[2], lo[0], lo[1], lo[2], lo[0], lo[1]);
   const __m256 lo1 = _mm256_setr_ps(lo[2], lo[0], lo[1], lo[2], lo[0], lo[1], lo[2], lo[0]);
   const __m256 lo2 = _mm256_setr_ps(lo[1], lo[2], lo[0], lo[1], lo[2], lo[0], lo[1], lo[2]);
   const __m256 hi0 = _mm256_setr_ps(hi[0], hi[1], hi[2], hi[0], hi[1], hi[2], hi[0], hi[1]);
   const __m256 hi1 = _mm256_setr_ps(hi[2], hi[0], hi[1], hi[2], hi[0], hi[1], hi[2], hi[0]);
   const __m256 hi2 = _mm256_setr_ps(hi[1], hi[2], hi[0], hi[1], hi[2], hi[0], hi[1], hi[2]);
-  const __m256i shifts = _mm256_setr_epi32(0, 3, 6, 9, 12, 15, 18, 21);
-  const __m256i seven = _mm256_set1_epi32(7);
   const __m256i eight = _mm256_set1_epi32(8);
   __m256i base = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
   std::size_t n = 0, i = 0;
@@ -158,22 +159,39 @@ __attribute__((target("avx2,popcnt"))) inline std::size_t crop_packed_avx2(const
     const std::uint32_t m = static_cast<std::uint32_t>(_mm256_movemask_ps(ia)) |
                             (static_cast<std::uint32_t>(_mm256_movemask_ps(ib)) << 8) |
                             (static_cast<std::uint32_t>(_mm256_movemask_ps(ic)) << 16);
-    const std::uint32_t k = crop_every_third_bit(m & (m >> 1) & (m >> 2));
-    const __m256i lanes = _mm256_and_si256(
-        _mm256_srlv_epi32(_mm256_set1_epi32(static_cast<int>(crop_lane_table[k])), shifts), seven);
+    const std::uint32_t all3 = m & (m >> 1) & (m >> 2);  // bit 3j: point j inside on x, y and z
+    std::uint32_t k;
+    if constexpr (Pext)
+      k = _pext_u32(all3, 0x249249u);
+    else
+      k = crop_every_third_bit(all3);
+    const __m256i lanes = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(static_cast<long long>(crop_lane_table[k])));
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + n), _mm256_permutevar8x32_epi32(base, lanes));
     n += static_cast<std::size_t>(_mm_popcnt_u32(k));
     base = _mm256_add_epi32(base, eight);
   }
   return crop_packed_scalar(xyz, i, end, lo, hi, out, n);
 }
+
+/// @brief 0: portable path, 1: AVX2 with shift compaction, 2: AVX2 with BMI2 `pext`
+/// (not on AMD family 17h, Zen 1/2, whose `pext` is microcoded and slow).
+[[nodiscard]] inline int crop_cpu_path() noexcept {
+  // Both AVX2 variants are compiled for avx2 + bmi2 + popcnt, so all three are required.
+  if (!(__builtin_cpu_supports("avx2") && __builtin_cpu_supports("bmi2") && __builtin_cpu_supports("popcnt")))
+    return 0;
+  return __builtin_cpu_is("amdfam17h") ? 1 : 2;
+}
 #endif
 
-/// @brief Crop over packed xyz; picks the AVX2 path when the CPU has it.
+/// @brief Crop over packed xyz; picks the widest path the CPU runs well.
 [[nodiscard]] inline std::size_t crop_packed(const float* xyz, std::size_t n, const float* lo, const float* hi,
                                              std::uint32_t* out) noexcept {
 #ifdef GVLA_CROP_HAS_AVX2_PATH
-  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("popcnt")) return crop_packed_avx2(xyz, n, lo, hi, out);
+  switch (crop_cpu_path()) {
+    case 2: return crop_packed_avx2<true>(xyz, n, lo, hi, out);
+    case 1: return crop_packed_avx2<false>(xyz, n, lo, hi, out);
+    default: break;
+  }
 #endif
   return crop_packed_scalar(xyz, 0, n, lo, hi, out, 0);
 }

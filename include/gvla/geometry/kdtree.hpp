@@ -52,6 +52,7 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -60,6 +61,7 @@
 #include <optional>
 #include <span>
 #include <stdexcept>
+#include <type_traits>
 #include <vector>
 
 namespace gvla {
@@ -71,6 +73,7 @@ struct neighbor {
   float distance{0.0f};
   friend constexpr bool operator==(const neighbor&, const neighbor&) = default;
 };
+static_assert(sizeof(neighbor) == 8 && std::is_trivially_copyable_v<neighbor>, "neighbor is two packed 32-bit fields");
 
 namespace detail {
 
@@ -269,9 +272,7 @@ class kd_core {
     if (size() == 0 || !(r >= 0.0f) || !finite3(q)) return 0;
     kd_radius_set set(out, r * r);
     index_->findNeighbors(set, q, nanoflann::SearchParams(32, 0.0f, false));
-    if (sorted)
-      std::sort(out.begin(), out.end(),
-                [](const neighbor& a, const neighbor& b) { return kd_less(a.distance, a.index, b.distance, b.index); });
+    if (sorted) sort_hits(out);
     finalise(out.data(), out.size());
     return out.size();
   }
@@ -286,6 +287,19 @@ class kd_core {
  private:
   [[nodiscard]] static bool finite3(const float* p) noexcept {
     return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]);
+  }
+
+  /// @brief Sorts by (d², index). On little-endian targets a hit is the 64-bit key
+  /// (d² bits << 32 | index): d² >= +0 is never NaN here, so its bits order like its value.
+  static void sort_hits(std::vector<neighbor>& v) {
+    if constexpr (std::endian::native == std::endian::little) {
+      std::sort(v.begin(), v.end(), [](const neighbor& a, const neighbor& b) {
+        return std::bit_cast<std::uint64_t>(a) < std::bit_cast<std::uint64_t>(b);
+      });
+    } else {
+      std::sort(v.begin(), v.end(),
+                [](const neighbor& a, const neighbor& b) { return kd_less(a.distance, a.index, b.distance, b.index); });
+    }
   }
 
   void finish(std::size_t leaf_size) {
