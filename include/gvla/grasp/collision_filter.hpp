@@ -117,7 +117,7 @@ struct filter_settings {
   std::size_t min_points{1};         ///< scene points inside one gripper part for it to collide (>= 1)
   std::size_t min_object_points{1};  ///< object points between the fingers for a non-empty grasp; 0 disables
   invalid_candidate_policy on_invalid{invalid_candidate_policy::fail};
-  double cell_m{0.0};                ///< grid cell edge, metres; 0 = automatic (the finger width, >= 5 mm)
+  double cell_m{0.0};                ///< grid cell edge, metres; 0 = automatic (2 cm, or the finger width when larger)
   occlusion_settings occlusion{};    ///< the occluded-space test (off by default)
 
   /// @brief `grasp_errc::invalid_settings` unless `min_points >= 1`, `cell_m` finite and >= 0,
@@ -171,20 +171,38 @@ class point_grid {
   /// @pre `cell_m > 0` and finite.
   template <point_cloud_like C>
   [[nodiscard]] static point_grid build(const C& cloud, double cell_m) {
+    return build(cloud, cell_m, Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-std::numeric_limits<double>::infinity()),
+                                                    Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity())));
+  }
+
+  /// @brief As above, keeping only the finite points inside the closed box `keep_world`
+  /// (e.g. the union of the boxes that will be queried): points outside can never be
+  /// visited by a query inside it. `skipped()` counts the non-finite points only;
+  /// `clipped()` the finite points outside `keep_world`.
+  template <point_cloud_like C>
+  [[nodiscard]] static point_grid build(const C& cloud, double cell_m, const Eigen::AlignedBox3d& keep_world) {
     point_grid g;
     const std::size_t n = traits::size(cloud);
     Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
     Eigen::Vector3d hi = -lo;
-    std::size_t finite = 0;
+    std::size_t finite = 0, kept = 0;
+    auto keep = [&](const Eigen::Vector3f& p) {
+      const Eigen::Vector3d q = p.cast<double>();
+      return (q.array() >= keep_world.min().array()).all() && (q.array() <= keep_world.max().array()).all();
+    };
     for (std::size_t i = 0; i < n; ++i) {
       const Eigen::Vector3f p = traits::point(cloud, i);
       if (!p.allFinite()) continue;
       ++finite;
+      if (!keep(p)) continue;
+      ++kept;
       lo = lo.cwiseMin(p.cast<double>());
       hi = hi.cwiseMax(p.cast<double>());
     }
     g.skipped_ = n - finite;
-    if (finite == 0) return g;
+    g.clipped_ = finite - kept;
+    if (kept == 0) return g;
+    finite = kept;
     const double max_cells = 8.0 * static_cast<double>(finite) + 4096.0;
     double s = cell_m;
     const Eigen::Vector3d ext = hi - lo;
@@ -205,7 +223,7 @@ class point_grid {
     std::size_t k = 0;
     for (std::size_t i = 0; i < n; ++i) {
       const Eigen::Vector3f p = traits::point(cloud, i);
-      if (!p.allFinite()) continue;
+      if (!p.allFinite() || !keep(p)) continue;
       const std::uint32_t c = static_cast<std::uint32_t>(g.cell_index(p.cast<double>()));
       cell_of[k++] = c;
       ++g.start_[c + 1];
@@ -216,7 +234,7 @@ class point_grid {
     k = 0;
     for (std::size_t i = 0; i < n; ++i) {
       const Eigen::Vector3f p = traits::point(cloud, i);
-      if (!p.allFinite()) continue;
+      if (!p.allFinite() || !keep(p)) continue;
       g.points_[fill[cell_of[k++]]++] = p;
     }
     return g;
@@ -226,6 +244,8 @@ class point_grid {
   [[nodiscard]] bool empty() const noexcept { return points_.empty(); }
   /// @brief Number of non-finite points left out at build.
   [[nodiscard]] std::size_t skipped() const noexcept { return skipped_; }
+  /// @brief Number of finite points left out because they were outside the keep box.
+  [[nodiscard]] std::size_t clipped() const noexcept { return clipped_; }
   /// @brief The cell edge actually used, metres.
   [[nodiscard]] double cell_m() const noexcept { return cell_; }
   /// @brief The stored points, bucketed by cell.
@@ -247,40 +267,46 @@ class point_grid {
     Eigen::Vector3d H;
     for (int i = 0; i < 3; ++i) H[i] = half_m[i] + hs * R_world_box.col(i).lpNorm<1>() + 1e-9 + 1e-9 * cell_;
     const Eigen::Vector3d ext = R_world_box.cwiseAbs() * H;  // world AABB half extents of the grown box
-    auto cell_lo = [&](int a, double v) { return std::max(0, static_cast<int>(std::floor((v - origin_[a]) * inv_))); };
-    auto cell_hi = [&](int a, double v, int n) {
-      const double f = std::floor((v - origin_[a]) * inv_);
-      return f < 0.0 ? -1 : static_cast<int>(std::min(f, static_cast<double>(n - 1)));
-    };
+    // Cell indices are clamped in double before the conversion (a far-away box is no UB).
+    auto to_index = [](double f, int hi) { return static_cast<int>(std::clamp(f, -1.0, static_cast<double>(hi))); };
+    auto cell_lo = [&](int a, double v) { return std::max(0, to_index(std::floor((v - origin_[a]) * inv_), 1 << 30)); };
+    auto cell_hi = [&](int a, double v, int n) { return to_index(std::floor((v - origin_[a]) * inv_), n - 1); };
     const int x0 = cell_lo(0, centre_world.x() - ext.x()), x1 = cell_hi(0, centre_world.x() + ext.x(), nx_);
     const int y0 = cell_lo(1, centre_world.y() - ext.y()), y1 = cell_hi(1, centre_world.y() + ext.y(), ny_);
     if (x0 > x1 || y0 > y1) return false;
-    const double z_all_lo = centre_world.z() - ext.z(), z_all_hi = centre_world.z() + ext.z();
+    const double z_all_lo = -ext.z(), z_all_hi = ext.z();
+    // Per box axis i, the cell centres m of a column satisfy |a_i . (m - c)| <= H_i for
+    // m_z - c_z in [px_i dx + py_i dy - hz_i, px_i dx + py_i dy + hz_i] (a_iz != 0), or
+    // |a_ix dx + a_iy dy| <= H_i (a_iz ~ 0, a test on the column only).
+    double px[3], py[3], hz[3];
+    bool vertical[3];
+    for (int i = 0; i < 3; ++i) {
+      const double az = R_world_box(2, i);
+      vertical[i] = std::abs(az) < 1e-12;
+      if (vertical[i]) continue;
+      const double r = 1.0 / az;
+      px[i] = -R_world_box(0, i) * r;
+      py[i] = -R_world_box(1, i) * r;
+      hz[i] = std::abs(H[i] * r);
+    }
     for (int ix = x0; ix <= x1; ++ix) {
       const double dx = origin_.x() + (ix + 0.5) * cell_ - centre_world.x();
       for (int iy = y0; iy <= y1; ++iy) {
         const double dy = origin_.y() + (iy + 0.5) * cell_ - centre_world.y();
-        // z range of cell centres m with |a_i . (m - c)| <= H_i for every axis i.
-        double zlo = z_all_lo - centre_world.z(), zhi = z_all_hi - centre_world.z();
+        double zlo = z_all_lo, zhi = z_all_hi;
         bool skip = false;
-        for (int i = 0; i < 3 && !skip; ++i) {
-          const double ax = R_world_box(0, i), ay = R_world_box(1, i), az = R_world_box(2, i);
-          const double k = ax * dx + ay * dy;
-          if (std::abs(az) < 1e-12) {
-            if (std::abs(k) > H[i]) skip = true;
+        for (int i = 0; i < 3; ++i) {
+          if (vertical[i]) {
+            if (std::abs(R_world_box(0, i) * dx + R_world_box(1, i) * dy) > H[i]) skip = true;
             continue;
           }
-          double a = (-H[i] - k) / az, b = (H[i] - k) / az;
-          if (a > b) std::swap(a, b);
-          zlo = std::max(zlo, a);
-          zhi = std::min(zhi, b);
-          if (zlo > zhi) skip = true;
+          const double mid = px[i] * dx + py[i] * dy;
+          zlo = std::max(zlo, mid - hz[i]);
+          zhi = std::min(zhi, mid + hz[i]);
         }
-        if (skip) continue;
-        const int z0 = std::max(0, static_cast<int>(std::ceil((centre_world.z() + zlo - origin_.z()) * inv_ - 0.5)));
-        const double fz1 = std::floor((centre_world.z() + zhi - origin_.z()) * inv_ - 0.5);
-        if (fz1 < 0.0) continue;
-        const int z1 = static_cast<int>(std::min(fz1, static_cast<double>(nz_ - 1)));
+        if (skip || zlo > zhi) continue;
+        const int z0 = std::max(0, to_index(std::ceil((centre_world.z() + zlo - origin_.z()) * inv_ - 0.5), 1 << 30));
+        const int z1 = to_index(std::floor((centre_world.z() + zhi - origin_.z()) * inv_ - 0.5), nz_ - 1);
         if (z0 > z1) continue;
         const std::size_t base = (static_cast<std::size_t>(ix) * static_cast<std::size_t>(ny_) +
                                   static_cast<std::size_t>(iy)) * static_cast<std::size_t>(nz_);
@@ -308,6 +334,7 @@ class point_grid {
   std::vector<std::uint32_t> start_;
   std::vector<Eigen::Vector3f> points_;
   std::size_t skipped_{0};
+  std::size_t clipped_{0};
 };
 
 namespace detail {
@@ -417,16 +444,33 @@ struct grasp_filter {
     if (auto ok = settings.validate(); !ok) return forward_error(ok.error());
     if (candidates.size() > std::numeric_limits<std::uint32_t>::max())
       return make_error(grasp_errc::invalid_settings, "too many candidates");
-    const double cell = settings.cell_m > 0.0 ? settings.cell_m : std::max(0.005, gripper.finger_width_m);
-    const point_grid scene = point_grid::build(scene_world, cell);
-    if (scene.empty()) return make_error(grasp_errc::empty_scene, "the scene cloud has no finite point");
+    const double cell = settings.cell_m > 0.0 ? settings.cell_m : std::max(0.02, gripper.finger_width_m);
+    // Only points inside the union of every valid candidate's boxes can be inside one, so the
+    // grids hold just those (the union is grown by 1 mm; membership is decided exactly later).
+    Eigen::AlignedBox3d reach, reach_object;
+    for (const grasp_candidate& c : candidates) {
+      if (!validate_candidate(c, gripper.max_opening_m)) continue;
+      const Eigen::Matrix3d A = c.T_world_grasp.linear().cwiseAbs();
+      auto grow = [&](Eigen::AlignedBox3d& box, const gripper_box& b) {
+        const Eigen::Vector3d centre = c.T_world_grasp * b.centre_grasp;
+        const Eigen::Vector3d ext = A * b.half_extents_m + Eigen::Vector3d::Constant(1e-3);
+        box.extend(centre - ext);
+        box.extend(centre + ext);
+      };
+      for (const gripper_box& b : gripper.boxes(c.width_m)) grow(reach, b);
+      grow(reach_object, gripper.closing_region(c.width_m));
+    }
+    const point_grid scene = point_grid::build(scene_world, cell, reach);
+    if (scene.skipped() == traits::size(scene_world))
+      return make_error(grasp_errc::empty_scene, "the scene cloud has no finite point");
     const bool check_empty = settings.min_object_points > 0;
     point_grid object;
     std::size_t object_skipped = 0;
     if (check_empty) {
-      object = point_grid::build(object_world, cell);
+      object = point_grid::build(object_world, cell, reach_object);
       object_skipped = object.skipped();
-      if (object.empty()) return make_error(grasp_errc::empty_object, "the object cloud has no finite point");
+      if (object_skipped == traits::size(object_world))
+        return make_error(grasp_errc::empty_object, "the object cloud has no finite point");
     } else {
       const std::size_t m = traits::size(object_world);
       for (std::size_t i = 0; i < m; ++i) object_skipped += traits::point(object_world, i).allFinite() ? 0 : 1;
@@ -486,16 +530,29 @@ struct grasp_filter {
       });
       if (stop) return rejection_reason::finger;
     }
-    for (std::size_t b = 2; b < parts.size(); ++b) {
-      const gripper_box& box = parts[b];
-      const gripper_part want = box.part;
-      std::size_t n = 0;
-      const bool stop = scene.visit_box(R, pg.tcp + R * box.centre_grasp, box.half_extents_m, [&](const Eigen::Vector3f& p) {
+    // Palm and corridor share their x / y extents: one query over their union, counted per part.
+    if (parts.size() > 2) {
+      const gripper_box& palm = parts[2];
+      Eigen::Vector3d centre = palm.centre_grasp, half = palm.half_extents_m;
+      if (parts.size() > 3) {
+        const gripper_box& cor = parts[3];
+        const double z_hi = palm.centre_grasp.z() + palm.half_extents_m.z();
+        const double z_lo = cor.centre_grasp.z() - cor.half_extents_m.z();
+        centre.z() = 0.5 * (z_hi + z_lo);
+        half.z() = 0.5 * (z_hi - z_lo);
+        half.y() = std::max(palm.half_extents_m.y(), cor.half_extents_m.y());
+      }
+      std::size_t np = 0, nc = 0;
+      const bool stop = scene.visit_box(R, pg.tcp + R * centre, half, [&](const Eigen::Vector3f& p) {
         const Eigen::Vector3d q = pg.to_grasp(p);
-        if (pg.lim.classify(q.x(), q.y(), q.z()) == want) return ++n >= m;
-        return false;
+        switch (pg.lim.classify(q.x(), q.y(), q.z())) {
+          case gripper_part::palm: return ++np >= m;
+          case gripper_part::corridor: ++nc; return false;
+          default: return false;
+        }
       });
-      if (stop) return want == gripper_part::palm ? rejection_reason::palm : rejection_reason::corridor;
+      if (stop) return rejection_reason::palm;
+      if (nc >= m) return rejection_reason::corridor;
     }
     if (check_empty) {
       const gripper_box r = gripper.closing_region(c.width_m);

@@ -1,0 +1,167 @@
+// SPDX-License-Identifier: Apache-2.0
+// W6 of BENCHMARKS.md: 1000 parallel-jaw grasp candidates vs 20k scene points (fingers +
+// palm + approach corridor boxes, collide if any point inside). The grid filter (grid build
+// included) is measured next to the exact brute force over all points, in the same run, and
+// its answer is checked to equal the brute force for every candidate.
+#include "gvla/grasp/collision_filter.hpp"
+#include "gvla/sim/synthetic_scene.hpp"
+
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <ctime>
+#include <cmath>
+#include <cstdio>
+#include <random>
+#include <vector>
+
+namespace {
+
+using cloud = std::vector<Eigen::Vector3f>;
+
+struct w6_data {
+  cloud scene, object;
+  std::vector<gvla::grasp_candidate> candidates;
+};
+
+// The benchmark scene, back-projected (world frame), subsampled to 20k points; the target
+// box's points are the object; candidates are sampled around the target box.
+const w6_data& data() {
+  static const w6_data d = [] {
+    w6_data out;
+    const gvla::sim::scene s = gvla::sim::render(gvla::sim::scene_config::benchmark(640, 480, 42));
+    cloud all;
+    std::vector<std::uint8_t> labels;
+    for (int v = 0; v < s.depth.height(); ++v)
+      for (int u = 0; u < s.depth.width(); ++u) {
+        const float z = s.depth(u, v);
+        if (!(z > 0.0f)) continue;
+        all.push_back((s.cam.T_world_camera * s.cam.intrinsics.unproject({double(u), double(v)}, z)).cast<float>());
+        labels.push_back(s.labels(u, v));
+      }
+    std::vector<std::size_t> idx(all.size());
+    for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = i;
+    std::mt19937 rng{42};
+    std::shuffle(idx.begin(), idx.end(), rng);
+    idx.resize(20000);
+    std::sort(idx.begin(), idx.end());  // keep the row-major order of the subsample
+    for (const std::size_t i : idx) {
+      out.scene.push_back(all[i]);
+      if (labels[i] == 1) out.object.push_back(all[i]);
+    }
+    std::uniform_real_distribution<double> uni(-1.0, 1.0), uw(0.0, 0.08);
+    const Eigen::Vector3d c = s.object_centre(0);
+    const Eigen::Vector3d half = s.config.objects[0].size / 2.0;
+    while (out.candidates.size() < 1000) {
+      const Eigen::Vector3d local(uni(rng) * (half.x() + 0.05), uni(rng) * (half.y() + 0.05),
+                                  uni(rng) * (half.z() + 0.05));
+      Eigen::Vector3d approach(uni(rng), uni(rng), -std::abs(uni(rng)) - 0.2);
+      approach.normalize();
+      const Eigen::Vector3d closing = Eigen::AngleAxisd(uni(rng) * 3.14159, approach) * approach.unitOrthogonal();
+      gvla::grasp_candidate g;
+      g.T_world_grasp.linear().col(0) = closing;
+      g.T_world_grasp.linear().col(1) = approach.cross(closing);
+      g.T_world_grasp.linear().col(2) = approach;
+      g.T_world_grasp.translation() = c + s.T_world_object(0).linear() * local;
+      g.width_m = uw(rng);
+      g.score = 0.5;
+      out.candidates.push_back(g);
+    }
+    return out;
+  }();
+  return d;
+}
+
+gvla::parallel_jaw_gripper gripper(bool corridor) {
+  gvla::parallel_jaw_gripper g;  // W6: finger width 0.01, length 0.06, palm 0.01, corridor 0.03, h 0.02
+  if (!corridor) g.corridor_length_m = 0.0;
+  return g;
+}
+
+std::vector<gvla::rejection_reason> brute_force(const w6_data& d, const gvla::parallel_jaw_gripper& g) {
+  std::vector<gvla::rejection_reason> r(d.candidates.size());
+  for (std::size_t i = 0; i < d.candidates.size(); ++i)
+    r[i] = gvla::brute_force_reason(d.candidates[i], d.scene, d.object, g, 1, 0);
+  return r;
+}
+
+gvla::result<gvla::filter_result> grid_filter(const w6_data& d, const gvla::parallel_jaw_gripper& g, double cell) {
+  gvla::grasp_filter<> f;
+  f.gripper = g;
+  f.settings.min_object_points = 0;  // W6: collision only
+  f.settings.cell_m = cell;
+  return f.filter(std::span<const gvla::grasp_candidate>(d.candidates), d.scene, d.object);
+}
+
+// Thread CPU seconds per call (the machine is shared: wall time would measure the neighbours).
+double cpu_now() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+double seconds_of(auto&& fn, int reps) {
+  const double t0 = cpu_now();
+  for (int i = 0; i < reps; ++i) fn();
+  return (cpu_now() - t0) / reps;
+}
+
+void BM_W6_brute_force(benchmark::State& state) {
+  const w6_data& d = data();
+  const auto g = gripper(state.range(0) != 0);
+  std::size_t colliding = 0;
+  for (auto _ : state) {
+    auto r = brute_force(d, g);
+    benchmark::DoNotOptimize(r.data());
+    colliding = static_cast<std::size_t>(std::count_if(r.begin(), r.end(), [](auto x) { return x != gvla::rejection_reason::none; }));
+  }
+  state.counters["colliding"] = static_cast<double>(colliding);
+  state.counters["points"] = static_cast<double>(d.scene.size());
+  state.counters["candidates"] = static_cast<double>(d.candidates.size());
+}
+
+// Arg 0: corridor (0/1); arg 1: grid cell in 0.1 mm units (0 = automatic).
+void BM_W6_grid(benchmark::State& state) {
+  const w6_data& d = data();
+  const auto g = gripper(state.range(0) != 0);
+  const double cell = static_cast<double>(state.range(1)) * 1e-4;
+  // Exactness: the same reason as brute force for every candidate.
+  const auto want = brute_force(d, g);
+  auto got = grid_filter(d, g, cell);
+  if (!got || got->reasons != want) {
+    state.SkipWithError("grid filter differs from brute force");
+    return;
+  }
+  for (auto _ : state) {
+    auto r = grid_filter(d, g, cell);  // grid build included
+    benchmark::DoNotOptimize(r->reasons.data());
+  }
+  // The ratio to brute force measured in this run (brute force timed right here).
+  const double t_brute = seconds_of([&] { benchmark::DoNotOptimize(brute_force(d, g).data()); }, 3);
+  const double t_grid = seconds_of([&] { benchmark::DoNotOptimize(grid_filter(d, g, cell)->reasons.data()); }, 20);
+  state.counters["speedup_vs_brute"] = t_brute / t_grid;
+  state.counters["exact"] = 1.0;
+  state.counters["colliding"] = static_cast<double>(got->counts.rejected());
+}
+
+void BM_W6_grid_build(benchmark::State& state) {
+  const w6_data& d = data();
+  for (auto _ : state) {
+    auto grid = gvla::point_grid::build(d.scene, 0.01);
+    benchmark::DoNotOptimize(grid.points().data());
+  }
+}
+
+}  // namespace
+
+BENCHMARK(BM_W6_brute_force)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_W6_grid)
+    ->Args({1, 0})
+    ->Args({1, 50})
+    ->Args({1, 150})
+    ->Args({1, 200})
+    ->Args({1, 300})
+    ->Args({0, 0})
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_W6_grid_build)->Unit(benchmark::kMicrosecond);
+
+BENCHMARK_MAIN();
