@@ -1,0 +1,150 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "gvla/grasp/occlusion.hpp"
+#include "gvla/grasp/collision_filter.hpp"
+
+#include "grasp/grasp_test_util.hpp"
+
+#include <doctest/doctest.h>
+
+#include <cstdint>
+#include <vector>
+
+using namespace gvla;
+
+namespace {
+
+// Camera at the world origin looking along +z (T_world_camera = identity), a flat wall at 1 m.
+struct wall {
+  camera cam;
+  image<float> depth;
+  wall(float d = 1.0f) : depth(64, 48, d) {
+    cam.intrinsics = pinhole::create(57.6, 57.6, 31.5, 23.5, 64, 48).value();
+  }
+};
+
+// Approach +z (away from the camera), closing +x; TCP at z = tcp_z on the optical axis.
+grasp_candidate into_wall(double tcp_z, double width = 0.04) {
+  return test::make_candidate(Eigen::Matrix3d::Identity(), Eigen::Vector3d(0, 0, tcp_z), width);
+}
+
+}  // namespace
+
+TEST_CASE("occluded samples: hand-computed counts for a gripper pushed 5 cm into a wall") {
+  const wall w;
+  const parallel_jaw_gripper g;  // spacing 5 mm: finger 2 x 4 x 12, palm 12 x 4 x 2, corridor 12 x 4 x 6 cells
+  const occlusion_settings s;    // margin 1 cm
+  const occlusion_count n = count_occluded(into_wall(1.05), g, depth_view<float>(w.depth.view()), w.cam, s);
+  // Finger sample z = 0.9925 + 0.005 k (k = 0..11); occluded when z > 1.01: k = 4..11, 8 of 12 layers.
+  CHECK(n.samples == 2 * 96 + 96 + 288);
+  CHECK(n.occluded == 2 * 2 * 4 * 8);
+  CHECK(n.unobserved == 0);
+  CHECK(n.outside == 0);
+  CHECK(n.fraction() == doctest::Approx(128.0 / 576.0));
+
+  // In front of the wall: nothing occluded.
+  CHECK(count_occluded(into_wall(0.99), g, depth_view<float>(w.depth.view()), w.cam, s).occluded == 0);
+
+  // uint16 millimetres give the same counts.
+  image<std::uint16_t> mm(64, 48, 1000);
+  const occlusion_count n16 = count_occluded(into_wall(1.05), g, depth_view<std::uint16_t>(mm.view(), 1000.0f), w.cam, s);
+  CHECK(n16.occluded == n.occluded);
+  CHECK(n16.samples == n.samples);
+}
+
+TEST_CASE("unobserved and outside samples are counted apart") {
+  wall w(0.0f);  // no valid depth anywhere
+  const parallel_jaw_gripper g;
+  const occlusion_settings s;
+  const occlusion_count n = count_occluded(into_wall(1.05), g, depth_view<float>(w.depth.view()), w.cam, s);
+  CHECK(n.unobserved == n.samples);
+  CHECK(n.occluded == 0);
+  // Behind the camera.
+  const wall w2;
+  const occlusion_count b = count_occluded(into_wall(-0.5), g, depth_view<float>(w2.depth.view()), w2.cam, s);
+  CHECK(b.outside == b.samples);
+  // Far off to the side: off the image.
+  grasp_candidate side = into_wall(1.05);
+  side.T_world_grasp.translation().x() = 5.0;
+  CHECK(count_occluded(side, g, depth_view<float>(w2.depth.view()), w2.cam, s).outside == b.samples);
+}
+
+TEST_CASE("filter policies: off, count_only, reject_above_fraction") {
+  const wall w;
+  const std::vector<grasp_candidate> cs{into_wall(1.05), into_wall(0.99)};
+  const std::vector<Eigen::Vector3f> scene{Eigen::Vector3f(1.0f, 1.0f, 0.3f)};  // touches nothing
+  const std::vector<Eigen::Vector3f> object{Eigen::Vector3f(0, 0, 1.02f), Eigen::Vector3f(0, 0, 0.96f)};
+  const depth_view<float> d(w.depth.view());
+  grasp_filter<> f;
+  f.settings.occlusion.policy = occlusion_policy::count_only;
+  auto r = f.filter(std::span<const grasp_candidate>(cs), scene, object, d, w.cam);
+  REQUIRE(r);
+  CHECK(r->counts.accepted == 2);
+  REQUIRE(r->occlusion.size() == 2);
+  CHECK(r->occlusion[0].occluded == 128);
+  CHECK(r->occlusion[1].occluded == 0);
+
+  f.settings.occlusion.policy = occlusion_policy::reject_above_fraction;
+  f.settings.occlusion.max_fraction = 0.2;
+  r = f.filter(std::span<const grasp_candidate>(cs), scene, object, d, w.cam);
+  REQUIRE(r);
+  CHECK(r->reasons[0] == rejection_reason::occluded);
+  CHECK(r->reasons[1] == rejection_reason::none);
+  CHECK(r->counts.occluded == 1);
+
+  f.settings.occlusion.max_fraction = 0.25;
+  r = f.filter(std::span<const grasp_candidate>(cs), scene, object, d, w.cam);
+  REQUIRE(r);
+  CHECK(r->counts.accepted == 2);
+
+  f.settings.occlusion.policy = occlusion_policy::off;
+  r = f.filter(std::span<const grasp_candidate>(cs), scene, object, d, w.cam);
+  REQUIRE(r);
+  CHECK(r->occlusion.empty());
+
+  // Depth of another size than the intrinsics.
+  image<float> small(32, 24, 1.0f);
+  CHECK(f.filter(std::span<const grasp_candidate>(cs), scene, object, depth_view<float>(small.view()), w.cam)
+            .error()
+            .code == grasp_errc::size_mismatch);
+}
+
+TEST_CASE("fingers sunk below the visible top face of the rendered box are occluded; a grasp above it is not") {
+  // A box seen from above-front: a top-down grasp whose fingers reach down the far side
+  // passes behind the visible top face; the same grasp lifted above the box does not.
+  const sim::scene s = sim::render(sim::scene_config::benchmark(320, 240, 5));
+  const Eigen::Vector3d top = s.object_centre(0) + Eigen::Vector3d(0, 0, s.config.objects[0].size.z() / 2.0);
+  Eigen::Matrix3d R;  // approach -z, closing along the box yaw
+  const Eigen::Vector3d closing = s.T_world_object(0).linear().col(1);
+  R.col(0) = closing;
+  R.col(2) = Eigen::Vector3d(0, 0, -1);
+  R.col(1) = R.col(2).cross(R.col(0));
+  const occlusion_settings os;
+  const parallel_jaw_gripper g;
+  const auto inside = test::make_candidate(R, top - Eigen::Vector3d(0, 0, 0.06), 0.05);
+  const auto above = test::make_candidate(R, top + Eigen::Vector3d(0, 0, 0.02), 0.05);
+  const occlusion_count a = count_occluded(inside, g, s.depth_view_m(), s.cam, os);
+  const occlusion_count b = count_occluded(above, g, s.depth_view_m(), s.cam, os);
+  CHECK(a.occluded > 100);  // most of the 2 x 96 finger samples (all but the top centimetre, the margin)
+  CHECK(a.occluded <= 192);
+  CHECK(b.occluded == 0);
+}
+
+TEST_CASE("occlusion settings validation") {
+  auto code = [](occlusion_settings s) { return s.validate().error().code; };
+  occlusion_settings s;
+  CHECK(s.validate());
+  s.margin_m = -0.001;
+  CHECK(code(s) == grasp_errc::invalid_settings);
+  s = {};
+  s.max_fraction = 1.5;
+  CHECK(code(s) == grasp_errc::invalid_settings);
+  s = {};
+  s.max_fraction = std::nan("");
+  CHECK(code(s) == grasp_errc::invalid_settings);
+  s = {};
+  s.sample_spacing_m = 0.0;
+  CHECK(code(s) == grasp_errc::invalid_settings);
+  s = {};
+  s.max_samples_per_axis = 0;
+  CHECK(code(s) == grasp_errc::invalid_settings);
+}
