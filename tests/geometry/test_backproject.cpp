@@ -456,3 +456,24 @@ TEST_CASE("backproject: the baseline and the AVX2 kernels give identical output"
     }
   }
 }
+
+TEST_CASE("backproject: the baseline masked kernel equals the dispatched one") {
+  const sim::scene s = sim::render(sim::scene_config::benchmark(133, 97, 4));
+  image<std::uint8_t> bin(133, 97);
+  std::mt19937 rng(42);
+  for (auto& b : bin.storage()) b = (rng() % 4 == 0) ? 0 : static_cast<std::uint8_t>(rng() % 3);
+  const auto plan = detail::make_lift_plan(s.depth_view_m(), s.cam, {}).value();
+  auto run = [&](const auto& m) {
+    using M = std::decay_t<decltype(m)>;
+    std::vector<Eigen::Vector3f> xyz(133 * 97);
+    std::vector<std::uint32_t> pix(133 * 97);
+    const auto r = detail::lift_masked_default<float, M, false, true>(plan, s.depth.view(), m, xyz.front().data(), pix.data(), xyz.size());
+    pix.resize(r.written);
+    xyz.resize(r.written);
+    auto want = backproject(s.depth_view_m(), m, s.cam).value();
+    CHECK(pix == want.pixel_index);
+    CHECK(xyz == want.xyz);
+  };
+  run(binary_mask{bin.view()});
+  for (std::uint8_t l = 0; l <= 4; ++l) run(label_mask<std::uint8_t>{s.labels.view(), l});
+}

@@ -101,3 +101,29 @@ TEST_CASE("fps: bad inputs") {
   pts[3].y() = std::numeric_limits<float>::infinity();
   CHECK(farthest_point_sampling(pts, 2).error().code == core_errc::invalid_argument);
 }
+
+TEST_CASE("fps: the baseline pass equals the dispatched pass") {
+  std::mt19937 rng(42);
+  std::uniform_int_distribution<int> u(-3, 3);  // many exact ties
+  detail::fps_state a;
+  for (int i = 0; i < 1003; ++i) {
+    a.x.push_back(float(u(rng)));
+    a.y.push_back(float(u(rng)));
+    a.z.push_back(float(u(rng)));
+  }
+  a.dist.assign(a.x.size(), std::numeric_limits<float>::infinity());
+  detail::fps_state b = a;
+  std::size_t qa = 17, qb = 17;
+  for (int k = 0; k < 12; ++k) {
+    a.dist[qa] = -1.0f;
+    b.dist[qb] = -1.0f;
+    qa = detail::fps_pass_default(a, qa);
+#if GVLA_DETAIL_X86_DISPATCH
+    qb = detail::fps_pass(b, qb, detail::cpu_has_avx2());
+#else
+    qb = detail::fps_pass(b, qb, false);
+#endif
+    CHECK(qa == qb);
+    CHECK(a.dist == b.dist);
+  }
+}

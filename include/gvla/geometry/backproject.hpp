@@ -540,6 +540,24 @@ template <class M>
   return end;
 }
 
+#if GVLA_DETAIL_X86_DISPATCH
+/// @brief `next_state` with 32 bytes per step (same result).
+template <class M>
+[[nodiscard, gnu::target("avx2")]] inline int next_state_avx2(const std::uint8_t* row, int x, int end, bool want,
+                                                              std::uint64_t pattern) noexcept {
+  constexpr bool binary = std::is_same_v<M, binary_mask>;
+  const __m256i ref = _mm256_set1_epi8(static_cast<char>(binary ? 0 : (pattern & 0xFFu)));
+  for (; x + 32 <= end; x += 32) {
+    const __m256i v = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(row + x));
+    const auto eq = static_cast<std::uint32_t>(_mm256_movemask_epi8(_mm256_cmpeq_epi8(v, ref)));
+    const std::uint32_t set = binary ? ~eq : eq;
+    const std::uint32_t hit = want ? set : ~set;
+    if (hit != 0) return x + std::countr_zero(hit);
+  }
+  return next_state<M>(row, x, end, want, pattern);
+}
+#endif
+
 template <class DepthT, class M, bool World, bool WithPixel, bool Avx2>
 [[gnu::always_inline]] inline lift_outcome lift_masked_body(const lift_plan& p, const image_view<DepthT>& img,
                                                             const M& mask, float* out, std::uint32_t* pix,
@@ -557,9 +575,19 @@ template <class DepthT, class M, bool World, bool WithPixel, bool Avx2>
         const int end = p.x0 + p.nx;
         int x = p.x0;
         while (x < end) {
-          const int b = next_state<M>(mrow, x, end, true, pattern);
-          if (b >= end) break;
-          const int e = next_state<M>(mrow, b, end, false, pattern);
+          int b = 0, e = 0;
+#if GVLA_DETAIL_X86_DISPATCH
+          if constexpr (Avx2) {
+            b = next_state_avx2<M>(mrow, x, end, true, pattern);
+            if (b >= end) break;
+            e = next_state_avx2<M>(mrow, b, end, false, pattern);
+          } else
+#endif
+          {
+            b = next_state<M>(mrow, x, end, true, pattern);
+            if (b >= end) break;
+            e = next_state<M>(mrow, b, end, false, pattern);
+          }
           if (!lift_span_any<DepthT, World, WithPixel, Avx2>(p, rc, drow + b, e - b, 1, b,
                                                        pix_row + static_cast<std::uint32_t>(b), out, pix, cap, n))
             return {n, true};
