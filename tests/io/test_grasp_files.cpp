@@ -195,7 +195,8 @@ TEST_CASE("GraspNet NPY: bad files are errors with specific codes") {
   const std::string needle = "False";
   auto it = std::search(fo.begin(), fo.end(), needle.begin(), needle.end());
   REQUIRE(it != fo.end());
-  std::copy(std::string("True ").begin(), std::string("True ").end(), it);
+  const std::string replacement = "True ";
+  std::copy(replacement.begin(), replacement.end(), it);
   CHECK(code(fo) == gvla::core_errc::bad_format);
   // Not a .npy at all.
   const std::string csv = kRow1;
