@@ -31,10 +31,12 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <optional>
 #include <string>
 #include <string_view>
 #include <system_error>
+#include <type_traits>
 #include <vector>
 
 namespace gvla {
@@ -233,18 +235,70 @@ struct tag_match {
 /// @brief First tag `name` at or after `from` and before `to`.
 [[nodiscard]] constexpr std::optional<tag_match> find_tag(std::string_view text, std::size_t from, std::size_t to,
                                                           std::string_view name, bool closing) noexcept {
-  for (std::size_t p = from; p < to; ++p) {
-    const char c = text[p];
-    if (c != '<' && c != '\xE2') continue;
-    if (auto t = tag_at(text, p, name, closing); t && t->pos + t->len <= to) return t;
+  if (std::is_constant_evaluated()) {
+    for (std::size_t p = from; p < to; ++p) {
+      const char c = text[p];
+      if (c != '<' && c != '\xE2') continue;
+      if (auto t = tag_at(text, p, name, closing); t && t->pos + t->len <= to) return t;
+    }
+    return std::nullopt;
   }
-  return std::nullopt;
+  // The same search, skipping to the candidate bytes with memchr.
+  if (from >= to) return std::nullopt;
+  const char* base = text.data();
+  auto next = [&](char ch, std::size_t at) -> std::size_t {
+    if (at >= to) return to;
+    const void* q = std::memchr(base + at, ch, to - at);
+    return q ? static_cast<std::size_t>(static_cast<const char*>(q) - base) : to;
+  };
+  std::size_t lt = next('<', from), e2 = next('\xE2', from);
+  while (true) {
+    const std::size_t p = lt < e2 ? lt : e2;
+    if (p >= to) return std::nullopt;
+    if (auto t = tag_at(text, p, name, closing); t && t->pos + t->len <= to) return t;
+    if (p == lt) lt = next('<', p + 1);
+    else e2 = next('\xE2', p + 1);
+  }
 }
 
 /// @brief Last tag `name` that starts in [from, to) and ends by `to`.
 [[nodiscard]] constexpr std::optional<tag_match> rfind_tag(std::string_view text, std::size_t from, std::size_t to,
                                                            std::string_view name, bool closing) noexcept {
+#if defined(__GLIBC__) && defined(_GNU_SOURCE)
+  if (!std::is_constant_evaluated()) {
+    // The same search, skipping to the candidate bytes with memrchr.
+    if (from >= to) return std::nullopt;
+    const char* base = text.data();
+    auto prev = [&](char ch, std::size_t below) -> std::size_t {  // last `ch` in [from, below), or `to`
+      if (below <= from) return to;
+      const void* q = ::memrchr(base + from, ch, below - from);
+      return q ? static_cast<std::size_t>(static_cast<const char*>(q) - base) : to;
+    };
+    std::size_t lt = prev('<', to), e2 = prev('\xE2', to);
+    while (true) {
+      std::size_t p = to;
+      if (lt != to && (e2 == to || lt > e2)) p = lt;
+      else if (e2 != to) p = e2;
+      if (p == to) return std::nullopt;
+      if (auto t = tag_at(text, p, name, closing); t && t->pos + t->len <= to) return t;
+      if (p == lt) lt = prev('<', p);
+      else e2 = prev('\xE2', p);
+    }
+  }
+#endif
   for (std::size_t p = to; p > from;) {
+    if (!std::is_constant_evaluated()) {
+      // Skip 8-byte words holding neither '<' nor 0xE2 (the same search, word at a time).
+      while (p - from >= 8) {
+        std::uint64_t w = 0;
+        std::memcpy(&w, text.data() + p - 8, 8);
+        constexpr std::uint64_t ones = 0x0101010101010101ull, highs = 0x8080808080808080ull;
+        const std::uint64_t a = w ^ (ones * 0x3Cu), b = w ^ (ones * 0xE2u);
+        if ((((a - ones) & ~a) | ((b - ones) & ~b)) & highs) break;
+        p -= 8;
+      }
+      if (p <= from) break;
+    }
     --p;
     const char c = text[p];
     if (c != '<' && c != '\xE2') continue;
