@@ -119,7 +119,6 @@ enum class planning_errc : std::uint8_t {
   truncated_answer,           ///< planner: the completion hit the token limit (finish reason "length")
   invalid_answer,             ///< planner: the last attempt's answer did not parse
   invalid_path,               ///< planner: the last attempt's path did not validate
-  bad_json,                   ///< JSON path / ASM answer: not the documented JSON shape
 };
 
 [[nodiscard]] constexpr const char* category_name(planning_errc) noexcept { return "gvla.planning"; }
@@ -141,7 +140,6 @@ enum class planning_errc : std::uint8_t {
     case planning_errc::truncated_answer: return "answer truncated";
     case planning_errc::invalid_answer: return "answer did not parse";
     case planning_errc::invalid_path: return "path did not validate";
-    case planning_errc::bad_json: return "bad JSON answer";
   }
   return "unknown planning error";
 }

@@ -43,10 +43,14 @@
 #include "gvla/text/answer.hpp"
 
 #include <array>
+#include <charconv>
+#include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <string_view>
+#include <system_error>
 #include <vector>
 
 namespace gvla {
@@ -225,6 +229,103 @@ inline std::size_t eat_commas(text_scanner& sc) {
   return path_step::act(*a, tag);
 }
 
+/// @brief The canonical-form fast path over the body: ASCII punctuation and spaces,
+/// numbers `-?[0-9]+.[0-9]+`, exactly named `<action>` tags. Returns false (and leaves
+/// `steps` unspecified) on anything else, so the tolerant path re-parses from the start;
+/// on success the result is exactly what the tolerant path gives (same `from_chars`,
+/// no warnings).
+[[nodiscard]] inline bool parse_canonical_body(std::string_view text, std::size_t b, std::size_t e, unit_path& steps,
+                                               std::size_t max_items) {
+  const char* s = text.data();
+  std::size_t p = b;
+  auto skip = [&] {
+    while (p < e && (s[p] == ' ' || s[p] == '\n' || s[p] == '\r' || s[p] == '\t')) ++p;
+  };
+  skip();
+  if (p >= e || s[p] != '[') return false;
+  ++p;
+  skip();
+  if (p < e && s[p] == ']') return false;  // empty: the tolerant path reports it
+  steps.clear();
+  steps.reserve(32);
+  while (true) {
+    skip();
+    if (p >= e) return false;
+    if (steps.size() >= max_items) return false;
+    if (s[p] == '(') {
+      const std::size_t open = p;
+      ++p;
+      std::array<double, 3> v{};
+      for (int k = 0; k < 3; ++k) {
+        skip();
+        const std::size_t nb = p;
+        if (p < e && s[p] == '-') ++p;
+        const std::size_t ib = p;
+        while (p < e && s[p] >= '0' && s[p] <= '9') ++p;
+        if (p == ib || p >= e || s[p] != '.') return false;
+        ++p;
+        const std::size_t fb = p;
+        while (p < e && s[p] >= '0' && s[p] <= '9') ++p;
+        if (p == fb || p - nb > text_scanner::max_number_chars) return false;
+        if (p < e && (s[p] == 'e' || s[p] == 'E' || s[p] == '.')) return false;
+        double& x = v[static_cast<std::size_t>(k)];
+        const std::size_t digits = (fb - 1 - ib) + (p - fb);
+        if (digits <= 15) {
+          // Exact fast path (Clinger): m < 10^15 < 2^53 and 10^f are exact doubles, and one
+          // IEEE division is correctly rounded, so m / 10^f equals what from_chars gives.
+          static constexpr double pow10[] = {1e0, 1e1, 1e2,  1e3,  1e4,  1e5,  1e6,  1e7,
+                                             1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15};
+          std::uint64_t m = 0;
+          for (std::size_t q = ib; q < fb - 1; ++q) m = m * 10 + static_cast<std::uint64_t>(s[q] - '0');
+          for (std::size_t q = fb; q < p; ++q) m = m * 10 + static_cast<std::uint64_t>(s[q] - '0');
+          x = static_cast<double>(m) / pow10[p - fb];
+          if (nb != ib) x = -x;
+        } else {
+          const auto r = std::from_chars(s + nb, s + p, x, std::chars_format::general);
+          if (r.ec != std::errc() || r.ptr != s + p || !std::isfinite(x)) return false;
+        }
+        skip();
+        if (k < 2) {
+          if (p >= e || s[p] != ',') return false;
+          ++p;
+        }
+      }
+      if (p >= e || s[p] != ')') return false;
+      ++p;
+      steps.push_back(path_step::point({v[0], v[1], v[2]}, open));
+    } else if (s[p] == '<') {
+      const std::size_t tag = p;
+      const std::string_view rest = text.substr(p, e - p);
+      if (rest.substr(0, vocabulary::action_open.size()) != vocabulary::action_open) return false;
+      const std::string_view after = rest.substr(vocabulary::action_open.size());
+      bool hit = false;
+      for (std::size_t a = 0; a < vocabulary::action_names.size() && !hit; ++a) {
+        const std::string_view n = vocabulary::action_names[a];
+        if (after.substr(0, n.size()) == n && after.substr(n.size(), vocabulary::action_close.size()) == vocabulary::action_close) {
+          steps.push_back(path_step::act(static_cast<gripper_action>(a), tag));
+          p += vocabulary::action_open.size() + n.size() + vocabulary::action_close.size();
+          hit = true;
+        }
+      }
+      if (!hit) return false;
+    } else {
+      return false;
+    }
+    skip();
+    if (p >= e) return false;
+    if (s[p] == ',') {
+      ++p;
+      skip();
+      if (p < e && (s[p] == ',' || s[p] == ']')) return false;  // double / trailing comma: tolerant path
+      continue;
+    }
+    if (s[p] != ']') return false;
+    ++p;
+    skip();
+    return p == e;
+  }
+}
+
 }  // namespace detail
 
 /// @brief Parses a 3DAgent answer (see the file doc for the syntax, warnings and errors).
@@ -237,6 +338,14 @@ inline std::size_t eat_commas(text_scanner& sc) {
   auto block = locate_answer(text, out.warnings, settings.limits);
   if (!block) return forward_error(block.error());
   out.block = *block;
+  if (detail::parse_canonical_body(text, block->begin, block->end, out.steps, settings.limits.max_items)) {
+    if (settings.strict && !out.warnings.empty())
+      return make_error(parse_errc::unexpected_character,
+                        "strict: " + std::string(to_string(out.warnings.front().kind)) + ": " + out.warnings.front().message,
+                        out.warnings.front().offset);
+    return out;
+  }
+  out.steps.clear();
   const std::size_t cap = settings.limits.max_warnings;
   text_scanner sc(text, block->begin, block->end, out.warnings, cap);
   sc.skip_space();
