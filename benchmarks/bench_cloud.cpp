@@ -88,7 +88,25 @@ void BM_W4_crop_gvla(benchmark::State& state) {
 }
 BENCHMARK(BM_W4_crop_gvla);
 
-// The portable (non-AVX2) branch-free path, for information.
+#if defined(__SSE2__)
+// The SSE2 path (x86-64 CPUs without AVX2 + BMI2), for information.
+void BM_W4_crop_sse2(benchmark::State& state) {
+  const cloud_data& d = data();
+  std::vector<std::uint32_t> out(d.xyz.size());
+  const float lo[3] = {d.target_box.min().x(), d.target_box.min().y(), d.target_box.min().z()};
+  const float hi[3] = {d.target_box.max().x(), d.target_box.max().y(), d.target_box.max().z()};
+  std::size_t n = 0;
+  for (auto _ : state) {
+    n = gvla::detail::crop_packed_sse2(d.xyz.front().data(), d.xyz.size(), lo, hi, out.data());
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  if (n != d.kept) state.SkipWithError("wrong crop count");
+}
+BENCHMARK(BM_W4_crop_sse2);
+#endif
+
+// The portable (non-SIMD) branch-free path, for information.
 void BM_W4_crop_portable(benchmark::State& state) {
   const cloud_data& d = data();
   std::vector<std::uint32_t> out(d.xyz.size());
@@ -280,7 +298,8 @@ class ratio_reporter : public benchmark::ConsoleReporter {
   void Finalize() override {
     ConsoleReporter::Finalize();
     const std::pair<const char*, const char*> pairs[] = {
-        {"BM_W4_crop_gvla", "BM_W4_limit_stream"},   {"BM_W4_crop_portable", "BM_W4_limit_stream"},
+        {"BM_W4_crop_gvla", "BM_W4_limit_stream"},   {"BM_W4_crop_sse2", "BM_W4_limit_stream"},
+        {"BM_W4_crop_portable", "BM_W4_limit_stream"},
         {"BM_W4_crop_naive", "BM_W4_limit_stream"},  {"BM_W5_build_gvla", "BM_W5_build_raw"},
         {"BM_W5_radius_gvla", "BM_W5_radius_raw"}, {"BM_W5_knn_gvla", "BM_W5_knn_raw"},
     };

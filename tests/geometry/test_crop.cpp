@@ -418,6 +418,13 @@ TEST_CASE("crop kernels: the portable and the vectorised paths agree") {
   a.resize(na);
   b.resize(nb);
   CHECK(a == b);
+#if defined(__SSE2__)
+  {
+    std::vector<std::uint32_t> c(pts.size());
+    c.resize(detail::crop_packed_sse2(pts.front().data(), pts.size(), lo, hi, c.data()));
+    CHECK(c == a);
+  }
+#endif
 #ifdef GVLA_CROP_HAS_AVX2_PATH
   if (detail::crop_cpu_path() >= 1) {
     std::vector<std::uint32_t> c(pts.size());

@@ -10,6 +10,7 @@
 #include <limits>
 #include <random>
 #include <stdexcept>
+#include <thread>
 #include <vector>
 
 using namespace gvla;
@@ -269,9 +270,11 @@ TEST_CASE("kdtree: degenerate queries give no results, never UB") {
     CHECK_FALSE(tree.nearest(bad).has_value());
     CHECK_FALSE(tree.any_within(bad, inf_f));
   }
-  // r = +inf: everything, sorted.
+  // r = +inf (or r * r overflowing float): everything, sorted.
   CHECK(tree.radius(q, inf_f, hits) == pts.size());
   CHECK(hits == brute_all(pts, q));
+  CHECK(tree.radius(q, 1e20f, hits) == pts.size());
+  CHECK(tree.any_within(q, 1e20f));
 }
 
 TEST_CASE("kdtree: programmer errors throw std::invalid_argument") {
@@ -311,4 +314,27 @@ TEST_CASE("kdtree: every point of a packed cloud finds itself at distance 0") {
   REQUIRE(nn0.has_value());
   CHECK(nn0->index == 17);
   CHECK(nn0->distance == 0.0f);
+}
+
+TEST_CASE("kdtree: spans of points, and concurrent const queries agree with serial ones") {
+  std::mt19937 rng{42};
+  const auto pts = random_cloud(5000, rng);
+  const auto queries = random_cloud(400, rng);
+  const std::span<const Eigen::Vector3f> view(pts);
+  const kdtree tree(view);
+  std::vector<std::vector<neighbor>> serial;
+  for (const auto& q : queries) serial.push_back(tree.knn(q, 8));
+  CHECK(serial[3] == brute_knn(pts, queries[3], 8));
+  std::vector<std::vector<neighbor>> par(queries.size());
+  auto work = [&](std::size_t begin) {
+    std::vector<neighbor> hits;
+    for (std::size_t i = begin; i < queries.size(); i += 2) {
+      par[i] = tree.knn(queries[i], 8);
+      tree.radius(queries[i], 0.05f, hits);
+    }
+  };
+  std::thread t0(work, 0), t1(work, 1);
+  t0.join();
+  t1.join();
+  CHECK(par == serial);
 }

@@ -51,6 +51,8 @@
 #if (defined(__x86_64__) || defined(__i386__)) && (defined(__GNUC__) || defined(__clang__))
 #include <immintrin.h>
 #define GVLA_CROP_HAS_AVX2_PATH 1
+#elif defined(__SSE2__)
+#include <emmintrin.h>
 #endif
 
 namespace gvla {
@@ -106,6 +108,37 @@ void range_for_each_point(const P& p, F&& f) {
   }
   return n;
 }
+
+#if defined(__SSE2__)
+/// @brief SSE2 closed-box crop (the x86-64 baseline): 4 points (12 floats, three registers)
+/// per step, one bit per point from the comparison masks, branch-free scalar emission.
+[[nodiscard]] inline std::size_t crop_packed_sse2(const float* xyz, std::size_t end, const float* lo,
+                                                  const float* hi, std::uint32_t* out) noexcept {
+  const __m128 lo0 = _mm_setr_ps(lo[0], lo[1], lo[2], lo[0]), hi0 = _mm_setr_ps(hi[0], hi[1], hi[2], hi[0]);
+  const __m128 lo1 = _mm_setr_ps(lo[1], lo[2], lo[0], lo[1]), hi1 = _mm_setr_ps(hi[1], hi[2], hi[0], hi[1]);
+  const __m128 lo2 = _mm_setr_ps(lo[2], lo[0], lo[1], lo[2]), hi2 = _mm_setr_ps(hi[2], hi[0], hi[1], hi[2]);
+  std::size_t n = 0, i = 0;
+  for (; i + 4 <= end; i += 4) {
+    const float* p = xyz + 3 * i;
+    const __m128 a = _mm_loadu_ps(p), b = _mm_loadu_ps(p + 4), c = _mm_loadu_ps(p + 8);
+    // cmpge/cmple are false for NaN, so NaN coordinates are outside.
+    const unsigned m = static_cast<unsigned>(_mm_movemask_ps(_mm_and_ps(_mm_cmpge_ps(a, lo0), _mm_cmple_ps(a, hi0)))) |
+                       (static_cast<unsigned>(_mm_movemask_ps(_mm_and_ps(_mm_cmpge_ps(b, lo1), _mm_cmple_ps(b, hi1)))) << 4) |
+                       (static_cast<unsigned>(_mm_movemask_ps(_mm_and_ps(_mm_cmpge_ps(c, lo2), _mm_cmple_ps(c, hi2)))) << 8);
+    const unsigned k = m & (m >> 1) & (m >> 2);  // bit 3j: point j inside
+    const auto idx = static_cast<std::uint32_t>(i);
+    out[n] = idx;
+    n += k & 1u;
+    out[n] = idx + 1;
+    n += (k >> 3) & 1u;
+    out[n] = idx + 2;
+    n += (k >> 6) & 1u;
+    out[n] = idx + 3;
+    n += (k >> 9) & 1u;
+  }
+  return crop_packed_scalar(xyz, i, end, lo, hi, out, n);
+}
+#endif
 
 #ifdef GVLA_CROP_HAS_AVX2_PATH
 /// @brief For each 8-bit mask, the lane numbers of its set bits, one per byte (lowest set
@@ -183,7 +216,8 @@ __attribute__((target("avx2,bmi2,popcnt"))) std::size_t crop_packed_avx2(const f
 }
 #endif
 
-/// @brief Crop over packed xyz; picks the widest path the CPU runs well.
+/// @brief Crop over packed xyz; picks the widest path the CPU runs well (AVX2 chosen at run
+/// time, else SSE2 on x86, else the portable loop).
 [[nodiscard]] inline std::size_t crop_packed(const float* xyz, std::size_t n, const float* lo, const float* hi,
                                              std::uint32_t* out) noexcept {
 #ifdef GVLA_CROP_HAS_AVX2_PATH
@@ -193,7 +227,11 @@ __attribute__((target("avx2,bmi2,popcnt"))) std::size_t crop_packed_avx2(const f
     default: break;
   }
 #endif
+#if defined(__SSE2__)
+  return crop_packed_sse2(xyz, n, lo, hi, out);
+#else
   return crop_packed_scalar(xyz, 0, n, lo, hi, out, 0);
+#endif
 }
 
 }  // namespace detail
@@ -339,7 +377,9 @@ template <class Points>
 /// @brief The object's oriented 3D range by principal component analysis: the box axes are
 /// the eigenvectors of the covariance of the finite points (x = largest variance, z =
 /// smallest, right-handed, signs fixed so the largest entry of x and y is positive); the box
-/// is the tightest box along those axes, grown by `margin` metres on every side.
+/// is the tightest box along those axes, grown by `margin` metres on every side (plus a pad
+/// of a few float ulps of the coordinates' magnitude, so that `crop_indices(p, box)` with the
+/// float test keeps every finite point of `p` even at a zero margin).
 /// @param p the object's points (see `object_range`), metres; the box is in their frame.
 /// @return the box; `core_errc::empty_input` when no point is finite,
 /// `core_errc::invalid_argument` for a negative or non-finite margin. A single point gives
@@ -371,7 +411,8 @@ template <class Points>
 /// @brief The object's oriented 3D range about a known up axis (e.g. world z for objects
 /// standing on a table): the box's z axis is `up`, its x and y axes span the minimum-area
 /// rectangle enclosing the points projected on the plane normal to `up` (rotating calipers
-/// over their convex hull), x along the longer side; grown by `margin` metres on every side.
+/// over their convex hull), x along the longer side; grown by `margin` metres on every side
+/// (plus the same rounding pad as the PCA overload).
 /// @param up the up direction in the points' frame (any length > 0; normalised).
 /// @return the box; `core_errc::empty_input` when no point is finite,
 /// `core_errc::invalid_argument` for a bad margin or an `up` that is zero or not finite.
