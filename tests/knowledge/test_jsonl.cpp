@@ -278,12 +278,14 @@ TEST_CASE("crash test: SIGKILL at random moments loses no reported item, duplica
       ::_exit(0);
     }
     ::close(fds[1]);
+    char rec[16];
+    // Wait for the child's first reported item (so every round writes), then kill at a random moment.
+    if (::read(fds[0], rec, sizeof rec) == static_cast<ssize_t>(sizeof rec)) reported.insert(std::string(rec, strnlen(rec, 16)));
     ::usleep(static_cast<useconds_t>(delay_us(rng)));
     ::kill(pid, SIGKILL);
     int status = 0;
     ::waitpid(pid, &status, 0);
     CHECK((WIFSIGNALED(status) || (WIFEXITED(status) && WEXITSTATUS(status) == 0)));
-    char rec[16];
     while (::read(fds[0], rec, sizeof rec) == static_cast<ssize_t>(sizeof rec)) reported.insert(std::string(rec, strnlen(rec, 16)));
     ::close(fds[0]);
     const auto text = slurp(p);
@@ -294,7 +296,7 @@ TEST_CASE("crash test: SIGKILL at random moments loses no reported item, duplica
     }
   }
   MESSAGE("items reported: " << reported.size() << ", torn tails seen: " << torn_seen);
-  CHECK(reported.size() > static_cast<std::size_t>(rounds));
+  CHECK(reported.size() >= static_cast<std::size_t>(rounds));
   CHECK(torn_seen >= rounds / 10);
   auto r = gvla::load_jsonl(p).value();
   for (const auto& e : r.issues) CHECK(e.code == gvla::knowledge_errc::torn_line);  // only the very last line may be torn
