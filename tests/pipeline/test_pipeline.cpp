@@ -48,3 +48,179 @@ TEST_CASE("pipeline: end to end on the built-in scene") {
     if (wp.kind == waypoint_kind::open) released_on_mat = (wp.p_world.head<2>() - mat.head<2>()).norm() < 0.06;
   CHECK(released_on_mat);
 }
+
+namespace {
+
+/// A segmenter that fails like a model server would.
+struct failing_segmenter {
+  [[nodiscard]] result<std::vector<gvla::segment>> segment(image_view<rgb8>, std::string_view) const {
+    return make_error(backend_errc::unavailable, "segmentation server down");
+  }
+};
+
+/// The colour segmenter, but every segment is marked `other` (no target).
+struct no_target_segmenter {
+  color_segmenter inner;
+  [[nodiscard]] result<std::vector<gvla::segment>> segment(image_view<rgb8> rgb, std::string_view q) const {
+    auto s = inner.segment(rgb, q);
+    if (s)
+      for (auto& x : *s) x.role = object_role::other;
+    return s;
+  }
+};
+
+struct failing_retriever {
+  [[nodiscard]] result<std::vector<scored_item>> retrieve(std::string_view, std::size_t) const {
+    return make_error(knowledge_errc::dimension_mismatch, "index broken");
+  }
+  [[nodiscard]] result<add_report> add(knowledge_item) { return make_error(knowledge_errc::dimension_mismatch, "index broken"); }
+};
+
+struct empty_proposer {
+  static constexpr grasp_convention convention = grasp_convention::canonical;
+  [[nodiscard]] result<std::vector<grasp_candidate>> propose(const grasp_query&) const { return std::vector<grasp_candidate>{}; }
+};
+
+/// Records the observer events.
+struct recording_observer final : pipeline_observer {
+  std::vector<std::string> events;
+  void on_stage_start(stage s) override { events.push_back("start " + std::string(to_string(s))); }
+  void on_stage_finish(stage s, double seconds, const error* e) override {
+    CHECK(seconds >= 0.0);
+    events.push_back((e ? "fail " : "done ") + std::string(to_string(s)));
+  }
+};
+
+const char* const task = "pick up the green block and put it on the red mat";
+
+template <class P>
+pipeline_report run_on(P& p, const fixture& f) {
+  p.settings.workspace_world = f.scene.suggested_workspace();
+  return p.run(f.frame, task);
+}
+
+}  // namespace
+
+TEST_CASE("pipeline: a failing stage at each position reports that stage") {
+  fixture f;
+  SUBCASE("validate") {
+    default_pipeline p;
+    rgbd_frame<float> bad = f.frame;
+    bad.cam.intrinsics.width = 320;
+    const auto r = p.run(bad, task);
+    REQUIRE(r.failed_stage == std::optional<stage>(stage::validate));
+    CHECK(r.failure->code == core_errc::shape_mismatch);
+  }
+  SUBCASE("perceive") {
+    pipeline<failing_segmenter, no_refiner, template_llm, no_knowledge, antipodal_proposer> p;
+    const auto r = run_on(p, f);
+    REQUIRE(r.failed_stage == std::optional<stage>(stage::perceive));
+    CHECK(r.failure->code == backend_errc::unavailable);
+  }
+  SUBCASE("lift") {
+    pipeline<no_target_segmenter, no_refiner, template_llm, no_knowledge, antipodal_proposer> p;
+    const auto r = run_on(p, f);
+    REQUIRE(r.failed_stage == std::optional<stage>(stage::lift));
+    CHECK(r.failure->code == pipeline_errc::no_target);
+  }
+  SUBCASE("retrieve") {
+    pipeline<color_segmenter, no_refiner, template_llm, failing_retriever, antipodal_proposer> p;
+    const auto r = run_on(p, f);
+    REQUIRE(r.failed_stage == std::optional<stage>(stage::retrieve));
+    CHECK(r.failure->code == knowledge_errc::dimension_mismatch);
+    CHECK(r.perception.objects.size() == 2);  // what came before is kept
+  }
+  SUBCASE("plan") {
+    pipeline<color_segmenter, no_refiner, scripted_llm, no_knowledge, antipodal_proposer> p;
+    p.llm.then_error(backend_errc::unavailable, "no server");
+    const auto r = run_on(p, f);
+    REQUIRE(r.failed_stage == std::optional<stage>(stage::plan));
+    CHECK(r.failure->code == backend_errc::unavailable);
+    CHECK(r.grasp.selection.has_value());  // the grasp branch still ran
+  }
+  SUBCASE("grasp") {
+    pipeline<color_segmenter, no_refiner, template_llm, no_knowledge, empty_proposer> p;
+    const auto r = run_on(p, f);
+    REQUIRE(r.failed_stage == std::optional<stage>(stage::grasp));
+    CHECK(r.failure->code == grasp_errc::no_candidates);
+    CHECK(r.plan.path.has_value());  // the plan branch still ran
+  }
+  SUBCASE("grasp and plan both fail: plan first, grasp in other_failures") {
+    pipeline<color_segmenter, no_refiner, scripted_llm, no_knowledge, empty_proposer> p;
+    p.llm.then_error(backend_errc::timeout);
+    const auto r = run_on(p, f);
+    REQUIRE(r.failed_stage == std::optional<stage>(stage::plan));
+    REQUIRE(r.other_failures.size() == 1);
+    CHECK(r.other_failures[0].first == stage::grasp);
+  }
+  SUBCASE("assemble") {
+    pipeline<color_segmenter, no_refiner, scripted_llm, no_knowledge, antipodal_proposer> p;
+    // Valid for the validator (open between the grasps) but two grasp poses cannot be assembled.
+    p.llm.then_text("<ans>[(0.40, 0.52, 0.20), (0.40, 0.52, 0.10), <action>Grasp</action>, (0.4, 0.5, 0.3), "
+                    "<action>Open Gripper</action>, (0.6, 0.6, 0.1), <action>Grasp</action>]</ans>");
+    const auto r = run_on(p, f);
+    INFO((r.failure ? r.failure->what() : std::string()));
+    REQUIRE(r.failed_stage == std::optional<stage>(stage::assemble));
+    CHECK(r.failure->code == trajectory_errc::bad_path);
+  }
+  SUBCASE("learn") {
+    pipeline<color_segmenter, no_refiner, scripted_llm, knowledge_bank<>, antipodal_proposer> p;
+    template_llm t;
+    p.settings.workspace_world = f.scene.suggested_workspace();
+    // Plan with the template planner's answer, then a judge answer that cannot be parsed.
+    const auto msgs = build_agent_prompt(default_pipeline{}.perceive(f.frame, task)->objects, *p.settings.workspace_world, task, "");
+    p.llm.then_text(t.complete(*msgs, {})->text).then_text("I am not sure what happened.");
+    const auto r = p.run_and_learn(f.frame, task);
+    REQUIRE(r.failed_stage == std::optional<stage>(stage::learn));
+    CHECK(r.failure->code == knowledge_errc::judge_unparseable);
+    CHECK(r.trajectory_world.has_value());
+    CHECK(p.knowledge.size() == 0);  // a judge that cannot be parsed adds nothing
+  }
+}
+
+TEST_CASE("pipeline: concurrent and sequential runs agree; the observer sees every stage in order") {
+  fixture f;
+  default_pipeline seq;
+  default_pipeline par;
+  par.settings.concurrent_branches = true;
+  recording_observer obs;
+  seq.settings.workspace_world = par.settings.workspace_world = f.scene.suggested_workspace();
+  const auto a = seq.run(f.frame, task, &obs);
+  const auto b = par.run(f.frame, task);
+  REQUIRE(a.ok());
+  REQUIRE(b.ok());
+  REQUIRE(a.plan.path->path_unit.size() == b.plan.path->path_unit.size());
+  for (std::size_t i = 0; i < a.plan.path->path_unit.size(); ++i) CHECK(a.plan.path->path_unit[i].same_as(b.plan.path->path_unit[i]));
+  REQUIRE(a.grasp.candidates.size() == b.grasp.candidates.size());
+  CHECK(a.grasp.selection->index == b.grasp.selection->index);
+  CHECK(a.grasp.filter.reasons == b.grasp.filter.reasons);
+  REQUIRE(a.trajectory_world->waypoints.size() == b.trajectory_world->waypoints.size());
+  for (std::size_t i = 0; i < a.trajectory_world->waypoints.size(); ++i)
+    CHECK(a.trajectory_world->waypoints[i].p_world == b.trajectory_world->waypoints[i].p_world);
+  const std::vector<std::string> expected{"start validate", "done validate", "start perceive", "done perceive",
+                                          "start lift",     "done lift",     "start retrieve", "done retrieve",
+                                          "start plan",     "done plan",     "start grasp",    "done grasp",
+                                          "start assemble", "done assemble"};
+  CHECK(obs.events == expected);
+  CHECK(a.timings.size() == 7);
+  CHECK(a.seconds(stage::grasp) > 0.0);
+}
+
+TEST_CASE("pipeline: learning adds knowledge that the next plan's prompt carries") {
+  fixture f;
+  pipeline<color_segmenter, no_refiner, template_llm, knowledge_bank<>, antipodal_proposer> p;
+  p.settings.workspace_world = f.scene.suggested_workspace();
+  const auto first = p.run_and_learn(f.frame, task);
+  INFO((first.failure ? first.failure->what() : std::string()));
+  REQUIRE(first.ok());
+  REQUIRE(first.learned.has_value());
+  CHECK(first.learned->verdict.status == outcome::success);
+  CHECK(p.knowledge.size() == first.learned->items.size());
+  CHECK(!first.learned->items.empty());
+  const auto second = p.run(f.frame, task);
+  REQUIRE(second.ok());
+  CHECK(!second.knowledge.empty());
+  const auto& prompt = second.plan.attempts.at(0).prompt;
+  CHECK(prompt.at(0).role == chat_role::system);
+  CHECK(prompt.at(0).content.find(first.learned->items[0].title) != std::string::npos);
+}
