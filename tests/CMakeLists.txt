@@ -6,6 +6,16 @@ find_package(doctest REQUIRED)
 add_library(gvla_doctest_main OBJECT doctest_main.cpp)
 target_link_libraries(gvla_doctest_main PUBLIC doctest::doctest gvla_core gvla_warnings)
 
+# One precompiled header shared by every test executable (GVLA_TEST_PCH=OFF to disable).
+option(GVLA_TEST_PCH "Precompile the common test headers" ON)
+if(GVLA_TEST_PCH)
+  add_library(gvla_test_pch OBJECT test_pch.cpp)
+  target_link_libraries(gvla_test_pch PRIVATE doctest::doctest gvla_core gvla_warnings)
+  target_compile_definitions(gvla_test_pch PRIVATE GVLA_TEST_BINARY_DIR="${CMAKE_CURRENT_BINARY_DIR}"
+                                                   GVLA_TEST_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+  target_precompile_headers(gvla_test_pch PRIVATE test_pch.hpp)
+endif()
+
 # gvla_add_test_area(<area> [LIBS <targets>...])
 function(gvla_add_test_area area)
   cmake_parse_arguments(ARG "" "" "LIBS" ${ARGN})
@@ -18,6 +28,9 @@ function(gvla_add_test_area area)
   target_include_directories(test_${area} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(test_${area} PRIVATE GVLA_TEST_BINARY_DIR="${CMAKE_CURRENT_BINARY_DIR}"
                                                   GVLA_TEST_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+  if(GVLA_TEST_PCH)
+    target_precompile_headers(test_${area} REUSE_FROM gvla_test_pch)
+  endif()
   add_test(NAME ${area} COMMAND test_${area})
   set_tests_properties(${area} PROPERTIES TIMEOUT 900)
 endfunction()
@@ -77,3 +90,33 @@ add_test(NAME consumer.add_subdirectory
                  -DMODE=add_subdirectory -DCXX=${CMAKE_CXX_COMPILER} -DGENERATOR=${CMAKE_GENERATOR}
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
 set_tests_properties(consumer.find_package consumer.add_subdirectory PROPERTIES TIMEOUT 600)
+
+# CLI and example runs. tests/ is configured before examples/, so the guard is the
+# condition examples/CMakeLists.txt creates gvla_cli under (if(TARGET gvla_cli) is not
+# yet true here); the targets themselves are resolved at generate time.
+if(GVLA_BUILD_EXAMPLES AND TARGET gvla_io)
+  set(cli_out ${CMAKE_CURRENT_BINARY_DIR}/cli)
+  add_test(NAME cli.demo
+           COMMAND $<TARGET_FILE:gvla_cli> demo --width 320 --height 240 --json --out ${cli_out}/demo)
+  add_test(NAME cli.demo.text
+           COMMAND $<TARGET_FILE:gvla_cli> demo --width 320 --height 240 --out ${cli_out}/demo_text)
+  set_tests_properties(cli.demo.text PROPERTIES PASS_REGULAR_EXPRESSION "chosen #[0-9]+: TCP")
+  add_test(NAME cli.demo.episodes
+           COMMAND $<TARGET_FILE:gvla_cli> demo --episodes 4 --threads 2 --width 320 --height 240 --seed 7
+                   --out ${cli_out}/demo_episodes)
+  set_tests_properties(cli.demo.episodes PROPERTIES PASS_REGULAR_EXPRESSION "episodes: 4 .*successes: ")
+  add_test(NAME cli.demo.no_colour
+           COMMAND $<TARGET_FILE:gvla_cli> demo --width 320 --height 240 --no-files --task "pick up the block")
+  set_tests_properties(cli.demo.no_colour PROPERTIES PASS_REGULAR_EXPRESSION "\"category\":\"gvla.perception\"")
+  add_test(NAME cli.demo.usage COMMAND $<TARGET_FILE:gvla_cli> demo --episodes many)
+  set_tests_properties(cli.demo.usage PROPERTIES PASS_REGULAR_EXPRESSION "\"name\":\"usage\"")
+endif()
+if(GVLA_BUILD_EXAMPLES)
+  add_test(NAME example.custom_backend COMMAND $<TARGET_FILE:gvla_example_custom_backend>)
+  set_tests_properties(example.custom_backend PROPERTIES PASS_REGULAR_EXPRESSION "grasp .*closed")
+  add_test(NAME example.geometry COMMAND $<TARGET_FILE:gvla_example_geometry>)
+  set_tests_properties(example.geometry PROPERTIES PASS_REGULAR_EXPRESSION "kd-tree over [0-9]+ points")
+  if(TARGET gvla_http)
+    add_test(NAME example.http_llm.no_server COMMAND $<TARGET_FILE:gvla_example_http_llm>)
+  endif()
+endif()
