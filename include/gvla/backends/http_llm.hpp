@@ -33,12 +33,14 @@
 ///
 /// Thread-safety: `complete` is const and thread-safe (each call uses its own connection).
 
+#include "gvla/knowledge/concepts.hpp"
 #include "gvla/planning/concepts.hpp"
 
 #include <httplib.h>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -279,26 +281,32 @@ class openai_chat_client {
 static_assert(llm_backend<openai_chat_client>, "openai_chat_client must model gvla::llm_backend");
 
 /// @brief `/v1/embeddings` client: text -> L2-normalised float vector of `dimension()`.
+/// Models `gvla::embedder`, so it can back a `knowledge_bank`.
 ///
-/// The dimension is fixed by the first successful answer (or preset with
-/// `expected_dimension`); an answer of another length is `backend_errc::bad_response`.
-/// Thread-safe after the dimension is known; set `expected_dimension` when several threads
-/// may make the first call.
+/// The dimension is preset with `expected_dimension` (required by `knowledge_bank`, which
+/// asks for it before any call) or fixed by the first successful answer; an answer of
+/// another length is `backend_errc::bad_response`. `embed` is const and thread-safe.
 class openai_embedder {
  public:
   openai_embedder() = default;
   explicit openai_embedder(http_client_settings settings, std::size_t expected_dimension = 0)
       : settings(std::move(settings)), dimension_(expected_dimension) {}
+  openai_embedder(const openai_embedder& o) : settings(o.settings), dimension_(o.dimension_.load()) {}
+  openai_embedder& operator=(const openai_embedder& o) {
+    settings = o.settings;
+    dimension_.store(o.dimension_.load());
+    return *this;
+  }
 
-  [[nodiscard]] std::size_t dimension() const noexcept { return dimension_; }
+  [[nodiscard]] std::size_t dimension() const noexcept { return dimension_.load(); }
 
-  [[nodiscard]] result<std::vector<float>> embed(std::string_view text) {
+  [[nodiscard]] result<std::vector<float>> embed(std::string_view text) const {
     nlohmann::json body{{"input", std::string(text)}};
     if (!settings.model.empty()) body["model"] = settings.model;
     auto raw = detail::post_with_retries(settings, settings.embeddings_path, body.dump());
     if (!raw) return forward_error(std::move(raw).error());
     const auto j = nlohmann::json::parse(*raw, nullptr, false);
-    if (j.is_discarded() || !j.contains("data") || !j["data"].is_array() || j["data"].empty() ||
+    if (j.is_discarded() || !j.is_object() || !j.contains("data") || !j["data"].is_array() || j["data"].empty() ||
         !j["data"][0].is_object() || !j["data"][0].contains("embedding") || !j["data"][0]["embedding"].is_array())
       return make_error(backend_errc::bad_response, "answer has no data[0].embedding array");
     std::vector<float> v;
@@ -311,10 +319,12 @@ class openai_embedder {
       norm2 += d * d;
     }
     if (v.empty() || norm2 <= 0) return make_error(backend_errc::bad_response, "embedding is empty or zero");
-    if (dimension_ == 0) dimension_ = v.size();
-    if (v.size() != dimension_)
-      return make_error(backend_errc::bad_response, "embedding has " + std::to_string(v.size()) +
-                                                        " values, expected " + std::to_string(dimension_));
+    std::size_t expected = 0;
+    dimension_.compare_exchange_strong(expected, v.size());
+    const std::size_t dim = dimension_.load();
+    if (v.size() != dim)
+      return make_error(backend_errc::bad_response,
+                        "embedding has " + std::to_string(v.size()) + " values, expected " + std::to_string(dim));
     const float inv = static_cast<float>(1.0 / std::sqrt(norm2));
     for (float& x : v) x *= inv;
     return v;
@@ -323,7 +333,8 @@ class openai_embedder {
   http_client_settings settings{};
 
  private:
-  std::size_t dimension_{0};
+  mutable std::atomic<std::size_t> dimension_{0};
 };
+static_assert(embedder<openai_embedder>, "openai_embedder must model gvla::embedder");
 
 }  // namespace gvla
