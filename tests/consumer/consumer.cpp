@@ -1,7 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 // A consumer of the installed / add_subdirectory'd package.
-#include <gvla/core/camera.hpp>
-#include <gvla/core/workspace.hpp>
+#include <gvla/gvla.hpp>  // every core header must be installed and self-contained
 
 #include <cstdio>
 
