@@ -95,16 +95,20 @@ void range_for_each_point(const P& p, F&& f) {
   return {};
 }
 
+/// @brief 1 when (x, y, z) is inside the closed box [lo, hi], else 0 (NaN: 0); no branches.
+[[nodiscard]] inline unsigned crop_inside(float x, float y, float z, const float* lo, const float* hi) noexcept {
+  return static_cast<unsigned>(x >= lo[0]) & static_cast<unsigned>(x <= hi[0]) & static_cast<unsigned>(y >= lo[1]) &
+         static_cast<unsigned>(y <= hi[1]) & static_cast<unsigned>(z >= lo[2]) & static_cast<unsigned>(z <= hi[2]);
+}
+
 /// @brief Branch-free closed-box crop over packed xyz (portable path).
 [[nodiscard]] inline std::size_t crop_packed_scalar(const float* xyz, std::size_t begin, std::size_t end,
                                                     const float* lo, const float* hi, std::uint32_t* out,
                                                     std::size_t n) noexcept {
   for (std::size_t i = begin; i < end; ++i) {
     const float* p = xyz + 3 * i;
-    const bool in = (p[0] >= lo[0]) & (p[0] <= hi[0]) & (p[1] >= lo[1]) & (p[1] <= hi[1]) & (p[2] >= lo[2]) &
-                    (p[2] <= hi[2]);
     out[n] = static_cast<std::uint32_t>(i);
-    n += in ? 1u : 0u;
+    n += crop_inside(p[0], p[1], p[2], lo, hi);
   }
   return n;
 }
@@ -478,10 +482,8 @@ template <point_cloud_like C>
   std::size_t count = 0;
   for (std::size_t i = 0; i < n; ++i) {
     const Eigen::Vector3f p = traits::point(cloud, i);
-    const bool in = (p.x() >= lo[0]) & (p.x() <= hi[0]) & (p.y() >= lo[1]) & (p.y() <= hi[1]) & (p.z() >= lo[2]) &
-                    (p.z() <= hi[2]);
     out[count] = static_cast<std::uint32_t>(i);
-    count += in ? 1u : 0u;
+    count += detail::crop_inside(p.x(), p.y(), p.z(), lo, hi);
   }
   return count;
 }
@@ -507,9 +509,10 @@ template <point_cloud_like C>
   std::size_t count = 0;
   for (std::size_t i = 0; i < n; ++i) {
     const Eigen::Vector3f q = Rt * (traits::point(cloud, i) - t);
-    const bool in = (std::abs(q.x()) <= h.x()) & (std::abs(q.y()) <= h.y()) & (std::abs(q.z()) <= h.z());
+    const unsigned in = static_cast<unsigned>(std::abs(q.x()) <= h.x()) & static_cast<unsigned>(std::abs(q.y()) <= h.y()) &
+                        static_cast<unsigned>(std::abs(q.z()) <= h.z());
     out[count] = static_cast<std::uint32_t>(i);
-    count += in ? 1u : 0u;
+    count += in;
   }
   out.resize(count);
   return out;
