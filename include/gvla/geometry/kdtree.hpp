@@ -208,8 +208,22 @@ class kd_core {
   /// @brief Builds from packed xyz triples (`n` points). Copies only when some point is
   /// not finite.
   void build_packed(const float* xyz, std::size_t n, std::size_t leaf_size) {
+    // One pass: count the finite points and take their bounding box.
     std::size_t finite = 0;
-    for (std::size_t i = 0; i < n; ++i) finite += finite3(xyz + 3 * i) ? 1u : 0u;
+    std::array<float, 3> lo{std::numeric_limits<float>::max(), std::numeric_limits<float>::max(),
+                            std::numeric_limits<float>::max()};
+    std::array<float, 3> hi{-lo[0], -lo[1], -lo[2]};
+    for (std::size_t i = 0; i < n; ++i) {
+      const float* p = xyz + 3 * i;
+      if (!finite3(p)) continue;
+      ++finite;
+      for (std::size_t d = 0; d < 3; ++d) {
+        lo[d] = std::min(lo[d], p[d]);
+        hi[d] = std::max(hi[d], p[d]);
+      }
+    }
+    adaptor_.lo = lo;
+    adaptor_.hi = hi;
     if (finite == n) {
       adaptor_.xyz = xyz;
       adaptor_.count = n;
@@ -226,7 +240,7 @@ class kd_core {
       adaptor_.count = finite;
     }
     skipped_ = n - finite;
-    finish(leaf_size);
+    finish(leaf_size, /*have_bbox=*/true);
   }
 
   /// @brief Builds from any cloud through the traits (always copies the finite points).
@@ -302,9 +316,9 @@ class kd_core {
     }
   }
 
-  void finish(std::size_t leaf_size) {
+  void finish(std::size_t leaf_size, bool have_bbox = false) {
     const std::size_t n = adaptor_.count;
-    if (n > 0) {
+    if (n > 0 && !have_bbox) {
       adaptor_.lo = {adaptor_.xyz[0], adaptor_.xyz[1], adaptor_.xyz[2]};
       adaptor_.hi = adaptor_.lo;
       for (std::size_t i = 1; i < n; ++i)
