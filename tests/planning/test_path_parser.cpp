@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/planning/path_parser.hpp"
 
+#include "gvla/planning/grammar.hpp"
+
 #include <doctest/doctest.h>
 
 #include <set>
@@ -214,4 +216,30 @@ TEST_CASE("a completion with a separate reasoning field: only the text is read")
   auto e = gvla::parse_path(c);
   REQUIRE_FALSE(e);
   CHECK(e.error().code == parse_errc::no_answer_block);
+}
+
+TEST_CASE("huge answers and deep nesting are bounded") {
+  // 5000 points (~100 kB): more than the default 4096 items.
+  std::string big = "<think>" + std::string(200000, 'x') + "</think><ans>[";
+  for (int i = 0; i < 5000; ++i) big += "(0.1, 0.2, 0.3), ";
+  big += "]</ans>";
+  auto r = gvla::parse_path(big);
+  REQUIRE_FALSE(r);
+  CHECK(r.error().code == parse_errc::too_many_items);
+  CHECK(r.error().offset == big.find("<ans>[") + 6 + 4096 * 17);
+  // Over 1 MiB in total.
+  auto h = gvla::parse_path(std::string((1u << 20) + 1, '('));
+  REQUIRE_FALSE(h);
+  CHECK(h.error().code == parse_errc::too_large);
+  // 100000 nested brackets: an error at the third bracket, no recursion.
+  const std::string deep = "<ans>" + std::string(100000, '[') + std::string(100000, ']') + "</ans>";
+  auto d = gvla::parse_path(deep);
+  REQUIRE_FALSE(d);
+  CHECK(d.error().code == parse_errc::bad_tuple);
+  CHECK(d.error().offset == 7u);
+  const std::string deep_json = std::string(100000, '[') + std::string(100000, ']');
+  auto dj = gvla::parse_path_json(deep_json);
+  REQUIRE_FALSE(dj);
+  CHECK(dj.error().code == parse_errc::too_deep);
+  CHECK(dj.error().offset == 8u);
 }
