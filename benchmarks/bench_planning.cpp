@@ -6,6 +6,12 @@
 // generated in-process with std::mt19937{42}; before timing, both parsers must give the
 // same steps on every answer (exactness), else the benchmark reports an error.
 // Read the ratio as time(BM_W7_regex_reference) / time(BM_W7_gvla_parse_path).
+//
+// Measured (2-core AMD EPYC VM at 2.1 GHz, g++ 12 -O2, CPU time, median of 3, shared machine):
+//   gvla::parse_path 1.15 ms for the 1000 answers (0.98 MB, ~0.8 GB/s), exact on all 1000;
+//   std::regex over the whole text (the public reference code's way) 27.3 ms  -> 23.7x;
+//   std::regex after an rfind("</think>") strip (a stronger reference)  20.9 ms  -> 18.2x;
+//   locate_answer alone (text/answer.hpp) is 0.56 ms of the 1.15 ms.
 #include "gvla/planning/path_parser.hpp"
 
 #include <benchmark/benchmark.h>
