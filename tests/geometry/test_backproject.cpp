@@ -443,6 +443,22 @@ TEST_CASE("backproject: the baseline and the AVX2 kernels give identical output"
         REQUIRE_FALSE(r.overflow);
         xyz.resize(r.written);
         pix.resize(r.written);
+        // Without pixel indices (a separate kernel instantiation): the same points.
+        std::vector<Eigen::Vector3f> xyz_only(depth.pixels().size());
+        detail::lift_outcome r2;
+#if GVLA_DETAIL_X86_DISPATCH
+        if (avx2 && detail::cpu_has_avx2()) {
+          r2 = plan.world ? detail::lift_dense_avx2<T, true, false>(plan, depth.pixels(), xyz_only.front().data(), nullptr, xyz_only.size())
+                          : detail::lift_dense_avx2<T, false, false>(plan, depth.pixels(), xyz_only.front().data(), nullptr, xyz_only.size());
+        } else
+#endif
+        {
+          r2 = plan.world ? detail::lift_dense_default<T, true, false>(plan, depth.pixels(), xyz_only.front().data(), nullptr, xyz_only.size())
+                          : detail::lift_dense_default<T, false, false>(plan, depth.pixels(), xyz_only.front().data(), nullptr, xyz_only.size());
+        }
+        REQUIRE_FALSE(r2.overflow);
+        xyz_only.resize(r2.written);
+        CHECK(xyz_only == xyz);
         return std::make_pair(xyz, pix);
       };
       const auto a = run(depth_view<float>(d.view()), false), b = run(depth_view<float>(d.view()), true);

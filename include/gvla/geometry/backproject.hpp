@@ -317,6 +317,31 @@ template <class DepthT, bool World, bool WithPixel>
 }
 inline constexpr std::array<std::uint64_t, 256> compaction_table = make_compaction_table();
 
+/// @brief For each 8-bit lane mask, the three permutes that left-pack the set lanes of X,
+/// Y and Z and interleave them to AoS in one step: `idx[m][ch][j] = c[perm_ch[j]]` with
+/// `c` the packed lane order of `compaction_table[m]` and `perm_x = 0 3 6 1 4 7 2 5`,
+/// `perm_y = 5 0 3 6 1 4 7 2`, `perm_z = 2 5 0 3 6 1 4 7`. Precomposed so the kernel loads
+/// them instead of expanding and permuting the packed order (4 fewer shuffles per 8
+/// pixels); dense images touch only a few entries (mostly `m = 0xFF`).
+struct alignas(32) aos_pack_entry {
+  std::int32_t idx[3][8];
+};
+[[nodiscard]] constexpr std::array<aos_pack_entry, 256> make_aos_pack_table() noexcept {
+  constexpr int perm[3][8] = {{0, 3, 6, 1, 4, 7, 2, 5}, {5, 0, 3, 6, 1, 4, 7, 2}, {2, 5, 0, 3, 6, 1, 4, 7}};
+  std::array<aos_pack_entry, 256> t{};
+  for (unsigned m = 0; m < 256; ++m) {
+    int c[8]{};
+    int k = 0;
+    for (int lane = 0; lane < 8; ++lane)
+      if (m & (1u << lane)) c[k++] = lane;
+    for (int lane = 0; k < 8; ++lane) c[k++] = lane;  // filler, as in compaction_table
+    for (int ch = 0; ch < 3; ++ch)
+      for (int j = 0; j < 8; ++j) t[m].idx[ch][j] = c[perm[ch][j]];
+  }
+  return t;
+}
+inline constexpr std::array<aos_pack_entry, 256> aos_pack_table = make_aos_pack_table();
+
 /// @brief AVX2 span kernel for step 1 (same contract and same arithmetic as
 /// `lift_span_body`): 8 pixels per step, valid lanes left-packed with one permute per
 /// channel fused with the SoA -> AoS interleave, three unconditional 32-byte stores.
@@ -332,11 +357,8 @@ template <class DepthT, bool World, bool WithPixel>
   __m256 xf = _mm256_add_ps(_mm256_set1_ps(static_cast<float>(x_first)), _mm256_setr_ps(0, 1, 2, 3, 4, 5, 6, 7));
   __m256i pv = _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(pix_first)), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
   const __m256i eight_i = _mm256_set1_epi32(8);
-  // AoS interleave: X' = x0 x3 x6 x1 x4 x7 x2 x5, Y' = y5 y0 y3 y6 y1 y4 y7 y2,
-  // Z' = z2 z5 z0 z3 z6 z1 z4 z7; then out0/1/2 are two blends each.
-  const __m256i ix = _mm256_setr_epi32(0, 3, 6, 1, 4, 7, 2, 5);
-  const __m256i iy = _mm256_setr_epi32(5, 0, 3, 6, 1, 4, 7, 2);
-  const __m256i iz = _mm256_setr_epi32(2, 5, 0, 3, 6, 1, 4, 7);
+  // AoS interleave (aos_pack_table): X' = x0 x3 x6 x1 x4 x7 x2 x5, Y' = y5 y0 y3 y6 y1 y4 y7 y2,
+  // Z' = z2 z5 z0 z3 z6 z1 z4 z7 of the packed lanes; then out0/1/2 are two blends each.
   __m256 r0{}, r1{}, r2{}, tx{}, ty{}, tz{};
   if constexpr (World) {
     r0 = _mm256_set1_ps(p.R[0]);
@@ -370,10 +392,10 @@ template <class DepthT, bool World, bool WithPixel>
       Y = _mm256_mul_ps(ry, z);
       Z = z;
     }
-    const __m256i c = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(static_cast<long long>(compaction_table[m])));
-    const __m256 Xp = _mm256_permutevar8x32_ps(X, _mm256_permutevar8x32_epi32(c, ix));
-    const __m256 Yp = _mm256_permutevar8x32_ps(Y, _mm256_permutevar8x32_epi32(c, iy));
-    const __m256 Zp = _mm256_permutevar8x32_ps(Z, _mm256_permutevar8x32_epi32(c, iz));
+    const aos_pack_entry& e = aos_pack_table[m];
+    const __m256 Xp = _mm256_permutevar8x32_ps(X, _mm256_load_si256(reinterpret_cast<const __m256i*>(e.idx[0])));
+    const __m256 Yp = _mm256_permutevar8x32_ps(Y, _mm256_load_si256(reinterpret_cast<const __m256i*>(e.idx[1])));
+    const __m256 Zp = _mm256_permutevar8x32_ps(Z, _mm256_load_si256(reinterpret_cast<const __m256i*>(e.idx[2])));
     // out0: X' at {0,3,6}, Y' at {1,4,7}, Z' at {2,5}
     const __m256 o0 = _mm256_blend_ps(_mm256_blend_ps(Xp, Yp, 0x92), Zp, 0x24);
     // out1: X' at {1,4,7}, Y' at {2,5}, Z' at {0,3,6}
@@ -384,8 +406,10 @@ template <class DepthT, bool World, bool WithPixel>
     _mm256_storeu_ps(o, o0);
     _mm256_storeu_ps(o + 8, o1);
     _mm256_storeu_ps(o + 16, o2);
-    if constexpr (WithPixel)
+    if constexpr (WithPixel) {
+      const __m256i c = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(static_cast<long long>(compaction_table[m])));
       _mm256_storeu_si256(reinterpret_cast<__m256i*>(pix + n), _mm256_permutevar8x32_epi32(pv, c));
+    }
     n += static_cast<std::size_t>(__builtin_popcount(m));
     xf = _mm256_add_ps(xf, eight);
     pv = _mm256_add_epi32(pv, eight_i);
