@@ -127,3 +127,70 @@ TEST_CASE("fps: the baseline pass equals the dispatched pass") {
     CHECK(a.dist == b.dist);
   }
 }
+
+TEST_CASE("fps: the fused first pass equals copy + one pass, in both builds") {
+  // Returns the state and pick of the unfused reference: copy, dist = inf, dist[q] = -1, one pass.
+  auto reference = [](const std::vector<Eigen::Vector3f>& pts, std::size_t q) {
+    detail::fps_state s;
+    for (const auto& p : pts) {
+      s.x.push_back(p.x());
+      s.y.push_back(p.y());
+      s.z.push_back(p.z());
+    }
+    s.dist.assign(pts.size(), std::numeric_limits<float>::infinity());
+    s.dist[q] = -1.0f;
+    const std::size_t arg = detail::fps_pass_default(s, q);
+    return std::make_pair(s, arg);
+  };
+  auto fused = [](const std::vector<Eigen::Vector3f>& pts, std::size_t q, bool avx2) {
+    detail::fps_state s;
+    s.x.resize(pts.size());
+    s.y.resize(pts.size());
+    s.z.resize(pts.size());
+    s.dist.resize(pts.size());
+    const auto r = detail::fps_first_pass(pts.front().data(), pts.size(), q, s, avx2);
+    return std::make_pair(s, r);
+  };
+#if GVLA_DETAIL_X86_DISPATCH
+  const bool have_avx2 = detail::cpu_has_avx2();
+#else
+  const bool have_avx2 = false;
+#endif
+  std::mt19937 rng(42);
+  std::uniform_int_distribution<int> u(-2, 2);  // many exact ties
+  for (const std::size_t n : {std::size_t{2}, std::size_t{7}, std::size_t{8}, std::size_t{29}, std::size_t{1003}}) {
+    std::vector<Eigen::Vector3f> pts(n);
+    for (auto& p : pts) p = Eigen::Vector3f(float(u(rng)), float(u(rng)), float(u(rng)) * 0.5f);
+    std::vector<Eigen::Vector3f> same(n, Eigen::Vector3f(0.25f, -1.0f, 2.0f));  // every distance 0
+    for (const std::size_t q : {std::size_t{0}, std::size_t{1}, n - 1}) {
+      for (const auto* cloud : {&pts, &same}) {
+        const auto want = reference(*cloud, q);
+        for (const bool avx2 : {false, have_avx2}) {
+          const auto got = fused(*cloud, q, avx2);
+          CHECK(got.second.bad == n);
+          CHECK(got.second.arg == want.second);
+          CHECK(got.first.x == want.first.x);
+          CHECK(got.first.y == want.first.y);
+          CHECK(got.first.z == want.first.z);
+          CHECK(got.first.dist == want.first.dist);
+        }
+      }
+    }
+    CHECK(reference(same, 0).second == 1);
+    CHECK(reference(same, 1).second == 0);
+    // The first non-finite point is reported, in the vector part and in the tail alike.
+    for (const std::size_t bad : {n - 1, n / 2, std::size_t{0}}) {
+      for (const float v : {std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity(),
+                            -std::numeric_limits<float>::infinity()}) {
+        std::vector<Eigen::Vector3f> b = pts;
+        b[bad][static_cast<int>(bad % 3)] = v;
+        if (bad + 1 < n) b[n - 1].x() = std::numeric_limits<float>::infinity();  // a later bad point
+        for (const bool avx2 : {false, have_avx2}) CHECK(fused(b, 0, avx2).second.bad == bad);
+        auto e = farthest_point_sampling(b, 1);
+        REQUIRE_FALSE(e);
+        CHECK(e.error().code == core_errc::invalid_argument);
+        CHECK(e.error().index == std::optional<std::size_t>{bad});
+      }
+    }
+  }
+}
