@@ -22,7 +22,7 @@ Eigen::Isometry3d at(double x, double y, double z, double yaw = 0.0) {
 }
 
 std::optional<std::size_t> hit(const gvla::obstacle_set& s, const Eigen::Isometry3d& T, const Eigen::Vector3d& h) {
-  auto r = s.first_hit(gvla::oriented_box{T, h});
+  auto r = s.first_hit(gvla::world_box{T, h});
   REQUIRE(r.has_value());
   return *r;
 }
@@ -36,7 +36,7 @@ void cube_mesh(double h, std::vector<Eigen::Vector3d>& v, std::vector<std::array
 }
 
 // Separating-axis oracle for two oriented boxes (exact; 15 axes).
-bool boxes_overlap(const gvla::oriented_box& a, const gvla::oriented_box& b) {
+bool boxes_overlap(const gvla::world_box& a, const gvla::world_box& b) {
   const Eigen::Matrix3d Ra = a.T_world_box.linear(), Rb = b.T_world_box.linear();
   const Eigen::Vector3d d = b.T_world_box.translation() - a.T_world_box.translation();
   std::vector<Eigen::Vector3d> axes;
@@ -57,7 +57,7 @@ bool boxes_overlap(const gvla::oriented_box& a, const gvla::oriented_box& b) {
 }
 
 // Signed gap of the separating-axis test (max over axes of |d.n| - ra - rb; > 0 = separated).
-double sat_gap(const gvla::oriented_box& a, const gvla::oriented_box& b) {
+double sat_gap(const gvla::world_box& a, const gvla::world_box& b) {
   const Eigen::Matrix3d Ra = a.T_world_box.linear(), Rb = b.T_world_box.linear();
   const Eigen::Vector3d d = b.T_world_box.translation() - a.T_world_box.translation();
   double g = -std::numeric_limits<double>::infinity();
@@ -109,14 +109,14 @@ TEST_CASE("box vs rotated box agrees with a separating-axis oracle") {
   int hits = 0, misses = 0;
   for (int trial = 0; trial < 400; ++trial) {
     auto random_box = [&] {
-      gvla::oriented_box b;
+      gvla::world_box b;
       b.T_world_box.linear() = Eigen::Quaterniond(u(rng), u(rng), u(rng), u(rng)).normalized().toRotationMatrix();
       b.T_world_box.translation() = Eigen::Vector3d(u(rng), u(rng), u(rng)) * 0.2;
       b.half_extents = Eigen::Vector3d(0.02 + 0.08 * std::abs(u(rng)), 0.02 + 0.08 * std::abs(u(rng)),
                                        0.02 + 0.08 * std::abs(u(rng)));
       return b;
     };
-    const gvla::oriented_box a = random_box(), b = random_box();
+    const gvla::world_box a = random_box(), b = random_box();
     // Skip near-touching pairs (within 1 mm on the face axes) where the answer is tolerance-bound.
     if (std::abs(sat_gap(a, b)) < 1e-3) continue;
     gvla::obstacle_set s;
@@ -179,19 +179,19 @@ TEST_CASE("several obstacles: the first in insertion order is reported; a span o
   CHECK(hit(s, at(0.17, 0, 0), {0.05, 0.05, 0.05}) == std::optional<std::size_t>{1});  // only the cylinder
   CHECK(hit(s, at(0.15, 0, 0), {0.07, 0.01, 0.01}) == std::optional<std::size_t>{0});  // both: lowest index
   // Three "gripper" boxes: only the last one touches the cylinder.
-  const std::array<gvla::oriented_box, 3> boxes{{{at(0, 0.5, 0), {0.01, 0.01, 0.01}},
+  const std::array<gvla::world_box, 3> boxes{{{at(0, 0.5, 0), {0.01, 0.01, 0.01}},
                                                  {at(0, -0.5, 0), {0.01, 0.01, 0.01}},
                                                  {at(0.25, 0, 0.105), {0.01, 0.01, 0.01}}}};
   auto r = s.first_hit(boxes);
   REQUIRE(r.has_value());
   CHECK(*r == std::optional<std::size_t>{1});
-  const std::array<gvla::oriented_box, 2> free_boxes{{{at(0, 0.5, 0), {0.01, 0.01, 0.01}},
+  const std::array<gvla::world_box, 2> free_boxes{{{at(0, 0.5, 0), {0.01, 0.01, 0.01}},
                                                       {at(0, -0.5, 0), {0.01, 0.01, 0.01}}}};
   CHECK(s.first_hit(free_boxes).value() == std::nullopt);
-  CHECK(s.first_hit(std::span<const gvla::oriented_box>{}).value() == std::nullopt);
+  CHECK(s.first_hit(std::span<const gvla::world_box>{}).value() == std::nullopt);
   gvla::obstacle_set none;
   CHECK(none.empty());
-  CHECK(none.first_hit(gvla::oriented_box{at(0, 0, 0), {1, 1, 1}}).value() == std::nullopt);
+  CHECK(none.first_hit(gvla::world_box{at(0, 0, 0), {1, 1, 1}}).value() == std::nullopt);
 }
 
 TEST_CASE("FCL results are reset between queries") {
@@ -273,11 +273,11 @@ TEST_CASE("bad obstacles and bad queries are errors with specific codes") {
   CHECK(s.empty());  // nothing was added by the failures
 
   REQUIRE(s.add_box(at(0, 0, 0), {0.1, 0.1, 0.1}).has_value());
-  CHECK(s.first_hit(gvla::oriented_box{at(nan, 0, 0), {0.1, 0.1, 0.1}}).error().code ==
+  CHECK(s.first_hit(gvla::world_box{at(nan, 0, 0), {0.1, 0.1, 0.1}}).error().code ==
         gvla::collision_errc::invalid_pose);
-  CHECK(s.first_hit(gvla::oriented_box{at(0, 0, 0), {0.1, 0.0, 0.1}}).error().code ==
+  CHECK(s.first_hit(gvla::world_box{at(0, 0, 0), {0.1, 0.0, 0.1}}).error().code ==
         gvla::collision_errc::invalid_shape);
-  const std::array<gvla::oriented_box, 2> boxes{{{at(5, 0, 0), {0.1, 0.1, 0.1}}, {at(0, 0, 0), {nan, 0.1, 0.1}}}};
+  const std::array<gvla::world_box, 2> boxes{{{at(5, 0, 0), {0.1, 0.1, 0.1}}, {at(0, 0, 0), {nan, 0.1, 0.1}}}};
   auto r = s.first_hit(boxes);
   CHECK(r.error().code == gvla::collision_errc::invalid_shape);
   CHECK(r.error().index == std::optional<std::size_t>{1});

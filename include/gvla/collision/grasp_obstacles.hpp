@@ -23,10 +23,10 @@ namespace gvla {
 
 /// @brief The gripper's boxes for a canonical candidate, in the world frame.
 struct gripper_world_boxes {
-  std::array<oriented_box, 4> boxes{};
+  std::array<world_box, 4> boxes{};
   std::array<gripper_part, 4> parts{};
   std::size_t count{0};
-  [[nodiscard]] std::span<const oriented_box> span() const noexcept { return {boxes.data(), count}; }
+  [[nodiscard]] std::span<const world_box> span() const noexcept { return {boxes.data(), count}; }
 };
 
 /// @brief The fingers, palm and (when present) corridor of `gripper` at candidate `c`, as world
@@ -37,7 +37,7 @@ struct gripper_world_boxes {
                                                              const grasp_candidate& c, double margin_m = 0.0) {
   gripper_world_boxes out;
   for (const gripper_box& b : gripper.boxes(c.width_m)) {
-    oriented_box& o = out.boxes[out.count];
+    world_box& o = out.boxes[out.count];
     o.T_world_box = Eigen::Isometry3d::Identity();
     o.T_world_box.linear() = c.T_world_grasp.linear() * b.R_grasp_box;
     o.T_world_box.translation() = c.T_world_grasp * b.centre_grasp;

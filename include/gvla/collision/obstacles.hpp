@@ -95,8 +95,10 @@ struct std::is_error_code_enum<gvla::collision_errc> : std::true_type {};
 
 namespace gvla {
 
-/// @brief An oriented box: the query shape of the gripper model (and a box obstacle).
-struct oriented_box {
+/// @brief An oriented box in the world frame, double precision: the query shape of the
+/// gripper model (and a box obstacle). (`gvla::oriented_box` in geometry/crop.hpp is the
+/// float crop box in a cloud's frame.)
+struct world_box {
   Eigen::Isometry3d T_world_box{Eigen::Isometry3d::Identity()};  ///< box centre and axes in the world
   Eigen::Vector3d half_extents{Eigen::Vector3d::Zero()};         ///< metres, along the box's x, y, z
 };
@@ -179,7 +181,7 @@ inline constexpr double max_collision_coordinate_m = 1e6;
 /// ```
 /// gvla::obstacle_set obstacles;
 /// auto shelf = obstacles.add_box(T_world_shelf, {0.30, 0.15, 0.01}, "shelf");
-/// auto hit = obstacles.first_hit(gvla::oriented_box{T_world_finger, {0.005, 0.01, 0.03}});
+/// auto hit = obstacles.first_hit(gvla::world_box{T_world_finger, {0.005, 0.01, 0.03}});
 /// if (hit && *hit) { /* the finger overlaps obstacle **hit */ }
 /// ```
 class obstacle_set {
@@ -270,7 +272,7 @@ class obstacle_set {
   /// @brief The first obstacle (lowest index) that overlaps `box`, or `nullopt` when none does.
   /// @return `collision_errc::invalid_pose` / `invalid_shape` for a bad query box,
   /// `backend_failure` when FCL throws.
-  [[nodiscard]] result<std::optional<std::size_t>> first_hit(const oriented_box& box) const {
+  [[nodiscard]] result<std::optional<std::size_t>> first_hit(const world_box& box) const {
     if (auto ok = detail::check_pose(box.T_world_box, "query box pose"); !ok) return forward_error(ok.error());
     const Eigen::Vector3d& h = box.half_extents;
     if (!(detail::positive_size(h.x()) && detail::positive_size(h.y()) && detail::positive_size(h.z())))
@@ -281,8 +283,8 @@ class obstacle_set {
 
   /// @brief The first obstacle that overlaps any of `boxes` (e.g. the gripper's fingers, palm and
   /// corridor), or `nullopt`. Boxes are tested in order; the first box with a hit decides.
-  /// @return as `first_hit(const oriented_box&)`, with `index` = the offending box on error.
-  [[nodiscard]] result<std::optional<std::size_t>> first_hit(std::span<const oriented_box> boxes) const {
+  /// @return as `first_hit(const world_box&)`, with `index` = the offending box on error.
+  [[nodiscard]] result<std::optional<std::size_t>> first_hit(std::span<const world_box> boxes) const {
     for (std::size_t i = 0; i < boxes.size(); ++i) {
       auto r = first_hit(boxes[i]);
       if (!r) {
