@@ -62,6 +62,11 @@ void check_same(const filter_result& got, const std::vector<rejection_reason>& w
 }  // namespace
 
 TEST_CASE("filter equals brute force on random clutter (thousands of candidates, fixed seed)") {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  const int candidates = 600;
+#else
+  const int candidates = 3000;
+#endif
   std::mt19937 rng{42};
   std::uniform_real_distribution<double> u(-0.15, 0.15);
   cloud scene, object;
@@ -77,31 +82,35 @@ TEST_CASE("filter equals brute force on random clutter (thousands of candidates,
 
   std::vector<grasp_candidate> cs;
   std::uniform_real_distribution<double> uw(0.0, 0.08);
-  for (int k = 0; k < 3000; ++k) {
+  // Fewer candidates under the sanitizers (the brute-force oracle is the slow part there).
+  for (int k = 0; k < candidates; ++k) {
     // TCP near a random scene point so that many candidates touch something.
     const Eigen::Vector3d p = scene[std::uniform_int_distribution<std::size_t>(0, scene.size() - 1)(rng)].cast<double>();
     cs.push_back(make_candidate(test::random_rotation(rng), p + Eigen::Vector3d(u(rng), u(rng), u(rng)) * 0.3,
                                 uw(rng)));
   }
-  for (const double cell : {0.0, 0.003, 0.02, 0.1}) {
-    for (const std::size_t m : {std::size_t{1}, std::size_t{3}}) {
-      for (const bool corridor : {true, false}) {
+  // The oracle depends on min_points and the corridor only: compute it once per pair and
+  // compare every cell size against it.
+  for (const std::size_t m : {std::size_t{1}, std::size_t{3}}) {
+    for (const bool corridor : {true, false}) {
+      grasp_filter<> f;
+      f.settings.min_points = m;
+      f.settings.min_object_points = m;
+      if (!corridor) f.gripper.corridor_length_m = 0.0;
+      const auto expected = oracle(cs, scene, object, f.gripper, m, m);
+      for (const double cell : {0.0, 0.003, 0.02, 0.1}) {
         CAPTURE(cell);
         CAPTURE(m);
         CAPTURE(corridor);
-        grasp_filter<> f;
         f.settings.cell_m = cell;
-        f.settings.min_points = m;
-        f.settings.min_object_points = m;
-        if (!corridor) f.gripper.corridor_length_m = 0.0;
         auto r = f.filter(std::span<const grasp_candidate>(cs), scene, object);
         REQUIRE(r);
-        check_same(*r, oracle(cs, scene, object, f.gripper, m, m));
-        CHECK(r->counts.finger > 100);
-        CHECK(r->counts.palm > 10);
-        CHECK(r->counts.empty > 100);
-        CHECK(r->counts.accepted > 10);
-        if (corridor) CHECK(r->counts.corridor > 10);
+        check_same(*r, expected);
+        CHECK(r->counts.finger > candidates / 30);
+        CHECK(r->counts.palm > candidates / 300);
+        CHECK(r->counts.empty > candidates / 30);
+        CHECK(r->counts.accepted > candidates / 300);
+        if (corridor) CHECK(r->counts.corridor > candidates / 300);
         else CHECK(r->counts.corridor == 0);
       }
     }
