@@ -36,13 +36,14 @@ const scene& scene_for(int W, int H) {
 }
 
 // ------------------------------------------------------------------------------------
-// References. Compiled for AVX2 and the baseline like the kernels, so the limit is the
-// best a plain loop achieves on this machine.
+// References. Compiled for AVX-512, AVX2 and the baseline like the kernels (picked at run
+// time), so the limit is the best a plain loop achieves on this machine.
 // ------------------------------------------------------------------------------------
 
 #if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__)
 // -O2's "very cheap" vectoriser model leaves these loops scalar; ask for -O3's model.
-#define BENCH_CLONES __attribute__((target_clones("avx2", "default"), optimize("vect-cost-model=dynamic")))
+#define BENCH_CLONES \
+  __attribute__((target_clones("avx512f", "avx2", "default"), optimize("vect-cost-model=dynamic")))
 #else
 #define BENCH_CLONES
 #endif

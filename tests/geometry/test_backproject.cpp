@@ -411,8 +411,8 @@ TEST_CASE("backproject: every bad input is an error with its code") {
   CHECK(code(backproject(empty, camera{})) == core_errc::invalid_argument);
 }
 
-TEST_CASE("backproject: the baseline and the AVX2 kernels give identical output") {
-  for (const int W : {5, 8, 23, 64, 129}) {
+TEST_CASE("backproject: the baseline, AVX2 and AVX-512 kernels give identical output") {
+  for (const int W : {5, 8, 23, 31, 64, 129}) {
     const int H = 9;
     const image<float> d = nasty_depth(W, H, static_cast<std::uint32_t>(100 + W));
     image<std::uint16_t> u(W, H);
@@ -423,20 +423,26 @@ TEST_CASE("backproject: the baseline and the AVX2 kernels give identical output"
     const camera cam = camera_for(W, H);
     for (const cloud_frame f : {cloud_frame::camera, cloud_frame::world}) {
       const backproject_options opt{.min_depth = 0.3f, .frame = f};
-      auto run = [&](auto depth, bool avx2) {
+      auto run = [&](auto depth, int isa) {  // 0 baseline, 1 AVX2, 2 AVX-512 (when the CPU has it)
         auto plan = detail::make_lift_plan(depth, cam, opt).value();
         std::vector<Eigen::Vector3f> xyz(depth.pixels().size());
         std::vector<std::uint32_t> pix(depth.pixels().size());
         detail::lift_outcome r;
         using T = typename decltype(depth)::value_type;
 #if GVLA_DETAIL_X86_DISPATCH
-        if (avx2 && detail::cpu_has_avx2()) {
+#if GVLA_DETAIL_AVX512
+        if (isa == 2 && detail::cpu_has_avx512()) {
+          r = plan.world ? detail::lift_dense_avx512<T, true, true>(plan, depth.pixels(), xyz.front().data(), pix.data(), xyz.size())
+                         : detail::lift_dense_avx512<T, false, true>(plan, depth.pixels(), xyz.front().data(), pix.data(), xyz.size());
+        } else
+#endif
+        if (isa >= 1 && detail::cpu_has_avx2()) {
           r = plan.world ? detail::lift_dense_avx2<T, true, true>(plan, depth.pixels(), xyz.front().data(), pix.data(), xyz.size())
                          : detail::lift_dense_avx2<T, false, true>(plan, depth.pixels(), xyz.front().data(), pix.data(), xyz.size());
         } else
 #endif
         {
-          (void)avx2;
+          (void)isa;
           r = plan.world ? detail::lift_dense_default<T, true, true>(plan, depth.pixels(), xyz.front().data(), pix.data(), xyz.size())
                          : detail::lift_dense_default<T, false, true>(plan, depth.pixels(), xyz.front().data(), pix.data(), xyz.size());
         }
@@ -447,7 +453,13 @@ TEST_CASE("backproject: the baseline and the AVX2 kernels give identical output"
         std::vector<Eigen::Vector3f> xyz_only(depth.pixels().size());
         detail::lift_outcome r2;
 #if GVLA_DETAIL_X86_DISPATCH
-        if (avx2 && detail::cpu_has_avx2()) {
+#if GVLA_DETAIL_AVX512
+        if (isa == 2 && detail::cpu_has_avx512()) {
+          r2 = plan.world ? detail::lift_dense_avx512<T, true, false>(plan, depth.pixels(), xyz_only.front().data(), nullptr, xyz_only.size())
+                          : detail::lift_dense_avx512<T, false, false>(plan, depth.pixels(), xyz_only.front().data(), nullptr, xyz_only.size());
+        } else
+#endif
+        if (isa >= 1 && detail::cpu_has_avx2()) {
           r2 = plan.world ? detail::lift_dense_avx2<T, true, false>(plan, depth.pixels(), xyz_only.front().data(), nullptr, xyz_only.size())
                           : detail::lift_dense_avx2<T, false, false>(plan, depth.pixels(), xyz_only.front().data(), nullptr, xyz_only.size());
         } else
@@ -461,14 +473,17 @@ TEST_CASE("backproject: the baseline and the AVX2 kernels give identical output"
         CHECK(xyz_only == xyz);
         return std::make_pair(xyz, pix);
       };
-      const auto a = run(depth_view<float>(d.view()), false), b = run(depth_view<float>(d.view()), true);
-      CHECK(a.first == b.first);
-      CHECK(a.second == b.second);
-      const auto c = run(depth_view<std::uint16_t>(u.view(), 1000.0f), false),
-                 e = run(depth_view<std::uint16_t>(u.view(), 1000.0f), true);
-      CHECK(c.first == e.first);
-      CHECK(c.second == e.second);
+      const auto a = run(depth_view<float>(d.view()), 0);
+      const auto c = run(depth_view<std::uint16_t>(u.view(), 1000.0f), 0);
       CHECK(c.second.size() > 0);
+      for (const int isa : {1, 2}) {
+        const auto b = run(depth_view<float>(d.view()), isa);
+        CHECK(a.first == b.first);
+        CHECK(a.second == b.second);
+        const auto e = run(depth_view<std::uint16_t>(u.view(), 1000.0f), isa);
+        CHECK(c.first == e.first);
+        CHECK(c.second == e.second);
+      }
     }
   }
 }

@@ -16,9 +16,9 @@
 /// **Arithmetic.** Points are computed in `float`: `z = value * (1 / depth_scale)`,
 /// `x = ((x_px - cx) * (1 / fx)) * z` (and y alike), the world transform in float.
 /// The result is within a few float ulps of the exact double computation. On x86-64
-/// with GCC or Clang the dense kernels are compiled twice (baseline and AVX2) and the
-/// AVX2 version is picked at run time when the CPU has it; both give identical results
-/// (no FMA contraction is enabled for the AVX2 version).
+/// with GCC or Clang the dense kernels are compiled twice (baseline and AVX2; with GCC
+/// also AVX-512) and the widest version the CPU has is picked at run time; all give
+/// identical results (no FMA contraction in any of them).
 ///
 /// **Threading.** All functions are pure: concurrent calls on the same inputs are safe;
 /// concurrent calls must not share output buffers.
@@ -50,6 +50,12 @@
 #include <immintrin.h>
 #else
 #define GVLA_DETAIL_X86_DISPATCH 0
+#endif
+// The AVX-512 dense kernel needs GCC's optimize("fp-contract=off") (AVX-512 targets bring FMA).
+#if GVLA_DETAIL_X86_DISPATCH && !defined(__clang__)
+#define GVLA_DETAIL_AVX512 1
+#else
+#define GVLA_DETAIL_AVX512 0
 #endif
 
 namespace gvla {
@@ -424,14 +430,127 @@ template <class DepthT, bool World, bool WithPixel>
 }
 #endif
 
+#if GVLA_DETAIL_AVX512
+/// @brief The two `permutex2var` index vectors per output register that interleave 16
+/// packed X, Y, Z lanes to 48 AoS floats: `xy[c]` takes x (0..15) / y (16..31) slots,
+/// `z[c]` keeps those (0..15) and takes z (16..31).
+struct aos16_index {
+  std::int32_t xy[3][16];
+  std::int32_t z[3][16];
+};
+[[nodiscard]] constexpr aos16_index make_aos16_index() noexcept {
+  aos16_index t{};
+  for (int c = 0; c < 3; ++c)
+    for (int j = 0; j < 16; ++j) {
+      const int g = 16 * c + j, point = g / 3, comp = g % 3;
+      t.xy[c][j] = comp == 0 ? point : comp == 1 ? 16 + point : 0;
+      t.z[c][j] = comp == 2 ? 16 + point : j;
+    }
+  return t;
+}
+inline constexpr aos16_index aos16 = make_aos16_index();
+
+#define GVLA_DETAIL_AVX512_TARGET "avx512f,avx512bw,avx512dq,avx512vl"
+
+/// @brief `v`, opaque to the optimiser: GCC's AVX-512 targets enable FMA, and a product
+/// passed through this is never contracted into a fused multiply-add (results must equal
+/// the baseline's bit for bit).
+[[gnu::always_inline, gnu::target(GVLA_DETAIL_AVX512_TARGET)]] inline __m512 no_contract(__m512 v) noexcept {
+  __asm__("" : "+v"(v));
+  return v;
+}
+
+/// @brief AVX-512 span kernel for step 1 (same contract and arithmetic as
+/// `lift_span_body`): 16 pixels per step, valid lanes left-packed with `vcompressps`,
+/// interleaved to AoS with two two-source permutes per output register, three stores.
+template <class DepthT, bool World, bool WithPixel>
+[[gnu::target(GVLA_DETAIL_AVX512_TARGET), gnu::optimize("fp-contract=off")]] inline std::size_t
+lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, int count, int x_first, std::uint32_t pix_first,
+    float* out, std::uint32_t* pix) noexcept {
+  std::size_t n = 0;
+  const __m512 lo = _mm512_set1_ps(p.range.lo), hi = _mm512_set1_ps(p.range.hi);
+  const __m512 inv_scale = _mm512_set1_ps(p.inv_scale);
+  const __m512 cx = _mm512_set1_ps(p.cx), ifx = _mm512_set1_ps(p.ifx), ry = _mm512_set1_ps(rc.ry);
+  const __m512 sixteen = _mm512_set1_ps(16.0f);
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  __m512 xf = _mm512_add_ps(_mm512_set1_ps(static_cast<float>(x_first)),
+                            _mm512_setr_ps(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15));
+  __m512i pv = _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(pix_first)), lane);
+  const __m512i sixteen_i = _mm512_set1_epi32(16);
+  __m512i ixy[3], iz[3];
+  for (int c = 0; c < 3; ++c) {
+    ixy[c] = _mm512_loadu_si512(aos16.xy[c]);
+    iz[c] = _mm512_loadu_si512(aos16.z[c]);
+  }
+  __m512 r0{}, r1{}, r2{}, tx{}, ty{}, tz{};
+  if constexpr (World) {
+    r0 = _mm512_set1_ps(p.R[0]);
+    r1 = _mm512_set1_ps(p.R[1]);
+    r2 = _mm512_set1_ps(p.R[2]);
+    tx = _mm512_set1_ps(p.t[0]);
+    ty = _mm512_set1_ps(p.t[1]);
+    tz = _mm512_set1_ps(p.t[2]);
+  }
+  const __m512 b0 = _mm512_set1_ps(rc.b[0]), b1 = _mm512_set1_ps(rc.b[1]), b2 = _mm512_set1_ps(rc.b[2]);
+  int i = 0;
+  for (; i + 16 <= count; i += 16) {
+    __m512 z;
+    if constexpr (std::is_same_v<DepthT, float>) {
+      z = _mm512_loadu_ps(src + i);
+    } else {
+      // The maskz forms: GCC 12's plain forms trip -Wuninitialized on their undefined source.
+      const __m256i raw = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(src + i));
+      z = _mm512_maskz_cvtepi32_ps(0xFFFF, _mm512_maskz_cvtepu16_epi32(0xFFFF, raw));
+    }
+    z = _mm512_mul_ps(z, inv_scale);
+    const __mmask16 k = _mm512_mask_cmp_ps_mask(_mm512_cmp_ps_mask(z, lo, _CMP_GT_OQ), z, hi, _CMP_LT_OQ);
+    const __m512 rx = _mm512_mul_ps(_mm512_sub_ps(xf, cx), ifx);
+    __m512 X, Y, Z;
+    if constexpr (World) {
+      X = _mm512_add_ps(no_contract(_mm512_mul_ps(z, _mm512_add_ps(no_contract(_mm512_mul_ps(rx, r0)), b0))), tx);
+      Y = _mm512_add_ps(no_contract(_mm512_mul_ps(z, _mm512_add_ps(no_contract(_mm512_mul_ps(rx, r1)), b1))), ty);
+      Z = _mm512_add_ps(no_contract(_mm512_mul_ps(z, _mm512_add_ps(no_contract(_mm512_mul_ps(rx, r2)), b2))), tz);
+    } else {
+      X = _mm512_mul_ps(rx, z);
+      Y = _mm512_mul_ps(ry, z);
+      Z = z;
+    }
+    const __m512 Xc = _mm512_maskz_compress_ps(k, X), Yc = _mm512_maskz_compress_ps(k, Y),
+                 Zc = _mm512_maskz_compress_ps(k, Z);
+    float* o = out + 3 * n;
+    for (int c = 0; c < 3; ++c)
+      _mm512_storeu_ps(o + 16 * c, _mm512_permutex2var_ps(_mm512_permutex2var_ps(Xc, ixy[c], Yc), iz[c], Zc));
+    if constexpr (WithPixel) {
+      _mm512_storeu_si512(pix + n, _mm512_maskz_compress_epi32(k, pv));
+      pv = _mm512_add_epi32(pv, sixteen_i);
+    }
+    n += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(k)));
+    xf = _mm512_add_ps(xf, sixteen);
+  }
+  // The rest (fewer than 16) with the AVX2 kernel's arithmetic, which is the same.
+  return n + lift_span_avx2<DepthT, World, WithPixel>(p, rc, src + i, count - i, x_first + i,
+                                                      pix_first + static_cast<std::uint32_t>(i), out + 3 * n,
+                                                      WithPixel ? pix + n : pix);
+}
+#endif
+
 /// @brief Runs one span with the unchecked kernel when it fits, else the checked one.
-template <class DepthT, bool World, bool WithPixel, bool Avx2>
+template <class DepthT, bool World, bool WithPixel, bool Avx2, bool Avx512 = false>
 [[gnu::always_inline]] inline bool lift_span_any(const lift_plan& p, const row_consts& rc, const DepthT* src,
                                                  int count, int step, int x_first, std::uint32_t pix_first,
                                                  float* out, std::uint32_t* pix, std::size_t cap,
                                                  std::size_t& n) noexcept {
   if (n + static_cast<std::size_t>(count) <= cap) {
 #if GVLA_DETAIL_X86_DISPATCH
+#if GVLA_DETAIL_AVX512
+    if constexpr (Avx512) {
+      if (step == 1) {
+        n += lift_span_avx512<DepthT, World, WithPixel>(p, rc, src, count, x_first, pix_first, out + 3 * n,
+                                                        WithPixel ? pix + n : pix);
+        return true;
+      }
+    } else
+#endif
     if constexpr (Avx2) {
       if (step == 1) {
         n += lift_span_avx2<DepthT, World, WithPixel>(p, rc, src, count, x_first, pix_first, out + 3 * n,
@@ -448,7 +567,7 @@ template <class DepthT, bool World, bool WithPixel, bool Avx2>
 }
 
 /// @brief The whole dense (unmasked) lift.
-template <class DepthT, bool World, bool WithPixel, bool Avx2>
+template <class DepthT, bool World, bool WithPixel, bool Avx2, bool Avx512 = false>
 [[gnu::always_inline]] inline lift_outcome lift_dense_body(const lift_plan& p, const image_view<DepthT>& img,
                                                            float* out, std::uint32_t* pix,
                                                            std::size_t cap) noexcept {
@@ -459,7 +578,8 @@ template <class DepthT, bool World, bool WithPixel, bool Avx2>
     const DepthT* src = img.row(y) + p.x0;
     const std::uint32_t pix0 = static_cast<std::uint32_t>(y) * static_cast<std::uint32_t>(p.width) +
                                static_cast<std::uint32_t>(p.x0);
-    if (!lift_span_any<DepthT, World, WithPixel, Avx2>(p, rc, src, p.nx, p.stride, p.x0, pix0, out, pix, cap, n))
+    if (!lift_span_any<DepthT, World, WithPixel, Avx2, Avx512>(p, rc, src, p.nx, p.stride, p.x0, pix0, out, pix,
+                                                               cap, n))
       return {n, true};
   }
   return {n, false};
@@ -483,10 +603,27 @@ template <class DepthT, bool World, bool WithPixel>
 [[nodiscard]] inline bool cpu_has_avx2() noexcept { return __builtin_cpu_supports("avx2"); }
 #endif
 
+#if GVLA_DETAIL_AVX512
+template <class DepthT, bool World, bool WithPixel>
+[[nodiscard, gnu::target(GVLA_DETAIL_AVX512_TARGET), gnu::optimize("fp-contract=off")]] inline lift_outcome
+lift_dense_avx512(const lift_plan& p, const image_view<DepthT>& img, float* out, std::uint32_t* pix, std::size_t cap) noexcept {
+  return lift_dense_body<DepthT, World, WithPixel, true, true>(p, img, out, pix, cap);
+}
+
+/// @brief True when the running CPU has AVX-512 F, BW, DQ and VL (read-only CPU feature query).
+[[nodiscard]] inline bool cpu_has_avx512() noexcept {
+  return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+         __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512vl");
+}
+#endif
+
 template <class DepthT, bool World, bool WithPixel>
 [[nodiscard]] inline lift_outcome lift_dense(const lift_plan& p, const image_view<DepthT>& img, float* out,
                                              std::uint32_t* pix, std::size_t cap) noexcept {
 #if GVLA_DETAIL_X86_DISPATCH
+#if GVLA_DETAIL_AVX512
+  if (cpu_has_avx512()) return lift_dense_avx512<DepthT, World, WithPixel>(p, img, out, pix, cap);
+#endif
   if (cpu_has_avx2()) return lift_dense_avx2<DepthT, World, WithPixel>(p, img, out, pix, cap);
 #endif
   return lift_dense_default<DepthT, World, WithPixel>(p, img, out, pix, cap);
