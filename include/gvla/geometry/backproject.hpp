@@ -527,7 +527,9 @@ lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, in
     n += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(k)));
     xf = _mm512_add_ps(xf, sixteen);
   }
-  // The rest (fewer than 16) with the AVX2 kernel's arithmetic, which is the same.
+  // The rest (fewer than 16) with the AVX2 kernel's arithmetic, which is the same; skipped
+  // outright when there is none (its set-up costs as much as a few steps of 16).
+  if (i == count) return n;
   return n + lift_span_avx2<DepthT, World, WithPixel>(p, rc, src + i, count - i, x_first + i,
                                                       pix_first + static_cast<std::uint32_t>(i), out + 3 * n,
                                                       WithPixel ? pix + n : pix);
