@@ -419,11 +419,14 @@ std::string check_against_truth(const episode_spec& e, const gvla::sim::scene& s
   }
   if (e.task_kind == "pick_and_place") {
     const auto& mat = e.config.objects[*e.destination];
-    const Eigen::Vector2d mc = mat.xy;
-    bool released = false;
+    // The last release, in the mat's frame (yaw about z), must be over its footprint.
+    std::optional<Eigen::Vector2d> release;
     for (const auto& w : r.trajectory_world->waypoints)
-      if (w.kind == gvla::waypoint_kind::open) released = (w.p_world.head<2>() - mc).norm() < 0.5 * mat.size.head<2>().minCoeff();
-    if (!released) return "the release is not above the mat";
+      if (w.kind == gvla::waypoint_kind::open) release = w.p_world.head<2>();
+    if (!release) return "the path never releases";
+    const Eigen::Vector2d local = Eigen::Rotation2Dd(-mat.yaw) * (*release - mat.xy);
+    if (std::abs(local.x()) > 0.5 * mat.size.x() || std::abs(local.y()) > 0.5 * mat.size.y())
+      return "the release is " + fmt("%.3f", local.norm()) + " m from the mat centre, off its footprint";
   }
   return {};
 }
