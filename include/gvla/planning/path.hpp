@@ -119,6 +119,8 @@ enum class planning_errc : std::uint8_t {
   truncated_answer,           ///< planner: the completion hit the token limit (finish reason "length")
   invalid_answer,             ///< planner: the last attempt's answer did not parse
   invalid_path,               ///< planner: the last attempt's path did not validate
+  segment_hits_obstacle,      ///< validator: a swept segment hits a known (e.g. FCL) obstacle
+  obstacle_check_failed,      ///< validator: the swept-segment check itself failed (its error is in the message)
 };
 
 [[nodiscard]] constexpr const char* category_name(planning_errc) noexcept { return "gvla.planning"; }
@@ -140,6 +142,8 @@ enum class planning_errc : std::uint8_t {
     case planning_errc::truncated_answer: return "answer truncated";
     case planning_errc::invalid_answer: return "answer did not parse";
     case planning_errc::invalid_path: return "path did not validate";
+    case planning_errc::segment_hits_obstacle: return "path segment hits an obstacle";
+    case planning_errc::obstacle_check_failed: return "obstacle check failed";
   }
   return "unknown planning error";
 }

@@ -268,6 +268,37 @@ class path_validator {
     return out;
   }
 
+  /// @brief As `validate(path)`, plus a swept check of every path segment against known
+  /// obstacles (e.g. `gvla::swept_checker` over FCL boxes, cylinders and meshes in
+  /// collision/swept.hpp).
+  /// @param segment_free called as `segment_free(a_world, b_world)` for each segment between
+  /// consecutive finite points (world frame, metres); returns `result<bool>`, true = free.
+  /// A `false` is a `segment_hits_obstacle` finding at the segment's end step; an error is an
+  /// `obstacle_check_failed` finding carrying the checker's message.
+  template <class SegmentCheck>
+    requires requires(const SegmentCheck& f, const Eigen::Vector3d& a) {
+      { f(a, a) } -> std::convertible_to<result<bool>>;
+    }
+  [[nodiscard]] path_validation validate(const unit_path& path, const SegmentCheck& segment_free) const {
+    path_validation out;
+    std::vector<detail::segment_world> segments;
+    detail::validate_steps(path, ws_, settings, out, segments);
+    if (settings.clearance_m > 0.0 && tree_) detail::check_clearance(*tree_, *obstacles_, segments, settings.clearance_m, out);
+    for (const auto& seg : segments) {
+      const result<bool> free = segment_free(seg.a_world, seg.b_world);
+      if (!free)
+        out.findings.push_back({planning_errc::obstacle_check_failed, seg.end_step,
+                                "step " + std::to_string(seg.end_step) + ": the obstacle check failed: " + free.error().what()});
+      else if (!*free)
+        out.findings.push_back({planning_errc::segment_hits_obstacle, seg.end_step,
+                                "step " + std::to_string(seg.end_step) + ": the segment from step " +
+                                    std::to_string(seg.start_step) + " hits an obstacle"});
+    }
+    std::stable_sort(out.findings.begin(), out.findings.end(),
+                     [](const path_finding& x, const path_finding& y) { return x.step < y.step; });
+    return out;
+  }
+
   [[nodiscard]] const workspace& space() const noexcept { return ws_; }
 
   path_validation_settings settings;
