@@ -15,6 +15,7 @@ option(GVLA_WITH_FCL "Provide gvla::collision (links FCL + libccd)" ON)
 option(GVLA_WITH_IO "Provide gvla::io (PNG via Debian's compiled stb)" ON)
 option(GVLA_WITH_HTTP "Provide gvla::http (OpenAI-compatible client via cpp-httplib)" ON)
 option(GVLA_WERROR "Treat warnings as errors in gvla's own tests and examples" OFF)
+option(GVLA_SANITIZE "Build gvla's tests and the CLI with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(GVLA_INSTALL "Generate the install target" ${PROJECT_IS_TOP_LEVEL})
 
 include(GNUInstallDirs)
@@ -96,6 +97,15 @@ target_compile_options(gvla_warnings INTERFACE
   # they are silenced for GCC only.
   $<$<CXX_COMPILER_ID:GNU>:-Wno-array-bounds -Wno-maybe-uninitialized -Wno-stringop-overflow>
   $<$<BOOL:${GVLA_WERROR}>:-Werror>)
+
+# Sanitizers for gvla's own tests and CLI (never for consumers, never for benchmarks):
+# any report aborts the test that triggered it.
+add_library(gvla_sanitize INTERFACE)
+if(GVLA_SANITIZE)
+  target_compile_options(gvla_sanitize INTERFACE -fsanitize=address,undefined -fno-sanitize-recover=all
+                                                 -fno-omit-frame-pointer)
+  target_link_options(gvla_sanitize INTERFACE -fsanitize=address,undefined)
+endif()
 
 # ---------------------------------------------------------------------------
 # Install: headers, exported targets, config + version file, pkg-config file.

@@ -4,13 +4,13 @@
 find_package(doctest REQUIRED)
 
 add_library(gvla_doctest_main OBJECT doctest_main.cpp)
-target_link_libraries(gvla_doctest_main PUBLIC doctest::doctest gvla_core gvla_warnings)
+target_link_libraries(gvla_doctest_main PUBLIC doctest::doctest gvla_core gvla_warnings gvla_sanitize)
 
 # One precompiled header shared by every test executable (GVLA_TEST_PCH=OFF to disable).
 option(GVLA_TEST_PCH "Precompile the common test headers" ON)
 if(GVLA_TEST_PCH)
   add_library(gvla_test_pch OBJECT test_pch.cpp)
-  target_link_libraries(gvla_test_pch PRIVATE doctest::doctest gvla_core gvla_warnings)
+  target_link_libraries(gvla_test_pch PRIVATE doctest::doctest gvla_core gvla_warnings gvla_sanitize)
   target_compile_definitions(gvla_test_pch PRIVATE GVLA_TEST_BINARY_DIR="${CMAKE_CURRENT_BINARY_DIR}"
                                                    GVLA_TEST_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
   target_precompile_headers(gvla_test_pch PRIVATE test_pch.hpp)
@@ -24,7 +24,7 @@ function(gvla_add_test_area area)
     return()
   endif()
   add_executable(test_${area} ${sources} $<TARGET_OBJECTS:gvla_doctest_main>)
-  target_link_libraries(test_${area} PRIVATE doctest::doctest gvla_core gvla_warnings ${ARG_LIBS})
+  target_link_libraries(test_${area} PRIVATE doctest::doctest gvla_core gvla_warnings gvla_sanitize ${ARG_LIBS})
   target_include_directories(test_${area} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(test_${area} PRIVATE GVLA_TEST_BINARY_DIR="${CMAKE_CURRENT_BINARY_DIR}"
                                                   GVLA_TEST_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
@@ -63,7 +63,7 @@ gvla_add_test_area(pipeline LIBS ${pipeline_libs})
 file(GLOB static_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/static/*.cpp)
 if(static_sources)
   add_library(gvla_static_tests OBJECT ${static_sources})
-  target_link_libraries(gvla_static_tests PRIVATE gvla_core gvla_warnings)
+  target_link_libraries(gvla_static_tests PRIVATE gvla_core gvla_warnings gvla_sanitize)
 endif()
 
 # Compile-fail tests: each tests/compile_fail/<name>.cpp holds one line

@@ -8,6 +8,9 @@
 #include <nlohmann/json.hpp>
 #include <tl/expected.hpp>
 
+// The library itself (core target): most test files include a large part of it.
+#include "gvla/gvla.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
