@@ -311,3 +311,14 @@ TEST_CASE("JSON ASM answers") {
   CHECK(c.error().code == gvla::parse_errc::value_out_of_range);
   CHECK(c.error().index == 0u);
 }
+
+TEST_CASE("JSON answers with a number too large for a double are bad_number, not an exception") {
+  // nlohmann-json throws out_of_range (406) for such literals even where parse errors are
+  // reported; found by the path parser fuzz target.
+  for (const char* text : {"88e850te", "{\"path\": [[1e999, 0.2, 0.3]]}"}) {
+    CAPTURE(text);
+    auto r = gvla::parse_path_json(text);
+    REQUIRE_FALSE(r.has_value());
+    CHECK((r.error().code == gvla::parse_errc::bad_number || r.error().code == gvla::parse_errc::unexpected_character));
+  }
+}

@@ -230,6 +230,9 @@ namespace detail {
     } catch (const nlohmann::json::parse_error& pe) {
       const std::size_t at = b + (pe.byte > 0 ? pe.byte - 1 : 0);
       return make_error(parse_errc::unexpected_character, "not valid JSON", std::min(at, text.size()));
+    } catch (const nlohmann::json::exception&) {
+      // e.g. out_of_range 406: a number literal too large for a double ("88e850").
+      return make_error(parse_errc::bad_number, "a JSON number is out of range", b);
     }
     return make_error(parse_errc::unexpected_character, "not valid JSON", b);
   }
