@@ -96,6 +96,9 @@ target_compile_options(gvla_warnings INTERFACE
   # -Wstringop-overflow in its fixed-size kernels (Eigen issue #2506 and friends);
   # they are silenced for GCC only.
   $<$<CXX_COMPILER_ID:GNU>:-Wno-array-bounds -Wno-maybe-uninitialized -Wno-stringop-overflow>
+  # GCC 12 at -O3 also raises a false -Wrestrict inside libstdc++'s std::string
+  # (char_traits::copy; GCC bug 105329), seen in the Release build of the CLI.
+  $<$<CXX_COMPILER_ID:GNU>:-Wno-restrict>
   $<$<BOOL:${GVLA_WERROR}>:-Werror>)
 
 # Sanitizers for gvla's own tests and CLI (never for consumers, never for benchmarks):
