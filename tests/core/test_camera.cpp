@@ -150,6 +150,14 @@ TEST_CASE_TEMPLATE("pixel <-> normalised: exact at the borders and corners", Siz
   CHECK(containing_pixel({0, std::nextafter(-0.5, -1.0)}, W, H).error().code == core_errc::out_of_range);
   CHECK(containing_pixel({kNaN, 0}, W, H).error().code == core_errc::out_of_range);
   CHECK(containing_pixel({0, -kInf}, W, H).error().code == core_errc::out_of_range);
+  // round_half_up is floor(u + 0.5) in exact arithmetic, also where u + 0.5 rounds up.
+  CHECK(gvla::round_half_up(0.49999999999999994) == 0.0);
+  CHECK(std::floor(0.49999999999999994 + 0.5) == 1.0);  // the naive form is off by one here
+  CHECK(gvla::round_half_up(0.5) == 1.0);
+  CHECK(gvla::round_half_up(-0.5) == 0.0);
+  CHECK(gvla::round_half_up(std::nextafter(-0.5, -1.0)) == -1.0);
+  CHECK(gvla::round_half_up(2.5) == 3.0);
+  CHECK(gvla::round_half_up(-2.5) == -2.0);
   // Pixel boundaries: x.5 belongs to the pixel on the right.
   if (W > 1) {
     CHECK(containing_pixel({0.5, 0}, W, H).value() == pixel{1, 0});

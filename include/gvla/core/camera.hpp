@@ -110,16 +110,19 @@ struct pixel {
   friend constexpr bool operator==(const pixel&, const pixel&) = default;
 };
 
+/// @brief `u` rounded half up (`floor(u + 0.5)` in exact arithmetic) without forming
+/// `u + 0.5`, which rounds up to the next integer for the largest doubles below k + 0.5
+/// (e.g. `0.49999999999999994 + 0.5 == 1.0`). The pixel convention's rounding: the
+/// containing pixel of `u` is `round_half_up(u)`.
+[[nodiscard]] inline double round_half_up(double u) noexcept {
+  const double f = std::floor(u);
+  return u - f >= 0.5 ? f + 1.0 : f;  // u - f is exact
+}
+
 /// @brief The integer pixel that contains continuous `(u, v)`, or `core_errc::out_of_range`
 /// when it is off the image (or not finite).
 [[nodiscard]] inline result<pixel> containing_pixel(const Eigen::Vector2d& uv, int width, int height) {
   if (!uv.allFinite()) return make_error(core_errc::out_of_range, "pixel coordinates are not finite");
-  // round-half-up without forming u + 0.5, which rounds up to the next integer for the
-  // largest doubles below k + 0.5 (e.g. 0.49999999999999994 + 0.5 == 1.0)
-  const auto round_half_up = [](double u) {
-    const double f = std::floor(u);
-    return u - f >= 0.5 ? f + 1.0 : f;  // u - f is exact
-  };
   const double fx = round_half_up(uv.x()), fy = round_half_up(uv.y());
   if (fx < 0 || fy < 0 || fx >= width || fy >= height)
     return make_error(core_errc::out_of_range, "pixel coordinates outside the image");

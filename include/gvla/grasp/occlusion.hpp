@@ -118,8 +118,8 @@ template <class DepthT>
             continue;
           }
           // The containing pixel (camera.hpp's convention), without allocating on misses.
-          const double u = std::floor(K.fx * p.x() / p.z() + K.cx + 0.5);
-          const double v = std::floor(K.fy * p.y() / p.z() + K.cy + 0.5);
+          const double u = round_half_up(K.fx * p.x() / p.z() + K.cx);
+          const double v = round_half_up(K.fy * p.y() / p.z() + K.cy);
           if (!(u >= 0.0 && v >= 0.0 && u < static_cast<double>(depth.width()) &&
                 v < static_cast<double>(depth.height()))) {
             ++n.outside;

@@ -12,7 +12,8 @@
 /// (continuous pixel coordinates, see core/camera.hpp):
 ///  - crop size `cw = max(1, floor(W * side_fraction))`, `ch = max(1, floor(H * side_fraction))`
 ///    (`side_fraction = 0.5` by default, so a 5-pixel-wide image gives 2-pixel crops);
-///  - centre pixel `c = (clamp(floor(u + 0.5), 0, W - 1), clamp(floor(v + 0.5), 0, H - 1))`;
+///  - centre pixel `c = (clamp(round_half_up(u), 0, W - 1), clamp(round_half_up(v), 0, H - 1))`
+///    (`round_half_up` of core/camera.hpp: floor(u + 0.5) without its rounding error);
 ///  - origin `x0 = clamp(c.x - cw / 2, 0, W - cw)`, `y0 = clamp(c.y - ch / 2, 0, H - ch)`
 ///    (integer division; an odd crop is exactly centred, an even one has the centre pixel
 ///    at column `cw / 2` of the crop);
@@ -74,8 +75,8 @@ struct zoom_trace {
   if (!uv.allFinite()) throw std::invalid_argument("zoom_crop: point not finite");
   const int cw = std::max(1, static_cast<int>(std::floor(width * side_fraction)));
   const int ch = std::max(1, static_cast<int>(std::floor(height * side_fraction)));
-  const double fx = std::clamp(std::floor(uv.x() + 0.5), 0.0, static_cast<double>(width - 1));
-  const double fy = std::clamp(std::floor(uv.y() + 0.5), 0.0, static_cast<double>(height - 1));
+  const double fx = std::clamp(round_half_up(uv.x()), 0.0, static_cast<double>(width - 1));
+  const double fy = std::clamp(round_half_up(uv.y()), 0.0, static_cast<double>(height - 1));
   const int cx = static_cast<int>(fx), cy = static_cast<int>(fy);
   const int x0 = std::clamp(cx - cw / 2, 0, width - cw);
   const int y0 = std::clamp(cy - ch / 2, 0, height - ch);

@@ -144,7 +144,7 @@ class canvas {
   /// @brief Square of half side h centred at the pixel containing (u, v): filled or hollow.
   void square(double u, double v, int h, rgb8 c, bool filled) noexcept {
     if (!(std::isfinite(u) && std::isfinite(v)) || h < 0) return;
-    const double cu = std::floor(u + 0.5), cv = std::floor(v + 0.5);
+    const double cu = round_half_up(u), cv = round_half_up(v);
     int x0, x1, y0, y1;
     if (!clip_range(cu - h, cu + h, width(), x0, x1) || !clip_range(cv - h, cv + h, height(), y0, y1)) return;
     for (int y = y0; y <= y1; ++y)
