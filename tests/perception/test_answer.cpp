@@ -356,3 +356,30 @@ TEST_CASE("text_scanner: quoted strings and tags") {
   CHECK(d->error().code == parse_errc::unclosed_block);
   CHECK(d->error().offset == s.rfind('"'));
 }
+
+TEST_CASE("scan_json_nesting: balance, depth limit, strings and stray brackets") {
+  using gvla::detail::scan_json_nesting;
+  constexpr auto npos = std::string_view::npos;
+  // The close that balances the first opener; brackets inside strings (with escapes) do not count.
+  const std::string_view a = R"(x {"k": "}\"]", "v": [1, {"w": 2}]} tail})";
+  const auto na = scan_json_nesting(a, 2, a.size(), 8, true);
+  CHECK(na.close == a.find("} tail"));
+  CHECK(na.too_deep_at == npos);
+  CHECK(na.stray_close == npos);
+  // Depth limit: the first bracket past it, in both modes.
+  const std::string_view deep = "[[[[1]]]]";
+  CHECK(scan_json_nesting(deep, 0, deep.size(), 3, true).too_deep_at == 3);
+  CHECK(scan_json_nesting(deep, 0, deep.size(), 3, false).too_deep_at == 3);
+  CHECK(scan_json_nesting(deep, 0, deep.size(), 4, false).too_deep_at == npos);
+  // A stray close at depth 0 stops a balance scan; a whole-range scan goes on past it.
+  const std::string_view stray = "] [[[1]]]";
+  CHECK(scan_json_nesting(stray, 0, stray.size(), 8, true).stray_close == 0);
+  CHECK(scan_json_nesting(stray, 0, stray.size(), 2, false).too_deep_at == 4);
+  // Unbalanced: no close; an unterminated string hides what follows.
+  CHECK(scan_json_nesting("{\"a\": [1", 0, 8, 8, true).close == npos);
+  CHECK(scan_json_nesting("{\"[[[[", 0, 6, 2, false).too_deep_at == npos);
+  // The range is respected, also past the end of the text.
+  CHECK(scan_json_nesting("{}", 0, 1, 8, true).close == npos);
+  CHECK(scan_json_nesting("{}", 0, 99, 8, true).close == 1);
+  static_assert(scan_json_nesting("[{}]", 0, 4, 8, true).close == 3);
+}

@@ -167,26 +167,10 @@ struct line_span {
 }
 
 /// @brief The matching `}` of the `{` at `p` (outside strings), or npos.
-[[nodiscard]] inline std::size_t match_brace(std::string_view t, std::size_t p, std::size_t to, std::size_t max_depth) noexcept {
-  std::size_t depth = 0;
-  bool in_str = false, esc = false;
-  for (std::size_t i = p; i < to; ++i) {
-    const char c = t[i];
-    if (in_str) {
-      if (esc) esc = false;
-      else if (c == '\\') esc = true;
-      else if (c == '"') in_str = false;
-      continue;
-    }
-    if (c == '"') in_str = true;
-    else if (c == '{' || c == '[') {
-      if (++depth > max_depth) return std::string_view::npos;
-    } else if (c == '}' || c == ']') {
-      if (depth == 0) return std::string_view::npos;
-      if (--depth == 0) return c == '}' ? i : std::string_view::npos;
-    }
-  }
-  return std::string_view::npos;
+[[nodiscard]] constexpr std::size_t match_brace(std::string_view t, std::size_t p, std::size_t to,
+                                                std::size_t max_depth) noexcept {
+  const json_nesting n = scan_json_nesting(t, p, to, max_depth, true);
+  return n.close != std::string_view::npos && t[n.close] == '}' ? n.close : std::string_view::npos;
 }
 
 }  // namespace detail

@@ -201,25 +201,10 @@ namespace detail {
     if (e - b >= 3 && text.substr(e - 3, 3) == "```") e -= 3;
   }
   if (b >= e) return make_error(parse_errc::empty_answer, "no JSON document", b);
-  // Depth pre-scan (outside strings).
-  std::size_t depth = 0;
-  bool in_str = false, esc = false;
-  for (std::size_t i = b; i < e; ++i) {
-    const char c = text[i];
-    if (in_str) {
-      if (esc) esc = false;
-      else if (c == '\\') esc = true;
-      else if (c == '"') in_str = false;
-      continue;
-    }
-    if (c == '"') in_str = true;
-    else if (c == '[' || c == '{') {
-      if (++depth > limits.max_depth)
-        return make_error(parse_errc::too_deep, "JSON nested deeper than " + std::to_string(limits.max_depth), i);
-    } else if ((c == ']' || c == '}') && depth > 0) {
-      --depth;
-    }
-  }
+  if (const json_nesting n = scan_json_nesting(text, b, e, limits.max_depth, false);
+      n.too_deep_at != std::string_view::npos)
+    return make_error(parse_errc::too_deep, "JSON nested deeper than " + std::to_string(limits.max_depth),
+                      n.too_deep_at);
   base = b;
   auto j = nlohmann::json::parse(text.substr(b, e - b), nullptr, false);
   if (j.is_discarded()) {

@@ -337,6 +337,56 @@ constexpr void classify_outside(std::string_view text, std::size_t from, std::si
   }
 }
 
+/// @brief What `scan_json_nesting` found.
+struct json_nesting {
+  std::size_t close = std::string_view::npos;        ///< the bracket that brings the depth back to 0
+  std::size_t too_deep_at = std::string_view::npos;  ///< the opening bracket past `max_depth`
+  std::size_t stray_close = std::string_view::npos;  ///< a closing bracket at depth 0
+};
+
+/// @brief Walks `[from, to)` counting `[`/`{` nesting outside JSON strings (escapes
+/// honoured), so that nlohmann::json, which recurses, only sees bounded documents.
+/// With `stop_at_balance`, stops at the first bracket that closes the outermost one
+/// (`close`); otherwise scans the whole range. Stops at the first bracket past
+/// `max_depth` or, with `stop_at_balance`, at a stray closing bracket. Bracket kinds
+/// are not paired: the JSON parser reports mismatches with their offset.
+[[nodiscard]] constexpr json_nesting scan_json_nesting(std::string_view t, std::size_t from, std::size_t to,
+                                                       std::size_t max_depth, bool stop_at_balance) noexcept {
+  json_nesting out;
+  std::size_t depth = 0;
+  bool in_str = false, esc = false;
+  for (std::size_t i = from; i < to && i < t.size(); ++i) {
+    const char c = t[i];
+    if (in_str) {
+      if (esc) esc = false;
+      else if (c == '\\') esc = true;
+      else if (c == '"') in_str = false;
+      continue;
+    }
+    if (c == '"') {
+      in_str = true;
+    } else if (c == '{' || c == '[') {
+      if (++depth > max_depth) {
+        out.too_deep_at = i;
+        return out;
+      }
+    } else if (c == '}' || c == ']') {
+      if (depth == 0) {
+        if (stop_at_balance) {
+          out.stray_close = i;
+          return out;
+        }
+        continue;
+      }
+      if (--depth == 0 && stop_at_balance) {
+        out.close = i;
+        return out;
+      }
+    }
+  }
+  return out;
+}
+
 inline void push_warning(std::vector<parse_warning>& w, std::size_t cap, warning_kind k, std::size_t off,
                          std::string msg) {
   if (w.size() < cap) w.push_back(parse_warning{k, off, std::move(msg)});
