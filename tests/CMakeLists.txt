@@ -31,6 +31,9 @@ function(gvla_add_test_area area)
   if(GVLA_TEST_PCH)
     target_precompile_headers(test_${area} REUSE_FROM gvla_test_pch)
   endif()
+  # One translation unit per area (GVLA_UNITY_BUILD): the area's files share their
+  # template instantiations, so helpers used by two files live in a shared header.
+  set_target_properties(test_${area} PROPERTIES UNITY_BUILD ${GVLA_UNITY_BUILD})
   add_test(NAME ${area} COMMAND test_${area})
   set_tests_properties(${area} PROPERTIES TIMEOUT 900)
 endfunction()
@@ -64,6 +67,7 @@ file(GLOB static_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/static/*.
 if(static_sources)
   add_library(gvla_static_tests OBJECT ${static_sources})
   target_link_libraries(gvla_static_tests PRIVATE gvla_core gvla_warnings gvla_sanitize)
+  set_target_properties(gvla_static_tests PROPERTIES UNITY_BUILD ${GVLA_UNITY_BUILD})
 endif()
 
 # Compile-fail tests: each tests/compile_fail/<name>.cpp holds one line

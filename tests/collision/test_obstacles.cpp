@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/collision/obstacles.hpp"
+#include "collision/collision_test_util.hpp"
 
 #include <doctest/doctest.h>
 
@@ -14,12 +15,7 @@
 
 namespace {
 
-Eigen::Isometry3d at(double x, double y, double z, double yaw = 0.0) {
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.translation() = Eigen::Vector3d(x, y, z);
-  T.linear() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-  return T;
-}
+using gvla::test::at;
 
 std::optional<std::size_t> hit(const gvla::obstacle_set& s, const Eigen::Isometry3d& T, const Eigen::Vector3d& h) {
   auto r = s.first_hit(gvla::world_box{T, h});

@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/collision/swept.hpp"
+#include "collision/collision_test_util.hpp"
 
 #include <doctest/doctest.h>
 
@@ -14,11 +15,7 @@
 
 namespace {
 
-Eigen::Isometry3d at(double x, double y, double z) {
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.translation() = Eigen::Vector3d(x, y, z);
-  return T;
-}
+using gvla::test::at;
 
 std::optional<std::size_t> capsule(const gvla::obstacle_set& s, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
                                    double r) {

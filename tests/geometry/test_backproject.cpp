@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/geometry/backproject.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
+#include "test_util.hpp"
 
 #include <doctest/doctest.h>
 
@@ -14,7 +15,7 @@ using namespace gvla;
 namespace {
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
-constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+using gvla::test::nan_f;
 
 bool close(const Eigen::Vector3f& a, const Eigen::Vector3f& b, float tol = 2e-6f) {
   return ((a - b).array().abs() <= tol * (1.0f + b.array().abs())).all();
@@ -68,7 +69,7 @@ image<float> nasty_depth(int W, int H, std::uint32_t seed) {
   for (auto& v : d.storage()) {
     switch (rng() % 10) {
       case 0: v = 0.0f; break;
-      case 1: v = kNaN; break;
+      case 1: v = nan_f; break;
       case 2: v = kInf; break;
       case 3: v = -u(rng); break;
       case 4: v = -kInf; break;
@@ -374,8 +375,8 @@ TEST_CASE("backproject: every bad input is an error with its code") {
   CHECK(code(backproject(d, s.cam, {.stride = 0})) == core_errc::invalid_argument);
   CHECK(code(backproject(d, s.cam, {.stride = -3})) == core_errc::invalid_argument);
   CHECK(code(backproject(d, s.cam, {.min_depth = 2.0f, .max_depth = 1.0f})) == core_errc::invalid_argument);
-  CHECK(code(backproject(d, s.cam, {.min_depth = kNaN})) == core_errc::invalid_argument);
-  CHECK(code(backproject(d, s.cam, {.max_depth = kNaN})) == core_errc::invalid_argument);
+  CHECK(code(backproject(d, s.cam, {.min_depth = nan_f})) == core_errc::invalid_argument);
+  CHECK(code(backproject(d, s.cam, {.max_depth = nan_f})) == core_errc::invalid_argument);
   CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{-1, 0, 10, 10}})) == core_errc::out_of_range);
   CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{60, 0, 5, 10}})) == core_errc::out_of_range);
   CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{0, 40, 5, 9}})) == core_errc::out_of_range);
@@ -390,10 +391,10 @@ TEST_CASE("backproject: every bad input is an error with its code") {
   camera bad_k = s.cam;
   bad_k.intrinsics.fx = 0.0;
   CHECK(code(backproject(d, bad_k)) == core_errc::invalid_argument);
-  bad_k.intrinsics.fx = kNaN;
+  bad_k.intrinsics.fx = nan_f;
   CHECK(code(backproject(d, bad_k)) == core_errc::invalid_argument);
   camera bad_pose = s.cam;
-  bad_pose.T_world_camera.matrix()(0, 3) = kNaN;
+  bad_pose.T_world_camera.matrix()(0, 3) = nan_f;
   CHECK(code(backproject(d, bad_pose, {.frame = cloud_frame::world})) == core_errc::invalid_argument);
   CHECK(backproject(d, bad_pose));  // the pose is unused in the camera frame
 

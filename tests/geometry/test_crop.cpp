@@ -2,6 +2,7 @@
 #include "gvla/geometry/crop.hpp"
 
 #include "gvla/sim/synthetic_scene.hpp"
+#include "test_util.hpp"
 
 #include <doctest/doctest.h>
 
@@ -21,8 +22,8 @@ using namespace gvla;
 
 namespace {
 
-constexpr float nan_f = std::numeric_limits<float>::quiet_NaN();
-constexpr float inf_f = std::numeric_limits<float>::infinity();
+using gvla::test::inf_f;
+using gvla::test::nan_f;
 
 std::vector<Eigen::Vector3f> random_cloud(std::size_t n, std::mt19937& rng, float lo = -1.0f, float hi = 1.0f) {
   std::uniform_real_distribution<float> u(lo, hi);

@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/geometry/kdtree.hpp"
+#include "test_util.hpp"
 
 #include <doctest/doctest.h>
 
@@ -17,8 +18,8 @@ using namespace gvla;
 
 namespace {
 
-constexpr float nan_f = std::numeric_limits<float>::quiet_NaN();
-constexpr float inf_f = std::numeric_limits<float>::infinity();
+using gvla::test::inf_f;
+using gvla::test::nan_f;
 
 // The facade's documented distance: float, summed x, y, z in order.
 float d2_of(const Eigen::Vector3f& q, const Eigen::Vector3f& p) {
@@ -59,7 +60,7 @@ std::vector<neighbor> brute_radius(const std::vector<Eigen::Vector3f>& pts, cons
   return out;
 }
 
-std::vector<Eigen::Vector3f> random_cloud(std::size_t n, std::mt19937& rng, float lo = 0.0f, float hi = 1.0f) {
+std::vector<Eigen::Vector3f> uniform_cloud(std::size_t n, std::mt19937& rng, float lo = 0.0f, float hi = 1.0f) {
   std::uniform_real_distribution<float> u(lo, hi);
   std::vector<Eigen::Vector3f> pts(n);
   for (auto& p : pts) p = Eigen::Vector3f(u(rng), u(rng), u(rng));
@@ -81,8 +82,8 @@ std::vector<Eigen::Vector3f> grid_cloud() {
 
 TEST_CASE("kdtree: knn equals brute force on random clouds (several leaf sizes, k > size)") {
   std::mt19937 rng{42};
-  const auto pts = random_cloud(3000, rng);
-  const auto queries = random_cloud(60, rng, -0.2f, 1.2f);
+  const auto pts = uniform_cloud(3000, rng);
+  const auto queries = uniform_cloud(60, rng, -0.2f, 1.2f);
   for (const std::size_t leaf : {std::size_t{1}, std::size_t{3}, std::size_t{10}, std::size_t{64}}) {
     const kdtree tree(pts, leaf);
     REQUIRE(tree.size() == pts.size());
@@ -136,8 +137,8 @@ TEST_CASE("kdtree: identical points and tiny leaves do not hang; ties by index")
 
 TEST_CASE("kdtree: radius equals brute force; points exactly at r are included") {
   std::mt19937 rng{42};
-  const auto pts = random_cloud(4000, rng);
-  const auto queries = random_cloud(50, rng);
+  const auto pts = uniform_cloud(4000, rng);
+  const auto queries = uniform_cloud(50, rng);
   const kdtree tree(pts);
   std::vector<neighbor> hits;
   for (const auto& q : queries)
@@ -173,8 +174,8 @@ TEST_CASE("kdtree: radius equals brute force; points exactly at r are included")
 
 TEST_CASE("kdtree: nearest and any_within equal brute force") {
   std::mt19937 rng{42};
-  const auto pts = random_cloud(2500, rng);
-  const auto queries = random_cloud(200, rng, -0.5f, 1.5f);
+  const auto pts = uniform_cloud(2500, rng);
+  const auto queries = uniform_cloud(200, rng, -0.5f, 1.5f);
   const kdtree tree(pts);
   for (const auto& q : queries) {
     const auto nn = tree.nearest(q);
@@ -191,14 +192,14 @@ TEST_CASE("kdtree: nearest and any_within equal brute force") {
 
 TEST_CASE("kdtree: non-finite points are skipped and never returned; indices stay original") {
   std::mt19937 rng{42};
-  auto pts = random_cloud(1500, rng);
+  auto pts = uniform_cloud(1500, rng);
   for (std::size_t i = 0; i < pts.size(); i += 11) pts[i].x() = nan_f;
   for (std::size_t i = 5; i < pts.size(); i += 17) pts[i].z() = -inf_f;
   pts[1].y() = inf_f;
   std::size_t bad = 0;
   for (const auto& p : pts) bad += p.allFinite() ? 0u : 1u;
 
-  const auto queries = random_cloud(40, rng);
+  const auto queries = uniform_cloud(40, rng);
   auto check_tree = [&](const auto& tree) {
     CHECK(tree.size() == pts.size() - bad);
     CHECK(tree.skipped() == bad);
@@ -247,7 +248,7 @@ TEST_CASE("kdtree: empty and all-invalid clouds answer nothing") {
 
 TEST_CASE("kdtree: degenerate queries give no results, never UB") {
   std::mt19937 rng{42};
-  const auto pts = random_cloud(500, rng);
+  const auto pts = uniform_cloud(500, rng);
   const kdtree tree(pts);
   const Eigen::Vector3f q(0.5f, 0.5f, 0.5f);
   std::vector<neighbor> hits{{1, 1.0f}};
@@ -279,7 +280,7 @@ TEST_CASE("kdtree: degenerate queries give no results, never UB") {
 
 TEST_CASE("kdtree: programmer errors throw std::invalid_argument") {
   std::mt19937 rng{42};
-  const auto pts = random_cloud(100, rng);
+  const auto pts = uniform_cloud(100, rng);
   CHECK_THROWS_AS(kdtree(pts, 0), std::invalid_argument);
   const kdtree tree(pts);
   std::vector<neighbor> small(3);
@@ -292,7 +293,7 @@ TEST_CASE("kdtree: programmer errors throw std::invalid_argument") {
 
 TEST_CASE("kdtree: movable, queries follow the move; moved-from is empty") {
   std::mt19937 rng{42};
-  const auto pts = random_cloud(300, rng);
+  const auto pts = uniform_cloud(300, rng);
   kdtree a(pts);
   const auto before = a.knn({0.3f, 0.3f, 0.3f}, 5);
   kdtree b(std::move(a));
@@ -308,7 +309,7 @@ TEST_CASE("kdtree: movable, queries follow the move; moved-from is empty") {
 
 TEST_CASE("kdtree: every point of a packed cloud finds itself at distance 0") {
   std::mt19937 rng{42};
-  auto pts = random_cloud(200, rng);
+  auto pts = uniform_cloud(200, rng);
   const kdtree tree(pts);
   const auto nn0 = tree.nearest(pts[17]);
   REQUIRE(nn0.has_value());
@@ -318,8 +319,8 @@ TEST_CASE("kdtree: every point of a packed cloud finds itself at distance 0") {
 
 TEST_CASE("kdtree: spans of points, and concurrent const queries agree with serial ones") {
   std::mt19937 rng{42};
-  const auto pts = random_cloud(5000, rng);
-  const auto queries = random_cloud(400, rng);
+  const auto pts = uniform_cloud(5000, rng);
+  const auto queries = uniform_cloud(400, rng);
   const std::span<const Eigen::Vector3f> view(pts);
   const kdtree tree(view);
   std::vector<std::vector<neighbor>> serial;

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/geometry/pixel_lookup.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
+#include "test_util.hpp"
 
 #include <doctest/doctest.h>
 
@@ -15,7 +16,7 @@ using namespace gvla;
 
 namespace {
 
-constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+using gvla::test::nan_f;
 
 /// Brute force: copy the valid window values, sort, middle (mean of the two middle).
 template <class DepthT>
@@ -42,7 +43,7 @@ image<float> holey_depth(int W, int H, std::uint32_t seed) {
   image<float> d(W, H);
   for (auto& v : d.storage()) {
     const unsigned r = rng() % 8;
-    v = r == 0 ? 0.0f : r == 1 ? kNaN : r == 2 ? -1.0f : r == 3 ? std::numeric_limits<float>::infinity() : u(rng);
+    v = r == 0 ? 0.0f : r == 1 ? nan_f : r == 2 ? -1.0f : r == 3 ? std::numeric_limits<float>::infinity() : u(rng);
   }
   // A few fully invalid blocks.
   for (int b = 0; b < 4; ++b) {
@@ -159,7 +160,7 @@ TEST_CASE("lookup: out of range and hole queries") {
   const depth_view<float> d(img.view());
   const pinhole K = pinhole::create(20, 20, 10, 10, 20, 20).value();
   for (const Eigen::Vector2d& uv : {Eigen::Vector2d(-0.51, 3), Eigen::Vector2d(3, 19.5), Eigen::Vector2d(19.5, 0),
-                                   Eigen::Vector2d(kNaN, 1), Eigen::Vector2d(1, std::numeric_limits<double>::infinity()),
+                                   Eigen::Vector2d(nan_f, 1), Eigen::Vector2d(1, std::numeric_limits<double>::infinity()),
                                    Eigen::Vector2d(-1e300, 0)}) {
     auto r = lookup_point(d, K, uv);
     REQUIRE_FALSE(r);
@@ -171,7 +172,7 @@ TEST_CASE("lookup: out of range and hole queries") {
   CHECK(r.error().code == core_errc::no_valid_depth);
   CHECK(r.error().message.find("0 valid") != std::string::npos);
   // Batch: per-query status codes, NaN outputs, count of successes.
-  std::vector<Eigen::Vector2d> uv{{5, 5}, {-3, 2}, {kNaN, 0}, {6, 6}};
+  std::vector<Eigen::Vector2d> uv{{5, 5}, {-3, 2}, {nan_f, 0}, {6, 6}};
   zeros(6, 6) = 1.0f;
   zeros(7, 6) = 1.0f;
   zeros(5, 7) = 1.0f;
@@ -198,7 +199,7 @@ TEST_CASE("lookup: bad options and shapes are errors") {
   CHECK(code(lookup_point(d, K, {1, 1}, {.radius = 1, .min_valid = 10})) == core_errc::invalid_argument);
   CHECK(lookup_point(d, K, {1, 1}, {.radius = 1, .min_valid = 4}));  // 2x2 valid at the corner... plus more
   CHECK(code(lookup_point(d, K, {1, 1}, {.min_depth = 3.0f, .max_depth = 2.0f})) == core_errc::invalid_argument);
-  CHECK(code(lookup_point(d, K, {1, 1}, {.max_depth = kNaN})) == core_errc::invalid_argument);
+  CHECK(code(lookup_point(d, K, {1, 1}, {.max_depth = nan_f})) == core_errc::invalid_argument);
   pinhole K2 = K;
   K2.height = 9;
   CHECK(code(lookup_point(d, K2, {1, 1})) == core_errc::shape_mismatch);

@@ -3,6 +3,7 @@
 // Shared helpers of the grasp tests (scenes and candidates with fixed seeds).
 
 #include "gvla/grasp/grasp.hpp"
+#include "gvla/grasp/gripper.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
 
 #include <Eigen/Core>
@@ -12,6 +13,20 @@
 #include <vector>
 
 namespace gvla::test {
+
+/// A gripper with dyadic dimensions, so that every face coordinate is exact in binary.
+inline parallel_jaw_gripper dyadic_gripper() {
+  parallel_jaw_gripper g;
+  g.max_opening_m = 0.125;
+  g.finger_width_m = 0.015625;
+  g.finger_length_m = 0.0625;
+  g.finger_height_m = 0.03125;
+  g.palm_thickness_m = 0.0078125;
+  g.palm_height_m = 0.03125;
+  g.corridor_length_m = 0.03125;
+  g.corridor_height_m = 0.03125;
+  return g;
+}
 
 inline grasp_candidate make_candidate(const Eigen::Matrix3d& R, const Eigen::Vector3d& tcp, double width,
                                       double score = 0.5) {

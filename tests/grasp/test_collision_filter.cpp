@@ -19,18 +19,7 @@ using cloud = std::vector<Eigen::Vector3f>;
 const double nan_d = std::numeric_limits<double>::quiet_NaN();
 const float nan_f = std::numeric_limits<float>::quiet_NaN();
 
-parallel_jaw_gripper dyadic() {
-  parallel_jaw_gripper g;
-  g.max_opening_m = 0.125;
-  g.finger_width_m = 0.015625;
-  g.finger_length_m = 0.0625;
-  g.finger_height_m = 0.03125;
-  g.palm_thickness_m = 0.0078125;
-  g.palm_height_m = 0.03125;
-  g.corridor_length_m = 0.03125;
-  g.corridor_height_m = 0.03125;
-  return g;
-}
+using gvla::test::dyadic_gripper;
 
 // A reason per candidate by brute force.
 std::vector<rejection_reason> oracle(const std::vector<grasp_candidate>& cs, const cloud& scene, const cloud& object,
@@ -135,7 +124,7 @@ TEST_CASE("filter equals brute force on the rendered benchmark scene") {
 }
 
 TEST_CASE("points exactly on box faces follow the documented convention") {
-  const parallel_jaw_gripper g = dyadic();
+  const parallel_jaw_gripper g = dyadic_gripper();
   const double w = 0.0625;
   // Two placements: at the origin, and translated by dyadic offsets (exact in float and double).
   for (const Eigen::Vector3d& t : {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(0.5, 0.25, -0.125)}) {

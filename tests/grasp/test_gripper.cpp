@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/grasp/gripper.hpp"
+#include "grasp/grasp_test_util.hpp"
 
 #include <doctest/doctest.h>
 
@@ -11,19 +12,7 @@ using namespace gvla;
 
 namespace {
 
-// Dyadic dimensions, so that every face coordinate is exact in binary.
-parallel_jaw_gripper dyadic() {
-  parallel_jaw_gripper g;
-  g.max_opening_m = 0.125;
-  g.finger_width_m = 0.015625;
-  g.finger_length_m = 0.0625;
-  g.finger_height_m = 0.03125;
-  g.palm_thickness_m = 0.0078125;
-  g.palm_height_m = 0.03125;
-  g.corridor_length_m = 0.03125;
-  g.corridor_height_m = 0.03125;
-  return g;
-}
+using gvla::test::dyadic_gripper;
 
 }  // namespace
 
@@ -92,7 +81,7 @@ TEST_CASE("gripper boxes for an opening (grasp frame)") {
 }
 
 TEST_CASE("inside convention on faces: fingers open, palm/corridor closed towards the fingertips") {
-  const parallel_jaw_gripper g = dyadic();
+  const parallel_jaw_gripper g = dyadic_gripper();
   const double w = 0.0625;  // half 0.03125, outer 0.046875
   auto part = [&](double x, double y, double z) { return g.part_at(Eigen::Vector3d(x, y, z), w); };
   auto between = [&](double x, double y, double z) { return g.between_fingers(Eigen::Vector3d(x, y, z), w); };

@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/knowledge/extract.hpp"
+#include "test_util.hpp"
 
 #include <doctest/doctest.h>
 
@@ -8,11 +9,7 @@
 
 namespace {
 
-bool has(const std::vector<gvla::parse_warning>& w, gvla::warning_kind k) {
-  for (const auto& x : w)
-    if (x.kind == k) return true;
-  return false;
-}
+using gvla::test::has_warning;
 
 const char* two_items =
     "# Memory Item 1\n"
@@ -63,16 +60,16 @@ TEST_CASE("parse_extraction: tolerated deviations") {
   const std::string text = std::string("<think>let me see</think>Sure, here they are:\n```markdown\n") + two_items + "```\n";
   auto r = gvla::parse_extraction(text).value();
   CHECK(r.items.size() == 2);
-  CHECK(has(r.warnings, warning_kind::reasoning_block));
-  CHECK(has(r.warnings, warning_kind::code_fence));
-  CHECK(has(r.warnings, warning_kind::prose_around_answer));
+  CHECK(has_warning(r.warnings, warning_kind::reasoning_block));
+  CHECK(has_warning(r.warnings, warning_kind::code_fence));
+  CHECK(has_warning(r.warnings, warning_kind::prose_around_answer));
   r = gvla::parse_extraction("## MEMORY ITEM\n**Title:** A\n**Description:** B\n**Content:** C\n").value();
   REQUIRE(r.items.size() == 1);
   CHECK(r.items[0] == gvla::extracted_item{"A", "B", "C", 0});
-  CHECK(has(r.warnings, warning_kind::case_normalised));
+  CHECK(has_warning(r.warnings, warning_kind::case_normalised));
   r = gvla::parse_extraction("# Memory Item 1\n## title x\n## Description y\n## Notes ignored\n## Content z\nContent words stay.\n").value();
   CHECK(r.items[0].content == "z Content words stay.");
-  CHECK(has(r.warnings, warning_kind::prose_around_answer));
+  CHECK(has_warning(r.warnings, warning_kind::prose_around_answer));
 }
 
 TEST_CASE("parse_extraction: every bad answer gets its code, offset and index") {

@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/knowledge/judge.hpp"
+#include "test_util.hpp"
 
 #include <doctest/doctest.h>
 
@@ -8,11 +9,7 @@
 
 namespace {
 
-bool has(const std::vector<gvla::parse_warning>& w, gvla::warning_kind k) {
-  for (const auto& x : w)
-    if (x.kind == k) return true;
-  return false;
-}
+using gvla::test::has_warning;
 
 }  // namespace
 
@@ -41,19 +38,19 @@ TEST_CASE("parse_judge: tolerated deviations, each warned") {
   auto r = gvla::parse_judge("<think>Maybe Status: success? no.</think>\nThoughts: missed it.\nStatus: Failure.").value();
   CHECK(r.verdict.status == gvla::outcome::failure);
   CHECK(r.verdict.thoughts == "missed it.");
-  CHECK(has(r.warnings, warning_kind::reasoning_block));
-  CHECK(has(r.warnings, warning_kind::case_normalised));
+  CHECK(has_warning(r.warnings, warning_kind::reasoning_block));
+  CHECK(has_warning(r.warnings, warning_kind::case_normalised));
   r = gvla::parse_judge("reasoning without opening</think>Thoughts: ok\nStatus: success").value();
-  CHECK(has(r.warnings, warning_kind::unopened_think));
+  CHECK(has_warning(r.warnings, warning_kind::unopened_think));
   r = gvla::parse_judge("Here is my evaluation.\n**Thoughts:** grasped and placed\n**Status:** `success`").value();
   CHECK(r.verdict == gvla::judge_verdict{gvla::outcome::success, "grasped and placed"});
-  CHECK(has(r.warnings, warning_kind::prose_around_answer));
+  CHECK(has_warning(r.warnings, warning_kind::prose_around_answer));
   r = gvla::parse_judge("Thoughts: a\nStatus: success\nThoughts: b\nStatus: failed").value();
   CHECK(r.verdict == gvla::judge_verdict{gvla::outcome::failure, "b"});
-  CHECK(has(r.warnings, warning_kind::several_answer_blocks));
+  CHECK(has_warning(r.warnings, warning_kind::several_answer_blocks));
   r = gvla::parse_judge("Reason: too far left\nStatus: failure - nothing grasped").value();
   CHECK(r.verdict == gvla::judge_verdict{gvla::outcome::failure, "too far left"});
-  CHECK(has(r.warnings, warning_kind::prose_around_answer));
+  CHECK(has_warning(r.warnings, warning_kind::prose_around_answer));
   r = gvla::parse_judge("Thoughts\xEF\xBC\x9A fine\nStatus\xEF\xBC\x9A \"success\"").value();
   CHECK(r.verdict == gvla::judge_verdict{gvla::outcome::success, "fine"});
 }
@@ -64,8 +61,8 @@ TEST_CASE("parse_judge: the JSON twin") {
   CHECK(r.warnings.empty());
   r = gvla::parse_judge("```json\n{\"Status\": \"FAILED\", \"reason\": \"dropped {it}\"}\n```").value();
   CHECK(r.verdict == gvla::judge_verdict{gvla::outcome::failure, "dropped {it}"});
-  CHECK(has(r.warnings, gvla::warning_kind::code_fence));
-  CHECK(has(r.warnings, gvla::warning_kind::case_normalised));
+  CHECK(has_warning(r.warnings, gvla::warning_kind::code_fence));
+  CHECK(has_warning(r.warnings, gvla::warning_kind::case_normalised));
 }
 
 TEST_CASE("parse_judge: every bad answer gets its code and offset") {

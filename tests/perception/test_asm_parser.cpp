@@ -12,7 +12,7 @@ namespace {
 
 using gvla::parse_errc;
 using gvla::warning_kind;
-using W = warning_kind;
+using WK = warning_kind;
 
 struct expected_object {
   std::string label;
@@ -23,7 +23,7 @@ struct good_case {
   std::string name;
   std::string text;
   std::vector<expected_object> objects;
-  std::vector<W> warnings;  // kinds, in order
+  std::vector<WK> warnings;  // kinds, in order
 };
 
 const std::vector<expected_object> cube3 = {{"cube", {{0.25, 0.21}, {0.22, 0.23}, {0.23, 0.24}}}};
@@ -40,49 +40,49 @@ std::vector<good_case> good_cases() {
       {"canonical", "<ans>" + canonical + "</ans>", cube3, {}},
       {"two objects with spaces in labels, newline", "<ans>" + two + "</ans>", cube_mat, {}},
       {"paper angle brackets",
-       "\xE2\x9F\xA8" "ans\xE2\x9F\xA9" + two + "\xE2\x9F\xA8/ans\xE2\x9F\xA9", cube_mat, {W::angle_bracket_tags}},
+       "\xE2\x9F\xA8" "ans\xE2\x9F\xA9" + two + "\xE2\x9F\xA8/ans\xE2\x9F\xA9", cube_mat, {WK::angle_bracket_tags}},
       {"deepseek reasoning", "<think>The cube is at (0.3, 0.2)... maybe 0.25</think>\n\n<ans>" + canonical + "</ans>",
-       cube3, {W::reasoning_block}},
+       cube3, {WK::reasoning_block}},
       {"reasoning without opening tag", "Looking at the image, 3 points.\n</think>\n<ans>" + canonical + "</ans>",
-       cube3, {W::unopened_think}},
-      {"markdown fence inside", "<ans>\n```json\n" + canonical + "\n```\n</ans>", cube3, {W::code_fence}},
-      {"markdown fence around", "```\n<ans>" + canonical + "</ans>\n```", cube3, {W::code_fence}},
+       cube3, {WK::unopened_think}},
+      {"markdown fence inside", "<ans>\n```json\n" + canonical + "\n```\n</ans>", cube3, {WK::code_fence}},
+      {"markdown fence around", "```\n<ans>" + canonical + "</ans>\n```", cube3, {WK::code_fence}},
       {"prose around, last block wins",
        "Sure! Format: <ans>[[x,(0.9,0.9)]]</ans>. My answer:\n<ans>" + canonical + "</ans>\nHope it helps.", cube3,
-       {W::several_answer_blocks, W::prose_around_answer}},
+       {WK::several_answer_blocks, WK::prose_around_answer}},
       {"extra whitespace and newlines",
        "<ans>\n[\n  [ cube ,\n    ( 0.25 ,0.21 ) ,\n    (0.22,\n 0.23),(0.23,0.24)\n  ]\n]\n</ans>", cube3, {}},
       {"trailing commas",
-       "<ans>[[cube,(0.25, 0.21),(0.22, 0.23),(0.23, 0.24),],]</ans>", cube3, {W::trailing_comma, W::trailing_comma}},
+       "<ans>[[cube,(0.25, 0.21),(0.22, 0.23),(0.23, 0.24),],]</ans>", cube3, {WK::trailing_comma, WK::trailing_comma}},
       {"trailing comma inside a point", "<ans>[[cube,(0.25, 0.21,),(0.22, 0.23),(0.23, 0.24)]]</ans>", cube3,
-       {W::trailing_comma}},
-      {"double comma", "<ans>[[cube,,(0.25, 0.21),(0.22, 0.23),(0.23, 0.24)]]</ans>", cube3, {W::double_comma}},
+       {WK::trailing_comma}},
+      {"double comma", "<ans>[[cube,,(0.25, 0.21),(0.22, 0.23),(0.23, 0.24)]]</ans>", cube3, {WK::double_comma}},
       {"square tuples", "<ans>[[cube,[0.25, 0.21],[0.22, 0.23],[0.23, 0.24]]]</ans>", cube3,
-       {W::square_tuple, W::square_tuple, W::square_tuple}},
+       {WK::square_tuple, WK::square_tuple, WK::square_tuple}},
       {"integers", "<ans>[[corner,(0, 1),(1, 0)]]</ans>", {{"corner", {{0.0, 1.0}, {1.0, 0.0}}}},
-       {W::integer_value, W::integer_value, W::integer_value, W::integer_value}},
+       {WK::integer_value, WK::integer_value, WK::integer_value, WK::integer_value}},
       {"leading dot and exponent", "<ans>[[cube,(.25, 2.1e-1),(0.22, 0.23),(0.23, 0.24)]]</ans>", cube3,
-       {W::leading_dot, W::exponent}},
+       {WK::leading_dot, WK::exponent}},
       {"full-width commas",
        "<ans>[[cube\xEF\xBC\x8C(0.25\xEF\xBC\x8C 0.21),(0.22, 0.23),(0.23, 0.24)]]</ans>", cube3,
-       {W::fullwidth_punctuation, W::fullwidth_punctuation}},
+       {WK::fullwidth_punctuation, WK::fullwidth_punctuation}},
       {"full-width parens and brackets",
        "<ans>\xEF\xBC\xBB[cube,\xEF\xBC\x88" "0.25, 0.21\xEF\xBC\x89,(0.22, 0.23),(0.23, 0.24)]\xEF\xBC\xBD</ans>",
        cube3,
-       {W::fullwidth_punctuation, W::fullwidth_punctuation, W::fullwidth_punctuation, W::fullwidth_punctuation}},
+       {WK::fullwidth_punctuation, WK::fullwidth_punctuation, WK::fullwidth_punctuation, WK::fullwidth_punctuation}},
       {"unicode minus zero", "<ans>[[edge,(\xE2\x88\x92" "0, 0.5),(0.5, 0.5)]]</ans>", {{"edge", {{-0.0, 0.5}, {0.5, 0.5}}}},
-       {W::unicode_minus, W::integer_value}},
+       {WK::unicode_minus, WK::integer_value}},
       {"double-quoted label", "<ans>[[\"red cube\",(0.25, 0.21),(0.22, 0.23),(0.23, 0.24)]]</ans>",
-       {{"red cube", {{0.25, 0.21}, {0.22, 0.23}, {0.23, 0.24}}}}, {W::quoted_label}},
+       {{"red cube", {{0.25, 0.21}, {0.22, 0.23}, {0.23, 0.24}}}}, {WK::quoted_label}},
       {"single-quoted label with comma", "<ans>[['cube, small',(0.25, 0.21)]]</ans>",
-       {{"cube, small", {{0.25, 0.21}}}}, {W::quoted_label}},
+       {{"cube, small", {{0.25, 0.21}}}}, {WK::quoted_label}},
       {"unwrapped single object", "<ans>[cube,(0.25, 0.21),(0.22, 0.23),(0.23, 0.24)]</ans>", cube3,
-       {W::unwrapped_list}},
+       {WK::unwrapped_list}},
       {"unwrapped several objects",
        "<ans>[red cube,(0.25, 0.21),(0.22, 0.23),(0.23, 0.24)],\n[green mat,(0.5, 0.5),(0.6, 0.4),(0.55, 0.45)]</ans>",
-       cube_mat, {W::unwrapped_list}},
-      {"upper-case tags", "<ANS>" + canonical + "</ANS>", cube3, {W::case_normalised}},
-      {"plus sign", "<ans>[[cube,(+0.25, 0.21),(0.22, 0.23),(0.23, 0.24)]]</ans>", cube3, {W::plus_sign}},
+       cube_mat, {WK::unwrapped_list}},
+      {"upper-case tags", "<ANS>" + canonical + "</ANS>", cube3, {WK::case_normalised}},
+      {"plus sign", "<ans>[[cube,(+0.25, 0.21),(0.22, 0.23),(0.23, 0.24)]]</ans>", cube3, {WK::plus_sign}},
       {"label with digits and hyphen", "<ans>[[3D-printed part_2,(0.1, 0.2)]]</ans>",
        {{"3D-printed part_2", {{0.1, 0.2}}}}, {}},
   };
@@ -222,7 +222,7 @@ TEST_CASE("parse_asm_answer: real-world answer shapes") {
         CHECK(r->objects[i].points_n[j].y() == c.objects[i].points[j].second);
       }
     }
-    std::vector<W> kinds;
+    std::vector<WK> kinds;
     for (const auto& w : r->warnings) kinds.push_back(w.kind);
     std::string got;
     for (auto k : kinds) got += std::string(gvla::to_string(k)) + " ";
@@ -254,10 +254,10 @@ TEST_CASE("parse_asm_answer: object offsets and warning offsets point into the o
   CHECK(r->objects[0].offset == s.find("[cube"));
   CHECK(r->objects[1].offset == s.find("[mug"));
   REQUIRE(r->warnings.size() == 3);
-  CHECK(r->warnings[0].kind == W::reasoning_block);
-  CHECK(r->warnings[1].kind == W::square_tuple);
+  CHECK(r->warnings[0].kind == WK::reasoning_block);
+  CHECK(r->warnings[1].kind == WK::square_tuple);
   CHECK(r->warnings[1].offset == s.find("[0.25"));
-  CHECK(r->warnings[2].kind == W::integer_value);
+  CHECK(r->warnings[2].kind == WK::integer_value);
   CHECK(r->warnings[2].offset == s.find("1, 0.5"));
   CHECK(r->block.begin == s.find("[[cube"));
   CHECK(r->block.end == s.find("</ans>"));

@@ -13,9 +13,9 @@
 
 namespace {
 
-constexpr int W = 8, H = 6;
+constexpr int kW = 8, kH = 6;
 
-gvla::image<std::uint8_t> rect_mask(int x0, int y0, int x1, int y1, int w = W, int h = H) {
+gvla::image<std::uint8_t> rect_mask(int x0, int y0, int x1, int y1, int w = kW, int h = kH) {
   gvla::image<std::uint8_t> m(w, h, 0);
   for (int y = y0; y < y1; ++y)
     for (int x = x0; x < x1; ++x) m(x, y) = 255;
@@ -78,8 +78,8 @@ gvla::click pos(double x, double y) { return {Eigen::Vector2d(x, y), true}; }
 
 gvla::feedback fb(std::vector<gvla::click> c, bool done = false) { return gvla::feedback{std::move(c), done}; }
 
-const std::vector<gvla::rgb8> pixels(static_cast<std::size_t>(W * H));
-const gvla::image_view<gvla::rgb8> rgb(pixels.data(), W, H);
+const std::vector<gvla::rgb8> pixels(static_cast<std::size_t>(kW * kH));
+const gvla::image_view<gvla::rgb8> rgb(pixels.data(), kW, kH);
 
 }  // namespace
 
@@ -179,7 +179,7 @@ TEST_CASE("refine: a refiner error on the first call keeps the initial mask") {
 }
 
 TEST_CASE("refine: clicks off the image or not finite are a refiner error") {
-  const std::vector<gvla::click> bad = {neg(W - 0.5, 0.0), neg(-0.51, 0.0), neg(0.0, H - 0.5),
+  const std::vector<gvla::click> bad = {neg(kW - 0.5, 0.0), neg(-0.51, 0.0), neg(0.0, kH - 0.5),
                                         neg(std::numeric_limits<double>::quiet_NaN(), 1.0)};
   for (const auto& b : bad) {
     scripted_sam sam;
@@ -197,7 +197,7 @@ TEST_CASE("refine: clicks off the image or not finite are a refiner error") {
   scripted_sam sam;
   sam.answers = {make_segment("cube", rect_mask(0, 0, 1, 1))};
   scripted_critic critic;
-  critic.answers = {fb({neg(W - 0.51, H - 0.51), neg(-0.5, -0.5)})};
+  critic.answers = {fb({neg(kW - 0.51, kH - 0.51), neg(-0.5, -0.5)})};
   auto ok = gvla::refine_segment(sam, critic, rgb, "q", make_segment("cube", rect_mask(0, 0, 4, 4)));
   REQUIRE(ok);
   CHECK(ok->reason == gvla::refine_stop::converged);
@@ -206,7 +206,7 @@ TEST_CASE("refine: clicks off the image or not finite are a refiner error") {
 
 TEST_CASE("refine: a re-segmentation of the wrong size is a segmenter error, not a read out of bounds") {
   scripted_sam sam;
-  sam.answers = {make_segment("cube", rect_mask(0, 0, 2, 2, W + 1, H))};
+  sam.answers = {make_segment("cube", rect_mask(0, 0, 2, 2, kW + 1, kH))};
   scripted_critic critic;
   critic.answers = {fb({neg(0.0, 0.0)})};
   auto out = gvla::refine_segment(sam, critic, rgb, "q", make_segment("cube", rect_mask(0, 0, 4, 4)));
@@ -237,10 +237,10 @@ TEST_CASE("refine: a re-segmentation of the wrong size is a segmenter error, not
 TEST_CASE("refine: a bad initial segment is an error") {
   scripted_sam sam;
   scripted_critic critic;
-  auto r = gvla::refine_segment(sam, critic, rgb, "q", make_segment("cube", rect_mask(0, 0, 2, 2, W, H + 2)));
+  auto r = gvla::refine_segment(sam, critic, rgb, "q", make_segment("cube", rect_mask(0, 0, 2, 2, kW, kH + 2)));
   REQUIRE_FALSE(r);
   CHECK(r.error().code == gvla::core_errc::shape_mismatch);
-  auto e = gvla::refine_segment(sam, critic, rgb, "q", make_segment("cube", gvla::image<std::uint8_t>(W, H, 0)));
+  auto e = gvla::refine_segment(sam, critic, rgb, "q", make_segment("cube", gvla::image<std::uint8_t>(kW, kH, 0)));
   REQUIRE_FALSE(e);
   CHECK(e.error().code == gvla::perception_errc::empty_mask);
 }

@@ -2,6 +2,7 @@
 #include "gvla/planning/path_parser.hpp"
 
 #include "gvla/planning/grammar.hpp"
+#include "planning/planning_test_util.hpp"
 
 #include <doctest/doctest.h>
 
@@ -14,8 +15,8 @@ using gvla::parse_errc;
 using gvla::path_step;
 using W = gvla::warning_kind;
 
-path_step P(double x, double y, double z) { return path_step::point({x, y, z}); }
-path_step A(gripper_action a) { return path_step::act(a); }
+using gvla::test::A;
+using gvla::test::P;
 constexpr auto OPEN = gripper_action::open_gripper;
 constexpr auto CLOSE = gripper_action::close_gripper;
 constexpr auto GRASP = gripper_action::grasp;

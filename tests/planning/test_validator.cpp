@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/planning/validator.hpp"
+#include "planning/planning_test_util.hpp"
 
 #include <doctest/doctest.h>
 
@@ -12,10 +13,10 @@ using gvla::gripper_action;
 using gvla::path_step;
 using gvla::planning_errc;
 
-gvla::workspace ws() { return *gvla::workspace::create({-1, -1, 0}, {1, 1, 1}); }  // 2 x 2 x 1 m
+gvla::workspace box_ws() { return *gvla::workspace::create({-1, -1, 0}, {1, 1, 1}); }  // 2 x 2 x 1 m
 
-path_step P(double x, double y, double z) { return path_step::point({x, y, z}); }
-path_step A(gripper_action a) { return path_step::act(a); }
+using gvla::test::A;
+using gvla::test::P;
 
 std::vector<planning_errc> codes(const gvla::path_validation& v) {
   std::vector<planning_errc> c;
@@ -32,10 +33,10 @@ std::vector<std::size_t> steps(const gvla::path_validation& v) {
 
 TEST_CASE("a clean path validates and converts to world coordinates exactly") {
   const gvla::unit_path p{P(0.5, 0.5, 0.2), A(gripper_action::grasp), P(0.25, 0.75, 0.5), A(gripper_action::open_gripper)};
-  const auto v = gvla::validate_path(p, ws());
+  const auto v = gvla::validate_path(p, box_ws());
   CHECK(v.ok());
   CHECK(v.notes.empty());
-  auto w = gvla::to_world(v, ws());
+  auto w = gvla::to_world(v, box_ws());
   REQUIRE(w);
   REQUIRE(w->size() == 4);
   CHECK((*w)[0].p_world == Eigen::Vector3d(0.0, 0.0, 0.2));
@@ -46,29 +47,29 @@ TEST_CASE("a clean path validates and converts to world coordinates exactly") {
 }
 
 TEST_CASE("point count: none, exactly the limit, one over; the limit is configurable") {
-  const auto none = gvla::validate_path({A(gripper_action::close_gripper)}, ws());
+  const auto none = gvla::validate_path({A(gripper_action::close_gripper)}, box_ws());
   CHECK(codes(none) == std::vector{planning_errc::no_points});
   CHECK(steps(none) == std::vector<std::size_t>{1});
-  CHECK(gvla::validate_path({}, ws()).findings.at(0).code == planning_errc::no_points);
+  CHECK(gvla::validate_path({}, box_ws()).findings.at(0).code == planning_errc::no_points);
   gvla::unit_path p;
   for (int i = 0; i < 20; ++i) p.push_back(P(0.5, 0.5, 0.01 * i));
-  CHECK(gvla::validate_path(p, ws()).ok());
+  CHECK(gvla::validate_path(p, box_ws()).ok());
   p.insert(p.begin() + 3, A(gripper_action::close_gripper));
   p.push_back(P(0.5, 0.5, 0.5));
   p.push_back(P(0.5, 0.5, 0.6));
-  const auto over = gvla::validate_path(p, ws());
+  const auto over = gvla::validate_path(p, box_ws());
   CHECK(codes(over) == std::vector{planning_errc::too_many_points});
   CHECK(steps(over) == std::vector<std::size_t>{21});
   CHECK(over.findings[0].message == "step 21: point 21 exceeds the limit of 20 points");
   gvla::path_validation_settings st;
   st.max_points = 25;
-  CHECK(gvla::validate_path(p, ws(), st).ok());
+  CHECK(gvla::validate_path(p, box_ws(), st).ok());
 }
 
 TEST_CASE("finite and in bounds: reject, tolerance clamp, clamp policy") {
   const double nan = std::numeric_limits<double>::quiet_NaN();
   const gvla::unit_path p{P(0.5, nan, 0.5), P(1.02, 0.5, 0.5), P(-0.3, 0.5, 0.5), P(0.5, 0.5, 0.5)};
-  const auto v = gvla::validate_path(p, ws());
+  const auto v = gvla::validate_path(p, box_ws());
   CHECK(codes(v) == std::vector{planning_errc::non_finite_point, planning_errc::outside_workspace,
                                 planning_errc::outside_workspace});
   CHECK(steps(v) == std::vector<std::size_t>{0, 1, 2});
@@ -77,35 +78,35 @@ TEST_CASE("finite and in bounds: reject, tolerance clamp, clamp policy") {
         "step 1: point (1.020, 0.500, 0.500) is outside the workspace; every coordinate must be between 0 and 1");
   gvla::path_validation_settings st;
   st.tolerance = 0.05;
-  const auto t = gvla::validate_path(p, ws(), st);
+  const auto t = gvla::validate_path(p, box_ws(), st);
   CHECK(codes(t) == std::vector{planning_errc::non_finite_point, planning_errc::outside_workspace});
   CHECK(steps(t) == std::vector<std::size_t>{0, 2});
   REQUIRE(t.notes.size() == 1);
   CHECK(t.notes[0].step == 1);
   CHECK(t.path[1].p_unit == Eigen::Vector3d(1.0, 0.5, 0.5));
   st.bounds = gvla::bounds_policy::clamp;
-  const auto c = gvla::validate_path(p, ws(), st);
+  const auto c = gvla::validate_path(p, box_ws(), st);
   CHECK(codes(c) == std::vector{planning_errc::non_finite_point});
   CHECK(c.notes.size() == 2);
   CHECK(c.path[2].p_unit == Eigen::Vector3d(0.0, 0.5, 0.5));
   CHECK(c.notes[1].message == "step 2: point (-0.300, 0.500, 0.500) clamped to (0.000, 0.500, 0.500)");
-  CHECK_THROWS_AS((void)gvla::validate_path(p, ws(), gvla::path_validation_settings{0}), std::invalid_argument);
+  CHECK_THROWS_AS((void)gvla::validate_path(p, box_ws(), gvla::path_validation_settings{0}), std::invalid_argument);
 }
 
 TEST_CASE("gripper logic: double close, double open, grasp before any point, start state") {
   const gvla::unit_path p{A(gripper_action::grasp),         P(0.1, 0.1, 0.1), A(gripper_action::close_gripper),
                           A(gripper_action::open_gripper),  A(gripper_action::open_gripper), P(0.2, 0.2, 0.2),
                           A(gripper_action::close_gripper), A(gripper_action::grasp)};
-  const auto v = gvla::validate_path(p, ws());
+  const auto v = gvla::validate_path(p, box_ws());
   CHECK(codes(v) == std::vector{planning_errc::action_before_point, planning_errc::gripper_already_closed,
                                 planning_errc::gripper_already_open, planning_errc::gripper_already_closed});
   CHECK(steps(v) == std::vector<std::size_t>{0, 2, 4, 7});
   CHECK(v.findings[3].message == "step 7: Grasp but the gripper is already closed");
   gvla::path_validation_settings st;
   st.start_open = false;
-  const auto w = gvla::validate_path({P(0.1, 0.1, 0.1), A(gripper_action::open_gripper)}, ws(), st);
+  const auto w = gvla::validate_path({P(0.1, 0.1, 0.1), A(gripper_action::open_gripper)}, box_ws(), st);
   CHECK(w.ok());
-  const auto x = gvla::validate_path({P(0.1, 0.1, 0.1), A(gripper_action::grasp)}, ws(), st);
+  const auto x = gvla::validate_path({P(0.1, 0.1, 0.1), A(gripper_action::grasp)}, box_ws(), st);
   CHECK(codes(x) == std::vector{planning_errc::gripper_already_closed});
 }
 
@@ -115,7 +116,7 @@ TEST_CASE("maximum step length is in world metres through the workspace") {
   // x extent is 2 m: 0.25 unit = 0.5 m (allowed); 0.3 unit = 0.6 m (too long). z extent 1 m.
   const gvla::unit_path p{P(0.0, 0.0, 0.0), P(0.25, 0.0, 0.0), A(gripper_action::close_gripper), P(0.55, 0.0, 0.0),
                           P(0.55, 0.0, 0.5)};
-  const auto v = gvla::validate_path(p, ws(), st);
+  const auto v = gvla::validate_path(p, box_ws(), st);
   CHECK(codes(v) == std::vector{planning_errc::step_too_long});
   CHECK(steps(v) == std::vector<std::size_t>{3});
   CHECK(v.findings[0].message ==
@@ -129,25 +130,25 @@ TEST_CASE("obstacle clearance: a path through an obstacle is flagged at the segm
   gvla::path_validation_settings st;
   st.clearance_m = 0.05;
   const gvla::unit_path through{P(0.25, 0.5, 0.1), P(0.75, 0.5, 0.1)};  // x -0.5 -> 0.5 at z 0.1: crosses it
-  const auto v = gvla::validate_path(through, ws(), obst, st);
+  const auto v = gvla::validate_path(through, box_ws(), obst, st);
   CHECK(codes(v) == std::vector{planning_errc::obstacle_too_close});
   CHECK(steps(v) == std::vector<std::size_t>{1});
   CHECK(v.findings[0].message ==
         "step 1: the move from step 0 passes 0.000 m from an obstacle (point 10), less than the clearance of 0.050 m; "
         "go around or above it");
   const gvla::unit_path over{P(0.25, 0.5, 0.4), A(gripper_action::grasp), P(0.75, 0.5, 0.4)};  // 0.1 m above the top
-  CHECK(gvla::validate_path(over, ws(), obst, st).ok());
+  CHECK(gvla::validate_path(over, box_ws(), obst, st).ok());
   st.clearance_m = 0.11;
-  const auto near = gvla::validate_path(over, ws(), obst, st);
+  const auto near = gvla::validate_path(over, box_ws(), obst, st);
   CHECK(codes(near) == std::vector{planning_errc::obstacle_too_close});
   CHECK(steps(near) == std::vector<std::size_t>{2});
   // A one-point path inside the obstacle.
-  const auto one = gvla::validate_path({P(0.5, 0.5, 0.2)}, ws(), obst, st);
+  const auto one = gvla::validate_path({P(0.5, 0.5, 0.2)}, box_ws(), obst, st);
   CHECK(codes(one) == std::vector{planning_errc::obstacle_too_close});
   CHECK(one.findings[0].message.rfind("step 0: the point passes 0.000 m", 0) == 0);
   // No obstacles at all.
   const std::vector<Eigen::Vector3f> none;
-  CHECK(gvla::validate_path(through, ws(), none, st).ok());
+  CHECK(gvla::validate_path(through, box_ws(), none, st).ok());
 }
 
 TEST_CASE("obstacle clearance agrees with a brute-force oracle on random paths") {
@@ -158,8 +159,8 @@ TEST_CASE("obstacle clearance agrees with a brute-force oracle on random paths")
   for (int i = 0; i < 400; ++i) obst.emplace_back(u(rng) * 0.6f, u(rng) * 0.6f, uz(rng) * 0.4f);
   gvla::path_validation_settings st;
   st.clearance_m = 0.04;
-  const gvla::path_validator<std::vector<Eigen::Vector3f>> validator(ws(), obst, st);
-  const auto w = ws();
+  const gvla::path_validator<std::vector<Eigen::Vector3f>> validator(box_ws(), obst, st);
+  const auto w = box_ws();
   std::size_t flagged = 0, total = 0;
   for (int trial = 0; trial < 200; ++trial) {
     gvla::unit_path p;
@@ -193,8 +194,8 @@ TEST_CASE("obstacle_points collects the scene's obstacle points only, and to_wor
   const auto pts = gvla::obstacle_points(objs);
   REQUIRE(pts.size() == 2);
   CHECK(pts[1] == Eigen::Vector3f(0, 0.5f, 0));
-  const auto v = gvla::validate_path({A(gripper_action::open_gripper), P(2, 0, 0)}, ws());
-  auto w = gvla::to_world(v, ws());
+  const auto v = gvla::validate_path({A(gripper_action::open_gripper), P(2, 0, 0)}, box_ws());
+  auto w = gvla::to_world(v, box_ws());
   REQUIRE_FALSE(w);
   CHECK(w.error().code == planning_errc::invalid_path);
   CHECK(w.error().index == 0u);

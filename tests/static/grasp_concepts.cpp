@@ -22,12 +22,12 @@ struct graspnet_proposer {
 };
 
 // Returns a type convertible to the result: still a model.
-struct convertible_result {
+struct convertible_proposals {
   operator result<std::vector<grasp_candidate>>() const { return {}; }
 };
 struct converting_proposer {
   static constexpr grasp_convention convention = grasp_convention::contact_graspnet;
-  convertible_result propose(const grasp_query&) const { return {}; }
+  convertible_proposals propose(const grasp_query&) const { return {}; }
 };
 
 // Near misses.

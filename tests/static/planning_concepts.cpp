@@ -29,11 +29,11 @@ struct template_llm {
 };
 
 // Returns a type convertible to the result: still a model.
-struct convertible_result {
+struct convertible_completion {
   operator result<completion>() const { return completion{}; }
 };
 struct converting_llm {
-  convertible_result complete(std::span<const chat_message>, const completion_options&) const { return {}; }
+  convertible_completion complete(std::span<const chat_message>, const completion_options&) const { return {}; }
 };
 // Returns a bare completion (it converts to the result): a model, though one that can
 // never report a failure.
