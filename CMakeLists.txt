@@ -15,7 +15,8 @@ option(GVLA_WITH_FCL "Provide gvla::collision (links FCL + libccd)" ON)
 option(GVLA_WITH_IO "Provide gvla::io (PNG via Debian's compiled stb)" ON)
 option(GVLA_WITH_HTTP "Provide gvla::http (OpenAI-compatible client via cpp-httplib)" ON)
 option(GVLA_WERROR "Treat warnings as errors in gvla's own tests and examples" OFF)
-option(GVLA_SANITIZE "Build gvla's tests and the CLI with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(GVLA_SANITIZE "Build gvla's tests, CLI and examples with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(GVLA_UNITY_BUILD "Compile each test area, and the CLI, as one translation unit (about 2x faster to build)" ON)
 option(GVLA_INSTALL "Generate the install target" ${PROJECT_IS_TOP_LEVEL})
 
 include(GNUInstallDirs)
@@ -101,12 +102,16 @@ target_compile_options(gvla_warnings INTERFACE
   $<$<CXX_COMPILER_ID:GNU>:-Wno-restrict>
   $<$<BOOL:${GVLA_WERROR}>:-Werror>)
 
-# Sanitizers for gvla's own tests and CLI (never for consumers, never for benchmarks):
+# Sanitizers for gvla's own tests, CLI and examples (never for consumers, never for benchmarks):
 # any report aborts the test that triggered it.
+# The sanitized programs are compiled at GVLA_SANITIZE_OPT (appended after the build
+# type's flags, so it wins): -Og -g1 builds ~3x faster than -O2 -g under ASan, keeps the
+# line tables that reports need, and still optimises enough for the tests to run quickly.
+set(GVLA_SANITIZE_OPT "-Og;-g1" CACHE STRING "Optimisation and debug flags of the sanitized tests and CLI")
 add_library(gvla_sanitize INTERFACE)
 if(GVLA_SANITIZE)
   target_compile_options(gvla_sanitize INTERFACE -fsanitize=address,undefined -fno-sanitize-recover=all
-                                                 -fno-omit-frame-pointer)
+                                                 -fno-omit-frame-pointer ${GVLA_SANITIZE_OPT})
   target_link_options(gvla_sanitize INTERFACE -fsanitize=address,undefined)
 endif()
 

@@ -14,6 +14,7 @@ if(TARGET gvla_io)
     target_compile_definitions(gvla_cli PRIVATE GVLA_CLI_HAS_HTTP=1)
   endif()
   target_include_directories(gvla_cli PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cli)
+  set_target_properties(gvla_cli PROPERTIES UNITY_BUILD ${GVLA_UNITY_BUILD})
 endif()
 
 # Other examples: one folder each with a main.cpp.
