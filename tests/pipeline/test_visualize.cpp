@@ -92,7 +92,8 @@ TEST_CASE("draw_overlay: output size, copy of the input, empty view gives a grey
 
 TEST_CASE("draw_overlay: never writes out of bounds (tiny images, hostile reports)") {
   const pipeline_report r = hostile_report();
-  for (const auto& [w, h] : std::vector<std::pair<int, int>>{{1, 1}, {2, 1}, {1, 3}, {3, 2}, {16, 9}}) {
+  for (const auto& size : std::vector<std::pair<int, int>>{{1, 1}, {2, 1}, {1, 3}, {3, 2}, {16, 9}}) {
+    const int w = size.first, h = size.second;  // not a structured binding: CAPTURE is a lambda
     CAPTURE(w);
     CAPTURE(h);
     image<rgb8> img(w, h, rgb8{10, 10, 10});
