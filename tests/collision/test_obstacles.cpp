@@ -16,6 +16,7 @@
 namespace {
 
 using gvla::test::at;
+using gvla::test::boxes_overlap;
 
 std::optional<std::size_t> hit(const gvla::obstacle_set& s, const Eigen::Isometry3d& T, const Eigen::Vector3d& h) {
   auto r = s.first_hit(gvla::world_box{T, h});
@@ -29,41 +30,6 @@ void cube_mesh(double h, std::vector<Eigen::Vector3d>& v, std::vector<std::array
   for (int i = 0; i < 8; ++i) v.emplace_back((i & 1) ? h : -h, (i & 2) ? h : -h, (i & 4) ? h : -h);
   t = {{0, 1, 3}, {0, 3, 2}, {4, 6, 7}, {4, 7, 5}, {0, 4, 5}, {0, 5, 1},
        {2, 3, 7}, {2, 7, 6}, {0, 2, 6}, {0, 6, 4}, {1, 5, 7}, {1, 7, 3}};
-}
-
-// Separating-axis oracle for two oriented boxes (exact; 15 axes).
-bool boxes_overlap(const gvla::world_box& a, const gvla::world_box& b) {
-  const Eigen::Matrix3d Ra = a.T_world_box.linear(), Rb = b.T_world_box.linear();
-  const Eigen::Vector3d d = b.T_world_box.translation() - a.T_world_box.translation();
-  std::vector<Eigen::Vector3d> axes;
-  for (int i = 0; i < 3; ++i) {
-    axes.push_back(Ra.col(i));
-    axes.push_back(Rb.col(i));
-    for (int j = 0; j < 3; ++j) {
-      const Eigen::Vector3d c = Ra.col(i).cross(Rb.col(j));
-      if (c.norm() > 1e-9) axes.push_back(c.normalized());
-    }
-  }
-  for (const auto& n : axes) {
-    const double ra = (Ra.transpose() * n).cwiseAbs().dot(a.half_extents);
-    const double rb = (Rb.transpose() * n).cwiseAbs().dot(b.half_extents);
-    if (std::abs(d.dot(n)) > ra + rb) return false;
-  }
-  return true;
-}
-
-// Signed gap of the separating-axis test (max over axes of |d.n| - ra - rb; > 0 = separated).
-double sat_gap(const gvla::world_box& a, const gvla::world_box& b) {
-  const Eigen::Matrix3d Ra = a.T_world_box.linear(), Rb = b.T_world_box.linear();
-  const Eigen::Vector3d d = b.T_world_box.translation() - a.T_world_box.translation();
-  double g = -std::numeric_limits<double>::infinity();
-  for (int i = 0; i < 3; ++i)
-    for (int k = 0; k < 2; ++k) {
-      const Eigen::Vector3d n = k == 0 ? Ra.col(i) : Rb.col(i);
-      g = std::max(g, std::abs(d.dot(n)) - (Ra.transpose() * n).cwiseAbs().dot(a.half_extents) -
-                          (Rb.transpose() * n).cwiseAbs().dot(b.half_extents));
-    }
-  return g;
 }
 
 }  // namespace
@@ -114,7 +80,7 @@ TEST_CASE("box vs rotated box agrees with a separating-axis oracle") {
     };
     const gvla::world_box a = random_box(), b = random_box();
     // Skip near-touching pairs (within 1 mm on the face axes) where the answer is tolerance-bound.
-    if (std::abs(sat_gap(a, b)) < 1e-3) continue;
+    if (std::abs(gvla::test::box_gap(a, b)) < 1e-3) continue;
     gvla::obstacle_set s;
     REQUIRE(s.add_box(a.T_world_box, a.half_extents).has_value());
     const bool truth = boxes_overlap(a, b);
