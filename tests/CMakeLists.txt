@@ -114,6 +114,16 @@ if(GVLA_BUILD_EXAMPLES AND TARGET gvla_io)
   set_tests_properties(cli.demo.no_colour PROPERTIES PASS_REGULAR_EXPRESSION "\"category\":\"gvla.perception\"")
   add_test(NAME cli.demo.usage COMMAND $<TARGET_FILE:gvla_cli> demo --episodes many)
   set_tests_properties(cli.demo.usage PROPERTIES PASS_REGULAR_EXPRESSION "\"name\":\"usage\"")
+  # filter-grasps on a scene the script writes: counts, rejections, the choice, the FCL
+  # obstacle check, and the errors for a truncated PLY, broken JSON and a missing file.
+  if(TARGET gvla_collision)
+    set(cli_fcl ON)
+  else()
+    set(cli_fcl OFF)
+  endif()
+  add_test(NAME cli.filter_grasps
+           COMMAND ${CMAKE_COMMAND} -DGVLA=$<TARGET_FILE:gvla_cli> -DOUT=${cli_out}/filter_grasps -DWITH_FCL=${cli_fcl}
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/filter_grasps.cmake)
 endif()
 if(GVLA_BUILD_EXAMPLES)
   add_test(NAME example.custom_backend COMMAND $<TARGET_FILE:gvla_example_custom_backend>)
