@@ -64,9 +64,15 @@ gvla_add_test_area(pipeline LIBS ${pipeline_libs})
 
 # Compile-only concept tests: building them is the test.
 file(GLOB static_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/static/*.cpp)
+if(NOT TARGET gvla_collision)
+  list(FILTER static_sources EXCLUDE REGEX "/collision_[^/]*\\.cpp$")
+endif()
 if(static_sources)
   add_library(gvla_static_tests OBJECT ${static_sources})
   target_link_libraries(gvla_static_tests PRIVATE gvla_core gvla_warnings gvla_sanitize)
+  if(TARGET gvla_collision)
+    target_link_libraries(gvla_static_tests PRIVATE gvla_collision)
+  endif()
   set_target_properties(gvla_static_tests PROPERTIES UNITY_BUILD ${GVLA_UNITY_BUILD})
 endif()
 

@@ -1,6 +1,10 @@
 // SPDX-License-Identifier: Apache-2.0
-// Compile-only tests of the grasp_proposer concept: positive models and near misses.
+// Compile-only tests of the grasp_proposer and grasp_obstacle_check concepts: positive
+// models and near misses.
+#include "gvla/grasp/collision_filter.hpp"
 #include "gvla/grasp/concepts.hpp"
+
+#include <Eigen/Geometry>
 
 #include <vector>
 
@@ -75,5 +79,41 @@ static_assert(!gvla::grasp_proposer<returns_points>);
 static_assert(!gvla::grasp_proposer<takes_wrong_query>);
 static_assert(!gvla::grasp_proposer<no_propose>);
 static_assert(!gvla::grasp_proposer<int>);
+
+}  // namespace
+
+// The collision filter's obstacle hook (grasp_obstacle_check): models and near misses.
+namespace {
+
+struct obstacle_functor {
+  bool operator()(const grasp_candidate&) const { return true; }
+};
+struct int_verdict {  // an int converts to bool: still a model
+  int operator()(const grasp_candidate&) const { return 0; }
+};
+struct non_const_check {
+  bool operator()(const grasp_candidate&) { return false; }
+};
+struct takes_pose_only {
+  bool operator()(const Eigen::Isometry3d&) const { return false; }
+};
+struct returns_nothing {
+  void operator()(const grasp_candidate&) const {}
+};
+struct needs_two_arguments {
+  bool operator()(const grasp_candidate&, double) const { return false; }
+};
+auto lambda_check = [](const grasp_candidate& c) { return c.width_m > 0.05; };
+
+static_assert(gvla::grasp_obstacle_check<gvla::no_obstacle_check>);
+static_assert(gvla::grasp_obstacle_check<obstacle_functor>);
+static_assert(gvla::grasp_obstacle_check<int_verdict>);
+static_assert(gvla::grasp_obstacle_check<decltype(lambda_check)>);
+static_assert(gvla::grasp_obstacle_check<bool (*)(const grasp_candidate&)>);
+static_assert(!gvla::grasp_obstacle_check<non_const_check>);
+static_assert(!gvla::grasp_obstacle_check<takes_pose_only>);
+static_assert(!gvla::grasp_obstacle_check<returns_nothing>);
+static_assert(!gvla::grasp_obstacle_check<needs_two_arguments>);
+static_assert(!gvla::grasp_obstacle_check<int>);
 
 }  // namespace
