@@ -2,9 +2,20 @@
 // W6 of BENCHMARKS.md: 1000 parallel-jaw grasp candidates vs 20k scene points (fingers +
 // palm + approach corridor boxes, collide if any point inside). The grid filter (grid build
 // included) is measured next to the exact brute force over all points, in the same run, and
-// its answer is checked to equal the brute force for every candidate.
+// its answer is checked to equal the brute force for every candidate. With gvla::collision
+// (GVLA_BENCH_HAS_FCL) and an FCL built with octomap, FCL's octree is measured as the peer:
+// the scene as an occupancy octree (build included), each candidate's gripper boxes tested
+// against it; its disagreements with the exact answer are counted.
 #include "gvla/grasp/collision_filter.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
+
+#if defined(GVLA_BENCH_HAS_FCL)
+#include "gvla/collision/grasp_obstacles.hpp"
+#if FCL_HAVE_OCTOMAP
+#define GVLA_BENCH_FCL_OCTREE 1
+#include <octomap/octomap.h>
+#endif
+#endif
 
 #include <benchmark/benchmark.h>
 
@@ -12,6 +23,7 @@
 #include <ctime>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <random>
 #include <vector>
 
@@ -151,6 +163,58 @@ void BM_W6_grid_build(benchmark::State& state) {
   }
 }
 
+#if defined(GVLA_BENCH_FCL_OCTREE)
+// FCL's octree over the scene at `resolution` metres, built from the points (occupied
+// leaves), and the colliding candidates: any of fingers, palm, corridor overlapping an
+// occupied leaf. Returns one flag per candidate.
+std::vector<bool> fcl_octree_filter(const w6_data& d, const gvla::parallel_jaw_gripper& g, double resolution) {
+  auto tree = std::make_shared<octomap::OcTree>(resolution);
+  for (const auto& p : d.scene) tree->updateNode(octomap::point3d(p.x(), p.y(), p.z()), true, /*lazy_eval=*/true);
+  tree->updateInnerOccupancy();
+  const fcl::CollisionObjectd scene(std::make_shared<fcl::OcTreed>(tree));
+  const fcl::CollisionRequestd req = gvla::detail::overlap_request();
+  fcl::CollisionResultd res;
+  std::vector<bool> out(d.candidates.size(), false);
+  for (std::size_t i = 0; i < d.candidates.size(); ++i) {
+    const auto w = gvla::gripper_boxes_world(g, d.candidates[i]);
+    for (const gvla::world_box& b : w.span()) {
+      const fcl::CollisionObjectd box(std::make_shared<fcl::Boxd>(2.0 * b.half_extents), gvla::detail::to_fcl(b.T_world_box));
+      if (gvla::detail::fcl_overlap(box, scene, req, res)) {
+        out[i] = true;
+        break;
+      }
+    }
+  }
+  return out;
+}
+
+// Arg 0: corridor (0/1); arg 1: octree resolution in 0.1 mm units.
+void BM_W6_fcl_octree(benchmark::State& state) {
+  const w6_data& d = data();
+  const auto g = gripper(state.range(0) != 0);
+  const double resolution = static_cast<double>(state.range(1)) * 1e-4;
+  const auto want = brute_force(d, g);
+  const auto got = fcl_octree_filter(d, g, resolution);
+  std::size_t missed = 0, extra = 0;
+  for (std::size_t i = 0; i < want.size(); ++i) {
+    const bool exact = want[i] != gvla::rejection_reason::none;
+    missed += exact && !got[i];
+    extra += !exact && got[i];
+  }
+  for (auto _ : state) {
+    auto r = fcl_octree_filter(d, g, resolution);  // octree build included
+    benchmark::DoNotOptimize(r);
+  }
+  const double t_brute = seconds_of([&] { benchmark::DoNotOptimize(brute_force(d, g).data()); }, 3);
+  const double t_fcl = seconds_of([&] { benchmark::DoNotOptimize(fcl_octree_filter(d, g, resolution)); }, 3);
+  const double t_grid = seconds_of([&] { benchmark::DoNotOptimize(grid_filter(d, g, 0.0)->reasons.data()); }, 20);
+  state.counters["speedup_vs_brute"] = t_brute / t_fcl;
+  state.counters["grid_speedup_vs_fcl"] = t_fcl / t_grid;
+  state.counters["missed_collisions"] = static_cast<double>(missed);
+  state.counters["false_collisions"] = static_cast<double>(extra);
+}
+#endif
+
 }  // namespace
 
 BENCHMARK(BM_W6_brute_force)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond);
@@ -163,5 +227,8 @@ BENCHMARK(BM_W6_grid)
     ->Args({0, 0})
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_W6_grid_build)->Unit(benchmark::kMicrosecond);
+#if defined(GVLA_BENCH_FCL_OCTREE)
+BENCHMARK(BM_W6_fcl_octree)->Args({1, 20})->Args({1, 50})->Args({1, 100})->Args({0, 50})->Unit(benchmark::kMillisecond);
+#endif
 
 BENCHMARK_MAIN();
