@@ -153,7 +153,9 @@ TEST_CASE("check_path reports every colliding segment; swept_checker; results re
   CHECK(checker({0, 0, 0.5}, {1.2, 0, 0.5}).value() == true);
   CHECK(checker({0.6, 0, 0.3}, {1.0, 0, 0.1}).value() == false);
   const gvla::swept_checker unbound{};
-  CHECK_THROWS_AS((void)unbound({0, 0, 0}, {1, 0, 0}), std::invalid_argument);
+  const auto u = unbound({0, 0, 0}, {1, 0, 0});
+  REQUIRE_FALSE(u.has_value());
+  CHECK(u.error().code == gvla::collision_errc::invalid_query);
 }
 
 TEST_CASE("bad swept queries are errors with specific codes") {

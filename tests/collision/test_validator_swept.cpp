@@ -38,4 +38,8 @@ TEST_CASE("path validator flags the segment that sweeps through a known obstacle
   const auto b = v.validate(through, broken);
   REQUIRE(b.findings.size() == 1);
   CHECK(b.findings[0].code == planning_errc::obstacle_check_failed);
+  // A checker with no obstacle set bound fails every segment; it never passes a path unchecked.
+  const auto u = v.validate(over, swept_checker{});
+  REQUIRE(u.findings.size() == 3);
+  for (const auto& f : u.findings) CHECK(f.code == planning_errc::obstacle_check_failed);
 }

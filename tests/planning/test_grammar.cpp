@@ -319,6 +319,6 @@ TEST_CASE("JSON answers with a number too large for a double are bad_number, not
     CAPTURE(text);
     auto r = gvla::parse_path_json(text);
     REQUIRE_FALSE(r.has_value());
-    CHECK((r.error().code == gvla::parse_errc::bad_number || r.error().code == gvla::parse_errc::unexpected_character));
+    CHECK(r.error().code == gvla::parse_errc::bad_number);
   }
 }

@@ -19,7 +19,6 @@
 #include <cstddef>
 #include <optional>
 #include <span>
-#include <stdexcept>
 #include <vector>
 
 namespace gvla {
@@ -78,10 +77,11 @@ struct swept_checker {
   const obstacle_set* obstacles{nullptr};
   double radius_m{0.05};  ///< swept radius, metres (tool bounding radius + margin)
 
-  /// @return `true` when free, `false` on a hit; errors as `obstacle_set::first_capsule_hit`.
-  /// @pre `obstacles != nullptr`.
+  /// @return `true` when free, `false` on a hit; errors as `obstacle_set::first_capsule_hit`,
+  /// and `collision_errc::invalid_query` when no obstacle set is bound (a path is never
+  /// passed as free unchecked; the validator reports it as `obstacle_check_failed`).
   [[nodiscard]] result<bool> operator()(const Eigen::Vector3d& p0_world, const Eigen::Vector3d& p1_world) const {
-    if (obstacles == nullptr) throw std::invalid_argument("swept_checker: no obstacle set");
+    if (obstacles == nullptr) return make_error(collision_errc::invalid_query, "swept_checker: no obstacle set bound");
     auto hit = obstacles->first_capsule_hit(p0_world, p1_world, radius_m);
     if (!hit) return forward_error(std::move(hit.error()));
     return !hit->has_value();
