@@ -107,7 +107,7 @@ target_compile_options(gvla_warnings INTERFACE
 # The sanitized programs are compiled at GVLA_SANITIZE_OPT (appended after the build
 # type's flags, so it wins): -Og -g1 builds ~3x faster than -O2 -g under ASan, keeps the
 # line tables that reports need, and still optimises enough for the tests to run quickly.
-set(GVLA_SANITIZE_OPT "-Og;-g1" CACHE STRING "Optimisation and debug flags of the sanitized tests and CLI")
+set(GVLA_SANITIZE_OPT "-Og;-g1" CACHE STRING "Optimisation and debug flags of the sanitized tests, CLI and examples")
 add_library(gvla_sanitize INTERFACE)
 if(GVLA_SANITIZE)
   target_compile_options(gvla_sanitize INTERFACE -fsanitize=address,undefined -fno-sanitize-recover=all
