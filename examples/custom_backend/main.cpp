@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 // Plugging your own models into the pipeline: a segmenter and an LLM are plain classes
 // with one const member function each (the concepts in perception/concepts.hpp and
-// planning/concepts.hpp). Replace their bodies with calls to your VLM + SAM and your LLM.
+// llm/concepts.hpp). Replace their bodies with calls to your VLM + SAM and your LLM.
 #include "gvla/grasp/antipodal.hpp"
 #include "gvla/pipeline/pipeline.hpp"
 #include "gvla/sim/synthetic_scene.hpp"

@@ -50,7 +50,7 @@
 #include "gvla/pipeline/episode.hpp"
 #include "gvla/pipeline/pipeline.hpp"
 #include "gvla/pipeline/trajectory.hpp"
-#include "gvla/planning/concepts.hpp"
+#include "gvla/llm/concepts.hpp"
 #include "gvla/planning/grammar.hpp"
 #include "gvla/planning/path.hpp"
 #include "gvla/planning/path_parser.hpp"

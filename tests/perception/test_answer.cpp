@@ -358,7 +358,7 @@ TEST_CASE("text_scanner: quoted strings and tags") {
 }
 
 TEST_CASE("scan_json_nesting: balance, depth limit, strings and stray brackets") {
-  using gvla::detail::scan_json_nesting;
+  using gvla::text::scan_json_nesting;
   constexpr auto npos = std::string_view::npos;
   // The close that balances the first opener; brackets inside strings (with escapes) do not count.
   const std::string_view a = R"(x {"k": "}\"]", "v": [1, {"w": 2}]} tail})";

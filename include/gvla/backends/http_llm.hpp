@@ -34,7 +34,7 @@
 /// Thread-safety: `complete` is const and thread-safe (each call uses its own connection).
 
 #include "gvla/knowledge/concepts.hpp"
-#include "gvla/planning/concepts.hpp"
+#include "gvla/llm/concepts.hpp"
 
 #include <httplib.h>
 #include <nlohmann/json.hpp>

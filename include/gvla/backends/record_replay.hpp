@@ -28,10 +28,9 @@
 /// the wrappers are as thread-safe as the wrapped backend. Recording appends one line per
 /// call and flushes it (a crash loses at most the call in flight).
 
-#include "gvla/backends/color_segmenter.hpp"
 #include "gvla/grasp/concepts.hpp"
 #include "gvla/perception/concepts.hpp"
-#include "gvla/planning/concepts.hpp"
+#include "gvla/llm/concepts.hpp"
 #include "gvla/planning/path.hpp"
 #include "gvla/text/answer.hpp"
 
@@ -453,7 +452,7 @@ class replaying_segmenter {
   }
 };
 static_assert(segmenter<replaying_segmenter>, "replaying_segmenter must model gvla::segmenter");
-static_assert(segmenter<recording_segmenter<color_segmenter>>, "recording_segmenter must model gvla::segmenter");
+static_assert(segmenter<recording_segmenter<replaying_segmenter>>, "recording_segmenter must model gvla::segmenter");
 
 // ---------------------------------------------------------------------------------
 // Grasp proposer

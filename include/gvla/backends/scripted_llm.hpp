@@ -23,7 +23,7 @@
 /// concurrently with `complete`.
 
 #include "gvla/core/result.hpp"
-#include "gvla/planning/concepts.hpp"
+#include "gvla/llm/concepts.hpp"
 
 #include <cstddef>
 #include <cstdint>

@@ -24,7 +24,7 @@
 ///
 /// Deterministic: the same messages give the same text. Thread-safe (const, stateless).
 
-#include "gvla/planning/concepts.hpp"
+#include "gvla/llm/concepts.hpp"
 
 #include <Eigen/Core>
 

@@ -102,10 +102,10 @@ struct extraction_parse {
   extraction_parse out;
   auto& w = out.warnings;
   const std::size_t cap = limits.max_warnings;
-  auto start = detail::skip_reasoning(text, w, limits);
+  auto start = text::skip_reasoning(text, w, limits);
   if (!start) return forward_error(std::move(start.error()));
   const std::size_t to = text.size();
-  if (detail::skip_ws(text, *start, to) >= to) return make_error(parse_errc::empty_answer, "no answer after the reasoning", *start);
+  if (text::skip_space(text, *start, to) >= to) return make_error(parse_errc::empty_answer, "no answer after the reasoning", *start);
 
   enum class field { none, title, description, content, other };
   struct building {
@@ -145,15 +145,15 @@ struct extraction_parse {
     dst.append(s);
   };
   auto prose = [&](std::size_t at, const char* msg) {
-    if (!prose_warned) detail::push_warning(w, cap, warning_kind::prose_around_answer, at, msg);
+    if (!prose_warned) text::push_warning(w, cap, warning_kind::prose_around_answer, at, msg);
     prose_warned = true;
   };
 
-  for (const auto& ln : detail::split_lines(text, *start, to)) {
-    std::size_t p = detail::skip_ws(text, ln.begin, ln.end);
+  for (const auto& ln : text::split_lines(text, *start, to)) {
+    std::size_t p = text::skip_space(text, ln.begin, ln.end);
     if (p >= ln.end) continue;
     if (ln.end - p >= 3 && text.substr(p, 3) == "```") {
-      if (!fence_seen) detail::push_warning(w, cap, warning_kind::code_fence, p, "markdown code fence dropped");
+      if (!fence_seen) text::push_warning(w, cap, warning_kind::code_fence, p, "markdown code fence dropped");
       fence_seen = true;
       continue;
     }
@@ -164,13 +164,13 @@ struct extraction_parse {
       ++hashes;
     }
     // Bold pseudo-headings: "**Title:** ...".
-    std::size_t lab = detail::skip_ws(text, q, ln.end);
+    std::size_t lab = text::skip_space(text, q, ln.end);
     while (lab < ln.end && text[lab] == '*') ++lab;
     bool exact = true;
     // An item heading?
     std::optional<std::size_t> after_item;
     for (std::string_view name : {"Memory Item", "Knowledge Item"}) {
-      if (detail::match_icase(text.substr(0, ln.end), lab, name, exact)) {
+      if (text::match_icase(text.substr(0, ln.end), lab, name, exact)) {
         after_item = lab + name.size();
         break;
       }
@@ -180,7 +180,7 @@ struct extraction_parse {
       if (++n_items > max_items)
         return make_error(parse_errc::too_many_items,
                           "more than " + std::to_string(max_items) + " memory items", p, n_items - 1);
-      if (!exact) detail::push_warning(w, cap, warning_kind::case_normalised, lab, "item heading in another letter case");
+      if (!exact) text::push_warning(w, cap, warning_kind::case_normalised, lab, "item heading in another letter case");
       cur.emplace();
       cur->item.offset = p;
       cur_field = field::none;
@@ -196,7 +196,7 @@ struct extraction_parse {
       } names[] = {{"Title", field::title}, {"Description", field::description}, {"Content", field::content}};
       for (const auto& nm : names) {
         bool ex = true;
-        if (!detail::match_icase(text.substr(0, ln.end), lab, nm.name, ex)) continue;
+        if (!text::match_icase(text.substr(0, ln.end), lab, nm.name, ex)) continue;
         std::size_t v = lab + nm.name.size();
         const bool word_end = v >= ln.end || !((text[v] >= 'a' && text[v] <= 'z') || (text[v] >= 'A' && text[v] <= 'Z'));
         if (!word_end) continue;
@@ -211,7 +211,7 @@ struct extraction_parse {
         }
         if (hashes == 0 && !colon) continue;  // a plain line starting with the word "Content"
         while (v < ln.end && (text[v] == '*' || text[v] == '_')) ++v;
-        if (!ex) detail::push_warning(w, cap, warning_kind::case_normalised, lab, "field label in another letter case");
+        if (!ex) text::push_warning(w, cap, warning_kind::case_normalised, lab, "field label in another letter case");
         f = nm.f;
         value_begin = v;
         break;
@@ -228,7 +228,7 @@ struct extraction_parse {
         return make_error(parse_errc::bad_value, "a memory item gives the same field twice", p, out.items.size());
       cur->have[k] = true;
       cur_field = f;
-      const auto [vb, ve] = detail::trim_decor(text, value_begin, ln.end);
+      const auto [vb, ve] = text::trim_decor(text, value_begin, ln.end);
       append(*value_of(f), text.substr(vb, ve > vb ? ve - vb : 0));
       continue;
     }
@@ -239,7 +239,7 @@ struct extraction_parse {
     }
     // A continuation line.
     if (std::string* dst = value_of(cur_field)) {
-      const auto [vb, ve] = detail::trim_decor(text, p, ln.end);
+      const auto [vb, ve] = text::trim_decor(text, p, ln.end);
       append(*dst, text.substr(vb, ve > vb ? ve - vb : 0));
     } else {
       prose(p, cur ? "text outside the fields of a memory item" : "text before the first memory item");

@@ -6,7 +6,7 @@
 /// task (no ground truth), and the tolerant parser of its answer.
 
 #include "gvla/knowledge/item.hpp"
-#include "gvla/planning/concepts.hpp"
+#include "gvla/llm/concepts.hpp"
 #include "gvla/text/answer.hpp"
 
 #include <nlohmann/json.hpp>
@@ -66,90 +66,10 @@ struct judge_parse {
 
 namespace detail {
 
-/// @brief Drops a reasoning block: returns where the answer starts (after the LAST
-/// `</think>`), with a warning; `unclosed_block` when a `<think>` after it never closes.
-[[nodiscard]] inline result<std::size_t> skip_reasoning(std::string_view text, std::vector<parse_warning>& w,
-                                                        const parse_limits& limits) {
-  if (text.size() > limits.max_input_bytes)
-    return make_error(parse_errc::too_large,
-                      "input is " + std::to_string(text.size()) + " bytes, the limit is " +
-                          std::to_string(limits.max_input_bytes),
-                      std::size_t{0});
-  std::size_t start = 0;
-  if (auto close = rfind_tag(text, 0, text.size(), "think", true)) {
-    start = close->pos + close->len;
-    if (auto open = find_tag(text, 0, close->pos, "think", false))
-      push_warning(w, limits.max_warnings, warning_kind::reasoning_block, open->pos, "dropped a reasoning block");
-    else
-      push_warning(w, limits.max_warnings, warning_kind::unopened_think, close->pos,
-                   "dropped the text before a </think> without <think>");
-  }
-  if (auto open = find_tag(text, start, text.size(), "think", false))
-    return make_error(parse_errc::unclosed_block, "a <think> block is never closed (truncated output?)", open->pos);
-  return start;
-}
-
-/// @brief One line of [from, to): [begin, end) without the newline.
-struct line_span {
-  std::size_t begin;
-  std::size_t end;
-};
-
-[[nodiscard]] inline std::vector<line_span> split_lines(std::string_view text, std::size_t from, std::size_t to) {
-  std::vector<line_span> lines;
-  std::size_t p = from;
-  while (p < to) {
-    std::size_t e = p;
-    while (e < to && text[e] != '\n') ++e;
-    std::size_t ee = e;
-    if (ee > p && text[ee - 1] == '\r') --ee;
-    lines.push_back({p, ee});
-    p = e + 1;
-  }
-  return lines;
-}
-
-/// @brief Skips ASCII whitespace (and U+00A0 / U+3000) in [p, to).
-[[nodiscard]] inline std::size_t skip_ws(std::string_view t, std::size_t p, std::size_t to) noexcept {
-  while (p < to) {
-    if (is_ascii_space(t[p])) ++p;
-    else if (to - p >= 2 && t.substr(p, 2) == "\xC2\xA0") p += 2;
-    else if (to - p >= 3 && t.substr(p, 3) == "\xE3\x80\x80") p += 3;
-    else break;
-  }
-  return p;
-}
-
-/// @brief Trims whitespace and markdown emphasis (`*`, `_`, backticks) at both ends.
-[[nodiscard]] inline std::pair<std::size_t, std::size_t> trim_decor(std::string_view t, std::size_t b, std::size_t e) noexcept {
-  for (;;) {
-    b = skip_ws(t, b, e);
-    if (b < e && (t[b] == '*' || t[b] == '_' || t[b] == '`')) {
-      ++b;
-      continue;
-    }
-    break;
-  }
-  while (e > b && (is_ascii_space(t[e - 1]) || t[e - 1] == '*' || t[e - 1] == '_' || t[e - 1] == '`')) --e;
-  return {b, e};
-}
-
-/// @brief Matches `label` (case-insensitive) at `p`, then optional emphasis, then `:` or
-/// U+FF1A; returns the position after the colon.
-[[nodiscard]] inline std::optional<std::size_t> match_label(std::string_view t, std::size_t p, std::size_t to,
-                                                            std::string_view label, bool& exact) noexcept {
-  if (!match_icase(t.substr(0, to), p, label, exact)) return std::nullopt;
-  std::size_t q = p + label.size();
-  while (q < to && (t[q] == '*' || t[q] == '_' || t[q] == ' ')) ++q;
-  if (q < to && t[q] == ':') return q + 1;
-  if (to - q >= 3 && t.substr(q, 3) == "\xEF\xBC\x9A") return q + 3;
-  return std::nullopt;
-}
-
 /// @brief Normalises a verdict word: success / failure, or nullopt.
 [[nodiscard]] inline std::optional<outcome> verdict_word(std::string_view v, bool& exact) {
   std::string low;
-  for (char c : v) low.push_back(ascii_lower(c));
+  for (char c : v) low.push_back(text::ascii_lower(c));
   exact = (low == v) && (v == "success" || v == "failure");
   // Strip quotes and a final full stop.
   auto strip = [](std::string& s) {
@@ -164,13 +84,6 @@ struct line_span {
   for (const char* w : {"failure", "failed", "fail", "failing"})
     if (low == w) return outcome::failure;
   return std::nullopt;
-}
-
-/// @brief The matching `}` of the `{` at `p` (outside strings), or npos.
-[[nodiscard]] constexpr std::size_t match_brace(std::string_view t, std::size_t p, std::size_t to,
-                                                std::size_t max_depth) noexcept {
-  const json_nesting n = scan_json_nesting(t, p, to, max_depth, true);
-  return n.close != std::string_view::npos && t[n.close] == '}' ? n.close : std::string_view::npos;
 }
 
 }  // namespace detail
@@ -198,15 +111,15 @@ struct line_span {
   judge_parse out;
   auto& w = out.warnings;
   const std::size_t cap = limits.max_warnings;
-  auto start = detail::skip_reasoning(text, w, limits);
+  auto start = text::skip_reasoning(text, w, limits);
   if (!start) return forward_error(std::move(start.error()));
   const std::size_t to = text.size();
-  if (detail::skip_ws(text, *start, to) >= to) return make_error(parse_errc::empty_answer, "no answer after the reasoning", *start);
+  if (text::skip_space(text, *start, to) >= to) return make_error(parse_errc::empty_answer, "no answer after the reasoning", *start);
 
   // The JSON twin: the first balanced {...} that parses as an object with "status".
   for (std::size_t p = text.find('{', *start), tries = 0; p != std::string_view::npos && p < to && tries < 16;
        p = text.find('{', p + 1), ++tries) {
-    const std::size_t q = detail::match_brace(text, p, to, limits.max_depth);
+    const std::size_t q = text::match_brace(text, p, to, limits.max_depth);
     if (q == std::string_view::npos) continue;
     auto j = nlohmann::json::parse(text.begin() + static_cast<std::ptrdiff_t>(p),
                                    text.begin() + static_cast<std::ptrdiff_t>(q + 1), nullptr, false);
@@ -216,7 +129,7 @@ struct line_span {
     bool exact_keys = true;
     for (auto it = j.begin(); it != j.end(); ++it) {
       std::string k;
-      for (char c : it.key()) k.push_back(detail::ascii_lower(c));
+      for (char c : it.key()) k.push_back(text::ascii_lower(c));
       const bool same = k == it.key();
       if (k == "status" || k == "verdict" || k == "outcome") {
         status = &it.value();
@@ -233,19 +146,19 @@ struct line_span {
     if (!v) return make_error(parse_errc::bad_value, "status is neither success nor failure", p);
     if (!reason || !reason->is_string() || reason->get<std::string>().find_first_not_of(" \t\r\n") == std::string::npos)
       return make_error(parse_errc::missing_field, "the JSON verdict has no \"thoughts\"", p);
-    if (!exact || !exact_keys) detail::push_warning(w, cap, warning_kind::case_normalised, p, "JSON keys or verdict normalised");
+    if (!exact || !exact_keys) text::push_warning(w, cap, warning_kind::case_normalised, p, "JSON keys or verdict normalised");
     bool fence = false;
     std::optional<std::size_t> prose;
-    detail::classify_outside(text, *start, p, fence, prose);
-    detail::classify_outside(text, q + 1, to, fence, prose);
-    if (fence) detail::push_warning(w, cap, warning_kind::code_fence, p, "markdown code fence dropped");
-    if (prose) detail::push_warning(w, cap, warning_kind::prose_around_answer, *prose, "text around the JSON verdict");
+    text::classify_outside(text, *start, p, fence, prose);
+    text::classify_outside(text, q + 1, to, fence, prose);
+    if (fence) text::push_warning(w, cap, warning_kind::code_fence, p, "markdown code fence dropped");
+    if (prose) text::push_warning(w, cap, warning_kind::prose_around_answer, *prose, "text around the JSON verdict");
     out.verdict = judge_verdict{*v, reason->get<std::string>()};
     return out;
   }
 
   // The two-line form.
-  const auto lines = detail::split_lines(text, *start, to);
+  const auto lines = text::split_lines(text, *start, to);
   std::optional<std::size_t> status_line;
   std::size_t status_value_begin = 0;
   std::size_t n_status = 0;
@@ -253,11 +166,11 @@ struct line_span {
     std::size_t p = lines[i].begin;
     const std::size_t e = lines[i].end;
     while (p < e && (text[p] == '#' || text[p] == '*' || text[p] == '-' || text[p] == '>' || text[p] == '_' ||
-                     detail::is_ascii_space(text[p])))
+                     text::is_ascii_space(text[p])))
       ++p;
     bool exact = true;
     for (std::string_view lab : {"status", "verdict", "outcome"})
-      if (auto after = detail::match_label(text, p, e, lab, exact)) {
+      if (auto after = text::match_label(text, p, e, lab, exact)) {
         status_line = i;
         status_value_begin = *after;
         ++n_status;
@@ -266,13 +179,13 @@ struct line_span {
   }
   if (!status_line) return make_error(parse_errc::missing_field, "no \"Status:\" line", *start);
   if (n_status > 1)
-    detail::push_warning(w, cap, warning_kind::several_answer_blocks, lines[*status_line].begin,
+    text::push_warning(w, cap, warning_kind::several_answer_blocks, lines[*status_line].begin,
                          "several Status lines; the last one is used");
-  const auto [vb, ve0] = detail::trim_decor(text, status_value_begin, lines[*status_line].end);
+  const auto [vb, ve0] = text::trim_decor(text, status_value_begin, lines[*status_line].end);
   // The verdict is the first word; the rest of the line (", the cube is in the bowl") is prose,
   // unless it names the other verdict too ("success or failure").
   std::size_t ve = vb;
-  while (ve < ve0 && !detail::is_ascii_space(text[ve]) && text[ve] != ',' && text[ve] != ';' && text[ve] != '(' &&
+  while (ve < ve0 && !text::is_ascii_space(text[ve]) && text[ve] != ',' && text[ve] != ';' && text[ve] != '(' &&
          text[ve] != '*')
     ++ve;
   bool exact_v = true;
@@ -280,13 +193,13 @@ struct line_span {
   if (!v) return make_error(parse_errc::bad_value, "status is neither success nor failure", vb);
   if (ve < ve0) {
     std::string rest;
-    for (char c : text.substr(ve, ve0 - ve)) rest.push_back(detail::ascii_lower(c));
+    for (char c : text.substr(ve, ve0 - ve)) rest.push_back(text::ascii_lower(c));
     const bool other = *v == outcome::success ? (rest.find("fail") != std::string::npos)
                                               : (rest.find("success") != std::string::npos || rest.find("succeed") != std::string::npos);
     if (other) return make_error(parse_errc::bad_value, "the status names both success and failure", vb);
-    detail::push_warning(w, cap, warning_kind::prose_around_answer, ve, "text after the verdict word");
+    text::push_warning(w, cap, warning_kind::prose_around_answer, ve, "text after the verdict word");
   }
-  if (!exact_v) detail::push_warning(w, cap, warning_kind::case_normalised, vb, "verdict word normalised");
+  if (!exact_v) text::push_warning(w, cap, warning_kind::case_normalised, vb, "verdict word normalised");
 
   // The reason: the last Thoughts/Reason label before the status line, up to it.
   std::optional<std::size_t> reason_line;
@@ -296,11 +209,11 @@ struct line_span {
     std::size_t p = lines[i].begin;
     const std::size_t e = lines[i].end;
     while (p < e && (text[p] == '#' || text[p] == '*' || text[p] == '-' || text[p] == '>' || text[p] == '_' ||
-                     detail::is_ascii_space(text[p])))
+                     text::is_ascii_space(text[p])))
       ++p;
     for (std::string_view lab : {"Thoughts", "Thought", "Reasoning", "Reason"}) {
       bool exact = true;
-      if (auto after = detail::match_label(text, p, e, lab, exact)) {
+      if (auto after = text::match_label(text, p, e, lab, exact)) {
         reason_line = i;
         reason_begin = *after;
         reason_exact = exact && lab == "Thoughts";
@@ -312,7 +225,7 @@ struct line_span {
   if (reason_line) {
     for (std::size_t i = *reason_line; i < *status_line; ++i) {
       const std::size_t b = i == *reason_line ? reason_begin : lines[i].begin;
-      auto [tb, te] = detail::trim_decor(text, b, lines[i].end);
+      auto [tb, te] = text::trim_decor(text, b, lines[i].end);
       if (te - tb >= 3 && text.substr(tb, 3) == "```") continue;
       if (tb >= te) continue;
       if (!reason.empty()) reason.push_back(' ');
@@ -320,14 +233,14 @@ struct line_span {
     }
   }
   if (reason.empty()) return make_error(parse_errc::missing_field, "no \"Thoughts:\" reason before the status", lines[*status_line].begin);
-  if (!reason_exact) detail::push_warning(w, cap, warning_kind::case_normalised, lines[*reason_line].begin, "reason label normalised");
+  if (!reason_exact) text::push_warning(w, cap, warning_kind::case_normalised, lines[*reason_line].begin, "reason label normalised");
   // Prose before the reason or after the status line.
   bool fence = false;
   std::optional<std::size_t> prose;
-  detail::classify_outside(text, *start, lines[*reason_line].begin, fence, prose);
-  if (*status_line + 1 < lines.size()) detail::classify_outside(text, lines[*status_line + 1].begin, to, fence, prose);
-  if (fence) detail::push_warning(w, cap, warning_kind::code_fence, *start, "markdown code fence dropped");
-  if (prose) detail::push_warning(w, cap, warning_kind::prose_around_answer, *prose, "text around the verdict");
+  text::classify_outside(text, *start, lines[*reason_line].begin, fence, prose);
+  if (*status_line + 1 < lines.size()) text::classify_outside(text, lines[*status_line + 1].begin, to, fence, prose);
+  if (fence) text::push_warning(w, cap, warning_kind::code_fence, *start, "markdown code fence dropped");
+  if (prose) text::push_warning(w, cap, warning_kind::prose_around_answer, *prose, "text around the verdict");
   out.verdict = judge_verdict{*v, std::move(reason)};
   return out;
 }

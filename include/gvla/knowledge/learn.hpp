@@ -8,7 +8,7 @@
 #include "gvla/knowledge/concepts.hpp"
 #include "gvla/knowledge/extract.hpp"
 #include "gvla/knowledge/judge.hpp"
-#include "gvla/planning/concepts.hpp"
+#include "gvla/llm/concepts.hpp"
 
 #include <chrono>
 #include <cstddef>

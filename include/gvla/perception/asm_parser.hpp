@@ -93,6 +93,7 @@ struct asm_answer {
 };
 
 namespace detail {
+using text::is_ascii_space;
 
 /// @brief True when `c` at `p` ends a bare label (ASCII or full-width punctuation, quotes).
 [[nodiscard]] inline bool ends_bare_label(text_scanner& sc, std::size_t p) {

@@ -51,7 +51,7 @@
 #include "gvla/perception/lift.hpp"
 #include "gvla/perception/refine.hpp"
 #include "gvla/pipeline/trajectory.hpp"
-#include "gvla/planning/concepts.hpp"
+#include "gvla/llm/concepts.hpp"
 #include "gvla/planning/planner.hpp"
 
 #include <chrono>

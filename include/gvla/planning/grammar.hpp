@@ -178,6 +178,11 @@ namespace detail {
 }
 
 namespace detail {
+using text::is_ascii_space;
+using text::json_nesting;
+using text::push_warning;
+using text::rfind_tag;
+using text::scan_json_nesting;
 
 /// @brief The JSON document inside a model's output: after the last `</think>`, with
 /// whitespace and markdown fences around it dropped. Checks size and nesting depth

@@ -38,7 +38,7 @@
 /// Thread-safety: pure functions.
 
 #include "gvla/core/result.hpp"
-#include "gvla/planning/concepts.hpp"
+#include "gvla/llm/concepts.hpp"
 #include "gvla/planning/path.hpp"
 #include "gvla/text/answer.hpp"
 
@@ -71,6 +71,9 @@ struct parsed_path {
 };
 
 namespace detail {
+using text::find_tag;
+using text::is_ascii_space;
+using text::match_icase;
 
 /// @brief The action named by `raw` (the text between the action tags), tolerant of
 /// case and spacing; warns through `sc` at `at`.
@@ -381,9 +384,9 @@ inline std::size_t eat_commas(text_scanner& sc) {
     result<path_step> step = make_error(parse_errc::unexpected_character, "", at);
     if (p && (*p == '(' || *p == '[')) {
       step = detail::parse_tuple(sc);
-    } else if (detail::tag_at(text.substr(0, block->end), at, "action", false)) {
+    } else if (text::tag_at(text.substr(0, block->end), at, "action", false)) {
       step = detail::parse_action(sc, text, block->end);
-    } else if (detail::tag_at(text.substr(0, block->end), at, "action", true)) {
+    } else if (text::tag_at(text.substr(0, block->end), at, "action", true)) {
       return make_error(parse_errc::unexpected_character, "</action> without <action>", at);
     } else {
       return make_error(parse_errc::unexpected_character,

@@ -32,7 +32,7 @@
 #include "gvla/core/result.hpp"
 #include "gvla/core/scene.hpp"
 #include "gvla/core/workspace.hpp"
-#include "gvla/planning/concepts.hpp"
+#include "gvla/llm/concepts.hpp"
 #include "gvla/planning/grammar.hpp"
 #include "gvla/planning/path.hpp"
 #include "gvla/planning/path_parser.hpp"

@@ -170,7 +170,9 @@ struct answer_block {
   friend bool operator==(const answer_block&, const answer_block&) = default;
 };
 
-namespace detail {
+/// The building blocks of the answer parsers, public for the parsers of every area (the
+/// judge, the extractor, the grammars): tag search, whitespace, JSON nesting, warnings.
+namespace text {
 
 inline constexpr std::string_view lang_open = "\xE2\x9F\xA8";   // U+27E8
 inline constexpr std::string_view lang_close = "\xE2\x9F\xA9";  // U+27E9
@@ -392,7 +394,99 @@ inline void push_warning(std::vector<parse_warning>& w, std::size_t cap, warning
   if (w.size() < cap) w.push_back(parse_warning{k, off, std::move(msg)});
 }
 
-}  // namespace detail
+/// @brief Drops a reasoning block: returns where the answer starts (after the LAST
+/// `</think>`, everything before it dropped), with a `reasoning_block` warning (or
+/// `unopened_think` when no `<think>` precedes it); `parse_errc::unclosed_block` (offset
+/// at the tag) when a `<think>` after it never closes; `too_large` (offset 0) beyond
+/// `limits.max_input_bytes`. The one reasoning rule of every parser of model answers.
+[[nodiscard]] inline result<std::size_t> skip_reasoning(std::string_view text, std::vector<parse_warning>& w,
+                                                        const parse_limits& limits) {
+  if (text.size() > limits.max_input_bytes)
+    return make_error(parse_errc::too_large,
+                      "input is " + std::to_string(text.size()) + " bytes, the limit is " +
+                          std::to_string(limits.max_input_bytes),
+                      std::size_t{0});
+  std::size_t start = 0;
+  if (auto close = rfind_tag(text, 0, text.size(), "think", true)) {
+    start = close->pos + close->len;
+    if (auto open = find_tag(text, 0, close->pos, "think", false))
+      push_warning(w, limits.max_warnings, warning_kind::reasoning_block, open->pos,
+                   "dropped a reasoning block of " + std::to_string(start - open->pos) + " bytes");
+    else
+      push_warning(w, limits.max_warnings, warning_kind::unopened_think, close->pos,
+                   "dropped " + std::to_string(close->pos) + " bytes before a </think> without <think>");
+  }
+  if (auto open = find_tag(text, start, text.size(), "think", false))
+    return make_error(parse_errc::unclosed_block, "a <think> block is never closed (truncated output?)", open->pos);
+  return start;
+}
+
+/// @brief One line of a text: `[begin, end)` without the newline (and a final `\r`).
+struct line_span {
+  std::size_t begin;
+  std::size_t end;
+};
+
+/// @brief The lines of `[from, to)` (`\n` or `\r\n` separated).
+[[nodiscard]] inline std::vector<line_span> split_lines(std::string_view text, std::size_t from, std::size_t to) {
+  std::vector<line_span> lines;
+  std::size_t p = from;
+  while (p < to) {
+    std::size_t e = p;
+    while (e < to && text[e] != '\n') ++e;
+    std::size_t ee = e;
+    if (ee > p && text[ee - 1] == '\r') --ee;
+    lines.push_back({p, ee});
+    p = e + 1;
+  }
+  return lines;
+}
+
+/// @brief Skips ASCII whitespace and U+00A0 / U+3000 in `[p, to)`.
+[[nodiscard]] inline std::size_t skip_space(std::string_view t, std::size_t p, std::size_t to) noexcept {
+  while (p < to) {
+    if (is_ascii_space(t[p])) ++p;
+    else if (to - p >= 2 && t.substr(p, 2) == "\xC2\xA0") p += 2;
+    else if (to - p >= 3 && t.substr(p, 3) == "\xE3\x80\x80") p += 3;
+    else break;
+  }
+  return p;
+}
+
+/// @brief Trims whitespace and markdown emphasis (`*`, `_`, backticks) at both ends of `[b, e)`.
+[[nodiscard]] inline std::pair<std::size_t, std::size_t> trim_decor(std::string_view t, std::size_t b, std::size_t e) noexcept {
+  for (;;) {
+    b = skip_space(t, b, e);
+    if (b < e && (t[b] == '*' || t[b] == '_' || t[b] == '`')) {
+      ++b;
+      continue;
+    }
+    break;
+  }
+  while (e > b && (is_ascii_space(t[e - 1]) || t[e - 1] == '*' || t[e - 1] == '_' || t[e - 1] == '`')) --e;
+  return {b, e};
+}
+
+/// @brief Matches `label` (ASCII case-insensitive) at `p`, then optional emphasis, then `:`
+/// or U+FF1A; returns the position after the colon. `exact` is false on a case difference.
+[[nodiscard]] inline std::optional<std::size_t> match_label(std::string_view t, std::size_t p, std::size_t to,
+                                                            std::string_view label, bool& exact) noexcept {
+  if (!match_icase(t.substr(0, to), p, label, exact)) return std::nullopt;
+  std::size_t q = p + label.size();
+  while (q < to && (t[q] == '*' || t[q] == '_' || t[q] == ' ')) ++q;
+  if (q < to && t[q] == ':') return q + 1;
+  if (to - q >= 3 && t.substr(q, 3) == "\xEF\xBC\x9A") return q + 3;
+  return std::nullopt;
+}
+
+/// @brief The matching `}` of the `{` at `p` (outside JSON strings), or npos.
+[[nodiscard]] constexpr std::size_t match_brace(std::string_view t, std::size_t p, std::size_t to,
+                                                std::size_t max_depth) noexcept {
+  const json_nesting n = scan_json_nesting(t, p, to, max_depth, true);
+  return n.close != std::string_view::npos && t[n.close] == '}' ? n.close : std::string_view::npos;
+}
+
+}  // namespace text
 
 /// @brief Finds the answer body in a model's text.
 ///
@@ -420,65 +514,57 @@ inline void push_warning(std::vector<parse_warning>& w, std::size_t cap, warning
                       "input is " + std::to_string(text.size()) + " bytes, the limit is " +
                           std::to_string(limits.max_input_bytes),
                       std::size_t{0});
-  std::size_t start = 0;
-  if (auto close = detail::rfind_tag(text, 0, text.size(), "think", true)) {
-    start = close->pos + close->len;
-    if (auto open = detail::find_tag(text, 0, close->pos, "think", false)) {
-      detail::push_warning(warnings, cap, warning_kind::reasoning_block, open->pos,
-                           "dropped a reasoning block of " + std::to_string(start - open->pos) + " bytes");
-    } else {
-      detail::push_warning(warnings, cap, warning_kind::unopened_think, close->pos,
-                           "dropped " + std::to_string(close->pos) + " bytes before a </think> without <think>");
-    }
+  auto skipped = text::skip_reasoning(text, warnings, limits);
+  if (!skipped) {  // an unclosed <think>: no answer block can follow
+    if (skipped.error().code == parse_errc::unclosed_block) skipped.error().code = make_error_code(parse_errc::no_answer_block);
+    return forward_error(std::move(skipped.error()));
   }
-  if (auto open_think = detail::find_tag(text, start, text.size(), "think", false))
-    return make_error(parse_errc::no_answer_block, "a <think> block is never closed (truncated output?)",
-                      open_think->pos);
+  const std::size_t start = *skipped;
 
-  const auto open = detail::rfind_tag(text, start, text.size(), "ans", false);
+  const auto open = text::rfind_tag(text, start, text.size(), "ans", false);
   if (!open) return make_error(parse_errc::no_answer_block, "no <ans> tag in the answer", start);
-  if (detail::find_tag(text, start, open->pos, "ans", false))
-    detail::push_warning(warnings, cap, warning_kind::several_answer_blocks, open->pos,
+  if (text::find_tag(text, start, open->pos, "ans", false))
+    text::push_warning(warnings, cap, warning_kind::several_answer_blocks, open->pos,
                          "several <ans> blocks; the last one is used");
   const std::size_t body_begin = open->pos + open->len;
-  const auto close = detail::find_tag(text, body_begin, text.size(), "ans", true);
+  const auto close = text::find_tag(text, body_begin, text.size(), "ans", true);
   if (!close) return make_error(parse_errc::unclosed_block, "<ans> is never closed", open->pos);
   if (open->angle || close->angle)
-    detail::push_warning(warnings, cap, warning_kind::angle_bracket_tags, open->angle ? open->pos : close->pos,
+    text::push_warning(warnings, cap, warning_kind::angle_bracket_tags, open->angle ? open->pos : close->pos,
                          "the U+27E8/U+27E9 angle-bracket form of the tags");
   if (!open->exact || !close->exact)
-    detail::push_warning(warnings, cap, warning_kind::case_normalised, open->exact ? close->pos : open->pos,
+    text::push_warning(warnings, cap, warning_kind::case_normalised, open->exact ? close->pos : open->pos,
                          "answer tag in another letter case");
 
   // Text around the block: fences are fine (warned), anything else is prose.
   bool fence = false;
   std::optional<std::size_t> prose_at;
-  detail::classify_outside(text, start, open->pos, fence, prose_at);
+  text::classify_outside(text, start, open->pos, fence, prose_at);
   const std::optional<std::size_t> prose_before = prose_at;
-  detail::classify_outside(text, close->pos + close->len, text.size(), fence, prose_at);
+  text::classify_outside(text, close->pos + close->len, text.size(), fence, prose_at);
   if (prose_at)
-    detail::push_warning(warnings, cap, warning_kind::prose_around_answer, *prose_at,
+    text::push_warning(warnings, cap, warning_kind::prose_around_answer, *prose_at,
                          prose_before ? "text before the answer block" : "text after the answer block");
   std::optional<std::size_t> fence_at;
   if (fence) fence_at = open->pos;
 
   // Fences inside the tags: "<ans>```json\n[...]\n```</ans>".
   std::size_t b = body_begin, e = close->pos;
-  while (b < e && detail::is_ascii_space(text[b])) ++b;
+  while (b < e && text::is_ascii_space(text[b])) ++b;
   if (e - b >= 3 && text.substr(b, 3) == "```") {
     if (!fence_at) fence_at = b;
     b += 3;
-    while (b < e && text[b] != '\n' && !detail::is_ascii_space(text[b]) && text[b] != '[' && text[b] != '(') ++b;
+    while (b < e && text[b] != '\n' && !text::is_ascii_space(text[b]) && text[b] != '[' && text[b] != '(') ++b;
   } else {
     b = body_begin;
   }
   std::size_t t = e;
-  while (t > b && detail::is_ascii_space(text[t - 1])) --t;
+  while (t > b && text::is_ascii_space(text[t - 1])) --t;
   if (t - b >= 3 && text.substr(t - 3, 3) == "```") {
     if (!fence_at) fence_at = t - 3;
     e = t - 3;
   }
-  if (fence_at) detail::push_warning(warnings, cap, warning_kind::code_fence, *fence_at, "markdown code fence dropped");
+  if (fence_at) text::push_warning(warnings, cap, warning_kind::code_fence, *fence_at, "markdown code fence dropped");
   return answer_block{b, e};
 }
 
@@ -527,7 +613,7 @@ class text_scanner {
     const std::size_t start = pos_;
     while (pos_ < end_) {
       const char c = text_[pos_];
-      if (detail::is_ascii_space(c)) {
+      if (text::is_ascii_space(c)) {
         ++pos_;
       } else if (c == '\xE3' && raw_is(pos_, "\xE3\x80\x80")) {
         warn(warning_kind::fullwidth_punctuation, pos_, "U+3000 ideographic space");
@@ -578,7 +664,7 @@ class text_scanner {
   /// @brief Consumes the tag `<name>` / `</name>` (also `⟨name⟩`, any letter case) when next.
   bool consume_tag(std::string_view name, bool closing) {
     skip_space();
-    const auto t = detail::tag_at(text_.substr(0, end_), pos_, name, closing);
+    const auto t = text::tag_at(text_.substr(0, end_), pos_, name, closing);
     if (!t) return false;
     if (t->angle) warn(warning_kind::angle_bracket_tags, pos_, "U+27E8/U+27E9 tag");
     if (!t->exact) warn(warning_kind::case_normalised, pos_, "tag in another letter case");
@@ -772,7 +858,7 @@ class text_scanner {
 
   /// @brief Appends a warning (respecting the cap).
   void warn(warning_kind kind, std::size_t offset, std::string message) {
-    detail::push_warning(*warnings_, max_warnings_, kind, offset, std::move(message));
+    text::push_warning(*warnings_, max_warnings_, kind, offset, std::move(message));
   }
 
   /// @brief True when the raw bytes at `p` are `s`.

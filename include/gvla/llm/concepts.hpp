@@ -2,7 +2,7 @@
 #pragma once
 
 /// @file
-/// @brief The `llm_backend` concept: the chat model behind the planner (3DAgent), the
+/// @brief The `llm_backend` concept and the chat types: the chat model behind the planner (3DAgent), the
 /// judge and the knowledge extractor.
 
 #include "gvla/core/result.hpp"

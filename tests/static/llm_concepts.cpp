@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 // Compile-only tests of the llm_backend concept: positive models and near misses.
 #include "gvla/backends/scripted_llm.hpp"
-#include "gvla/planning/concepts.hpp"
+#include "gvla/llm/concepts.hpp"
 #include "gvla/planning/planner.hpp"
 
 #include <span>
