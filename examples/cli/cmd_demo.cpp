@@ -8,6 +8,7 @@
 #include "io_common.hpp"
 
 #include "gvla/backends/color_segmenter.hpp"
+#include "gvla/backends/mask_segmenter.hpp"
 #include "gvla/backends/template_llm.hpp"
 #include "gvla/geometry/backproject.hpp"
 #include "gvla/geometry/mask_sampling.hpp"
@@ -38,8 +39,11 @@ using gvla::cli::args;
 using nlohmann::json;
 namespace fs = std::filesystem;
 
-using demo_pipeline = gvla::pipeline<gvla::color_segmenter, gvla::no_refiner, gvla::template_llm,
-                                     gvla::knowledge_bank<>, gvla::antipodal_proposer>;
+using demo_pipeline = gvla::pipeline<gvla::color_segmenter, gvla::template_llm, gvla::antipodal_proposer,
+                                     gvla::knowledge_bank<>>;
+/// On a user frame with --mask: the user's segmentation instead of the colour segmenter.
+using mask_pipeline = gvla::pipeline<gvla::given_mask_segmenter, gvla::template_llm, gvla::antipodal_proposer,
+                                     gvla::knowledge_bank<>>;
 
 const char* default_task = "pick up the green block and put it on the red mat";
 
@@ -110,11 +114,12 @@ json report_json(const gvla::pipeline_report& r) {
   j["ok"] = r.ok();
   if (r.failed_stage) {
     j["failed_stage"] = std::string(to_string(*r.failed_stage));
-    j["failure"] = gvla::cli::error_json(*r.failure)["error"];
+    j["failure"] = gvla::cli::error_json(r.failure->error)["error"];
+    j["failed_step"] = std::string(r.failure->step);
   }
   j["timings"] = timings_json(r);
   json objs = json::array();
-  for (const auto& o : r.perception.objects) {
+  for (const auto& o : r.lifted.objects) {
     json pts = json::array(), px = json::array();
     for (const auto& p : o.points_world) pts.push_back(gvla::cli::vec_json(p));
     for (const auto& p : o.points_px) px.push_back(gvla::cli::vec_json(p));
@@ -123,7 +128,7 @@ json report_json(const gvla::pipeline_report& r) {
   }
   j["objects"] = objs;
   j["segments"] = r.perception.segments.size();
-  j["lift_drops"] = r.perception.drops.size();
+  j["lift_drops"] = r.lifted.drops.size();
   j["knowledge"] = r.knowledge.size();
   json attempts = json::array();
   for (const auto& a : r.plan.attempts) {
@@ -131,7 +136,7 @@ json report_json(const gvla::pipeline_report& r) {
     for (const auto& e : a.errors) errs.push_back(gvla::cli::error_json(e)["error"]);
     attempts.push_back({{"errors", errs}, {"answer_chars", a.answer ? a.answer->text.size() : 0}});
   }
-  j["plan"] = {{"attempts", attempts}, {"ok", r.plan.ok()}};
+  j["plan"] = {{"attempts", attempts}, {"ok", r.plan.path.has_value()}};
   if (r.plan.path) {
     json steps = json::array();
     for (const auto& s : r.plan.path->path_world) {
@@ -165,12 +170,12 @@ void print_report(std::ostream& out, const gvla::pipeline_report& r, double tota
   for (const auto& [s, e] : r.other_failures) out << "also failed: " << to_string(s) << ": " << e.what() << "\n";
 
   out << "\nobjects:\n";
-  for (const auto& o : r.perception.objects) {
+  for (const auto& o : r.lifted.objects) {
     out << "  " << o.label << " (" << to_string(o.role) << "): " << o.points_world.size() << " points";
     if (!o.points_world.empty()) out << ", centre " << vec_str(o.centre_world()) << " m";
     out << "\n";
   }
-  if (r.perception.objects.empty()) out << "  (none)\n";
+  if (r.lifted.objects.empty()) out << "  (none)\n";
 
   const auto& g = r.grasp;
   out << "\ngrasp: " << g.candidates.size() << " candidates from " << g.object_points << " object points, "
@@ -184,7 +189,8 @@ void print_report(std::ostream& out, const gvla::pipeline_report& r, double tota
         << fmt("%.3f", k.width_m) << " m, " << fmt("%.3f", g.selection->distance_m) << " m from the object centre\n";
   }
   out << "\nplan: " << r.plan.attempts.size() << " attempt(s)";
-  if (!r.plan.path && !r.plan.attempts.empty()) out << ", last error: " << r.plan.path.error().what();
+  if (!r.plan.path && !r.plan.attempts.empty() && r.failed_stage == gvla::stage::plan && r.failure)
+    out << ", last error: " << r.failure->error.what();
   out << "\n";
   if (r.trajectory_world) {
     out << "path (" << r.trajectory_world->waypoints.size() << " waypoints, TCP in the world frame, metres):\n";
@@ -209,17 +215,18 @@ struct demo_options {
   int ply_stride{2};
 };
 
-void configure(demo_pipeline& p, const demo_options& o) {
-  p.settings.workspace_world = o.workspace;
+template <class Pipeline>
+void configure(Pipeline& p, const demo_options& o) {
+  p.settings.plan.workspace_world = o.workspace;
   p.settings.concurrent_branches = o.concurrent;
-  p.settings.knowledge_k = 0;
+  p.settings.knowledge.k = 0;
 }
 
 gvla::demonstration demonstration_of(const gvla::pipeline_report& r, const gvla::camera& cam) {
   gvla::demonstration d;
   d.instruction = r.instruction;
   d.cam = cam;
-  d.objects = r.perception.objects;
+  d.objects = r.lifted.objects;
   if (r.trajectory_world) d.waypoints = r.trajectory_world->waypoints;
   d.outcome = r.ok() ? gvla::episode_outcome::unknown : gvla::episode_outcome::failure;
   if (r.failure) d.outcome_reason = std::string(to_string(*r.failed_stage)) + ": " + r.failure->what();
@@ -227,27 +234,30 @@ gvla::demonstration demonstration_of(const gvla::pipeline_report& r, const gvla:
 }
 
 /// Writes the overlay PNG, the PLY and the episode JSON into `dir`; returns their names.
-template <class DepthT>
-gvla::result<json> write_outputs(const fs::path& dir, const gvla::rgbd_frame<DepthT>& frame, const gvla::pipeline_report& r,
-                                 const demo_pipeline& p, const gvla::demonstration& d, const demo_options& o) {
+template <class DepthT, class Pipeline>
+gvla::result<json> write_outputs(const fs::path& dir, const gvla::rgbd_view<DepthT>& frame, const gvla::pipeline_report& r,
+                                 const Pipeline& p, const gvla::demonstration& d, const demo_options& o) {
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec) return gvla::make_error(gvla::core_errc::io_error, "cannot create " + dir.string() + ": " + ec.message());
   json files;
   gvla::overlay_style style;
-  style.gripper = p.settings.gripper;
+  style.gripper = p.settings.grasp.gripper;
   const auto overlay = gvla::draw_overlay(frame.rgb, frame.cam, r, style);
   if (!overlay.empty()) {
     const auto png = dir / "overlay.png";
     if (auto ok = gvla::io::write_png(png, overlay.view()); !ok) return gvla::forward_error(ok.error());
     files["overlay_png"] = png.string();
   }
-  gvla::backproject_options bo = p.settings.scene_cloud;
+  gvla::backproject_options bo;
+  bo.min_depth = p.settings.scene.min_depth;
+  bo.max_depth = p.settings.scene.max_depth;
+  bo.frame = gvla::cloud_frame::world;
   bo.stride = o.ply_stride;
   auto cloud = frame.rgb.empty() ? gvla::backproject(frame.depth, frame.cam, bo)
                                  : gvla::backproject(frame.depth, frame.rgb, frame.cam, bo);
   if (!cloud) return gvla::forward_error(cloud.error());
-  const auto c = gvla::scene_cloud_with_overlay(*cloud, r, p.settings.gripper);
+  const auto c = gvla::scene_cloud_with_overlay(*cloud, r, p.settings.grasp.gripper);
   const auto ply = dir / "scene.ply";
   if (auto ok = gvla::io::write_ply(ply, c, gvla::io::ply_format::binary_little_endian); !ok)
     return gvla::forward_error(ok.error());
@@ -293,7 +303,7 @@ json synthetic_summary(const gvla::sim::scene& s, const gvla::pipeline_report& r
                       {"centre_world", gvla::cli::vec_json(s.object_centre(target_index))}};
   j["true_target"]["samples"] = samples;
   json lifted = json::array();
-  for (const auto& o : r.perception.objects) {
+  for (const auto& o : r.lifted.objects) {
     const auto& objs = s.config.objects;
     const auto it = std::find_if(objs.begin(), objs.end(), [&](const auto& x) { return x.label == o.label; });
     if (it == objs.end() || o.points_world.empty()) continue;
@@ -463,8 +473,8 @@ int run_episodes(const args& a, std::ostream& out, std::ostream& err, std::size_
       const auto te = std::chrono::steady_clock::now();
       const episode_spec e = make_episode(seed, i, width, height);
       const gvla::sim::scene s = gvla::sim::render(e.config);
-      const gvla::rgbd_frame<float> frame{s.rgb.view(), s.depth_view_m(), s.cam};
-      if (!o.workspace) p.settings.workspace_world = s.suggested_workspace();
+      const gvla::rgbd_view<float> frame{s.rgb.view(), s.depth_view_m(), s.cam};
+      if (!o.workspace) p.settings.plan.workspace_world = s.suggested_workspace();
       const auto r = p.run(frame, e.instruction);
       episode_result res;
       res.demo = demonstration_of(r, s.cam);
@@ -485,7 +495,7 @@ int run_episodes(const args& a, std::ostream& out, std::ostream& err, std::size_
       }
       if (overlays) {
         gvla::overlay_style style;
-        style.gripper = p.settings.gripper;
+        style.gripper = p.settings.grasp.gripper;
         char name[64];
         std::snprintf(name, sizeof name, "overlay_%06zu.png", i);
         (void)gvla::io::write_png(dir / name, gvla::draw_overlay(frame.rgb, frame.cam, r, style).view());
@@ -551,15 +561,14 @@ int run_episodes(const args& a, std::ostream& out, std::ostream& err, std::size_
 // The command
 // ---------------------------------------------------------------------------------------
 
-template <class DepthT>
-int run_one(const args& a, std::ostream& out, std::ostream& err, const gvla::rgbd_frame<DepthT>& frame,
+template <class Pipeline, class DepthT>
+int run_one(const args& a, std::ostream& out, std::ostream& err, Pipeline& p, const gvla::rgbd_view<DepthT>& frame,
             const std::string& task, const fs::path& dir, const demo_options& o, bool as_json, json header,
             const gvla::sim::scene* synthetic, std::size_t k) {
-  demo_pipeline p;
   configure(p, o);
   if (a.has("bank")) {
     if (auto ok = p.knowledge.open_file(*a.get("bank")); !ok) return gvla::cli::fail(err, ok.error());
-    p.settings.knowledge_k = 3;
+    p.settings.knowledge.k = 3;
   }
   const auto t0 = std::chrono::steady_clock::now();
   const auto r = a.has("learn") ? p.run_and_learn(frame, task) : p.run(frame, task);
@@ -609,7 +618,7 @@ int run_one(const args& a, std::ostream& out, std::ostream& err, const gvla::rgb
         if (files.contains(key)) out << "  " << files[key].get<std::string>() << "\n";
     }
   }
-  if (!r.ok()) return gvla::cli::fail(err, *r.failure);
+  if (!r.ok()) return gvla::cli::fail(err, r.failure->error);
   return 0;
 }
 
@@ -659,15 +668,35 @@ int run_demo(const args& a, std::ostream& out, std::ostream& err) {
   const std::string task = a.get_or("task", default_task);
 
   if (user_frame) {
-    if (!a.has("rgb")) return gvla::cli::usage_error(err, "--rgb FILE is required (the segmenter reads colours)");
-    if (a.has("mask") || a.has("label")) return gvla::cli::usage_error(err, "the demo segments by itself: drop --mask/--label");
+    if (!a.has("rgb")) return gvla::cli::usage_error(err, "--rgb FILE is required (the segmenter and the overlay read colours)");
+    if (a.has("name") && !a.has("mask")) return gvla::cli::usage_error(err, "--name goes with --mask");
     auto f = gvla::cli::load_frame(a);
     if (!f) return gvla::cli::report(err, f.error());
     json header{{"frame", {{"source", "user frame"}, {"depth", gvla::cli::depth_json(*f)}}}};
     return gvla::cli::with_depth(*f, [&](const auto& depth) {
       using D = typename std::decay_t<decltype(depth)>::value_type;
-      const gvla::rgbd_frame<D> frame{f->rgb->view(), depth, f->camera.cam};
-      return run_one(a, out, err, frame, task, dir, o, as_json, header, nullptr, static_cast<std::size_t>(k));
+      const gvla::rgbd_view<D> frame{f->rgb->view(), depth, f->camera.cam};
+      if (!f->mask) {  // the colour segmenter reads the task's colour words
+        demo_pipeline p;
+        return run_one(a, out, err, p, frame, task, dir, o, as_json, header, nullptr, static_cast<std::size_t>(k));
+      }
+      // The user's segmentation: the mask (or the pixels of --label) is the target object.
+      mask_pipeline p;
+      const std::string name = a.get_or("name", "object");
+      gvla::result<void> added = std::visit(
+          [&](const auto& img) -> gvla::result<void> {
+            using L = typename std::decay_t<decltype(img)>::value_type;
+            if (f->label) return p.segmenter.add_label(img.view(), static_cast<L>(*f->label), name, gvla::object_role::target);
+            gvla::image<std::uint8_t> binary(img.width(), img.height(), 0);
+            for (int y = 0; y < img.height(); ++y)
+              for (int x = 0; x < img.width(); ++x) binary(x, y) = img(x, y) != 0 ? 1 : 0;
+            return p.segmenter.add_label(binary.view(), std::uint8_t{1}, name, gvla::object_role::target);
+          },
+          *f->mask);
+      if (!added) return gvla::cli::fail(err, added.error());
+      header["frame"]["mask"] = {{"label", f->label ? json(*f->label) : json(nullptr)}, {"name", name}};
+      const std::string mask_task = a.get_or("task", "pick up the " + name);
+      return run_one(a, out, err, p, frame, mask_task, dir, o, as_json, header, nullptr, static_cast<std::size_t>(k));
     });
   }
   const gvla::sim::scene s =
@@ -680,8 +709,9 @@ int run_demo(const args& a, std::ostream& out, std::ostream& err) {
                 {"seed", seed},
                 {"objects", s.config.objects.size()},
                 {"invalid_pixels", s.invalid_count}}}};
-  const gvla::rgbd_frame<std::uint16_t> frame{s.rgb.view(), s.depth_view_mm(), s.cam};
-  return run_one(a, out, err, frame, task, dir, o, as_json, header, &s, static_cast<std::size_t>(k));
+  const gvla::rgbd_view<std::uint16_t> frame{s.rgb.view(), s.depth_view_mm(), s.cam};
+  demo_pipeline p;
+  return run_one(a, out, err, p, frame, task, dir, o, as_json, header, &s, static_cast<std::size_t>(k));
 }
 
 const gvla::cli::registrar reg_demo{gvla::cli::command{
@@ -720,7 +750,12 @@ const gvla::cli::registrar reg_demo{gvla::cli::command{
     "  --camera FILE      camera JSON: width, height, fx, fy, cx, cy (or K), depth_scale,\n"
     "                     optional 4x4 T_world_camera (required)\n"
     "  --depth FILE       16-bit PNG in units of depth_scale, or .npy ('<f4' metres / '<u2' units)\n"
-    "  --depth-f32 FILE   raw little-endian float32 metres, width x height of the camera\n\n"
+    "  --depth-f32 FILE   raw little-endian float32 metres, width x height of the camera\n"
+    "  --mask FILE        your segmentation instead of the colour segmenter: an 8-bit PNG\n"
+    "                     (non-zero = the target) or instance labels with --label V (8 or 16 bit)\n"
+    "  --label V          with --mask: the target is the pixels whose label is V\n"
+    "  --name TEXT        with --mask: the target's name in the planner's prompt (default\n"
+    "                     \"object\"; the default task is then \"pick up the TEXT\")\n\n"
     "dataset:\n"
     "  --episodes N       N randomised scenes (2-4 coloured blocks or cans and a mat, random\n"
     "                     placement, colours, target and task: pick-and-place, pick-and-lift or\n"
@@ -731,7 +766,7 @@ const gvla::cli::registrar reg_demo{gvla::cli::command{
     "  --threads T        worker threads (default 0 = all cores), one pipeline each\n"
     "  --overlays         also write overlay_NNNNNN.png per episode\n",
     {"task", "out", "workspace", "ply-stride", "bank", "width", "height", "seed", "k", "episodes", "threads", "camera",
-     "depth", "depth-f32", "rgb", "mask", "label"},
+     "depth", "depth-f32", "rgb", "mask", "label", "name"},
     {"json", "no-files", "concurrent", "learn", "overlays"},
     run_demo}};
 

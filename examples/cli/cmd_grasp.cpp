@@ -8,6 +8,9 @@
 #include "gvla/grasp/antipodal.hpp"
 #include "gvla/grasp/collision_filter.hpp"
 #include "gvla/grasp/conventions.hpp"
+#include "gvla/geometry/scene_cloud.hpp"
+#include "gvla/grasp/grasp_stage.hpp"
+#include "gvla/perception/lift_stage.hpp"
 #include "gvla/grasp/selection.hpp"
 #include "gvla/io/file.hpp"
 #include "gvla/io/grasp_files.hpp"
@@ -42,6 +45,10 @@ const char* kUsage =
     "  --scene FILE.ply  the scene cloud (world frame), instead of back-projecting --depth\n"
     "  --object FILE.ply the object cloud (world frame), instead of --mask\n"
     "  --max-depth M     ignore depth beyond M metres when back-projecting (default: none)\n"
+    "  --no-depth-band   keep every mask point; by default the mask's points outside its robust\n"
+    "                    depth band (median +- 4 x 1.4826 x MAD, clamped to 2..25 cm: flying\n"
+    "                    pixels at the mask's edge) are dropped, as the pipeline's lift stage does;\n"
+    "                    the object centre is the centroid of the object cloud, as in the pipeline\n"
     "Candidates:\n"
     "  --candidates FILE .csv / .npy: GraspNet 17-column rows (graspnetAPI GraspGroup layout);\n"
     "                    .json: {\"convention\"?, \"frame\"?, \"candidates\": [{\"T\": 4x4 row-major,\n"
@@ -59,6 +66,14 @@ const char* kUsage =
     "  --obstacles FILE  JSON {\"boxes\": [{\"T_world_box\": 4x4, \"half_extents\": [x,y,z]}],\n"
     "                    \"cylinders\": [{\"T_world_cylinder\": 4x4, \"radius\": r, \"half_height\": h}]}\n"
     "                    tested with FCL against the gripper boxes (rejection reason obstacle)\n"
+    "  --occlusion P     reject | count | off: the occluded-space test against the depth image\n"
+    "                    (default reject with --depth: a grasp with more than --max-hidden of its\n"
+    "                    gripper volume behind the observed surface is rejected as occluded; off\n"
+    "                    with --scene, which has no depth image)\n"
+    "  --max-hidden F    the largest hidden fraction of the gripper volume (default 0.05)\n"
+    "  --fail-on-invalid an invalid candidate (bad rotation, too wide, NaN) fails the command\n"
+    "                    instead of being rejected as invalid and counted\n"
+    "                    (rotations orthonormal to within 1e-3 are first re-orthonormalised)\n"
     "  --list N          list at most N kept candidates (default 20; all indices are always given)\n"
     "\n"
     "Output (stdout, JSON): scene / object summaries, candidate source and count, the counts\n"
@@ -70,8 +85,9 @@ const char* kUsage =
     "Frame options:\n";
 
 std::set<std::string> options() {
-  std::set<std::string> o = {"scene",   "object", "max-depth", "candidates", "convention", "frame", "object-id",
-                             "seed",    "min-points", "max-opening", "obstacles", "list"};
+  std::set<std::string> o = {"scene",      "object",      "max-depth", "candidates", "convention", "frame",
+                             "object-id",  "seed",        "min-points", "max-opening", "obstacles", "list",
+                             "occlusion",  "max-hidden"};
   o.insert(gvla::cli::frame_options.begin(), gvla::cli::frame_options.end());
   return o;
 }
@@ -298,103 +314,114 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
   }
   if (a.has("mask") && !frame) return gvla::cli::usage_error(err, "--mask needs --depth and --camera");
 
-  gvla::backproject_options opt;
-  opt.frame = gvla::cloud_frame::world;
-  if (max_depth) opt.max_depth = static_cast<float>(*max_depth);
+  // The scene: the depth back-projected once (gvla::scene_cloud), or a PLY. The object: the
+  // mask's scene points within its robust depth band (the lift stage's rule), or a PLY.
+  gvla::scene_depth_range range;
+  range.min_depth = 0.0f;
+  range.max_depth = max_depth ? static_cast<float>(*max_depth) : std::numeric_limits<float>::infinity();
   gvla::point_cloud scene, object;
+  std::optional<gvla::scene_cloud> shared;
+  std::size_t band_outliers = 0;
   if (frame) {
-    auto s = gvla::cli::with_depth(*frame, [&](const auto& d) { return gvla::backproject(d, cam, opt); });
+    auto s = gvla::cli::with_depth(*frame, [&](const auto& d) { return gvla::scene_cloud::create(d, cam, range); });
     if (!s) return gvla::cli::fail(err, s.error());
-    scene = std::move(*s);
+    shared = std::move(*s);
+    scene = shared->points();
   } else {
     auto s = gvla::io::read_ply(*a.get("scene"));
     if (!s) return gvla::cli::fail(err, s.error());
     scene = std::move(*s);
   }
   if (a.has("mask")) {
+    gvla::depth_band_options band;
+    band.enabled = !a.has("no-depth-band");
     auto o = gvla::cli::with_depth(*frame, [&](const auto& d) {
-      return gvla::cli::with_mask(*frame, [&](const auto& m) { return gvla::backproject(d, m, cam, opt); });
+      return gvla::cli::with_mask(*frame, [&](const auto& m) { return gvla::banded_mask_cloud(*shared, d, m, band); });
     });
     if (!o) return gvla::cli::fail(err, o.error());
-    object = std::move(*o);
+    object = std::move(o->cloud_world);
+    band_outliers = o->outliers;
   } else {
     auto o = gvla::io::read_ply(*a.get("object"));
     if (!o) return gvla::cli::fail(err, o.error());
     object = std::move(*o);
   }
-  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
-  std::size_t n_obj = 0;
-  for (const auto& p : object.xyz)
-    if (p.allFinite()) {
-      centre += p.cast<double>();
-      ++n_obj;
-    }
-  if (n_obj == 0) return gvla::cli::fail(err, gvla::make_error(gvla::grasp_errc::empty_object, "the object has no 3D point").value());
-  centre /= static_cast<double>(n_obj);
 
   gvla::parallel_jaw_gripper gripper;
   gripper.max_opening_m = max_opening;
   if (a.has("no-corridor")) gripper.corridor_length_m = 0.0;
   if (auto ok = gripper.validate(); !ok) return gvla::cli::fail(err, ok.error());
 
-  // Candidates: from the file, or from the antipodal proposer.
-  std::vector<gvla::grasp_candidate> cands;
-  std::vector<std::size_t> source_index;
-  std::vector<std::pair<std::size_t, gvla::error>> unconvertible;
+  // The grasp stage's own rules: the object's cloud and centre, the conversion (with the
+  // re-orthonormalisation), the filter and the selection (gvla/grasp/grasp_stage.hpp).
+  gvla::grasp_stage_settings gs;
+  gs.gripper = gripper;
+  gs.filter.min_points = static_cast<std::size_t>(min_points);
+  gs.filter.on_invalid = a.has("fail-on-invalid") ? gvla::invalid_candidate_policy::fail : gvla::invalid_candidate_policy::reject;
+  gs.centre = gvla::centre_source::object_cloud;
+  // The occluded-space test needs the depth image: on by default with --depth, off with --scene.
+  std::string occlusion = a.get("occlusion").value_or(frame ? "reject" : "off");
+  if (occlusion == "reject") {
+    gs.filter.occlusion.policy = gvla::occlusion_policy::reject_above_fraction;
+  } else if (occlusion == "count") {
+    gs.filter.occlusion.policy = gvla::occlusion_policy::count_only;
+  } else if (occlusion == "off") {
+    gs.filter.occlusion.policy = gvla::occlusion_policy::off;
+  } else {
+    return gvla::cli::usage_error(err, "--occlusion must be reject, count or off");
+  }
+  if (gs.filter.occlusion.policy != gvla::occlusion_policy::off && !frame)
+    return gvla::cli::usage_error(err, "--occlusion reject|count needs --depth (the occluded-space test reads the depth image)");
+  if (a.has("max-hidden")) {
+    bool bad_h = false;
+    const auto h = a.number<double>("max-hidden", bad_h);
+    if (bad_h || !h || !(*h >= 0.0 && *h <= 1.0)) return gvla::cli::usage_error(err, "--max-hidden must be a fraction in [0, 1]");
+    gs.filter.occlusion.max_fraction = *h;
+  }
+  const gvla::grasp_target target{"object", 0, {}, object.xyz, object.pixel_index};
+  auto obj = gvla::grasp_object_of(scene.xyz, target, gs);
+  if (!obj) return gvla::cli::fail(err, obj.error());
+  const std::size_t n_obj = obj->cloud_world.size();
+  const Eigen::Vector3d centre = obj->centre_world;
+
+  // Candidates: from the file (in its convention and frame), or from the antipodal proposer.
+  std::vector<gvla::grasp_candidate> raw;
+  std::vector<std::size_t> file_index;  // file row of each raw candidate
+  gvla::grasp_convention convention = gvla::grasp_convention::canonical;
   json source;
-  std::size_t reorthonormalised = 0;
   if (a.has("candidates")) {
     std::string usage;
     auto l = read_candidates(a, usage);
     if (!usage.empty()) return gvla::cli::usage_error(err, usage);
     if (!l) return gvla::cli::fail(err, l.error());
     const Eigen::Isometry3d T_frame = l->frame == "camera" ? cam.T_world_camera : Eigen::Isometry3d::Identity();
-    for (std::size_t i = 0; i < l->raw.size(); ++i) {
-      gvla::grasp_candidate c = l->raw[i];
-      // Rotations written in float32 or derived from pixels (fx != fy) are orthonormal to a few
-      // 1e-4 only: project those within 1e-3 onto the nearest rotation (SVD), count them, and
-      // leave worse ones to fail the conversion.
-      const Eigen::Matrix3d R = c.T_world_grasp.linear();
-      const double ortho = R.allFinite() ? (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() : 1.0;
-      if (ortho > gvla::rotation_tolerance && ortho <= 1e-3 && R.determinant() > 0.0) {
-        const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
-        c.T_world_grasp.linear() = svd.matrixU() * svd.matrixV().transpose();
-        ++reorthonormalised;
-      }
-      auto k = gvla::to_canonical(c, l->convention);
-      if (!k) {  // an unconvertible pose is reported and counted as invalid, not fatal
-        unconvertible.emplace_back(l->source_index[i], k.error());
-        continue;
-      }
-      k->T_world_grasp = T_frame * k->T_world_grasp;
-      cands.push_back(*k);
-      source_index.push_back(l->source_index[i]);
-    }
+    raw = std::move(l->raw);
+    for (auto& c : raw) c.T_world_grasp = T_frame * c.T_world_grasp;
+    file_index = std::move(l->source_index);
+    convention = l->convention;
     source = {{"source", "file"},
               {"file", *a.get("candidates")},
               {"file_rows", l->file_rows},
-              {"selected_rows", l->raw.size()},
+              {"selected_rows", raw.size()},
               {"convention", std::string(gvla::to_string(l->convention))},
-              {"frame", l->frame},
-              {"reorthonormalised", reorthonormalised}};
+              {"frame", l->frame}};
   } else {
     gvla::antipodal_proposer proposer;
     proposer.gripper = gripper;
     proposer.settings.seed = static_cast<std::uint32_t>(seed);
     gvla::grasp_query q;
-    q.object_cloud_world = object.xyz;
+    q.object_cloud_world = obj->cloud_world;
     q.scene_cloud_world = scene.xyz;
     q.object_centre_world = centre;
     q.cam = cam;
     auto c = proposer.propose(q);
     if (!c) return gvla::cli::fail(err, c.error());
-    cands = std::move(*c);
-    for (std::size_t i = 0; i < cands.size(); ++i) source_index.push_back(i);
+    raw = std::move(*c);
+    for (std::size_t i = 0; i < raw.size(); ++i) file_index.push_back(i);
     source = {{"source", "antipodal"}, {"seed", seed}, {"convention", "canonical"}, {"frame", "world"}};
   }
-  source["count"] = cands.size();
 
-  // Filter (invalid candidates are rejected, not fatal) and select.
+  // Convert, filter (invalid candidates are rejected, not fatal) and select.
 #ifdef GVLA_CLI_HAS_COLLISION
   gvla::obstacle_set obstacles;
   if (a.has("obstacles")) {
@@ -402,57 +429,56 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
     if (!o) return gvla::cli::fail(err, o.error());
     obstacles = std::move(*o);
   }
-  gvla::grasp_filter<gvla::fcl_obstacle_check> filter;
-  filter.obstacle = {&obstacles, gripper, 0.0};
+  const gvla::fcl_obstacle_check obstacle{&obstacles, gripper, 0.0};
 #else
   if (a.has("obstacles")) return gvla::cli::usage_error(err, "--obstacles needs a build with FCL (gvla::collision)");
-  gvla::grasp_filter<> filter;
+  const gvla::no_obstacle_check obstacle{};
 #endif
-  filter.gripper = gripper;
-  filter.settings.min_points = static_cast<std::size_t>(min_points);
-  filter.settings.on_invalid = gvla::invalid_candidate_policy::reject;
+  gvla::grasp_report g;
+  const auto failure =
+      frame ? gvla::cli::with_depth(*frame, [&](const auto& d) {
+                return gvla::filter_and_select(std::span<const gvla::grasp_candidate>(raw), convention, scene.xyz, *obj,
+                                               &d, cam, obstacle, gs, 0, g);
+              })
+            : gvla::filter_and_select(std::span<const gvla::grasp_candidate>(raw), convention, scene.xyz, *obj,
+                                      static_cast<const gvla::depth_view<float>*>(nullptr), cam, obstacle, gs, 0, g);
+  if (failure && failure->step == "filter") return gvla::cli::fail(err, failure->error);
+  source["count"] = g.candidates.size();
+  source["reorthonormalised"] = g.reorthonormalised;
+  const auto row = [&](std::size_t k) { return file_index[g.source_index[k]]; };
 
   json report{{"scene", gvla::cli::cloud_json(scene, "world")},
-              {"object", {{"points", n_obj}, {"centre_world", gvla::cli::vec_json(centre)}}},
+              {"object", {{"points", n_obj}, {"depth_band_outliers", band_outliers}, {"centre_world", gvla::cli::vec_json(centre)}}},
               {"candidates", source}};
-  json counts_j;
+  const auto& c = g.filter.counts;
+  json counts_j = {{"accepted", c.accepted}, {"invalid", c.invalid}, {"finger", c.finger},
+                   {"palm", c.palm},         {"corridor", c.corridor}, {"empty", c.empty},
+                   {"occluded", c.occluded}, {"obstacle", c.obstacle}};
   json kept = json::array(), kept_indices = json::array();
   std::map<std::string, json> rejected;
   json unconv = json::array();
-  for (const auto& [i, e] : unconvertible) unconv.push_back({{"index", i}, {"error", gvla::cli::error_json(e)["error"]}});
-  std::optional<gvla::error> selection_error;
+  for (const auto& [i, e] : g.unconvertible)
+    unconv.push_back({{"index", file_index[i]}, {"error", gvla::cli::error_json(e)["error"]}});
   json chosen = nullptr;
-  if (!cands.empty()) {
-    auto f = filter.filter(std::span<const gvla::grasp_candidate>(cands), scene.xyz, object.xyz);
-    if (!f) return gvla::cli::fail(err, f.error());
-    const auto& c = f->counts;
-    counts_j = {{"accepted", c.accepted}, {"invalid", c.invalid + unconvertible.size()}, {"finger", c.finger},
-                {"palm", c.palm},         {"corridor", c.corridor},                      {"empty", c.empty},
-                {"occluded", c.occluded}, {"obstacle", c.obstacle}};
-    for (std::size_t i = 0; i < cands.size(); ++i) {
-      if (f->reasons[i] == gvla::rejection_reason::none) {
-        kept_indices.push_back(source_index[i]);
-        if (kept.size() < static_cast<std::size_t>(list_n)) kept.push_back(candidate_json(cands[i], source_index[i]));
-      } else {
-        rejected[std::string(gvla::to_string(f->reasons[i]))].push_back(source_index[i]);
-      }
-    }
-    auto s = gvla::select_nearest_centre(std::span<const gvla::grasp_candidate>(cands), *f, centre);
-    if (s) {
-      chosen = candidate_json(cands[s->index], source_index[s->index]);
-      chosen["distance_to_centre_m"] = s->distance_m;
+  for (std::size_t k = 0; k < g.filter.reasons.size(); ++k) {
+    if (g.filter.reasons[k] == gvla::rejection_reason::none) {
+      kept_indices.push_back(row(k));
+      if (kept.size() < static_cast<std::size_t>(list_n)) kept.push_back(candidate_json(g.candidates[k], row(k)));
     } else {
-      selection_error = s.error();
+      rejected[std::string(gvla::to_string(g.filter.reasons[k]))].push_back(row(k));
     }
-  } else {
-    counts_j = {{"accepted", 0}, {"invalid", unconvertible.size()}, {"finger", 0}, {"palm", 0},
-                {"corridor", 0}, {"empty", 0}, {"occluded", 0}, {"obstacle", 0}};
-    selection_error = gvla::make_error(gvla::grasp_errc::no_candidates,
-                                       a.has("candidates") ? "no usable candidate in the file"
-                                                           : "the antipodal proposer found no grasp")
-                          .value();
   }
-  for (const auto& [i, e] : unconvertible) rejected["invalid"].push_back(i);
+  if (g.selection) {
+    chosen = candidate_json(g.candidates[g.selection->index], row(g.selection->index));
+    chosen["distance_to_centre_m"] = g.selection->distance_m;
+  }
+  std::optional<gvla::error> selection_error;
+  if (failure) {
+    selection_error = failure->error;
+    if (selection_error->code == gvla::grasp_errc::no_candidates)
+      selection_error->message = a.has("candidates") ? "no usable candidate in the file" : "the antipodal proposer found no grasp";
+  }
+  for (const auto& [i, e] : g.unconvertible) rejected["invalid"].push_back(file_index[i]);
   report["counts"] = counts_j;
   report["kept_indices"] = kept_indices;
   report["kept"] = kept;
@@ -468,6 +494,6 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
 
 const gvla::cli::registrar reg_filter_grasps{gvla::cli::command{
     "filter-grasps", "filter grasp candidates (file or antipodal proposer) and pick one",
-    std::string(kUsage) + gvla::cli::frame_options_help, options(), {"no-corridor"}, run}};
+    std::string(kUsage) + gvla::cli::frame_options_help, options(), {"no-corridor", "no-depth-band", "fail-on-invalid"}, run}};
 
 }  // namespace

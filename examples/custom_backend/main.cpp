@@ -2,7 +2,6 @@
 // Plugging your own models into the pipeline: a segmenter and an LLM are plain classes
 // with one const member function each (the concepts in perception/concepts.hpp and
 // llm/concepts.hpp). Replace their bodies with calls to your VLM + SAM and your LLM.
-#include "gvla/grasp/antipodal.hpp"
 #include "gvla/pipeline/pipeline.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
 
@@ -12,16 +11,16 @@
 // A segmenter: one mask per object it finds. Here: "green-dominant pixels are the target,
 // red-dominant pixels are the destination"; a real one runs a VLM + SAM on `rgb`.
 struct my_segmenter {
-  gvla::result<std::vector<gvla::segment>> segment(gvla::image_view<gvla::rgb8> rgb, std::string_view) const {
-    gvla::segment green{"green block", gvla::object_role::target, 0.9, gvla::image<std::uint8_t>(rgb.width(), rgb.height())};
-    gvla::segment red{"red mat", gvla::object_role::other, 0.9, gvla::image<std::uint8_t>(rgb.width(), rgb.height())};
+  gvla::result<std::vector<gvla::object_mask>> segment(gvla::image_view<gvla::rgb8> rgb, std::string_view) const {
+    gvla::object_mask green{"green block", gvla::object_role::target, 0.9, gvla::image<std::uint8_t>(rgb.width(), rgb.height())};
+    gvla::object_mask red{"red mat", gvla::object_role::other, 0.9, gvla::image<std::uint8_t>(rgb.width(), rgb.height())};
     for (int y = 0; y < rgb.height(); ++y)
       for (int x = 0; x < rgb.width(); ++x) {
         const gvla::rgb8 c = rgb(x, y);
         green.mask(x, y) = c.g > 2 * c.r && c.g > 2 * c.b ? 255 : 0;
         red.mask(x, y) = c.r > 3 * c.g && c.r > 3 * c.b ? 255 : 0;
       }
-    return std::vector<gvla::segment>{std::move(green), std::move(red)};
+    return std::vector<gvla::object_mask>{std::move(green), std::move(red)};
   }
 };
 static_assert(gvla::segmenter<my_segmenter>, "my_segmenter must model gvla::segmenter");
@@ -45,9 +44,9 @@ static_assert(gvla::llm_backend<my_llm>, "my_llm must model gvla::llm_backend");
 
 int main() {
   const auto scene = gvla::sim::render(gvla::sim::scene_config::tabletop());
-  const gvla::rgbd_frame<float> frame{scene.rgb.view(), scene.depth_view_m(), scene.cam};
-  gvla::pipeline<my_segmenter, gvla::no_refiner, my_llm, gvla::no_knowledge, gvla::antipodal_proposer> p;
-  p.settings.workspace_world = scene.suggested_workspace();
+  const gvla::rgbd_view<float> frame{scene.rgb.view(), scene.depth_view_m(), scene.cam};
+  gvla::pipeline<my_segmenter, my_llm> p;  // antipodal grasps, no knowledge, no refiner: the defaults
+  p.settings.plan.workspace_world = scene.suggested_workspace();
   const auto r = p.run(frame, "lift the green block");
   if (!r.ok()) {
     std::printf("failed at %s: %s\n", std::string(to_string(*r.failed_stage)).c_str(), r.failure->what().c_str());

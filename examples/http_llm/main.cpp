@@ -52,20 +52,18 @@ int main(int argc, char** argv) {
   }
 
   const auto scene = gvla::sim::render(gvla::sim::scene_config::tabletop());
-  const gvla::rgbd_frame<float> frame{scene.rgb.view(), scene.depth_view_m(), scene.cam};
-  gvla::pipeline<gvla::color_segmenter, gvla::no_refiner, gvla::openai_chat_client, gvla::no_knowledge,
-                 gvla::antipodal_proposer>
-      p;
+  const gvla::rgbd_view<float> frame{scene.rgb.view(), scene.depth_view_m(), scene.cam};
+  gvla::pipeline<gvla::color_segmenter, gvla::openai_chat_client> p;  // antipodal grasps, no knowledge
   p.llm.settings = http;
-  p.settings.workspace_world = scene.suggested_workspace();
-  p.settings.planner.options.temperature = 0.0;
-  p.settings.planner.options.max_tokens = 4096;
+  p.settings.plan.workspace_world = scene.suggested_workspace();
+  p.settings.plan.planner.options.temperature = 0.0;
+  p.settings.plan.planner.options.max_tokens = 4096;
   if (grammar) {  // constrain the answer to the path grammar (GBNF; the parser checks it anyway)
     if (http.dialect == gvla::constraint_dialect::openai) {
       std::fprintf(stderr, "--grammar needs a server that takes GBNF (--dialect llama_cpp or vllm)\n");
       return 2;
     }
-    p.settings.planner.options.constraint = gvla::path_constraint(gvla::output_constraint::kind::gbnf);
+    p.settings.plan.planner.options.constraint = gvla::path_constraint(gvla::output_constraint::kind::gbnf);
   }
 
   const auto r = p.run(frame, task);

@@ -7,6 +7,6 @@
 int main() {
   gvla::scripted_llm llm;
   std::vector<gvla::knowledge_item> items;
-  auto r = gvla::learn(gvla::episode{}, llm, items);
+  auto r = gvla::learn(gvla::episode_summary{}, llm, items);
   return r.has_value() ? 0 : 1;
 }

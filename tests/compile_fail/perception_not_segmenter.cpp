@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 // A type without segment(...) handed to segment_checked: the diagnostic names the requirement.
-// expect: S must provide segment\(image_view<rgb8>, std::string_view\) -> result<std::vector<segment>>
+// expect: S must provide segment\(image_view<rgb8>, std::string_view\) -> result<std::vector<object_mask>>
 #include "gvla/perception/refine.hpp"
 
 struct not_a_segmenter {

@@ -44,7 +44,7 @@ inline Eigen::Matrix3d random_rotation(std::mt19937& rng) {
 }
 
 /// All valid pixels of a rendered scene back-projected to the world; `labels_out` gets each point's label.
-inline std::vector<Eigen::Vector3f> scene_cloud(const sim::scene& s, std::vector<std::uint8_t>* labels_out = nullptr) {
+inline std::vector<Eigen::Vector3f> world_cloud(const sim::scene& s, std::vector<std::uint8_t>* labels_out = nullptr) {
   std::vector<Eigen::Vector3f> out;
   for (int v = 0; v < s.depth.height(); ++v)
     for (int u = 0; u < s.depth.width(); ++u) {

@@ -109,7 +109,7 @@ TEST_CASE("filter equals brute force on random clutter (thousands of candidates,
 TEST_CASE("filter equals brute force on the rendered benchmark scene") {
   const sim::scene s = sim::render(sim::scene_config::benchmark(200, 150, 3));
   std::vector<std::uint8_t> labels;
-  const cloud scene = test::scene_cloud(s, &labels);
+  const cloud scene = test::world_cloud(s, &labels);
   cloud object;
   for (std::size_t i = 0; i < scene.size(); ++i)
     if (labels[i] == 1) object.push_back(scene[i]);

@@ -136,7 +136,7 @@ TEST_CASE("selection errors: no candidates, mismatch, nothing feasible, bad sett
 TEST_CASE("filter then select on the rendered scene: the pick is accepted and nearest") {
   const sim::scene sc = sim::render(sim::scene_config::benchmark(200, 150, 3));
   std::vector<std::uint8_t> labels;
-  const auto scene = test::scene_cloud(sc, &labels);
+  const auto scene = test::world_cloud(sc, &labels);
   std::vector<Eigen::Vector3f> object;
   std::vector<Eigen::Vector3d> object_d;
   for (std::size_t i = 0; i < scene.size(); ++i)

@@ -28,7 +28,7 @@ const char* two_items =
 }  // namespace
 
 TEST_CASE("extraction_messages: success asks for strategies, failure for pitfalls") {
-  gvla::episode ep{"open the drawer", "drawer handle at (0.5,0.2,0.3)", "(0.5,0.2,0.3) Close Gripper"};
+  gvla::episode_summary ep{"open the drawer", "drawer handle at (0.5,0.2,0.3)", "(0.5,0.2,0.3) Close Gripper"};
   auto s = gvla::extraction_messages(ep, {gvla::outcome::success, "it opened"});
   REQUIRE(s.size() == 2);
   CHECK(s[0].content.find("SUCCEEDED") != std::string::npos);

@@ -14,7 +14,7 @@ using gvla::test::has_warning;
 }  // namespace
 
 TEST_CASE("judge_messages carries the episode and the answer format") {
-  gvla::episode ep{"put the cube in the bowl", "cube at (0.2, 0.3, 0.1)", "(0.2,0.3,0.2) Close Gripper (0.5,0.5,0.2) Open Gripper"};
+  gvla::episode_summary ep{"put the cube in the bowl", "cube at (0.2, 0.3, 0.1)", "(0.2,0.3,0.2) Close Gripper (0.5,0.5,0.2) Open Gripper"};
   const auto m = gvla::judge_messages(ep);
   REQUIRE(m.size() == 2);
   CHECK(m[0].role == gvla::chat_role::system);

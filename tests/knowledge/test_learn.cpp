@@ -11,7 +11,7 @@
 
 namespace {
 
-const gvla::episode ep{"put the cube in the bowl", "cube (0.2,0.3,0.1); bowl (0.6,0.5,0.1)",
+const gvla::episode_summary ep{"put the cube in the bowl", "cube (0.2,0.3,0.1); bowl (0.6,0.5,0.1)",
                        "(0.2,0.3,0.2) (0.2,0.3,0.1) Close Gripper (0.6,0.5,0.2) Open Gripper", {"tabletop"}};
 
 const char* items2 =

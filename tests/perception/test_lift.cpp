@@ -116,15 +116,15 @@ TEST_CASE("lift_answer: a depth image that does not match the intrinsics is an e
 
 TEST_CASE("lift_segments: mask pixels with valid depth, lifted") {
   const plane_frame f;
-  gvla::segment s;
+  gvla::object_mask s;
   s.label = "cube";
   s.role = gvla::object_role::obstacle;
   s.score = 0.75;
   s.mask = gvla::image<std::uint8_t>(W, H, 0);
   for (int y = 2; y < 12; ++y)
     for (int x = 3; x < 15; ++x) s.mask(x, y) = 1;
-  std::vector<gvla::segment> segs = {s};
-  auto r = gvla::lift_segments(f.view(), f.cam, std::span<const gvla::segment>(segs));
+  std::vector<gvla::object_mask> segs = {s};
+  auto r = gvla::lift_segments(f.view(), f.cam, std::span<const gvla::object_mask>(segs));
   REQUIRE(r);
   REQUIRE(r->objects.size() == 1);
   const auto& o = r->objects[0];
@@ -146,34 +146,34 @@ TEST_CASE("lift_segments: mask pixels with valid depth, lifted") {
 
 TEST_CASE("lift_segments: bad masks are errors with the segment's index") {
   const plane_frame f;
-  gvla::segment ok;
+  gvla::object_mask ok;
   ok.label = "a";
   ok.mask = gvla::image<std::uint8_t>(W, H, 1);
-  gvla::segment small = ok;
+  gvla::object_mask small = ok;
   small.mask = gvla::image<std::uint8_t>(W - 1, H, 1);
-  gvla::segment hole = ok;
+  gvla::object_mask hole = ok;
   hole.mask = gvla::image<std::uint8_t>(W, H, 0);
   for (int y = 18; y <= 22; ++y)
     for (int x = 28; x <= 32; ++x) hole.mask(x, y) = 1;  // entirely inside the depth hole
-  gvla::segment empty = ok;
+  gvla::object_mask empty = ok;
   empty.mask = gvla::image<std::uint8_t>(W, H, 0);
   {
-    std::vector<gvla::segment> segs = {ok, small};
-    auto r = gvla::lift_segments(f.view(), f.cam, std::span<const gvla::segment>(segs));
+    std::vector<gvla::object_mask> segs = {ok, small};
+    auto r = gvla::lift_segments(f.view(), f.cam, std::span<const gvla::object_mask>(segs));
     REQUIRE_FALSE(r);
     CHECK(r.error().code == gvla::core_errc::shape_mismatch);
     CHECK(r.error().index == 1u);
   }
   {
-    std::vector<gvla::segment> segs = {hole};
-    auto r = gvla::lift_segments(f.view(), f.cam, std::span<const gvla::segment>(segs));
+    std::vector<gvla::object_mask> segs = {hole};
+    auto r = gvla::lift_segments(f.view(), f.cam, std::span<const gvla::object_mask>(segs));
     REQUIRE_FALSE(r);
     CHECK(r.error().code == gvla::perception_errc::too_few_points);
     CHECK(r.error().index == 0u);
   }
   {
-    std::vector<gvla::segment> segs = {ok, ok, empty};
-    auto r = gvla::lift_segments(f.view(), f.cam, std::span<const gvla::segment>(segs));
+    std::vector<gvla::object_mask> segs = {ok, ok, empty};
+    auto r = gvla::lift_segments(f.view(), f.cam, std::span<const gvla::object_mask>(segs));
     REQUIRE_FALSE(r);
     CHECK(r.error().code == gvla::perception_errc::empty_mask);
     CHECK(r.error().index == 2u);
@@ -183,9 +183,9 @@ TEST_CASE("lift_segments: bad masks are errors with the segment's index") {
 TEST_CASE("lift_segments on the synthetic tabletop: points lie on the labelled object") {
   const gvla::sim::scene s = gvla::sim::render(gvla::sim::scene_config::tabletop(160, 120));
   REQUIRE(!s.config.objects.empty());
-  std::vector<gvla::segment> segs;
+  std::vector<gvla::object_mask> segs;
   for (std::size_t i = 0; i < s.config.objects.size(); ++i) {
-    gvla::segment g;
+    gvla::object_mask g;
     g.label = s.config.objects[i].label;
     g.mask = gvla::image<std::uint8_t>(160, 120, 0);
     std::size_t n = 0;
@@ -200,7 +200,7 @@ TEST_CASE("lift_segments on the synthetic tabletop: points lie on the labelled o
   REQUIRE(!segs.empty());
   gvla::lift_options opt;
   opt.sampling.k = 4;
-  auto r = gvla::lift_segments(s.depth_view_m(), s.cam, std::span<const gvla::segment>(segs), opt);
+  auto r = gvla::lift_segments(s.depth_view_m(), s.cam, std::span<const gvla::object_mask>(segs), opt);
   REQUIRE_MESSAGE(r.has_value(), (r ? std::string() : r.error().what()));
   for (std::size_t i = 0; i < r->objects.size(); ++i) {
     std::size_t obj = 0;

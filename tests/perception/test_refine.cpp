@@ -22,8 +22,8 @@ gvla::image<std::uint8_t> rect_mask(int x0, int y0, int x1, int y1, int w = kW, 
   return m;
 }
 
-gvla::segment make_segment(std::string label, gvla::image<std::uint8_t> mask, double score = 0.9) {
-  gvla::segment s;
+gvla::object_mask make_segment(std::string label, gvla::image<std::uint8_t> mask, double score = 0.9) {
+  gvla::object_mask s;
   s.label = std::move(label);
   s.role = gvla::object_role::target;
   s.score = score;
@@ -34,16 +34,16 @@ gvla::segment make_segment(std::string label, gvla::image<std::uint8_t> mask, do
 /// A deterministic SAM: `segment` returns the given segments; `resegment` replays its
 /// answers in order and records what it was given.
 struct scripted_sam {
-  std::vector<gvla::segment> first;
-  std::vector<gvla::result<gvla::segment>> answers;
+  std::vector<gvla::object_mask> first;
+  std::vector<gvla::result<gvla::object_mask>> answers;
   mutable std::size_t calls{0};
   mutable std::vector<std::vector<gvla::click>> seen_clicks;
   mutable std::vector<std::size_t> seen_prev_set;
 
-  gvla::result<std::vector<gvla::segment>> segment(gvla::image_view<gvla::rgb8>, std::string_view) const {
+  gvla::result<std::vector<gvla::object_mask>> segment(gvla::image_view<gvla::rgb8>, std::string_view) const {
     return first;
   }
-  gvla::result<gvla::segment> resegment(gvla::image_view<gvla::rgb8>, std::string_view,
+  gvla::result<gvla::object_mask> resegment(gvla::image_view<gvla::rgb8>, std::string_view,
                                         std::span<const gvla::click> clicks,
                                         gvla::image_view<std::uint8_t> prev) const {
     seen_clicks.emplace_back(clicks.begin(), clicks.end());
@@ -64,7 +64,7 @@ struct scripted_critic {
   mutable std::vector<std::size_t> seen_history;
   mutable std::vector<std::size_t> seen_mask_set;
 
-  gvla::result<gvla::feedback> refine(gvla::image_view<gvla::rgb8>, std::string_view, const gvla::segment& s,
+  gvla::result<gvla::feedback> refine(gvla::image_view<gvla::rgb8>, std::string_view, const gvla::object_mask& s,
                                       std::span<const gvla::click> history) const {
     seen_history.push_back(history.size());
     seen_mask_set.push_back(gvla::count_set(s.mask));

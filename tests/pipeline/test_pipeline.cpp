@@ -14,11 +14,11 @@ using namespace gvla;
 
 namespace {
 
-using default_pipeline = pipeline<color_segmenter, no_refiner, template_llm, no_knowledge, antipodal_proposer>;
+using default_pipeline = pipeline<color_segmenter, template_llm, antipodal_proposer, no_knowledge>;
 
 struct fixture {
   sim::scene scene = sim::render(sim::scene_config::tabletop(640, 480, 42));
-  rgbd_frame<float> frame{scene.rgb.view(), scene.depth_view_m(), scene.cam};
+  rgbd_view<float> frame{scene.rgb.view(), scene.depth_view_m(), scene.cam};
 };
 
 }  // namespace
@@ -26,7 +26,7 @@ struct fixture {
 TEST_CASE("pipeline: end to end on the built-in scene") {
   fixture f;
   default_pipeline p;
-  p.settings.workspace_world = f.scene.suggested_workspace();
+  p.settings.plan.workspace_world = f.scene.suggested_workspace();
   const auto r = p.run(f.frame, "pick up the green block and put it on the red mat");
   INFO((r.failure ? r.failure->what() : std::string("ok")));
   REQUIRE(r.ok());
@@ -53,7 +53,7 @@ namespace {
 
 /// A segmenter that fails like a model server would.
 struct failing_segmenter {
-  [[nodiscard]] result<std::vector<gvla::segment>> segment(image_view<rgb8>, std::string_view) const {
+  [[nodiscard]] result<std::vector<gvla::object_mask>> segment(image_view<rgb8>, std::string_view) const {
     return make_error(backend_errc::unavailable, "segmentation server down");
   }
 };
@@ -61,7 +61,7 @@ struct failing_segmenter {
 /// The colour segmenter, but every segment is marked `other` (no target).
 struct no_target_segmenter {
   color_segmenter inner;
-  [[nodiscard]] result<std::vector<gvla::segment>> segment(image_view<rgb8> rgb, std::string_view q) const {
+  [[nodiscard]] result<std::vector<gvla::object_mask>> segment(image_view<rgb8> rgb, std::string_view q) const {
     auto s = inner.segment(rgb, q);
     if (s)
       for (auto& x : *s) x.role = object_role::other;
@@ -95,7 +95,7 @@ const char* const task = "pick up the green block and put it on the red mat";
 
 template <class P>
 pipeline_report run_on(P& p, const fixture& f) {
-  p.settings.workspace_world = f.scene.suggested_workspace();
+  p.settings.plan.workspace_world = f.scene.suggested_workspace();
   return p.run(f.frame, task);
 }
 
@@ -105,48 +105,53 @@ TEST_CASE("pipeline: a failing stage at each position reports that stage") {
   fixture f;
   SUBCASE("validate") {
     default_pipeline p;
-    rgbd_frame<float> bad = f.frame;
+    rgbd_view<float> bad = f.frame;
     bad.cam.intrinsics.width = 320;
     const auto r = p.run(bad, task);
     REQUIRE(r.failed_stage == std::optional<stage>(stage::validate));
-    CHECK(r.failure->code == core_errc::shape_mismatch);
+    CHECK(r.failure->error.code == core_errc::shape_mismatch);
+    CHECK(r.failure->step == "frame");
   }
   SUBCASE("perceive") {
-    pipeline<failing_segmenter, no_refiner, template_llm, no_knowledge, antipodal_proposer> p;
+    pipeline<failing_segmenter, template_llm, antipodal_proposer, no_knowledge> p;
     const auto r = run_on(p, f);
     REQUIRE(r.failed_stage == std::optional<stage>(stage::perceive));
-    CHECK(r.failure->code == backend_errc::unavailable);
+    CHECK(r.failure->error.code == backend_errc::unavailable);
+    CHECK(r.failure->step == "segment");
   }
   SUBCASE("lift") {
-    pipeline<no_target_segmenter, no_refiner, template_llm, no_knowledge, antipodal_proposer> p;
+    pipeline<no_target_segmenter, template_llm, antipodal_proposer, no_knowledge> p;
     const auto r = run_on(p, f);
     REQUIRE(r.failed_stage == std::optional<stage>(stage::lift));
-    CHECK(r.failure->code == pipeline_errc::no_target);
+    CHECK(r.failure->error.code == perception_errc::no_target);
+    CHECK(r.failure->step == "target");
   }
   SUBCASE("retrieve") {
-    pipeline<color_segmenter, no_refiner, template_llm, failing_retriever, antipodal_proposer> p;
+    pipeline<color_segmenter, template_llm, antipodal_proposer, failing_retriever> p;
     const auto r = run_on(p, f);
     REQUIRE(r.failed_stage == std::optional<stage>(stage::retrieve));
-    CHECK(r.failure->code == knowledge_errc::dimension_mismatch);
-    CHECK(r.perception.objects.size() == 2);  // what came before is kept
+    CHECK(r.failure->error.code == knowledge_errc::dimension_mismatch);
+    CHECK(r.lifted.objects.size() == 2);  // what came before is kept
   }
   SUBCASE("plan") {
-    pipeline<color_segmenter, no_refiner, scripted_llm, no_knowledge, antipodal_proposer> p;
+    pipeline<color_segmenter, scripted_llm, antipodal_proposer, no_knowledge> p;
     p.llm.then_error(backend_errc::unavailable, "no server");
     const auto r = run_on(p, f);
     REQUIRE(r.failed_stage == std::optional<stage>(stage::plan));
-    CHECK(r.failure->code == backend_errc::unavailable);
+    CHECK(r.failure->error.code == backend_errc::unavailable);
+    CHECK(r.failure->step == "complete");
     CHECK(r.grasp.selection.has_value());  // the grasp branch still ran
   }
   SUBCASE("grasp") {
-    pipeline<color_segmenter, no_refiner, template_llm, no_knowledge, empty_proposer> p;
+    pipeline<color_segmenter, template_llm, empty_proposer, no_knowledge> p;
     const auto r = run_on(p, f);
     REQUIRE(r.failed_stage == std::optional<stage>(stage::grasp));
-    CHECK(r.failure->code == grasp_errc::no_candidates);
+    CHECK(r.failure->error.code == grasp_errc::no_candidates);
+    CHECK(r.failure->step == "select");
     CHECK(r.plan.path.has_value());  // the plan branch still ran
   }
   SUBCASE("grasp and plan both fail: plan first, grasp in other_failures") {
-    pipeline<color_segmenter, no_refiner, scripted_llm, no_knowledge, empty_proposer> p;
+    pipeline<color_segmenter, scripted_llm, empty_proposer, no_knowledge> p;
     p.llm.then_error(backend_errc::timeout);
     const auto r = run_on(p, f);
     REQUIRE(r.failed_stage == std::optional<stage>(stage::plan));
@@ -154,25 +159,27 @@ TEST_CASE("pipeline: a failing stage at each position reports that stage") {
     CHECK(r.other_failures[0].first == stage::grasp);
   }
   SUBCASE("assemble") {
-    pipeline<color_segmenter, no_refiner, scripted_llm, no_knowledge, antipodal_proposer> p;
+    pipeline<color_segmenter, scripted_llm, antipodal_proposer, no_knowledge> p;
     // Valid for the validator (open between the grasps) but two grasp poses cannot be assembled.
     p.llm.then_text("<ans>[(0.40, 0.52, 0.20), (0.40, 0.52, 0.10), <action>Grasp</action>, (0.4, 0.5, 0.3), "
                     "<action>Open Gripper</action>, (0.6, 0.6, 0.1), <action>Grasp</action>]</ans>");
     const auto r = run_on(p, f);
     INFO((r.failure ? r.failure->what() : std::string()));
     REQUIRE(r.failed_stage == std::optional<stage>(stage::assemble));
-    CHECK(r.failure->code == trajectory_errc::bad_path);
+    CHECK(r.failure->error.code == trajectory_errc::bad_path);
+    CHECK(r.failure->step == "assemble");
   }
   SUBCASE("learn") {
-    pipeline<color_segmenter, no_refiner, scripted_llm, knowledge_bank<>, antipodal_proposer> p;
+    pipeline<color_segmenter, scripted_llm, antipodal_proposer, knowledge_bank<>> p;
     template_llm t;
-    p.settings.workspace_world = f.scene.suggested_workspace();
+    p.settings.plan.workspace_world = f.scene.suggested_workspace();
     // Plan with the template planner's answer, then a judge answer that cannot be parsed.
-    const auto msgs = build_agent_prompt(default_pipeline{}.perceive(f.frame, task)->objects, *p.settings.workspace_world, task, "");
+    const auto msgs = build_agent_prompt(default_pipeline{}.run(f.frame, task).lifted.objects, *p.settings.plan.workspace_world, task, "");
     p.llm.then_text(t.complete(*msgs, {})->text).then_text("I am not sure what happened.");
     const auto r = p.run_and_learn(f.frame, task);
     REQUIRE(r.failed_stage == std::optional<stage>(stage::learn));
-    CHECK(r.failure->code == knowledge_errc::judge_unparseable);
+    CHECK(r.failure->error.code == knowledge_errc::judge_unparseable);
+    CHECK(r.failure->step == "judge");
     CHECK(r.trajectory_world.has_value());
     CHECK(p.knowledge.size() == 0);  // a judge that cannot be parsed adds nothing
   }
@@ -184,7 +191,7 @@ TEST_CASE("pipeline: concurrent and sequential runs agree; the observer sees eve
   default_pipeline par;
   par.settings.concurrent_branches = true;
   recording_observer obs;
-  seq.settings.workspace_world = par.settings.workspace_world = f.scene.suggested_workspace();
+  seq.settings.plan.workspace_world = par.settings.plan.workspace_world = f.scene.suggested_workspace();
   const auto a = seq.run(f.frame, task, &obs);
   const auto b = par.run(f.frame, task);
   REQUIRE(a.ok());
@@ -208,8 +215,8 @@ TEST_CASE("pipeline: concurrent and sequential runs agree; the observer sees eve
 
 TEST_CASE("pipeline: learning adds knowledge that the next plan's prompt carries") {
   fixture f;
-  pipeline<color_segmenter, no_refiner, template_llm, knowledge_bank<>, antipodal_proposer> p;
-  p.settings.workspace_world = f.scene.suggested_workspace();
+  pipeline<color_segmenter, template_llm, antipodal_proposer, knowledge_bank<>> p;
+  p.settings.plan.workspace_world = f.scene.suggested_workspace();
   const auto first = p.run_and_learn(f.frame, task);
   INFO((first.failure ? first.failure->what() : std::string()));
   REQUIRE(first.ok());
@@ -219,8 +226,66 @@ TEST_CASE("pipeline: learning adds knowledge that the next plan's prompt carries
   CHECK(!first.learned->items.empty());
   const auto second = p.run(f.frame, task);
   REQUIRE(second.ok());
-  CHECK(!second.knowledge.empty());
+  CHECK(!second.knowledge.items.empty());
   const auto& prompt = second.plan.attempts.at(0).prompt;
   CHECK(prompt.at(0).role == chat_role::system);
   CHECK(prompt.at(0).content.find(first.learned->items[0].title) != std::string::npos);
+}
+
+TEST_CASE("pipeline: the short form defaults the proposer, retriever, refiner and obstacle check") {
+  using short_form = pipeline<color_segmenter, template_llm>;
+  static_assert(std::is_same_v<decltype(short_form{}.proposer), antipodal_proposer>);
+  static_assert(std::is_same_v<decltype(short_form{}.knowledge), no_knowledge>);
+  static_assert(std::is_same_v<decltype(short_form{}.refiner), no_refiner>);
+  static_assert(std::is_same_v<decltype(short_form{}.obstacle), no_obstacle_check>);
+  fixture f;
+  short_form p;
+  const auto r = run_on(p, f);
+  INFO((r.failure ? r.failure->what() : std::string("ok")));
+  CHECK(r.ok());
+}
+
+TEST_CASE("pipeline: the target's mask cloud comes from the one scene back-projection") {
+  fixture f;
+  default_pipeline p;
+  const auto r = run_on(p, f);
+  REQUIRE(r.ok());
+  const std::size_t t = *r.lifted.target;
+  const auto ref = backproject(f.frame.depth, r.perception.segments[t].mask_view(), f.frame.cam,
+                               {.min_depth = 0.05f, .max_depth = 5.0f, .stride = 1, .roi = {}, .frame = cloud_frame::world});
+  REQUIRE(ref.has_value());
+  // The lift stage's cloud: the masked back-projection's points inside the object's depth band.
+  std::vector<Eigen::Vector3f> banded;
+  const int W = f.frame.depth.width();
+  for (std::size_t k = 0; k < ref->size(); ++k) {
+    const std::uint32_t p = ref->pixel_index[k];
+    if (r.lifted.bands[t].contains(f.frame.depth.metres(static_cast<int>(p) % W, static_cast<int>(p) / W)))
+      banded.push_back(ref->xyz[k]);
+  }
+  CHECK(r.lifted.clouds_world[t].xyz == banded);
+  CHECK(r.grasp.object_points == banded.size());
+  CHECK(banded.size() > ref->size() / 2);
+  const auto strided = backproject(f.frame.depth, f.frame.cam,
+                                   {.min_depth = 0.05f, .max_depth = 5.0f, .stride = 2, .roi = {}, .frame = cloud_frame::world});
+  CHECK(r.grasp.scene_points == strided->size());
+}
+
+TEST_CASE("pipeline: invalid settings are refused before any stage runs, naming the field") {
+  fixture f;
+  auto refused = [&](auto mutate, const char* field) {
+    CAPTURE(field);
+    default_pipeline p;
+    mutate(p.settings);
+    const auto r = run_on(p, f);
+    REQUIRE(r.failed_stage == std::optional<stage>(stage::validate));
+    CHECK(r.failure->step == "settings");
+    CHECK(r.failure->error.code == pipeline_errc::invalid_settings);
+    CHECK(r.failure->error.message.find(field) != std::string::npos);
+    CHECK(r.perception.segments.empty());
+  };
+  refused([](pipeline_settings& s) { s.scene.max_depth = 0.0f; }, "max_depth");
+  refused([](pipeline_settings& s) { s.grasp.scene_stride = 0; }, "scene_stride");
+  refused([](pipeline_settings& s) { s.grasp.crop_margin_m = -1.0f; }, "crop_margin_m");
+  refused([](pipeline_settings& s) { s.grasp.filter.min_points = 0; }, "min_points");
+  refused([](pipeline_settings& s) { s.plan.auto_workspace_margin_m = -1.0; }, "auto_workspace_margin_m");
 }

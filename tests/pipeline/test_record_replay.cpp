@@ -24,10 +24,10 @@ std::string temp_path(const char* name) {
 
 void check_same(const pipeline_report& a, const pipeline_report& b) {
   REQUIRE(a.ok() == b.ok());
-  REQUIRE(a.perception.objects.size() == b.perception.objects.size());
-  for (std::size_t i = 0; i < a.perception.objects.size(); ++i) {
-    CHECK(a.perception.objects[i].label == b.perception.objects[i].label);
-    CHECK(a.perception.objects[i].points_world == b.perception.objects[i].points_world);
+  REQUIRE(a.lifted.objects.size() == b.lifted.objects.size());
+  for (std::size_t i = 0; i < a.lifted.objects.size(); ++i) {
+    CHECK(a.lifted.objects[i].label == b.lifted.objects[i].label);
+    CHECK(a.lifted.objects[i].points_world == b.lifted.objects[i].points_world);
   }
   REQUIRE(a.plan.path.has_value() == b.plan.path.has_value());
   if (a.plan.path) {
@@ -52,17 +52,16 @@ void check_same(const pipeline_report& a, const pipeline_report& b) {
 
 TEST_CASE("record -> replay gives the identical pipeline result, from a file") {
   const sim::scene scene = sim::render(sim::scene_config::tabletop(320, 240, 5));
-  const rgbd_frame<float> frame{scene.rgb.view(), scene.depth_view_m(), scene.cam};
+  const rgbd_view<float> frame{scene.rgb.view(), scene.depth_view_m(), scene.cam};
   const std::string path = temp_path("tape.jsonl");
   const std::string task = "pick up the green block and put it on the red mat";
   pipeline_report recorded;
   {
     auto t = tape::record_to(path);
     REQUIRE(t.has_value());
-    pipeline<recording_segmenter<color_segmenter>, no_refiner, recording_llm<template_llm>, no_knowledge,
-             recording_proposer<antipodal_proposer>>
-        p{{color_segmenter{}, *t}, {}, {template_llm{}, *t}, {}, {antipodal_proposer{}, *t}};
-    p.settings.workspace_world = scene.suggested_workspace();
+    pipeline<recording_segmenter<color_segmenter>, recording_llm<template_llm>, recording_proposer<antipodal_proposer>>
+        p{{color_segmenter{}, *t}, {template_llm{}, *t}, {antipodal_proposer{}, *t}};
+    p.settings.plan.workspace_world = scene.suggested_workspace();
     recorded = p.run(frame, task);
     INFO((recorded.failure ? recorded.failure->what() : std::string()));
     REQUIRE(recorded.ok());
@@ -70,9 +69,9 @@ TEST_CASE("record -> replay gives the identical pipeline result, from a file") {
   }
   auto t = tape::load(path);
   REQUIRE(t.has_value());
-  pipeline<replaying_segmenter, no_refiner, replaying_llm, no_knowledge, replaying_proposer<>> replay{
-      replaying_segmenter{*t}, {}, replaying_llm{*t}, {}, replaying_proposer<>{*t}};
-  replay.settings.workspace_world = scene.suggested_workspace();
+  pipeline<replaying_segmenter, replaying_llm, replaying_proposer<>> replay{replaying_segmenter{*t}, replaying_llm{*t},
+                                                                          replaying_proposer<>{*t}};
+  replay.settings.plan.workspace_world = scene.suggested_workspace();
   const auto replayed = replay.run(frame, task);
   INFO((replayed.failure ? replayed.failure->what() : std::string()));
   check_same(recorded, replayed);
@@ -81,7 +80,7 @@ TEST_CASE("record -> replay gives the identical pipeline result, from a file") {
   const auto other = replay.run(frame, "push the blue block to the left");
   REQUIRE_FALSE(other.ok());
   CHECK(*other.failed_stage == stage::perceive);
-  CHECK(other.failure->code == backend_errc::not_recorded);
+  CHECK(other.failure->error.code == backend_errc::not_recorded);
   std::remove(path.c_str());
 }
 

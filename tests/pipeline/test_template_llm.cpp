@@ -98,12 +98,12 @@ TEST_CASE("template llm: pick and lift, push, and tasks it cannot plan") {
 
 TEST_CASE("template llm: judge and extraction answers parse with the knowledge parsers") {
   const template_llm llm;
-  episode ok{"put the green block on the red mat", "- green block (target)\n- red mat (other)\n",
+  episode_summary ok{"put the green block on the red mat", "- green block (target)\n- red mat (other)\n",
              "pre_grasp at (0.1, 0.2, 0.2)\nclose at (0.1, 0.2, 0.05) Grasp / Close Gripper\nopen at (0.3, 0.1, 0.06) Open Gripper\n", {}};
   auto v = parse_judge(llm.complete(judge_messages(ok), {})->text);
   REQUIRE(v.has_value());
   CHECK(v->verdict.status == outcome::success);
-  episode never_released = ok;
+  episode_summary never_released = ok;
   never_released.trajectory = "close at (0.1, 0.2, 0.05) Grasp / Close Gripper\n";
   auto f = parse_judge(llm.complete(judge_messages(never_released), {})->text);
   REQUIRE(f.has_value());

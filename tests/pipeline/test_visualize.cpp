@@ -53,8 +53,8 @@ pipeline_report hostile_report() {
   scene_object o;
   o.role = object_role::target;
   o.points_px = {{-5.0, -5.0}, {1e300, 3.0}, {nan_v, 1.0}, {0.0, inf_v}, {-1e300, -1e300}, {0.2, 0.4}, {1e9, 1e9}};
-  r.perception.objects.push_back(o);
-  segment s;
+  r.lifted.objects.push_back(o);
+  object_mask s;
   s.mask = image<std::uint8_t>(7, 3, 1);  // not the image size: ignored
   r.perception.segments.push_back(std::move(s));
   trajectory t;
@@ -130,7 +130,7 @@ TEST_CASE("draw_overlay: an object point lands on its pixel, with a dark rim and
   scene_object o;
   o.role = object_role::obstacle;
   o.points_px = {{10.0, 7.0}};
-  r.perception.objects.push_back(o);
+  r.lifted.objects.push_back(o);
   overlay_style style;
   style.point_radius_px = 0.0;
   overlay_stats st;
@@ -150,7 +150,7 @@ TEST_CASE("draw_overlay: an object point lands on its pixel, with a dark rim and
     for (int x = 0; x < 21; ++x) coloured += out2(x, y) == style.obstacle_colour ? 1 : 0;
   CHECK(coloured == 13);
   // A point half off the image is drawn where it overlaps.
-  r.perception.objects[0].points_px = {{-1.0, 0.0}};
+  r.lifted.objects[0].points_px = {{-1.0, 0.0}};
   const auto out3 = draw_overlay(img.view(), test_camera(21, 15), r, style, &st);
   CHECK(out3(0, 0) == style.obstacle_colour);
   CHECK(out3(1, 0) == style.obstacle_colour);
@@ -279,7 +279,7 @@ TEST_CASE("draw_overlay: the chosen grasp's gripper outline is projected; a bad 
 TEST_CASE("draw_overlay: masks are tinted with their role colour") {
   image<rgb8> img(4, 3, rgb8{0, 0, 0});
   pipeline_report r;
-  segment s;
+  object_mask s;
   s.role = object_role::target;
   s.mask = image<std::uint8_t>(4, 3, 0);
   s.mask(1, 2) = 255;
@@ -412,14 +412,14 @@ TEST_CASE("scene_cloud_with_overlay: grey scene without RGB, no grasp, hostile p
 
 TEST_CASE("visualize: the default pipeline's run on the built-in scene") {
   const sim::scene s = sim::render(sim::scene_config::tabletop(320, 240, 42));
-  const rgbd_frame<float> frame{s.rgb.view(), s.depth_view_m(), s.cam};
-  pipeline<color_segmenter, no_refiner, template_llm, no_knowledge, antipodal_proposer> p;
-  p.settings.workspace_world = s.suggested_workspace();
+  const rgbd_view<float> frame{s.rgb.view(), s.depth_view_m(), s.cam};
+  pipeline<color_segmenter, template_llm> p;
+  p.settings.plan.workspace_world = s.suggested_workspace();
   const auto r = p.run(frame, "pick up the green block and put it on the red mat");
   INFO((r.failure ? r.failure->what() : std::string("ok")));
   REQUIRE(r.ok());
   overlay_style style;
-  style.gripper = p.settings.gripper;
+  style.gripper = p.settings.grasp.gripper;
   style.mask_alpha = 0.0;
   overlay_stats st;
   const auto img = draw_overlay(frame.rgb, frame.cam, r, style, &st);
@@ -430,7 +430,7 @@ TEST_CASE("visualize: the default pipeline's run on the built-in scene") {
   // The mat's points are drawn in the "other" colour where no later layer covers them:
   // at least one of its pixels keeps it.
   bool mat_seen = false;
-  for (const auto& o : r.perception.objects)
+  for (const auto& o : r.lifted.objects)
     if (o.role == object_role::other)
       for (const auto& px : o.points_px) {
         const int x = static_cast<int>(std::floor(px.x() + 0.5)), y = static_cast<int>(std::floor(px.y() + 0.5));
@@ -440,7 +440,7 @@ TEST_CASE("visualize: the default pipeline's run on the built-in scene") {
 
   auto cloud = backproject(frame.depth, frame.rgb, frame.cam, {.frame = cloud_frame::world});
   REQUIRE(cloud);
-  const auto c = scene_cloud_with_overlay(*cloud, r, p.settings.gripper);
+  const auto c = scene_cloud_with_overlay(*cloud, r, p.settings.grasp.gripper);
   const auto chosen = r.grasp.chosen();
   REQUIRE(chosen);
   std::size_t near_tcp = 0;

@@ -39,8 +39,9 @@ TEST_CASE("planner: success on attempt 1") {
   auto p = make_planner();
   p.llm.then_text(good);
   const auto objs = scene();
-  const auto r = p.plan(objs, ws(), "put the cube on the far corner", "lift above obstacles");
-  REQUIRE(r.ok());
+  const auto planned = p.plan(objs, ws(), "put the cube on the far corner", "lift above obstacles");
+  const auto& r = planned.report;
+  REQUIRE(planned.ok());
   CHECK(r.path->attempts == 1);
   REQUIRE(r.attempts.size() == 1);
   CHECK(r.attempts[0].errors.empty());
@@ -60,8 +61,9 @@ TEST_CASE("planner: success on attempt 2 after a parse error; the retry states i
   auto p = make_planner();
   p.llm.then_text(unparseable).then_text(good);
   const auto objs = scene();
-  const auto r = p.plan(objs, ws(), "t");
-  REQUIRE(r.ok());
+  const auto planned = p.plan(objs, ws(), "t");
+  const auto& r = planned.report;
+  REQUIRE(planned.ok());
   CHECK(r.path->attempts == 2);
   REQUIRE(r.attempts.size() == 2);
   REQUIRE(r.attempts[0].errors.size() == 1);
@@ -81,8 +83,9 @@ TEST_CASE("planner: success on attempt 3 after a path through an obstacle and a 
   auto p = make_planner();
   p.llm.then_text(through_post).then_text("<think>long...", gvla::finish_reason::length).then_text(good);
   const auto objs = scene();
-  const auto r = p.plan(objs, ws(), "t");
-  REQUIRE(r.ok());
+  const auto planned = p.plan(objs, ws(), "t");
+  const auto& r = planned.report;
+  REQUIRE(planned.ok());
   CHECK(r.path->attempts == 3);
   REQUIRE(r.attempts.size() == 3);
   REQUIRE(r.attempts[0].errors.size() == 1);
@@ -100,11 +103,12 @@ TEST_CASE("planner: never succeeds; the last failure decides the code; attempts 
   auto p = make_planner();
   p.llm.then_text(unparseable).then_text(unparseable).then_text(through_post).then_text(good);
   const auto objs = scene();
-  const auto r = p.plan(objs, ws(), "t");
-  REQUIRE_FALSE(r.ok());
-  CHECK(r.path.error().code == planning_errc::invalid_path);
-  CHECK(r.path.error().index == 2u);
-  CHECK(r.path.error().message.rfind("no valid path after 3 attempts; last: attempt 3: step 2:", 0) == 0);
+  const auto planned = p.plan(objs, ws(), "t");
+  const auto& r = planned.report;
+  REQUIRE_FALSE(planned.ok());
+  CHECK(planned.failure->error.code == planning_errc::invalid_path);
+  CHECK(planned.failure->error.index == 2u);
+  CHECK(planned.failure->error.message.rfind("no valid path after 3 attempts; last: attempt 3: step 2:", 0) == 0);
   CHECK(r.attempts.size() == 3);
   CHECK(r.attempts[2].feedback.empty());  // nothing is sent after the last attempt
   CHECK(p.llm.remaining() == 1);
@@ -112,9 +116,10 @@ TEST_CASE("planner: never succeeds; the last failure decides the code; attempts 
   p.settings.max_attempts = 1;
   const auto one = p.plan(objs, ws(), "t");
   REQUIRE_FALSE(one.ok());
-  CHECK(one.path.error().code == planning_errc::invalid_answer);
-  CHECK(one.path.error().offset == 6u);
-  CHECK(one.attempts.size() == 1);
+  CHECK(one.failure->error.code == planning_errc::invalid_answer);
+  CHECK(one.failure->step == "attempts");
+  CHECK(one.failure->error.offset == 6u);
+  CHECK(one.report.attempts.size() == 1);
   p.settings.max_attempts = 0;
   CHECK_THROWS_AS((void)p.plan(objs, ws(), "t"), std::invalid_argument);
 }
@@ -123,9 +128,10 @@ TEST_CASE("planner: truncated every time") {
   auto p = make_planner();
   for (int i = 0; i < 3; ++i) p.llm.then_text(good, gvla::finish_reason::length);
   const auto objs = scene();
-  const auto r = p.plan(objs, ws(), "t");
-  REQUIRE_FALSE(r.ok());
-  CHECK(r.path.error().code == planning_errc::truncated_answer);
+  const auto planned = p.plan(objs, ws(), "t");
+  const auto& r = planned.report;
+  REQUIRE_FALSE(planned.ok());
+  CHECK(planned.failure->error.code == planning_errc::truncated_answer);
   CHECK(r.attempts.size() == 3);
 }
 
@@ -133,10 +139,11 @@ TEST_CASE("planner: a backend error ends the attempts with that error") {
   auto p = make_planner();
   p.llm.then_text(unparseable).then_error(gvla::backend_errc::refused, "content filter").then_text(good);
   const auto objs = scene();
-  const auto r = p.plan(objs, ws(), "t");
-  REQUIRE_FALSE(r.ok());
-  CHECK(r.path.error().code == gvla::backend_errc::refused);
-  CHECK(r.path.error().message == "content filter");
+  const auto planned = p.plan(objs, ws(), "t");
+  const auto& r = planned.report;
+  REQUIRE_FALSE(planned.ok());
+  CHECK(planned.failure->error.code == gvla::backend_errc::refused);
+  CHECK(planned.failure->error.message == "content filter");
   REQUIRE(r.attempts.size() == 2);
   CHECK_FALSE(r.attempts[1].answer.has_value());
   CHECK(p.llm.calls() == 2);
@@ -147,9 +154,10 @@ TEST_CASE("planner: a bad prompt input never calls the backend") {
   p.llm.then_text(good);
   auto objs = scene();
   objs[0].points_world.resize(2);
-  const auto r = p.plan(objs, ws(), "t");
-  REQUIRE_FALSE(r.ok());
-  CHECK(r.path.error().code == planning_errc::too_few_object_points);
+  const auto planned = p.plan(objs, ws(), "t");
+  const auto& r = planned.report;
+  REQUIRE_FALSE(planned.ok());
+  CHECK(planned.failure->error.code == planning_errc::too_few_object_points);
   CHECK(r.attempts.empty());
   CHECK(p.llm.calls() == 0);
 }
@@ -159,8 +167,9 @@ TEST_CASE("planner: with a JSON-schema constraint the answer is read as JSON and
   p.settings.options.constraint = gvla::path_constraint(gvla::output_constraint::kind::json_schema);
   p.llm.then_text("{\"steps\": [{\"point\": [0.2, 0.2, 0.1]}, {\"action\": \"Grasp\"}]}");
   const auto objs = scene();
-  const auto r = p.plan(objs, ws(), "t");
-  REQUIRE(r.ok());
+  const auto planned = p.plan(objs, ws(), "t");
+  const auto& r = planned.report;
+  REQUIRE(planned.ok());
   CHECK(r.path->path_unit.size() == 2);
   CHECK(p.llm.requests()[0].options.constraint.type == gvla::output_constraint::kind::json_schema);
   CHECK(p.llm.requests()[0].options.constraint.text == gvla::path_json_schema().dump());

@@ -19,68 +19,68 @@ using gvla::result;
 using gvla::rgb8;
 
 struct good_segmenter {
-  result<std::vector<gvla::segment>> segment(image_view<rgb8>, std::string_view) const { return {}; }
+  result<std::vector<gvla::object_mask>> segment(image_view<rgb8>, std::string_view) const { return {}; }
 };
 struct good_interactive : good_segmenter {
-  result<gvla::segment> resegment(image_view<rgb8>, std::string_view, std::span<const click>,
+  result<gvla::object_mask> resegment(image_view<rgb8>, std::string_view, std::span<const click>,
                                   image_view<std::uint8_t>) const {
-    return gvla::segment{};
+    return gvla::object_mask{};
   }
 };
 // Takes the query as std::string: still callable with a string_view? No (no implicit conversion).
 struct string_query_segmenter {
-  result<std::vector<gvla::segment>> segment(image_view<rgb8>, const std::string&) const { return {}; }
+  result<std::vector<gvla::object_mask>> segment(image_view<rgb8>, const std::string&) const { return {}; }
 };
 // Non-const member: not callable on a const model.
 struct mutable_segmenter {
-  result<std::vector<gvla::segment>> segment(image_view<rgb8>, std::string_view) { return {}; }
+  result<std::vector<gvla::object_mask>> segment(image_view<rgb8>, std::string_view) { return {}; }
 };
 // Returns an optional (loses the error), not a result. (A bare vector would convert.)
 struct no_result_segmenter {
-  std::optional<std::vector<gvla::segment>> segment(image_view<rgb8>, std::string_view) const { return {}; }
+  std::optional<std::vector<gvla::object_mask>> segment(image_view<rgb8>, std::string_view) const { return {}; }
 };
 // A bare vector converts to the result: accepted.
 struct vector_segmenter {
-  std::vector<gvla::segment> segment(image_view<rgb8>, std::string_view) const { return {}; }
+  std::vector<gvla::object_mask> segment(image_view<rgb8>, std::string_view) const { return {}; }
 };
 // Takes a depth image instead of RGB.
 struct depth_segmenter {
-  result<std::vector<gvla::segment>> segment(image_view<float>, std::string_view) const { return {}; }
+  result<std::vector<gvla::object_mask>> segment(image_view<float>, std::string_view) const { return {}; }
 };
 // Interactive without being a segmenter.
 struct only_resegment {
-  result<gvla::segment> resegment(image_view<rgb8>, std::string_view, std::span<const click>,
+  result<gvla::object_mask> resegment(image_view<rgb8>, std::string_view, std::span<const click>,
                                   image_view<std::uint8_t>) const {
-    return gvla::segment{};
+    return gvla::object_mask{};
   }
 };
 // Resegment without the previous mask.
 struct resegment_no_mask : good_segmenter {
-  result<gvla::segment> resegment(image_view<rgb8>, std::string_view, std::span<const click>) const {
-    return gvla::segment{};
+  result<gvla::object_mask> resegment(image_view<rgb8>, std::string_view, std::span<const click>) const {
+    return gvla::object_mask{};
   }
 };
 // Returns all segments instead of one.
 struct resegment_many : good_segmenter {
-  result<std::vector<gvla::segment>> resegment(image_view<rgb8>, std::string_view, std::span<const click>,
+  result<std::vector<gvla::object_mask>> resegment(image_view<rgb8>, std::string_view, std::span<const click>,
                                                image_view<std::uint8_t>) const {
     return {};
   }
 };
 
 struct good_refiner {
-  result<feedback> refine(image_view<rgb8>, std::string_view, const gvla::segment&, std::span<const click>) const {
+  result<feedback> refine(image_view<rgb8>, std::string_view, const gvla::object_mask&, std::span<const click>) const {
     return feedback{};
   }
 };
 struct refiner_no_history {
-  result<feedback> refine(image_view<rgb8>, std::string_view, const gvla::segment&) const { return feedback{}; }
+  result<feedback> refine(image_view<rgb8>, std::string_view, const gvla::object_mask&) const { return feedback{}; }
 };
 struct refiner_bool {
-  bool refine(image_view<rgb8>, std::string_view, const gvla::segment&, std::span<const click>) const { return true; }
+  bool refine(image_view<rgb8>, std::string_view, const gvla::object_mask&, std::span<const click>) const { return true; }
 };
 struct refiner_by_mutable_ref {
-  result<feedback> refine(image_view<rgb8>, std::string_view, gvla::segment&, std::span<const click>) const {
+  result<feedback> refine(image_view<rgb8>, std::string_view, gvla::object_mask&, std::span<const click>) const {
     return feedback{};
   }
 };

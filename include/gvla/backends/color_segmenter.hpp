@@ -30,7 +30,7 @@
 
 #include "gvla/core/image.hpp"
 #include "gvla/perception/concepts.hpp"
-#include "gvla/perception/segment.hpp"
+#include "gvla/perception/object_mask.hpp"
 
 #include <algorithm>
 #include <array>
@@ -158,14 +158,14 @@ class color_segmenter {
   }
 
   /// @brief One segment per colour phrase whose colour is in the image.
-  [[nodiscard]] result<std::vector<gvla::segment>> segment(image_view<rgb8> rgb, std::string_view instruction) const {
+  [[nodiscard]] result<std::vector<gvla::object_mask>> segment(image_view<rgb8> rgb, std::string_view instruction) const {
     if (instruction.find_first_not_of(" \t\r\n") == std::string_view::npos)
       return make_error(perception_errc::empty_query, "the instruction is empty");
     if (rgb.empty()) return make_error(core_errc::empty_input, "the RGB image is empty");
     const auto ph = phrases(instruction);
     if (ph.empty())
       return make_error(perception_errc::no_segments, "the instruction names no colour the colour segmenter knows");
-    std::vector<gvla::segment> out;
+    std::vector<gvla::object_mask> out;
     std::string missing;
     for (const auto& p : ph) {
       auto s = segment_color(rgb, p);
@@ -187,7 +187,7 @@ class color_segmenter {
     return std::nullopt;
   }
 
-  [[nodiscard]] std::optional<gvla::segment> segment_color(image_view<rgb8> rgb, const color_phrase& p) const {
+  [[nodiscard]] std::optional<gvla::object_mask> segment_color(image_view<rgb8> rgb, const color_phrase& p) const {
     const int W = rgb.width(), H = rgb.height();
     const double hue = settings.colors[p.color].hue_deg;
     image<std::uint8_t> match(W, H, 0);
@@ -235,7 +235,7 @@ class color_segmenter {
         }
       }
     if (best_size < settings.min_pixels) return std::nullopt;
-    gvla::segment s;
+    gvla::object_mask s;
     s.label = p.label;
     s.role = p.role;
     s.score = static_cast<double>(best_size) / static_cast<double>(total);

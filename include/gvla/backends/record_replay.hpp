@@ -262,19 +262,19 @@ namespace detail {
   return m;
 }
 
-[[nodiscard]] inline nlohmann::json to_json(const std::vector<segment>& segs) {
+[[nodiscard]] inline nlohmann::json to_json(const std::vector<object_mask>& segs) {
   nlohmann::json a = nlohmann::json::array();
   for (const auto& s : segs)
     a.push_back({{"label", s.label}, {"role", std::string(to_string(s.role))}, {"score", s.score}, {"mask", encode_mask(s.mask)}});
   return a;
 }
 
-[[nodiscard]] inline result<std::vector<segment>> segments_from_json(const nlohmann::json& j) {
+[[nodiscard]] inline result<std::vector<object_mask>> segments_from_json(const nlohmann::json& j) {
   if (!j.is_array()) return make_error(backend_errc::bad_response, "recorded segments are not an array");
-  std::vector<segment> out;
+  std::vector<object_mask> out;
   for (const auto& x : j) {
     if (!x.is_object()) return make_error(backend_errc::bad_response, "recorded segment is not an object");
-    segment s;
+    object_mask s;
     s.label = x.value("label", "");
     const std::string role = x.value("role", "other");
     s.role = role == "target" ? object_role::target : role == "obstacle" ? object_role::obstacle : object_role::other;
@@ -425,8 +425,8 @@ class recording_segmenter {
 
   recording_segmenter(S backend, std::shared_ptr<tape> t) : inner(std::move(backend)), recording(std::move(t)) {}
 
-  [[nodiscard]] result<std::vector<gvla::segment>> segment(image_view<rgb8> rgb, std::string_view query) const {
-    result<std::vector<gvla::segment>> r = inner.segment(rgb, query);
+  [[nodiscard]] result<std::vector<gvla::object_mask>> segment(image_view<rgb8> rgb, std::string_view query) const {
+    result<std::vector<gvla::object_mask>> r = inner.segment(rgb, query);
     if (recording) {
       nlohmann::json req{{"query", std::string(query)}, {"width", rgb.width()}, {"height", rgb.height()}};
       if (r)
@@ -444,7 +444,7 @@ class replaying_segmenter {
   std::shared_ptr<tape> recording;
   explicit replaying_segmenter(std::shared_ptr<tape> t) : recording(std::move(t)) {}
 
-  [[nodiscard]] result<std::vector<gvla::segment>> segment(image_view<rgb8> rgb, std::string_view query) const {
+  [[nodiscard]] result<std::vector<gvla::object_mask>> segment(image_view<rgb8> rgb, std::string_view query) const {
     if (!recording) return make_error(backend_errc::not_recorded, "no tape");
     auto j = recording->next("segmenter", detail::image_key(rgb, query));
     if (!j) return forward_error(std::move(j.error()));

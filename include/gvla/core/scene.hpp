@@ -6,6 +6,9 @@
 
 #include <Eigen/Core>
 
+#include <cstdio>
+#include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -41,14 +44,35 @@ struct scene_object {
   std::vector<Eigen::Vector2d> points_px;
   std::vector<Eigen::Vector3d> points_camera;
   std::vector<Eigen::Vector3d> points_world;
+  /// The centroid of the object's visible surface: its mask's scene points within its
+  /// robust depth band (set by the lift stage; unset when lifted from points alone).
+  std::optional<Eigen::Vector3d> cloud_centre_world{};
 
-  /// @brief Centroid of the world points (the "object centre" of the grasp rule).
-  /// @pre `!points_world.empty()`.
+  /// @brief The object's centre: `cloud_centre_world` when set, else the centroid of the
+  /// world points. @pre one of them is available (`!points_world.empty()`).
   [[nodiscard]] Eigen::Vector3d centre_world() const {
+    if (cloud_centre_world) return *cloud_centre_world;
     Eigen::Vector3d c = Eigen::Vector3d::Zero();
     for (const auto& p : points_world) c += p;
     return c / static_cast<double>(points_world.size());
   }
 };
+
+/// @brief The objects as text, one a line: "- label (role) at (x, y, z) m" (the centre;
+/// no position for an object without points). What the judge and the extractor read.
+[[nodiscard]] inline std::string describe_objects(std::span<const scene_object> objects) {
+  std::string s;
+  for (const auto& o : objects) {
+    s += "- " + o.label + " (" + std::string(to_string(o.role)) + ")";
+    if (!o.points_world.empty()) {
+      const Eigen::Vector3d c = o.centre_world();
+      char buf[128];
+      const int n = std::snprintf(buf, sizeof buf, " at (%.3f, %.3f, %.3f) m", c.x(), c.y(), c.z());
+      if (n > 0) s.append(buf, static_cast<std::size_t>(n) < sizeof buf ? static_cast<std::size_t>(n) : sizeof buf - 1);
+    }
+    s += "\n";
+  }
+  return s;
+}
 
 }  // namespace gvla

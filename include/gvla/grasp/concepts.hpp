@@ -14,6 +14,7 @@
 #include <concepts>
 #include <cstdint>
 #include <span>
+#include <string_view>
 #include <type_traits>
 #include <variant>
 #include <vector>
@@ -39,6 +40,14 @@ struct grasp_query {
   camera cam{};
   /// Optionally the depth image the clouds came from (float metres or uint16 with a scale).
   std::variant<std::monostate, depth_view<float>, depth_view<std::uint16_t>> depth{};
+  /// The target as perception marked it, for proposers that take it (Contact-GraspNet's
+  /// segmentation map, M2T2's object mask, GraspNet-baseline's object points):
+  /// its label, its mask over the depth image (empty when the target came from points
+  /// only), and the pixel indices (`y * width + x`) of `object_cloud_world`'s points
+  /// (empty when the cloud is a crop rather than a mask cloud).
+  std::string_view target_label{};
+  image_view<std::uint8_t> target_mask{};
+  std::span<const std::uint32_t> target_pixels{};
 
   [[nodiscard]] bool has_depth() const noexcept { return !std::holds_alternative<std::monostate>(depth); }
 };

@@ -55,6 +55,7 @@ enum class grasp_errc : std::uint8_t {
   no_candidates,         ///< the candidate list is empty
   no_feasible_grasp,     ///< every candidate was rejected (the message holds the counts per reason)
   size_mismatch,         ///< per-candidate arrays that must agree in size do not
+  convention_mismatch,   ///< candidates that cannot be in the declared convention (e.g. canonical poses declared as GraspNet)
 };
 
 [[nodiscard]] constexpr const char* category_name(grasp_errc) noexcept { return "gvla.grasp"; }
@@ -74,6 +75,7 @@ enum class grasp_errc : std::uint8_t {
     case grasp_errc::no_candidates: return "no grasp candidates";
     case grasp_errc::no_feasible_grasp: return "no feasible grasp";
     case grasp_errc::size_mismatch: return "size mismatch";
+    case grasp_errc::convention_mismatch: return "grasp convention mismatch";
   }
   return "unknown grasp error";
 }

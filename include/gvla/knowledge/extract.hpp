@@ -43,7 +43,7 @@ struct extraction_parse {
 /// ## Content <1-3 sentences>
 /// ```
 /// @param max_items at most this many items are asked for (the paper: several; default 3).
-[[nodiscard]] inline std::vector<chat_message> extraction_messages(const episode& ep, const judge_verdict& verdict,
+[[nodiscard]] inline std::vector<chat_message> extraction_messages(const episode_summary& ep, const judge_verdict& verdict,
                                                                    std::size_t max_items = 3) {
   const std::string n = std::to_string(max_items);
   std::string sys =

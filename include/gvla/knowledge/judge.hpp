@@ -20,7 +20,7 @@
 namespace gvla {
 
 /// @brief A finished task, as the judge and the extractor see it.
-struct episode {
+struct episode_summary {
   std::string task;           ///< the instruction
   std::string scene_summary;  ///< the objects and their positions (e.g. the planner's object list)
   std::string trajectory;     ///< the executed path / actions and what was observed, as text
@@ -43,7 +43,7 @@ struct judge_parse {
 /// @brief The judge's chat: a system message with the rules and a user message with the
 /// episode. The model is asked for two lines, `Thoughts: ...` and `Status: success` (or
 /// `failure`), or the JSON twin `{"thoughts": "...", "status": "success"}`.
-[[nodiscard]] inline std::vector<chat_message> judge_messages(const episode& ep) {
+[[nodiscard]] inline std::vector<chat_message> judge_messages(const episode_summary& ep) {
   std::vector<chat_message> m;
   m.push_back(chat_message{
       chat_role::system,

@@ -5,6 +5,7 @@
 /// @brief `learn`: knowledge construction and consolidation after a task — judge the
 /// episode (LLM-as-a-judge, no ground truth), extract items, add them to the bank.
 
+#include "gvla/core/stage.hpp"
 #include "gvla/knowledge/concepts.hpp"
 #include "gvla/knowledge/extract.hpp"
 #include "gvla/knowledge/judge.hpp"
@@ -40,14 +41,16 @@ struct learn_report {
   std::vector<parse_warning> extract_warnings;
 };
 
-/// @brief Judge -> extract -> consolidate, for one finished episode.
+/// @brief Stage `learn`: judge -> extract -> consolidate, for one finished episode.
 ///
 /// Asks `llm` for a verdict (`judge_messages`, `parse_judge`), then for at most
 /// `opt.max_items` items (`extraction_messages`, `parse_extraction`), builds knowledge
 /// items (outcome = the verdict, source task = `ep.task`, tags = episode tags + options
 /// tags, one creation time) and adds them to `bank` one by one.
 ///
-/// @return the report; or, with nothing added:
+/// Steps (`stage_failure::step`): `"judge"`, `"extract"`, `"add"`. The report keeps what
+/// was done before the failing step (the verdict; the items added before a failing add).
+/// @return the report; or failed, with nothing added:
 ///  - the backend's error when a completion fails (`backend_errc`);
 ///  - `knowledge_errc::judge_unparseable` when the judge's answer cannot be parsed (the
 ///    message carries the parser's error, `offset` its byte offset in the answer);
@@ -60,8 +63,10 @@ struct learn_report {
 /// if (!rep) log(rep.error().what());          // e.g. "judge answer unparseable: ..."
 /// ```
 template <llm_backend L, knowledge_retriever R>
-[[nodiscard]] result<learn_report> learn(const episode& ep, const L& llm, R& bank, const learn_options& opt = {}) {
-  learn_report rep;
+[[nodiscard]] stage_result<learn_report> learn_stage(const episode_summary& ep, const L& llm, R& bank,
+                                                     const learn_options& opt = {}) {
+  stage_result<learn_report> out;
+  learn_report& rep = out.report;
   const auto unparseable = [](knowledge_errc code, const char* who, const completion& c, const error& e) {
     std::string msg = std::string(who) + " answer could not be parsed: " + e.what();
     if (c.finish == finish_reason::length) msg += " (the completion was cut by the token limit)";
@@ -70,17 +75,18 @@ template <llm_backend L, knowledge_retriever R>
   // (a) judge
   const auto jm = judge_messages(ep);
   auto jc = llm.complete(std::span<const chat_message>(jm), opt.judge_options);
-  if (!jc) return forward_error(std::move(jc.error()));
+  if (!jc) return std::move(out.fail("judge", std::move(jc.error())));
   auto jp = parse_judge(jc->text, opt.limits);
-  if (!jp) return unparseable(knowledge_errc::judge_unparseable, "judge", *jc, jp.error());
+  if (!jp) return std::move(out.fail("judge", unparseable(knowledge_errc::judge_unparseable, "judge", *jc, jp.error())));
   rep.verdict = std::move(jp->verdict);
   rep.judge_warnings = std::move(jp->warnings);
   // (b) extract
   const auto em = extraction_messages(ep, rep.verdict, opt.max_items);
   auto ec = llm.complete(std::span<const chat_message>(em), opt.extract_options);
-  if (!ec) return forward_error(std::move(ec.error()));
+  if (!ec) return std::move(out.fail("extract", std::move(ec.error())));
   auto xp = parse_extraction(ec->text, opt.max_items, opt.limits);
-  if (!xp) return unparseable(knowledge_errc::extraction_unparseable, "extraction", *ec, xp.error());
+  if (!xp)
+    return std::move(out.fail("extract", unparseable(knowledge_errc::extraction_unparseable, "extraction", *ec, xp.error())));
   rep.extract_warnings = std::move(xp->warnings);
   // (c) consolidate by addition
   const std::int64_t now = opt.created_unix_ms.value_or(std::chrono::duration_cast<std::chrono::milliseconds>(
@@ -106,11 +112,19 @@ template <llm_backend L, knowledge_retriever R>
     if (!a) {
       error e = std::move(a.error());
       e.index = i;
-      return forward_error(std::move(e));
+      return std::move(out.fail("add", std::move(e)));
     }
     rep.added.push_back(std::move(*a));
   }
-  return rep;
+  return out;
+}
+
+/// @brief `learn_stage` as a plain `result`: the report, or the failing step's error.
+template <llm_backend L, knowledge_retriever R>
+[[nodiscard]] result<learn_report> learn(const episode_summary& ep, const L& llm, R& bank, const learn_options& opt = {}) {
+  auto s = learn_stage(ep, llm, bank, opt);
+  if (!s) return forward_error(std::move(s.failure->error));
+  return std::move(s.report);
 }
 
 }  // namespace gvla

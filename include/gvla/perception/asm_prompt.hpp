@@ -11,7 +11,7 @@
 /// without `{quest}` is `perception_errc::missing_placeholder` (it would drop the task).
 
 #include "gvla/core/result.hpp"
-#include "gvla/perception/segment.hpp"
+#include "gvla/perception/object_mask.hpp"
 
 #include <cstddef>
 #include <string>

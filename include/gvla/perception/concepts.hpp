@@ -10,7 +10,7 @@
 
 #include "gvla/core/image.hpp"
 #include "gvla/core/result.hpp"
-#include "gvla/perception/segment.hpp"
+#include "gvla/perception/object_mask.hpp"
 
 #include <Eigen/Core>
 
@@ -26,7 +26,7 @@ namespace gvla {
 ///
 /// Requirements, for `const S& s`, `image_view<rgb8> rgb`, `std::string_view query`:
 ///  1. `s.segment(rgb, query)` returns something convertible to
-///     `result<std::vector<gvla::segment>>`.
+///     `result<std::vector<gvla::object_mask>>`.
 ///  2. Every returned mask has exactly the size of `rgb` (the loops check this and
 ///     return `core_errc::shape_mismatch` otherwise, never reading out of bounds).
 ///  3. Each segment carries a label, a role (target / obstacle / other) and a score.
@@ -39,10 +39,10 @@ namespace gvla {
 /// model's to document (the pipeline calls it from one thread).
 ///
 /// Note: inside a class whose member function is named `segment`, the type is spelt
-/// `gvla::segment`.
+/// `gvla::object_mask`.
 template <class S>
 concept segmenter = requires(const S& s, image_view<rgb8> rgb, std::string_view query) {
-  { s.segment(rgb, query) } -> std::convertible_to<result<std::vector<gvla::segment>>>;
+  { s.segment(rgb, query) } -> std::convertible_to<result<std::vector<gvla::object_mask>>>;
 };
 
 /// @brief A `segmenter` that can also segment again from clicks (what SAM does with
@@ -51,7 +51,7 @@ concept segmenter = requires(const S& s, image_view<rgb8> rgb, std::string_view 
 /// Requirements, in addition to `segmenter`, for `std::span<const click> clicks` and
 /// `image_view<std::uint8_t> previous_mask`:
 ///  1. `s.resegment(rgb, query, clicks, previous_mask)` returns something convertible
-///     to `result<gvla::segment>`: the one object the clicks describe.
+///     to `result<gvla::object_mask>`: the one object the clicks describe.
 ///  2. `clicks` are in pixel coordinates of `rgb` (all clicks so far, in order);
 ///     `previous_mask` has `rgb`'s size (non-zero = set), or is empty on the first call.
 ///  3. The returned mask has `rgb`'s size (checked by the loops).
@@ -61,13 +61,13 @@ template <class S>
 concept interactive_segmenter =
     segmenter<S> && requires(const S& s, image_view<rgb8> rgb, std::string_view query, std::span<const click> clicks,
                              image_view<std::uint8_t> previous_mask) {
-      { s.resegment(rgb, query, clicks, previous_mask) } -> std::convertible_to<result<gvla::segment>>;
+      { s.resegment(rgb, query, clicks, previous_mask) } -> std::convertible_to<result<gvla::object_mask>>;
     };
 
 /// @brief A critic that judges a segment and answers with clicks.
 ///
 /// Requirements, for `const R& r`, `image_view<rgb8> rgb`, `std::string_view query`,
-/// `const segment& current`, `std::span<const click> history`:
+/// `const object_mask& current`, `std::span<const click> history`:
 ///  1. `r.refine(rgb, query, current, history)` returns something convertible to
 ///     `result<feedback>`.
 ///  2. Feedback clicks are in pixel coordinates of `rgb`, finite and on the image (the
@@ -80,7 +80,7 @@ concept interactive_segmenter =
 /// Semantics: `refine` is const; no references to the arguments are kept.
 template <class R>
 concept point_refiner = requires(const R& r, image_view<rgb8> rgb, std::string_view query,
-                                 const gvla::segment& current, std::span<const click> history) {
+                                 const gvla::object_mask& current, std::span<const click> history) {
   { r.refine(rgb, query, current, history) } -> std::convertible_to<result<feedback>>;
 };
 
@@ -103,7 +103,7 @@ concept point_locator = requires(const L& l, image_view<rgb8> rgb, std::string_v
 
 /// @brief The null refiner: accepts every segment at once (makes refinement optional).
 struct no_refiner {
-  [[nodiscard]] result<feedback> refine(image_view<rgb8>, std::string_view, const gvla::segment&,
+  [[nodiscard]] result<feedback> refine(image_view<rgb8>, std::string_view, const gvla::object_mask&,
                                         std::span<const click>) const {
     return feedback{{}, true};
   }

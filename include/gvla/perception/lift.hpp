@@ -21,7 +21,7 @@
 #include "gvla/geometry/mask_sampling.hpp"
 #include "gvla/geometry/pixel_lookup.hpp"
 #include "gvla/perception/asm_parser.hpp"
-#include "gvla/perception/segment.hpp"
+#include "gvla/perception/object_mask.hpp"
 
 #include <Eigen/Core>
 
@@ -116,10 +116,10 @@ template <class DepthT>
 /// Example: `auto objs = gvla::lift_segments(frame.depth, frame.cam, outcome_segments);`
 template <class DepthT>
 [[nodiscard]] result<lift_result> lift_segments(const depth_view<DepthT>& depth, const camera& cam,
-                                                std::span<const gvla::segment> segments, const lift_options& opt = {}) {
+                                                std::span<const gvla::object_mask> segments, const lift_options& opt = {}) {
   lift_result out;
   for (std::size_t i = 0; i < segments.size(); ++i) {
-    const gvla::segment& s = segments[i];
+    const gvla::object_mask& s = segments[i];
     if (auto ok = check_segment(s, depth.pixels()); !ok) {
       error e = ok.error();
       e.index = i;

@@ -17,7 +17,7 @@
 #include "gvla/core/image.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/perception/concepts.hpp"
-#include "gvla/perception/segment.hpp"
+#include "gvla/perception/object_mask.hpp"
 
 #include <cstddef>
 #include <optional>
@@ -54,7 +54,7 @@ struct refine_options {
 
 /// @brief What the loop produced.
 struct refine_outcome {
-  gvla::segment final_segment;      ///< the most recent valid segment (mask of the image's size, non-empty)
+  gvla::object_mask final_segment;      ///< the most recent valid segment (mask of the image's size, non-empty)
   std::vector<click> clicks;        ///< every click sent to the segmenter, in order (the click history)
   std::vector<feedback> feedbacks;  ///< each refiner answer, in order
   int iterations{0};                ///< refiner calls made
@@ -68,11 +68,11 @@ struct refine_outcome {
 /// answer), `core_errc::shape_mismatch` (a mask not of the image's size; index = segment)
 /// or `perception_errc::empty_mask` (index = segment).
 template <class S>
-[[nodiscard]] result<std::vector<gvla::segment>> segment_checked(const S& seg, image_view<rgb8> rgb,
+[[nodiscard]] result<std::vector<gvla::object_mask>> segment_checked(const S& seg, image_view<rgb8> rgb,
                                                                  std::string_view query) {
   static_assert(segmenter<S>,
-                "S must provide segment(image_view<rgb8>, std::string_view) -> result<std::vector<segment>>");
-  result<std::vector<gvla::segment>> r = seg.segment(rgb, query);
+                "S must provide segment(image_view<rgb8>, std::string_view) -> result<std::vector<object_mask>>");
+  result<std::vector<gvla::object_mask>> r = seg.segment(rgb, query);
   if (!r) return r;
   if (r->empty()) return make_error(perception_errc::no_segments, "the segmenter found nothing for the query");
   for (std::size_t i = 0; i < r->size(); ++i) {
@@ -102,15 +102,15 @@ template <class S>
 /// Example: `auto out = gvla::refine_segment(sam, critic, rgb, "the red cube", segs[0]);`
 template <class S, class R>
 [[nodiscard]] result<refine_outcome> refine_segment(const S& seg, const R& ref, image_view<rgb8> rgb,
-                                                    std::string_view query, gvla::segment initial,
+                                                    std::string_view query, gvla::object_mask initial,
                                                     const refine_options& opt = {}) {
   static_assert(segmenter<S>,
-                "S must provide segment(image_view<rgb8>, std::string_view) -> result<std::vector<segment>>");
+                "S must provide segment(image_view<rgb8>, std::string_view) -> result<std::vector<object_mask>>");
   static_assert(interactive_segmenter<S>,
                 "S must provide resegment(image_view<rgb8>, std::string_view, std::span<const click>, "
-                "image_view<std::uint8_t>) -> result<segment> to be refined with clicks");
+                "image_view<std::uint8_t>) -> result<object_mask> to be refined with clicks");
   static_assert(point_refiner<R>,
-                "R must provide refine(image_view<rgb8>, std::string_view, const segment&, std::span<const click>) "
+                "R must provide refine(image_view<rgb8>, std::string_view, const object_mask&, std::span<const click>) "
                 "-> result<feedback>");
   if (opt.max_iterations < 0) throw std::invalid_argument("refine_options::max_iterations must be >= 0");
   if (auto ok = check_segment(initial, rgb); !ok) return forward_error(ok.error());
@@ -141,7 +141,7 @@ template <class S, class R>
     }
     out.clicks.insert(out.clicks.end(), fb->clicks.begin(), fb->clicks.end());
     out.feedbacks.push_back(std::move(*fb));
-    result<gvla::segment> next =
+    result<gvla::object_mask> next =
         seg.resegment(rgb, query, std::span<const click>(out.clicks.data(), out.clicks.size()),
                       out.final_segment.mask.view());
     if (!next) {
@@ -168,10 +168,10 @@ template <class S, class R>
                                                                      std::string_view query,
                                                                      const refine_options& opt = {}) {
   static_assert(segmenter<S>,
-                "S must provide segment(image_view<rgb8>, std::string_view) -> result<std::vector<segment>>");
+                "S must provide segment(image_view<rgb8>, std::string_view) -> result<std::vector<object_mask>>");
   static_assert(interactive_segmenter<S>,
                 "S must provide resegment(image_view<rgb8>, std::string_view, std::span<const click>, "
-                "image_view<std::uint8_t>) -> result<segment> to be refined with clicks");
+                "image_view<std::uint8_t>) -> result<object_mask> to be refined with clicks");
   auto segs = segment_checked(seg, rgb, query);
   if (!segs) return forward_error(std::move(segs.error()));
   std::vector<refine_outcome> outs;

@@ -29,7 +29,7 @@
 #include "gvla/core/image.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/perception/concepts.hpp"
-#include "gvla/perception/segment.hpp"
+#include "gvla/perception/object_mask.hpp"
 
 #include <Eigen/Core>
 

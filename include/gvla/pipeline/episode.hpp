@@ -26,7 +26,7 @@
 #include "gvla/core/camera.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/core/scene.hpp"
-#include "gvla/pipeline/trajectory.hpp"
+#include "gvla/trajectory/trajectory.hpp"
 
 #include <nlohmann/json.hpp>
 

@@ -334,7 +334,7 @@ struct path_vertex {
   // 2. object points.
   const double r = std::isfinite(style.point_radius_px) ? std::clamp(style.point_radius_px, 0.0, 256.0) : 0.0;
   if (style.draw_points)
-    for (const auto& o : report.perception.objects)
+    for (const auto& o : report.lifted.objects)
       for (const auto& p : o.points_px) {
         if (!p.allFinite()) {
           ++st.points_skipped;

@@ -121,6 +121,8 @@ enum class planning_errc : std::uint8_t {
   invalid_path,               ///< planner: the last attempt's path did not validate
   segment_hits_obstacle,      ///< validator: a swept segment hits a known (e.g. FCL) obstacle
   obstacle_check_failed,      ///< validator: the swept-segment check itself failed (its error is in the message)
+  invalid_settings,           ///< a planning setting outside its domain (the message names the field)
+  no_objects,                 ///< plan stage: no object point to derive the workspace from
 };
 
 [[nodiscard]] constexpr const char* category_name(planning_errc) noexcept { return "gvla.planning"; }
@@ -144,6 +146,8 @@ enum class planning_errc : std::uint8_t {
     case planning_errc::invalid_path: return "path did not validate";
     case planning_errc::segment_hits_obstacle: return "path segment hits an obstacle";
     case planning_errc::obstacle_check_failed: return "obstacle check failed";
+    case planning_errc::invalid_settings: return "invalid settings";
+    case planning_errc::no_objects: return "no object points";
   }
   return "unknown planning error";
 }

@@ -23,14 +23,16 @@
 /// @code
 ///   gvla::planner<gvla::scripted_llm> p;
 ///   p.llm.then_text("<ans>[(0.5, 0.5, 0.2), <action>Grasp</action>]</ans>");
-///   auto report = p.plan(scene.objects, ws, "pick up the cube", knowledge_text);
-///   if (report.path) use(report.path->path_world);
+///   auto planned = p.plan(scene.objects, ws, "pick up the cube", knowledge_text);
+///   if (planned.ok()) use(planned.report.path->path_world);
+///   else log(planned.failure->step, planned.failure->error.what());
 /// @endcode
 ///
 /// Thread-safety: `plan` is const and thread-safe when the backend's `complete` is.
 
 #include "gvla/core/result.hpp"
 #include "gvla/core/scene.hpp"
+#include "gvla/core/stage.hpp"
 #include "gvla/core/workspace.hpp"
 #include "gvla/llm/concepts.hpp"
 #include "gvla/planning/grammar.hpp"
@@ -78,11 +80,14 @@ struct planned_path {
   std::size_t attempts{0};              ///< attempts used (1 = first answer accepted)
 };
 
-/// @brief The path (or the final error) and the log of every attempt.
+/// @brief What the planner produced: the path (when an attempt succeeded) and the log of
+/// every attempt. The planner's error is the `stage_result`'s failure.
 struct plan_report {
-  result<planned_path> path{tl::unexpect, error{}};
+  std::optional<planned_path> path{};
   std::vector<plan_attempt> attempts;
-  [[nodiscard]] bool ok() const noexcept { return path.has_value(); }
+  /// Object points that lie outside the workspace, so that the prompt carries coordinates
+  /// outside [0, 1] (filled by `plan_stage`): "object 0 'cup' point 2 at (1.020, 0.500, -0.021)".
+  std::vector<std::string> outside_workspace;
 };
 
 namespace detail {
@@ -124,17 +129,18 @@ class planner {
   /// @param ws the workspace of the normalised coordinates.
   /// @param task the task text.
   /// @param knowledge an already rendered knowledge block (may be empty).
-  /// @return the report: the path or the final error, and every attempt.
+  /// @return the report (the path when an attempt succeeded, and every attempt), failed at
+  ///   step `"prompt"` (the prompt cannot be built), `"complete"` (a backend error) or
+  ///   `"attempts"` (no valid path within `max_attempts`: `truncated_answer`,
+  ///   `invalid_answer` or `invalid_path`).
   /// @pre `settings.max_attempts >= 1` (else `std::invalid_argument`).
-  [[nodiscard]] plan_report plan(std::span<const scene_object> objects, const workspace& ws, std::string_view task,
-                                 std::string_view knowledge = {}) const {
+  [[nodiscard]] stage_result<plan_report> plan(std::span<const scene_object> objects, const workspace& ws,
+                                               std::string_view task, std::string_view knowledge = {}) const {
     if (settings.max_attempts < 1) throw std::invalid_argument("planner_settings::max_attempts must be >= 1");
-    plan_report report;
+    stage_result<plan_report> out;
+    plan_report& report = out.report;
     auto prompt = build_agent_prompt(objects, ws, task, knowledge, settings.prompt);
-    if (!prompt) {
-      report.path = forward_error(prompt.error());
-      return report;
-    }
+    if (!prompt) return std::move(out.fail("prompt", std::move(prompt.error())));
     std::vector<chat_message> msgs = std::move(*prompt);
     const std::vector<Eigen::Vector3f> obstacles = obstacle_points(objects);
     const path_validator<std::vector<Eigen::Vector3f>> validator(ws, obstacles, settings.validation);
@@ -147,8 +153,7 @@ class planner {
       if (!c) {
         rec.errors.push_back(c.error());
         report.attempts.push_back(std::move(rec));
-        report.path = forward_error(c.error());
-        return report;
+        return std::move(out.fail("complete", c.error()));
       }
       rec.answer = *c;
       std::string feedback;
@@ -173,15 +178,15 @@ class planner {
         rec.warnings = parsed->warnings;
         path_validation v = validator.validate(parsed->steps);
         if (v.ok()) {
-          planned_path out;
-          out.path_world = to_world(v.path, ws);
-          out.path_unit = std::move(v.path);
-          out.warnings = std::move(parsed->warnings);
-          out.notes = std::move(v.notes);
-          out.attempts = attempt;
+          planned_path planned;
+          planned.path_world = to_world(v.path, ws);
+          planned.path_unit = std::move(v.path);
+          planned.warnings = std::move(parsed->warnings);
+          planned.notes = std::move(v.notes);
+          planned.attempts = attempt;
           report.attempts.push_back(std::move(rec));
-          report.path = std::move(out);
-          return report;
+          report.path = std::move(planned);
+          return out;
         }
         feedback = "Your path has " + std::to_string(v.findings.size()) +
                    (v.findings.size() == 1 ? " problem:\n" : " problems:\n");
@@ -205,8 +210,7 @@ class planner {
     }
     last.message = "no valid path after " + std::to_string(settings.max_attempts) + " attempt" +
                    (settings.max_attempts == 1 ? "" : "s") + "; last: " + last.message;
-    report.path = forward_error(std::move(last));
-    return report;
+    return std::move(out.fail("attempts", std::move(last)));
   }
 };
 

@@ -39,6 +39,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <limits>
 #include <optional>
 #include <span>
@@ -99,7 +100,7 @@ struct ee_waypoint {
   Eigen::Quaterniond q_world_tcp{Eigen::Quaterniond::Identity()};    ///< canonical grasp frame orientation
   bool gripper_closed{false};
   waypoint_kind kind{waypoint_kind::path};
-  std::size_t path_step{std::numeric_limits<std::size_t>::max()};   ///< the path step it comes from (max = none)
+  std::size_t source_step{0};   ///< index of the path step (point or action) the waypoint comes from
 };
 
 /// @brief An assembled trajectory.
@@ -124,6 +125,25 @@ struct trajectory_settings {
   bool carry_offset{true};            ///< shift post-grasp points by the grasp offset (rule 4)
   bool start_open{true};
 };
+
+/// @brief The trajectory as text, one waypoint a line ("pre_grasp at (x, y, z)", "close at
+/// (...) Grasp / Close Gripper", ...), metres: what the judge and the extractor read.
+[[nodiscard]] inline std::string describe_trajectory(const trajectory& t) {
+  std::string s;
+  for (std::size_t i = 0; i < t.waypoints.size(); ++i) {
+    const ee_waypoint& w = t.waypoints[i];
+    const char* note = "";
+    if (w.kind == waypoint_kind::close)
+      note = i > 0 && t.waypoints[i - 1].kind == waypoint_kind::grasp ? " Grasp / Close Gripper" : " Close Gripper";
+    else if (w.kind == waypoint_kind::open)
+      note = " Open Gripper";
+    char buf[160];
+    const int n = std::snprintf(buf, sizeof buf, "%s at (%.3f, %.3f, %.3f)%s\n", std::string(to_string(w.kind)).c_str(),
+                                w.p_world.x(), w.p_world.y(), w.p_world.z(), note);
+    if (n > 0) s.append(buf, static_cast<std::size_t>(n) < sizeof buf ? static_cast<std::size_t>(n) : sizeof buf - 1);
+  }
+  return s;
+}
 
 /// @brief Assembles path + grasp (see the file doc).
 /// @param path the validated path in the world frame (planning/path.hpp `to_world`)

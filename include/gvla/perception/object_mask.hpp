@@ -2,7 +2,7 @@
 #pragma once
 
 /// @file
-/// @brief What segmenters and point refiners exchange: `segment` (label, role, score,
+/// @brief What segmenters and point refiners exchange: `object_mask` (label, role, score,
 /// owning binary mask), `click` (a positive / negative point), `feedback`, and the
 /// `gvla.perception` error codes.
 ///
@@ -35,6 +35,8 @@ enum class perception_errc : std::uint8_t {
   too_few_points,        ///< an object keeps fewer points than the configured minimum
   bad_feedback,          ///< a refiner / locator returned a non-finite or off-image point
   no_points,             ///< a locator returned no point
+  no_target,             ///< no perceived object has the `target` role
+  invalid_settings,      ///< a perception setting outside its domain (the message names the field)
 };
 
 [[nodiscard]] constexpr const char* category_name(perception_errc) noexcept { return "gvla.perception"; }
@@ -50,6 +52,8 @@ enum class perception_errc : std::uint8_t {
     case perception_errc::too_few_points: return "too few points";
     case perception_errc::bad_feedback: return "bad feedback";
     case perception_errc::no_points: return "no points";
+    case perception_errc::no_target: return "no target object";
+    case perception_errc::invalid_settings: return "invalid settings";
   }
   return "unknown perception error";
 }
@@ -69,7 +73,7 @@ namespace gvla {
 ///
 /// `mask` is owning, the size of the image it was segmented from; a pixel belongs
 /// to the object when its byte is non-zero (0/1 and 0/255 masks both work).
-struct segment {
+struct object_mask {
   std::string label;
   object_role role{object_role::target};
   double score{1.0};  ///< the model's confidence, [0, 1] by convention (not checked)
@@ -110,7 +114,7 @@ struct feedback {
 /// @brief `core_errc::shape_mismatch` unless the segment's mask has the image's size,
 /// `perception_errc::empty_mask` when no pixel is set.
 template <class T>
-[[nodiscard]] result<void> check_segment(const segment& s, const image_view<T>& img) {
+[[nodiscard]] result<void> check_segment(const object_mask& s, const image_view<T>& img) {
   if (s.mask.width() != img.width() || s.mask.height() != img.height())
     return make_error(core_errc::shape_mismatch,
                       "mask of '" + s.label + "' is " + std::to_string(s.mask.width()) + "x" +

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: Apache-2.0
-#include "gvla/pipeline/trajectory.hpp"
+#include "gvla/trajectory/trajectory.hpp"
 
 #include <doctest/doctest.h>
 

@@ -2,7 +2,7 @@
 #pragma once
 
 /// @file
-/// @brief `rgbd_frame`: one registered RGB-D capture with its calibrated camera (non-owning).
+/// @brief `rgbd_view`: a view of one registered RGB-D capture with its calibrated camera (non-owning).
 
 #include "gvla/core/camera.hpp"
 #include "gvla/core/image.hpp"
@@ -16,7 +16,7 @@ namespace gvla {
 /// `rgb` may be empty (depth-only frames); when present it must have the depth's size.
 /// `depth` must have the size of `cam.intrinsics`.
 template <class DepthT>
-struct rgbd_frame {
+struct rgbd_view {
   image_view<rgb8> rgb{};
   depth_view<DepthT> depth{};
   camera cam{};

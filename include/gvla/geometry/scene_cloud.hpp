@@ -1,0 +1,136 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+/// @file
+/// @brief `scene_cloud`: a frame's depth back-projected **once** (world frame, every valid
+/// pixel, row-major, with pixel indices), and the views the stages take of it without
+/// back-projecting again: the stride-`s` subsample the collision filter uses, and the
+/// points under an object's mask.
+///
+/// `scene.strided(s)` holds exactly the points `backproject(depth, cam, {stride = s,
+/// frame = world})` gives (same pixels, same order, same float values: the kernels
+/// compute each pixel alone), and `scene.under(mask)` exactly those of the masked
+/// `backproject` at stride 1.
+///
+/// Memory: 16 bytes per valid pixel (12 for the point, 4 for its pixel index), e.g.
+/// 14.7 MB for a fully valid 1280 x 720 frame. Thread-safety: immutable after
+/// construction; concurrent reads are safe.
+
+#include "gvla/core/camera.hpp"
+#include "gvla/core/cloud.hpp"
+#include "gvla/core/image.hpp"
+#include "gvla/core/result.hpp"
+#include "gvla/geometry/backproject.hpp"
+
+#include <Eigen/Core>
+
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <string>
+#include <vector>
+
+namespace gvla {
+
+/// @brief The valid depth range of a scene back-projection (metres).
+struct scene_depth_range {
+  float min_depth{0.05f};  ///< metres, >= 0
+  float max_depth{5.0f};   ///< metres, > min_depth (may be +inf)
+
+  /// @brief `core_errc::invalid_settings`-style check: `core_errc::invalid_argument` naming
+  /// the field unless `0 <= min_depth < max_depth` (NaN fails).
+  [[nodiscard]] result<void> validate() const {
+    if (!(min_depth >= 0.0f) || !(min_depth < std::numeric_limits<float>::infinity()))
+      return make_error(core_errc::invalid_argument,
+                        "scene_depth_range::min_depth must be finite and >= 0, got " + std::to_string(min_depth));
+    if (!(max_depth > min_depth))
+      return make_error(core_errc::invalid_argument, "scene_depth_range::max_depth must be greater than min_depth, got " +
+                                                         std::to_string(max_depth));
+    return {};
+  }
+};
+
+/// @brief A frame's scene, back-projected once (see the file doc).
+class scene_cloud {
+ public:
+  scene_cloud() = default;
+
+  /// @brief Back-projects every valid pixel of `depth` into the world frame.
+  /// @return the scene, or the back-projection's errors (`core_errc::shape_mismatch`,
+  ///   `invalid_argument`, `too_large`, `empty_input`).
+  /// Example: `auto scene = gvla::scene_cloud::create(frame.depth, frame.cam);`
+  template <class DepthT>
+  [[nodiscard]] static result<scene_cloud> create(const depth_view<DepthT>& depth, const camera& cam,
+                                                  const scene_depth_range& range = {}) {
+    if (auto ok = range.validate(); !ok) return forward_error(ok.error());
+    backproject_options o;
+    o.min_depth = range.min_depth;
+    o.max_depth = range.max_depth;
+    o.frame = cloud_frame::world;
+    auto pc = backproject(depth, cam, o);
+    if (!pc) return forward_error(std::move(pc.error()));
+    scene_cloud s;
+    s.points_ = std::move(*pc);
+    s.width_ = depth.width();
+    s.height_ = depth.height();
+    // row_begin_[y]: the first point of row y (points are row-major).
+    s.row_begin_.assign(static_cast<std::size_t>(s.height_) + 1, 0);
+    const auto w = static_cast<std::uint32_t>(s.width_);
+    for (const std::uint32_t p : s.points_.pixel_index) ++s.row_begin_[p / w + 1];
+    for (std::size_t y = 1; y < s.row_begin_.size(); ++y) s.row_begin_[y] += s.row_begin_[y - 1];
+    return s;
+  }
+
+  /// @brief Every valid pixel's world point, row-major, with `pixel_index` (y * width + x).
+  [[nodiscard]] const point_cloud& points() const noexcept { return points_; }
+  [[nodiscard]] std::size_t size() const noexcept { return points_.size(); }
+  [[nodiscard]] bool empty() const noexcept { return points_.empty(); }
+  [[nodiscard]] int width() const noexcept { return width_; }
+  [[nodiscard]] int height() const noexcept { return height_; }
+
+  /// @brief The points whose pixel (x, y) has `x % stride == 0` and `y % stride == 0`
+  /// (the stride-`stride` back-projection). `stride <= 1` gives every point.
+  [[nodiscard]] std::vector<Eigen::Vector3f> strided(int stride) const {
+    if (stride <= 1) return points_.xyz;
+    const auto s = static_cast<std::uint32_t>(stride), w = static_cast<std::uint32_t>(width_);
+    std::vector<Eigen::Vector3f> out;
+    out.reserve(points_.size() / (static_cast<std::size_t>(s) * s) + 1);
+    for (std::uint32_t y = 0; y < static_cast<std::uint32_t>(height_); y += s) {
+      const std::uint32_t row = y * w;
+      for (std::size_t k = row_begin_[y]; k < row_begin_[y + 1]; ++k)
+        if ((points_.pixel_index[k] - row) % s == 0) out.push_back(points_.xyz[k]);
+    }
+    return out;
+  }
+
+  /// @brief The points under `mask` (a `mask_like` of the frame's size), with their pixel indices.
+  /// @return the points, or `core_errc::shape_mismatch` for a mask of another size.
+  template <mask_like M>
+  [[nodiscard]] result<point_cloud> under(const M& mask) const {
+    if (mask.width() != width_ || mask.height() != height_)
+      return make_error(core_errc::shape_mismatch, "mask is " + std::to_string(mask.width()) + "x" +
+                                                       std::to_string(mask.height()) + ", the scene " +
+                                                       std::to_string(width_) + "x" + std::to_string(height_));
+    point_cloud out;
+    const auto w = static_cast<std::uint32_t>(width_);
+    for (int y = 0; y < height_; ++y) {
+      const std::uint32_t row = static_cast<std::uint32_t>(y) * w;
+      for (std::size_t k = row_begin_[static_cast<std::size_t>(y)]; k < row_begin_[static_cast<std::size_t>(y) + 1]; ++k) {
+        const std::uint32_t p = points_.pixel_index[k];
+        if (static_cast<bool>(mask(static_cast<int>(p - row), y))) {
+          out.xyz.push_back(points_.xyz[k]);
+          out.pixel_index.push_back(p);
+        }
+      }
+    }
+    return out;
+  }
+
+ private:
+  point_cloud points_;
+  std::vector<std::size_t> row_begin_;  ///< height + 1 offsets into points_
+  int width_{0};
+  int height_{0};
+};
+
+}  // namespace gvla

@@ -1,0 +1,201 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+/// @file
+/// @brief Stage `lift`: segments to 3D scene objects, each with the points of the frame's
+/// scene cloud under its mask, a robust centre, and the target found.
+///
+/// Per segment: the scene points under the mask; their robust depth band
+/// (`robust_depth_band`, median ± a MAD-scaled half width); the mask cloud restricted to
+/// the band (`clouds_world`) and its centroid (`scene_object::cloud_centre_world`, the
+/// object's centre); `lift_options::sampling.k` well-spread mask pixels inside the band
+/// (`sample_mask_points`) lifted with the robust lookup inside the band (`points_world`,
+/// what the planner's prompt carries). Turn the band off with `depth_band_options::enabled`.
+///
+/// Objects keep the segments' order (`objects[i]` comes from `segments[i]`, and
+/// `clouds_world[i]` is its mask's scene points), so later stages address the target by
+/// index, never by comparing labels.
+///
+/// Steps (`stage_failure::step`): `"lift"` (a mask with too few valid points, a mask of
+/// the wrong size, ...: `perception_errc` / `core_errc`, index = the segment), `"cloud"`
+/// (the mask against the scene cloud), `"target"` (`perception_errc::no_target`: no
+/// object has the `target` role). Thread-safety: a pure function.
+
+#include "gvla/core/camera.hpp"
+#include "gvla/core/cloud.hpp"
+#include "gvla/core/image.hpp"
+#include "gvla/core/stage.hpp"
+#include "gvla/geometry/scene_cloud.hpp"
+#include "gvla/perception/lift.hpp"
+#include "gvla/perception/object_mask.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <optional>
+#include <span>
+#include <utility>
+#include <vector>
+
+namespace gvla {
+
+/// @brief The robust depth band of an object: its mask's valid depths within
+/// `median ± half_width`, where `half_width = clamp(mad_scale * 1.4826 * MAD, min, max)`
+/// (MAD = median absolute deviation from the median). Depth outliers at mask edges (the
+/// table or a farther object seen through the mask's border, flying pixels) fall outside
+/// it, so the object's points lie on its visible surface.
+struct depth_band_options {
+  bool enabled{true};
+  double mad_scale{4.0};             ///< > 0
+  float min_half_width_m{0.02f};     ///< metres, > 0
+  float max_half_width_m{0.25f};     ///< metres, >= min_half_width_m
+
+  [[nodiscard]] result<void> validate() const {
+    if (!(std::isfinite(mad_scale) && mad_scale > 0.0))
+      return make_error(perception_errc::invalid_settings, "depth_band_options::mad_scale must be finite and > 0");
+    if (!(std::isfinite(min_half_width_m) && min_half_width_m > 0.0f))
+      return make_error(perception_errc::invalid_settings, "depth_band_options::min_half_width_m must be finite and > 0");
+    if (!(std::isfinite(max_half_width_m) && max_half_width_m >= min_half_width_m))
+      return make_error(perception_errc::invalid_settings,
+                        "depth_band_options::max_half_width_m must be finite and >= min_half_width_m");
+    return {};
+  }
+};
+
+/// @brief A depth band `[lo, hi]`, metres (camera z).
+struct depth_band {
+  float lo{0.0f};
+  float hi{std::numeric_limits<float>::infinity()};
+  [[nodiscard]] bool contains(float z) const noexcept { return z >= lo && z <= hi; }
+};
+
+/// @brief The robust band of `depths_m` (finite, > 0), see `depth_band_options`; the whole
+/// range when the band is off or there is no depth.
+[[nodiscard]] inline depth_band robust_depth_band(std::vector<float> depths_m, const depth_band_options& opt) {
+  if (!opt.enabled || depths_m.empty()) return {};
+  const auto mid = depths_m.begin() + static_cast<std::ptrdiff_t>(depths_m.size() / 2);
+  std::nth_element(depths_m.begin(), mid, depths_m.end());
+  const float median = *mid;
+  for (float& d : depths_m) d = std::abs(d - median);
+  std::nth_element(depths_m.begin(), mid, depths_m.end());
+  const double mad = *mid;
+  const float half = static_cast<float>(
+      std::clamp(opt.mad_scale * 1.4826 * mad, static_cast<double>(opt.min_half_width_m), static_cast<double>(opt.max_half_width_m)));
+  return {median - half, median + half};
+}
+
+/// @brief An object's mask cloud within its depth band.
+struct banded_cloud {
+  point_cloud cloud_world;  ///< the scene points under the mask whose depth is inside the band (world, pixel indices)
+  depth_band band;          ///< camera z, metres
+  std::size_t outliers{0};  ///< mask points outside the band
+};
+
+/// @brief The scene points under `mask`, restricted to their robust depth band (the rule of
+/// the lift stage, also used by `gvla filter-grasps --mask`).
+/// @return the cloud and band, or `core_errc::shape_mismatch` (mask vs scene / depth),
+///   `perception_errc::invalid_settings` (bad band options).
+template <class DepthT, mask_like M>
+[[nodiscard]] result<banded_cloud> banded_mask_cloud(const scene_cloud& scene, const depth_view<DepthT>& depth,
+                                                     const M& mask, const depth_band_options& opt = {}) {
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
+  if (depth.width() != scene.width() || depth.height() != scene.height())
+    return make_error(core_errc::shape_mismatch, "the depth image is not the scene cloud's");
+  auto c = scene.under(mask);
+  if (!c) return forward_error(std::move(c.error()));
+  const auto w = static_cast<std::uint32_t>(scene.width());
+  std::vector<float> z;
+  z.reserve(c->size());
+  for (const std::uint32_t p : c->pixel_index) z.push_back(depth.metres(static_cast<int>(p % w), static_cast<int>(p / w)));
+  banded_cloud out;
+  out.band = robust_depth_band(z, opt);
+  out.cloud_world.xyz.reserve(c->size());
+  out.cloud_world.pixel_index.reserve(c->size());
+  for (std::size_t k = 0; k < c->size(); ++k)
+    if (out.band.contains(z[k])) {
+      out.cloud_world.xyz.push_back(c->xyz[k]);
+      out.cloud_world.pixel_index.push_back(c->pixel_index[k]);
+    } else {
+      ++out.outliers;
+    }
+  return out;
+}
+
+/// @brief What the `lift` stage produced.
+struct lift_report {
+  std::vector<scene_object> objects;      ///< one per segment, segment order
+  std::vector<lift_drop> drops;           ///< points that could not be lifted
+  std::vector<point_cloud> clouds_world;  ///< per object: its mask's scene points within its depth band (world, with pixel indices)
+  std::vector<depth_band> bands;          ///< per object: its depth band (camera z, metres)
+  std::optional<std::size_t> target{};    ///< index of the first object with the `target` role
+
+  /// @brief The target object, or nullptr.
+  [[nodiscard]] const scene_object* target_object() const noexcept { return target ? &objects[*target] : nullptr; }
+};
+
+/// @brief Lifts `segments` (see the file doc).
+/// @param depth, cam the frame's depth and camera
+/// @param scene the frame's scene cloud (`scene_cloud::create` on the same depth and camera)
+/// @param segments the perceive stage's segments (masks of the depth's size)
+/// @param opt sampling, lookup and minimum points
+/// Example: `auto lifted = gvla::lift_stage(frame.depth, frame.cam, scene, perceived.report.segments);`
+template <class DepthT>
+[[nodiscard]] stage_result<lift_report> lift_stage(const depth_view<DepthT>& depth, const camera& cam,
+                                                   const scene_cloud& scene, std::span<const object_mask> segments,
+                                                   const lift_options& opt = {}, const depth_band_options& band = {}) {
+  stage_result<lift_report> out;
+  lift_report& r = out.report;
+  if (auto ok = band.validate(); !ok) return std::move(out.fail("settings", std::move(ok.error())));
+  r.clouds_world.reserve(segments.size());
+  r.bands.reserve(segments.size());
+  for (std::size_t i = 0; i < segments.size(); ++i) {
+    const object_mask& s = segments[i];
+    if (auto ok = check_segment(s, depth.pixels()); !ok) {
+      error e = ok.error();
+      e.index = i;
+      return std::move(out.fail("lift", std::move(e)));
+    }
+    auto bc = banded_mask_cloud(scene, depth, s.mask_view(), band);
+    if (!bc) {
+      bc.error().index = i;
+      return std::move(out.fail("cloud", std::move(bc.error())));
+    }
+    const depth_band b = bc->band;
+    point_cloud kept = std::move(bc->cloud_world);
+    lift_options o = opt;
+    o.sampling.min_depth = std::max(o.sampling.min_depth, b.lo);
+    o.sampling.max_depth = std::min(o.sampling.max_depth, b.hi);
+    o.lookup.min_depth = std::max(o.lookup.min_depth, b.lo);
+    o.lookup.max_depth = std::min(o.lookup.max_depth, b.hi);
+    auto px = sample_mask_points(depth, s.mask_view(), cam.intrinsics, o.sampling);
+    if (!px) {
+      error e = px.error();
+      e.index = i;
+      if (e.code == core_errc::too_few_points) e.code = make_error_code(perception_errc::too_few_points);
+      return std::move(out.fail("lift", std::move(e)));
+    }
+    std::vector<Eigen::Vector2d> uv;
+    uv.reserve(px->size());
+    for (const pixel& p : *px) uv.emplace_back(p.x, p.y);
+    auto obj = lift_pixels(depth, cam, s.label, s.role, s.score, uv, o, r.drops, i);
+    if (!obj) return std::move(out.fail("lift", std::move(obj.error())));
+    if (!kept.empty()) {
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      for (const auto& p : kept.xyz) sum += p.cast<double>();
+      obj->cloud_centre_world = sum / static_cast<double>(kept.size());
+    }
+    r.objects.push_back(std::move(*obj));
+    r.clouds_world.push_back(std::move(kept));
+    r.bands.push_back(b);
+  }
+  for (std::size_t i = 0; i < r.objects.size(); ++i)
+    if (r.objects[i].role == object_role::target) {
+      r.target = i;
+      return out;
+    }
+  return std::move(out.fail("target", make_error(perception_errc::no_target, "no segmented object has the target role")));
+}
+
+}  // namespace gvla

@@ -1,0 +1,88 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "gvla/geometry/scene_cloud.hpp"
+
+#include "gvla/sim/synthetic_scene.hpp"
+
+#include <doctest/doctest.h>
+
+#include <limits>
+
+using namespace gvla;
+
+TEST_CASE("scene_cloud: strided views equal the strided back-projection exactly") {
+  const auto s = sim::render(sim::scene_config::tabletop(160, 120, 5));
+  for (const auto* name : {"f32", "u16"}) {
+    CAPTURE(name);
+    const bool u16 = std::string_view(name) == "u16";
+    auto scene = u16 ? scene_cloud::create(s.depth_view_mm(), s.cam) : scene_cloud::create(s.depth_view_m(), s.cam);
+    REQUIRE(scene.has_value());
+    CHECK(scene->width() == 160);
+    CHECK(scene->height() == 120);
+    for (int stride : {1, 2, 3, 7}) {
+      CAPTURE(stride);
+      backproject_options o{.min_depth = 0.05f, .max_depth = 5.0f, .stride = stride, .roi = {}, .frame = cloud_frame::world};
+      const auto ref = u16 ? backproject(s.depth_view_mm(), s.cam, o) : backproject(s.depth_view_m(), s.cam, o);
+      REQUIRE(ref.has_value());
+      const auto got = scene->strided(stride);
+      REQUIRE(got.size() == ref->size());
+      bool same = true;
+      for (std::size_t i = 0; i < got.size(); ++i) same = same && got[i] == ref->xyz[i];
+      CHECK(same);
+    }
+  }
+}
+
+TEST_CASE("scene_cloud: points under a mask equal the masked back-projection exactly") {
+  const auto s = sim::render(sim::scene_config::tabletop(200, 150, 9));
+  auto scene = scene_cloud::create(s.depth_view_m(), s.cam);
+  REQUIRE(scene.has_value());
+  for (std::uint8_t label = 0; label <= 4; ++label) {
+    CAPTURE(int(label));
+    const label_mask<std::uint8_t> m{s.labels.view(), label};
+    backproject_options o{.min_depth = 0.05f, .max_depth = 5.0f, .stride = 1, .roi = {}, .frame = cloud_frame::world};
+    const auto ref = backproject(s.depth_view_m(), m, s.cam, o);
+    REQUIRE(ref.has_value());
+    const auto got = scene->under(m);
+    REQUIRE(got.has_value());
+    REQUIRE(got->size() == ref->size());
+    CHECK(got->xyz == ref->xyz);
+    CHECK(got->pixel_index == ref->pixel_index);
+  }
+}
+
+TEST_CASE("scene_cloud: bad input") {
+  const auto s = sim::render(sim::scene_config::tabletop(64, 48, 1));
+  SUBCASE("a mask of another size") {
+    auto scene = scene_cloud::create(s.depth_view_m(), s.cam);
+    REQUIRE(scene.has_value());
+    const image<std::uint8_t> m(32, 48, 1);
+    const auto r = scene->under(binary_mask{m.view()});
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == core_errc::shape_mismatch);
+  }
+  SUBCASE("a bad depth range names the field") {
+    for (const auto& range : {scene_depth_range{-1.0f, 5.0f}, scene_depth_range{1.0f, 0.5f},
+                              scene_depth_range{std::numeric_limits<float>::quiet_NaN(), 5.0f},
+                              scene_depth_range{0.1f, std::numeric_limits<float>::quiet_NaN()}}) {
+      const auto r = scene_cloud::create(s.depth_view_m(), s.cam, range);
+      REQUIRE_FALSE(r.has_value());
+      CHECK(r.error().message.find("scene_depth_range::") != std::string::npos);
+    }
+  }
+  SUBCASE("depth and intrinsics disagree") {
+    camera cam = s.cam;
+    cam.intrinsics.width = 32;
+    const auto r = scene_cloud::create(s.depth_view_m(), cam);
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == core_errc::shape_mismatch);
+  }
+  SUBCASE("all-invalid depth gives an empty scene, not an error") {
+    const image<float> zero(64, 48, 0.0f);
+    const auto r = scene_cloud::create(depth_view<float>(zero.view()), s.cam);
+    REQUIRE(r.has_value());
+    CHECK(r->empty());
+    CHECK(r->strided(2).empty());
+    const image<std::uint8_t> m(64, 48, 1);
+    CHECK(r->under(binary_mask{m.view()})->empty());
+  }
+}

@@ -1,0 +1,151 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "gvla/perception/lift_stage.hpp"
+
+#include "gvla/sim/synthetic_scene.hpp"
+
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+namespace {
+
+/// Segments from the synthetic scene's labels: object i (label i + 1), roles as given.
+std::vector<gvla::object_mask> label_segments(const gvla::sim::scene& s, std::vector<gvla::object_role> roles) {
+  std::vector<gvla::object_mask> out;
+  for (std::size_t i = 0; i < roles.size(); ++i) {
+    gvla::object_mask m;
+    m.label = s.config.objects[i].label;
+    m.role = roles[i];
+    m.mask = gvla::image<std::uint8_t>(s.labels.width(), s.labels.height(), 0);
+    for (int y = 0; y < s.labels.height(); ++y)
+      for (int x = 0; x < s.labels.width(); ++x) m.mask(x, y) = s.labels(x, y) == i + 1 ? 255 : 0;
+    out.push_back(std::move(m));
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("lift_stage: objects in segment order, each with its mask's scene points, and the target") {
+  const auto s = gvla::sim::render(gvla::sim::scene_config::tabletop(256, 192, 11));
+  const auto scene = gvla::scene_cloud::create(s.depth_view_m(), s.cam).value();
+  const auto segs = label_segments(s, {gvla::object_role::other, gvla::object_role::target});
+  const auto l = gvla::lift_stage(s.depth_view_m(), s.cam, scene, segs);
+  INFO((l.failure ? l.failure->what() : std::string()));
+  REQUIRE(l.ok());
+  REQUIRE(l.report.objects.size() == 2);
+  REQUIRE(l.report.clouds_world.size() == 2);
+  CHECK(l.report.objects[0].label == segs[0].label);
+  CHECK(l.report.target == std::optional<std::size_t>(1));
+  CHECK(l.report.target_object() == &l.report.objects[1]);
+  for (std::size_t i = 0; i < 2; ++i) {
+    const gvla::label_mask<std::uint8_t> m{s.labels.view(), static_cast<std::uint8_t>(i + 1)};
+    const auto ref = gvla::backproject(s.depth_view_m(), m, s.cam,
+                                       {.min_depth = 0.05f, .max_depth = 5.0f, .stride = 1, .roi = {}, .frame = gvla::cloud_frame::world});
+    REQUIRE(ref.has_value());
+    // The cloud is the masked back-projection's points inside the object's depth band.
+    std::vector<Eigen::Vector3f> banded;
+    for (std::size_t k = 0; k < ref->size(); ++k) {
+      const int p = static_cast<int>(ref->pixel_index[k]);
+      if (l.report.bands[i].contains(s.depth(p % 256, p / 256))) banded.push_back(ref->xyz[k]);
+    }
+    CHECK(l.report.clouds_world[i].xyz == banded);
+    CHECK(banded.size() + 10 >= ref->size());  // a clean synthetic mask loses (almost) nothing
+    // Every lifted point lies on the object's surface (the synthetic truth), within the noise.
+    for (const auto& p : l.report.objects[i].points_world) CHECK(s.distance_to_object(i, p) < 0.01);
+  }
+}
+
+TEST_CASE("lift_stage: failures name their step") {
+  const auto s = gvla::sim::render(gvla::sim::scene_config::tabletop(128, 96, 2));
+  const auto scene = gvla::scene_cloud::create(s.depth_view_m(), s.cam).value();
+  SUBCASE("no target") {
+    const auto segs = label_segments(s, {gvla::object_role::other});
+    const auto l = gvla::lift_stage(s.depth_view_m(), s.cam, scene, segs);
+    REQUIRE_FALSE(l.ok());
+    CHECK(l.failure->step == "target");
+    CHECK(l.failure->error.code == gvla::perception_errc::no_target);
+    CHECK(l.report.objects.size() == 1);  // kept
+  }
+  SUBCASE("an empty mask") {
+    auto segs = label_segments(s, {gvla::object_role::target});
+    segs[0].mask = gvla::image<std::uint8_t>(128, 96, 0);
+    const auto l = gvla::lift_stage(s.depth_view_m(), s.cam, scene, segs);
+    REQUIRE_FALSE(l.ok());
+    CHECK(l.failure->step == "lift");
+    CHECK(l.failure->error.index == 0u);
+  }
+  SUBCASE("a mask of another size") {
+    auto segs = label_segments(s, {gvla::object_role::target});
+    segs[0].mask = gvla::image<std::uint8_t>(64, 96, 255);
+    const auto l = gvla::lift_stage(s.depth_view_m(), s.cam, scene, segs);
+    REQUIRE_FALSE(l.ok());
+    CHECK(l.failure->error.code == gvla::core_errc::shape_mismatch);
+  }
+}
+
+TEST_CASE("lift_stage: flying pixels at the mask's border do not reach the points or the centre") {
+  const auto s = gvla::sim::render(gvla::sim::scene_config::tabletop(320, 240, 4));
+  auto segs = label_segments(s, {gvla::object_role::target});
+  const gvla::image<std::uint8_t>& m = segs[0].mask;
+  const int W = m.width(), H = m.height();
+  // Every other border pixel of the block's mask reads 30 cm too far (mixed depth at an edge).
+  gvla::image<float> depth = s.depth;
+  std::size_t corrupted = 0, border = 0;
+  for (int y = 1; y + 1 < H; ++y)
+    for (int x = 1; x + 1 < W; ++x) {
+      if (!m(x, y)) continue;
+      const bool edge = !m(x - 1, y) || !m(x + 1, y) || !m(x, y - 1) || !m(x, y + 1);
+      if (edge && depth(x, y) > 0.0f && (border++ % 2) == 0) {
+        depth(x, y) += 0.30f;
+        ++corrupted;
+      }
+    }
+  REQUIRE(corrupted > 20);
+  const gvla::depth_view<float> dv(depth.view());
+  const auto scene = gvla::scene_cloud::create(dv, s.cam).value();
+  // The truth: the centroid of the mask's valid points in the clean depth.
+  const auto clean = gvla::backproject(s.depth_view_m(), gvla::binary_mask{m.view()}, s.cam,
+                                       {.min_depth = 0.05f, .max_depth = 5.0f, .stride = 1, .roi = {}, .frame = gvla::cloud_frame::world});
+  REQUIRE(clean.has_value());
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (const auto& p : clean->xyz) c += p.cast<double>();
+  c /= static_cast<double>(clean->size());
+
+  gvla::lift_options opt;
+  opt.sampling.prefer_interior = false;  // the sampler may pick border pixels: the band must keep them out
+  const auto l = gvla::lift_stage(dv, s.cam, scene, segs, opt);
+  INFO((l.failure ? l.failure->what() : std::string()));
+  REQUIRE(l.ok());
+  const auto& o = l.report.objects[0];
+  for (const auto& p : o.points_world) CHECK(s.distance_to_object(0, p) < 0.01);
+  REQUIRE(o.cloud_centre_world.has_value());
+  CHECK((o.centre_world() - c).norm() < 0.005);
+  CHECK(l.report.clouds_world[0].size() + corrupted <= clean->size() + 1);
+
+  // Without the band, the flying pixels pull the centre away.
+  const auto off = gvla::lift_stage(dv, s.cam, scene, segs, opt, {.enabled = false});
+  REQUIRE(off.ok());
+  CHECK((off.report.objects[0].centre_world() - c).norm() > 0.005);
+}
+
+TEST_CASE("depth_band_options: every field is validated") {
+  CHECK(gvla::depth_band_options{}.validate().has_value());
+  for (const auto& bad : {gvla::depth_band_options{true, 0.0}, gvla::depth_band_options{true, 4.0, 0.0f},
+                          gvla::depth_band_options{true, 4.0, 0.05f, 0.01f},
+                          gvla::depth_band_options{true, std::nan(""), 0.02f, 0.25f}}) {
+    const auto r = bad.validate();
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == gvla::perception_errc::invalid_settings);
+    CHECK(r.error().message.find("depth_band_options::") != std::string::npos);
+  }
+  const auto s = gvla::sim::render(gvla::sim::scene_config::tabletop(64, 48, 1));
+  const auto scene = gvla::scene_cloud::create(s.depth_view_m(), s.cam).value();
+  const auto l = gvla::lift_stage(s.depth_view_m(), s.cam, scene, label_segments(s, {gvla::object_role::target}), {},
+                                  gvla::depth_band_options{true, -1.0});
+  REQUIRE_FALSE(l.ok());
+  CHECK(l.failure->step == "settings");
+}
