@@ -25,6 +25,7 @@
 
 #include "gvla/core/camera.hpp"
 #include "gvla/core/cloud.hpp"
+#include "gvla/core/cpu_features.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/core/result.hpp"
 
@@ -45,18 +46,6 @@
 #include <type_traits>
 #include <vector>
 
-#if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__)
-#define GVLA_DETAIL_X86_DISPATCH 1
-#include <immintrin.h>
-#else
-#define GVLA_DETAIL_X86_DISPATCH 0
-#endif
-// The AVX-512 dense kernel needs GCC's optimize("fp-contract=off") (AVX-512 targets bring FMA).
-#if GVLA_DETAIL_X86_DISPATCH && !defined(__clang__)
-#define GVLA_DETAIL_AVX512 1
-#else
-#define GVLA_DETAIL_AVX512 0
-#endif
 
 namespace gvla {
 
@@ -600,9 +589,6 @@ template <class DepthT, bool World, bool WithPixel>
                                                                       std::uint32_t* pix, std::size_t cap) noexcept {
   return lift_dense_body<DepthT, World, WithPixel, true>(p, img, out, pix, cap);
 }
-
-/// @brief True when the running CPU has AVX2 (read-only CPU feature query).
-[[nodiscard]] inline bool cpu_has_avx2() noexcept { return __builtin_cpu_supports("avx2"); }
 #endif
 
 #if GVLA_DETAIL_AVX512
@@ -610,12 +596,6 @@ template <class DepthT, bool World, bool WithPixel>
 [[nodiscard, gnu::target(GVLA_DETAIL_AVX512_TARGET), gnu::optimize("fp-contract=off")]] inline lift_outcome
 lift_dense_avx512(const lift_plan& p, const image_view<DepthT>& img, float* out, std::uint32_t* pix, std::size_t cap) noexcept {
   return lift_dense_body<DepthT, World, WithPixel, true, true>(p, img, out, pix, cap);
-}
-
-/// @brief True when the running CPU has AVX-512 F, BW, DQ and VL (read-only CPU feature query).
-[[nodiscard]] inline bool cpu_has_avx512() noexcept {
-  return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
-         __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512vl");
 }
 #endif
 

@@ -26,6 +26,7 @@
 /// @endcode
 
 #include "gvla/core/cloud.hpp"
+#include "gvla/core/cpu_features.hpp"
 #include "gvla/core/result.hpp"
 
 #include <Eigen/Core>
@@ -48,8 +49,7 @@
 #include <utility>
 #include <vector>
 
-#if (defined(__x86_64__) || defined(__i386__)) && (defined(__GNUC__) || defined(__clang__))
-#include <immintrin.h>
+#if GVLA_DETAIL_X86_QUERIES
 #define GVLA_CROP_HAS_AVX2_PATH 1
 #elif defined(__SSE2__)
 #include <emmintrin.h>
@@ -214,9 +214,8 @@ __attribute__((target("avx2,bmi2,popcnt"))) std::size_t crop_packed_avx2(const f
 /// (not on AMD family 17h, Zen 1/2, whose `pext` is microcoded and slow).
 [[nodiscard]] inline int crop_cpu_path() noexcept {
   // Both AVX2 variants are compiled for avx2 + bmi2 + popcnt, so all three are required.
-  if (!(__builtin_cpu_supports("avx2") && __builtin_cpu_supports("bmi2") && __builtin_cpu_supports("popcnt")))
-    return 0;
-  return __builtin_cpu_is("amdfam17h") ? 1 : 2;
+  if (!cpu_has_avx2_bmi2()) return 0;
+  return cpu_is_amd_family_17h() ? 1 : 2;
 }
 #endif
 

@@ -9,8 +9,8 @@
 /// index**. Deterministic; a pure function (thread-safe on shared inputs).
 
 #include "gvla/core/cloud.hpp"
+#include "gvla/core/cpu_features.hpp"
 #include "gvla/core/result.hpp"
-#include "gvla/geometry/backproject.hpp"  // detail::cpu_has_avx2, <immintrin.h>
 
 #include <Eigen/Core>
 

@@ -17,6 +17,7 @@
 /// Threading: pure functions; concurrent calls are safe (outputs must not be shared).
 
 #include "gvla/core/camera.hpp"
+#include "gvla/core/cpu_features.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/geometry/backproject.hpp"

@@ -1,0 +1,58 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+/// @file
+/// @brief Run-time CPU feature queries for the kernels that compile several versions of a
+/// loop (baseline, AVX2, AVX-512) and pick the widest the running CPU has.
+///
+/// `GVLA_DETAIL_X86_DISPATCH` is 1 on x86-64 with GCC or Clang (the multi-version kernels
+/// exist), 0 elsewhere (only the baseline loops exist). The queries below are declared on
+/// x86 (32 or 64 bit) with GCC or Clang, where `<immintrin.h>` is included. `GVLA_DETAIL_AVX512` is 1 when the AVX-512
+/// versions are compiled too (GCC only: they need `optimize("fp-contract=off")` so that
+/// their results equal the baseline's bit for bit).
+///
+/// The queries read the CPU's feature bits (`__builtin_cpu_supports`): cheap, pure and
+/// thread-safe. They are internal (`gvla::detail`); kernels of any area may use them.
+
+#if (defined(__GNUC__) || defined(__clang__)) && (defined(__x86_64__) || defined(__i386__))
+#define GVLA_DETAIL_X86_QUERIES 1
+#include <immintrin.h>
+#else
+#define GVLA_DETAIL_X86_QUERIES 0
+#endif
+#if GVLA_DETAIL_X86_QUERIES && defined(__x86_64__)
+#define GVLA_DETAIL_X86_DISPATCH 1
+#else
+#define GVLA_DETAIL_X86_DISPATCH 0
+#endif
+// The AVX-512 dense kernels need GCC's optimize("fp-contract=off") (AVX-512 targets bring FMA).
+#if GVLA_DETAIL_X86_DISPATCH && !defined(__clang__)
+#define GVLA_DETAIL_AVX512 1
+#else
+#define GVLA_DETAIL_AVX512 0
+#endif
+
+namespace gvla::detail {
+
+#if GVLA_DETAIL_X86_QUERIES
+/// @brief True when the running CPU has AVX2 (read-only CPU feature query).
+[[nodiscard]] inline bool cpu_has_avx2() noexcept { return __builtin_cpu_supports("avx2"); }
+
+/// @brief True when the running CPU has AVX2, BMI2 and POPCNT (what the crop kernels need).
+[[nodiscard]] inline bool cpu_has_avx2_bmi2() noexcept {
+  return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("bmi2") && __builtin_cpu_supports("popcnt");
+}
+
+/// @brief True on AMD family 17h (Zen 1 / 2), whose BMI2 `pext` is microcoded and slow.
+[[nodiscard]] inline bool cpu_is_amd_family_17h() noexcept { return __builtin_cpu_is("amdfam17h"); }
+#endif
+
+#if GVLA_DETAIL_AVX512
+/// @brief True when the running CPU has AVX-512 F, BW, DQ and VL (read-only CPU feature query).
+[[nodiscard]] inline bool cpu_has_avx512() noexcept {
+  return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+         __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512vl");
+}
+#endif
+
+}  // namespace gvla::detail
