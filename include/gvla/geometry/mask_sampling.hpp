@@ -23,7 +23,7 @@
 #include "gvla/core/camera.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/core/result.hpp"
-#include "gvla/geometry/backproject.hpp"
+#include "gvla/geometry/detail/depth_validity.hpp"
 #include "gvla/geometry/fps.hpp"
 
 #include <Eigen/Core>

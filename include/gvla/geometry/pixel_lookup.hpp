@@ -20,7 +20,7 @@
 #include "gvla/core/cpu_features.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/core/result.hpp"
-#include "gvla/geometry/backproject.hpp"
+#include "gvla/geometry/detail/depth_validity.hpp"
 
 #include <Eigen/Core>
 
