@@ -39,6 +39,7 @@
 #include "gvla/core/camera.hpp"
 #include "gvla/core/cloud.hpp"
 #include "gvla/core/image.hpp"
+#include "gvla/grasp/concepts.hpp"
 #include "gvla/grasp/grasp.hpp"
 #include "gvla/grasp/gripper.hpp"
 #include "gvla/grasp/occlusion.hpp"
@@ -140,23 +141,6 @@ struct filter_result {
   std::size_t non_finite_scene_points{0};      ///< skipped scene points (NaN / inf)
   std::size_t non_finite_object_points{0};     ///< skipped object points (NaN / inf)
 };
-
-/// @brief An extra per-candidate collision check (the hook for FCL obstacle checks).
-///
-/// Requirements, for `const F& f` and a canonical `const grasp_candidate& c`:
-///  1. `f(c)` is convertible to `bool`: `true` means "collides" (rejected as `obstacle`).
-///  2. It is called only for candidates that passed every other rule, once each.
-///  3. It must not throw for valid candidates.
-template <class F>
-concept grasp_obstacle_check = requires(const F& f, const grasp_candidate& c) {
-  { f(c) } -> std::convertible_to<bool>;
-};
-
-/// @brief The null obstacle check: nothing is an obstacle.
-struct no_obstacle_check {
-  [[nodiscard]] constexpr bool operator()(const grasp_candidate&) const noexcept { return false; }
-};
-static_assert(grasp_obstacle_check<no_obstacle_check>, "no_obstacle_check must model grasp_obstacle_check");
 
 /// @brief A uniform grid over a cloud's finite points (points copied and bucketed by cell,
 /// z fastest, so a column of cells is one contiguous run of points).

@@ -2,8 +2,10 @@
 #pragma once
 
 /// @file
-/// @brief The `grasp_proposer` concept (M2T2, GraspNet, Contact-GraspNet, or the
-/// reference antipodal proposer) and `grasp_query`, what a proposer is given.
+/// @brief The grasp area's plug-in concepts: `grasp_proposer` (M2T2, GraspNet,
+/// Contact-GraspNet, or the reference antipodal proposer) with `grasp_query`, what a
+/// proposer is given; and `grasp_obstacle_check`, the collision filter's extra
+/// per-candidate check (e.g. FCL boxes against known obstacles), with its null model.
 
 #include "gvla/core/camera.hpp"
 #include "gvla/core/image.hpp"
@@ -67,5 +69,22 @@ concept grasp_proposer = requires(const P& p, const grasp_query& q) {
   { p.propose(q) } -> std::convertible_to<result<std::vector<grasp_candidate>>>;
   typename std::integral_constant<grasp_convention, P::convention>;  // a constant expression
 };
+
+/// @brief An extra per-candidate collision check (the hook for FCL obstacle checks).
+///
+/// Requirements, for `const F& f` and a canonical `const grasp_candidate& c`:
+///  1. `f(c)` is convertible to `bool`: `true` means "collides" (rejected as `obstacle`).
+///  2. It is called only for candidates that passed every other rule, once each.
+///  3. It must not throw for valid candidates.
+template <class F>
+concept grasp_obstacle_check = requires(const F& f, const grasp_candidate& c) {
+  { f(c) } -> std::convertible_to<bool>;
+};
+
+/// @brief The null obstacle check: nothing is an obstacle.
+struct no_obstacle_check {
+  [[nodiscard]] constexpr bool operator()(const grasp_candidate&) const noexcept { return false; }
+};
+static_assert(grasp_obstacle_check<no_obstacle_check>, "no_obstacle_check must model grasp_obstacle_check");
 
 }  // namespace gvla
