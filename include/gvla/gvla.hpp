@@ -23,6 +23,7 @@
 #include "gvla/geometry/kdtree.hpp"
 #include "gvla/geometry/mask_sampling.hpp"
 #include "gvla/geometry/pixel_lookup.hpp"
+#include "gvla/geometry/point_grid.hpp"
 #include "gvla/grasp/antipodal.hpp"
 #include "gvla/grasp/collision_filter.hpp"
 #include "gvla/grasp/concepts.hpp"

@@ -1,0 +1,209 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+/// @file
+/// @brief `point_grid`, a uniform grid over a cloud's finite points: a spatial index for
+/// "every point that may lie in this oriented box" queries (the grasp collision filter's
+/// scene and object clouds, or any box query over a static cloud).
+///
+/// The grid copies the points, bucketed by cell with z fastest, so a column of cells is one
+/// contiguous run of points. A query visits a **superset** of the points in the box: a
+/// conservative cell test (with a margin that dwarfs rounding) only skips cells that
+/// cannot touch the box; the caller decides membership exactly. Non-finite points are left
+/// out at build and counted.
+
+#include "gvla/core/cloud.hpp"
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <span>
+#include <vector>
+
+namespace gvla {
+
+/// @brief A uniform grid over a cloud's finite points (points copied and bucketed by cell,
+/// z fastest, so a column of cells is one contiguous run of points).
+///
+/// Owns its copy of the points. Immutable after `build`; queries are thread-safe.
+class point_grid {
+ public:
+  point_grid() = default;
+
+  /// @brief Buckets the finite points of `cloud` into cells of edge `cell_m` metres. The
+  /// cell is enlarged when the grid would exceed `8 * points + 4096` cells (far outliers).
+  /// @pre `cell_m > 0` and finite.
+  template <point_cloud_like C>
+  [[nodiscard]] static point_grid build(const C& cloud, double cell_m) {
+    return build(cloud, cell_m, Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-std::numeric_limits<double>::infinity()),
+                                                    Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity())));
+  }
+
+  /// @brief As above, keeping only the finite points inside the closed box `keep_world`
+  /// (e.g. the union of the boxes that will be queried): points outside can never be
+  /// visited by a query inside it. `skipped()` counts the non-finite points only;
+  /// `clipped()` the finite points outside `keep_world`.
+  template <point_cloud_like C>
+  [[nodiscard]] static point_grid build(const C& cloud, double cell_m, const Eigen::AlignedBox3d& keep_world) {
+    point_grid g;
+    const std::size_t n = traits::size(cloud);
+    Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+    Eigen::Vector3d hi = -lo;
+    std::size_t finite = 0, kept = 0;
+    auto keep = [&](const Eigen::Vector3f& p) {
+      const Eigen::Vector3d q = p.cast<double>();
+      return (q.array() >= keep_world.min().array()).all() && (q.array() <= keep_world.max().array()).all();
+    };
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3f p = traits::point(cloud, i);
+      if (!p.allFinite()) continue;
+      ++finite;
+      if (!keep(p)) continue;
+      ++kept;
+      lo = lo.cwiseMin(p.cast<double>());
+      hi = hi.cwiseMax(p.cast<double>());
+    }
+    g.skipped_ = n - finite;
+    g.clipped_ = finite - kept;
+    if (kept == 0) return g;
+    finite = kept;
+    const double max_cells = 8.0 * static_cast<double>(finite) + 4096.0;
+    double s = cell_m;
+    const Eigen::Vector3d ext = hi - lo;
+    auto cells_for = [&](double c) {
+      return (std::floor(ext.x() / c) + 1.0) * (std::floor(ext.y() / c) + 1.0) * (std::floor(ext.z() / c) + 1.0);
+    };
+    while (cells_for(s) > max_cells) s *= 1.25;
+    g.cell_ = s;
+    g.inv_ = 1.0 / s;
+    g.origin_ = lo;
+    g.nx_ = static_cast<int>(std::floor(ext.x() * g.inv_)) + 1;
+    g.ny_ = static_cast<int>(std::floor(ext.y() * g.inv_)) + 1;
+    g.nz_ = static_cast<int>(std::floor(ext.z() * g.inv_)) + 1;
+    const std::size_t ncell = static_cast<std::size_t>(g.nx_) * static_cast<std::size_t>(g.ny_) *
+                              static_cast<std::size_t>(g.nz_);
+    std::vector<std::uint32_t> cell_of(finite);
+    g.start_.assign(ncell + 1, 0);
+    std::size_t k = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3f p = traits::point(cloud, i);
+      if (!p.allFinite() || !keep(p)) continue;
+      const std::uint32_t c = static_cast<std::uint32_t>(g.cell_index(p.cast<double>()));
+      cell_of[k++] = c;
+      ++g.start_[c + 1];
+    }
+    for (std::size_t c = 0; c < ncell; ++c) g.start_[c + 1] += g.start_[c];
+    g.points_.resize(finite);
+    std::vector<std::uint32_t> fill(g.start_.begin(), g.start_.end() - 1);
+    k = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3f p = traits::point(cloud, i);
+      if (!p.allFinite() || !keep(p)) continue;
+      g.points_[fill[cell_of[k++]]++] = p;
+    }
+    return g;
+  }
+
+  [[nodiscard]] std::size_t size() const noexcept { return points_.size(); }
+  [[nodiscard]] bool empty() const noexcept { return points_.empty(); }
+  /// @brief Number of non-finite points left out at build.
+  [[nodiscard]] std::size_t skipped() const noexcept { return skipped_; }
+  /// @brief Number of finite points left out because they were outside the keep box.
+  [[nodiscard]] std::size_t clipped() const noexcept { return clipped_; }
+  /// @brief The cell edge actually used, metres.
+  [[nodiscard]] double cell_m() const noexcept { return cell_; }
+  /// @brief The stored points, bucketed by cell.
+  [[nodiscard]] std::span<const Eigen::Vector3f> points() const noexcept { return points_; }
+
+  /// @brief Calls `fn(p)` for every stored point that may lie in the closed oriented box
+  /// `{p : |R_world_box.col(i) . (p - centre_world)| <= half_m(i)}`, and for no point of
+  /// a cell that cannot touch it (a superset of the box's points; the caller tests
+  /// exactly). `fn` returns `true` to stop early.
+  /// @return `true` when `fn` stopped the visit.
+  /// @pre `R_world_box` orthonormal, `half_m >= 0`, all finite.
+  template <class F>
+  bool visit_box(const Eigen::Matrix3d& R_world_box, const Eigen::Vector3d& centre_world,
+                 const Eigen::Vector3d& half_m, F&& fn) const {
+    if (points_.empty()) return false;
+    const double hs = 0.5 * cell_;
+    // Slab half widths grown by the cell's support along each box axis, plus a margin that
+    // dwarfs the rounding of the cell assignment and of this test.
+    Eigen::Vector3d H;
+    for (int i = 0; i < 3; ++i) H[i] = half_m[i] + hs * R_world_box.col(i).lpNorm<1>() + 1e-9 + 1e-9 * cell_;
+    const Eigen::Vector3d ext = R_world_box.cwiseAbs() * H;  // world AABB half extents of the grown box
+    // Cell indices are clamped in double before the conversion (a far-away box is no UB).
+    auto to_index = [](double f, int hi) { return static_cast<int>(std::clamp(f, -1.0, static_cast<double>(hi))); };
+    auto cell_lo = [&](int a, double v) { return std::max(0, to_index(std::floor((v - origin_[a]) * inv_), 1 << 30)); };
+    auto cell_hi = [&](int a, double v, int n) { return to_index(std::floor((v - origin_[a]) * inv_), n - 1); };
+    const int x0 = cell_lo(0, centre_world.x() - ext.x()), x1 = cell_hi(0, centre_world.x() + ext.x(), nx_);
+    const int y0 = cell_lo(1, centre_world.y() - ext.y()), y1 = cell_hi(1, centre_world.y() + ext.y(), ny_);
+    if (x0 > x1 || y0 > y1) return false;
+    const double z_all_lo = -ext.z(), z_all_hi = ext.z();
+    // Per box axis i, the cell centres m of a column satisfy |a_i . (m - c)| <= H_i for
+    // m_z - c_z in [px_i dx + py_i dy - hz_i, px_i dx + py_i dy + hz_i] (a_iz != 0), or
+    // |a_ix dx + a_iy dy| <= H_i (a_iz ~ 0, a test on the column only).
+    double px[3], py[3], hz[3];
+    bool vertical[3];
+    for (int i = 0; i < 3; ++i) {
+      const double az = R_world_box(2, i);
+      vertical[i] = std::abs(az) < 1e-12;
+      if (vertical[i]) continue;
+      const double r = 1.0 / az;
+      px[i] = -R_world_box(0, i) * r;
+      py[i] = -R_world_box(1, i) * r;
+      hz[i] = std::abs(H[i] * r);
+    }
+    for (int ix = x0; ix <= x1; ++ix) {
+      const double dx = origin_.x() + (ix + 0.5) * cell_ - centre_world.x();
+      for (int iy = y0; iy <= y1; ++iy) {
+        const double dy = origin_.y() + (iy + 0.5) * cell_ - centre_world.y();
+        double zlo = z_all_lo, zhi = z_all_hi;
+        bool skip = false;
+        for (int i = 0; i < 3; ++i) {
+          if (vertical[i]) {
+            if (std::abs(R_world_box(0, i) * dx + R_world_box(1, i) * dy) > H[i]) skip = true;
+            continue;
+          }
+          const double mid = px[i] * dx + py[i] * dy;
+          zlo = std::max(zlo, mid - hz[i]);
+          zhi = std::min(zhi, mid + hz[i]);
+        }
+        if (skip || zlo > zhi) continue;
+        const int z0 = std::max(0, to_index(std::ceil((centre_world.z() + zlo - origin_.z()) * inv_ - 0.5), 1 << 30));
+        const int z1 = to_index(std::floor((centre_world.z() + zhi - origin_.z()) * inv_ - 0.5), nz_ - 1);
+        if (z0 > z1) continue;
+        const std::size_t base = (static_cast<std::size_t>(ix) * static_cast<std::size_t>(ny_) +
+                                  static_cast<std::size_t>(iy)) * static_cast<std::size_t>(nz_);
+        const std::uint32_t b = start_[base + static_cast<std::size_t>(z0)];
+        const std::uint32_t e = start_[base + static_cast<std::size_t>(z1) + 1];
+        for (std::uint32_t j = b; j < e; ++j)
+          if (fn(points_[j])) return true;
+      }
+    }
+    return false;
+  }
+
+ private:
+  [[nodiscard]] std::size_t cell_index(const Eigen::Vector3d& p) const noexcept {
+    auto idx = [&](int a, int n) {
+      const double f = std::floor((p[a] - origin_[a]) * inv_);
+      return static_cast<std::size_t>(std::clamp(f, 0.0, static_cast<double>(n - 1)));
+    };
+    return (idx(0, nx_) * static_cast<std::size_t>(ny_) + idx(1, ny_)) * static_cast<std::size_t>(nz_) + idx(2, nz_);
+  }
+
+  Eigen::Vector3d origin_{Eigen::Vector3d::Zero()};
+  double cell_{1.0}, inv_{1.0};
+  int nx_{0}, ny_{0}, nz_{0};
+  std::vector<std::uint32_t> start_;
+  std::vector<Eigen::Vector3f> points_;
+  std::size_t skipped_{0};
+  std::size_t clipped_{0};
+};
+
+}  // namespace gvla
