@@ -20,23 +20,35 @@
 ///   z = -L-P-C +-------------------------------+
 /// ```
 ///
-/// **Inside / outside convention** (exactly the inequalities of BENCHMARKS.md's W6 model,
-/// written in the canonical frame, where W6's `q_x - d` is our `z`, its `q_y` our `x`,
-/// its `q_z` our `y`): a point `q` (grasp frame) is
-///  - in a **finger** when `|q_y| < hf/2`, `-L < q_z < 0` and `w/2 < |q_x| < w/2 + wf`
-///    (open on every face);
-///  - in the **palm** when `|q_y| < hp/2`, `-L-P < q_z <= -L` and `|q_x| < w/2 + wf`
-///    (closed on the face towards the fingers only);
-///  - in the **corridor** when `C > 0`, `|q_y| < hc/2`, `-L-P-C < q_z <= -L-P` and
-///    `|q_x| < w/2 + wf` (closed on the face towards the palm only);
-///  - **between the fingers** (the closing region, for the empty-grasp test) when
-///    `|q_y| < hf/2`, `-L < q_z < 0` and `|q_x| < w/2`.
-/// The regions are disjoint. A point on a finger's inner face (`|q_x| = w/2`) is neither
-/// in the finger nor between the fingers.
+/// **Inside / outside rules.** A world point `p` (float) is taken to the grasp frame in
+/// double, `q = R_world_grasp^T * (p - tcp_world)`, and tested with these inequalities (the
+/// code is `detail::gripper_limits::classify` / `between_fingers`; `hp`, `hc` are the palm
+/// and corridor heights along y):
+///
+/// | part | y (height) | z (approach) | x (closing) |
+/// |---|---|---|---|
+/// | finger (either) | `\|q_y\| < hf/2` | `-L < q_z < 0` | `w/2 < \|q_x\| < w/2 + wf` |
+/// | palm | `\|q_y\| < hp/2` | `-L-P < q_z <= -L` | `\|q_x\| < w/2 + wf` |
+/// | corridor (`C > 0`) | `\|q_y\| < hc/2` | `-L-P-C < q_z <= -L-P` | `\|q_x\| < w/2 + wf` |
+/// | between the fingers | `\|q_y\| < hf/2` | `-L < q_z < 0` | `\|q_x\| < w/2` |
+///
+/// So a finger is open on every face; the palm is closed on its face towards the fingers
+/// (`q_z = -L` is palm) and open elsewhere; the corridor is closed on its face towards the
+/// palm (`q_z = -L-P` is corridor) and open elsewhere. The z ranges do not overlap, so the
+/// four regions are disjoint and a point is in at most one part. A point on a finger's
+/// inner face (`|q_x| = w/2`) is neither in the finger nor between the fingers; a point at
+/// the fingertips' plane (`q_z = 0`) is in nothing. "Between the fingers" is the closing
+/// region of the empty-grasp rule (object points there make a grasp non-empty), not a
+/// collision part.
+///
+/// The same rules in the GraspNet frame (x approach, y closing, z height, depth `d` from
+/// the TCP to the fingertips, see grasp.hpp) read with `q_z -> q_x - d`, `q_x -> q_y`,
+/// `q_y -> q_z`: e.g. a finger is `|q_z| < hf/2`, `d - L < q_x < d`, `w/2 < |q_y| < w/2 + wf`.
 ///
 /// Defaults: the Franka Panda hand's maximum opening (0.08 m) and TCP offset (0.1034 m from
-/// the hand base), and the finger / palm / corridor sizes of the GraspNet gripper model
-/// that BENCHMARKS.md's W6 uses. Every dimension is a plain public member.
+/// the hand base); fingers 0.01 (width) x 0.06 (length) x 0.02 (height), palm 0.01 thick,
+/// corridor 0.03 long (the GraspNet gripper model's sizes). Every dimension is a plain
+/// public member.
 
 #include "gvla/grasp/grasp.hpp"
 
@@ -124,7 +136,7 @@ struct gripper_limits {
 }  // namespace detail
 
 /// @brief A parametric parallel-jaw gripper (defaults: Franka Panda opening and TCP
-/// offset, GraspNet / W6 finger and palm sizes). All lengths metres, grasp frame axes as
+/// offset, GraspNet finger and palm sizes). All lengths metres, grasp frame axes as
 /// in the file doc. Plain data: thread-safe to share.
 struct parallel_jaw_gripper {
   double max_opening_m{0.08};         ///< largest opening between the finger pads (Panda: 0.08)
