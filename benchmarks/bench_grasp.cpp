@@ -6,7 +6,14 @@
 // (GVLA_BENCH_HAS_FCL) and an FCL built with octomap, FCL's octree is measured as the peer:
 // the scene as an occupancy octree (build included), each candidate's gripper boxes tested
 // against it; its disagreements with the exact answer are counted.
+//
+// W6c: the same scene with clustered candidates, as GraspNet rows: centres = random object
+// points + N(0, 0.04^2) per axis, approach directions uniform on the hemisphere pointing
+// down into the table (the gripper above the scene), a random closing axis about the
+// approach, width U(0.01, 0.08), depth U(0.02, 0.04), height 0.02 (the gripper's finger
+// height); converted with `to_canonical`. About 60 % of them collide.
 #include "gvla/grasp/collision_filter.hpp"
+#include "gvla/grasp/conventions.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
 
 #if defined(GVLA_BENCH_HAS_FCL)
@@ -84,6 +91,43 @@ const w6_data& data() {
   return d;
 }
 
+// W6c: the W6 scene and object, clustered candidates (see the file comment).
+const w6_data& data_clustered() {
+  static const w6_data d = [] {
+    w6_data out;
+    out.scene = data().scene;
+    out.object = data().object;
+    std::mt19937 rng{4242};
+    std::normal_distribution<double> jitter(0.0, 0.04), n01(0.0, 1.0);
+    std::uniform_real_distribution<double> uw(0.01, 0.08), ud(0.02, 0.04), ua(0.0, 2.0 * 3.14159265358979);
+    std::uniform_int_distribution<std::size_t> pick(0, out.object.size() - 1);
+    while (out.candidates.size() < 1000) {
+      const Eigen::Vector3d centre =
+          out.object[pick(rng)].cast<double>() + Eigen::Vector3d(jitter(rng), jitter(rng), jitter(rng));
+      Eigen::Vector3d approach(n01(rng), n01(rng), n01(rng));
+      if (approach.norm() < 1e-9) continue;
+      approach.normalize();
+      approach.z() = -std::abs(approach.z());  // uniform on the lower half of the sphere: from above
+      const Eigen::Vector3d closing = Eigen::AngleAxisd(ua(rng), approach) * approach.unitOrthogonal();
+      Eigen::Matrix3d R_gn;  // GraspNet: approach, closing, height = approach x closing
+      R_gn.col(0) = approach;
+      R_gn.col(1) = closing;
+      R_gn.col(2) = approach.cross(closing);
+      gvla::grasp_candidate g;
+      g.T_world_grasp.linear() = R_gn;
+      g.T_world_grasp.translation() = centre;
+      g.width_m = uw(rng);
+      g.depth_m = ud(rng);
+      g.score = 0.5;
+      out.candidates.push_back(gvla::to_canonical(g, gvla::grasp_convention::graspnet).value());
+    }
+    return out;
+  }();
+  return d;
+}
+
+const w6_data& data_of(bool clustered) { return clustered ? data_clustered() : data(); }
+
 gvla::parallel_jaw_gripper gripper(bool corridor) {
   gvla::parallel_jaw_gripper g;  // W6: finger width 0.01, length 0.06, palm 0.01, corridor 0.03, h 0.02
   if (!corridor) g.corridor_length_m = 0.0;
@@ -117,8 +161,9 @@ double seconds_of(auto&& fn, int reps) {
   return (cpu_now() - t0) / reps;
 }
 
+// Arg 0: corridor (0/1); arg 1 (optional): 1 = the W6c clustered candidates.
 void BM_W6_brute_force(benchmark::State& state) {
-  const w6_data& d = data();
+  const w6_data& d = data_of(state.range(1) != 0);
   const auto g = gripper(state.range(0) != 0);
   std::size_t colliding = 0;
   for (auto _ : state) {
@@ -131,9 +176,10 @@ void BM_W6_brute_force(benchmark::State& state) {
   state.counters["candidates"] = static_cast<double>(d.candidates.size());
 }
 
-// Arg 0: corridor (0/1); arg 1: grid cell in 0.1 mm units (0 = automatic).
+// Arg 0: corridor (0/1); arg 1: grid cell in 0.1 mm units (0 = automatic); arg 2: 1 = the
+// W6c clustered candidates.
 void BM_W6_grid(benchmark::State& state) {
-  const w6_data& d = data();
+  const w6_data& d = data_of(state.range(2) != 0);
   const auto g = gripper(state.range(0) != 0);
   const double cell = static_cast<double>(state.range(1)) * 1e-4;
   // Exactness: the same reason as brute force for every candidate.
@@ -217,14 +263,23 @@ void BM_W6_fcl_octree(benchmark::State& state) {
 
 }  // namespace
 
-BENCHMARK(BM_W6_brute_force)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_W6_brute_force)->Args({1, 0})->Args({0, 0})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_W6_grid)
-    ->Args({1, 0})
-    ->Args({1, 50})
-    ->Args({1, 150})
-    ->Args({1, 200})
-    ->Args({1, 300})
-    ->Args({0, 0})
+    ->Args({1, 0, 0})
+    ->Args({1, 50, 0})
+    ->Args({1, 100, 0})
+    ->Args({1, 200, 0})
+    ->Args({1, 300, 0})
+    ->Args({0, 0, 0})
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_W6_brute_force)->Name("BM_W6c_brute_force")->Args({1, 1})->Args({0, 1})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_W6_grid)
+    ->Name("BM_W6c_grid")
+    ->Args({1, 0, 1})
+    ->Args({1, 50, 1})
+    ->Args({1, 100, 1})
+    ->Args({1, 200, 1})
+    ->Args({0, 0, 1})
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_W6_grid_build)->Unit(benchmark::kMicrosecond);
 #if defined(GVLA_BENCH_FCL_OCTREE)

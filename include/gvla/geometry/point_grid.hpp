@@ -54,20 +54,24 @@ class point_grid {
     const std::size_t n = traits::size(cloud);
     Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
     Eigen::Vector3d hi = -lo;
-    std::size_t finite = 0, kept = 0;
+    std::size_t finite = 0;
     auto keep = [&](const Eigen::Vector3f& p) {
       const Eigen::Vector3d q = p.cast<double>();
       return (q.array() >= keep_world.min().array()).all() && (q.array() <= keep_world.max().array()).all();
     };
+    // One pass over the input: the kept points are copied once, the later passes read only them.
+    std::vector<Eigen::Vector3f> kept_points;
+    kept_points.reserve(n);
     for (std::size_t i = 0; i < n; ++i) {
       const Eigen::Vector3f p = traits::point(cloud, i);
       if (!p.allFinite()) continue;
       ++finite;
       if (!keep(p)) continue;
-      ++kept;
+      kept_points.push_back(p);
       lo = lo.cwiseMin(p.cast<double>());
       hi = hi.cwiseMax(p.cast<double>());
     }
+    const std::size_t kept = kept_points.size();
     g.skipped_ = n - finite;
     g.clipped_ = finite - kept;
     if (kept == 0) return g;
@@ -89,23 +93,15 @@ class point_grid {
                               static_cast<std::size_t>(g.nz_);
     std::vector<std::uint32_t> cell_of(finite);
     g.start_.assign(ncell + 1, 0);
-    std::size_t k = 0;
-    for (std::size_t i = 0; i < n; ++i) {
-      const Eigen::Vector3f p = traits::point(cloud, i);
-      if (!p.allFinite() || !keep(p)) continue;
-      const std::uint32_t c = static_cast<std::uint32_t>(g.cell_index(p.cast<double>()));
-      cell_of[k++] = c;
+    for (std::size_t k = 0; k < finite; ++k) {
+      const std::uint32_t c = static_cast<std::uint32_t>(g.cell_index(kept_points[k].cast<double>()));
+      cell_of[k] = c;
       ++g.start_[c + 1];
     }
     for (std::size_t c = 0; c < ncell; ++c) g.start_[c + 1] += g.start_[c];
     g.points_.resize(finite);
     std::vector<std::uint32_t> fill(g.start_.begin(), g.start_.end() - 1);
-    k = 0;
-    for (std::size_t i = 0; i < n; ++i) {
-      const Eigen::Vector3f p = traits::point(cloud, i);
-      if (!p.allFinite() || !keep(p)) continue;
-      g.points_[fill[cell_of[k++]]++] = p;
-    }
+    for (std::size_t k = 0; k < finite; ++k) g.points_[fill[cell_of[k]]++] = kept_points[k];
     return g;
   }
 
@@ -133,17 +129,19 @@ class point_grid {
     const double hs = 0.5 * cell_;
     // Slab half widths grown by the cell's support along each box axis, plus a margin that
     // dwarfs the rounding of the cell assignment and of this test.
+    const double margin = 1e-9 + 1e-9 * cell_;
     Eigen::Vector3d H;
-    for (int i = 0; i < 3; ++i) H[i] = half_m[i] + hs * R_world_box.col(i).lpNorm<1>() + 1e-9 + 1e-9 * cell_;
-    const Eigen::Vector3d ext = R_world_box.cwiseAbs() * H;  // world AABB half extents of the grown box
-    // Cell indices are clamped in double before the conversion (a far-away box is no UB).
-    auto to_index = [](double f, int hi) { return static_cast<int>(std::clamp(f, -1.0, static_cast<double>(hi))); };
-    auto cell_lo = [&](int a, double v) { return std::max(0, to_index(std::floor((v - origin_[a]) * inv_), 1 << 30)); };
-    auto cell_hi = [&](int a, double v, int n) { return to_index(std::floor((v - origin_[a]) * inv_), n - 1); };
+    for (int i = 0; i < 3; ++i) H[i] = half_m[i] + hs * R_world_box.col(i).lpNorm<1>() + margin;
+    // The cells that overlap the box's world AABB (grown by the margin): the x / y ranges of
+    // the columns and the z range of every column. Then, per column, the box's own slabs.
+    const Eigen::Vector3d ext = R_world_box.cwiseAbs() * half_m + Eigen::Vector3d::Constant(margin);
+    auto cell_lo = [&](int a, double v) { return std::max(0, floor_index((v - origin_[a]) * inv_, 1 << 30)); };
+    auto cell_hi = [&](int a, double v, int n) { return floor_index((v - origin_[a]) * inv_, n - 1); };
     const int x0 = cell_lo(0, centre_world.x() - ext.x()), x1 = cell_hi(0, centre_world.x() + ext.x(), nx_);
     const int y0 = cell_lo(1, centre_world.y() - ext.y()), y1 = cell_hi(1, centre_world.y() + ext.y(), ny_);
-    if (x0 > x1 || y0 > y1) return false;
-    const double z_all_lo = -ext.z(), z_all_hi = ext.z();
+    const int za = cell_lo(2, centre_world.z() - ext.z()), zb = cell_hi(2, centre_world.z() + ext.z(), nz_);
+    if (x0 > x1 || y0 > y1 || za > zb) return false;
+    const double z_all_lo = -ext.z() - hs, z_all_hi = ext.z() + hs;
     // Per box axis i, the cell centres m of a column satisfy |a_i . (m - c)| <= H_i for
     // m_z - c_z in [px_i dx + py_i dy - hz_i, px_i dx + py_i dy + hz_i] (a_iz != 0), or
     // |a_ix dx + a_iy dy| <= H_i (a_iz ~ 0, a test on the column only).
@@ -174,8 +172,8 @@ class point_grid {
           zhi = std::min(zhi, mid + hz[i]);
         }
         if (skip || zlo > zhi) continue;
-        const int z0 = std::max(0, to_index(std::ceil((centre_world.z() + zlo - origin_.z()) * inv_ - 0.5), 1 << 30));
-        const int z1 = to_index(std::floor((centre_world.z() + zhi - origin_.z()) * inv_ - 0.5), nz_ - 1);
+        const int z0 = std::max(za, ceil_index((centre_world.z() + zlo - origin_.z()) * inv_ - 0.5, 1 << 30));
+        const int z1 = std::min(zb, floor_index((centre_world.z() + zhi - origin_.z()) * inv_ - 0.5, nz_ - 1));
         if (z0 > z1) continue;
         const std::size_t base = (static_cast<std::size_t>(ix) * static_cast<std::size_t>(ny_) +
                                   static_cast<std::size_t>(iy)) * static_cast<std::size_t>(nz_);
@@ -189,9 +187,24 @@ class point_grid {
   }
 
  private:
+  // floor / ceil of `f` clamped to [-1, hi] first (a far-away box is no UB), without a
+  // libm call: the same integers as std::floor / std::ceil for finite `f`.
+  [[nodiscard]] static int floor_index(double f, int hi) noexcept {
+    const double c = std::clamp(f, -1.0, static_cast<double>(hi));
+    const int t = static_cast<int>(c);
+    return t - (static_cast<double>(t) > c ? 1 : 0);
+  }
+  [[nodiscard]] static int ceil_index(double f, int hi) noexcept {
+    const double c = std::clamp(f, -1.0, static_cast<double>(hi));
+    const int t = static_cast<int>(c);
+    return t + (static_cast<double>(t) < c ? 1 : 0);
+  }
+
   [[nodiscard]] std::size_t cell_index(const Eigen::Vector3d& p) const noexcept {
+    // p >= origin_ (the minimum of the kept points), so the scaled offset is >= 0 and the
+    // truncating conversion is its floor.
     auto idx = [&](int a, int n) {
-      const double f = std::floor((p[a] - origin_[a]) * inv_);
+      const double f = (p[a] - origin_[a]) * inv_;
       return static_cast<std::size_t>(std::clamp(f, 0.0, static_cast<double>(n - 1)));
     };
     return (idx(0, nx_) * static_cast<std::size_t>(ny_) + idx(1, ny_)) * static_cast<std::size_t>(nz_) + idx(2, nz_);

@@ -147,17 +147,61 @@ namespace detail {
 
 /// @brief A candidate prepared for the exact test: `q_grasp = Rt * (p - tcp)`.
 struct prepared_grasp {
-  Eigen::Matrix3d Rt;
+  double rt[9];  ///< R_world_grasp^T, row-major
   Eigen::Vector3d tcp;
   gripper_limits lim;
 
   prepared_grasp(const grasp_candidate& c, const parallel_jaw_gripper& g)
-      : Rt(c.T_world_grasp.linear().transpose()), tcp(c.T_world_grasp.translation()), lim(g.limits(c.width_m)) {}
+      : tcp(c.T_world_grasp.translation()), lim(g.limits(c.width_m)) {
+    const Eigen::Matrix3d& R = c.T_world_grasp.linear();
+    for (int i = 0; i < 3; ++i)
+      for (int k = 0; k < 3; ++k) rt[3 * i + k] = R(k, i);
+  }
 
-  /// @brief The exact grasp-frame coordinates of a world point (the one formula both the
-  /// filter and the brute force use).
+  /// @brief Grasp-frame coordinate `i` of the world offset `d = p - tcp`: the one formula
+  /// the filter and the brute force use (the filter computes only the coordinates it needs,
+  /// each bit-identical to the brute force's).
+  [[nodiscard]] double coord(int i, const Eigen::Vector3d& d) const noexcept {
+    return (rt[3 * i] * d.x() + rt[3 * i + 1] * d.y()) + rt[3 * i + 2] * d.z();
+  }
+  [[nodiscard]] Eigen::Vector3d offset(const Eigen::Vector3f& p) const noexcept { return p.cast<double>() - tcp; }
+
+  /// @brief The exact grasp-frame coordinates of a world point.
   [[nodiscard]] Eigen::Vector3d to_grasp(const Eigen::Vector3f& p) const noexcept {
-    return Rt * (p.cast<double>() - tcp);
+    const Eigen::Vector3d d = offset(p);
+    return {coord(0, d), coord(1, d), coord(2, d)};
+  }
+
+  /// @brief `lim.classify(q) == finger` with `q.x * side > 0`, coordinates computed lazily.
+  [[nodiscard]] bool in_finger(const Eigen::Vector3f& p, double side) const noexcept {
+    const Eigen::Vector3d d = offset(p);
+    const double z = coord(2, d);
+    if (!(z < 0.0 && z > lim.z_finger)) return false;
+    const double x = coord(0, d);
+    const double ax = std::abs(x);
+    if (!(x * side > 0.0 && ax > lim.half_w && ax < lim.outer)) return false;
+    return std::abs(coord(1, d)) < lim.half_hf;
+  }
+
+  /// @brief `lim.classify(q)` restricted to palm and corridor (finger and none give none).
+  [[nodiscard]] gripper_part palm_or_corridor(const Eigen::Vector3f& p) const noexcept {
+    const Eigen::Vector3d d = offset(p);
+    const double z = coord(2, d);
+    if (!(z <= lim.z_finger) || !(z > (lim.corridor ? lim.z_corridor : lim.z_palm))) return gripper_part::none;
+    const double ax = std::abs(coord(0, d));
+    if (!(ax < lim.outer)) return gripper_part::none;
+    const double ay = std::abs(coord(1, d));
+    if (z > lim.z_palm) return ay < lim.half_hp ? gripper_part::palm : gripper_part::none;
+    return ay < lim.half_hc ? gripper_part::corridor : gripper_part::none;
+  }
+
+  /// @brief `lim.between_fingers(q)`, coordinates computed lazily.
+  [[nodiscard]] bool between(const Eigen::Vector3f& p) const noexcept {
+    const Eigen::Vector3d d = offset(p);
+    const double z = coord(2, d);
+    if (!(z < 0.0 && z > lim.z_finger)) return false;
+    if (!(std::abs(coord(0, d)) < lim.half_w)) return false;
+    return std::abs(coord(1, d)) < lim.half_hf;
   }
 };
 
@@ -330,9 +374,7 @@ struct grasp_filter {
       const gripper_box& box = parts[b];
       const double side = box.side;
       const bool stop = scene.visit_box(R, pg.tcp + R * box.centre_grasp, box.half_extents_m, [&](const Eigen::Vector3f& p) {
-        const Eigen::Vector3d q = pg.to_grasp(p);
-        if (q.x() * side > 0.0 && pg.lim.classify(q.x(), q.y(), q.z()) == gripper_part::finger) return ++nf >= m;
-        return false;
+        return pg.in_finger(p, side) && ++nf >= m;
       });
       if (stop) return rejection_reason::finger;
     }
@@ -350,8 +392,7 @@ struct grasp_filter {
       }
       std::size_t np = 0, nc = 0;
       const bool stop = scene.visit_box(R, pg.tcp + R * centre, half, [&](const Eigen::Vector3f& p) {
-        const Eigen::Vector3d q = pg.to_grasp(p);
-        switch (pg.lim.classify(q.x(), q.y(), q.z())) {
+        switch (pg.palm_or_corridor(p)) {
           case gripper_part::palm: return ++np >= m;
           case gripper_part::corridor: ++nc; return false;
           default: return false;
@@ -365,9 +406,7 @@ struct grasp_filter {
       std::size_t n = 0;
       const std::size_t need = settings.min_object_points;
       const bool enough = object.visit_box(R, pg.tcp + R * r.centre_grasp, r.half_extents_m, [&](const Eigen::Vector3f& p) {
-        const Eigen::Vector3d q = pg.to_grasp(p);
-        if (pg.lim.between_fingers(q.x(), q.y(), q.z())) return ++n >= need;
-        return false;
+        return pg.between(p) && ++n >= need;
       });
       if (!enough) return rejection_reason::empty;
     }
