@@ -6,6 +6,8 @@
 //  W2  1000 pixel queries, 5x5 median (5 % near holes) vs a copy-sort-median loop.
 //  W3a mask (the target box, ~10 % of 640x480) -> xyz vs a streaming pass over the same bytes.
 //  W3b FPS of 8 among the ~29k W3a points vs one streaming distance pass per pick.
+//  W1o / W3o the owning calls (`backproject(depth, cam)`, `backproject(depth, mask, cam)`:
+//      a point_cloud with xyz and pixel_index, allocation included) vs the same limits.
 //
 // Counters: `points` (output count), `bytes` (bytes the reference streams), `ns_per_px`.
 // Compare a kernel's time with the reference of the same size in the same run.
@@ -136,6 +138,25 @@ void W1_backproject(benchmark::State& state) {
                                                        benchmark::Counter::kInvert);
 }
 
+// W1o: the owning call users write (`backproject(depth, cam)`, a point_cloud with xyz and
+// pixel_index), allocation included.
+template <class T>
+void W1o_backproject(benchmark::State& state) {
+  const scene& s = scene_for(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+  const auto depth = depth_of<T>(s);
+  std::size_t n = 0;
+  for (auto _ : state) {
+    const gvla::point_cloud pc = gvla::backproject(depth, s.cam).value();
+    n = pc.size();
+    benchmark::DoNotOptimize(pc.xyz.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["points"] = static_cast<double>(n);
+  state.counters["ns_per_px"] = benchmark::Counter(static_cast<double>(depth.pixels().size()),
+                                                   benchmark::Counter::kIsIterationInvariantRate |
+                                                       benchmark::Counter::kInvert);
+}
+
 template <class T>
 void W1_limit(benchmark::State& state) {
   const scene& s = scene_for(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
@@ -181,9 +202,11 @@ void W1_sizes(benchmark::internal::Benchmark* b) {
 BENCHMARK(W1_limit<float>)->Name("W1/limit/f32")->Apply(W1_sizes);
 BENCHMARK(W1_limit_memcpy<float>)->Name("W1/limit_memcpy/f32")->Apply(W1_sizes);
 BENCHMARK(W1_backproject<float>)->Name("W1/backproject/f32")->Apply(W1_sizes);
+BENCHMARK(W1o_backproject<float>)->Name("W1o/backproject_owning/f32")->Apply(W1_sizes);
 BENCHMARK(W1_limit<std::uint16_t>)->Name("W1/limit/u16")->Apply(W1_sizes);
 BENCHMARK(W1_limit_memcpy<std::uint16_t>)->Name("W1/limit_memcpy/u16")->Apply(W1_sizes);
 BENCHMARK(W1_backproject<std::uint16_t>)->Name("W1/backproject/u16")->Apply(W1_sizes);
+BENCHMARK(W1o_backproject<std::uint16_t>)->Name("W1o/backproject_owning/u16")->Apply(W1_sizes);
 
 // ------------------------------------------------------------------------------------
 // W2: 1000 queries, 5 % of them within 2 px of a hole pixel.
@@ -296,8 +319,23 @@ void W3a_limit(benchmark::State& state) {
   state.counters["points"] = static_cast<double>(n);
 }
 
+// W3o: the owning masked call (`backproject(depth, mask, cam)`), allocation included.
+void W3o_mask_lift(benchmark::State& state) {
+  const scene& s = scene_for(640, 480);
+  const gvla::label_mask<std::uint8_t> mask{s.labels.view(), 1};
+  std::size_t n = 0;
+  for (auto _ : state) {
+    const gvla::point_cloud pc = gvla::backproject(s.depth_view_m(), mask, s.cam).value();
+    n = pc.size();
+    benchmark::DoNotOptimize(pc.xyz.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["points"] = static_cast<double>(n);
+}
+
 BENCHMARK(W3a_limit)->Name("W3a/limit");
 BENCHMARK(W3a_mask_lift)->Name("W3a/mask_backproject");
+BENCHMARK(W3o_mask_lift)->Name("W3o/mask_backproject_owning");
 
 std::vector<Eigen::Vector3f> w3b_points() {
   const scene& s = scene_for(640, 480);

@@ -294,6 +294,40 @@ TEST_CASE("backproject: masks (binary, uint8 and uint16 labels, a user model) eq
   CHECK(e->empty());
 }
 
+TEST_CASE("backproject (owning): mostly invalid depth and masks of single pixels equal the caller-buffer calls") {
+  const sim::scene s = sim::render(sim::scene_config::benchmark(131, 97, 9));
+  image<float> sparse = s.depth;
+  for (std::size_t i = 0; i < sparse.storage().size(); ++i)
+    if (i % 4 != 0) sparse.storage()[i] = 0.0f;  // 75 % invalid: the owning call shrinks its storage
+  const depth_view<float> dv{sparse.view(), 1.0f};
+  image<std::uint8_t> dots(131, 97, 0);
+  for (int y = 0; y < 97; y += 3)
+    for (int x = y % 5; x < 131; x += 7) dots(x, y) = 1;
+  for (int x = 0; x < 131; ++x) dots(x, 50) = 1;  // a full row
+  for (const backproject_options& opt :
+       {backproject_options{}, backproject_options{.roi = pixel_roi{3, 4, 120, 80}, .frame = cloud_frame::world}}) {
+    auto pc = backproject(dv, s.cam, opt);
+    REQUIRE(pc);
+    check_same(*pc, brute_force(dv, s.cam, opt));
+    std::vector<Eigen::Vector3f> buf(sparse.storage().size());
+    std::vector<std::uint32_t> pix(sparse.storage().size());
+    auto n = backproject_into(dv, s.cam, opt, std::span<Eigen::Vector3f>(buf), std::span<std::uint32_t>(pix));
+    REQUIRE(n);
+    REQUIRE(*n == pc->size());
+    for (std::size_t i = 0; i < *n; ++i) {
+      CHECK(buf[i] == pc->xyz[i]);
+      CHECK(pix[i] == pc->pixel_index[i]);
+    }
+    const binary_mask m{dots.view()};
+    auto pm = backproject(s.depth_view_m(), m, s.cam, opt);
+    REQUIRE(pm);
+    check_same(*pm, brute_force(s.depth_view_m(), s.cam, opt, [&](int x, int y) { return m(x, y); }));
+    auto ps = backproject(dv, m, s.cam, opt);
+    REQUIRE(ps);
+    check_same(*ps, brute_force(dv, s.cam, opt, [&](int x, int y) { return m(x, y); }));
+  }
+}
+
 TEST_CASE("backproject: strided (padded) image rows") {
   const int W = 37, H = 11, pitch = 45;
   const image<float> d = nasty_depth(W, H, 7);

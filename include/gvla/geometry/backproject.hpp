@@ -194,6 +194,11 @@ template <class DepthT, mask_like M>
 }
 
 /// @brief Owning back-projection: fills `point_cloud::xyz` and `pixel_index` (row-major).
+///
+/// One pass: the storage is sized for every sampled pixel (uninitialised xyz), the dense
+/// kernel writes into it, and the vectors are then cut to the valid count (their capacity
+/// may exceed their size by the invalid pixels; when more than half the pixels are
+/// invalid the vectors are shrunk to fit).
 /// @return as `backproject_into` (never `buffer_too_small`).
 /// Example: `auto cloud = gvla::backproject(s.depth_view_m(), s.cam);`
 template <class DepthT>
@@ -201,25 +206,57 @@ template <class DepthT>
                                               const backproject_options& opt = {}) {
   auto plan = detail::make_lift_plan(depth, cam, opt);
   if (!plan) return forward_error(plan.error());
-  const std::size_t n = detail::count_dense(*plan, depth.pixels());
+  const std::size_t cap = plan->candidates();
   point_cloud pc;
-  pc.xyz.resize(n);
-  pc.pixel_index.resize(n);
-  auto r = backproject_into(depth, cam, opt, std::span<Eigen::Vector3f>(pc.xyz),
-                            std::span<std::uint32_t>(pc.pixel_index));
-  if (!r) return forward_error(r.error());
+  pc.xyz.resize(cap);  // Eigen::Vector3f's default constructor leaves the floats unwritten
+  pc.pixel_index.resize(cap);
+  float* out = pc.xyz.front().data();
+  std::uint32_t* pix = pc.pixel_index.data();
+  const detail::lift_outcome r = plan->world ? detail::lift_dense<DepthT, true, true>(*plan, depth.pixels(), out, pix, cap)
+                                             : detail::lift_dense<DepthT, false, true>(*plan, depth.pixels(), out, pix, cap);
+  pc.xyz.resize(r.written);
+  pc.pixel_index.resize(r.written);
+  if (r.written < cap / 2) {
+    pc.xyz.shrink_to_fit();
+    pc.pixel_index.shrink_to_fit();
+  }
   return pc;
 }
 
 /// @brief Owning masked back-projection (see the masked `backproject_into`).
+///
+/// For `binary_mask` and `label_mask<std::uint8_t>` with stride 1 the mask is scanned once
+/// into runs of set pixels, the storage sized for the pixels of the runs, and depth read
+/// only inside the runs. Other masks: a counting pass, then the lift.
 template <class DepthT, mask_like M>
 [[nodiscard]] result<point_cloud> backproject(const depth_view<DepthT>& depth, const M& mask, const camera& cam,
                                               const backproject_options& opt = {}) {
   auto plan = detail::make_lift_plan(depth, cam, opt);
   if (!plan) return forward_error(plan.error());
   if (auto ok = check_same_shape(mask, depth, "mask and depth"); !ok) return forward_error(ok.error());
-  const std::size_t n = detail::count_masked(*plan, depth.pixels(), mask);
   point_cloud pc;
+  if constexpr (detail::is_byte_mask_v<M>) {
+    if (plan->stride == 1) {
+      std::vector<detail::mask_run> runs;
+      runs.reserve(static_cast<std::size_t>(plan->ny) * 2);
+      const std::size_t cap = detail::collect_runs(*plan, mask, runs);
+      if (cap == 0) return pc;
+      pc.xyz.resize(cap);  // uninitialised floats, as above
+      pc.pixel_index.resize(cap);
+      const std::size_t n = plan->world ? detail::lift_runs<DepthT, true>(*plan, depth.pixels(), runs,
+                                                                           pc.xyz.front().data(), pc.pixel_index.data())
+                                        : detail::lift_runs<DepthT, false>(*plan, depth.pixels(), runs,
+                                                                            pc.xyz.front().data(), pc.pixel_index.data());
+      pc.xyz.resize(n);
+      pc.pixel_index.resize(n);
+      if (n < cap / 2) {
+        pc.xyz.shrink_to_fit();
+        pc.pixel_index.shrink_to_fit();
+      }
+      return pc;
+    }
+  }
+  const std::size_t n = detail::count_masked(*plan, depth.pixels(), mask);
   pc.xyz.resize(n);
   pc.pixel_index.resize(n);
   auto r = backproject_into(depth, mask, cam, opt, std::span<Eigen::Vector3f>(pc.xyz),

@@ -30,6 +30,7 @@
 #include <span>
 #include <string>
 #include <type_traits>
+#include <vector>
 
 namespace gvla::detail {
 
@@ -656,6 +657,115 @@ template <class DepthT, class M>
     }
   }
   return n;
+}
+
+/// @brief A run of set mask pixels on one row: columns `[begin, end)` of row `y`.
+struct mask_run {
+  int y{0}, begin{0}, end{0};
+};
+
+/// @brief The runs of set pixels of a byte mask over the plan's rows (stride 1), scanned
+/// once; returns the number of pixels in them (an upper bound of the valid points).
+template <class M, bool Avx2>
+[[gnu::always_inline]] inline std::size_t collect_runs_body(const lift_plan& p, const M& mask,
+                                                            std::vector<mask_run>& runs) {
+  std::size_t total = 0;
+  const std::uint64_t pattern = byte_mask_pattern(mask);
+  const int end = p.x0 + p.nx;
+  for (int j = 0; j < p.ny; ++j) {
+    const int y = p.y0 + j;
+    const std::uint8_t* mrow = mask.pixels.row(y);
+    int x = p.x0;
+    while (x < end) {
+      int b = 0, e = 0;
+#if GVLA_DETAIL_X86_DISPATCH
+      if constexpr (Avx2) {
+        b = next_state_avx2<M>(mrow, x, end, true, pattern);
+        if (b >= end) break;
+        e = next_state_avx2<M>(mrow, b, end, false, pattern);
+      } else
+#endif
+      {
+        b = next_state<M>(mrow, x, end, true, pattern);
+        if (b >= end) break;
+        e = next_state<M>(mrow, b, end, false, pattern);
+      }
+      runs.push_back({y, b, e});
+      total += static_cast<std::size_t>(e - b);
+      x = e;
+    }
+  }
+  return total;
+}
+
+/// @brief Lifts the pixels of `runs` (each run's depth read once); `out` / `pix` must hold
+/// the runs' total pixel count.
+template <class DepthT, bool World, bool Avx2>
+[[gnu::always_inline]] inline std::size_t lift_runs_body(const lift_plan& p, const image_view<DepthT>& img,
+                                                         std::span<const mask_run> runs, float* out,
+                                                         std::uint32_t* pix) noexcept {
+  std::size_t n = 0;
+  int row = -1;
+  row_consts rc{};
+  const DepthT* drow = nullptr;
+  std::uint32_t pix_row = 0;
+  for (const mask_run& r : runs) {
+    if (r.y != row) {
+      row = r.y;
+      rc = make_row_consts(p, row);
+      drow = img.row(row);
+      pix_row = static_cast<std::uint32_t>(row) * static_cast<std::uint32_t>(p.width);
+    }
+    // Unchecked: the buffers hold every run pixel, so the capacity test always passes.
+    (void)lift_span_any<DepthT, World, true, Avx2>(p, rc, drow + r.begin, r.end - r.begin, 1, r.begin,
+                                                   pix_row + static_cast<std::uint32_t>(r.begin), out, pix,
+                                                   std::numeric_limits<std::size_t>::max(), n);
+  }
+  return n;
+}
+
+template <class M>
+[[nodiscard]] inline std::size_t collect_runs_default(const lift_plan& p, const M& mask, std::vector<mask_run>& runs) {
+  return collect_runs_body<M, false>(p, mask, runs);
+}
+template <class DepthT, bool World>
+[[nodiscard]] inline std::size_t lift_runs_default(const lift_plan& p, const image_view<DepthT>& img,
+                                                   std::span<const mask_run> runs, float* out,
+                                                   std::uint32_t* pix) noexcept {
+  return lift_runs_body<DepthT, World, false>(p, img, runs, out, pix);
+}
+
+#if GVLA_DETAIL_X86_DISPATCH
+template <class M>
+[[nodiscard, gnu::target("avx2")]] inline std::size_t collect_runs_avx2(const lift_plan& p, const M& mask,
+                                                                       std::vector<mask_run>& runs) {
+  return collect_runs_body<M, true>(p, mask, runs);
+}
+template <class DepthT, bool World>
+[[nodiscard, gnu::target("avx2")]] inline std::size_t lift_runs_avx2(const lift_plan& p, const image_view<DepthT>& img,
+                                                                    std::span<const mask_run> runs, float* out,
+                                                                    std::uint32_t* pix) noexcept {
+  return lift_runs_body<DepthT, World, true>(p, img, runs, out, pix);
+}
+#endif
+
+/// @brief `collect_runs_body` with the widest scanner the CPU has.
+template <class M>
+[[nodiscard]] inline std::size_t collect_runs(const lift_plan& p, const M& mask, std::vector<mask_run>& runs) {
+#if GVLA_DETAIL_X86_DISPATCH
+  if (cpu_has_avx2()) return collect_runs_avx2<M>(p, mask, runs);
+#endif
+  return collect_runs_default<M>(p, mask, runs);
+}
+
+/// @brief `lift_runs_body` with the widest kernel the CPU has (with pixel indices).
+template <class DepthT, bool World>
+[[nodiscard]] inline std::size_t lift_runs(const lift_plan& p, const image_view<DepthT>& img,
+                                           std::span<const mask_run> runs, float* out, std::uint32_t* pix) noexcept {
+#if GVLA_DETAIL_X86_DISPATCH
+  if (cpu_has_avx2()) return lift_runs_avx2<DepthT, World>(p, img, runs, out, pix);
+#endif
+  return lift_runs_default<DepthT, World>(p, img, runs, out, pix);
 }
 
 [[nodiscard]] inline tl::unexpected<error> too_small_error(std::size_t needed, std::size_t have) {
