@@ -88,6 +88,38 @@ void BM_W4_crop_gvla(benchmark::State& state) {
 }
 BENCHMARK(BM_W4_crop_gvla);
 
+// W4o: the owning calls users write: `crop(point_cloud, box)` (a new cloud of the kept
+// points) and `crop_indices(cloud, box)` (a new index vector), allocation included.
+void BM_W4o_crop_cloud(benchmark::State& state) {
+  const cloud_data& d = data();
+  gvla::point_cloud pc;
+  pc.xyz = d.xyz;
+  std::size_t n = 0;
+  for (auto _ : state) {
+    const gvla::point_cloud out = gvla::crop(pc, d.target_box);
+    n = out.size();
+    benchmark::DoNotOptimize(out.xyz.data());
+    benchmark::ClobberMemory();
+  }
+  if (n != d.kept) state.SkipWithError("wrong crop count");
+  state.counters["kept"] = static_cast<double>(n);
+}
+BENCHMARK(BM_W4o_crop_cloud);
+
+void BM_W4o_crop_indices(benchmark::State& state) {
+  const cloud_data& d = data();
+  std::size_t n = 0;
+  for (auto _ : state) {
+    const std::vector<std::uint32_t> out = gvla::crop_indices(d.xyz, d.target_box);
+    n = out.size();
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  if (n != d.kept) state.SkipWithError("wrong crop count");
+  state.counters["kept"] = static_cast<double>(n);
+}
+BENCHMARK(BM_W4o_crop_indices);
+
 #if defined(__SSE2__)
 // The SSE2 path (x86-64 CPUs without AVX2 + BMI2), for information.
 void BM_W4_crop_sse2(benchmark::State& state) {
@@ -298,7 +330,8 @@ class ratio_reporter : public benchmark::ConsoleReporter {
   void Finalize() override {
     ConsoleReporter::Finalize();
     const std::pair<const char*, const char*> pairs[] = {
-        {"BM_W4_crop_gvla", "BM_W4_limit_stream"},   {"BM_W4_crop_sse2", "BM_W4_limit_stream"},
+        {"BM_W4_crop_gvla", "BM_W4_limit_stream"},   {"BM_W4o_crop_cloud", "BM_W4_limit_stream"},
+        {"BM_W4o_crop_indices", "BM_W4_limit_stream"}, {"BM_W4_crop_sse2", "BM_W4_limit_stream"},
         {"BM_W4_crop_portable", "BM_W4_limit_stream"},
         {"BM_W4_crop_naive", "BM_W4_limit_stream"},  {"BM_W5_build_gvla", "BM_W5_build_raw"},
         {"BM_W5_radius_gvla", "BM_W5_radius_raw"}, {"BM_W5_knn_gvla", "BM_W5_knn_raw"},

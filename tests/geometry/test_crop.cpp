@@ -439,3 +439,27 @@ TEST_CASE("crop kernels: the portable and the vectorised paths agree") {
   }
 #endif
 }
+
+TEST_CASE("crop / crop_indices (AABB): the block-by-block owning calls equal brute force at block edges") {
+  std::mt19937 rng{5};
+  for (const std::size_t n : {std::size_t{0}, std::size_t{1}, std::size_t{2047}, std::size_t{2048}, std::size_t{2049},
+                              std::size_t{6000}}) {
+    point_cloud pc;
+    pc.xyz = random_cloud(n, rng);
+    for (std::size_t i = 0; i < n; ++i) pc.pixel_index.push_back(static_cast<std::uint32_t>(7 * i));
+    const Eigen::AlignedBox3f box(Eigen::Vector3f(-0.5f, -0.4f, -0.6f), Eigen::Vector3f(0.3f, 0.5f, 0.2f));
+    const auto want = brute_crop(pc.xyz, box);
+    CHECK(crop_indices(pc.xyz, box) == want);
+    Eigen::Matrix3Xf m(3, static_cast<Eigen::Index>(n));
+    for (std::size_t i = 0; i < n; ++i) m.col(static_cast<Eigen::Index>(i)) = pc.xyz[i];
+    CHECK(crop_indices(m, box) == want);  // the traits path
+    const point_cloud out = crop(pc, box);
+    REQUIRE(out.size() == want.size());
+    REQUIRE(out.pixel_index.size() == want.size());
+    CHECK_FALSE(out.has_rgb());
+    for (std::size_t j = 0; j < want.size(); ++j) {
+      CHECK(out.xyz[j] == pc.xyz[want[j]]);
+      CHECK(out.pixel_index[j] == 7 * want[j]);
+    }
+  }
+}

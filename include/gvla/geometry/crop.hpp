@@ -487,11 +487,49 @@ template <point_cloud_like C>
   return count;
 }
 
+namespace detail {
+
+/// @brief Points per block of the owning crops: the indices of one block go to a stack
+/// buffer, then `sink(first, indices, count)` consumes them (global index = first + index).
+inline constexpr std::size_t crop_block = 2048;
+
+/// @brief The axis-aligned crop block by block (the same kernels as `crop_indices_into`),
+/// so the owning calls need no `size(cloud)` scratch.
+template <point_cloud_like C, class Sink>
+inline void crop_blocks(const C& cloud, const Eigen::AlignedBox3f& box, Sink&& sink) {
+  const std::size_t n = traits::size(cloud);
+  if (n > std::size_t{0xFFFFFFFFu}) throw std::invalid_argument("gvla::crop_indices: more than 2^32 points");
+  const float lo[3] = {box.min().x(), box.min().y(), box.min().z()};
+  const float hi[3] = {box.max().x(), box.max().y(), box.max().z()};
+  std::uint32_t idx[crop_block];
+  for (std::size_t first = 0; first < n; first += crop_block) {
+    const std::size_t len = std::min(crop_block, n - first);
+    std::size_t k = 0;
+    if constexpr (traits::has_packed_xyz<C>) {
+      k = crop_packed(traits::data(cloud) + 3 * first, len, lo, hi, idx);
+    } else {
+      for (std::size_t i = 0; i < len; ++i) {
+        const Eigen::Vector3f p = traits::point(cloud, first + i);
+        idx[k] = static_cast<std::uint32_t>(i);
+        k += crop_inside(p.x(), p.y(), p.z(), lo, hi);
+      }
+    }
+    if (k != 0) sink(static_cast<std::uint32_t>(first), idx, k);
+  }
+}
+
+}  // namespace detail
+
 /// @brief Indices (original order) of the points inside the closed axis-aligned box.
+/// Allocates only the result (no `size(cloud)` scratch).
 template <point_cloud_like C>
 [[nodiscard]] std::vector<std::uint32_t> crop_indices(const C& cloud, const Eigen::AlignedBox3f& box) {
-  std::vector<std::uint32_t> out(traits::size(cloud));
-  out.resize(crop_indices_into(cloud, box, std::span<std::uint32_t>(out)));
+  std::vector<std::uint32_t> out;
+  detail::crop_blocks(cloud, box, [&](std::uint32_t first, const std::uint32_t* idx, std::size_t k) {
+    const std::size_t at = out.size();
+    out.resize(at + k);
+    for (std::size_t j = 0; j < k; ++j) out[at + j] = first + idx[j];
+  });
   return out;
 }
 
@@ -519,9 +557,26 @@ template <point_cloud_like C>
 
 /// @brief A new cloud with the points inside the closed box, in original order, keeping
 /// the `rgb` and `pixel_index` channels. @pre `cloud.consistent()` (else `std::invalid_argument`).
+/// One pass over the cloud: the kept points are appended block by block (no index list, no
+/// `size(cloud)` scratch).
 [[nodiscard]] inline point_cloud crop(const point_cloud& cloud, const Eigen::AlignedBox3f& box) {
   if (!cloud.consistent()) throw std::invalid_argument("gvla::crop: cloud channels differ in size");
-  return cloud.select(crop_indices(cloud, box));
+  point_cloud out;
+  const bool rgb = cloud.has_rgb(), pix = cloud.has_pixel_index();
+  detail::crop_blocks(cloud, box, [&](std::uint32_t first, const std::uint32_t* idx, std::size_t k) {
+    const std::size_t at = out.xyz.size();
+    out.xyz.resize(at + k);  // Eigen::Vector3f's default constructor writes nothing
+    for (std::size_t j = 0; j < k; ++j) out.xyz[at + j] = cloud.xyz[first + idx[j]];
+    if (rgb) {
+      out.rgb.resize(at + k);
+      for (std::size_t j = 0; j < k; ++j) out.rgb[at + j] = cloud.rgb[first + idx[j]];
+    }
+    if (pix) {
+      out.pixel_index.resize(at + k);
+      for (std::size_t j = 0; j < k; ++j) out.pixel_index[at + j] = cloud.pixel_index[first + idx[j]];
+    }
+  });
+  return out;
 }
 
 /// @brief As above, for an oriented box.
