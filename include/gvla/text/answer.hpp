@@ -26,6 +26,7 @@
 #include "gvla/core/result.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <array>
 #include <charconv>
 #include <cmath>
@@ -38,6 +39,10 @@
 #include <system_error>
 #include <type_traits>
 #include <vector>
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 namespace gvla {
 
@@ -232,6 +237,40 @@ struct tag_match {
   return tag_match{pos, p - pos, angle, exact};
 }
 
+/// @brief First byte in [at, to) that can start a tag ('<', or 0xE2, the lead byte of
+/// U+27E8), or `to`. Both bytes are looked for in one pass (16 bytes a step with SSE2).
+[[nodiscard]] inline std::size_t next_tag_byte(const char* s, std::size_t at, std::size_t to) noexcept {
+#if defined(__SSE2__)
+  const __m128i lt = _mm_set1_epi8('<'), e2 = _mm_set1_epi8(static_cast<char>(0xE2));
+  for (; at + 16 <= to; at += 16) {
+    const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(s + at));
+    const auto m = static_cast<unsigned>(_mm_movemask_epi8(_mm_or_si128(_mm_cmpeq_epi8(v, lt), _mm_cmpeq_epi8(v, e2))));
+    if (m != 0) return at + static_cast<std::size_t>(std::countr_zero(m));
+  }
+#endif
+  for (; at < to; ++at)
+    if (s[at] == '<' || s[at] == '\xE2') return at;
+  return to;
+}
+
+/// @brief Last byte in [from, below) that can start a tag, or `std::string_view::npos`.
+[[nodiscard]] inline std::size_t prev_tag_byte(const char* s, std::size_t from, std::size_t below) noexcept {
+  std::size_t end = below;  // candidates are in [from, end)
+#if defined(__SSE2__)
+  const __m128i lt = _mm_set1_epi8('<'), e2 = _mm_set1_epi8(static_cast<char>(0xE2));
+  for (; end >= from + 16; end -= 16) {
+    const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(s + end - 16));
+    const auto m = static_cast<unsigned>(_mm_movemask_epi8(_mm_or_si128(_mm_cmpeq_epi8(v, lt), _mm_cmpeq_epi8(v, e2))));
+    if (m != 0) return end - 16 + static_cast<std::size_t>(31 - std::countl_zero(m));
+  }
+#endif
+  while (end > from) {
+    --end;
+    if (s[end] == '<' || s[end] == '\xE2') return end;
+  }
+  return std::string_view::npos;
+}
+
 /// @brief First tag `name` at or after `from` and before `to`.
 [[nodiscard]] constexpr std::optional<tag_match> find_tag(std::string_view text, std::size_t from, std::size_t to,
                                                           std::string_view name, bool closing) noexcept {
@@ -243,62 +282,23 @@ struct tag_match {
     }
     return std::nullopt;
   }
-  // The same search, skipping to the candidate bytes with memchr.
-  if (from >= to) return std::nullopt;
-  const char* base = text.data();
-  auto next = [&](char ch, std::size_t at) -> std::size_t {
-    if (at >= to) return to;
-    const void* q = std::memchr(base + at, ch, to - at);
-    return q ? static_cast<std::size_t>(static_cast<const char*>(q) - base) : to;
-  };
-  std::size_t lt = next('<', from), e2 = next('\xE2', from);
-  while (true) {
-    const std::size_t p = lt < e2 ? lt : e2;
-    if (p >= to) return std::nullopt;
+  // The same search, one pass over the bytes that can start a tag ('<' or 0xE2).
+  for (std::size_t p = next_tag_byte(text.data(), from, to); p < to; p = next_tag_byte(text.data(), p + 1, to))
     if (auto t = tag_at(text, p, name, closing); t && t->pos + t->len <= to) return t;
-    if (p == lt) lt = next('<', p + 1);
-    else e2 = next('\xE2', p + 1);
-  }
+  return std::nullopt;
 }
 
 /// @brief Last tag `name` that starts in [from, to) and ends by `to`.
 [[nodiscard]] constexpr std::optional<tag_match> rfind_tag(std::string_view text, std::size_t from, std::size_t to,
                                                            std::string_view name, bool closing) noexcept {
-#if defined(__GLIBC__) && defined(_GNU_SOURCE)
   if (!std::is_constant_evaluated()) {
-    // The same search, skipping to the candidate bytes with memrchr.
-    if (from >= to) return std::nullopt;
-    const char* base = text.data();
-    auto prev = [&](char ch, std::size_t below) -> std::size_t {  // last `ch` in [from, below), or `to`
-      if (below <= from) return to;
-      const void* q = ::memrchr(base + from, ch, below - from);
-      return q ? static_cast<std::size_t>(static_cast<const char*>(q) - base) : to;
-    };
-    std::size_t lt = prev('<', to), e2 = prev('\xE2', to);
-    while (true) {
-      std::size_t p = to;
-      if (lt != to && (e2 == to || lt > e2)) p = lt;
-      else if (e2 != to) p = e2;
-      if (p == to) return std::nullopt;
+    // The same search, one backward pass over the bytes that can start a tag.
+    for (std::size_t p = prev_tag_byte(text.data(), from, to); p != std::string_view::npos;
+         p = prev_tag_byte(text.data(), from, p))
       if (auto t = tag_at(text, p, name, closing); t && t->pos + t->len <= to) return t;
-      if (p == lt) lt = prev('<', p);
-      else e2 = prev('\xE2', p);
-    }
+    return std::nullopt;
   }
-#endif
   for (std::size_t p = to; p > from;) {
-    if (!std::is_constant_evaluated()) {
-      // Skip 8-byte words holding neither '<' nor 0xE2 (the same search, word at a time).
-      while (p - from >= 8) {
-        std::uint64_t w = 0;
-        std::memcpy(&w, text.data() + p - 8, 8);
-        constexpr std::uint64_t ones = 0x0101010101010101ull, highs = 0x8080808080808080ull;
-        const std::uint64_t a = w ^ (ones * 0x3Cu), b = w ^ (ones * 0xE2u);
-        if ((((a - ones) & ~a) | ((b - ones) & ~b)) & highs) break;
-        p -= 8;
-      }
-      if (p <= from) break;
-    }
     --p;
     const char c = text[p];
     if (c != '<' && c != '\xE2') continue;
