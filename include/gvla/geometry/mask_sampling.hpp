@@ -23,6 +23,8 @@
 #include "gvla/core/camera.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/core/result.hpp"
+#include "gvla/geometry/backproject.hpp"  // pixel_roi
+#include "gvla/geometry/detail/backproject_kernels.hpp"  // the byte-mask run scanner
 #include "gvla/geometry/detail/depth_validity.hpp"
 #include "gvla/geometry/fps.hpp"
 
@@ -31,6 +33,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -79,6 +82,40 @@ namespace detail {
   return out;
 }
 
+/// @brief The bounding rectangle of the set pixels of `mask` (a `W x H` mask), or nothing
+/// when none is set. Byte masks are scanned a word at a time; other masks pixel by pixel.
+template <mask_like M>
+[[nodiscard]] inline std::optional<pixel_roi> mask_bounds(const M& mask, int W, int H) {
+  int x0 = W, x1 = -1, y0 = H, y1 = -1;
+  for (int y = 0; y < H; ++y) {
+    int first = -1, last = -1;
+    if constexpr (is_byte_mask_v<M>) {
+      const std::uint8_t* row = mask.pixels.row(y);
+      const std::uint64_t pattern = byte_mask_pattern(mask);
+      int x = next_state<M>(row, 0, W, true, pattern);
+      if (x < W) first = x;
+      while (x < W) {
+        const int e = next_state<M>(row, x, W, false, pattern);
+        last = e - 1;
+        x = next_state<M>(row, e, W, true, pattern);
+      }
+    } else {
+      for (int x = 0; x < W; ++x)
+        if (static_cast<bool>(mask(x, y))) {
+          if (first < 0) first = x;
+          last = x;
+        }
+    }
+    if (first < 0) continue;
+    x0 = std::min(x0, first);
+    x1 = std::max(x1, last);
+    y0 = std::min(y0, y);
+    y1 = y;
+  }
+  if (x1 < 0) return std::nullopt;
+  return pixel_roi{x0, y0, x1 - x0 + 1, y1 - y0 + 1};
+}
+
 }  // namespace detail
 
 /// @brief Picks `opt.k` well-spread mask pixels with valid depth (see file doc).
@@ -104,7 +141,11 @@ template <class DepthT, mask_like M>
   auto range = detail::depth_range::create(opt.min_depth, opt.max_depth);
   if (!range) return forward_error(range.error());
 
-  const int W = depth.width(), H = depth.height();
+  // Everything below works on the mask's bounding box (pixels outside it are unset, so the
+  // erosion, the candidate order and the picks are those of the whole image).
+  const auto box = detail::mask_bounds(mask, depth.width(), depth.height());
+  if (!box) return make_error(core_errc::empty_input, "the mask has no pixel set");
+  const int W = box->width, H = box->height, X0 = box->x, Y0 = box->y;
   const std::size_t N = static_cast<std::size_t>(W) * static_cast<std::size_t>(H);
   std::vector<std::uint8_t> m8(N, 0);
   std::size_t mask_count = 0, valid_count = 0;
@@ -112,15 +153,15 @@ template <class DepthT, mask_like M>
   std::vector<float> z(N, 0.0f);
   const float inv_scale = 1.0f / depth.depth_scale();
   for (int y = 0; y < H; ++y) {
-    const DepthT* row = depth.pixels().row(y);
+    const DepthT* row = depth.pixels().row(Y0 + y);
     for (int x = 0; x < W; ++x) {
-      if (!static_cast<bool>(mask(x, y))) continue;
+      if (!static_cast<bool>(mask(X0 + x, Y0 + y))) continue;
       const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(W) + static_cast<std::size_t>(x);
       m8[i] = 1;
       ++mask_count;
-      sx += x;
-      sy += y;
-      const float d = static_cast<float>(row[x]) * inv_scale;
+      sx += X0 + x;
+      sy += Y0 + y;
+      const float d = static_cast<float>(row[X0 + x]) * inv_scale;
       if ((*range)(d)) {
         z[i] = d;
         ++valid_count;
@@ -151,7 +192,8 @@ template <class DepthT, mask_like M>
   double best = std::numeric_limits<double>::infinity();
   const auto Wu = static_cast<std::uint32_t>(W);
   for (std::size_t c = 0; c < cand.size(); ++c) {
-    const double dx = static_cast<double>(cand[c] % Wu) - cxm, dy = static_cast<double>(cand[c] / Wu) - cym;
+    const double dx = static_cast<double>(X0 + static_cast<int>(cand[c] % Wu)) - cxm;
+    const double dy = static_cast<double>(Y0 + static_cast<int>(cand[c] / Wu)) - cym;
     const double d = dx * dx + dy * dy;
     if (d < best) {
       best = d;
@@ -160,7 +202,7 @@ template <class DepthT, mask_like M>
   }
   std::vector<Eigen::Vector3f> pts(cand.size());
   for (std::size_t c = 0; c < cand.size(); ++c) {
-    const int x = static_cast<int>(cand[c] % Wu), y = static_cast<int>(cand[c] / Wu);
+    const int x = X0 + static_cast<int>(cand[c] % Wu), y = Y0 + static_cast<int>(cand[c] / Wu);
     if (opt.spread == mask_sampling_options::space::pixel) {
       pts[c] = Eigen::Vector3f(static_cast<float>(x), static_cast<float>(y), 0.0f);
     } else {
@@ -172,7 +214,7 @@ template <class DepthT, mask_like M>
   std::vector<pixel> out;
   out.reserve(idx->size());
   for (const std::uint32_t c : *idx)
-    out.push_back(pixel{static_cast<int>(cand[c] % Wu), static_cast<int>(cand[c] / Wu)});
+    out.push_back(pixel{X0 + static_cast<int>(cand[c] % Wu), Y0 + static_cast<int>(cand[c] / Wu)});
   return out;
 }
 
