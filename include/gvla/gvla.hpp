@@ -25,6 +25,7 @@
 #include "gvla/geometry/kdtree.hpp"
 #include "gvla/geometry/mask_sampling.hpp"
 #include "gvla/geometry/pixel_lookup.hpp"
+#include "gvla/geometry/point_grid.hpp"
 #include "gvla/geometry/scene_cloud.hpp"
 #include "gvla/grasp/antipodal.hpp"
 #include "gvla/grasp/collision_filter.hpp"

@@ -39,6 +39,8 @@
 #include "gvla/core/camera.hpp"
 #include "gvla/core/cloud.hpp"
 #include "gvla/core/image.hpp"
+#include "gvla/geometry/point_grid.hpp"
+#include "gvla/grasp/concepts.hpp"
 #include "gvla/grasp/grasp.hpp"
 #include "gvla/grasp/gripper.hpp"
 #include "gvla/grasp/occlusion.hpp"
@@ -141,217 +143,65 @@ struct filter_result {
   std::size_t non_finite_object_points{0};     ///< skipped object points (NaN / inf)
 };
 
-/// @brief An extra per-candidate collision check (the hook for FCL obstacle checks).
-///
-/// Requirements, for `const F& f` and a canonical `const grasp_candidate& c`:
-///  1. `f(c)` is convertible to `bool`: `true` means "collides" (rejected as `obstacle`).
-///  2. It is called only for candidates that passed every other rule, once each.
-///  3. It must not throw for valid candidates.
-template <class F>
-concept grasp_obstacle_check = requires(const F& f, const grasp_candidate& c) {
-  { f(c) } -> std::convertible_to<bool>;
-};
-
-/// @brief The null obstacle check: nothing is an obstacle.
-struct no_obstacle_check {
-  [[nodiscard]] constexpr bool operator()(const grasp_candidate&) const noexcept { return false; }
-};
-static_assert(grasp_obstacle_check<no_obstacle_check>, "no_obstacle_check must model grasp_obstacle_check");
-
-/// @brief A uniform grid over a cloud's finite points (points copied and bucketed by cell,
-/// z fastest, so a column of cells is one contiguous run of points).
-///
-/// Owns its copy of the points. Immutable after `build`; queries are thread-safe.
-class point_grid {
- public:
-  point_grid() = default;
-
-  /// @brief Buckets the finite points of `cloud` into cells of edge `cell_m` metres. The
-  /// cell is enlarged when the grid would exceed `8 * points + 4096` cells (far outliers).
-  /// @pre `cell_m > 0` and finite.
-  template <point_cloud_like C>
-  [[nodiscard]] static point_grid build(const C& cloud, double cell_m) {
-    return build(cloud, cell_m, Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-std::numeric_limits<double>::infinity()),
-                                                    Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity())));
-  }
-
-  /// @brief As above, keeping only the finite points inside the closed box `keep_world`
-  /// (e.g. the union of the boxes that will be queried): points outside can never be
-  /// visited by a query inside it. `skipped()` counts the non-finite points only;
-  /// `clipped()` the finite points outside `keep_world`.
-  template <point_cloud_like C>
-  [[nodiscard]] static point_grid build(const C& cloud, double cell_m, const Eigen::AlignedBox3d& keep_world) {
-    point_grid g;
-    const std::size_t n = traits::size(cloud);
-    Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
-    Eigen::Vector3d hi = -lo;
-    std::size_t finite = 0, kept = 0;
-    auto keep = [&](const Eigen::Vector3f& p) {
-      const Eigen::Vector3d q = p.cast<double>();
-      return (q.array() >= keep_world.min().array()).all() && (q.array() <= keep_world.max().array()).all();
-    };
-    for (std::size_t i = 0; i < n; ++i) {
-      const Eigen::Vector3f p = traits::point(cloud, i);
-      if (!p.allFinite()) continue;
-      ++finite;
-      if (!keep(p)) continue;
-      ++kept;
-      lo = lo.cwiseMin(p.cast<double>());
-      hi = hi.cwiseMax(p.cast<double>());
-    }
-    g.skipped_ = n - finite;
-    g.clipped_ = finite - kept;
-    if (kept == 0) return g;
-    finite = kept;
-    const double max_cells = 8.0 * static_cast<double>(finite) + 4096.0;
-    double s = cell_m;
-    const Eigen::Vector3d ext = hi - lo;
-    auto cells_for = [&](double c) {
-      return (std::floor(ext.x() / c) + 1.0) * (std::floor(ext.y() / c) + 1.0) * (std::floor(ext.z() / c) + 1.0);
-    };
-    while (cells_for(s) > max_cells) s *= 1.25;
-    g.cell_ = s;
-    g.inv_ = 1.0 / s;
-    g.origin_ = lo;
-    g.nx_ = static_cast<int>(std::floor(ext.x() * g.inv_)) + 1;
-    g.ny_ = static_cast<int>(std::floor(ext.y() * g.inv_)) + 1;
-    g.nz_ = static_cast<int>(std::floor(ext.z() * g.inv_)) + 1;
-    const std::size_t ncell = static_cast<std::size_t>(g.nx_) * static_cast<std::size_t>(g.ny_) *
-                              static_cast<std::size_t>(g.nz_);
-    std::vector<std::uint32_t> cell_of(finite);
-    g.start_.assign(ncell + 1, 0);
-    std::size_t k = 0;
-    for (std::size_t i = 0; i < n; ++i) {
-      const Eigen::Vector3f p = traits::point(cloud, i);
-      if (!p.allFinite() || !keep(p)) continue;
-      const std::uint32_t c = static_cast<std::uint32_t>(g.cell_index(p.cast<double>()));
-      cell_of[k++] = c;
-      ++g.start_[c + 1];
-    }
-    for (std::size_t c = 0; c < ncell; ++c) g.start_[c + 1] += g.start_[c];
-    g.points_.resize(finite);
-    std::vector<std::uint32_t> fill(g.start_.begin(), g.start_.end() - 1);
-    k = 0;
-    for (std::size_t i = 0; i < n; ++i) {
-      const Eigen::Vector3f p = traits::point(cloud, i);
-      if (!p.allFinite() || !keep(p)) continue;
-      g.points_[fill[cell_of[k++]]++] = p;
-    }
-    return g;
-  }
-
-  [[nodiscard]] std::size_t size() const noexcept { return points_.size(); }
-  [[nodiscard]] bool empty() const noexcept { return points_.empty(); }
-  /// @brief Number of non-finite points left out at build.
-  [[nodiscard]] std::size_t skipped() const noexcept { return skipped_; }
-  /// @brief Number of finite points left out because they were outside the keep box.
-  [[nodiscard]] std::size_t clipped() const noexcept { return clipped_; }
-  /// @brief The cell edge actually used, metres.
-  [[nodiscard]] double cell_m() const noexcept { return cell_; }
-  /// @brief The stored points, bucketed by cell.
-  [[nodiscard]] std::span<const Eigen::Vector3f> points() const noexcept { return points_; }
-
-  /// @brief Calls `fn(p)` for every stored point that may lie in the closed oriented box
-  /// `{p : |R_world_box.col(i) . (p - centre_world)| <= half_m(i)}`, and for no point of
-  /// a cell that cannot touch it (a superset of the box's points; the caller tests
-  /// exactly). `fn` returns `true` to stop early.
-  /// @return `true` when `fn` stopped the visit.
-  /// @pre `R_world_box` orthonormal, `half_m >= 0`, all finite.
-  template <class F>
-  bool visit_box(const Eigen::Matrix3d& R_world_box, const Eigen::Vector3d& centre_world,
-                 const Eigen::Vector3d& half_m, F&& fn) const {
-    if (points_.empty()) return false;
-    const double hs = 0.5 * cell_;
-    // Slab half widths grown by the cell's support along each box axis, plus a margin that
-    // dwarfs the rounding of the cell assignment and of this test.
-    Eigen::Vector3d H;
-    for (int i = 0; i < 3; ++i) H[i] = half_m[i] + hs * R_world_box.col(i).lpNorm<1>() + 1e-9 + 1e-9 * cell_;
-    const Eigen::Vector3d ext = R_world_box.cwiseAbs() * H;  // world AABB half extents of the grown box
-    // Cell indices are clamped in double before the conversion (a far-away box is no UB).
-    auto to_index = [](double f, int hi) { return static_cast<int>(std::clamp(f, -1.0, static_cast<double>(hi))); };
-    auto cell_lo = [&](int a, double v) { return std::max(0, to_index(std::floor((v - origin_[a]) * inv_), 1 << 30)); };
-    auto cell_hi = [&](int a, double v, int n) { return to_index(std::floor((v - origin_[a]) * inv_), n - 1); };
-    const int x0 = cell_lo(0, centre_world.x() - ext.x()), x1 = cell_hi(0, centre_world.x() + ext.x(), nx_);
-    const int y0 = cell_lo(1, centre_world.y() - ext.y()), y1 = cell_hi(1, centre_world.y() + ext.y(), ny_);
-    if (x0 > x1 || y0 > y1) return false;
-    const double z_all_lo = -ext.z(), z_all_hi = ext.z();
-    // Per box axis i, the cell centres m of a column satisfy |a_i . (m - c)| <= H_i for
-    // m_z - c_z in [px_i dx + py_i dy - hz_i, px_i dx + py_i dy + hz_i] (a_iz != 0), or
-    // |a_ix dx + a_iy dy| <= H_i (a_iz ~ 0, a test on the column only).
-    double px[3], py[3], hz[3];
-    bool vertical[3];
-    for (int i = 0; i < 3; ++i) {
-      const double az = R_world_box(2, i);
-      vertical[i] = std::abs(az) < 1e-12;
-      if (vertical[i]) continue;
-      const double r = 1.0 / az;
-      px[i] = -R_world_box(0, i) * r;
-      py[i] = -R_world_box(1, i) * r;
-      hz[i] = std::abs(H[i] * r);
-    }
-    for (int ix = x0; ix <= x1; ++ix) {
-      const double dx = origin_.x() + (ix + 0.5) * cell_ - centre_world.x();
-      for (int iy = y0; iy <= y1; ++iy) {
-        const double dy = origin_.y() + (iy + 0.5) * cell_ - centre_world.y();
-        double zlo = z_all_lo, zhi = z_all_hi;
-        bool skip = false;
-        for (int i = 0; i < 3; ++i) {
-          if (vertical[i]) {
-            if (std::abs(R_world_box(0, i) * dx + R_world_box(1, i) * dy) > H[i]) skip = true;
-            continue;
-          }
-          const double mid = px[i] * dx + py[i] * dy;
-          zlo = std::max(zlo, mid - hz[i]);
-          zhi = std::min(zhi, mid + hz[i]);
-        }
-        if (skip || zlo > zhi) continue;
-        const int z0 = std::max(0, to_index(std::ceil((centre_world.z() + zlo - origin_.z()) * inv_ - 0.5), 1 << 30));
-        const int z1 = to_index(std::floor((centre_world.z() + zhi - origin_.z()) * inv_ - 0.5), nz_ - 1);
-        if (z0 > z1) continue;
-        const std::size_t base = (static_cast<std::size_t>(ix) * static_cast<std::size_t>(ny_) +
-                                  static_cast<std::size_t>(iy)) * static_cast<std::size_t>(nz_);
-        const std::uint32_t b = start_[base + static_cast<std::size_t>(z0)];
-        const std::uint32_t e = start_[base + static_cast<std::size_t>(z1) + 1];
-        for (std::uint32_t j = b; j < e; ++j)
-          if (fn(points_[j])) return true;
-      }
-    }
-    return false;
-  }
-
- private:
-  [[nodiscard]] std::size_t cell_index(const Eigen::Vector3d& p) const noexcept {
-    auto idx = [&](int a, int n) {
-      const double f = std::floor((p[a] - origin_[a]) * inv_);
-      return static_cast<std::size_t>(std::clamp(f, 0.0, static_cast<double>(n - 1)));
-    };
-    return (idx(0, nx_) * static_cast<std::size_t>(ny_) + idx(1, ny_)) * static_cast<std::size_t>(nz_) + idx(2, nz_);
-  }
-
-  Eigen::Vector3d origin_{Eigen::Vector3d::Zero()};
-  double cell_{1.0}, inv_{1.0};
-  int nx_{0}, ny_{0}, nz_{0};
-  std::vector<std::uint32_t> start_;
-  std::vector<Eigen::Vector3f> points_;
-  std::size_t skipped_{0};
-  std::size_t clipped_{0};
-};
-
 namespace detail {
 
 /// @brief A candidate prepared for the exact test: `q_grasp = Rt * (p - tcp)`.
 struct prepared_grasp {
-  Eigen::Matrix3d Rt;
+  double rt[9];  ///< R_world_grasp^T, row-major
   Eigen::Vector3d tcp;
   gripper_limits lim;
 
   prepared_grasp(const grasp_candidate& c, const parallel_jaw_gripper& g)
-      : Rt(c.T_world_grasp.linear().transpose()), tcp(c.T_world_grasp.translation()), lim(g.limits(c.width_m)) {}
+      : tcp(c.T_world_grasp.translation()), lim(g.limits(c.width_m)) {
+    const Eigen::Matrix3d& R = c.T_world_grasp.linear();
+    for (int i = 0; i < 3; ++i)
+      for (int k = 0; k < 3; ++k) rt[3 * i + k] = R(k, i);
+  }
 
-  /// @brief The exact grasp-frame coordinates of a world point (the one formula both the
-  /// filter and the brute force use).
+  /// @brief Grasp-frame coordinate `i` of the world offset `d = p - tcp`: the one formula
+  /// the filter and the brute force use (the filter computes only the coordinates it needs,
+  /// each bit-identical to the brute force's).
+  [[nodiscard]] double coord(int i, const Eigen::Vector3d& d) const noexcept {
+    return (rt[3 * i] * d.x() + rt[3 * i + 1] * d.y()) + rt[3 * i + 2] * d.z();
+  }
+  [[nodiscard]] Eigen::Vector3d offset(const Eigen::Vector3f& p) const noexcept { return p.cast<double>() - tcp; }
+
+  /// @brief The exact grasp-frame coordinates of a world point.
   [[nodiscard]] Eigen::Vector3d to_grasp(const Eigen::Vector3f& p) const noexcept {
-    return Rt * (p.cast<double>() - tcp);
+    const Eigen::Vector3d d = offset(p);
+    return {coord(0, d), coord(1, d), coord(2, d)};
+  }
+
+  /// @brief `lim.classify(q) == finger` with `q.x * side > 0`, coordinates computed lazily.
+  [[nodiscard]] bool in_finger(const Eigen::Vector3f& p, double side) const noexcept {
+    const Eigen::Vector3d d = offset(p);
+    const double z = coord(2, d);
+    if (!(z < 0.0 && z > lim.z_finger)) return false;
+    const double x = coord(0, d);
+    const double ax = std::abs(x);
+    if (!(x * side > 0.0 && ax > lim.half_w && ax < lim.outer)) return false;
+    return std::abs(coord(1, d)) < lim.half_hf;
+  }
+
+  /// @brief `lim.classify(q)` restricted to palm and corridor (finger and none give none).
+  [[nodiscard]] gripper_part palm_or_corridor(const Eigen::Vector3f& p) const noexcept {
+    const Eigen::Vector3d d = offset(p);
+    const double z = coord(2, d);
+    if (!(z <= lim.z_finger) || !(z > (lim.corridor ? lim.z_corridor : lim.z_palm))) return gripper_part::none;
+    const double ax = std::abs(coord(0, d));
+    if (!(ax < lim.outer)) return gripper_part::none;
+    const double ay = std::abs(coord(1, d));
+    if (z > lim.z_palm) return ay < lim.half_hp ? gripper_part::palm : gripper_part::none;
+    return ay < lim.half_hc ? gripper_part::corridor : gripper_part::none;
+  }
+
+  /// @brief `lim.between_fingers(q)`, coordinates computed lazily.
+  [[nodiscard]] bool between(const Eigen::Vector3f& p) const noexcept {
+    const Eigen::Vector3d d = offset(p);
+    const double z = coord(2, d);
+    if (!(z < 0.0 && z > lim.z_finger)) return false;
+    if (!(std::abs(coord(0, d)) < lim.half_w)) return false;
+    return std::abs(coord(1, d)) < lim.half_hf;
   }
 };
 
@@ -524,9 +374,7 @@ struct grasp_filter {
       const gripper_box& box = parts[b];
       const double side = box.side;
       const bool stop = scene.visit_box(R, pg.tcp + R * box.centre_grasp, box.half_extents_m, [&](const Eigen::Vector3f& p) {
-        const Eigen::Vector3d q = pg.to_grasp(p);
-        if (q.x() * side > 0.0 && pg.lim.classify(q.x(), q.y(), q.z()) == gripper_part::finger) return ++nf >= m;
-        return false;
+        return pg.in_finger(p, side) && ++nf >= m;
       });
       if (stop) return rejection_reason::finger;
     }
@@ -544,8 +392,7 @@ struct grasp_filter {
       }
       std::size_t np = 0, nc = 0;
       const bool stop = scene.visit_box(R, pg.tcp + R * centre, half, [&](const Eigen::Vector3f& p) {
-        const Eigen::Vector3d q = pg.to_grasp(p);
-        switch (pg.lim.classify(q.x(), q.y(), q.z())) {
+        switch (pg.palm_or_corridor(p)) {
           case gripper_part::palm: return ++np >= m;
           case gripper_part::corridor: ++nc; return false;
           default: return false;
@@ -559,9 +406,7 @@ struct grasp_filter {
       std::size_t n = 0;
       const std::size_t need = settings.min_object_points;
       const bool enough = object.visit_box(R, pg.tcp + R * r.centre_grasp, r.half_extents_m, [&](const Eigen::Vector3f& p) {
-        const Eigen::Vector3d q = pg.to_grasp(p);
-        if (pg.lim.between_fingers(q.x(), q.y(), q.z())) return ++n >= need;
-        return false;
+        return pg.between(p) && ++n >= need;
       });
       if (!enough) return rejection_reason::empty;
     }
