@@ -244,3 +244,33 @@ TEST_CASE("huge answers and deep nesting are bounded") {
   CHECK(dj.error().code == parse_errc::too_deep);
   CHECK(dj.error().offset == 8u);
 }
+
+TEST_CASE("path_parse_settings::validate: every field, and both parsers return the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = gvla::planning_errc::invalid_settings;
+  CHECK(gvla::path_parse_settings{}.validate());
+  gvla::path_parse_settings s;
+  std::string field;
+  SUBCASE("limits.max_input_bytes") {
+    field = "path_parse_settings::limits.max_input_bytes";
+    s.limits.max_input_bytes = 0;
+  }
+  SUBCASE("limits.max_depth") {
+    field = "path_parse_settings::limits.max_depth";
+    s.limits.max_depth = 0;
+  }
+  SUBCASE("limits.max_items") {
+    field = "path_parse_settings::limits.max_items";
+    s.limits.max_items = 0;
+  }
+  SUBCASE("limits.max_warnings and strict: any value") {
+    s.limits.max_warnings = 0;
+    s.strict = true;
+    CHECK(s.validate());
+  }
+  if (!field.empty()) {
+    check_setting_error(s.validate(), bad, field);
+    check_setting_error(gvla::parse_path("<ans>[(0.1, 0.2, 0.3)]</ans>", s), bad, field);
+    check_setting_error(gvla::parse_path_json(R"({"steps": [{"point": [0.1, 0.2, 0.3]}]})", s), bad, field);
+  }
+}

@@ -2,6 +2,7 @@
 #include "gvla/planning/planner.hpp"
 
 #include "gvla/backends/scripted_llm.hpp"
+#include "test_util.hpp"
 
 #include <doctest/doctest.h>
 
@@ -116,7 +117,10 @@ TEST_CASE("planner: never succeeds; the last failure decides the code; attempts 
   CHECK(one.path.error().offset == 6u);
   CHECK(one.attempts.size() == 1);
   p.settings.max_attempts = 0;
-  CHECK_THROWS_AS((void)p.plan(objs, ws(), "t"), std::invalid_argument);
+  const auto none = p.plan(objs, ws(), "t");
+  REQUIRE_FALSE(none.ok());
+  CHECK(none.path.error().code == planning_errc::invalid_settings);
+  CHECK(none.attempts.empty());
 }
 
 TEST_CASE("planner: truncated every time") {
@@ -164,4 +168,40 @@ TEST_CASE("planner: with a JSON-schema constraint the answer is read as JSON and
   CHECK(r.path->path_unit.size() == 2);
   CHECK(p.llm.requests()[0].options.constraint.type == gvla::output_constraint::kind::json_schema);
   CHECK(p.llm.requests()[0].options.constraint.text == gvla::path_json_schema().dump());
+}
+
+TEST_CASE("planner_settings::validate: every field, and plan() returns the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = planning_errc::invalid_settings;
+  CHECK(gvla::planner_settings{}.validate());
+  gvla::planner_settings s;
+  SUBCASE("max_attempts") {
+    s.max_attempts = 0;
+    check_setting_error(s.validate(), bad, "planner_settings::max_attempts");
+  }
+  SUBCASE("prompt") {
+    s.prompt.decimals = 10;
+    check_setting_error(s.validate(), bad, "planner_settings::prompt: agent_prompt_settings::decimals");
+  }
+  SUBCASE("parse") {
+    s.parse.limits.max_items = 0;
+    check_setting_error(s.validate(), bad, "planner_settings::parse: path_parse_settings::limits.max_items");
+  }
+  SUBCASE("validation") {
+    s.validation.tolerance = -0.1;
+    check_setting_error(s.validate(), bad, "planner_settings::validation: path_validation_settings::tolerance");
+  }
+  SUBCASE("options") {
+    s.options.max_tokens = 0;
+    check_setting_error(s.validate(), bad, "planner_settings::options: completion_options::max_tokens");
+  }
+  if (!s.validate()) {
+    auto p = make_planner();
+    p.llm.then_text(good);
+    p.settings = s;
+    const auto r = p.plan(scene(), ws(), "t");
+    check_setting_error(r.path, bad, s.validate().error().message);
+    CHECK(r.attempts.empty());
+    CHECK(p.llm.remaining() == 1);  // the model was not asked
+  }
 }

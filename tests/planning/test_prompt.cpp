@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/planning/prompt.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <limits>
@@ -114,10 +116,72 @@ TEST_CASE("prompt: bad inputs are specific errors") {
   CHECK(c.error().code == gvla::planning_errc::empty_task);
   gvla::agent_prompt_settings bad;
   bad.decimals = 0;
-  CHECK_THROWS_AS((void)gvla::render_scene_objects(demo_scene(), unit_ws(), bad), std::invalid_argument);
+  auto d = gvla::render_scene_objects(demo_scene(), unit_ws(), bad);
+  REQUIRE_FALSE(d);
+  CHECK(d.error().code == gvla::planning_errc::invalid_settings);
 }
 
 TEST_CASE("fill_template: one pass, unknown placeholders kept") {
   const std::pair<std::string_view, std::string_view> v[] = {{"a", "{b}"}, {"b", "B"}};
   CHECK(gvla::detail::fill_template("x{a}y{b}{c}{", v) == "x{b}yB{c}{");
+}
+
+TEST_CASE("agent_prompt_settings::validate: every field, and the prompt builders return the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = gvla::planning_errc::invalid_settings;
+  CHECK(gvla::agent_prompt_settings{}.validate());
+  gvla::agent_prompt_settings s;
+  std::string field;
+  SUBCASE("decimals") {
+    field = "agent_prompt_settings::decimals";
+    s.decimals = 0;
+    check_setting_error(s.validate(), bad, field);
+    s.decimals = 10;
+    check_setting_error(s.validate(), bad, field);
+    s.decimals = 9;
+    CHECK(s.validate());
+    s.decimals = 0;
+  }
+  SUBCASE("min_points_per_object") {
+    field = "agent_prompt_settings::min_points_per_object";
+    s.min_points_per_object = 0;
+    check_setting_error(s.validate(), bad, field);
+    s.min_points_per_object = s.max_points_per_object + 1;
+    check_setting_error(s.validate(), bad, field);
+  }
+  SUBCASE("max_points_per_object") {
+    field = "agent_prompt_settings::max_points_per_object";
+    s.max_points_per_object = 0;
+  }
+  SUBCASE("max_points") {
+    field = "agent_prompt_settings::max_points";
+    s.max_points = 0;
+  }
+  SUBCASE("turn") {
+    field = "agent_prompt_settings::turn";
+    s.turn = static_cast<gvla::instruction_turn>(7);
+  }
+  SUBCASE("knowledge_template") {
+    field = "agent_prompt_settings::knowledge_template";
+    s.knowledge_template = "Knowledge:";
+    check_setting_error(s.validate(), bad, field);
+    s.knowledge_template.clear();  // empty is allowed: no knowledge section
+    CHECK(s.validate());
+    s.knowledge_template = "Knowledge:";
+  }
+  SUBCASE("task_template") {
+    field = "agent_prompt_settings::task_template";
+    s.task_template = "do {task}";
+    check_setting_error(s.validate(), bad, field);
+    s.task_template = "{objects}";
+  }
+  SUBCASE("instruction_template: any text") {
+    s.instruction_template.clear();
+    CHECK(s.validate());
+  }
+  if (!field.empty()) {
+    check_setting_error(s.validate(), bad, field);
+    check_setting_error(gvla::render_scene_objects(demo_scene(), unit_ws(), s), bad, field);
+    check_setting_error(gvla::build_agent_prompt(demo_scene(), unit_ws(), "t", "", s), bad, field);
+  }
 }

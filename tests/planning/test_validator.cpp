@@ -90,7 +90,8 @@ TEST_CASE("finite and in bounds: reject, tolerance clamp, clamp policy") {
   CHECK(c.notes.size() == 2);
   CHECK(c.path[2].p_unit == Eigen::Vector3d(0.0, 0.5, 0.5));
   CHECK(c.notes[1].message == "step 2: point (-0.300, 0.500, 0.500) clamped to (0.000, 0.500, 0.500)");
-  CHECK_THROWS_AS((void)gvla::validate_path(p, box_ws(), gvla::path_validation_settings{0}), std::invalid_argument);
+  const auto z = gvla::validate_path(p, box_ws(), gvla::path_validation_settings{0});
+  CHECK(codes(z) == std::vector{planning_errc::invalid_settings});
 }
 
 TEST_CASE("gripper logic: double close, double open, grasp before any point, start state") {
@@ -200,4 +201,54 @@ TEST_CASE("obstacle_points collects the scene's obstacle points only, and to_wor
   CHECK(w.error().code == planning_errc::invalid_path);
   CHECK(w.error().index == 0u);
   CHECK(w.error().message == "step 0: Open Gripper but the gripper is already open (and 1 more)");
+}
+
+TEST_CASE("path_validation_settings::validate: every field, and the validators report the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = planning_errc::invalid_settings;
+  CHECK(gvla::path_validation_settings{}.validate());
+  gvla::path_validation_settings s;
+  std::string field;
+  SUBCASE("max_points") {
+    field = "path_validation_settings::max_points";
+    s.max_points = 0;
+  }
+  SUBCASE("tolerance") {
+    field = "path_validation_settings::tolerance";
+    s.tolerance = std::numeric_limits<double>::quiet_NaN();
+    check_setting_error(s.validate(), bad, field);
+    s.tolerance = std::numeric_limits<double>::infinity();
+    check_setting_error(s.validate(), bad, field);
+    s.tolerance = -0.01;
+  }
+  SUBCASE("bounds") {
+    field = "path_validation_settings::bounds";
+    s.bounds = static_cast<gvla::bounds_policy>(9);
+  }
+  SUBCASE("max_step_m") {
+    field = "path_validation_settings::max_step_m";
+    s.max_step_m = std::numeric_limits<double>::quiet_NaN();
+    check_setting_error(s.validate(), bad, field);
+    s.max_step_m = 0.0;
+  }
+  SUBCASE("clearance_m") {
+    field = "path_validation_settings::clearance_m";
+    s.clearance_m = std::numeric_limits<double>::infinity();
+    check_setting_error(s.validate(), bad, field);
+    s.clearance_m = -0.01;
+  }
+  SUBCASE("start_open: both values") {
+    s.start_open = false;
+    CHECK(s.validate());
+  }
+  if (!field.empty()) {
+    check_setting_error(s.validate(), bad, field);
+    const gvla::unit_path p{gvla::test::P(0.5, 0.5, 0.5), gvla::test::P(2.0, 0.5, 0.5)};
+    const std::vector<Eigen::Vector3f> obstacles{{0.0f, 0.0f, 0.5f}};
+    for (const auto& v : {gvla::validate_path(p, box_ws(), s), gvla::validate_path(p, box_ws(), obstacles, s)}) {
+      CHECK(codes(v) == std::vector{planning_errc::invalid_settings});  // the only finding: nothing else checked
+      CHECK(steps(v) == std::vector<std::size_t>{p.size()});
+      CHECK(v.findings[0].message.find(field) != std::string::npos);
+    }
+  }
 }

@@ -20,6 +20,7 @@
 
 #include <tl/expected.hpp>
 
+#include <charconv>
 #include <cstddef>
 #include <cstdint>
 #include <optional>
@@ -77,6 +78,42 @@ template <class E, std::enable_if_t<std::is_error_code_enum_v<E>, int> = 0>
   return tl::unexpected<error>(std::move(e));
 }
 
+/// @brief The error of one setting outside its domain, as every `validate()` of an
+/// options struct returns it: "<field> <requirement>, got <value>", e.g.
+/// `setting_error(core_errc::invalid_settings, "lookup_options::radius", "must be in [0, 32]", r)`.
+/// Numbers print in the shortest round-trip form ("nan", "inf", "-1", "0.25"); text is quoted.
+template <class E, class V, std::enable_if_t<std::is_error_code_enum_v<E>, int> = 0>
+[[nodiscard]] tl::unexpected<error> setting_error(E code, std::string_view field, std::string_view requirement,
+                                                  const V& got) {
+  std::string m(field);
+  m += ' ';
+  m += requirement;
+  m += ", got ";
+  if constexpr (std::is_same_v<V, bool>) {
+    m += got ? "true" : "false";
+  } else if constexpr (std::is_enum_v<V>) {
+    m += std::to_string(static_cast<long long>(got));
+  } else if constexpr (std::is_arithmetic_v<V>) {
+    char buf[64];
+    const auto r = std::to_chars(buf, buf + sizeof buf, got);
+    m.append(buf, r.ptr);
+  } else {
+    m += '"';
+    m += std::string_view(got);
+    m += '"';
+  }
+  return make_error(code, std::move(m));
+}
+
+/// @brief For a settings struct that holds another struct's settings: nothing when
+/// `nested` holds a value, else its message re-coded as `code` with `field` in front
+/// ("planner_settings::options: completion_options::max_tokens must be >= 1, got 0").
+template <class E, std::enable_if_t<std::is_error_code_enum_v<E>, int> = 0>
+[[nodiscard]] result<void> nested_settings(E code, std::string_view field, const result<void>& nested) {
+  if (nested) return {};
+  return make_error(code, std::string(field) + ": " + nested.error().message);
+}
+
 namespace detail {
 
 /// @brief A `std::error_category` for an area's enum. The enum supplies, by ADL,
@@ -108,6 +145,7 @@ enum class core_errc : std::uint8_t {
   too_large,             ///< a size beyond the documented limits (absurd image size, ...)
   io_error,              ///< a file could not be opened, read or written
   bad_format,            ///< a file or document is truncated or not of the expected format
+  invalid_settings,      ///< a field of an options struct is outside its documented domain (`validate()`)
 };
 
 [[nodiscard]] constexpr const char* category_name(core_errc) noexcept { return "gvla.core"; }
@@ -124,6 +162,7 @@ enum class core_errc : std::uint8_t {
     case core_errc::too_large: return "too large";
     case core_errc::io_error: return "i/o error";
     case core_errc::bad_format: return "bad format";
+    case core_errc::invalid_settings: return "invalid settings";
   }
   return "unknown core error";
 }

@@ -32,6 +32,7 @@ enum class knowledge_errc : std::uint8_t {
   too_large,               ///< a line or a file beyond the configured limits
   judge_unparseable,       ///< the judge's answer has no usable verdict
   extraction_unparseable,  ///< the extractor's answer has no usable items
+  invalid_settings,        ///< a field of a knowledge settings struct is outside its domain (`validate()`)
 };
 
 [[nodiscard]] constexpr const char* category_name(knowledge_errc) noexcept { return "gvla.knowledge"; }
@@ -49,6 +50,7 @@ enum class knowledge_errc : std::uint8_t {
     case knowledge_errc::too_large: return "too large";
     case knowledge_errc::judge_unparseable: return "judge answer unparseable";
     case knowledge_errc::extraction_unparseable: return "extraction answer unparseable";
+    case knowledge_errc::invalid_settings: return "invalid settings";
   }
   return "unknown knowledge error";
 }

@@ -35,6 +35,7 @@ enum class perception_errc : std::uint8_t {
   too_few_points,        ///< an object keeps fewer points than the configured minimum
   bad_feedback,          ///< a refiner / locator returned a non-finite or off-image point
   no_points,             ///< a locator returned no point
+  invalid_settings,      ///< a field of a perception options struct is outside its domain (`validate()`)
 };
 
 [[nodiscard]] constexpr const char* category_name(perception_errc) noexcept { return "gvla.perception"; }
@@ -50,6 +51,7 @@ enum class perception_errc : std::uint8_t {
     case perception_errc::too_few_points: return "too few points";
     case perception_errc::bad_feedback: return "bad feedback";
     case perception_errc::no_points: return "no points";
+    case perception_errc::invalid_settings: return "invalid settings";
   }
   return "unknown perception error";
 }

@@ -7,7 +7,9 @@
 
 #include "gvla/core/result.hpp"
 
+#include <cmath>
 #include <concepts>
+#include <cstddef>
 #include <cstdint>
 #include <optional>
 #include <span>
@@ -46,11 +48,15 @@ struct output_constraint {
 
 /// @brief Sampling options. Unset optionals mean "the backend's default".
 struct completion_options {
-  std::optional<double> temperature{};
-  std::optional<int> max_tokens{};
-  std::vector<std::string> stop{};
-  std::optional<std::uint64_t> seed{};
-  output_constraint constraint{};
+  std::optional<double> temperature{};  ///< when set: finite and >= 0
+  std::optional<int> max_tokens{};      ///< when set: >= 1
+  std::vector<std::string> stop{};      ///< stop sequences, each non-empty
+  std::optional<std::uint64_t> seed{};  ///< any value
+  output_constraint constraint{};       ///< a known kind; its text non-empty unless the kind is `none`
+
+  /// @brief Nothing, or `backend_errc::invalid_settings` naming the first bad field
+  /// (defined below, after `backend_errc`).
+  [[nodiscard]] result<void> validate() const;
   friend bool operator==(const completion_options&, const completion_options&) = default;
 };
 
@@ -100,6 +106,7 @@ enum class backend_errc : std::uint8_t {
   refused,           ///< the model refused / the content filter stopped it
   not_recorded,      ///< a replaying backend has no recorded answer for this request
   internal,          ///< the backend's own failure (a scripted fake ran out of answers, ...)
+  invalid_settings,  ///< a backend setting or a completion option outside its domain (`validate()`)
 };
 
 [[nodiscard]] constexpr const char* category_name(backend_errc) noexcept { return "gvla.backend"; }
@@ -115,6 +122,7 @@ enum class backend_errc : std::uint8_t {
     case backend_errc::refused: return "refused";
     case backend_errc::not_recorded: return "no recorded answer";
     case backend_errc::internal: return "backend internal error";
+    case backend_errc::invalid_settings: return "invalid settings";
   }
   return "unknown backend error";
 }
@@ -128,6 +136,31 @@ template <>
 struct std::is_error_code_enum<gvla::backend_errc> : std::true_type {};
 
 namespace gvla {
+
+inline result<void> completion_options::validate() const {
+  if (temperature && !(std::isfinite(*temperature) && *temperature >= 0.0))
+    return setting_error(backend_errc::invalid_settings, "completion_options::temperature", "must be finite and >= 0",
+                         *temperature);
+  if (max_tokens && *max_tokens < 1)
+    return setting_error(backend_errc::invalid_settings, "completion_options::max_tokens", "must be >= 1", *max_tokens);
+  for (std::size_t i = 0; i < stop.size(); ++i)
+    if (stop[i].empty())
+      return setting_error(backend_errc::invalid_settings, "completion_options::stop[" + std::to_string(i) + "]",
+                           "must not be empty", stop[i]);
+  switch (constraint.type) {
+    case output_constraint::kind::none: break;
+    case output_constraint::kind::gbnf:
+    case output_constraint::kind::json_schema:
+      if (constraint.text.empty())
+        return setting_error(backend_errc::invalid_settings, "completion_options::constraint.text",
+                             "must not be empty for a grammar or schema constraint", constraint.text);
+      break;
+    default:
+      return setting_error(backend_errc::invalid_settings, "completion_options::constraint.type",
+                           "must be none, gbnf or json_schema", constraint.type);
+  }
+  return {};
+}
 
 /// @brief A chat model.
 ///

@@ -231,8 +231,9 @@ namespace detail {
 /// `too_large`, `too_deep`, `unexpected_character` (not JSON), `missing_field` (no
 /// "steps", a step with neither "point" nor "action"), `empty_answer`, `bad_tuple` (a
 /// point not of 3 numbers), `bad_number` (a non-number coordinate), `unknown_action`,
-/// `too_many_items`.
+/// `too_many_items`; `planning_errc::invalid_settings` for settings that fail `validate()`.
 [[nodiscard]] inline result<parsed_path> parse_path_json(std::string_view text, const path_parse_settings& settings = {}) {
+  if (auto ok = settings.validate(); !ok) return forward_error(ok.error());
   parsed_path out;
   std::size_t base = 0;
   auto doc = detail::locate_json(text, settings.limits, out.warnings, base);

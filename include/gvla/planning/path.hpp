@@ -121,6 +121,7 @@ enum class planning_errc : std::uint8_t {
   invalid_path,               ///< planner: the last attempt's path did not validate
   segment_hits_obstacle,      ///< validator: a swept segment hits a known (e.g. FCL) obstacle
   obstacle_check_failed,      ///< validator: the swept-segment check itself failed (its error is in the message)
+  invalid_settings,           ///< prompt / parser / validator / planner: a setting outside its domain (`validate()`)
 };
 
 [[nodiscard]] constexpr const char* category_name(planning_errc) noexcept { return "gvla.planning"; }
@@ -144,6 +145,7 @@ enum class planning_errc : std::uint8_t {
     case planning_errc::invalid_path: return "path did not validate";
     case planning_errc::segment_hits_obstacle: return "path segment hits an obstacle";
     case planning_errc::obstacle_check_failed: return "obstacle check failed";
+    case planning_errc::invalid_settings: return "invalid settings";
   }
   return "unknown planning error";
 }

@@ -61,6 +61,12 @@ struct path_parse_settings {
   /// When true, a tolerated deviation is an error (`unexpected_character` at the first
   /// warning's offset): the answer must be exactly canonical (what the grammar emits).
   bool strict{false};
+
+  /// @brief Nothing, or `planning_errc::invalid_settings` naming the field: the limits'
+  /// `max_input_bytes`, `max_depth`, `max_items` must be >= 1 (`strict` has no bad value).
+  [[nodiscard]] result<void> validate() const {
+    return limits.validate(planning_errc::invalid_settings, "path_parse_settings::limits");
+  }
 };
 
 /// @brief A parsed path answer.
@@ -331,9 +337,11 @@ inline std::size_t eat_commas(text_scanner& sc) {
 /// @brief Parses a 3DAgent answer (see the file doc for the syntax, warnings and errors).
 /// @param text the model's whole output (any bytes are safe).
 /// @param settings limits and strictness.
-/// @return the steps and warnings, or the first error with its byte offset into `text`.
+/// @return the steps and warnings, or the first error with its byte offset into `text`;
+/// `planning_errc::invalid_settings` for settings that fail `settings.validate()`.
 /// Example: `auto p = gvla::parse_path("<ans>[(0.1, 0.2, 0.3), <action>Grasp</action>]</ans>");`
 [[nodiscard]] inline result<parsed_path> parse_path(std::string_view text, const path_parse_settings& settings = {}) {
+  if (auto ok = settings.validate(); !ok) return forward_error(ok.error());
   parsed_path out;
   auto block = locate_answer(text, out.warnings, settings.limits);
   if (!block) return forward_error(block.error());

@@ -43,7 +43,6 @@
 #include <cstddef>
 #include <optional>
 #include <span>
-#include <stdexcept>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -58,6 +57,18 @@ struct planner_settings {
   path_parse_settings parse{};          ///< the path parser
   path_validation_settings validation{};  ///< the validator (its max_points should match prompt.max_points)
   completion_options options{};         ///< sampling options (and an optional output constraint)
+
+  /// @brief Nothing, or `planning_errc::invalid_settings` naming the field: `max_attempts`
+  /// must be >= 1, and each sub-settings' `validate()` must pass (its message follows the
+  /// field's name, e.g. "planner_settings::options: completion_options::max_tokens ...").
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = planning_errc::invalid_settings;
+    if (max_attempts < 1) return setting_error(code, "planner_settings::max_attempts", "must be >= 1", max_attempts);
+    if (auto ok = nested_settings(code, "planner_settings::prompt", prompt.validate()); !ok) return ok;
+    if (auto ok = nested_settings(code, "planner_settings::parse", parse.validate()); !ok) return ok;
+    if (auto ok = nested_settings(code, "planner_settings::validation", validation.validate()); !ok) return ok;
+    return nested_settings(code, "planner_settings::options", options.validate());
+  }
 };
 
 /// @brief One attempt of the planner.
@@ -124,12 +135,15 @@ class planner {
   /// @param ws the workspace of the normalised coordinates.
   /// @param task the task text.
   /// @param knowledge an already rendered knowledge block (may be empty).
-  /// @return the report: the path or the final error, and every attempt.
-  /// @pre `settings.max_attempts >= 1` (else `std::invalid_argument`).
+  /// @return the report: the path or the final error, and every attempt. Settings that
+  /// fail `settings.validate()` are that `invalid_settings` error, with no attempt made.
   [[nodiscard]] plan_report plan(std::span<const scene_object> objects, const workspace& ws, std::string_view task,
                                  std::string_view knowledge = {}) const {
-    if (settings.max_attempts < 1) throw std::invalid_argument("planner_settings::max_attempts must be >= 1");
     plan_report report;
+    if (auto ok = settings.validate(); !ok) {
+      report.path = forward_error(ok.error());
+      return report;
+    }
     auto prompt = build_agent_prompt(objects, ws, task, knowledge, settings.prompt);
     if (!prompt) {
       report.path = forward_error(prompt.error());

@@ -46,17 +46,18 @@ enum class instruction_turn : unsigned char {
 /// (replaced once each, in one pass; unknown `{...}` text is kept verbatim).
 struct agent_prompt_settings {
   std::size_t decimals{3};                  ///< decimals of every coordinate (1..9)
-  std::size_t min_points_per_object{3};     ///< fewer world points is `too_few_object_points`
-  std::size_t max_points_per_object{8};     ///< more are subsampled evenly (first and last kept)
-  std::size_t max_points{vocabulary::default_max_points};  ///< the path limit stated in the prompt
-  instruction_turn turn{instruction_turn::system};
-  /// The instruction (system turn, or the head of the user turn).
+  std::size_t min_points_per_object{3};     ///< fewer world points is `too_few_object_points` (1..max_points_per_object)
+  std::size_t max_points_per_object{8};     ///< more are subsampled evenly (first and last kept) (>= 1)
+  std::size_t max_points{vocabulary::default_max_points};  ///< the path limit stated in the prompt (>= 1)
+  instruction_turn turn{instruction_turn::system};  ///< `system` or `user`
+  /// The instruction (system turn, or the head of the user turn); any text.
   std::string instruction_template{
       "You are 3DAgent, the planner of a robot arm with a parallel gripper. You read the task "
       "and the 3D points of the task-related objects, and answer with the end-effector path."};
   /// How the knowledge block is introduced; dropped entirely when the block is empty.
+  /// Empty, or holding `{knowledge}` (else the retrieved knowledge would be lost silently).
   std::string knowledge_template{"\n\nKnowledge from earlier tasks (use it when it applies):\n{knowledge}"};
-  /// The task message (the paper's 3DAgent prompt).
+  /// The task message (the paper's 3DAgent prompt); must hold `{task}` and `{objects}`.
   std::string task_template{
       "Please execute the command described in <quest>{task}</quest>.\n\n"
       "The coordinates of objects in the scene are\n"
@@ -72,6 +73,30 @@ struct agent_prompt_settings {
       "The coordinates should be floats ranging between 0 and 1, indicating the relative locations of the "
       "points in the space.\n"
       "The points on the trajectory should not exceed {max_points}."};
+
+  /// @brief Nothing, or `planning_errc::invalid_settings` naming the first field outside
+  /// the domain written at each field.
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = planning_errc::invalid_settings;
+    if (decimals < 1 || decimals > 9)
+      return setting_error(code, "agent_prompt_settings::decimals", "must be in [1, 9]", decimals);
+    if (max_points_per_object < 1)
+      return setting_error(code, "agent_prompt_settings::max_points_per_object", "must be >= 1", max_points_per_object);
+    if (min_points_per_object < 1 || min_points_per_object > max_points_per_object)
+      return setting_error(code, "agent_prompt_settings::min_points_per_object",
+                           "must be in [1, max_points_per_object = " + std::to_string(max_points_per_object) + "]",
+                           min_points_per_object);
+    if (max_points < 1) return setting_error(code, "agent_prompt_settings::max_points", "must be >= 1", max_points);
+    if (turn != instruction_turn::system && turn != instruction_turn::user)
+      return setting_error(code, "agent_prompt_settings::turn", "must be system or user", turn);
+    if (!knowledge_template.empty() && knowledge_template.find("{knowledge}") == std::string::npos)
+      return setting_error(code, "agent_prompt_settings::knowledge_template", "must be empty or hold {knowledge}",
+                           knowledge_template);
+    if (task_template.find("{task}") == std::string::npos || task_template.find("{objects}") == std::string::npos)
+      return setting_error(code, "agent_prompt_settings::task_template", "must hold {task} and {objects}",
+                           task_template);
+    return {};
+  }
 };
 
 namespace detail {
@@ -135,11 +160,11 @@ inline void append_fixed(std::string& out, double v, std::size_t decimals) {
 /// @param objects the task-related objects (world points, metres).
 /// @param ws the workspace that normalises the points.
 /// @param settings decimals and per-object point limits.
-/// @return the text, or `too_few_object_points` / `non_finite_input` with the object index.
+/// @return the text, or `too_few_object_points` / `non_finite_input` with the object index,
+/// or `invalid_settings` (`settings.validate()`).
 [[nodiscard]] inline result<std::string> render_scene_objects(std::span<const scene_object> objects, const workspace& ws,
                                                               const agent_prompt_settings& settings = {}) {
-  if (settings.decimals < 1 || settings.decimals > 9) throw std::invalid_argument("agent_prompt_settings::decimals must be 1..9");
-  if (settings.max_points_per_object < 1) throw std::invalid_argument("agent_prompt_settings::max_points_per_object must be >= 1");
+  if (auto ok = settings.validate(); !ok) return forward_error(ok.error());
   std::string out;
   for (std::size_t oi = 0; oi < objects.size(); ++oi) {
     const auto& o = objects[oi];
@@ -182,12 +207,14 @@ inline void append_fixed(std::string& out, double v, std::size_t decimals) {
 /// @param knowledge an already rendered knowledge block (may be empty: no knowledge section).
 /// @param settings the templates and formatting.
 /// @return `[system, user]` (turn = system) or `[user]` (turn = user); errors:
-/// `empty_task`, `too_few_object_points`, `non_finite_input` (index = object).
+/// `invalid_settings` (`settings.validate()`), `empty_task`, `too_few_object_points`,
+/// `non_finite_input` (index = object).
 /// Example: `auto msgs = gvla::build_agent_prompt(scene.objects, ws, "put the cube in the bowl", "");`
 [[nodiscard]] inline result<std::vector<chat_message>> build_agent_prompt(std::span<const scene_object> objects,
                                                                         const workspace& ws, std::string_view task,
                                                                         std::string_view knowledge,
                                                                         const agent_prompt_settings& settings = {}) {
+  if (auto ok = settings.validate(); !ok) return forward_error(ok.error());
   if (task.find_first_not_of(" \t\r\n") == std::string_view::npos)
     return make_error(planning_errc::empty_task, "the task text is empty");
   auto scene = render_scene_objects(objects, ws, settings);

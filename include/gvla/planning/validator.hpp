@@ -54,11 +54,28 @@ enum class bounds_policy : unsigned char {
 /// @brief Settings of the path validator.
 struct path_validation_settings {
   std::size_t max_points{vocabulary::default_max_points};  ///< most points in a path (>= 1)
-  double tolerance{0.0};   ///< unit-cube units: points within [-tol, 1 + tol] are clamped silently (a note)
+  double tolerance{0.0};   ///< unit-cube units, finite and >= 0: points within [-tol, 1 + tol] are clamped silently (a note)
   bounds_policy bounds{bounds_policy::reject};  ///< beyond the tolerance
-  double max_step_m{std::numeric_limits<double>::infinity()};  ///< metres, world length of a segment; inf = off
-  double clearance_m{0.0};  ///< metres, least distance of a segment from an obstacle point; 0 = off
+  double max_step_m{std::numeric_limits<double>::infinity()};  ///< metres, world length of a segment, > 0; inf = off
+  double clearance_m{0.0};  ///< metres, least distance of a segment from an obstacle point, finite and >= 0; 0 = off
   bool start_open{true};    ///< the gripper state before the first step
+
+  /// @brief Nothing, or `planning_errc::invalid_settings` naming the first field outside
+  /// its domain. A validator given bad settings reports this error as its only finding
+  /// (step index = the path's size) and checks nothing else.
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = planning_errc::invalid_settings;
+    if (max_points < 1) return setting_error(code, "path_validation_settings::max_points", "must be >= 1", max_points);
+    if (!(std::isfinite(tolerance) && tolerance >= 0.0))
+      return setting_error(code, "path_validation_settings::tolerance", "must be finite and >= 0", tolerance);
+    if (bounds != bounds_policy::reject && bounds != bounds_policy::clamp)
+      return setting_error(code, "path_validation_settings::bounds", "must be reject or clamp", bounds);
+    if (!(max_step_m > 0.0))
+      return setting_error(code, "path_validation_settings::max_step_m", "must be > 0 (inf = off)", max_step_m);
+    if (!(std::isfinite(clearance_m) && clearance_m >= 0.0))
+      return setting_error(code, "path_validation_settings::clearance_m", "must be finite and >= 0", clearance_m);
+    return {};
+  }
 };
 
 /// @brief One finding (or note) about a path.
@@ -117,9 +134,11 @@ struct segment_world {
 
 inline void validate_steps(const unit_path& in, const workspace& ws, const path_validation_settings& st,
                            path_validation& out, std::vector<segment_world>& segments) {
-  if (st.max_points < 1) throw std::invalid_argument("path_validation_settings::max_points must be >= 1");
-  if (!(st.tolerance >= 0.0)) throw std::invalid_argument("path_validation_settings::tolerance must be >= 0");
   out.path = in;
+  if (auto ok = st.validate(); !ok) {
+    out.findings.push_back({planning_errc::invalid_settings, in.size(), ok.error().message});
+    return;
+  }
   std::size_t points = 0;
   bool open = st.start_open;
   std::optional<std::size_t> prev_point;  // step index of the previous finite point

@@ -160,7 +160,19 @@ struct parse_limits {
   std::size_t max_input_bytes{1u << 20};  ///< whole text, bytes (`too_large`)
   std::size_t max_depth{8};               ///< bracket nesting (`too_deep`)
   std::size_t max_items{4096};            ///< items (points, objects, steps) in one answer (`too_many_items`)
-  std::size_t max_warnings{256};          ///< warnings kept; further ones are counted in no list (dropped)
+  std::size_t max_warnings{256};          ///< warnings kept; further ones are counted in no list (dropped); any value (0 = keep none)
+
+  /// @brief Nothing, or `code` naming the first field outside its domain as
+  /// "<owner>.max_depth ..." (`max_input_bytes`, `max_depth`, `max_items` >= 1). The owner
+  /// (e.g. "path_parse_settings::limits") calls it from its own `validate()`.
+  template <class E, std::enable_if_t<std::is_error_code_enum_v<E>, int> = 0>
+  [[nodiscard]] result<void> validate(E code, std::string_view owner) const {
+    const std::string o(owner);
+    if (max_input_bytes < 1) return setting_error(code, o + ".max_input_bytes", "must be >= 1", max_input_bytes);
+    if (max_depth < 1) return setting_error(code, o + ".max_depth", "must be >= 1", max_depth);
+    if (max_items < 1) return setting_error(code, o + ".max_items", "must be >= 1", max_items);
+    return {};
+  }
 };
 
 /// @brief Where the answer body lies: `text.substr(begin, end - begin)`.
