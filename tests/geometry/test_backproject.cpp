@@ -372,16 +372,16 @@ TEST_CASE("backproject: every bad input is an error with its code") {
   const image<rgb8> rgb_small(64, 47);
   CHECK(code(backproject(d, rgb_small.view(), s.cam)) == core_errc::shape_mismatch);
 
-  CHECK(code(backproject(d, s.cam, {.stride = 0})) == core_errc::invalid_argument);
-  CHECK(code(backproject(d, s.cam, {.stride = -3})) == core_errc::invalid_argument);
-  CHECK(code(backproject(d, s.cam, {.min_depth = 2.0f, .max_depth = 1.0f})) == core_errc::invalid_argument);
-  CHECK(code(backproject(d, s.cam, {.min_depth = nan_f})) == core_errc::invalid_argument);
-  CHECK(code(backproject(d, s.cam, {.max_depth = nan_f})) == core_errc::invalid_argument);
+  CHECK(code(backproject(d, s.cam, {.stride = 0})) == core_errc::invalid_settings);
+  CHECK(code(backproject(d, s.cam, {.stride = -3})) == core_errc::invalid_settings);
+  CHECK(code(backproject(d, s.cam, {.min_depth = 2.0f, .max_depth = 1.0f})) == core_errc::invalid_settings);
+  CHECK(code(backproject(d, s.cam, {.min_depth = nan_f})) == core_errc::invalid_settings);
+  CHECK(code(backproject(d, s.cam, {.max_depth = nan_f})) == core_errc::invalid_settings);
   CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{-1, 0, 10, 10}})) == core_errc::out_of_range);
   CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{60, 0, 5, 10}})) == core_errc::out_of_range);
   CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{0, 40, 5, 9}})) == core_errc::out_of_range);
-  CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{0, 0, 0, 10}})) == core_errc::invalid_argument);
-  CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{0, 0, 4, -1}})) == core_errc::invalid_argument);
+  CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{0, 0, 0, 10}})) == core_errc::invalid_settings);
+  CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{0, 0, 4, -1}})) == core_errc::invalid_settings);
   CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{std::numeric_limits<int>::max(), 0, 4, 4}})) ==
         core_errc::out_of_range);
   CHECK(code(backproject(d, s.cam, {.roi = pixel_roi{2, 2, std::numeric_limits<int>::max(), 4}})) ==
@@ -508,4 +508,54 @@ TEST_CASE("backproject: the baseline masked kernel equals the dispatched one") {
   };
   run(binary_mask{bin.view()});
   for (std::uint8_t l = 0; l <= 4; ++l) run(label_mask<std::uint8_t>{s.labels.view(), l});
+}
+
+TEST_CASE("backproject_options::validate: every field, and every entry point returns the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = core_errc::invalid_settings;
+  CHECK(backproject_options{}.validate());
+  backproject_options o;
+  std::string field;
+  SUBCASE("min_depth") {
+    field = "backproject_options::min_depth";
+    o.min_depth = nan_f;
+  }
+  SUBCASE("max_depth") {
+    field = "backproject_options::max_depth";
+    o.max_depth = nan_f;
+    check_setting_error(o.validate(), bad, field);
+    o.min_depth = 1.0f;
+    o.max_depth = 0.5f;
+  }
+  SUBCASE("stride") {
+    field = "backproject_options::stride";
+    o.stride = 0;
+  }
+  SUBCASE("roi.width") {
+    field = "backproject_options::roi.width";
+    o.roi = pixel_roi{0, 0, 0, 4};
+  }
+  SUBCASE("roi.height") {
+    field = "backproject_options::roi.height";
+    o.roi = pixel_roi{0, 0, 4, -2};
+  }
+  SUBCASE("frame") {
+    field = "backproject_options::frame";
+    o.frame = static_cast<cloud_frame>(5);
+  }
+  if (!field.empty()) {
+    check_setting_error(o.validate(), bad, field);
+    const image<float> img(8, 6, 1.0f);
+    const depth_view<float> d(img.view());
+    camera cam;
+    cam.intrinsics = pinhole::create(10, 10, 4, 3, 8, 6).value();
+    const image<std::uint8_t> m(8, 6, 1);
+    const image<rgb8> rgb(8, 6);
+    std::vector<Eigen::Vector3f> out(48);
+    check_setting_error(backproject(d, cam, o), bad, field);
+    check_setting_error(backproject(d, binary_mask{m.view()}, cam, o), bad, field);
+    check_setting_error(backproject(d, rgb.view(), cam, o), bad, field);
+    check_setting_error(backproject_organized(d, cam, o), bad, field);
+    check_setting_error(backproject_into(d, cam, o, std::span<Eigen::Vector3f>(out)), bad, field);
+  }
 }

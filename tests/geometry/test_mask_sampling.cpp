@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/geometry/mask_sampling.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
+#include "test_util.hpp"
 
 #include <doctest/doctest.h>
 
@@ -204,9 +205,9 @@ TEST_CASE("mask sampling: errors") {
   K2.width = 11;
   CHECK(code(sample_mask_points(dv, binary_mask{m.view()}, K2)) == core_errc::shape_mismatch);
   CHECK(code(sample_mask_points(dv, binary_mask{none.view()}, K)) == core_errc::empty_input);
-  CHECK(code(sample_mask_points(dv, binary_mask{m.view()}, K, {.k = 0})) == core_errc::invalid_argument);
-  CHECK(code(sample_mask_points(dv, binary_mask{m.view()}, K, {.interior_margin = -1})) == core_errc::invalid_argument);
-  CHECK(code(sample_mask_points(dv, binary_mask{m.view()}, K, {.min_depth = 2, .max_depth = 1})) == core_errc::invalid_argument);
+  CHECK(code(sample_mask_points(dv, binary_mask{m.view()}, K, {.k = 0})) == core_errc::invalid_settings);
+  CHECK(code(sample_mask_points(dv, binary_mask{m.view()}, K, {.interior_margin = -1})) == core_errc::invalid_settings);
+  CHECK(code(sample_mask_points(dv, binary_mask{m.view()}, K, {.min_depth = 2, .max_depth = 1})) == core_errc::invalid_settings);
   CHECK(code(sample_mask_points(dv, binary_mask{m.view()}, K, {.k = 81})) == core_errc::too_few_points);
   CHECK(sample_mask_points(dv, binary_mask{m.view()}, K, {.k = 80}));
   // Mask over invalid depth only.
@@ -218,4 +219,46 @@ TEST_CASE("mask sampling: errors") {
   REQUIRE_FALSE(e);
   CHECK(e.error().code == core_errc::too_few_points);
   CHECK(e.error().message.find("80 pixels, 1 with valid depth; 3 needed") != std::string::npos);
+}
+
+TEST_CASE("mask_sampling_options::validate: every field, and sample_mask_points returns the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = core_errc::invalid_settings;
+  CHECK(mask_sampling_options{}.validate());
+  mask_sampling_options o;
+  std::string field;
+  SUBCASE("k") {
+    field = "mask_sampling_options::k";
+    o.k = 0;
+  }
+  SUBCASE("interior_margin") {
+    field = "mask_sampling_options::interior_margin";
+    o.interior_margin = 1025;
+    check_setting_error(o.validate(), bad, field);
+    o.interior_margin = -1;
+  }
+  SUBCASE("min_depth") {
+    field = "mask_sampling_options::min_depth";
+    o.min_depth = std::numeric_limits<float>::quiet_NaN();
+  }
+  SUBCASE("max_depth") {
+    field = "mask_sampling_options::max_depth";
+    o.min_depth = 2.0f;
+    o.max_depth = 1.0f;
+  }
+  SUBCASE("spread") {
+    field = "mask_sampling_options::spread";
+    o.spread = static_cast<mask_sampling_options::space>(3);
+  }
+  SUBCASE("prefer_interior: both values") {
+    o.prefer_interior = false;
+    CHECK(o.validate());
+  }
+  if (!field.empty()) {
+    check_setting_error(o.validate(), bad, field);
+    const image<float> d(10, 8, 1.0f);
+    const image<std::uint8_t> m(10, 8, 1);
+    const pinhole K = pinhole::create(10, 10, 5, 4, 10, 8).value();
+    check_setting_error(sample_mask_points(depth_view<float>(d.view()), binary_mask{m.view()}, K, o), bad, field);
+  }
 }

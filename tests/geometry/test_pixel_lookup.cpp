@@ -193,13 +193,13 @@ TEST_CASE("lookup: bad options and shapes are errors") {
   const depth_view<float> d(img.view());
   const pinhole K = pinhole::create(10, 10, 5, 4, 10, 8).value();
   auto code = [](const auto& r) { return r.error().code; };
-  CHECK(code(lookup_point(d, K, {1, 1}, {.radius = -1})) == core_errc::invalid_argument);
-  CHECK(code(lookup_point(d, K, {1, 1}, {.radius = max_lookup_radius + 1})) == core_errc::invalid_argument);
-  CHECK(code(lookup_point(d, K, {1, 1}, {.min_valid = 0})) == core_errc::invalid_argument);
-  CHECK(code(lookup_point(d, K, {1, 1}, {.radius = 1, .min_valid = 10})) == core_errc::invalid_argument);
+  CHECK(code(lookup_point(d, K, {1, 1}, {.radius = -1})) == core_errc::invalid_settings);
+  CHECK(code(lookup_point(d, K, {1, 1}, {.radius = max_lookup_radius + 1})) == core_errc::invalid_settings);
+  CHECK(code(lookup_point(d, K, {1, 1}, {.min_valid = 0})) == core_errc::invalid_settings);
+  CHECK(code(lookup_point(d, K, {1, 1}, {.radius = 1, .min_valid = 10})) == core_errc::invalid_settings);
   CHECK(lookup_point(d, K, {1, 1}, {.radius = 1, .min_valid = 4}));  // 2x2 valid at the corner... plus more
-  CHECK(code(lookup_point(d, K, {1, 1}, {.min_depth = 3.0f, .max_depth = 2.0f})) == core_errc::invalid_argument);
-  CHECK(code(lookup_point(d, K, {1, 1}, {.max_depth = nan_f})) == core_errc::invalid_argument);
+  CHECK(code(lookup_point(d, K, {1, 1}, {.min_depth = 3.0f, .max_depth = 2.0f})) == core_errc::invalid_settings);
+  CHECK(code(lookup_point(d, K, {1, 1}, {.max_depth = nan_f})) == core_errc::invalid_settings);
   pinhole K2 = K;
   K2.height = 9;
   CHECK(code(lookup_point(d, K2, {1, 1})) == core_errc::shape_mismatch);
@@ -250,4 +250,44 @@ TEST_CASE("lookup: the median network sorts every 0-1 input (hence every input)"
   CHECK(check_network(detail::median_network<7>, 7) == 0);
   CHECK(check_network(detail::median_network<25>, 25) == 0);
   CHECK(detail::median_network<25>.size() < 191);  // pruned below the 32-input network
+}
+
+TEST_CASE("lookup_options::validate: every field, and both lookups return the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = core_errc::invalid_settings;
+  CHECK(lookup_options{}.validate());
+  CHECK(lookup_options{.radius = max_lookup_radius, .min_valid = (2 * max_lookup_radius + 1) * (2 * max_lookup_radius + 1)}.validate());
+  lookup_options o;
+  std::string field;
+  SUBCASE("radius") {
+    field = "lookup_options::radius";
+    o.radius = max_lookup_radius + 1;
+    check_setting_error(o.validate(), bad, field);
+    o.radius = -1;
+  }
+  SUBCASE("min_valid") {
+    field = "lookup_options::min_valid";
+    o.min_valid = 0;
+    check_setting_error(o.validate(), bad, field);
+    o.radius = 0;
+    o.min_valid = 2;  // the window holds one pixel
+  }
+  SUBCASE("min_depth") {
+    field = "lookup_options::min_depth";
+    o.min_depth = nan_f;
+  }
+  SUBCASE("max_depth") {
+    field = "lookup_options::max_depth";
+    o.max_depth = -1.0f;
+  }
+  if (!field.empty()) {
+    check_setting_error(o.validate(), bad, field);
+    const image<float> img(10, 8, 1.0f);
+    const depth_view<float> d(img.view());
+    const pinhole K = pinhole::create(10, 10, 5, 4, 10, 8).value();
+    check_setting_error(lookup_point(d, K, {2, 2}, o), bad, field);
+    const std::vector<Eigen::Vector2d> uv(2, Eigen::Vector2d(2, 2));
+    std::vector<Eigen::Vector3f> out(2);
+    check_setting_error(lookup_points(d, K, uv, out, o), bad, field);
+  }
 }

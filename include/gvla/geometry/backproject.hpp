@@ -62,7 +62,7 @@ namespace gvla {
 
 /// @brief A rectangle of pixels: columns `[x, x + width)`, rows `[y, y + height)`.
 /// It must lie inside the image (else `core_errc::out_of_range`) and be non-empty
-/// (`width, height >= 1`, else `core_errc::invalid_argument`).
+/// (`width, height >= 1`, else `core_errc::invalid_settings`).
 struct pixel_roi {
   int x{0}, y{0}, width{0}, height{0};
   friend constexpr bool operator==(const pixel_roi&, const pixel_roi&) = default;
@@ -76,11 +76,29 @@ enum class cloud_frame : unsigned char {
 
 /// @brief Settings of the back-projection.
 struct backproject_options {
-  float min_depth{0.0f};  ///< metres; a depth d is valid when finite, d > 0, min_depth <= d <= max_depth
-  float max_depth{std::numeric_limits<float>::infinity()};  ///< metres (may be +inf)
+  float min_depth{0.0f};  ///< metres, not NaN; a depth d is valid when finite, d > 0, min_depth <= d <= max_depth
+  float max_depth{std::numeric_limits<float>::infinity()};  ///< metres, not NaN, >= min_depth (may be +inf)
   int stride{1};                ///< sample every stride-th pixel in x and y (>= 1), starting at the roi corner
-  std::optional<pixel_roi> roi{};  ///< restrict to this rectangle (full image when unset)
-  cloud_frame frame{cloud_frame::camera};  ///< world uses cam.T_world_camera
+  std::optional<pixel_roi> roi{};  ///< restrict to this rectangle (full image when unset); see `pixel_roi`
+  cloud_frame frame{cloud_frame::camera};  ///< `camera` or `world`; world uses cam.T_world_camera
+
+  /// @brief Nothing, or `core_errc::invalid_settings` naming the first field outside its
+  /// domain. Where the roi lies (inside the image or not, negative corners included) is
+  /// checked against the image (`out_of_range`).
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = core_errc::invalid_settings;
+    if (std::isnan(min_depth)) return setting_error(code, "backproject_options::min_depth", "must not be NaN", min_depth);
+    if (!(max_depth >= min_depth))
+      return setting_error(code, "backproject_options::max_depth", "must be >= min_depth and not NaN", max_depth);
+    if (stride < 1) return setting_error(code, "backproject_options::stride", "must be >= 1", stride);
+    if (roi) {
+      if (roi->width < 1) return setting_error(code, "backproject_options::roi.width", "must be >= 1", roi->width);
+      if (roi->height < 1) return setting_error(code, "backproject_options::roi.height", "must be >= 1", roi->height);
+    }
+    if (frame != cloud_frame::camera && frame != cloud_frame::world)
+      return setting_error(code, "backproject_options::frame", "must be camera or world", frame);
+    return {};
+  }
 };
 
 namespace detail {
@@ -161,9 +179,8 @@ template <class DepthT>
 [[nodiscard]] inline result<lift_plan> make_lift_plan(const depth_view<DepthT>& depth, const camera& cam,
                                                       const backproject_options& opt) {
   const pinhole& K = cam.intrinsics;
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   if (auto ok = check_depth_and_intrinsics(depth, K); !ok) return forward_error(ok.error());
-  if (opt.stride < 1)
-    return make_error(core_errc::invalid_argument, "stride must be >= 1, got " + std::to_string(opt.stride));
   auto range = depth_range::create(opt.min_depth, opt.max_depth);
   if (!range) return forward_error(range.error());
   lift_plan p;
@@ -171,8 +188,6 @@ template <class DepthT>
   pixel_roi roi{0, 0, depth.width(), depth.height()};
   if (opt.roi) {
     roi = *opt.roi;
-    if (roi.width <= 0 || roi.height <= 0)
-      return make_error(core_errc::invalid_argument, "roi must have width, height >= 1");
     if (roi.x < 0 || roi.y < 0 || roi.x > depth.width() - roi.width || roi.y > depth.height() - roi.height)
       return make_error(core_errc::out_of_range,
                         "roi (" + std::to_string(roi.x) + ", " + std::to_string(roi.y) + ", " +
@@ -844,8 +859,9 @@ template <class DepthT, class M>
 /// @param[out] pixel_out when non-empty, receives the source pixel index `y * width + x`
 ///        of each point; it must then be at least as large as the count too.
 /// @return the number of points, or `core_errc::shape_mismatch` (depth vs intrinsics),
-///        `invalid_argument` (bad intrinsics, stride < 1, NaN or crossed depth range, empty
-///        roi, non-finite pose), `out_of_range` (roi not inside the image), `too_large`
+///        `invalid_settings` (`opt.validate()`: stride < 1, NaN or crossed depth range, empty
+///        roi), `invalid_argument` (bad intrinsics, non-finite pose), `out_of_range` (roi not
+///        inside the image), `too_large`
 ///        (image side > `max_image_side`), `empty_input` (0x0 image), `buffer_too_small`
 ///        (the message says how many points are needed; buffer contents unspecified).
 /// Example:

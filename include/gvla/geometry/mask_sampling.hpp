@@ -28,6 +28,7 @@
 
 #include <Eigen/Core>
 
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <limits>
@@ -38,16 +39,30 @@ namespace gvla {
 
 /// @brief Settings of the mask sampling.
 struct mask_sampling_options {
-  std::size_t k{3};             ///< how many points (the paper's minimum is 3); k = 0 is invalid_argument
+  std::size_t k{3};             ///< how many points, >= 1 (the paper's minimum is 3)
   bool prefer_interior{true};   ///< use pixels at least `interior_margin` px from the mask edge when >= k of them have valid depth
   int interior_margin{2};       ///< pixels, in [0, 1024]
-  float min_depth{0.0f};        ///< metres
-  float max_depth{std::numeric_limits<float>::infinity()};  ///< metres
+  float min_depth{0.0f};        ///< metres, not NaN
+  float max_depth{std::numeric_limits<float>::infinity()};  ///< metres, not NaN, >= min_depth (may be +inf)
   /// @brief Where distances are measured for the spread.
   enum class space : unsigned char {
     pixel,   ///< image plane distances
     camera,  ///< 3D distances between the back-projected points (optical frame)
   } spread{space::camera};
+
+  /// @brief Nothing, or `core_errc::invalid_settings` naming the first field outside its domain.
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = core_errc::invalid_settings;
+    if (k < 1) return setting_error(code, "mask_sampling_options::k", "must be >= 1", k);
+    if (interior_margin < 0 || interior_margin > 1024)
+      return setting_error(code, "mask_sampling_options::interior_margin", "must be in [0, 1024]", interior_margin);
+    if (std::isnan(min_depth)) return setting_error(code, "mask_sampling_options::min_depth", "must not be NaN", min_depth);
+    if (!(max_depth >= min_depth))
+      return setting_error(code, "mask_sampling_options::max_depth", "must be >= min_depth and not NaN", max_depth);
+    if (spread != space::pixel && spread != space::camera)
+      return setting_error(code, "mask_sampling_options::spread", "must be pixel or camera", spread);
+    return {};
+  }
 };
 
 namespace detail {
@@ -88,19 +103,16 @@ namespace detail {
 /// @param[in] K intrinsics (for the 3D spread).
 /// @param[in] opt k, interior preference, depth range, spread space.
 /// @return exactly `k` distinct pixels in pick order, or `core_errc::shape_mismatch`
-///         (mask / depth / intrinsics sizes), `invalid_argument` (k = 0, bad margin or
-///         depth range), `empty_input` (no mask pixel), `too_few_points` (fewer valid
+///         (mask / depth / intrinsics sizes), `invalid_settings` (`opt.validate()`: k = 0,
+///         bad margin or depth range), `empty_input` (no mask pixel), `too_few_points` (fewer valid
 ///         mask pixels than k; the message gives the counts).
 /// Example: `auto px = gvla::sample_mask_points(depth, gvla::binary_mask{m}, K, {.k = 5});`
 template <class DepthT, mask_like M>
 [[nodiscard]] result<std::vector<pixel>> sample_mask_points(const depth_view<DepthT>& depth, const M& mask,
                                                             const pinhole& K, const mask_sampling_options& opt = {}) {
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   if (auto ok = detail::check_depth_and_intrinsics(depth, K); !ok) return forward_error(ok.error());
   if (auto ok = check_same_shape(mask, depth, "mask and depth"); !ok) return forward_error(ok.error());
-  if (opt.k == 0) return make_error(core_errc::invalid_argument, "k must be >= 1");
-  if (opt.interior_margin < 0 || opt.interior_margin > 1024)
-    return make_error(core_errc::invalid_argument,
-                      "interior_margin must be in [0, 1024], got " + std::to_string(opt.interior_margin));
   auto range = detail::depth_range::create(opt.min_depth, opt.max_depth);
   if (!range) return forward_error(range.error());
 

@@ -39,12 +39,30 @@ namespace gvla {
 struct lookup_options {
   int radius{2};     ///< window half size, pixels, in [0, max_lookup_radius]: the window is (2r+1)^2
   int min_valid{3};  ///< fewest valid depths for a result, in [1, (2r+1)^2]
-  float min_depth{0.0f};  ///< metres
-  float max_depth{std::numeric_limits<float>::infinity()};  ///< metres
+  float min_depth{0.0f};  ///< metres, not NaN
+  float max_depth{std::numeric_limits<float>::infinity()};  ///< metres, not NaN, >= min_depth (may be +inf)
+
+  /// @brief Nothing, or `core_errc::invalid_settings` naming the first field outside its domain.
+  [[nodiscard]] result<void> validate() const;
 };
 
 /// @brief Largest accepted `lookup_options::radius`.
 inline constexpr int max_lookup_radius = 32;
+
+inline result<void> lookup_options::validate() const {
+  constexpr auto code = core_errc::invalid_settings;
+  if (radius < 0 || radius > max_lookup_radius)
+    return setting_error(code, "lookup_options::radius", "must be in [0, " + std::to_string(max_lookup_radius) + "]",
+                         radius);
+  const int window = (2 * radius + 1) * (2 * radius + 1);
+  if (min_valid < 1 || min_valid > window)
+    return setting_error(code, "lookup_options::min_valid",
+                         "must be in [1, (2 radius + 1)^2 = " + std::to_string(window) + "]", min_valid);
+  if (std::isnan(min_depth)) return setting_error(code, "lookup_options::min_depth", "must not be NaN", min_depth);
+  if (!(max_depth >= min_depth))
+    return setting_error(code, "lookup_options::max_depth", "must be >= min_depth and not NaN", max_depth);
+  return {};
+}
 
 namespace detail {
 
@@ -58,15 +76,8 @@ struct lookup_plan {
 template <class DepthT>
 [[nodiscard]] inline result<lookup_plan> make_lookup_plan(const depth_view<DepthT>& depth, const pinhole& K,
                                                           const lookup_options& opt) {
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   if (auto ok = check_depth_and_intrinsics(depth, K); !ok) return forward_error(ok.error());
-  if (opt.radius < 0 || opt.radius > max_lookup_radius)
-    return make_error(core_errc::invalid_argument,
-                      "radius must be in [0, " + std::to_string(max_lookup_radius) + "], got " +
-                          std::to_string(opt.radius));
-  const int window = (2 * opt.radius + 1) * (2 * opt.radius + 1);
-  if (opt.min_valid < 1 || opt.min_valid > window)
-    return make_error(core_errc::invalid_argument, "min_valid must be in [1, " + std::to_string(window) +
-                                                       "], got " + std::to_string(opt.min_valid));
   auto range = depth_range::create(opt.min_depth, opt.max_depth);
   if (!range) return forward_error(range.error());
   return lookup_plan{*range, opt.radius, opt.min_valid, 1.0f / depth.depth_scale()};
@@ -295,7 +306,8 @@ template <int R, class DepthT>
 /// @param[in] opt window radius, minimum valid count, depth range (metres).
 /// @return `p_camera` (metres, optical frame), or `core_errc::out_of_range` (off the image
 ///         or not finite), `no_valid_depth` (fewer than `min_valid` valid depths; the
-///         message says how many), `shape_mismatch` / `invalid_argument` for bad inputs.
+///         message says how many), `shape_mismatch` / `invalid_argument` for bad inputs, `invalid_settings`
+///         (`opt.validate()`).
 /// Example: `auto p = gvla::lookup_point(s.depth_view_m(), s.cam.intrinsics, {320.3, 241.8});`
 template <class DepthT>
 [[nodiscard]] result<Eigen::Vector3d> lookup_point(const depth_view<DepthT>& depth, const pinhole& K,
