@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/perception/asm_parser.hpp"
+#include "test_util.hpp"
 
 #include <ostream>
 
@@ -352,4 +353,38 @@ TEST_CASE("answer points to pixels and back at the corners (bottom-left conventi
   const Eigen::Vector2d centre_n = gvla::pixel_to_normalized(Eigen::Vector2d(0, 0), W, H);
   CHECK(centre_n.x() == 0.5 / W);
   CHECK(centre_n.y() == 1.0 - 0.5 / H);
+}
+
+TEST_CASE("asm_parse_options::validate: every field, and parse_asm_answer returns the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = gvla::perception_errc::invalid_settings;
+  CHECK(gvla::asm_parse_options{}.validate());
+  gvla::asm_parse_options o;
+  std::string field;
+  SUBCASE("coordinates") {
+    field = "asm_parse_options::coordinates";
+    o.coordinates = static_cast<gvla::asm_coordinates>(2);
+  }
+  SUBCASE("min_points") {
+    field = "asm_parse_options::min_points";
+    o.limits.max_items = 10;
+    o.min_points = 10;
+    CHECK(o.validate());
+    o.min_points = 11;
+  }
+  SUBCASE("limits.max_input_bytes") {
+    field = "asm_parse_options::limits.max_input_bytes";
+    o.limits.max_input_bytes = 0;
+  }
+  SUBCASE("limits.max_depth") {
+    field = "asm_parse_options::limits.max_depth";
+    o.limits.max_depth = 0;
+  }
+  SUBCASE("limits.max_items") {
+    field = "asm_parse_options::limits.max_items";
+    o.limits.max_items = 0;
+    o.min_points = 0;
+  }
+  check_setting_error(o.validate(), bad, field);
+  check_setting_error(gvla::parse_asm_answer("<ans>[[cube,(0.25, 0.21),(0.22, 0.23),(0.23, 0.24)]]</ans>", o), bad, field);
 }

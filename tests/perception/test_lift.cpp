@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/perception/lift.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
+#include "test_util.hpp"
 
 #include <ostream>
 
@@ -208,4 +209,41 @@ TEST_CASE("lift_segments on the synthetic tabletop: points lie on the labelled o
     CHECK(r->objects[i].points_world.size() == 4);
     for (const auto& p : r->objects[i].points_world) CHECK(s.distance_to_object(obj, p) < 0.01);
   }
+}
+
+TEST_CASE("lift_options::validate: every field, and the three lifts return the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = gvla::perception_errc::invalid_settings;
+  CHECK(gvla::lift_options{}.validate());
+  gvla::lift_options o;
+  std::string field;
+  SUBCASE("sampling") {
+    field = "lift_options::sampling: mask_sampling_options::k";
+    o.sampling.k = 0;
+  }
+  SUBCASE("lookup") {
+    field = "lift_options::lookup: lookup_options::radius";
+    o.lookup.radius = -1;
+  }
+  SUBCASE("min_points") {
+    field = "lift_options::min_points";
+    o.min_points = 0;
+  }
+  SUBCASE("roles") {
+    field = "lift_options::roles[1]";
+    o.roles = {gvla::object_role::obstacle, static_cast<gvla::object_role>(7)};
+  }
+  check_setting_error(o.validate(), bad, field);
+  const plane_frame f;
+  const std::vector<Eigen::Vector2d> px{{5, 5}, {6, 6}, {7, 7}};
+  std::vector<gvla::lift_drop> drops;
+  check_setting_error(gvla::lift_pixels(f.view(), f.cam, "cube", gvla::object_role::target, 1.0, px, o, drops), bad,
+                      field);
+  gvla::segment seg;
+  seg.label = "cube";
+  seg.mask = gvla::image<std::uint8_t>(W, H, 1);
+  const std::vector<gvla::segment> segs{seg};
+  check_setting_error(gvla::lift_segments(f.view(), f.cam, std::span<const gvla::segment>(segs), o), bad, field);
+  const auto answer = parse("<ans>[[cube,(0.25, 0.21),(0.22, 0.23),(0.23, 0.24)]]</ans>");
+  check_setting_error(gvla::lift_answer(f.view(), f.cam, answer, o), bad, field);
 }

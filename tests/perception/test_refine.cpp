@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/perception/refine.hpp"
+#include "test_util.hpp"
 
 #include <ostream>
 
@@ -147,8 +148,9 @@ TEST_CASE("refine: stops at the iteration limit") {
   CHECK(untouched.calls == 0);
 
   opt.max_iterations = -1;
-  CHECK_THROWS_AS((void)gvla::refine_segment(sam, untouched, rgb, "q", make_segment("c", rect_mask(0, 0, 1, 1)), opt),
-                  std::invalid_argument);
+  auto neg_it = gvla::refine_segment(sam, untouched, rgb, "q", make_segment("c", rect_mask(0, 0, 1, 1)), opt);
+  REQUIRE_FALSE(neg_it);
+  CHECK(neg_it.error().code == gvla::perception_errc::invalid_settings);
 }
 
 TEST_CASE("refine: a refiner error keeps the best mask so far") {
@@ -278,4 +280,21 @@ TEST_CASE("segment_checked and segment_and_refine") {
   REQUIRE(nr);
   CHECK((*nr)[0].iterations == 1);
   CHECK((*nr)[0].reason == gvla::refine_stop::converged);
+}
+
+TEST_CASE("refine_options::validate: max_iterations, and both loops return the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = gvla::perception_errc::invalid_settings;
+  CHECK(gvla::refine_options{}.validate());
+  CHECK(gvla::refine_options{0}.validate());
+  const gvla::refine_options o{-1};
+  check_setting_error(o.validate(), bad, "refine_options::max_iterations");
+  scripted_sam sam;
+  sam.first = {make_segment("cube", rect_mask(0, 0, 4, 4))};
+  scripted_critic critic;
+  check_setting_error(gvla::refine_segment(sam, critic, rgb, "q", make_segment("cube", rect_mask(0, 0, 4, 4)), o), bad,
+                      "refine_options::max_iterations");
+  check_setting_error(gvla::segment_and_refine(sam, critic, rgb, "q", o), bad, "refine_options::max_iterations");
+  CHECK(critic.calls == 0);
+  CHECK(sam.calls == 0);
 }

@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/perception/zoom.hpp"
+#include "test_util.hpp"
 
 #include <ostream>
 
@@ -142,7 +143,9 @@ TEST_CASE("zoom_relocalise: model failures stop the zoom and keep the last estim
     CHECK(t->steps.size() == 1);
     CHECK(loc.calls == 0);
     one.rounds = 0;
-    CHECK_THROWS_AS((void)gvla::zoom_relocalise(loc, img.view(), "q", V2(10, 10), one), std::invalid_argument);
+    auto none = gvla::zoom_relocalise(loc, img.view(), "q", V2(10, 10), one);
+    REQUIRE_FALSE(none);
+    CHECK(none.error().code == gvla::perception_errc::invalid_settings);
   }
   {
     scripted_locator loc;
@@ -172,4 +175,32 @@ TEST_CASE("locate_and_zoom: errors of the first recognition") {
   auto c = gvla::locate_and_zoom(fails, img.view(), "q");
   REQUIRE_FALSE(c);
   CHECK(c.error().message == "script ended");
+}
+
+TEST_CASE("zoom_options::validate: every field, and both zoom functions return the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = gvla::perception_errc::invalid_settings;
+  CHECK(gvla::zoom_options{}.validate());
+  CHECK(gvla::zoom_options{1, 1.0}.validate());
+  gvla::zoom_options o;
+  std::string field;
+  SUBCASE("rounds") {
+    field = "zoom_options::rounds";
+    o.rounds = 0;
+  }
+  SUBCASE("side_fraction") {
+    field = "zoom_options::side_fraction";
+    for (double f : {0.0, 1.5, std::nan("")}) {
+      o.side_fraction = f;
+      check_setting_error(o.validate(), bad, field);
+    }
+    o.side_fraction = -0.5;
+  }
+  check_setting_error(o.validate(), bad, field);
+  const coded_image img(64, 48);
+  scripted_locator loc;
+  loc.answers = {std::vector<V2>{V2(0.5, 0.5)}};
+  check_setting_error(gvla::zoom_relocalise(loc, img.view(), "q", V2(10, 10), o), bad, field);
+  check_setting_error(gvla::locate_and_zoom(loc, img.view(), "q", o), bad, field);
+  CHECK(loc.calls == 0);
 }

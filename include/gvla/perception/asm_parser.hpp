@@ -73,9 +73,23 @@ enum class asm_coordinates : std::uint8_t {
 
 /// @brief Parser settings.
 struct asm_parse_options {
-  asm_coordinates coordinates{asm_coordinates::unit};
-  std::size_t min_points{1};  ///< points each object must have (the prompt asks for > 3; lifting checks its own minimum)
-  parse_limits limits{};
+  asm_coordinates coordinates{asm_coordinates::unit};  ///< `unit` or `grid_1000`
+  /// Points each object must have (the prompt asks for > 3; lifting checks its own
+  /// minimum); at most `limits.max_items` (else no answer could parse).
+  std::size_t min_points{1};
+  parse_limits limits{};  ///< `max_input_bytes`, `max_depth`, `max_items` >= 1
+
+  /// @brief Nothing, or `perception_errc::invalid_settings` naming the first field outside its domain.
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = perception_errc::invalid_settings;
+    if (coordinates != asm_coordinates::unit && coordinates != asm_coordinates::grid_1000)
+      return setting_error(code, "asm_parse_options::coordinates", "must be unit or grid_1000", coordinates);
+    if (auto ok = limits.validate(code, "asm_parse_options::limits"); !ok) return ok;
+    if (min_points > limits.max_items)
+      return setting_error(code, "asm_parse_options::min_points",
+                           "must be <= limits.max_items = " + std::to_string(limits.max_items), min_points);
+    return {};
+  }
 };
 
 /// @brief One object of the answer.
@@ -318,13 +332,15 @@ class asm_body_parser {
 /// @param text the model's output (any bytes; at most `options.limits.max_input_bytes`).
 /// @param options coordinate scale, minimum points per object, limits.
 /// @return the objects (in answer order) with normalised points and every tolerated
-/// deviation as a warning; or a `parse_errc` error with the byte offset (see file doc).
+/// deviation as a warning; or a `parse_errc` error with the byte offset (see file doc);
+/// or `perception_errc::invalid_settings` (`options.validate()`).
 /// Example:
 /// ```
 /// auto a = gvla::parse_asm_answer("<ans>[[cube,(0.25, 0.21),(0.22, 0.23),(0.23, 0.24)]]</ans>");
 /// // a->objects[0].label == "cube", a->objects[0].points_n.size() == 3, a->warnings.empty()
 /// ```
 [[nodiscard]] inline result<asm_answer> parse_asm_answer(std::string_view text, const asm_parse_options& options = {}) {
+  if (auto ok = options.validate(); !ok) return forward_error(ok.error());
   asm_answer out;
   auto block = locate_answer(text, out.warnings, options.limits);
   if (!block) return forward_error(std::move(block.error()));

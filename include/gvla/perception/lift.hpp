@@ -37,10 +37,24 @@ namespace gvla {
 struct lift_options {
   mask_sampling_options sampling{};  ///< segments: how many pixels per mask (k, default 3) and how
   lookup_options lookup{};           ///< the robust depth lookup (window radius, min valid, depth range)
-  std::size_t min_points{3};         ///< fewest lifted points an object may keep (the paper's 3)
-  /// ASM answers: role of object i (`roles[i]`); objects beyond the vector get
-  /// `object_role::target` for the first object and `object_role::other` for the rest.
+  std::size_t min_points{3};         ///< fewest lifted points an object may keep (the paper's 3), >= 1; segments need sampling.k >= it
+  /// ASM answers: role of object i (`roles[i]`, each a valid `object_role`); objects beyond
+  /// the vector get `object_role::target` for the first object and `object_role::other` for the rest.
   std::vector<object_role> roles{};
+
+  /// @brief Nothing, or `perception_errc::invalid_settings` naming the first field outside
+  /// its domain (the sampling and lookup options' own checks included).
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = perception_errc::invalid_settings;
+    if (auto ok = nested_settings(code, "lift_options::sampling", sampling.validate()); !ok) return ok;
+    if (auto ok = nested_settings(code, "lift_options::lookup", lookup.validate()); !ok) return ok;
+    if (min_points < 1) return setting_error(code, "lift_options::min_points", "must be >= 1", min_points);
+    for (std::size_t i = 0; i < roles.size(); ++i)
+      if (roles[i] != object_role::target && roles[i] != object_role::obstacle && roles[i] != object_role::other)
+        return setting_error(code, "lift_options::roles[" + std::to_string(i) + "]",
+                             "must be target, obstacle or other", roles[i]);
+    return {};
+  }
 };
 
 /// @brief One point that could not be lifted.
@@ -93,12 +107,14 @@ template <class DepthT>
 /// @brief Lifts pixel points of one object.
 /// @param index the object's index, used in drops and errors.
 /// @return the object, or `perception_errc::too_few_points`, or the lookup's input
-/// errors (`shape_mismatch`, `invalid_argument`).
+/// errors (`shape_mismatch`, `invalid_argument`), or `perception_errc::invalid_settings`
+/// (`opt.validate()`).
 template <class DepthT>
 [[nodiscard]] result<scene_object> lift_pixels(const depth_view<DepthT>& depth, const camera& cam, std::string label,
                                                object_role role, double score, std::span<const Eigen::Vector2d> px,
                                                const lift_options& opt, std::vector<lift_drop>& drops,
                                                std::size_t index = 0) {
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   scene_object obj;
   obj.label = std::move(label);
   obj.role = role;
@@ -112,11 +128,12 @@ template <class DepthT>
 /// @return the objects (label, role, score from the segments) and the drops, or
 /// `perception_errc::too_few_points` (a mask with too few valid pixels, or too few lifted
 /// points), `perception_errc::empty_mask`, `core_errc::shape_mismatch` (mask vs depth);
-/// the index is the segment's.
+/// the index is the segment's; `perception_errc::invalid_settings` (`opt.validate()`).
 /// Example: `auto objs = gvla::lift_segments(frame.depth, frame.cam, outcome_segments);`
 template <class DepthT>
 [[nodiscard]] result<lift_result> lift_segments(const depth_view<DepthT>& depth, const camera& cam,
                                                 std::span<const gvla::segment> segments, const lift_options& opt = {}) {
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   lift_result out;
   for (std::size_t i = 0; i < segments.size(); ++i) {
     const gvla::segment& s = segments[i];
@@ -146,10 +163,12 @@ template <class DepthT>
 /// (`normalized_to_pixel`, bottom-left convention), each lifted with the robust lookup.
 /// Roles come from `opt.roles` (see `lift_options`); scores are 1.
 /// @return the objects in answer order and the drops, or `perception_errc::too_few_points`
-/// (index = object), or the lookup's input errors.
+/// (index = object), or the lookup's input errors, or `perception_errc::invalid_settings`
+/// (`opt.validate()`).
 template <class DepthT>
 [[nodiscard]] result<lift_result> lift_answer(const depth_view<DepthT>& depth, const camera& cam,
                                               const asm_answer& answer, const lift_options& opt = {}) {
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   lift_result out;
   for (std::size_t i = 0; i < answer.objects.size(); ++i) {
     const asm_object& a = answer.objects[i];

@@ -49,7 +49,15 @@ enum class refine_stop : unsigned char {
 
 /// @brief Loop settings.
 struct refine_options {
-  int max_iterations{5};  ///< refiner calls at most (>= 0; negative is std::invalid_argument)
+  int max_iterations{5};  ///< refiner calls at most (>= 0; 0 = no refinement)
+
+  /// @brief Nothing, or `perception_errc::invalid_settings` for a negative `max_iterations`.
+  [[nodiscard]] result<void> validate() const {
+    if (max_iterations < 0)
+      return setting_error(perception_errc::invalid_settings, "refine_options::max_iterations", "must be >= 0",
+                           max_iterations);
+    return {};
+  }
 };
 
 /// @brief What the loop produced.
@@ -97,8 +105,8 @@ template <class S>
 ///
 /// @param initial the segment to refine (its mask must be of `rgb`'s size and non-empty).
 /// @return the outcome, or an error only when `initial` itself is bad
-/// (`core_errc::shape_mismatch`, `perception_errc::empty_mask`).
-/// @throws std::invalid_argument when `opt.max_iterations < 0`.
+/// (`core_errc::shape_mismatch`, `perception_errc::empty_mask`) or `opt` is
+/// (`perception_errc::invalid_settings`, `opt.validate()`).
 /// Example: `auto out = gvla::refine_segment(sam, critic, rgb, "the red cube", segs[0]);`
 template <class S, class R>
 [[nodiscard]] result<refine_outcome> refine_segment(const S& seg, const R& ref, image_view<rgb8> rgb,
@@ -112,7 +120,7 @@ template <class S, class R>
   static_assert(point_refiner<R>,
                 "R must provide refine(image_view<rgb8>, std::string_view, const segment&, std::span<const click>) "
                 "-> result<feedback>");
-  if (opt.max_iterations < 0) throw std::invalid_argument("refine_options::max_iterations must be >= 0");
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   if (auto ok = check_segment(initial, rgb); !ok) return forward_error(ok.error());
 
   refine_outcome out;
@@ -162,7 +170,7 @@ template <class S, class R>
 
 /// @brief Segments and refines every segment (see `refine_segment`).
 /// @return one outcome per segment, in the segmenter's order, or the errors of
-/// `segment_checked`.
+/// `segment_checked`, or `perception_errc::invalid_settings` (`opt.validate()`, checked first).
 template <class S, class R>
 [[nodiscard]] result<std::vector<refine_outcome>> segment_and_refine(const S& seg, const R& ref, image_view<rgb8> rgb,
                                                                      std::string_view query,
@@ -172,6 +180,7 @@ template <class S, class R>
   static_assert(interactive_segmenter<S>,
                 "S must provide resegment(image_view<rgb8>, std::string_view, std::span<const click>, "
                 "image_view<std::uint8_t>) -> result<segment> to be refined with clicks");
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   auto segs = segment_checked(seg, rgb, query);
   if (!segs) return forward_error(std::move(segs.error()));
   std::vector<refine_outcome> outs;

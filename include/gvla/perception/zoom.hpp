@@ -52,6 +52,15 @@ struct crop_rect {
 struct zoom_options {
   int rounds{3};               ///< recognitions per point in total, the first included (>= 1)
   double side_fraction{0.5};   ///< crop side as a fraction of the image side, (0, 1]; 0.5 = a quarter of the area
+
+  /// @brief Nothing, or `perception_errc::invalid_settings` naming the first field outside its domain.
+  [[nodiscard]] result<void> validate() const {
+    if (rounds < 1) return setting_error(perception_errc::invalid_settings, "zoom_options::rounds", "must be >= 1", rounds);
+    if (!(side_fraction > 0.0 && side_fraction <= 1.0))
+      return setting_error(perception_errc::invalid_settings, "zoom_options::side_fraction", "must be in (0, 1]",
+                           side_fraction);
+    return {};
+  }
 };
 
 /// @brief One recognition of a point.
@@ -104,27 +113,21 @@ namespace detail {
   return {};
 }
 
-inline void validate_zoom_options(const zoom_options& opt) {
-  if (opt.rounds < 1) throw std::invalid_argument("zoom_options::rounds must be >= 1");
-  if (!(opt.side_fraction > 0.0 && opt.side_fraction <= 1.0))
-    throw std::invalid_argument("zoom_options::side_fraction must be in (0, 1]");
-}
-
 }  // namespace detail
 
 /// @brief Re-localises one already found point with `rounds - 1` crops (the first
 /// recognition is the one that produced `start_px`).
 /// @param start_px the first estimate, full-image pixel coordinates (finite).
 /// @return the trace (its first step is the start on the full image), or
-/// `core_errc::empty_input` (empty image), `core_errc::out_of_range` (start not finite).
+/// `core_errc::empty_input` (empty image), `core_errc::out_of_range` (start not finite),
+/// `perception_errc::invalid_settings` (`opt.validate()`).
 /// Model failures do not fail the call: see `zoom_trace::stop_error`.
-/// @throws std::invalid_argument for bad `opt`.
 template <class L>
 [[nodiscard]] result<zoom_trace> zoom_relocalise(const L& locator, image_view<rgb8> rgb, std::string_view query,
                                                  const Eigen::Vector2d& start_px, const zoom_options& opt = {}) {
   static_assert(point_locator<L>,
                 "L must provide locate(image_view<rgb8>, std::string_view) -> result<std::vector<Eigen::Vector2d>>");
-  detail::validate_zoom_options(opt);
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   if (rgb.empty()) return make_error(core_errc::empty_input, "empty image");
   if (!start_px.allFinite()) return make_error(core_errc::out_of_range, "start point not finite");
   zoom_trace t;
@@ -165,15 +168,14 @@ template <class L>
 /// each with `rounds - 1` crops.
 /// @return one trace per point found, or the locator's error on the full image,
 /// `perception_errc::no_points` (nothing found), `perception_errc::bad_feedback` (a point
-/// outside [0, 1]; index = point).
-/// @throws std::invalid_argument for bad `opt`.
+/// outside [0, 1]; index = point), `perception_errc::invalid_settings` (`opt.validate()`).
 /// Example: `auto traces = gvla::locate_and_zoom(vlm, rgb, "the handle of the mug");`
 template <class L>
 [[nodiscard]] result<std::vector<zoom_trace>> locate_and_zoom(const L& locator, image_view<rgb8> rgb,
                                                               std::string_view query, const zoom_options& opt = {}) {
   static_assert(point_locator<L>,
                 "L must provide locate(image_view<rgb8>, std::string_view) -> result<std::vector<Eigen::Vector2d>>");
-  detail::validate_zoom_options(opt);
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   if (rgb.empty()) return make_error(core_errc::empty_input, "empty image");
   result<std::vector<Eigen::Vector2d>> first = locator.locate(rgb, query);
   if (!first) return forward_error(std::move(first.error()));
