@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/knowledge/bank.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <limits>
@@ -221,4 +223,61 @@ TEST_CASE("8 threads retrieving and adding concurrently lose no item") {
   for (const auto& it : bank.items()) tasks.insert(it.source_task);
   CHECK(tasks.size() == threads * per);
   CHECK(bank.retrieve("task 3 77", 1).value()[0].item.source_task == "task 3 77");
+}
+
+TEST_CASE("bank_settings::validate: every field, and the bank's operations return the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = gvla::knowledge_errc::invalid_settings;
+  CHECK(gvla::bank_settings{}.validate());
+  gvla::bank_settings s;
+  std::string field;
+  SUBCASE("embed") {
+    field = "bank_settings::embed";
+    s.embed = static_cast<gvla::embed_field>(2);
+  }
+  SUBCASE("dedup") {
+    field = "bank_settings::dedup";
+    s.dedup = static_cast<gvla::dedup_rule>(3);
+  }
+  SUBCASE("dedup_threshold") {
+    field = "bank_settings::dedup_threshold";
+    s.dedup_threshold = std::numeric_limits<float>::quiet_NaN();
+    check_setting_error(s.validate(), bad, field);
+    s.dedup_threshold = 1.5f;
+  }
+  SUBCASE("limits.max_title_bytes") {
+    field = "bank_settings::limits.max_title_bytes";
+    s.limits.max_title_bytes = 0;
+  }
+  SUBCASE("limits.max_content_bytes") {
+    field = "bank_settings::limits.max_content_bytes";
+    s.limits.max_content_bytes = 0;
+  }
+  SUBCASE("limits.max_id_bytes") {
+    field = "bank_settings::limits.max_id_bytes";
+    s.limits.max_id_bytes = 15;
+  }
+  SUBCASE("limits: the other fields take any value") {
+    s.limits.max_description_bytes = 0;
+    s.limits.max_task_bytes = 0;
+    s.limits.max_tags = 0;
+    s.limits.max_tag_bytes = 0;
+    CHECK(s.validate());
+  }
+  if (!field.empty()) {
+    check_setting_error(s.validate(), bad, field);
+    gvla::knowledge_bank<table_embedder> bank(s);  // constructing does not throw
+    check_setting_error(bank.add(item("e1")), bad, field);
+    check_setting_error(bank.add_batch({item("e1"), item("e2")}), bad, field);
+    check_setting_error(bank.retrieve("e1", 3), bad, field);
+    const std::vector<float> q{1, 0, 0, 0};
+    check_setting_error(bank.retrieve_by_vector(q, 3), bad, field);
+    CHECK(bank.size() == 0);
+  }
+}
+
+TEST_CASE("knowledge_bank: an embedder of dimension 0 is an error of every operation, not an exception") {
+  gvla::knowledge_bank<table_embedder> bank(gvla::bank_settings{}, table_embedder{0});
+  gvla::test::check_setting_error(bank.add(item("e1")), gvla::knowledge_errc::invalid_settings, "dimension()");
+  gvla::test::check_setting_error(bank.retrieve("e1", 1), gvla::knowledge_errc::invalid_settings, "dimension()");
 }

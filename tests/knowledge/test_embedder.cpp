@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/knowledge/embedder.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <limits>
@@ -46,9 +48,11 @@ TEST_CASE("hashing_embedder: dimension, unit norm, zero for empty") {
   CHECK(e.embed("").value() == z);
   gvla::hashing_embedder small(gvla::hashing_embedder_settings{.dimension = 16});
   CHECK(small.embed("cube").value().size() == 16);
-  CHECK_THROWS_AS(gvla::hashing_embedder(gvla::hashing_embedder_settings{.dimension = 0}), std::invalid_argument);
+  const gvla::hashing_embedder zero(gvla::hashing_embedder_settings{.dimension = 0});  // kept, not thrown
+  REQUIRE_FALSE(zero.embed("x"));
+  CHECK(zero.embed("x").error().code == gvla::knowledge_errc::invalid_settings);
   std::vector<float> wrong(3);
-  CHECK_THROWS_AS(e.embed_into("x", wrong), std::invalid_argument);
+  CHECK_THROWS_AS((void)e.embed_into("x", wrong), std::invalid_argument);
 }
 
 TEST_CASE("hashing_embedder is deterministic and case-insensitive") {
@@ -89,4 +93,45 @@ TEST_CASE("l2_normalise handles zero and non-finite") {
   std::vector<float> big{3e38f, 3e38f};  // the norm overflows float but not double
   gvla::l2_normalise(big);
   CHECK(big[0] == doctest::Approx(0.70710678f));
+}
+
+TEST_CASE("hashing_embedder_settings::validate: every field, and embed / embed_into return the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = gvla::knowledge_errc::invalid_settings;
+  CHECK(gvla::hashing_embedder_settings{}.validate());
+  gvla::hashing_embedder_settings s;
+  std::string field;
+  SUBCASE("dimension") {
+    field = "hashing_embedder_settings::dimension";
+    s.dimension = (std::size_t{1} << 20) + 1;
+    check_setting_error(s.validate(), bad, field);
+    s.dimension = 0;
+  }
+  SUBCASE("unigram_weight") {
+    field = "hashing_embedder_settings::unigram_weight";
+    s.unigram_weight = -1.0f;
+  }
+  SUBCASE("bigram_weight") {
+    field = "hashing_embedder_settings::bigram_weight";
+    s.bigram_weight = std::numeric_limits<float>::quiet_NaN();
+  }
+  SUBCASE("char_weight") {
+    field = "hashing_embedder_settings::char_weight";
+    s.char_weight = std::numeric_limits<float>::infinity();
+  }
+  SUBCASE("char_ngram and seed: any value") {
+    s.char_ngram = 0;
+    s.seed = ~std::uint64_t{0};
+    CHECK(s.validate());
+  }
+  if (!field.empty()) {
+    check_setting_error(s.validate(), bad, field);
+    const gvla::hashing_embedder e(s);
+    check_setting_error(e.embed("pick up the cube"), bad, field);
+    std::vector<float> out(e.dimension() <= 4096 ? e.dimension() : 0, 7.0f);
+    if (out.size() == e.dimension()) {
+      check_setting_error(e.embed_into("cube", out), bad, field);
+      for (float v : out) CHECK(v == 7.0f);  // untouched
+    }
+  }
 }

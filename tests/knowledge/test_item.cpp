@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/knowledge/item.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <limits>
@@ -127,4 +129,32 @@ TEST_CASE("render_knowledge gives the planner's block, empty for no items") {
   const auto one = gvla::render_knowledge(hits, opt);
   CHECK(one.find("Knowledge 1") != std::string::npos);
   CHECK(one.find("Knowledge 2") == std::string::npos);
+}
+
+TEST_CASE("render_options::validate: the header must be UTF-8; the other fields take any value") {
+  using gvla::test::check_setting_error;
+  gvla::render_options o;
+  CHECK(o.validate());
+  o.show_scores = true;
+  o.show_source_task = false;
+  o.max_bytes = 0;
+  o.header.clear();
+  CHECK(o.validate());
+  o.header = "knowledge \xC3";
+  check_setting_error(o.validate(), gvla::knowledge_errc::invalid_settings, "render_options::header");
+}
+
+TEST_CASE("item_limits::validate: limits that refuse every item") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = gvla::knowledge_errc::invalid_settings;
+  CHECK(gvla::item_limits{}.validate("x"));
+  gvla::item_limits l;
+  l.max_title_bytes = 0;
+  check_setting_error(l.validate("owner::limits"), bad, "owner::limits.max_title_bytes");
+  l = {};
+  l.max_content_bytes = 0;
+  check_setting_error(l.validate("owner::limits"), bad, "owner::limits.max_content_bytes");
+  l = {};
+  l.max_id_bytes = 15;
+  check_setting_error(l.validate("owner::limits"), bad, "owner::limits.max_id_bytes");
 }

@@ -2,6 +2,8 @@
 #include "gvla/knowledge/bank.hpp"
 #include "gvla/knowledge/jsonl.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <limits>
@@ -367,4 +369,51 @@ TEST_CASE("threads adding to one persistent bank: every item on disk once") {
   CHECK(r.issues.empty());
   CHECK(r.items.size() == 400);
   std::remove(p.c_str());
+}
+
+TEST_CASE("jsonl_options::validate: every field, and every reader / writer returns the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = gvla::knowledge_errc::invalid_settings;
+  CHECK(gvla::jsonl_options{}.validate());
+  gvla::jsonl_options o;
+  std::string field;
+  SUBCASE("sync") {
+    field = "jsonl_options::sync";
+    o.sync = static_cast<gvla::fsync_mode>(2);
+  }
+  SUBCASE("max_line_bytes") {
+    field = "jsonl_options::max_line_bytes";
+    o.max_line_bytes = 0;
+  }
+  SUBCASE("max_file_bytes") {
+    field = "jsonl_options::max_file_bytes";
+    o.max_file_bytes = 0;
+  }
+  SUBCASE("max_depth") {
+    field = "jsonl_options::max_depth";
+    o.max_depth = 1;
+  }
+  SUBCASE("limits") {
+    field = "jsonl_options::limits.max_id_bytes";
+    o.limits.max_id_bytes = 0;
+  }
+  SUBCASE("store_embeddings and strict: both values") {
+    o.store_embeddings = false;
+    o.strict = true;
+    CHECK(o.validate());
+  }
+  if (!field.empty()) {
+    check_setting_error(o.validate(), bad, field);
+    const std::string p = tmp_path("bad_options");
+    const std::string l = line(make("x1"));
+    check_setting_error(gvla::item_from_json_line(l, o), bad, field);
+    check_setting_error(gvla::parse_jsonl(l + "\n", o), bad, field);
+    spit(p, l + "\n");
+    check_setting_error(gvla::load_jsonl(p, o), bad, field);
+    std::remove(p.c_str());
+    check_setting_error(gvla::jsonl_file::open(p, o), bad, field);
+    gvla::knowledge_bank<> bank;
+    check_setting_error(bank.open_file(p, o), bad, field);
+    CHECK_FALSE(std::ifstream(p).good());  // nothing was created
+  }
 }

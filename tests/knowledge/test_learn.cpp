@@ -4,6 +4,8 @@
 #include "gvla/backends/scripted_llm.hpp"
 #include "gvla/knowledge/bank.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <limits>
@@ -110,4 +112,43 @@ TEST_CASE("learn: extraction and backend failures add nothing") {
     CHECK(r.error().index == 0u);
   }
   CHECK(bank.size() == 2);
+}
+
+TEST_CASE("learn_options::validate: every field, and learn() returns the error before any call") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = gvla::knowledge_errc::invalid_settings;
+  CHECK(gvla::learn_options{}.validate());
+  gvla::learn_options o;
+  std::string field;
+  SUBCASE("max_items") {
+    field = "learn_options::max_items";
+    o.max_items = 0;
+  }
+  SUBCASE("judge_options") {
+    field = "learn_options::judge_options: completion_options::temperature";
+    o.judge_options.temperature = -1.0;
+  }
+  SUBCASE("extract_options") {
+    field = "learn_options::extract_options: completion_options::max_tokens";
+    o.extract_options.max_tokens = 0;
+  }
+  SUBCASE("created_unix_ms") {
+    field = "learn_options::created_unix_ms";
+    o.created_unix_ms = -1;
+  }
+  SUBCASE("tags") {
+    field = "learn_options::tags[1]";
+    o.tags = {"run-1", ""};
+  }
+  SUBCASE("limits") {
+    field = "learn_options::limits.max_depth";
+    o.limits.max_depth = 0;
+  }
+  check_setting_error(o.validate(), bad, field);
+  gvla::scripted_llm llm;
+  llm.then_text("Thoughts: fine.\nStatus: success").then_text(items2);
+  gvla::knowledge_bank<> bank;
+  check_setting_error(gvla::learn(ep, llm, bank, o), bad, field);
+  CHECK(llm.remaining() == 2);
+  CHECK(bank.size() == 0);
 }

@@ -43,10 +43,22 @@ enum class dedup_rule : unsigned char {
 
 /// @brief Settings of `knowledge_bank`.
 struct bank_settings {
-  embed_field embed{embed_field::source_task};
-  dedup_rule dedup{dedup_rule::off};
+  embed_field embed{embed_field::source_task};  ///< `source_task` or `item_text`
+  dedup_rule dedup{dedup_rule::off};            ///< `off`, `skip` or `merge`
   float dedup_threshold{0.95f};  ///< cosine in [-1, 1] at or above which items are near-duplicates
-  item_limits limits{};
+  item_limits limits{};          ///< see `item_limits::validate`
+
+  /// @brief Nothing, or `knowledge_errc::invalid_settings` naming the first field outside its domain.
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = knowledge_errc::invalid_settings;
+    if (embed != embed_field::source_task && embed != embed_field::item_text)
+      return setting_error(code, "bank_settings::embed", "must be source_task or item_text", embed);
+    if (dedup != dedup_rule::off && dedup != dedup_rule::skip && dedup != dedup_rule::merge)
+      return setting_error(code, "bank_settings::dedup", "must be off, skip or merge", dedup);
+    if (!(dedup_threshold >= -1.0f && dedup_threshold <= 1.0f))
+      return setting_error(code, "bank_settings::dedup_threshold", "must be in [-1, 1]", dedup_threshold);
+    return limits.validate("bank_settings::limits");
+  }
 };
 
 /// @brief Counts for `stats()`.
@@ -156,9 +168,9 @@ class knowledge_bank {
   using embedder_type = E;
 
   knowledge_bank() : knowledge_bank(bank_settings{}, E{}) {}
-  explicit knowledge_bank(bank_settings s, E e = E{}) : settings_(s), embedder_(std::move(e)), dim_(embedder_.dimension()) {
-    if (dim_ == 0) throw std::invalid_argument("knowledge_bank: embedder dimension is 0");
-  }
+  /// Bad settings (or an embedder of dimension 0) do not throw: `open_file`, `add`,
+  /// `add_batch`, `retrieve` and `retrieve_by_vector` return `knowledge_errc::invalid_settings`.
+  explicit knowledge_bank(bank_settings s, E e = E{}) : settings_(s), embedder_(std::move(e)), dim_(embedder_.dimension()) {}
   knowledge_bank(const knowledge_bank&) = delete;
   knowledge_bank& operator=(const knowledge_bank&) = delete;
 
@@ -173,6 +185,8 @@ class knowledge_bank {
   /// mode, newer version, i/o); `dimension_mismatch` (line number in `index`) when a
   /// stored embedding has another length than `dimension()`.
   [[nodiscard]] result<load_report> open_file(const std::string& path, const jsonl_options& opt = {}) {
+    if (auto ok = check_settings(); !ok) return forward_error(ok.error());
+    if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
     std::scoped_lock add_lock(add_mutex_);
     {
       std::shared_lock lock(data_mutex_);
@@ -231,6 +245,7 @@ class knowledge_bank {
       std::vector<float> v;
       std::optional<std::size_t> replaces;  // index into items_
     };
+    if (auto ok = check_settings(); !ok) return forward_error(ok.error());
     // Validate and embed outside every lock.
     std::vector<pending> prepared;
     prepared.reserve(items.size());
@@ -342,6 +357,7 @@ class knowledge_bank {
   /// equal scores in insertion order. `k == 0` or an empty bank give an empty vector.
   /// @return the items (copies, without embeddings); or the embedder's error.
   [[nodiscard]] result<std::vector<scored_item>> retrieve(std::string_view query, std::size_t k) const {
+    if (auto ok = check_settings(); !ok) return forward_error(ok.error());
     if (k == 0) return std::vector<scored_item>{};
     auto q = embedder_.embed(query);
     if (!q) return forward_error(std::move(q.error()));
@@ -355,6 +371,7 @@ class knowledge_bank {
   /// @return the items; `dimension_mismatch` when `q.size() != dimension()`;
   /// `bad_embedding` when `q` holds NaN/inf.
   [[nodiscard]] result<std::vector<scored_item>> retrieve_by_vector(std::span<const float> q, std::size_t k) const {
+    if (auto ok = check_settings(); !ok) return forward_error(ok.error());
     if (q.size() != dim_)
       return make_error(knowledge_errc::dimension_mismatch,
                         "query has " + std::to_string(q.size()) + " values, the bank " + std::to_string(dim_));
@@ -456,6 +473,14 @@ class knowledge_bank {
     const float* m = matrix_.data();
     for (std::size_t i = 0; i < n; ++i) best.push(detail::dot_fixed(m + i * dim_, qn, dim_), i);
     return best.sorted();
+  }
+
+  /// @brief `settings_.validate()`, and an embedder dimension >= 1.
+  [[nodiscard]] result<void> check_settings() const {
+    if (dim_ == 0)
+      return setting_error(knowledge_errc::invalid_settings, "knowledge_bank: the embedder's dimension()", "must be >= 1",
+                           dim_);
+    return settings_.validate();
   }
 
   bank_settings settings_;

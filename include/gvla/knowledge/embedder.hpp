@@ -13,18 +13,32 @@
 #include <span>
 #include <stdexcept>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 namespace gvla {
 
 /// @brief Settings of `hashing_embedder`.
 struct hashing_embedder_settings {
-  std::size_t dimension{384};   ///< vector length (> 0)
-  float unigram_weight{1.0f};   ///< weight of each word
-  float bigram_weight{0.7f};    ///< weight of each pair of adjacent words
-  std::size_t char_ngram{3};    ///< length of the character n-grams (0 = none), bytes
-  float char_weight{0.35f};     ///< weight of each character n-gram of "^word$"
-  std::uint64_t seed{0};        ///< changes the hash family (0 = the documented default)
+  std::size_t dimension{384};   ///< vector length, in [1, 2^20]
+  float unigram_weight{1.0f};   ///< weight of each word (finite, >= 0)
+  float bigram_weight{0.7f};    ///< weight of each pair of adjacent words (finite, >= 0)
+  std::size_t char_ngram{3};    ///< length of the character n-grams (0 = none), bytes; any value
+  float char_weight{0.35f};     ///< weight of each character n-gram of "^word$" (finite, >= 0)
+  std::uint64_t seed{0};        ///< changes the hash family (0 = the documented default); any value
+
+  /// @brief Nothing, or `knowledge_errc::invalid_settings` naming the first field outside its domain.
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = knowledge_errc::invalid_settings;
+    if (dimension < 1 || dimension > (std::size_t{1} << 20))
+      return setting_error(code, "hashing_embedder_settings::dimension", "must be in [1, 2^20]", dimension);
+    const std::pair<const char*, float> weights[] = {{"hashing_embedder_settings::unigram_weight", unigram_weight},
+                                                     {"hashing_embedder_settings::bigram_weight", bigram_weight},
+                                                     {"hashing_embedder_settings::char_weight", char_weight}};
+    for (const auto& [name, w] : weights)
+      if (!(std::isfinite(w) && w >= 0.0f)) return setting_error(code, name, "must be finite and >= 0", w);
+    return {};
+  }
 };
 
 /// @brief Text -> `dimension` floats by signed feature hashing, L2-normalised.
@@ -46,25 +60,27 @@ struct hashing_embedder_settings {
 class hashing_embedder {
  public:
   hashing_embedder() = default;
-  /// @pre `s.dimension > 0` (else `std::invalid_argument`)
-  explicit hashing_embedder(hashing_embedder_settings s) : settings_(s) {
-    if (settings_.dimension == 0) throw std::invalid_argument("hashing_embedder: dimension must be > 0");
-  }
+  /// Keeps `s` as given: bad settings are the `invalid_settings` error of `embed` /
+  /// `embed_into` (and of a bank built on this embedder), never an exception.
+  explicit hashing_embedder(hashing_embedder_settings s) : settings_(s) {}
 
   [[nodiscard]] std::size_t dimension() const noexcept { return settings_.dimension; }
   [[nodiscard]] const hashing_embedder_settings& settings() const noexcept { return settings_; }
 
-  /// @brief Embeds `text`. Never fails (the result type is the concept's).
+  /// @brief Embeds `text`. Fails only for bad settings (`knowledge_errc::invalid_settings`).
   [[nodiscard]] result<std::vector<float>> embed(std::string_view text) const {
+    if (auto ok = settings_.validate(); !ok) return forward_error(ok.error());
     std::vector<float> out(settings_.dimension, 0.0f);
-    embed_into(text, out);
+    if (auto ok = embed_into(text, out); !ok) return forward_error(ok.error());
     return out;
   }
 
   /// @brief Embeds into a caller buffer of `dimension()` floats (no allocation beyond a
   /// scratch accumulator).
   /// @pre `out.size() == dimension()` (else `std::invalid_argument`)
-  void embed_into(std::string_view text, std::span<float> out) const {
+  /// @return nothing, or `knowledge_errc::invalid_settings` (`settings().validate()`; `out` untouched).
+  [[nodiscard]] result<void> embed_into(std::string_view text, std::span<float> out) const {
+    if (auto ok = settings_.validate(); !ok) return forward_error(ok.error());
     if (out.size() != settings_.dimension) throw std::invalid_argument("hashing_embedder: output size mismatch");
     std::vector<double> acc(settings_.dimension, 0.0);
     const std::uint64_t base = detail::fnv1a64(std::string_view("gvla.hash.v1"), 0xcbf29ce484222325ull ^ settings_.seed);
@@ -102,6 +118,7 @@ class hashing_embedder {
     for (double v : acc) ss += v * v;
     const double inv = ss > 0.0 ? 1.0 / std::sqrt(ss) : 0.0;
     for (std::size_t k = 0; k < acc.size(); ++k) out[k] = static_cast<float>(acc[k] * inv);
+    return {};
   }
 
  private:

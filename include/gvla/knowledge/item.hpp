@@ -216,13 +216,25 @@ inline void hex64(std::string& out, std::uint64_t v) {
 
 /// @brief Limits on item fields, checked by `validate_item` (bytes).
 struct item_limits {
-  std::size_t max_title_bytes{512};
-  std::size_t max_description_bytes{4096};
-  std::size_t max_content_bytes{16384};
-  std::size_t max_task_bytes{16384};
-  std::size_t max_tags{64};
-  std::size_t max_tag_bytes{128};
-  std::size_t max_id_bytes{128};
+  std::size_t max_title_bytes{512};         ///< >= 1 (a title is required)
+  std::size_t max_description_bytes{4096};  ///< any (0 = no description)
+  std::size_t max_content_bytes{16384};     ///< >= 1 (content is required)
+  std::size_t max_task_bytes{16384};        ///< any (0 = no source task)
+  std::size_t max_tags{64};                 ///< any (0 = no tags)
+  std::size_t max_tag_bytes{128};           ///< any
+  std::size_t max_id_bytes{128};            ///< >= 16 (the length of `make_item_id`)
+
+  /// @brief Nothing, or `knowledge_errc::invalid_settings` naming "<owner>.<field>" for the
+  /// first limit that would refuse every item. The owner (e.g. "bank_settings::limits")
+  /// calls it from its own `validate()`.
+  [[nodiscard]] result<void> validate(std::string_view owner) const {
+    constexpr auto code = knowledge_errc::invalid_settings;
+    const std::string o(owner);
+    if (max_title_bytes < 1) return setting_error(code, o + ".max_title_bytes", "must be >= 1", max_title_bytes);
+    if (max_content_bytes < 1) return setting_error(code, o + ".max_content_bytes", "must be >= 1", max_content_bytes);
+    if (max_id_bytes < 16) return setting_error(code, o + ".max_id_bytes", "must be >= 16", max_id_bytes);
+    return {};
+  }
 };
 
 /// @brief Checks an item for storage: non-empty title and content; every text field
@@ -270,7 +282,17 @@ struct render_options {
       "from failures). Use them when they apply to the current task; ignore them otherwise."};
   bool show_scores{false};       ///< append "(similarity 0.83)" to each heading
   bool show_source_task{true};   ///< name the past task each item came from
-  std::size_t max_bytes{16384};  ///< stop adding items once the block would exceed this
+  std::size_t max_bytes{16384};  ///< stop adding items once the block would exceed this (any value: the first item is always kept)
+
+  /// @brief Nothing, or `knowledge_errc::invalid_settings` when `header` is not valid UTF-8
+  /// (the block goes into prompts and JSON request bodies). `render_knowledge` cannot fail;
+  /// callers that take `render_options` from users (the pipeline) validate them first.
+  [[nodiscard]] result<void> validate() const {
+    if (!detail::valid_utf8(header))
+      return setting_error(knowledge_errc::invalid_settings, "render_options::header", "must be valid UTF-8",
+                           std::to_string(header.size()) + " bytes");
+    return {};
+  }
 };
 
 /// @brief Renders retrieved items as the block the planner injects into its system

@@ -58,13 +58,24 @@ enum class fsync_mode : unsigned char {
 
 /// @brief Settings of the JSONL store.
 struct jsonl_options {
-  fsync_mode sync{fsync_mode::each_write};
+  fsync_mode sync{fsync_mode::each_write};  ///< `each_write` or `none`
   bool store_embeddings{true};          ///< write the (normalised) embedding on each line
   bool strict{false};                   ///< on load, a corrupt line fails the load
-  std::size_t max_line_bytes{1u << 22}; ///< longer lines are corrupt (too_large), bytes
-  std::size_t max_file_bytes{std::size_t{1} << 32};  ///< larger files are refused, bytes
-  std::size_t max_depth{4};             ///< JSON nesting limit per line (items need 2)
-  item_limits limits{};                 ///< field limits checked on every loaded line
+  std::size_t max_line_bytes{1u << 22}; ///< longer lines are corrupt (too_large), bytes, >= 1
+  std::size_t max_file_bytes{std::size_t{1} << 32};  ///< larger files are refused, bytes, >= 1
+  std::size_t max_depth{4};             ///< JSON nesting limit per line, >= 2 (items need 2)
+  item_limits limits{};                 ///< field limits checked on every loaded line (see `item_limits::validate`)
+
+  /// @brief Nothing, or `knowledge_errc::invalid_settings` naming the first field outside its domain.
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = knowledge_errc::invalid_settings;
+    if (sync != fsync_mode::each_write && sync != fsync_mode::none)
+      return setting_error(code, "jsonl_options::sync", "must be each_write or none", sync);
+    if (max_line_bytes < 1) return setting_error(code, "jsonl_options::max_line_bytes", "must be >= 1", max_line_bytes);
+    if (max_file_bytes < 1) return setting_error(code, "jsonl_options::max_file_bytes", "must be >= 1", max_file_bytes);
+    if (max_depth < 2) return setting_error(code, "jsonl_options::max_depth", "must be >= 2", max_depth);
+    return limits.validate("jsonl_options::limits");
+  }
 };
 
 /// @brief What a load found.
@@ -134,6 +145,7 @@ namespace detail {
 /// `offset` relative to the line when known.
 [[nodiscard]] inline result<knowledge_item> item_from_json_line(std::string_view line, const jsonl_options& opt = {}) {
   using nlohmann::json;
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   if (line.size() > opt.max_line_bytes)
     return make_error(knowledge_errc::too_large, "line is " + std::to_string(line.size()) + " bytes");
   if (detail::json_depth(line) > opt.max_depth) return make_error(knowledge_errc::corrupt_line, "nesting too deep");
@@ -210,6 +222,7 @@ namespace detail {
 /// @return the report; or the first issue when `opt.strict` (torn tail excepted); or
 /// `unsupported_version` (always fatal) with `index` = line number.
 [[nodiscard]] inline result<load_report> parse_jsonl(std::string_view text, const jsonl_options& opt = {}) {
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   load_report rep;
   std::unordered_map<std::string, std::size_t> by_id;
   std::size_t pos = 0;
@@ -305,6 +318,7 @@ namespace detail {
 /// so it never sees a line another process is writing.
 /// @return the report; `io_error` when the file cannot be read (missing included).
 [[nodiscard]] inline result<load_report> load_jsonl(const std::string& path, const jsonl_options& opt = {}) {
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) return make_error(knowledge_errc::io_error, detail::errno_text("open " + path, errno));
   while (::flock(fd, LOCK_SH) != 0 && errno == EINTR) {
@@ -343,8 +357,9 @@ class jsonl_file {
   ~jsonl_file() { close(); }
 
   /// @brief Opens (creating, mode 0644) `path` for appending, and repairs a torn tail.
-  /// @return the file, or `io_error`.
+  /// @return the file, or `io_error`, or `invalid_settings` (`opt.validate()`).
   [[nodiscard]] static result<jsonl_file> open(const std::string& path, const jsonl_options& opt = {}) {
+    if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
     jsonl_file f;
     f.fd_ = ::open(path.c_str(), O_WRONLY | O_APPEND | O_CREAT | O_CLOEXEC, 0644);
     if (f.fd_ < 0) return make_error(knowledge_errc::io_error, detail::errno_text("open " + path, errno));

@@ -23,12 +23,27 @@ namespace gvla {
 
 /// @brief Settings of `learn`.
 struct learn_options {
-  std::size_t max_items{3};                 ///< items asked for and accepted per episode
+  std::size_t max_items{3};                 ///< items asked for and accepted per episode, >= 1
   completion_options judge_options{};       ///< sampling for the judge (e.g. temperature 0)
   completion_options extract_options{};     ///< sampling for the extractor
-  std::optional<std::int64_t> created_unix_ms{};  ///< creation time of the items (unset: the system clock now)
-  std::vector<std::string> tags{};          ///< added to every item (after the episode's tags)
-  parse_limits limits{};                    ///< for both parsers
+  std::optional<std::int64_t> created_unix_ms{};  ///< creation time of the items (unset: the system clock now), >= 0
+  std::vector<std::string> tags{};          ///< added to every item (after the episode's tags), each non-empty
+  parse_limits limits{};                    ///< for both parsers (`max_input_bytes`, `max_depth`, `max_items` >= 1)
+
+  /// @brief Nothing, or `knowledge_errc::invalid_settings` naming the first field outside
+  /// its domain (the completion options' own checks included).
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = knowledge_errc::invalid_settings;
+    if (max_items < 1) return setting_error(code, "learn_options::max_items", "must be >= 1", max_items);
+    if (auto ok = nested_settings(code, "learn_options::judge_options", judge_options.validate()); !ok) return ok;
+    if (auto ok = nested_settings(code, "learn_options::extract_options", extract_options.validate()); !ok) return ok;
+    if (created_unix_ms && *created_unix_ms < 0)
+      return setting_error(code, "learn_options::created_unix_ms", "must be >= 0", *created_unix_ms);
+    for (std::size_t i = 0; i < tags.size(); ++i)
+      if (tags[i].empty())
+        return setting_error(code, "learn_options::tags[" + std::to_string(i) + "]", "must not be empty", tags[i]);
+    return limits.validate(code, "learn_options::limits");
+  }
 };
 
 /// @brief What `learn` did.
@@ -48,6 +63,7 @@ struct learn_report {
 /// tags, one creation time) and adds them to `bank` one by one.
 ///
 /// @return the report; or, with nothing added:
+///  - `knowledge_errc::invalid_settings` (`opt.validate()`, checked before any call);
 ///  - the backend's error when a completion fails (`backend_errc`);
 ///  - `knowledge_errc::judge_unparseable` when the judge's answer cannot be parsed (the
 ///    message carries the parser's error, `offset` its byte offset in the answer);
@@ -61,6 +77,7 @@ struct learn_report {
 /// ```
 template <llm_backend L, knowledge_retriever R>
 [[nodiscard]] result<learn_report> learn(const episode& ep, const L& llm, R& bank, const learn_options& opt = {}) {
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   learn_report rep;
   const auto unparseable = [](knowledge_errc code, const char* who, const completion& c, const error& e) {
     std::string msg = std::string(who) + " answer could not be parsed: " + e.what();
