@@ -4,6 +4,8 @@
 #include "gvla/grasp/collision_filter.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -265,4 +267,81 @@ TEST_CASE("antipodal proposer: bad settings and inputs are errors with specific 
   auto l = ok.propose(q_line);
   REQUIRE(l.has_value());
   CHECK(l->empty());
+}
+
+TEST_CASE("antipodal_settings::validate: every field, and propose() returns the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = gvla::grasp_errc::invalid_settings;
+  CHECK(gvla::antipodal_settings{}.validate());
+  gvla::antipodal_settings s;
+  std::string field;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  SUBCASE("seed: any value") {
+    s.seed = 0xFFFFFFFFu;
+    CHECK(s.validate());
+  }
+  SUBCASE("seed_count") {
+    field = "antipodal_settings::seed_count";
+    s.seed_count = 1000001;
+    check_setting_error(s.validate(), bad, field);
+    s.seed_count = 0;
+  }
+  SUBCASE("max_candidates") {
+    field = "antipodal_settings::max_candidates";
+    s.max_candidates = 0;
+  }
+  SUBCASE("friction_coefficient") {
+    field = "antipodal_settings::friction_coefficient";
+    s.friction_coefficient = 10.5;
+    check_setting_error(s.validate(), bad, field);
+    s.friction_coefficient = nan;
+  }
+  SUBCASE("normal_k") {
+    field = "antipodal_settings::normal_k";
+    s.normal_k = 1025;
+    check_setting_error(s.validate(), bad, field);
+    s.normal_k = 2;
+  }
+  SUBCASE("max_surface_variation") {
+    field = "antipodal_settings::max_surface_variation";
+    s.max_surface_variation = -0.1;
+  }
+  SUBCASE("min_contact_width_m") {
+    field = "antipodal_settings::min_contact_width_m";
+    s.min_contact_width_m = -0.001;
+  }
+  SUBCASE("finger_clearance_m") {
+    field = "antipodal_settings::finger_clearance_m";
+    s.finger_clearance_m = std::numeric_limits<double>::infinity();
+  }
+  SUBCASE("fingertip_below_contact_m") {
+    field = "antipodal_settings::fingertip_below_contact_m";
+    s.fingertip_below_contact_m = nan;
+  }
+  SUBCASE("floor_clearance_m") {
+    field = "antipodal_settings::floor_clearance_m";
+    s.floor_clearance_m = -1.0;
+  }
+  SUBCASE("approach_tilt_rad") {
+    field = "antipodal_settings::approach_tilt_rad";
+    s.approach_tilt_rad = -0.1;
+    check_setting_error(s.validate(), bad, field);
+    s.approach_tilt_rad = 1.5;
+  }
+  SUBCASE("up_world") {
+    field = "antipodal_settings::up_world";
+    s.up_world = Eigen::Vector3d(nan, 0, 1);
+    check_setting_error(s.validate(), bad, field);
+    s.up_world.reset();  // unset = the camera's view
+    CHECK(s.validate());
+    s.up_world = Eigen::Vector3d::Zero();
+  }
+  if (!field.empty()) {
+    check_setting_error(s.validate(), bad, field);
+    gvla::antipodal_proposer p;
+    p.settings = s;
+    check_setting_error(p.validate(), bad, field);
+    const rendered r = render_one({"box", gvla::sim::shape_kind::box, {0.05, 0.06, 0.08}, {0.0, 0.0}, 0.0, {}});
+    check_setting_error(p.propose(query_for(r)), bad, field);
+  }
 }

@@ -3,6 +3,8 @@
 
 #include "grasp/grasp_test_util.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -349,4 +351,43 @@ TEST_CASE("other cloud types: point_cloud and Matrix3Xf give the same answer") {
   REQUIRE(b);
   CHECK(a->reasons == b->reasons);
   for (std::size_t i = 0; i < cs.size(); ++i) CHECK(a->reasons[i] == brute_force_reason(cs[i], pc, pc, parallel_jaw_gripper{}));
+}
+
+TEST_CASE("filter_settings::validate: every field, and both filter_grasps overloads return the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = grasp_errc::invalid_settings;
+  CHECK(filter_settings{}.validate());
+  filter_settings s;
+  std::string field;
+  SUBCASE("min_points") {
+    field = "filter_settings::min_points";
+    s.min_points = 0;
+  }
+  SUBCASE("min_object_points: any value") {
+    s.min_object_points = 0;
+    CHECK(s.validate());
+  }
+  SUBCASE("on_invalid") {
+    field = "filter_settings::on_invalid";
+    s.on_invalid = static_cast<invalid_candidate_policy>(4);
+  }
+  SUBCASE("cell_m") {
+    field = "filter_settings::cell_m";
+    s.cell_m = -0.01;
+  }
+  SUBCASE("occlusion") {
+    field = "filter_settings::occlusion: occlusion_settings::margin_m";
+    s.occlusion.margin_m = -1.0;
+  }
+  if (!field.empty()) {
+    check_setting_error(s.validate(), bad, field);
+    const grasp_candidate c = make_candidate(Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero(), 0.04);
+    const cloud scene{Eigen::Vector3f(1, 1, 1)};
+    const cloud object{Eigen::Vector3f(0, 0, -0.03f)};
+    const std::span<const grasp_candidate> one(&c, 1);
+    check_setting_error(filter_grasps(one, scene, object, {}, s), bad, field);
+    grasp_filter<> f;
+    f.settings = s;
+    check_setting_error(f.filter(one, scene, object), bad, field);
+  }
 }

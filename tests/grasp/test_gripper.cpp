@@ -2,6 +2,8 @@
 #include "gvla/grasp/gripper.hpp"
 #include "grasp/grasp_test_util.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -134,4 +136,24 @@ TEST_CASE("part_at agrees with the boxes away from faces (random points)") {
     inside += expect != gripper_part::none;
   }
   CHECK(inside > 1000);
+}
+
+TEST_CASE("parallel_jaw_gripper::validate: the message names the field") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = grasp_errc::invalid_gripper;
+  const std::pair<const char*, double parallel_jaw_gripper::*> fields[] = {
+      {"parallel_jaw_gripper::max_opening_m", &parallel_jaw_gripper::max_opening_m},
+      {"parallel_jaw_gripper::finger_width_m", &parallel_jaw_gripper::finger_width_m},
+      {"parallel_jaw_gripper::finger_length_m", &parallel_jaw_gripper::finger_length_m},
+      {"parallel_jaw_gripper::finger_height_m", &parallel_jaw_gripper::finger_height_m},
+      {"parallel_jaw_gripper::palm_thickness_m", &parallel_jaw_gripper::palm_thickness_m},
+      {"parallel_jaw_gripper::palm_height_m", &parallel_jaw_gripper::palm_height_m},
+      {"parallel_jaw_gripper::corridor_length_m", &parallel_jaw_gripper::corridor_length_m},
+      {"parallel_jaw_gripper::corridor_height_m", &parallel_jaw_gripper::corridor_height_m},
+      {"parallel_jaw_gripper::tcp_from_hand_base_m", &parallel_jaw_gripper::tcp_from_hand_base_m}};
+  for (const auto& [name, member] : fields) {
+    parallel_jaw_gripper g;
+    g.*member = -1.0;
+    check_setting_error(g.validate(), bad, name);
+  }
 }

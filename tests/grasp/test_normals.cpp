@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/grasp/normals.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <Eigen/Geometry>
@@ -146,13 +148,13 @@ TEST_CASE("deterministic and order-independent per point") {
 TEST_CASE("bad settings and inputs are errors with specific codes") {
   const std::vector<Eigen::Vector3f> pts{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 1, 0}};
   const Eigen::Vector3d v(0, 0, 1);
-  CHECK(gvla::estimate_normals(pts, v, {.k = 2}).error().code == gvla::core_errc::invalid_argument);
-  CHECK(gvla::estimate_normals(pts, v, {.k = 5000}).error().code == gvla::core_errc::invalid_argument);
+  CHECK(gvla::estimate_normals(pts, v, {.k = 2}).error().code == gvla::grasp_errc::invalid_settings);
+  CHECK(gvla::estimate_normals(pts, v, {.k = 5000}).error().code == gvla::grasp_errc::invalid_settings);
   CHECK(gvla::estimate_normals(pts, v, {.k = 4, .max_radius_m = -1.0}).error().code ==
-        gvla::core_errc::invalid_argument);
+        gvla::grasp_errc::invalid_settings);
   CHECK(gvla::estimate_normals(pts, v, {.k = 4, .max_radius_m = std::numeric_limits<double>::quiet_NaN()})
             .error()
-            .code == gvla::core_errc::invalid_argument);
+            .code == gvla::grasp_errc::invalid_settings);
   CHECK(gvla::estimate_normals(pts, Eigen::Vector3d(0, std::numeric_limits<double>::infinity(), 0)).error().code ==
         gvla::core_errc::invalid_argument);
   CHECK(gvla::estimate_normals(std::vector<Eigen::Vector3f>{}, v).error().code == gvla::core_errc::empty_input);
@@ -161,4 +163,28 @@ TEST_CASE("bad settings and inputs are errors with specific codes") {
         gvla::core_errc::empty_input);
   CHECK(gvla::estimate_normals(std::vector<Eigen::Vector3f>{{0, 0, 0}, {1, 0, 0}, {nan, 0, 0}}, v).error().code ==
         gvla::core_errc::too_few_points);
+}
+
+TEST_CASE("normal_settings::validate: every field, and estimate_normals returns the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = gvla::grasp_errc::invalid_settings;
+  CHECK(gvla::normal_settings{}.validate());
+  CHECK(gvla::normal_settings{.k = 3, .max_radius_m = 0.5}.validate());
+  gvla::normal_settings s;
+  std::string field;
+  SUBCASE("k") {
+    field = "normal_settings::k";
+    s.k = 1025;
+    check_setting_error(s.validate(), bad, field);
+    s.k = 2;
+  }
+  SUBCASE("max_radius_m") {
+    field = "normal_settings::max_radius_m";
+    s.max_radius_m = std::numeric_limits<double>::infinity();
+    check_setting_error(s.validate(), bad, field);
+    s.max_radius_m = -0.01;
+  }
+  check_setting_error(s.validate(), bad, field);
+  const std::vector<Eigen::Vector3f> pts{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 1, 0}};
+  check_setting_error(gvla::estimate_normals(pts, Eigen::Vector3d(0, 0, 1), s), bad, field);
 }

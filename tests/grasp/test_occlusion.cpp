@@ -4,6 +4,8 @@
 
 #include "grasp/grasp_test_util.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <cstdint>
@@ -147,4 +149,38 @@ TEST_CASE("occlusion settings validation") {
   s = {};
   s.max_samples_per_axis = 0;
   CHECK(code(s) == grasp_errc::invalid_settings);
+}
+
+TEST_CASE("occlusion_settings::validate: every field names itself") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = grasp_errc::invalid_settings;
+  for (auto p : {occlusion_policy::off, occlusion_policy::count_only, occlusion_policy::reject_above_fraction})
+    CHECK(occlusion_settings{.policy = p}.validate());
+  occlusion_settings s;
+  std::string field;
+  SUBCASE("policy") {
+    field = "occlusion_settings::policy";
+    s.policy = static_cast<occlusion_policy>(3);
+  }
+  SUBCASE("margin_m") {
+    field = "occlusion_settings::margin_m";
+    s.margin_m = std::numeric_limits<double>::infinity();
+  }
+  SUBCASE("max_fraction") {
+    field = "occlusion_settings::max_fraction";
+    s.max_fraction = -0.1;
+  }
+  SUBCASE("sample_spacing_m") {
+    field = "occlusion_settings::sample_spacing_m";
+    s.sample_spacing_m = std::nan("");
+  }
+  SUBCASE("max_samples_per_axis") {
+    field = "occlusion_settings::max_samples_per_axis";
+    s.max_samples_per_axis = 0;
+  }
+  check_setting_error(s.validate(), bad, field);
+  // The filter is the function that takes them (count_occluded has validate() as a precondition).
+  filter_settings f;
+  f.occlusion = s;
+  check_setting_error(f.validate(), bad, "filter_settings::occlusion: " + field);
 }

@@ -3,6 +3,8 @@
 
 #include "grasp/grasp_test_util.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -152,4 +154,36 @@ TEST_CASE("filter then select on the rendered scene: the pick is accepted and ne
   REQUIRE(s);
   CHECK(f->reasons[s->index] == rejection_reason::none);
   for (const std::uint32_t i : f->accepted) CHECK((cs[i].tcp_world() - centre).norm() >= s->distance_m);
+}
+
+TEST_CASE("selection_settings::validate: every field, and select_nearest_centre returns the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = grasp_errc::invalid_settings;
+  CHECK(selection_settings{}.validate());
+  selection_settings s;
+  s.cone = approach_cone{};
+  CHECK(s.validate());
+  std::string field;
+  SUBCASE("score_weight_m") {
+    field = "selection_settings::score_weight_m";
+    s.score_weight_m = std::nan("");
+    check_setting_error(s.validate(), bad, field);
+    s.score_weight_m = -0.5;
+  }
+  SUBCASE("cone.axis_world") {
+    field = "selection_settings::cone.axis_world";
+    s.cone->axis_world = Eigen::Vector3d(0, std::nan(""), 1);
+    check_setting_error(s.validate(), bad, field);
+    s.cone->axis_world = Eigen::Vector3d::Zero();
+  }
+  SUBCASE("cone.half_angle_rad") {
+    field = "selection_settings::cone.half_angle_rad";
+    s.cone->half_angle_rad = -0.1;
+    check_setting_error(s.validate(), bad, field);
+    s.cone->half_angle_rad = 3.2;
+  }
+  check_setting_error(s.validate(), bad, field);
+  const Eigen::Matrix3d R = top_down();
+  const std::vector<grasp_candidate> cs{make_candidate(R, {0, 0, 0}, 0.04), make_candidate(R, {1, 0, 0}, 0.04)};
+  check_setting_error(select_nearest_centre(cs, all_accepted(2), Eigen::Vector3d::Zero(), s), bad, field);
 }

@@ -62,24 +62,54 @@
 #include <optional>
 #include <random>
 #include <span>
+#include <utility>
 #include <vector>
 
 namespace gvla {
 
 /// @brief Settings of the antipodal sampler (see the file doc for their roles).
 struct antipodal_settings {
-  std::uint32_t seed{42};                 ///< seed of the contact sampling
-  std::size_t seed_count{300};            ///< seed contacts drawn (at most the number of side points)
-  std::size_t max_candidates{50};         ///< candidates returned at most
-  double friction_coefficient{0.4};       ///< mu; the friction cone's half angle is atan(mu)
-  std::size_t normal_k{16};               ///< neighbours for the normals (>= 3)
-  double max_surface_variation{0.06};     ///< seeds with a higher PCA surface variation are skipped
-  double min_contact_width_m{0.005};      ///< contacts closer than this are not a grasp
-  double finger_clearance_m{0.01};        ///< opening beyond the contact distance, per side, metres
-  double fingertip_below_contact_m{0.01}; ///< how far the fingertips go past the seed contact along the approach
-  double floor_clearance_m{0.005};        ///< fingertips stay this far above the object's lowest point
-  double approach_tilt_rad{0.35};         ///< extra approaches tilted about the closing axis; 0 = none
-  std::optional<Eigen::Vector3d> up_world{Eigen::Vector3d::UnitZ()};  ///< top-down approach = -up; nullopt = camera view
+  std::uint32_t seed{42};                 ///< seed of the contact sampling (any value)
+  std::size_t seed_count{300};            ///< seed contacts drawn (at most the number of side points), in [1, 1e6]
+  std::size_t max_candidates{50};         ///< candidates returned at most (>= 1)
+  double friction_coefficient{0.4};       ///< mu, in (0, 10]; the friction cone's half angle is atan(mu)
+  std::size_t normal_k{16};               ///< neighbours for the normals, in [3, 1024]
+  double max_surface_variation{0.06};     ///< seeds with a higher PCA surface variation are skipped (finite, > 0)
+  double min_contact_width_m{0.005};      ///< contacts closer than this are not a grasp, metres (finite, >= 0)
+  double finger_clearance_m{0.01};        ///< opening beyond the contact distance, per side, metres (finite, >= 0)
+  double fingertip_below_contact_m{0.01}; ///< how far the fingertips go past the seed contact along the approach (finite, >= 0)
+  double floor_clearance_m{0.005};        ///< fingertips stay this far above the object's lowest point (finite, >= 0)
+  double approach_tilt_rad{0.35};         ///< extra approaches tilted about the closing axis, in [0, 1.5); 0 = none
+  std::optional<Eigen::Vector3d> up_world{Eigen::Vector3d::UnitZ()};  ///< top-down approach = -up (finite, non-zero); nullopt = camera view
+
+  /// @brief Nothing, or `grasp_errc::invalid_settings` naming the first field outside the
+  /// domain written at each field.
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = grasp_errc::invalid_settings;
+    if (seed_count == 0 || seed_count > 1000000)
+      return setting_error(code, "antipodal_settings::seed_count", "must be in [1, 1e6]", seed_count);
+    if (max_candidates == 0) return setting_error(code, "antipodal_settings::max_candidates", "must be >= 1", max_candidates);
+    if (!(std::isfinite(friction_coefficient) && friction_coefficient > 0.0 && friction_coefficient <= 10.0))
+      return setting_error(code, "antipodal_settings::friction_coefficient", "must be in (0, 10]", friction_coefficient);
+    if (normal_k < 3 || normal_k > 1024)
+      return setting_error(code, "antipodal_settings::normal_k", "must be in [3, 1024]", normal_k);
+    if (!(std::isfinite(max_surface_variation) && max_surface_variation > 0.0))
+      return setting_error(code, "antipodal_settings::max_surface_variation", "must be finite and > 0",
+                           max_surface_variation);
+    const std::pair<const char*, double> lengths[] = {
+        {"antipodal_settings::min_contact_width_m", min_contact_width_m},
+        {"antipodal_settings::finger_clearance_m", finger_clearance_m},
+        {"antipodal_settings::fingertip_below_contact_m", fingertip_below_contact_m},
+        {"antipodal_settings::floor_clearance_m", floor_clearance_m}};
+    for (const auto& [name, v] : lengths)
+      if (!(std::isfinite(v) && v >= 0.0)) return setting_error(code, name, "must be finite and >= 0", v);
+    if (!(std::isfinite(approach_tilt_rad) && approach_tilt_rad >= 0.0 && approach_tilt_rad < 1.5))
+      return setting_error(code, "antipodal_settings::approach_tilt_rad", "must be in [0, 1.5)", approach_tilt_rad);
+    if (up_world && !(up_world->allFinite() && up_world->norm() > 1e-9))
+      return setting_error(code, "antipodal_settings::up_world", "must be a finite non-zero vector (or unset)",
+                           up_world->norm());
+    return {};
+  }
 };
 
 /// @brief The reference antipodal grasp proposer (models `grasp_proposer`, canonical convention).
@@ -96,27 +126,11 @@ struct antipodal_proposer {
   antipodal_settings settings{};
   parallel_jaw_gripper gripper{};
 
-  /// @brief `grasp_errc::invalid_settings` / `invalid_gripper` unless the settings are in their domains.
+  /// @brief `grasp_errc::invalid_gripper` (`gripper.validate()`) or `invalid_settings`
+  /// (`settings.validate()`) unless both are in their domains.
   [[nodiscard]] result<void> validate() const {
     if (auto ok = gripper.validate(); !ok) return ok;
-    auto bad = [](const char* m) { return make_error(grasp_errc::invalid_settings, m); };
-    const antipodal_settings& s = settings;
-    if (!(std::isfinite(s.friction_coefficient) && s.friction_coefficient > 0.0 && s.friction_coefficient <= 10.0))
-      return bad("friction_coefficient must be in (0, 10]");
-    if (s.normal_k < 3 || s.normal_k > 1024) return bad("normal_k must be in [3, 1024]");
-    if (s.seed_count == 0 || s.seed_count > 1000000) return bad("seed_count must be in [1, 1e6]");
-    if (s.max_candidates == 0) return bad("max_candidates must be >= 1");
-    if (!(std::isfinite(s.max_surface_variation) && s.max_surface_variation > 0.0))
-      return bad("max_surface_variation must be finite and > 0");
-    auto nonneg = [](double v) { return std::isfinite(v) && v >= 0.0; };
-    if (!nonneg(s.min_contact_width_m) || !nonneg(s.finger_clearance_m) || !nonneg(s.fingertip_below_contact_m) ||
-        !nonneg(s.floor_clearance_m))
-      return bad("widths and clearances must be finite and >= 0");
-    if (!(std::isfinite(s.approach_tilt_rad) && s.approach_tilt_rad >= 0.0 && s.approach_tilt_rad < 1.5))
-      return bad("approach_tilt_rad must be in [0, 1.5)");
-    if (s.up_world && !(s.up_world->allFinite() && s.up_world->norm() > 1e-9))
-      return bad("up_world must be a finite non-zero vector");
-    return {};
+    return settings.validate();
   }
 
   /// @brief Antipodal candidates for the query's object (see the file doc).

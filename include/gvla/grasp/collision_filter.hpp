@@ -120,13 +120,17 @@ struct filter_settings {
   double cell_m{0.0};                ///< grid cell edge, metres; 0 = automatic (2 cm, or the finger width when larger)
   occlusion_settings occlusion{};    ///< the occluded-space test (off by default)
 
-  /// @brief `grasp_errc::invalid_settings` unless `min_points >= 1`, `cell_m` finite and >= 0,
-  /// and the occlusion settings are valid.
+  /// @brief `grasp_errc::invalid_settings` unless `min_points >= 1`, `on_invalid` is known,
+  /// `cell_m` finite and >= 0, and the occlusion settings are valid; the message names the
+  /// field (`min_object_points` has no bad value).
   [[nodiscard]] result<void> validate() const {
-    if (min_points < 1) return make_error(grasp_errc::invalid_settings, "min_points must be >= 1");
+    constexpr auto code = grasp_errc::invalid_settings;
+    if (min_points < 1) return setting_error(code, "filter_settings::min_points", "must be >= 1", min_points);
+    if (on_invalid != invalid_candidate_policy::fail && on_invalid != invalid_candidate_policy::reject)
+      return setting_error(code, "filter_settings::on_invalid", "must be fail or reject", on_invalid);
     if (!(std::isfinite(cell_m) && cell_m >= 0.0))
-      return make_error(grasp_errc::invalid_settings, "cell_m must be finite and >= 0");
-    return occlusion.validate();
+      return setting_error(code, "filter_settings::cell_m", "must be finite and >= 0", cell_m);
+    return nested_settings(code, "filter_settings::occlusion", occlusion.validate());
   }
 };
 

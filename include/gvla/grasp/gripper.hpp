@@ -48,6 +48,7 @@
 #include <cstdint>
 #include <string>
 #include <string_view>
+#include <utility>
 
 namespace gvla {
 
@@ -143,20 +144,27 @@ struct parallel_jaw_gripper {
   /// @brief `grasp_errc::invalid_gripper` unless every dimension is finite, the opening,
   /// finger sizes, palm sizes are > 0, the corridor length is >= 0 (and its height > 0
   /// when the length is > 0) and the TCP offset is >= 0.
+  /// The message names the field ("parallel_jaw_gripper::finger_width_m must be ..., got -1").
   [[nodiscard]] result<void> validate() const {
-    auto bad = [](const char* what) { return make_error(grasp_errc::invalid_gripper, std::string(what)); };
+    constexpr auto code = grasp_errc::invalid_gripper;
     auto pos = [](double v) { return std::isfinite(v) && v > 0.0; };
-    if (!pos(max_opening_m)) return bad("max_opening_m must be finite and > 0");
-    if (!pos(finger_width_m)) return bad("finger_width_m must be finite and > 0");
-    if (!pos(finger_length_m)) return bad("finger_length_m must be finite and > 0");
-    if (!pos(finger_height_m)) return bad("finger_height_m must be finite and > 0");
-    if (!pos(palm_thickness_m)) return bad("palm_thickness_m must be finite and > 0");
-    if (!pos(palm_height_m)) return bad("palm_height_m must be finite and > 0");
+    const std::pair<const char*, double> positive[] = {
+        {"parallel_jaw_gripper::max_opening_m", max_opening_m},
+        {"parallel_jaw_gripper::finger_width_m", finger_width_m},
+        {"parallel_jaw_gripper::finger_length_m", finger_length_m},
+        {"parallel_jaw_gripper::finger_height_m", finger_height_m},
+        {"parallel_jaw_gripper::palm_thickness_m", palm_thickness_m},
+        {"parallel_jaw_gripper::palm_height_m", palm_height_m}};
+    for (const auto& [name, v] : positive)
+      if (!pos(v)) return setting_error(code, name, "must be finite and > 0", v);
     if (!(std::isfinite(corridor_length_m) && corridor_length_m >= 0.0))
-      return bad("corridor_length_m must be finite and >= 0");
-    if (corridor_length_m > 0.0 && !pos(corridor_height_m)) return bad("corridor_height_m must be finite and > 0");
+      return setting_error(code, "parallel_jaw_gripper::corridor_length_m", "must be finite and >= 0", corridor_length_m);
+    if (corridor_length_m > 0.0 && !pos(corridor_height_m))
+      return setting_error(code, "parallel_jaw_gripper::corridor_height_m",
+                           "must be finite and > 0 when corridor_length_m > 0", corridor_height_m);
     if (!(std::isfinite(tcp_from_hand_base_m) && tcp_from_hand_base_m >= 0.0))
-      return bad("tcp_from_hand_base_m must be finite and >= 0");
+      return setting_error(code, "parallel_jaw_gripper::tcp_from_hand_base_m", "must be finite and >= 0",
+                           tcp_from_hand_base_m);
     return {};
   }
 

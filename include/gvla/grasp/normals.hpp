@@ -22,6 +22,7 @@
 #include "gvla/core/cloud.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/geometry/kdtree.hpp"
+#include "gvla/grasp/grasp.hpp"
 
 #include <Eigen/Core>
 #include <Eigen/Eigenvalues>
@@ -37,8 +38,17 @@ namespace gvla {
 
 /// @brief Settings of the normal estimation.
 struct normal_settings {
-  std::size_t k{16};          ///< neighbours per point, the point itself included (>= 3)
-  double max_radius_m{0.0};   ///< neighbours farther than this are ignored, metres; 0 = no limit
+  std::size_t k{16};          ///< neighbours per point, the point itself included, in [3, 1024]
+  double max_radius_m{0.0};   ///< neighbours farther than this are ignored, metres, finite and >= 0; 0 = no limit
+
+  /// @brief Nothing, or `grasp_errc::invalid_settings` naming the first field outside its domain.
+  [[nodiscard]] result<void> validate() const {
+    if (k < 3 || k > 1024) return setting_error(grasp_errc::invalid_settings, "normal_settings::k", "must be in [3, 1024]", k);
+    if (!(std::isfinite(max_radius_m) && max_radius_m >= 0.0))
+      return setting_error(grasp_errc::invalid_settings, "normal_settings::max_radius_m", "must be finite and >= 0",
+                           max_radius_m);
+    return {};
+  }
 };
 
 /// @brief Normals and surface variation, one per input point (in input order).
@@ -92,19 +102,16 @@ template <class Points>
 /// @param cloud any `point_cloud_like` cloud, metres
 /// @param viewpoint the point the normals face (usually the camera centre,
 ///   `T_world_camera.translation()` for a world-frame cloud), same frame as the cloud
-/// @param settings `k >= 3`, `max_radius_m` finite and >= 0
-/// @return the normals, or `core_errc::invalid_argument` (bad settings or a non-finite
-///   viewpoint), `core_errc::empty_input` (no finite point), `core_errc::too_few_points`
+/// @param settings `k` in [3, 1024], `max_radius_m` finite and >= 0
+/// @return the normals, or `grasp_errc::invalid_settings` (`settings.validate()`),
+///   `core_errc::invalid_argument` (a non-finite viewpoint), `core_errc::empty_input` (no finite point), `core_errc::too_few_points`
 ///   (fewer than 3 finite points).
 ///
 /// Example: `auto n = gvla::estimate_normals(cloud_world, cam.T_world_camera.translation());`
 template <point_cloud_like C>
 [[nodiscard]] result<surface_normals> estimate_normals(const C& cloud, const Eigen::Vector3d& viewpoint,
                                                        const normal_settings& settings = {}) {
-  if (settings.k < 3) return make_error(core_errc::invalid_argument, "normal_settings.k must be at least 3");
-  if (settings.k > 1024) return make_error(core_errc::invalid_argument, "normal_settings.k must be at most 1024");
-  if (!(std::isfinite(settings.max_radius_m) && settings.max_radius_m >= 0.0))
-    return make_error(core_errc::invalid_argument, "normal_settings.max_radius_m must be finite and >= 0");
+  if (auto ok = settings.validate(); !ok) return forward_error(ok.error());
   if (!viewpoint.allFinite()) return make_error(core_errc::invalid_argument, "viewpoint is not finite");
   const std::size_t n = traits::size(cloud);
   const kdtree<C> tree(cloud);

@@ -44,23 +44,29 @@ enum class occlusion_policy : std::uint8_t {
 
 /// @brief Settings of the occluded-space test.
 struct occlusion_settings {
-  occlusion_policy policy{occlusion_policy::off};
-  double margin_m{0.01};          ///< a sample is occluded when more than this behind the observed surface, metres
+  occlusion_policy policy{occlusion_policy::off};  ///< one of the three policies
+  double margin_m{0.01};          ///< a sample is occluded when more than this behind the observed surface, metres (finite, >= 0)
   double max_fraction{0.05};      ///< reject above this fraction of occluded samples (in [0, 1])
-  double sample_spacing_m{0.005}; ///< lattice spacing of the gripper-volume samples, metres (> 0)
-  std::size_t max_samples_per_axis{64};  ///< cap per box axis (bounds the work for tiny spacings)
+  double sample_spacing_m{0.005}; ///< lattice spacing of the gripper-volume samples, metres (finite, > 0)
+  std::size_t max_samples_per_axis{64};  ///< cap per box axis (bounds the work for tiny spacings), >= 1
 
-  /// @brief `grasp_errc::invalid_settings` unless margin >= 0, max_fraction in [0, 1],
-  /// spacing > 0 (all finite) and `max_samples_per_axis >= 1`.
+  /// @brief `grasp_errc::invalid_settings` unless the policy is known, margin >= 0,
+  /// max_fraction in [0, 1], spacing > 0 (all finite) and `max_samples_per_axis >= 1`;
+  /// the message names the field.
   [[nodiscard]] result<void> validate() const {
+    constexpr auto code = grasp_errc::invalid_settings;
+    if (policy != occlusion_policy::off && policy != occlusion_policy::count_only &&
+        policy != occlusion_policy::reject_above_fraction)
+      return setting_error(code, "occlusion_settings::policy", "must be off, count_only or reject_above_fraction",
+                           policy);
     if (!(std::isfinite(margin_m) && margin_m >= 0.0))
-      return make_error(grasp_errc::invalid_settings, "occlusion margin_m must be finite and >= 0");
+      return setting_error(code, "occlusion_settings::margin_m", "must be finite and >= 0", margin_m);
     if (!(max_fraction >= 0.0 && max_fraction <= 1.0))
-      return make_error(grasp_errc::invalid_settings, "occlusion max_fraction must be in [0, 1]");
+      return setting_error(code, "occlusion_settings::max_fraction", "must be in [0, 1]", max_fraction);
     if (!(std::isfinite(sample_spacing_m) && sample_spacing_m > 0.0))
-      return make_error(grasp_errc::invalid_settings, "occlusion sample_spacing_m must be finite and > 0");
+      return setting_error(code, "occlusion_settings::sample_spacing_m", "must be finite and > 0", sample_spacing_m);
     if (max_samples_per_axis < 1)
-      return make_error(grasp_errc::invalid_settings, "occlusion max_samples_per_axis must be >= 1");
+      return setting_error(code, "occlusion_settings::max_samples_per_axis", "must be >= 1", max_samples_per_axis);
     return {};
   }
 };

@@ -50,19 +50,22 @@ struct approach_cone {
 
 /// @brief Selection settings.
 struct selection_settings {
-  double score_weight_m{0.0};           ///< metres of distance one unit of score is worth (>= 0)
+  double score_weight_m{0.0};           ///< metres of distance one unit of score is worth (finite, >= 0)
   std::optional<approach_cone> cone{};  ///< restrict the approach direction (none by default)
 
   /// @brief `grasp_errc::invalid_settings` unless the weight is finite and >= 0 and the cone
-  /// (when set) has a finite non-zero axis and a half angle in [0, pi].
+  /// (when set) has a finite non-zero axis and a half angle in [0, pi]; the message names the field.
   [[nodiscard]] result<void> validate() const {
+    constexpr auto code = grasp_errc::invalid_settings;
     if (!(std::isfinite(score_weight_m) && score_weight_m >= 0.0))
-      return make_error(grasp_errc::invalid_settings, "score_weight_m must be finite and >= 0");
+      return setting_error(code, "selection_settings::score_weight_m", "must be finite and >= 0", score_weight_m);
     if (cone) {
       if (!cone->axis_world.allFinite() || !(cone->axis_world.norm() > 0.0))
-        return make_error(grasp_errc::invalid_settings, "the cone axis must be finite and non-zero");
+        return setting_error(code, "selection_settings::cone.axis_world", "must be finite and non-zero (norm)",
+                             cone->axis_world.norm());
       if (!(cone->half_angle_rad >= 0.0 && cone->half_angle_rad <= std::numbers::pi))
-        return make_error(grasp_errc::invalid_settings, "the cone half angle must be in [0, pi]");
+        return setting_error(code, "selection_settings::cone.half_angle_rad", "must be in [0, pi]",
+                             cone->half_angle_rad);
     }
     return {};
   }
