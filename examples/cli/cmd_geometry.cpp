@@ -109,7 +109,8 @@ int run_lookup(const args& a, std::ostream& out, std::ostream& err) {
       if (f->camera.has_T_world_camera) q["world"] = gvla::cli::vec_json(f->camera.cam.T_world_camera * *p);
       ++ok;
     } else {
-      if (p.error().code == gvla::core_errc::invalid_argument || p.error().code == gvla::core_errc::shape_mismatch)
+      if (p.error().code == gvla::core_errc::invalid_argument || p.error().code == gvla::core_errc::invalid_settings ||
+          p.error().code == gvla::core_errc::shape_mismatch)
         return gvla::cli::fail(err, p.error());  // the inputs, not this query, are wrong
       q["error"] = gvla::cli::error_json(p.error())["error"];
     }

@@ -3,6 +3,8 @@
 
 #include "gvla/sim/synthetic_scene.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 using namespace gvla;
@@ -61,4 +63,49 @@ TEST_CASE("color segmenter: errors") {
   CHECK(to_hsv({0, 255, 0}).h == doctest::Approx(120.0));
   CHECK(to_hsv({0, 0, 255}).h == doctest::Approx(240.0));
   CHECK(to_hsv({10, 10, 10}).s == 0.0);
+}
+
+TEST_CASE("color_segmenter_settings::validate: every field, and segment() returns the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = backend_errc::invalid_settings;
+  CHECK(color_segmenter_settings{}.validate());
+  color_segmenter_settings s;
+  std::string field;
+  SUBCASE("colors") {
+    field = "color_segmenter_settings::colors";
+    s.colors.clear();
+  }
+  SUBCASE("colors[i].name") {
+    field = "color_segmenter_settings::colors[1].name";
+    s.colors[1].name.clear();
+  }
+  SUBCASE("colors[i].hue_deg") {
+    field = "color_segmenter_settings::colors[2].hue_deg";
+    s.colors[2].hue_deg = 360.0;
+    check_setting_error(s.validate(), bad, field);
+    s.colors[2].hue_deg = -1.0;
+  }
+  SUBCASE("hue_tolerance_deg") {
+    field = "color_segmenter_settings::hue_tolerance_deg";
+    s.hue_tolerance_deg = 0.0;
+    check_setting_error(s.validate(), bad, field);
+    s.hue_tolerance_deg = 181.0;
+  }
+  SUBCASE("min_saturation") {
+    field = "color_segmenter_settings::min_saturation";
+    s.min_saturation = std::nan("");
+  }
+  SUBCASE("min_value") {
+    field = "color_segmenter_settings::min_value";
+    s.min_value = 1.5;
+  }
+  SUBCASE("min_pixels") {
+    field = "color_segmenter_settings::min_pixels";
+    s.min_pixels = 0;
+  }
+  check_setting_error(s.validate(), bad, field);
+  color_segmenter seg;
+  seg.settings = s;
+  const image<rgb8> rgb(8, 6);
+  check_setting_error(seg.segment(rgb.view(), "pick up the red cube"), bad, field);
 }

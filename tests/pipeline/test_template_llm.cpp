@@ -7,6 +7,8 @@
 #include "gvla/planning/prompt.hpp"
 #include "gvla/planning/validator.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 using namespace gvla;
@@ -112,5 +114,50 @@ TEST_CASE("template llm: judge and extraction answers parse with the knowledge p
     auto items = parse_extraction(llm.complete(extraction_messages(ok, verdict, 3), {})->text);
     REQUIRE(items.has_value());
     CHECK(!items->items.empty());
+  }
+}
+
+TEST_CASE("template_llm_settings::validate: every field, and complete() returns the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = backend_errc::invalid_settings;
+  CHECK(template_llm_settings{}.validate());
+  template_llm_settings s;
+  std::string field;
+  SUBCASE("approach_height") {
+    field = "template_llm_settings::approach_height";
+    s.approach_height = -0.1;
+  }
+  SUBCASE("carry_clearance") {
+    field = "template_llm_settings::carry_clearance";
+    s.carry_clearance = std::nan("");
+  }
+  SUBCASE("place_clearance") {
+    field = "template_llm_settings::place_clearance";
+    s.place_clearance = 1.5;
+  }
+  SUBCASE("push_backoff") {
+    field = "template_llm_settings::push_backoff";
+    s.push_backoff = std::numeric_limits<double>::infinity();
+  }
+  SUBCASE("push_distance") {
+    field = "template_llm_settings::push_distance";
+    s.push_distance = -1.0;
+  }
+  SUBCASE("decimals") {
+    field = "template_llm_settings::decimals";
+    s.decimals = 0;
+    check_setting_error(s.validate(), bad, field);
+    s.decimals = 10;
+  }
+  SUBCASE("inline_reasoning: both values") {
+    s.inline_reasoning = false;
+    CHECK(s.validate());
+  }
+  if (!field.empty()) {
+    check_setting_error(s.validate(), bad, field);
+    template_llm llm;
+    llm.settings = s;
+    const std::vector<chat_message> msgs{{chat_role::user, "<quest>pick up the cube</quest> <scene>[]</scene>"}};
+    check_setting_error(llm.complete(msgs, {}), bad, field);
   }
 }

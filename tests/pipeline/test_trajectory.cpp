@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/pipeline/trajectory.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -140,4 +142,38 @@ TEST_CASE("trajectory: validate_trajectory catches NaN, non-unit quaternions and
   auto e = validate_trajectory(t);
   REQUIRE_FALSE(e.has_value());
   CHECK(e.error().index == std::optional<std::size_t>(3));
+}
+
+TEST_CASE("trajectory_settings::validate: every field, and assemble_trajectory returns the error") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = trajectory_errc::invalid_settings;
+  CHECK(trajectory_settings{}.validate());
+  trajectory_settings s;
+  std::string field;
+  SUBCASE("pre_grasp_backoff_m") {
+    field = "trajectory_settings::pre_grasp_backoff_m";
+    s.pre_grasp_backoff_m = std::nan("");
+    check_setting_error(s.validate(), bad, field);
+    s.pre_grasp_backoff_m = -0.01;
+  }
+  SUBCASE("orientation") {
+    field = "trajectory_settings::orientation";
+    s.orientation = static_cast<orientation_mode>(2);
+  }
+  SUBCASE("start_orientation") {
+    field = "trajectory_settings::start_orientation";
+    s.start_orientation = Eigen::Quaterniond(0, 0, 0, 0);
+    check_setting_error(s.validate(), bad, field);
+    s.start_orientation = Eigen::Quaterniond(std::nan(""), 0, 0, 1);
+  }
+  SUBCASE("carry_offset and start_open: both values") {
+    s.carry_offset = false;
+    s.start_open = false;
+    CHECK(s.validate());
+  }
+  if (!field.empty()) {
+    check_setting_error(s.validate(), bad, field);
+    const std::vector<world_step> path{pt(0.1, 0.2, 0.25), act(gripper_action::grasp)};
+    check_setting_error(assemble_trajectory(path, top_down(), s), bad, field);
+  }
 }

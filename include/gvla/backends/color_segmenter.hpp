@@ -31,6 +31,7 @@
 #include "gvla/core/image.hpp"
 #include "gvla/perception/concepts.hpp"
 #include "gvla/perception/segment.hpp"
+#include "gvla/planning/concepts.hpp"
 
 #include <algorithm>
 #include <array>
@@ -77,12 +78,33 @@ struct hsv {
 
 /// @brief Settings of the colour segmenter.
 struct color_segmenter_settings {
+  /// The colours known, at least one; each name non-empty, each hue in [0, 360).
   std::vector<named_color> colors{{"red", 0.0},    {"orange", 28.0}, {"yellow", 55.0}, {"green", 125.0},
                                   {"cyan", 185.0}, {"blue", 225.0},  {"purple", 275.0}, {"pink", 320.0}};
-  double hue_tolerance_deg{18.0};  ///< half width of a colour's hue band, degrees
+  double hue_tolerance_deg{18.0};  ///< half width of a colour's hue band, degrees, in (0, 180]
   double min_saturation{0.45};     ///< [0, 1]
   double min_value{0.20};          ///< [0, 1]
-  std::size_t min_pixels{30};      ///< smallest component that counts, pixels
+  std::size_t min_pixels{30};      ///< smallest component that counts, pixels (>= 1)
+
+  /// @brief Nothing, or `backend_errc::invalid_settings` naming the first field outside its domain.
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = backend_errc::invalid_settings;
+    if (colors.empty()) return setting_error(code, "color_segmenter_settings::colors", "must not be empty", colors.size());
+    for (std::size_t i = 0; i < colors.size(); ++i) {
+      const std::string at = "color_segmenter_settings::colors[" + std::to_string(i) + "]";
+      if (colors[i].name.empty()) return setting_error(code, at + ".name", "must not be empty", colors[i].name);
+      if (!(colors[i].hue_deg >= 0.0 && colors[i].hue_deg < 360.0))
+        return setting_error(code, at + ".hue_deg", "must be in [0, 360)", colors[i].hue_deg);
+    }
+    if (!(hue_tolerance_deg > 0.0 && hue_tolerance_deg <= 180.0))
+      return setting_error(code, "color_segmenter_settings::hue_tolerance_deg", "must be in (0, 180]", hue_tolerance_deg);
+    if (!(min_saturation >= 0.0 && min_saturation <= 1.0))
+      return setting_error(code, "color_segmenter_settings::min_saturation", "must be in [0, 1]", min_saturation);
+    if (!(min_value >= 0.0 && min_value <= 1.0))
+      return setting_error(code, "color_segmenter_settings::min_value", "must be in [0, 1]", min_value);
+    if (min_pixels < 1) return setting_error(code, "color_segmenter_settings::min_pixels", "must be >= 1", min_pixels);
+    return {};
+  }
 };
 
 namespace detail {
@@ -159,6 +181,7 @@ class color_segmenter {
 
   /// @brief One segment per colour phrase whose colour is in the image.
   [[nodiscard]] result<std::vector<gvla::segment>> segment(image_view<rgb8> rgb, std::string_view instruction) const {
+    if (auto ok = settings.validate(); !ok) return forward_error(ok.error());
     if (instruction.find_first_not_of(" \t\r\n") == std::string_view::npos)
       return make_error(perception_errc::empty_query, "the instruction is empty");
     if (rgb.empty()) return make_error(core_errc::empty_input, "the RGB image is empty");

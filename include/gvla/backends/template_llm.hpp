@@ -37,19 +37,36 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 namespace gvla {
 
 /// @brief Heights and offsets of the template paths, in normalised workspace units.
+/// Every length is in [0, 1] (the unit cube).
 struct template_llm_settings {
   double approach_height{0.20};   ///< above the object's top before descending
   double carry_clearance{0.18};   ///< above the tallest object while carrying
   double place_clearance{0.04};   ///< above the destination's top when releasing
   double push_backoff{0.10};      ///< behind the object before a push, along the push direction
   double push_distance{0.25};     ///< push length without a destination
-  std::size_t decimals{3};
+  std::size_t decimals{3};        ///< decimals of every coordinate, in [1, 9]
   bool inline_reasoning{true};    ///< reasoning inside the text as `<think>…</think>` (else in `completion::reasoning`)
+
+  /// @brief Nothing, or `backend_errc::invalid_settings` naming the first field outside its domain.
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = backend_errc::invalid_settings;
+    const std::pair<const char*, double> lengths[] = {{"template_llm_settings::approach_height", approach_height},
+                                                      {"template_llm_settings::carry_clearance", carry_clearance},
+                                                      {"template_llm_settings::place_clearance", place_clearance},
+                                                      {"template_llm_settings::push_backoff", push_backoff},
+                                                      {"template_llm_settings::push_distance", push_distance}};
+    for (const auto& [name, v] : lengths)
+      if (!(v >= 0.0 && v <= 1.0)) return setting_error(code, name, "must be in [0, 1]", v);
+    if (decimals < 1 || decimals > 9)
+      return setting_error(code, "template_llm_settings::decimals", "must be in [1, 9]", decimals);
+    return {};
+  }
 };
 
 /// @brief An object of the 3DAgent scene block, as the template planner reads it.
@@ -152,7 +169,10 @@ class template_llm {
  public:
   template_llm_settings settings{};
 
+  /// @brief Answers a 3DAgent, judge or extraction prompt; `backend_errc::invalid_settings`
+  /// when `settings.validate()` fails (the completion options are ignored).
   [[nodiscard]] result<completion> complete(std::span<const chat_message> messages, const completion_options&) const {
+    if (auto ok = settings.validate(); !ok) return forward_error(ok.error());
     std::string system, user_all;
     for (const auto& m : messages) {
       if (m.role == chat_role::system) system += m.content;

@@ -115,28 +115,39 @@ enum class orientation_mode : std::uint8_t {
 
 /// @brief Settings of the assembly.
 struct trajectory_settings {
-  double pre_grasp_backoff_m{0.10};   ///< pre-grasp distance along -approach from the grasp TCP, metres (>= 0)
-  orientation_mode orientation{orientation_mode::hold};
+  double pre_grasp_backoff_m{0.10};   ///< pre-grasp distance along -approach from the grasp TCP, metres (finite, >= 0)
+  orientation_mode orientation{orientation_mode::hold};  ///< `hold` or `interpolate`
   /// Orientation without a grasp, and the start of the interpolation: top-down
-  /// (approach = world -z, closing = world +x).
+  /// (approach = world -z, closing = world +x). Finite and non-zero (normalised on use).
   Eigen::Quaterniond start_orientation{Eigen::Quaterniond(
       (Eigen::Matrix3d() << 1, 0, 0, 0, -1, 0, 0, 0, -1).finished())};
   bool carry_offset{true};            ///< shift post-grasp points by the grasp offset (rule 4)
   bool start_open{true};
+
+  /// @brief Nothing, or `trajectory_errc::invalid_settings` naming the first field outside its domain.
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = trajectory_errc::invalid_settings;
+    if (!(std::isfinite(pre_grasp_backoff_m) && pre_grasp_backoff_m >= 0.0))
+      return setting_error(code, "trajectory_settings::pre_grasp_backoff_m", "must be finite and >= 0",
+                           pre_grasp_backoff_m);
+    if (orientation != orientation_mode::hold && orientation != orientation_mode::interpolate)
+      return setting_error(code, "trajectory_settings::orientation", "must be hold or interpolate", orientation);
+    if (!start_orientation.coeffs().allFinite() || !(start_orientation.norm() >= 1e-9))
+      return setting_error(code, "trajectory_settings::start_orientation", "must be a finite non-zero quaternion (norm)",
+                           start_orientation.norm());
+    return {};
+  }
 };
 
 /// @brief Assembles path + grasp (see the file doc).
 /// @param path the validated path in the world frame (planning/path.hpp `to_world`)
 /// @param grasp the chosen grasp, canonical convention; may be empty for paths without `Grasp`
 /// @return the trajectory, or `empty_path`, `bad_path` (index = step), `bad_grasp`
-///   (a `Grasp` in the path but no grasp given, or a bad pose), `invalid_settings`.
+///   (a `Grasp` in the path but no grasp given, or a bad pose), `invalid_settings` (`s.validate()`).
 [[nodiscard]] inline result<trajectory> assemble_trajectory(std::span<const world_step> path,
                                                             const std::optional<grasp_candidate>& grasp,
                                                             const trajectory_settings& s = {}) {
-  if (!(std::isfinite(s.pre_grasp_backoff_m) && s.pre_grasp_backoff_m >= 0.0))
-    return make_error(trajectory_errc::invalid_settings, "pre_grasp_backoff_m must be finite and >= 0");
-  if (!s.start_orientation.coeffs().allFinite() || s.start_orientation.norm() < 1e-9)
-    return make_error(trajectory_errc::invalid_settings, "start_orientation must be a finite non-zero quaternion");
+  if (auto ok = s.validate(); !ok) return forward_error(ok.error());
   std::size_t points = 0, grasp_steps = 0;
   for (std::size_t i = 0; i < path.size(); ++i) {
     if (path[i].is_point()) {
