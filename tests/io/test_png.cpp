@@ -3,6 +3,8 @@
 
 #include "io/io_test_util.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <random>
@@ -247,4 +249,9 @@ TEST_CASE("png: file and encoder errors") {
   CHECK(has_code(io::encode_png(image_view<rgb8>()), core_errc::empty_input));
   gvla::test::temp_dir dir("png_dir");
   CHECK(has_code(io::read_png_rgb8(dir.path()), core_errc::io_error));  // a directory
+}
+
+TEST_CASE("png_rgb_options::validate: every combination of the two flags is valid") {
+  for (bool a : {false, true})
+    for (bool g : {false, true}) CHECK(io::png_rgb_options{a, g}.validate());
 }

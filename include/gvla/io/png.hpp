@@ -83,6 +83,11 @@ struct png_info {
 struct png_rgb_options {
   bool drop_alpha{false};   ///< accept RGBA (and gray + alpha with `expand_gray`): the alpha channel is discarded
   bool expand_gray{false};  ///< accept 8-bit gray: each pixel becomes (g, g, g)
+
+  /// @brief Always nothing: both fields are flags and every combination is valid. It is
+  /// here so that every options struct of the library answers `validate()` (core_errc
+  /// would be its code).
+  [[nodiscard]] result<void> validate() const { return {}; }
 };
 
 namespace detail {
@@ -211,6 +216,7 @@ template <class Sample>
 /// Example: `auto rgb = gvla::io::read_png_rgb8("color.png");`
 [[nodiscard]] inline result<image<rgb8>> decode_png_rgb8(std::span<const std::uint8_t> bytes,
                                                         png_rgb_options opts = {}) {
+  if (auto ok = opts.validate(); !ok) return forward_error(ok.error());
   auto info = detail::check_png(bytes);
   if (!info) return forward_error(std::move(info.error()));
   const int ct = info->color_type, bd = info->bit_depth;
