@@ -2,6 +2,8 @@
 // The OpenAI-compatible client against a loopback HTTP server started by the test.
 #include "gvla/backends/http_llm.hpp"
 
+#include "test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <arpa/inet.h>
@@ -348,4 +350,97 @@ TEST_CASE("http embeddings: normalised vector, fixed dimension, errors") {
   auto shorter = e.embed("short");
   REQUIRE_FALSE(shorter.has_value());
   CHECK(shorter.error().code == backend_errc::bad_response);
+}
+
+TEST_CASE("http_client_settings::validate: every field, and both clients return the error without a request") {
+  using gvla::test::check_setting_error;
+  constexpr auto bad = backend_errc::invalid_settings;
+  CHECK(http_client_settings{}.validate());
+  loopback_server server([](const httplib::Request&, httplib::Response& res, int) {
+    res.set_content(R"({"choices":[{"message":{"content":"hi"},"finish_reason":"stop"}]})", "application/json");
+  });
+  http_client_settings s = server.settings();
+  REQUIRE(s.validate());
+  std::string field;
+  const double nan = std::nan("");
+  SUBCASE("base_url") {
+    field = "http_client_settings::base_url";
+    for (const char* u : {"", "127.0.0.1:8080", "ftp://host", "http://host/", "http://ho st"}) {
+      s.base_url = u;
+      check_setting_error(s.validate(), bad, field);
+    }
+  }
+  SUBCASE("chat_path") {
+    field = "http_client_settings::chat_path";
+    s.chat_path = "v1/chat/completions";
+  }
+  SUBCASE("embeddings_path") {
+    field = "http_client_settings::embeddings_path";
+    s.embeddings_path.clear();
+  }
+  SUBCASE("dialect") {
+    field = "http_client_settings::dialect";
+    s.dialect = static_cast<constraint_dialect>(3);
+  }
+  SUBCASE("connect_timeout_s") {
+    field = "http_client_settings::connect_timeout_s";
+    s.connect_timeout_s = 0.0;
+  }
+  SUBCASE("read_timeout_s") {
+    field = "http_client_settings::read_timeout_s";
+    s.read_timeout_s = nan;
+  }
+  SUBCASE("write_timeout_s") {
+    field = "http_client_settings::write_timeout_s";
+    s.write_timeout_s = -1.0;
+  }
+  SUBCASE("max_attempts") {
+    field = "http_client_settings::max_attempts";
+    s.max_attempts = 0;
+  }
+  SUBCASE("backoff_initial_s") {
+    field = "http_client_settings::backoff_initial_s";
+    s.backoff_initial_s = -0.5;
+  }
+  SUBCASE("backoff_max_s") {
+    field = "http_client_settings::backoff_max_s";
+    s.backoff_max_s = s.backoff_initial_s / 2.0;
+  }
+  SUBCASE("retry_after_max_s") {
+    field = "http_client_settings::retry_after_max_s";
+    s.retry_after_max_s = std::numeric_limits<double>::infinity();
+  }
+  SUBCASE("extra_headers") {
+    field = "http_client_settings::extra_headers";
+    s.extra_headers = {{"X-Trace", "a\r\nInjected: yes"}};
+    check_setting_error(s.validate(), bad, field);
+    s.extra_headers = {{"", "v"}};
+  }
+  SUBCASE("model, api_key_env and sleep: any value") {
+    s.model.clear();
+    s.api_key_env.clear();
+    s.sleep = nullptr;
+    CHECK(s.validate());
+  }
+  if (!field.empty()) {
+    check_setting_error(s.validate(), bad, field);
+    const openai_chat_client llm(s);
+    const std::vector<chat_message> msgs{{chat_role::user, "hello"}};
+    check_setting_error(llm.complete(msgs, {}), bad, field);
+    const openai_embedder emb(s, 2);
+    check_setting_error(emb.embed("cube"), bad, field);
+    CHECK(server.calls == 0);
+  }
+}
+
+TEST_CASE("http chat: bad completion options are invalid_settings, without a request") {
+  loopback_server server([](const httplib::Request&, httplib::Response& res, int) {
+    res.set_content(R"({"choices":[{"message":{"content":"hi"},"finish_reason":"stop"}]})", "application/json");
+  });
+  const openai_chat_client llm(server.settings());
+  const std::vector<chat_message> msgs{{chat_role::user, "hello"}};
+  completion_options o;
+  o.max_tokens = 0;
+  gvla::test::check_setting_error(llm.complete(msgs, o), backend_errc::invalid_settings, "completion_options::max_tokens");
+  CHECK(server.calls == 0);
 }

@@ -49,6 +49,7 @@
 #include <string>
 #include <string_view>
 #include <thread>
+#include <utility>
 #include <vector>
 
 namespace gvla {
@@ -62,22 +63,64 @@ enum class constraint_dialect : unsigned char {
 
 /// @brief Settings of the HTTP clients. Plain data; copy and change freely.
 struct http_client_settings {
-  std::string base_url{"http://127.0.0.1:8080"};  ///< scheme://host[:port], no trailing slash
-  std::string chat_path{"/v1/chat/completions"};
-  std::string embeddings_path{"/v1/embeddings"};
+  std::string base_url{"http://127.0.0.1:8080"};  ///< http:// or https:// + host[:port], no trailing slash
+  std::string chat_path{"/v1/chat/completions"};  ///< starts with '/'
+  std::string embeddings_path{"/v1/embeddings"};  ///< starts with '/'
   std::string model{};                            ///< sent as "model" (may be empty for llama.cpp)
   std::string api_key_env{"OPENAI_API_KEY"};      ///< environment variable holding the key; empty = none
-  constraint_dialect dialect{constraint_dialect::llama_cpp};
-  double connect_timeout_s{5.0};                  ///< seconds
-  double read_timeout_s{300.0};                   ///< seconds (reasoning models think for minutes)
-  double write_timeout_s{30.0};                   ///< seconds
+  constraint_dialect dialect{constraint_dialect::llama_cpp};  ///< `llama_cpp`, `vllm` or `openai`
+  double connect_timeout_s{5.0};                  ///< seconds, finite and > 0
+  double read_timeout_s{300.0};                   ///< seconds, finite and > 0 (reasoning models think for minutes)
+  double write_timeout_s{30.0};                   ///< seconds, finite and > 0
   int max_attempts{4};                            ///< total tries, >= 1
-  double backoff_initial_s{0.5};                  ///< seconds before the 2nd try
-  double backoff_max_s{8.0};                      ///< cap of the doubling backoff, seconds
-  double retry_after_max_s{30.0};                 ///< cap on an honoured Retry-After, seconds
+  double backoff_initial_s{0.5};                  ///< seconds before the 2nd try, finite and >= 0
+  double backoff_max_s{8.0};                      ///< cap of the doubling backoff, seconds, finite and >= backoff_initial_s
+  double retry_after_max_s{30.0};                 ///< cap on an honoured Retry-After, seconds, finite and >= 0
+  /// Sent with every request: names non-empty, names and values without CR, LF or NUL.
   std::map<std::string, std::string> extra_headers{};
   /// How to wait between tries (tests replace it). Default: `std::this_thread::sleep_for`.
   std::function<void(double seconds)> sleep{};
+
+  /// @brief Nothing, or `backend_errc::invalid_settings` naming the first field outside its
+  /// domain (checked before any request; `model`, `api_key_env` and `sleep` take any value).
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = backend_errc::invalid_settings;
+    const std::string_view url(base_url);
+    if (!(url.starts_with("http://") || url.starts_with("https://")) || url.ends_with('/') ||
+        url.find_first_of(" \r\n\t") != std::string_view::npos)
+      return setting_error(code, "http_client_settings::base_url",
+                           "must be http:// or https:// + host[:port] with no trailing slash", base_url);
+    if (!chat_path.starts_with('/'))
+      return setting_error(code, "http_client_settings::chat_path", "must start with '/'", chat_path);
+    if (!embeddings_path.starts_with('/'))
+      return setting_error(code, "http_client_settings::embeddings_path", "must start with '/'", embeddings_path);
+    if (dialect != constraint_dialect::llama_cpp && dialect != constraint_dialect::vllm &&
+        dialect != constraint_dialect::openai)
+      return setting_error(code, "http_client_settings::dialect", "must be llama_cpp, vllm or openai", dialect);
+    const std::pair<const char*, double> timeouts[] = {{"http_client_settings::connect_timeout_s", connect_timeout_s},
+                                                       {"http_client_settings::read_timeout_s", read_timeout_s},
+                                                       {"http_client_settings::write_timeout_s", write_timeout_s}};
+    for (const auto& [name, v] : timeouts)
+      if (!(std::isfinite(v) && v > 0.0)) return setting_error(code, name, "must be finite and > 0", v);
+    if (max_attempts < 1) return setting_error(code, "http_client_settings::max_attempts", "must be >= 1", max_attempts);
+    if (!(std::isfinite(backoff_initial_s) && backoff_initial_s >= 0.0))
+      return setting_error(code, "http_client_settings::backoff_initial_s", "must be finite and >= 0", backoff_initial_s);
+    if (!(std::isfinite(backoff_max_s) && backoff_max_s >= backoff_initial_s))
+      return setting_error(code, "http_client_settings::backoff_max_s", "must be finite and >= backoff_initial_s",
+                           backoff_max_s);
+    if (!(std::isfinite(retry_after_max_s) && retry_after_max_s >= 0.0))
+      return setting_error(code, "http_client_settings::retry_after_max_s", "must be finite and >= 0", retry_after_max_s);
+    for (const auto& [name, value] : extra_headers) {
+      const auto bad = [](std::string_view t) { return t.find_first_of(std::string_view("\r\n\0", 3)) != std::string_view::npos; };
+      if (name.empty() || bad(name))
+        return setting_error(code, "http_client_settings::extra_headers", "names must be non-empty without CR, LF or NUL",
+                             name);
+      if (bad(value))
+        return setting_error(code, "http_client_settings::extra_headers[" + name + "]",
+                             "must not hold CR, LF or NUL", value);
+    }
+    return {};
+  }
 };
 
 namespace detail {
@@ -112,7 +155,7 @@ inline finish_reason parse_finish(const nlohmann::json& j) {
 /// @brief One POST with bounded retries; returns the 2xx body or an error.
 inline result<std::string> post_with_retries(const http_client_settings& s, const std::string& path,
                                              const std::string& body) {
-  if (s.max_attempts < 1) return make_error(backend_errc::bad_request, "max_attempts must be >= 1");
+  if (auto ok = s.validate(); !ok) return forward_error(ok.error());
   httplib::Headers headers;
   for (const auto& [k, v] : s.extra_headers) headers.emplace(k, v);
   if (!s.api_key_env.empty()) {
@@ -270,6 +313,8 @@ class openai_chat_client {
   /// @brief One chat completion (with the documented retries).
   [[nodiscard]] result<completion> complete(std::span<const chat_message> messages,
                                             const completion_options& opt) const {
+    if (auto ok = settings.validate(); !ok) return forward_error(ok.error());
+    if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
     const std::string body = make_chat_request(settings, messages, opt).dump();
     auto raw = detail::post_with_retries(settings, settings.chat_path, body);
     if (!raw) return forward_error(std::move(raw).error());
