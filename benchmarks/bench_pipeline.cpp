@@ -15,6 +15,7 @@
 // `k_scene_backproject_ms` (the scene at stride 2, world frame), `k_mask_backproject_ms`
 // (the target's mask at stride 1), `k_filter_ms` (the collision filter, grid build
 // included). Use --benchmark_repetitions and the medians.
+#include "gvla/geometry/scene_cloud.hpp"
 #include "gvla/pipeline/pipeline.hpp"
 
 #include "gvla/backends/template_llm.hpp"
@@ -68,8 +69,8 @@ gvla::sim::scene_config scene_config_for(int n) {
 
 // The segmenter backend: one mask per object from the label image, computed once.
 struct label_mask_segmenter {
-  std::vector<gvla::segment> segments;
-  [[nodiscard]] gvla::result<std::vector<gvla::segment>> segment(gvla::image_view<gvla::rgb8>, std::string_view) const {
+  std::vector<gvla::object_mask> segments;
+  [[nodiscard]] gvla::result<std::vector<gvla::object_mask>> segment(gvla::image_view<gvla::rgb8>, std::string_view) const {
     return segments;
   }
 };
@@ -98,12 +99,11 @@ struct fixed_proposer {
   }
 };
 
-using p1_pipeline = gvla::pipeline<label_mask_segmenter, gvla::no_refiner, fixed_answer_llm, gvla::no_knowledge,
-                                   fixed_proposer>;
+using p1_pipeline = gvla::pipeline<label_mask_segmenter, fixed_answer_llm, fixed_proposer>;
 
 struct p1_case {
   gvla::sim::scene scene;
-  std::vector<gvla::segment> segments;
+  std::vector<gvla::object_mask> segments;
   std::vector<gvla::grasp_candidate> candidates;
 };
 
@@ -148,7 +148,7 @@ const p1_case& case_for(int objects, std::size_t candidates) {
   if (it != cache.end()) return it->second;
   p1_case c{gvla::sim::render(scene_config_for(objects)), {}, {}};
   for (int i = 0; i < objects; ++i) {
-    gvla::segment s;
+    gvla::object_mask s;
     s.label = c.scene.config.objects[static_cast<std::size_t>(i)].label;
     s.role = i == 0 ? gvla::object_role::target : gvla::object_role::other;
     s.mask = gvla::image<std::uint8_t>(c.scene.labels.width(), c.scene.labels.height(), 0);
@@ -166,12 +166,12 @@ void P1_pipeline(benchmark::State& state) {
   const int objects = static_cast<int>(state.range(0));
   const auto ncand = static_cast<std::size_t>(state.range(1));
   const p1_case& c = case_for(objects, ncand);
-  const gvla::rgbd_frame<float> frame{c.scene.rgb.view(), c.scene.depth_view_m(), c.scene.cam};
+  const gvla::rgbd_view<float> frame{c.scene.rgb.view(), c.scene.depth_view_m(), c.scene.cam};
   const std::string task = "pick up the object 0";
   p1_pipeline p;
   p.segmenter.segments = c.segments;
   p.proposer.candidates = c.candidates;
-  p.settings.workspace_world = c.scene.suggested_workspace();
+  p.settings.plan.workspace_world = c.scene.suggested_workspace();
   {
     const auto warm = p.run(frame, task);  // fills the LLM's answer
     if (!warm.ok()) {
@@ -205,14 +205,13 @@ void P1_pipeline(benchmark::State& state) {
     const double b1 = cpu_now();
     // The grasp stage's kernels alone, on the same inputs.
     const double s0 = cpu_now();
-    auto scene = gvla::backproject(frame.depth, frame.cam, p.settings.scene_cloud);
+    auto scene = gvla::scene_cloud::create(frame.depth, frame.cam, p.settings.scene);
     const double s1 = cpu_now();
-    gvla::backproject_options mo = p.settings.scene_cloud;
-    mo.stride = 1;
-    auto object = gvla::backproject(frame.depth, c.segments[0].mask_view(), frame.cam, mo);
+    auto object = scene->under(c.segments[0].mask_view());
+    const auto filter_scene = scene->strided(p.settings.grasp.scene_stride);
     const double s2 = cpu_now();
-    gvla::grasp_filter<> f{p.settings.gripper, p.settings.filter, {}};
-    auto filtered = f.filter(r.grasp.candidates, *scene, *object);
+    gvla::grasp_filter<> f{p.settings.grasp.gripper, p.settings.grasp.filter, {}};
+    auto filtered = f.filter(r.grasp.candidates, filter_scene, object->xyz, frame.depth, frame.cam);
     const double s3 = cpu_now();
     benchmark::DoNotOptimize(filtered);
     run_s += t1 - t0;
@@ -231,7 +230,7 @@ void P1_pipeline(benchmark::State& state) {
   state.counters["overhead_ms"] = (run_s - backend_s) * per;
   for (const auto& [s, sec] : stage_s) state.counters[std::string(gvla::to_string(s)) + "_ms"] = sec * per;
   state.counters["k_scene_backproject_ms"] = k_scene * per;
-  state.counters["k_mask_backproject_ms"] = k_mask * per;
+  state.counters["k_mask_and_stride_views_ms"] = k_mask * per;
   state.counters["k_filter_ms"] = k_filter * per;
   state.counters["accepted"] = static_cast<double>(accepted);
   state.counters["scene_points"] = static_cast<double>(scene_points);
