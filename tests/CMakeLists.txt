@@ -130,6 +130,14 @@ if(GVLA_BUILD_EXAMPLES AND TARGET gvla_io)
   add_test(NAME cli.filter_grasps
            COMMAND ${CMAKE_COMMAND} -DGVLA=$<TARGET_FILE:gvla_cli> -DOUT=${cli_out}/filter_grasps -DWITH_FCL=${cli_fcl}
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/filter_grasps.cmake)
+  # Hostile inputs through every subcommand: exit 0/1/2 only, one JSON error, bounded memory.
+  find_package(Python3 COMPONENTS Interpreter)
+  if(Python3_Interpreter_FOUND)
+    add_test(NAME cli.hostile_inputs
+             COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/cli/hostile_inputs.py $<TARGET_FILE:gvla_cli>
+                     ${cli_out}/hostile_inputs)
+    set_tests_properties(cli.hostile_inputs PROPERTIES TIMEOUT 600)
+  endif()
 endif()
 if(GVLA_BUILD_EXAMPLES)
   add_test(NAME example.custom_backend COMMAND $<TARGET_FILE:gvla_example_custom_backend>)

@@ -117,6 +117,11 @@ struct registrar {
   explicit registrar(command c) { registry().push_back(std::move(c)); }
 };
 
+/// The error handler of every dump the CLI prints: invalid UTF-8 (from a model's answer, a
+/// file name, a command line) becomes U+FFFD instead of an exception, so output is always
+/// valid UTF-8 JSON.
+inline constexpr auto replace_invalid = nlohmann::json::error_handler_t::replace;
+
 inline nlohmann::json error_json(const gvla::error& e) {
   nlohmann::json j;
   j["category"] = e.code.category().name();
@@ -130,14 +135,14 @@ inline nlohmann::json error_json(const gvla::error& e) {
 
 /// Reports a data error as JSON on `err`; returns exit code 1.
 inline int fail(std::ostream& err, const gvla::error& e) {
-  err << error_json(e).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) << "\n";
+  err << error_json(e).dump(-1, ' ', false, replace_invalid) << "\n";
   return 1;
 }
 
 /// Reports a usage error as JSON on `err`; returns exit code 2.
 inline int usage_error(std::ostream& err, const std::string& message) {
   nlohmann::json j{{"error", {{"category", "gvla.cli"}, {"code", 2}, {"name", "usage"}, {"message", message}}}};
-  err << j.dump() << "\n";
+  err << j.dump(-1, ' ', false, replace_invalid) << "\n";
   return 2;
 }
 

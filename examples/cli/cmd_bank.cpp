@@ -99,7 +99,7 @@ int run_bank(const args& a, std::ostream& out, std::ostream& err) {
     const auto st = bank.stats();
     out << json{{"bank", *file}, {"items", st.items}, {"successes", st.successes}, {"failures", st.failures},
                 {"dimension", st.dimension}, {"lines", loaded->lines}, {"torn_tail", loaded->torn_tail}, {"issues", issues}}
-               .dump(2)
+               .dump(2, ' ', false, gvla::cli::replace_invalid)
         << "\n";
     return 0;
   }
@@ -116,7 +116,7 @@ int run_bank(const args& a, std::ostream& out, std::ostream& err) {
     }
     json o{{"query", *q}, {"k", k}, {"hits", h}, {"issues", issues}};
     if (a.has("render")) o["prompt_block"] = gvla::render_knowledge(*hits);
-    out << o.dump(2) << "\n";
+    out << o.dump(2, ' ', false, gvla::cli::replace_invalid) << "\n";
     return 0;
   }
   if (action == "add") {
@@ -139,7 +139,7 @@ int run_bank(const args& a, std::ostream& out, std::ostream& err) {
     if (!r) return gvla::cli::fail(err, r.error());
     json added = json::array();
     for (const auto& x : *r) added.push_back(json{{"id", x.id}, {"action", std::string(gvla::to_string(x.action))}});
-    out << json{{"added", added}, {"items", bank.size()}, {"issues", issues}}.dump(2) << "\n";
+    out << json{{"added", added}, {"items", bank.size()}, {"issues", issues}}.dump(2, ' ', false, gvla::cli::replace_invalid) << "\n";
     return 0;
   }
   // import: items from another JSONL bank file; ids already present are skipped.
@@ -163,7 +163,7 @@ int run_bank(const args& a, std::ostream& out, std::ostream& err) {
   json src_issues = json::array();
   for (const auto& e : src->issues) src_issues.push_back(issue_json(e));
   out << json{{"imported", n}, {"skipped_existing", existing}, {"items", bank.size()}, {"source_issues", src_issues}, {"issues", issues}}
-             .dump(2)
+             .dump(2, ' ', false, gvla::cli::replace_invalid)
       << "\n";
   return 0;
 }

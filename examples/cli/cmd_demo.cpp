@@ -533,7 +533,7 @@ int run_episodes(const args& a, std::ostream& out, std::ostream& err, std::size_
          {"dataset", dir.string()},
          {"failed_episodes", failures}};
   if (as_json) {
-    out << j.dump(2) << "\n";
+    out << j.dump(2, ' ', false, gvla::cli::replace_invalid) << "\n";
     return 0;
   }
   out << "episodes: " << n << " (" << threads << " threads, seed " << seed << ")\n"
@@ -588,7 +588,7 @@ int run_one(const args& a, std::ostream& out, std::ostream& err, const gvla::rgb
     j["total_seconds"] = total;
     if (!summary.is_null()) j["foundation"] = summary;
     if (!files.is_null()) j["files"] = files;
-    out << j.dump(2) << "\n";
+    out << j.dump(2, ' ', false, gvla::cli::replace_invalid) << "\n";
   } else {
     out << "gvla demo: \"" << task << "\" on " << header["frame"]["source"].get<std::string>() << " ("
         << frame.cam.intrinsics.width << "x" << frame.cam.intrinsics.height << ")\n\n";

@@ -74,7 +74,7 @@ int run_backproject(const args& a, std::ostream& out, std::ostream& err) {
   auto ply = gvla::cli::maybe_write_ply(a, *cloud);
   if (!ply) return gvla::cli::fail(err, ply.error());
   if (*ply) j["ply"] = **ply;
-  out << j.dump(2) << "\n";
+  out << j.dump(2, ' ', false, gvla::cli::replace_invalid) << "\n";
   return 0;
 }
 
@@ -117,7 +117,7 @@ int run_lookup(const args& a, std::ostream& out, std::ostream& err) {
   }
   json j{{"points", points}, {"ok", ok}, {"failed", queries.size() - ok}, {"radius", opt.radius},
          {"min_valid", opt.min_valid}};
-  out << j.dump(2) << "\n";
+  out << j.dump(2, ' ', false, gvla::cli::replace_invalid) << "\n";
   return 0;
 }
 
@@ -153,7 +153,7 @@ int run_sample(const args& a, std::ostream& out, std::ostream& err) {
   if (!r) return gvla::cli::fail(err, r.error());
   json j{{"k", opt.k}, {"points", pts}, {"mask", {{"file", *a.get("mask")}}}};
   if (f->label) j["mask"]["label"] = *f->label;
-  out << j.dump(2) << "\n";
+  out << j.dump(2, ' ', false, gvla::cli::replace_invalid) << "\n";
   return 0;
 }
 

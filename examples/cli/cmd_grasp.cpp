@@ -461,7 +461,7 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
   report["rejected"] = rej;
   if (!unconv.empty()) report["unconvertible"] = unconv;
   report["chosen"] = chosen;
-  out << report.dump(2) << "\n";
+  out << report.dump(2, ' ', false, gvla::cli::replace_invalid) << "\n";
   if (selection_error) return gvla::cli::fail(err, *selection_error);
   return 0;
 }

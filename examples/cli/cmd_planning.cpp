@@ -123,7 +123,7 @@ int run_parse_path(const gvla::cli::args& a, std::ostream& out, std::ostream& er
                         {"points", gvla::point_count(r->steps)},
                         {"warnings", w},
                         {"block", {{"begin", r->block.begin}, {"end", r->block.end}}}}
-             .dump(2)
+             .dump(2, ' ', false, gvla::cli::replace_invalid)
       << "\n";
   return 0;
 }
@@ -219,7 +219,7 @@ int run_validate_path(const gvla::cli::args& a, std::ostream& out, std::ostream&
     }
     o["path_world"] = w;
   }
-  out << o.dump(2) << "\n";
+  out << o.dump(2, ' ', false, gvla::cli::replace_invalid) << "\n";
   return v.ok() ? 0 : 1;
 }
 
@@ -234,11 +234,11 @@ int run_grammar(const gvla::cli::args& a, std::ostream& out, std::ostream& err) 
   if (format == "gbnf") {
     const std::string g = which == "path" ? gvla::path_gbnf() : gvla::asm_gbnf();
     if (raw) out << g;
-    else out << nlohmann::json{{"answer", which}, {"format", format}, {"grammar", g}}.dump(2) << "\n";
+    else out << nlohmann::json{{"answer", which}, {"format", format}, {"grammar", g}}.dump(2, ' ', false, gvla::cli::replace_invalid) << "\n";
   } else {
     const nlohmann::json s = which == "path" ? gvla::path_json_schema() : gvla::asm_json_schema();
-    if (raw) out << s.dump(2) << "\n";
-    else out << nlohmann::json{{"answer", which}, {"format", format}, {"schema", s}}.dump(2) << "\n";
+    if (raw) out << s.dump(2, ' ', false, gvla::cli::replace_invalid) << "\n";
+    else out << nlohmann::json{{"answer", which}, {"format", format}, {"schema", s}}.dump(2, ' ', false, gvla::cli::replace_invalid) << "\n";
   }
   return 0;
 }

@@ -45,7 +45,7 @@ int main(int argc, char** argv) {
       return gvla::cli::usage_error(std::cerr, "out of memory");
     } catch (const std::exception& e) {
       nlohmann::json j{{"error", {{"category", "gvla.cli"}, {"code", 3}, {"name", "exception"}, {"message", e.what()}}}};
-      std::cerr << j.dump() << "\n";
+      std::cerr << j.dump(-1, ' ', false, gvla::cli::replace_invalid) << "\n";
       return 3;
     }
   }

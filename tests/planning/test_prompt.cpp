@@ -121,3 +121,28 @@ TEST_CASE("fill_template: one pass, unknown placeholders kept") {
   const std::pair<std::string_view, std::string_view> v[] = {{"a", "{b}"}, {"b", "B"}};
   CHECK(gvla::detail::fill_template("x{a}y{b}{c}{", v) == "x{b}yB{c}{");
 }
+
+TEST_CASE("scene block: extreme coordinates (1e308, denormals) print completely, as printable ASCII") {
+  using L = std::numeric_limits<double>;
+  const std::vector<Eigen::Vector3d> pts{{1e308, -1e308, L::denorm_min()}, {L::max(), L::lowest(), -L::denorm_min()},
+                                         {1e61, -1e61, 0.5}};
+  for (const std::size_t decimals : {std::size_t{1}, std::size_t{3}, std::size_t{9}}) {
+    gvla::agent_prompt_settings st;
+    st.decimals = decimals;
+    const std::vector<gvla::scene_object> objs{make_object("far", gvla::object_role::target, pts)};
+    auto s = gvla::render_scene_objects(objs, unit_ws(), st);
+    REQUIRE(s);
+    for (char c : *s) CHECK((static_cast<unsigned char>(c) >= 0x20 && static_cast<unsigned char>(c) <= 0x7E));
+    // 1e308 / 2 (the workspace is 2 m wide) has 308 integer digits, all printed.
+    std::size_t best = 0, run = 0;
+    for (char c : *s) {
+      if (c >= '0' && c <= '9') ++run;
+      else {
+        if (c == '.') best = std::max(best, run);
+        run = 0;
+      }
+    }
+    CHECK(best >= 308);
+    CHECK(s->find("-0.") == std::string::npos);  // -denorm_min rounds to 0, printed without the sign
+  }
+}

@@ -201,3 +201,39 @@ TEST_CASE("obstacle_points collects the scene's obstacle points only, and to_wor
   CHECK(w.error().index == 0u);
   CHECK(w.error().message == "step 0: Open Gripper but the gripper is already open (and 1 more)");
 }
+
+namespace {
+/// The most digits before a '.' anywhere in `s` (a complete fixed-notation number).
+std::size_t longest_integer_part(const std::string& s) {
+  std::size_t best = 0, run = 0;
+  for (char c : s) {
+    if (c >= '0' && c <= '9') ++run;
+    else {
+      if (c == '.') best = std::max(best, run);
+      run = 0;
+    }
+  }
+  return best;
+}
+}  // namespace
+
+TEST_CASE("messages about extreme points are complete printable text (no unwritten buffer bytes)") {
+  using L = std::numeric_limits<double>;
+  for (const double v : {1e61, -1e61, 1e308, -1e308, L::max(), L::lowest(), L::denorm_min(), L::infinity(),
+                         -L::infinity(), L::quiet_NaN()}) {
+    CAPTURE(v);
+    const gvla::unit_path p{P(v, 0.5, 0.5), P(0.5, v, 0.5), A(gripper_action::grasp), P(0.5, 0.5, v)};
+    for (const bool clamp : {false, true}) {
+      gvla::path_validation_settings st;
+      if (clamp) st.bounds = gvla::bounds_policy::clamp;
+      const auto r = gvla::validate_path(p, box_ws(), st);
+      for (const auto* list : {&r.findings, &r.notes})
+        for (const auto& f : *list) {
+          CAPTURE(f.message);
+          for (char c : f.message) CHECK((static_cast<unsigned char>(c) >= 0x20 && static_cast<unsigned char>(c) <= 0x7E));
+          if (std::abs(v) >= 1e61 && std::isfinite(v) && f.code == planning_errc::outside_workspace)
+            CHECK(longest_integer_part(f.message) >= 61);
+        }
+    }
+  }
+}

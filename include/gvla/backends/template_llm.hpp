@@ -25,6 +25,7 @@
 /// Deterministic: the same messages give the same text. Thread-safe (const, stateless).
 
 #include "gvla/planning/concepts.hpp"
+#include "gvla/text/number.hpp"
 
 #include <Eigen/Core>
 
@@ -182,10 +183,8 @@ class template_llm {
     out += '(';
     for (int a = 0; a < 3; ++a) {
       if (a) out += ", ";
-      char buf[32];
-      const double v = std::clamp(p[a], 0.0, 1.0);
-      auto r = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::fixed, static_cast<int>(settings.decimals));
-      out.append(buf, r.ptr);
+      const double v = std::isnan(p[a]) ? 0.5 : std::clamp(p[a], 0.0, 1.0);
+      text::append_fixed(out, v, static_cast<int>(std::min<std::size_t>(settings.decimals, text::max_fixed_decimals)));
     }
     out += ')';
   }

@@ -464,8 +464,9 @@ template <point_cloud_like C>
       if (!rgb.empty()) out.insert(out.end(), {rgb[i].r, rgb[i].g, rgb[i].b});
     } else {
       for (int k = 0; k < 3; ++k) {
-        const auto r = std::to_chars(buf, buf + sizeof buf, p[k]);
-        out.insert(out.end(), buf, r.ptr);
+        const auto r = std::to_chars(buf, buf + sizeof buf, p[k]);  // shortest float: at most 15 chars
+        if (r.ec == std::errc{}) out.insert(out.end(), buf, r.ptr);
+        else out.push_back('0');
         out.push_back(k < 2 ? ' ' : '\n');
       }
       if (!rgb.empty()) {
@@ -473,7 +474,7 @@ template <point_cloud_like C>
         for (const std::uint8_t c : {rgb[i].r, rgb[i].g, rgb[i].b}) {
           out.push_back(' ');
           const auto r = std::to_chars(buf, buf + sizeof buf, static_cast<int>(c));
-          out.insert(out.end(), buf, r.ptr);
+          if (r.ec == std::errc{}) out.insert(out.end(), buf, r.ptr);
         }
         out.push_back('\n');
       }

@@ -18,6 +18,7 @@
 #include "gvla/core/workspace.hpp"
 #include "gvla/planning/concepts.hpp"
 #include "gvla/planning/path.hpp"
+#include "gvla/text/number.hpp"
 
 #include <Eigen/Core>
 
@@ -77,12 +78,12 @@ struct agent_prompt_settings {
 namespace detail {
 
 /// @brief `v` with exactly `decimals` decimals, locale-free ("-0.000" printed as "0.000").
+/// Any double (1e308, denormals, NaN, inf) gives printable ASCII (`text::append_fixed`).
 inline void append_fixed(std::string& out, double v, std::size_t decimals) {
-  char buf[64];
-  auto r = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::fixed, static_cast<int>(decimals));
-  std::string_view s(buf, static_cast<std::size_t>(r.ptr - buf));
-  if (!s.empty() && s.front() == '-' && s.find_first_not_of("-0.") == std::string_view::npos) s.remove_prefix(1);
-  out += s;
+  const std::size_t at = out.size();
+  text::append_fixed(out, v, static_cast<int>(std::min<std::size_t>(decimals, text::max_fixed_decimals)));
+  const std::string_view s = std::string_view(out).substr(at);
+  if (!s.empty() && s.front() == '-' && s.find_first_not_of("-0.") == std::string_view::npos) out.erase(at, 1);
 }
 
 /// @brief A label safe inside the scene block: brackets, parentheses, angle brackets and

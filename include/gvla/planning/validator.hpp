@@ -29,6 +29,7 @@
 #include "gvla/core/workspace.hpp"
 #include "gvla/geometry/kdtree.hpp"
 #include "gvla/planning/path.hpp"
+#include "gvla/text/number.hpp"
 
 #include <Eigen/Core>
 
@@ -78,11 +79,8 @@ struct path_validation {
 
 namespace detail {
 
-inline void append_num(std::string& out, double v) {
-  char buf[64];
-  auto r = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::fixed, 3);
-  out.append(buf, r.ptr);
-}
+/// @brief `v` with 3 decimals; any double (1e308, denormals, NaN, inf) gives printable ASCII.
+inline void append_num(std::string& out, double v) { text::append_fixed(out, v, 3); }
 
 [[nodiscard]] inline std::string format_point(const Eigen::Vector3d& p) {
   std::string s = "(";
