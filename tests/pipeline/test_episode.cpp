@@ -3,9 +3,17 @@
 
 #include <doctest/doctest.h>
 
+#include <csignal>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <random>
+#include <set>
 #include <thread>
+
+#include <sys/wait.h>
+#include <unistd.h>
 
 using namespace gvla;
 
@@ -128,5 +136,98 @@ TEST_CASE("episode: files, truncation, and a dataset directory written from thre
   }
   CHECK(dataset_writer::open(dir).error().code == core_errc::bad_format);
   CHECK(load_dataset(dir).error().code == core_errc::bad_format);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("dataset: parallel writer processes and SIGKILLs leave an index of exactly the complete episodes") {
+  const auto dir = temp_dir("procs");
+  constexpr int writers = 4, per = 6, rounds = 4;
+  std::mt19937 rng{42};
+  std::uniform_int_distribution<int> delay_us(2000, 40000);
+  std::set<std::string> acknowledged;
+  int killed = 0;
+  for (int round = 0; round < rounds; ++round) {
+    int fds[2];
+    REQUIRE(::pipe(fds) == 0);
+    std::vector<pid_t> pids;
+    for (int c = 0; c < writers; ++c) {
+      const pid_t pid = ::fork();
+      REQUIRE(pid >= 0);
+      if (pid == 0) {
+        ::close(fds[0]);
+        auto w = dataset_writer::open(dir);
+        if (!w) ::_exit(3);
+        for (int i = 0; i < per; ++i) {
+          demonstration d = sample(i);
+          char id[32];
+          std::snprintf(id, sizeof id, "r%d-w%d-%02d", round, c, i);
+          if (c % 2 == 0) d.id = id;  // half the writers let the writer name the episode
+          auto name = (*w)->add(std::move(d));
+          if (!name) ::_exit(4);
+          char rec[32] = {};
+          std::snprintf(rec, sizeof rec, "%s", c % 2 == 0 ? id : name->substr(0, 14).c_str());
+          if (::write(fds[1], rec, sizeof rec) != static_cast<ssize_t>(sizeof rec)) ::_exit(5);
+        }
+        ::_exit(0);
+      }
+      pids.push_back(pid);
+    }
+    ::close(fds[1]);
+    // Kill two of the writers at random moments; the others finish.
+    ::usleep(static_cast<useconds_t>(delay_us(rng)));
+    ::kill(pids[static_cast<std::size_t>(round % writers)], SIGKILL);
+    ::usleep(static_cast<useconds_t>(delay_us(rng)));
+    ::kill(pids[static_cast<std::size_t>((round + 1) % writers)], SIGKILL);
+    for (pid_t pid : pids) {
+      int status = 0;
+      ::waitpid(pid, &status, 0);
+      if (WIFSIGNALED(status)) ++killed;
+      else CHECK((WIFEXITED(status) && WEXITSTATUS(status) == 0));
+    }
+    char rec[32];
+    while (::read(fds[0], rec, sizeof rec) == static_cast<ssize_t>(sizeof rec)) acknowledged.insert(std::string(rec, strnlen(rec, 32)));
+    ::close(fds[0]);
+  }
+  MESSAGE("episodes acknowledged: " << acknowledged.size() << ", writers killed: " << killed);
+  CHECK(acknowledged.size() >= static_cast<std::size_t>(rounds * (writers - 2) * per));
+  auto all = load_dataset(dir);  // every entry loads: complete files only
+  REQUIRE(all.has_value());
+  std::ifstream in(dir / "index.json");
+  const auto index = nlohmann::json::parse(in);
+  REQUIRE(index["episodes"].size() == all->size());
+  std::set<std::string> files, ids;
+  for (std::size_t i = 0; i < all->size(); ++i) {
+    const auto& e = index["episodes"][i];
+    CHECK(files.insert(e["file"].get<std::string>()).second);  // each entry its own file
+    CHECK(ids.insert((*all)[i].id).second);                    // no episode twice
+    CHECK(e["id"].get<std::string>() == (*all)[i].id);         // the entry points at its own episode
+  }
+  std::size_t missing = 0;
+  for (const auto& id : acknowledged) missing += ids.count(id) ? 0 : 1;
+  CHECK(missing == 0);  // every completed add is listed
+  // Temporary files of the killed writers are removed by the next open.
+  REQUIRE(dataset_writer::open(dir).has_value());
+  for (const auto& f : std::filesystem::directory_iterator(dir))
+    CHECK(f.path().extension() != ".tmp");
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("dataset: hostile index and episode files are coded errors, not crashes") {
+  const auto dir = temp_dir("hostile");
+  std::filesystem::create_directories(dir);
+  const std::string deep = std::string(200000, '[') + std::string(200000, ']');
+  std::ofstream(dir / "index.json") << R"({"format":"gvla.dataset","version":1,"episodes":)" << deep << "}";
+  CHECK(dataset_writer::open(dir).error().code == core_errc::too_large);
+  CHECK(load_dataset(dir).error().code == core_errc::too_large);
+  std::ofstream(dir / "index.json", std::ios::trunc) << R"({"format":"gvla.dataset","version":1,"episodes":[{"file":"e.json"}]})";
+  std::ofstream(dir / "e.json") << deep;
+  const auto e = load_dataset(dir);
+  REQUIRE_FALSE(e.has_value());
+  CHECK(e.error().code == core_errc::too_large);
+  CHECK(e.error().index == std::optional<std::size_t>(0));
+  std::ofstream(dir / "e.json", std::ios::trunc) << R"({"format": "gvla.episode", "version": 1, "id": "x" )";
+  CHECK(load_demonstration(dir / "e.json").error().code == core_errc::bad_format);
+  CHECK(load_demonstration(dir / "e.json").error().offset.has_value());
+  CHECK(load_demonstration(dir).error().code == core_errc::io_error);  // a directory is not an episode
   std::filesystem::remove_all(dir);
 }

@@ -35,6 +35,7 @@
 
 #include "gvla/knowledge/concepts.hpp"
 #include "gvla/planning/concepts.hpp"
+#include "gvla/text/json_reader.hpp"
 
 #include <httplib.h>
 #include <nlohmann/json.hpp>
@@ -98,6 +99,23 @@ inline void split_inline_reasoning(std::string& content, std::string& reasoning)
 
 inline std::string body_excerpt(const std::string& body) {
   return body.size() <= 200 ? body : body.substr(0, 200) + "...";
+}
+
+/// @brief Limits of a response body's JSON: the body cap, depth 64, 1 Mi values.
+inline text::json_limits response_json_limits() {
+  text::json_limits lim;
+  lim.max_depth = 64;
+  lim.max_values = std::size_t{1} << 20;
+  return lim;
+}
+
+/// @brief A short text for a server's "error" value: its message when it has one, else a
+/// dump cut to 200 bytes (the value's depth is bounded by the reader, so the dump is too).
+inline std::string error_excerpt(const nlohmann::json& e) {
+  if (e.is_string()) return body_excerpt(e.get<std::string>());
+  if (e.is_object())
+    if (const auto m = e.find("message"); m != e.end() && m->is_string()) return body_excerpt(m->get<std::string>());
+  return body_excerpt(e.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
 }
 
 inline finish_reason parse_finish(const nlohmann::json& j) {
@@ -225,11 +243,15 @@ inline result<std::string> post_with_retries(const http_client_settings& s, cons
 
 /// @brief Parses an OpenAI-style chat completion body.
 [[nodiscard]] inline result<completion> parse_chat_response(std::string_view body) {
-  const auto j = nlohmann::json::parse(body, nullptr, false);
-  if (j.is_discarded() || !j.is_object())
-    return make_error(backend_errc::bad_response, "answer is not a JSON object: " + detail::body_excerpt(std::string(body)));
-  if (j.contains("error"))
-    return make_error(backend_errc::bad_response, "server reported an error: " + j["error"].dump());
+  auto parsed = text::read_json(body, detail::response_json_limits(), "answer");
+  if (!parsed)
+    return make_error(backend_errc::bad_response, parsed.error().message + ": " + detail::body_excerpt(std::string(body.substr(0, 4096))),
+                      parsed.error().offset);
+  const nlohmann::json& j = *parsed;
+  if (!j.is_object())
+    return make_error(backend_errc::bad_response, "answer is not a JSON object: " + detail::body_excerpt(std::string(body.substr(0, 4096))));
+  if (const auto e = j.find("error"); e != j.end())
+    return make_error(backend_errc::bad_response, "server reported an error: " + detail::error_excerpt(*e));
   const auto choices = j.find("choices");
   if (choices == j.end() || !choices->is_array() || choices->empty() || !(*choices)[0].is_object())
     return make_error(backend_errc::bad_response, "answer has no choices[0]");
@@ -270,7 +292,7 @@ class openai_chat_client {
   /// @brief One chat completion (with the documented retries).
   [[nodiscard]] result<completion> complete(std::span<const chat_message> messages,
                                             const completion_options& opt) const {
-    const std::string body = make_chat_request(settings, messages, opt).dump();
+    const std::string body = make_chat_request(settings, messages, opt).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
     auto raw = detail::post_with_retries(settings, settings.chat_path, body);
     if (!raw) return forward_error(std::move(raw).error());
     return parse_chat_response(*raw);
@@ -303,10 +325,12 @@ class openai_embedder {
   [[nodiscard]] result<std::vector<float>> embed(std::string_view text) const {
     nlohmann::json body{{"input", std::string(text)}};
     if (!settings.model.empty()) body["model"] = settings.model;
-    auto raw = detail::post_with_retries(settings, settings.embeddings_path, body.dump());
+    auto raw = detail::post_with_retries(settings, settings.embeddings_path, body.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
     if (!raw) return forward_error(std::move(raw).error());
-    const auto j = nlohmann::json::parse(*raw, nullptr, false);
-    if (j.is_discarded() || !j.is_object() || !j.contains("data") || !j["data"].is_array() || j["data"].empty() ||
+    auto parsed = text::read_json(*raw, detail::response_json_limits(), "answer");
+    if (!parsed) return make_error(backend_errc::bad_response, parsed.error().message, parsed.error().offset);
+    const nlohmann::json& j = *parsed;
+    if (!j.is_object() || !j.contains("data") || !j["data"].is_array() || j["data"].empty() ||
         !j["data"][0].is_object() || !j["data"][0].contains("embedding") || !j["data"][0]["embedding"].is_array())
       return make_error(backend_errc::bad_response, "answer has no data[0].embedding array");
     std::vector<float> v;

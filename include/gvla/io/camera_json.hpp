@@ -27,6 +27,7 @@
 #include "gvla/core/image.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/io/file.hpp"
+#include "gvla/text/json_reader.hpp"
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
@@ -171,21 +172,15 @@ template <int Rows, int Cols>
 ///         of `camera_from_json`.
 /// Example: `auto cf = gvla::io::parse_camera_json(R"({"width":640,"height":480,"fx":600,"fy":600,"cx":319.5,"cy":239.5})");`
 [[nodiscard]] inline result<camera_file> parse_camera_json(std::string_view text) {
-  if (text.size() > max_camera_json_bytes)
-    return make_error(core_errc::too_large, "camera JSON larger than io::max_camera_json_bytes");
-  nlohmann::json root;
-  try {
-    root = nlohmann::json::parse(text.begin(), text.end());
-  } catch (const nlohmann::json::parse_error& e) {
-    const std::size_t at = e.byte > 0 ? e.byte - 1 : 0;
-    // The parser's text quotes the input; keep the message printable ASCII (valid UTF-8).
-    std::string what = e.what();
-    for (char& ch : what)
-      if (static_cast<unsigned char>(ch) < 0x20 || static_cast<unsigned char>(ch) > 0x7E) ch = '?';
-    return make_error(core_errc::bad_format, "camera JSON is not valid JSON: " + what, at);
-  } catch (const nlohmann::json::exception& e) {  // e.g. out_of_range: a number that overflows a double
-    return make_error(core_errc::bad_format, std::string("camera JSON could not be read: ") + e.what());
-  }
+  // A camera is a few dozen values: the bounded reader refuses deep or huge documents
+  // before building a DOM (peak memory about 100 bytes x max_values + the text).
+  text::json_limits lim;
+  lim.max_bytes = static_cast<std::size_t>(max_camera_json_bytes);
+  lim.max_depth = 16;
+  lim.max_values = 1u << 16;
+  auto parsed = text::read_json(text, lim, "camera JSON");
+  if (!parsed) return forward_error(std::move(parsed.error()));
+  const nlohmann::json& root = *parsed;
   return camera_from_json(root);
 }
 

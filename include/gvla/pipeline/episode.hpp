@@ -21,16 +21,24 @@
 /// Dataset directory: `episode_000000.json`, `episode_000001.json`, ... and `index.json`
 /// (`{"format": "gvla.dataset", "version": 1, "episodes": [{"file", "id", "instruction",
 /// "outcome", "waypoints"}]}`), rewritten atomically (temporary file + rename) after each
-/// episode, so a crash never leaves a torn index.
+/// episode, so a crash never leaves a torn index. Several processes may write one directory
+/// at once (`dataset_writer`: an `flock` on `index.lock`, names chosen under it). Every
+/// document is read through the bounded JSON reader (text/json_reader.hpp).
 
 #include "gvla/core/camera.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/core/scene.hpp"
 #include "gvla/pipeline/trajectory.hpp"
 
+#include "gvla/text/json_reader.hpp"
+
 #include <nlohmann/json.hpp>
 
+#include <cerrno>
+#include <charconv>
+#include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <mutex>
@@ -38,6 +46,12 @@
 #include <sstream>
 #include <string>
 #include <vector>
+
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/file.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 namespace gvla {
 
@@ -66,6 +80,9 @@ struct demonstration {
 
 /// @brief Largest episode document accepted by the loader, bytes.
 inline constexpr std::size_t max_episode_bytes = 64u << 20;
+
+/// @brief Largest dataset index read: 64 MiB (about 400 000 entries).
+inline constexpr std::size_t max_index_bytes = 64u << 20;
 
 namespace detail {
 
@@ -221,116 +238,283 @@ namespace detail {
   return d;
 }
 
-/// @brief Writes an episode document (pretty-printed) to `path`.
-/// @return `core_errc::io_error` when the file cannot be written.
-[[nodiscard]] inline result<void> save_demonstration(const std::filesystem::path& path, const demonstration& d) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  if (!out) return make_error(core_errc::io_error, "cannot write " + path.string());
-  out << to_json(d).dump(1) << '\n';
-  out.flush();
-  if (!out) return make_error(core_errc::io_error, "writing " + path.string() + " failed");
+namespace detail {
+
+/// @brief Reads a whole regular file of at most `limit` bytes (size checked before reading).
+[[nodiscard]] inline result<std::string> read_small_file(const std::filesystem::path& path, std::size_t limit) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return make_error(core_errc::io_error, "cannot open " + path.string() + ": " + std::strerror(errno));
+  struct closer {
+    int fd;
+    ~closer() { ::close(fd); }
+  } guard{fd};
+  struct stat st{};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode))
+    return make_error(core_errc::io_error, path.string() + " is not a regular file");
+  if (static_cast<std::uint64_t>(st.st_size) > limit)
+    return make_error(core_errc::too_large, path.string() + " is larger than " + std::to_string(limit) + " bytes");
+  std::string text(static_cast<std::size_t>(st.st_size), '\0');
+  std::size_t got = 0;
+  while (got < text.size()) {
+    const ssize_t n = ::read(fd, text.data() + got, text.size() - got);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) return make_error(core_errc::io_error, "cannot read " + path.string() + ": " + std::strerror(errno));
+    if (n == 0) break;  // shrank while reading: what is there is parsed (and found truncated)
+    got += static_cast<std::size_t>(n);
+  }
+  text.resize(got);
+  return text;
+}
+
+/// @brief Writes `text` to a new file `path` and fsyncs it. @return `io_error` on failure.
+[[nodiscard]] inline result<void> write_synced(const std::filesystem::path& path, const std::string& text) {
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return make_error(core_errc::io_error, "cannot write " + path.string() + ": " + std::strerror(errno));
+  std::size_t done = 0;
+  while (done < text.size()) {
+    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const int e = errno;
+      ::close(fd);
+      return make_error(core_errc::io_error, "writing " + path.string() + " failed: " + std::strerror(e));
+    }
+    done += static_cast<std::size_t>(n);
+  }
+  const bool synced = ::fsync(fd) == 0;
+  const bool closed = ::close(fd) == 0;
+  if (!synced || !closed) return make_error(core_errc::io_error, "writing " + path.string() + " failed");
   return {};
 }
 
-/// @brief Reads an episode file.
-/// @return `core_errc::io_error`, `too_large` (over `max_episode_bytes`), `bad_format` (not JSON,
-/// truncated, or a field check of `demonstration_from_json`).
-[[nodiscard]] inline result<demonstration> load_demonstration(const std::filesystem::path& path) {
-  std::error_code ec;
-  const auto size = std::filesystem::file_size(path, ec);
-  if (ec) return make_error(core_errc::io_error, "cannot read " + path.string() + ": " + ec.message());
-  if (size > max_episode_bytes) return make_error(core_errc::too_large, path.string() + " is larger than the episode limit");
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return make_error(core_errc::io_error, "cannot open " + path.string());
-  std::stringstream ss;
-  ss << in.rdbuf();
-  const auto j = nlohmann::json::parse(ss.str(), nullptr, false);
-  if (j.is_discarded()) return make_error(core_errc::bad_format, path.string() + " is not JSON (truncated?)");
-  return demonstration_from_json(j);
+/// @brief Limits of an episode document: `max_episode_bytes`, depth 16.
+inline text::json_limits episode_json_limits() {
+  text::json_limits lim;
+  lim.max_bytes = max_episode_bytes;
+  lim.max_depth = 16;
+  return lim;
 }
 
-/// @brief Writes episodes into a dataset directory with an index (see the file doc).
-/// Thread-safe: `add` may be called from several threads.
+/// @brief The episodes of a dataset index document, checked (`bad_format` otherwise).
+[[nodiscard]] inline result<nlohmann::json> index_entries(std::string_view text, const std::string& where) {
+  text::json_limits lim;
+  lim.max_bytes = max_index_bytes;
+  lim.max_depth = 8;
+  auto j = text::read_json(text, lim, where);
+  if (!j) return forward_error(std::move(j.error()));
+  if (!j->is_object() || j->value("format", "") != "gvla.dataset")
+    return make_error(core_errc::bad_format, where + " is not a gvla dataset index");
+  auto it = j->find("episodes");
+  if (it == j->end() || !it->is_array()) return make_error(core_errc::bad_format, where + " is not a gvla dataset index");
+  return std::move(*it);  // moved, not copied: no recursive copy of a read tree
+}
+
+/// @brief The number in `episode_NNNNNN.json`, if `name` has that form.
+[[nodiscard]] inline std::optional<std::size_t> episode_number(std::string_view name) {
+  if (name.size() != 19 || name.substr(0, 8) != "episode_" || name.substr(14) != ".json") return std::nullopt;
+  std::size_t v = 0;
+  for (char c : name.substr(8, 6)) {
+    if (c < '0' || c > '9') return std::nullopt;
+    v = v * 10 + static_cast<std::size_t>(c - '0');
+  }
+  return v;
+}
+
+}  // namespace detail
+
+/// @brief Writes an episode document (pretty-printed) to `path`, fsynced.
+/// Invalid UTF-8 in strings (an instruction, a label) is written as U+FFFD.
+/// @return `core_errc::io_error` when the file cannot be written.
+[[nodiscard]] inline result<void> save_demonstration(const std::filesystem::path& path, const demonstration& d) {
+  return detail::write_synced(path, to_json(d).dump(1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
+}
+
+/// @brief Reads an episode file through the bounded JSON reader.
+/// @return `core_errc::io_error`, `too_large` (over `max_episode_bytes`, checked before
+/// reading; or nested deeper than 16), `bad_format` (not JSON, truncated, with the byte
+/// offset; or a field check of `demonstration_from_json`).
+[[nodiscard]] inline result<demonstration> load_demonstration(const std::filesystem::path& path) {
+  auto text = detail::read_small_file(path, max_episode_bytes);
+  if (!text) return forward_error(std::move(text.error()));
+  auto j = text::read_json(*text, detail::episode_json_limits(), path.string());
+  if (!j) return forward_error(std::move(j.error()));
+  return demonstration_from_json(*j);
+}
+
+/// @brief Writes episodes into a dataset directory with an index (see the file doc); safe
+/// across threads and processes.
+///
+/// Several processes may write into one directory at once (N `gvla demo --out ds`):
+///  - the episode is written and fsynced to a temporary file of this process
+///    (`.episode.<pid>.<n>.tmp`), outside any lock;
+///  - then, under an exclusive `flock` on `index.lock` (and this object's mutex), the index
+///    is read afresh from disk, the episode gets the first free name
+///    `episode_NNNNNN.json` (N = the index size, skipping names that exist), is renamed
+///    into place, and the index is rewritten to `.index.<pid>.tmp`, fsynced and renamed
+///    over `index.json`; the directory is fsynced;
+///  - so the index lists exactly the episodes whose `add` completed (plus, after a kill
+///    between the two renames, none of a half-added one: its file is left unlisted, and
+///    its name is never reused), each pointing at its own file. `open` removes temporary
+///    files of processes that no longer run.
+/// POSIX only (open/flock/fsync/rename).
 class dataset_writer {
  public:
-  /// @brief Creates (or reuses) the directory; an existing index is read and extended.
+  /// @brief Creates (or reuses) the directory; an existing index is checked.
   /// @return `core_errc::io_error`, or `bad_format` when an existing index.json is corrupt.
   [[nodiscard]] static result<std::unique_ptr<dataset_writer>> open(const std::filesystem::path& dir) {
     std::error_code ec;
     std::filesystem::create_directories(dir, ec);
     if (ec) return make_error(core_errc::io_error, "cannot create " + dir.string() + ": " + ec.message());
-    auto w = std::unique_ptr<dataset_writer>(new dataset_writer(dir));
-    const auto index = dir / "index.json";
-    if (std::filesystem::exists(index)) {
-      std::ifstream in(index, std::ios::binary);
-      std::stringstream ss;
-      ss << in.rdbuf();
-      auto j = nlohmann::json::parse(ss.str(), nullptr, false);
-      if (j.is_discarded() || !j.is_object() || !j.contains("episodes") || !j["episodes"].is_array())
-        return make_error(core_errc::bad_format, index.string() + " is not a gvla dataset index");
-      w->entries_ = j["episodes"];
+    const int fd = ::open((dir / "index.lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (fd < 0) return make_error(core_errc::io_error, "cannot open " + (dir / "index.lock").string() + ": " + std::strerror(errno));
+    auto w = std::unique_ptr<dataset_writer>(new dataset_writer(dir, fd));
+    auto locked = w->lock();
+    if (!locked) return forward_error(std::move(locked.error()));
+    auto n = w->read_index();
+    if (!n) {
+      w->unlock();
+      return forward_error(std::move(n.error()));
     }
+    w->count_ = n->size();
+    w->remove_stale_temporaries();
+    w->unlock();
     return w;
   }
 
-  /// @brief Saves the episode as the next `episode_NNNNNN.json` and rewrites the index.
-  /// @return the file name, or `core_errc::io_error`.
+  dataset_writer(const dataset_writer&) = delete;
+  dataset_writer& operator=(const dataset_writer&) = delete;
+  ~dataset_writer() { ::close(lock_fd_); }
+
+  /// @brief Saves the episode under the next free `episode_NNNNNN.json` and rewrites the index.
+  /// @return the file name, or `core_errc::io_error` (or `bad_format` when another writer
+  /// left a corrupt index).
   [[nodiscard]] result<std::string> add(demonstration d) {
-    std::scoped_lock lock(mutex_);
-    char name[64];
-    std::snprintf(name, sizeof name, "episode_%06zu.json", entries_.size());
-    if (d.id.empty()) d.id = std::string(name, 14);
-    if (auto ok = save_demonstration(dir_ / name, d); !ok) return forward_error(std::move(ok.error()));
-    entries_.push_back({{"file", name},
+    std::scoped_lock guard(mutex_);
+    const std::string tmp_name = ".episode." + std::to_string(::getpid()) + "." + std::to_string(tmp_seq_++) + ".tmp";
+    const auto tmp = dir_ / tmp_name;
+    const bool named = !d.id.empty();
+    // The id defaults to the file's stem, known only under the lock: write after naming then.
+    if (named)
+      if (auto ok = save_demonstration(tmp, d); !ok) return forward_error(std::move(ok.error()));
+    auto locked = lock();
+    if (!locked) return forward_error(std::move(locked.error()));
+    struct unlocker {
+      dataset_writer* w;
+      ~unlocker() { w->unlock(); }
+    } release{this};
+    auto entries = read_index();
+    if (!entries) return forward_error(std::move(entries.error()));
+    std::size_t n = entries->size();
+    std::string name;
+    std::error_code ec;
+    for (;; ++n) {
+      char buf[32];
+      std::snprintf(buf, sizeof buf, "episode_%06zu.json", n % 1000000);
+      name = buf;
+      if (n >= 1000000) return make_error(core_errc::too_large, "the dataset holds a million episodes");
+      if (!std::filesystem::exists(dir_ / name, ec)) break;
+    }
+    if (!named) {
+      d.id = name.substr(0, 14);
+      if (auto ok = save_demonstration(tmp, d); !ok) return forward_error(std::move(ok.error()));
+    }
+    std::filesystem::rename(tmp, dir_ / name, ec);
+    if (ec) return make_error(core_errc::io_error, "cannot rename " + tmp.string() + ": " + ec.message());
+    entries->push_back({{"file", name},
                         {"id", d.id},
                         {"instruction", d.instruction},
                         {"outcome", std::string(to_string(d.outcome))},
                         {"waypoints", d.waypoints.size()}});
-    const nlohmann::json index{{"format", "gvla.dataset"}, {"version", 1}, {"episodes", entries_}};
-    const auto tmp = dir_ / "index.json.tmp";
-    {
-      std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-      if (!out) return make_error(core_errc::io_error, "cannot write " + tmp.string());
-      out << index.dump(1) << '\n';
-      if (!out.flush()) return make_error(core_errc::io_error, "writing " + tmp.string() + " failed");
-    }
-    std::error_code ec;
-    std::filesystem::rename(tmp, dir_ / "index.json", ec);
+    nlohmann::json index{{"format", "gvla.dataset"}, {"version", 1}};
+    index["episodes"] = std::move(*entries);
+    const auto itmp = dir_ / (".index." + std::to_string(::getpid()) + ".tmp");
+    if (auto ok = detail::write_synced(itmp, index.dump(1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
+        !ok)
+      return forward_error(std::move(ok.error()));
+    std::filesystem::rename(itmp, dir_ / "index.json", ec);
     if (ec) return make_error(core_errc::io_error, "cannot replace the index: " + ec.message());
-    return std::string(name);
+    sync_dir();
+    count_ = index["episodes"].size();
+    return name;
   }
 
+  /// @brief Episodes in the index after this writer's last `open` or `add` (other
+  /// processes may have added more since).
   [[nodiscard]] std::size_t size() const {
-    std::scoped_lock lock(mutex_);
-    return entries_.size();
+    std::scoped_lock guard(mutex_);
+    return count_;
   }
 
  private:
-  explicit dataset_writer(std::filesystem::path dir) : dir_(std::move(dir)), entries_(nlohmann::json::array()) {}
+  dataset_writer(std::filesystem::path dir, int fd) : dir_(std::move(dir)), lock_fd_(fd) {}
+
+  [[nodiscard]] result<void> lock() {
+    while (::flock(lock_fd_, LOCK_EX) != 0)
+      if (errno != EINTR) return make_error(core_errc::io_error, std::string("flock index.lock: ") + std::strerror(errno));
+    return {};
+  }
+  void unlock() { ::flock(lock_fd_, LOCK_UN); }
+
+  // The index on disk (empty when there is none). Called under the lock.
+  [[nodiscard]] result<nlohmann::json> read_index() const {
+    const auto index = dir_ / "index.json";
+    std::error_code ec;
+    if (!std::filesystem::exists(index, ec)) return nlohmann::json::array();
+    auto text = detail::read_small_file(index, max_index_bytes);
+    if (!text) return forward_error(std::move(text.error()));
+    return detail::index_entries(*text, index.string());
+  }
+
+  void sync_dir() const {
+    const int fd = ::open(dir_.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (fd >= 0) {
+      ::fsync(fd);
+      ::close(fd);
+    }
+  }
+
+  // Temporary files (".episode.<pid>.<n>.tmp", ".index.<pid>.tmp") of dead processes.
+  void remove_stale_temporaries() const {
+    std::error_code ec;
+    for (std::filesystem::directory_iterator it(dir_, ec), end; !ec && it != end; it.increment(ec)) {
+      const std::string f = it->path().filename().string();
+      std::string_view rest;
+      if (f.rfind(".episode.", 0) == 0) rest = std::string_view(f).substr(9);
+      else if (f.rfind(".index.", 0) == 0) rest = std::string_view(f).substr(7);
+      else continue;
+      if (f.size() < 4 || f.substr(f.size() - 4) != ".tmp") continue;
+      long pid = 0;
+      const auto r = std::from_chars(rest.data(), rest.data() + rest.size(), pid);
+      if (r.ec != std::errc{} || pid <= 0) continue;
+      if (::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH) {
+        std::error_code rm;
+        std::filesystem::remove(it->path(), rm);
+      }
+    }
+  }
+
   std::filesystem::path dir_;
+  int lock_fd_{-1};
   mutable std::mutex mutex_;
-  nlohmann::json entries_;
+  std::size_t count_{0};
+  std::size_t tmp_seq_{0};
 };
 
 /// @brief Loads every episode listed in a dataset's index.
 /// @return the episodes in index order, or the first error (`index` = the entry).
 [[nodiscard]] inline result<std::vector<demonstration>> load_dataset(const std::filesystem::path& dir) {
   const auto index = dir / "index.json";
-  std::ifstream in(index, std::ios::binary);
-  if (!in) return make_error(core_errc::io_error, "cannot open " + index.string());
-  std::stringstream ss;
-  ss << in.rdbuf();
-  const auto j = nlohmann::json::parse(ss.str(), nullptr, false);
-  if (j.is_discarded() || !j.is_object() || j.value("format", "") != "gvla.dataset" || !j.contains("episodes") ||
-      !j["episodes"].is_array())
-    return make_error(core_errc::bad_format, index.string() + " is not a gvla dataset index");
+  auto text = detail::read_small_file(index, max_index_bytes);
+  if (!text) return forward_error(std::move(text.error()));
+  auto entries = detail::index_entries(*text, index.string());
+  if (!entries) return forward_error(std::move(entries.error()));
   std::vector<demonstration> out;
-  for (std::size_t i = 0; i < j["episodes"].size(); ++i) {
-    const auto& e = j["episodes"][i];
+  for (std::size_t i = 0; i < entries->size(); ++i) {
+    const auto& e = (*entries)[i];
     if (!e.is_object() || !e.contains("file") || !e["file"].is_string())
       return make_error(core_errc::bad_format, "index entry without file", std::nullopt, i);
     const std::string file = e["file"].get<std::string>();
-    if (file.find('/') != std::string::npos || file.find("..") != std::string::npos)
+    if (file.empty() || file.find('/') != std::string::npos || file.find("..") != std::string::npos)
       return make_error(core_errc::bad_format, "index entry names a file outside the dataset", std::nullopt, i);
     auto d = load_demonstration(dir / file);
     if (!d) {
