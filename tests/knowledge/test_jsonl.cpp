@@ -16,6 +16,8 @@
 #include <cstring>
 
 #include <csignal>
+#include <map>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -366,5 +368,160 @@ TEST_CASE("threads adding to one persistent bank: every item on disk once") {
   auto r = gvla::load_jsonl(p).value();
   CHECK(r.issues.empty());
   CHECK(r.items.size() == 400);
+  std::remove(p.c_str());
+}
+
+TEST_CASE("a batch persists all or nothing: an unfinished batch is dropped on load and by the next writer") {
+  const auto p = tmp_path("batch_torn");
+  {
+    auto f = gvla::jsonl_file::open(p).value();
+    const std::vector<gvla::knowledge_item> one{make("solo")};
+    REQUIRE(f.append(one));
+    const std::vector<gvla::knowledge_item> three{make("b0"), make("b1"), make("b2")};
+    REQUIRE(f.append(three));
+  }
+  const std::string full = slurp(p);
+  CHECK(full.find("\"batch\":[2,3]}\n") != std::string::npos);
+  auto all = gvla::load_jsonl(p).value();
+  CHECK(all.items.size() == 4);
+  CHECK(all.issues.empty());
+  // A crash after the first two complete lines of the batch (as a kill mid-write leaves it).
+  const auto cut = full.find("\"batch\":[1,3]}\n") + std::strlen("\"batch\":[1,3]}\n");
+  for (const std::size_t keep : {cut, cut + 100}) {  // two complete batch lines; or those plus a torn third
+    CAPTURE(keep);
+    spit(p, full.substr(0, keep));
+    auto r = gvla::load_jsonl(p).value();
+    REQUIRE(r.items.size() == 1);
+    CHECK(r.items[0].id == "solo");
+    CHECK(r.torn_tail);
+    CHECK(r.valid_bytes == full.find('\n') + 1);  // just after the "solo" line
+    // The bank's open repairs the tail and says so in its report (stats shows torn_tail).
+    gvla::knowledge_bank<> bank(gvla::bank_settings{}, gvla::hashing_embedder(gvla::hashing_embedder_settings{.dimension = 16}));
+    auto rep = bank.open_file(p);
+    REQUIRE(rep);
+    CHECK(rep->torn_tail);
+    REQUIRE_FALSE(rep->issues.empty());
+    CHECK(rep->issues.front().code == gvla::knowledge_errc::torn_line);
+    CHECK(bank.size() == 1);
+    CHECK(slurp(p) == full.substr(0, r.valid_bytes));  // the partial batch is gone from the file
+  }
+  // A clean open repairs nothing and reports no torn tail.
+  gvla::knowledge_bank<> bank(gvla::bank_settings{}, gvla::hashing_embedder(gvla::hashing_embedder_settings{.dimension = 16}));
+  auto rep = bank.open_file(p);
+  REQUIRE(rep);
+  CHECK_FALSE(rep->torn_tail);
+  std::remove(p.c_str());
+}
+
+TEST_CASE("crash test: SIGKILL during batch adds leaves only whole batches") {
+  const auto p = tmp_path("batch_crash");
+  constexpr int rounds = 20;
+  constexpr std::size_t emb = 1500;  // ~25 kB lines: a 3-line batch is ~75 kB, so a kill can land inside the write
+  std::mt19937 rng{7};
+  std::uniform_int_distribution<int> delay_us(1000, 30000);
+  std::set<std::string> reported;
+  for (int round = 0; round < rounds; ++round) {
+    int fds[2];
+    REQUIRE(::pipe(fds) == 0);
+    const pid_t pid = ::fork();
+    REQUIRE(pid >= 0);
+    if (pid == 0) {
+      ::close(fds[0]);
+      gvla::jsonl_options opt;
+      opt.sync = gvla::fsync_mode::none;
+      auto f = gvla::jsonl_file::open(p, opt);
+      if (!f) ::_exit(3);
+      for (int i = 0; i < 100000; ++i) {
+        std::vector<gvla::knowledge_item> batch;
+        for (int k = 0; k < 3; ++k) {
+          char id[32];
+          std::snprintf(id, sizeof id, "r%02d-%05d-%d", round, i, k);
+          batch.push_back(make(id, emb));
+        }
+        if (!f->append(batch)) ::_exit(4);
+        char rec[16] = {};
+        std::memcpy(rec, batch[0].id.data(), std::min<std::size_t>(batch[0].id.size(), 15));
+        if (::write(fds[1], rec, sizeof rec) != static_cast<ssize_t>(sizeof rec)) ::_exit(5);
+      }
+      ::_exit(0);
+    }
+    ::close(fds[1]);
+    char rec[16];
+    if (::read(fds[0], rec, sizeof rec) == static_cast<ssize_t>(sizeof rec)) reported.insert(std::string(rec, strnlen(rec, 16)));
+    ::usleep(static_cast<useconds_t>(delay_us(rng)));
+    ::kill(pid, SIGKILL);
+    int status = 0;
+    ::waitpid(pid, &status, 0);
+    while (::read(fds[0], rec, sizeof rec) == static_cast<ssize_t>(sizeof rec)) reported.insert(std::string(rec, strnlen(rec, 16)));
+    ::close(fds[0]);
+  }
+  auto r = gvla::load_jsonl(p).value();
+  std::map<std::string, int> per_batch;
+  for (const auto& it : r.items) ++per_batch[it.id.substr(0, it.id.size() - 2)];
+  std::size_t whole = 0;
+  for (const auto& [b, n] : per_batch) {
+    CAPTURE(b);
+    CHECK(n == 3);  // never a part of a batch
+    whole += n == 3;
+  }
+  for (const auto& id : reported) CHECK(per_batch.count(id.substr(0, id.size() - 2)) == 1);  // acknowledged batches all there
+  MESSAGE("whole batches on disk: " << whole << ", acknowledged: " << reported.size());
+  std::remove(p.c_str());
+}
+
+namespace {
+int failing_fsync(int) {
+  errno = EIO;
+  return -1;
+}
+}  // namespace
+
+TEST_CASE("injected faults: a failing fsync or a full disk takes the lines back out, so a retry succeeds") {
+  const auto p = tmp_path("faults");
+  {
+    auto f = gvla::jsonl_file::open(p).value();
+    const std::vector<gvla::knowledge_item> one{make("first")};
+    REQUIRE(f.append(one));
+  }
+  const std::string before = slurp(p);
+  {
+    gvla::jsonl_options bad;
+    bad.fsync_fn = failing_fsync;
+    gvla::knowledge_bank<> bank(gvla::bank_settings{}, gvla::hashing_embedder(gvla::hashing_embedder_settings{.dimension = 16}));
+    REQUIRE(bank.open_file(p, bad));
+    auto r = bank.add(make("x"));
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == gvla::knowledge_errc::io_error);
+    CHECK(r.error().message.find("removed again") != std::string::npos);
+    CHECK(bank.size() == 1);
+    CHECK(slurp(p) == before);  // no phantom line
+  }
+  {
+    gvla::knowledge_bank<> bank(gvla::bank_settings{}, gvla::hashing_embedder(gvla::hashing_embedder_settings{.dimension = 16}));
+    REQUIRE(bank.open_file(p));
+    CHECK(bank.add(make("x")).has_value());  // the retry is not a duplicate_id
+    CHECK(bank.size() == 2);
+  }
+  // A file-size limit (RLIMIT_FSIZE) makes the write fail part-way: nothing of the batch stays.
+  const std::string two = slurp(p);
+  const pid_t pid = ::fork();
+  REQUIRE(pid >= 0);
+  if (pid == 0) {
+    std::signal(SIGXFSZ, SIG_IGN);
+    rlimit lim{};
+    lim.rlim_cur = lim.rlim_max = two.size() + 30000;  // room for one 25 kB line of the three
+    if (::setrlimit(RLIMIT_FSIZE, &lim) != 0) ::_exit(10);
+    auto f = gvla::jsonl_file::open(p);
+    if (!f) ::_exit(11);
+    const std::vector<gvla::knowledge_item> batch{make("big0", 1500), make("big1", 1500), make("big2", 1500)};
+    auto r = f->append(batch);
+    ::_exit(r.has_value() ? 12 : (r.error().code == gvla::knowledge_errc::io_error ? 0 : 13));
+  }
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  REQUIRE(WIFEXITED(status));
+  CHECK(WEXITSTATUS(status) == 0);
+  CHECK(slurp(p) == two);
+  CHECK(gvla::load_jsonl(p).value().items.size() == 2);
   std::remove(p.c_str());
 }

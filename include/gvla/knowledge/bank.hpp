@@ -182,6 +182,18 @@ class knowledge_bank {
     if (!f) return forward_error(std::move(f.error()));
     auto rep = load_jsonl(path, opt);
     if (!rep) return rep;
+    if (f->repaired_bytes() > 0) {  // the open repaired what a crashed writer left: say so
+      rep->torn_tail = true;
+      rep->issues.insert(rep->issues.begin(),
+                         error{make_error_code(knowledge_errc::torn_line),
+                               "an interrupted write was repaired: " + std::to_string(f->repaired_bytes()) +
+                                   " bytes (a torn line or an unfinished batch) dropped",
+                               std::nullopt, std::nullopt});
+    }
+    // The embedding matrix is items x dimension floats: refuse it before allocating past 2 GiB.
+    if (dim_ != 0 && rep->items.size() > (std::size_t{1} << 29) / dim_)
+      return make_error(knowledge_errc::too_large, std::to_string(rep->items.size()) + " items of dimension " +
+                                                       std::to_string(dim_) + " need more than 2 GiB of embeddings");
     std::vector<knowledge_item> items;
     std::vector<float> matrix;
     items.reserve(rep->items.size());
@@ -224,7 +236,10 @@ class knowledge_bank {
   }
 
   /// @brief Adds several items with one write and one fsync. All or nothing: on an error
-  /// (its `index` is the item's position) nothing is added.
+  /// (its `index` is the item's position) nothing is added; across a crash too (the lines
+  /// of a batch carry `"batch": [k, n]`, and an unfinished batch is dropped whole on load
+  /// and by the next writer). A failed fsync takes the lines back out of the file
+  /// (`io_error`), so a retry does not meet its own phantom (`duplicate_id`).
   [[nodiscard]] result<std::vector<add_report>> add_batch(std::vector<knowledge_item> items) {
     struct pending {
       knowledge_item item;

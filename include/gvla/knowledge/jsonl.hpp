@@ -28,6 +28,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <charconv>
 #include <cerrno>
 #include <cstddef>
 #include <cstdint>
@@ -65,6 +66,8 @@ struct jsonl_options {
   std::size_t max_file_bytes{std::size_t{1} << 32};  ///< larger files are refused, bytes
   std::size_t max_depth{4};             ///< JSON nesting limit per line (items need 2)
   item_limits limits{};                 ///< field limits checked on every loaded line
+  /// Replaces `::fsync` on the write side (fault injection in tests); null = `::fsync`.
+  int (*fsync_fn)(int fd){nullptr};
 };
 
 /// @brief What a load found.
@@ -132,7 +135,10 @@ namespace detail {
 /// `knowledge_format_version`; `too_large` for a line beyond the limits; `corrupt_line`
 /// for anything else (not JSON, a missing or mistyped field, a bad value). Errors carry
 /// `offset` relative to the line when known.
-[[nodiscard]] inline result<knowledge_item> item_from_json_line(std::string_view line, const jsonl_options& opt = {}) {
+/// `batch`, when given, receives the line's `"batch": [k, n]` marker (item k of an n-item
+/// batch; {0, 0} when the line has none or a malformed one).
+[[nodiscard]] inline result<knowledge_item> item_from_json_line(std::string_view line, const jsonl_options& opt = {},
+                                                                std::pair<std::size_t, std::size_t>* batch = nullptr) {
   using nlohmann::json;
   if (line.size() > opt.max_line_bytes)
     return make_error(knowledge_errc::too_large, "line is " + std::to_string(line.size()) + " bytes");
@@ -148,6 +154,14 @@ namespace detail {
                       "written by format version " + std::to_string(version) + "; this build reads up to " +
                           std::to_string(knowledge_format_version));
   if (version < 1) return make_error(knowledge_errc::corrupt_line, "format version " + std::to_string(version) + " is not valid");
+  if (batch) {
+    *batch = {0, 0};
+    if (const auto b = j.find("batch"); b != j.end() && b->is_array() && b->size() == 2 && (*b)[0].is_number_unsigned() &&
+                                        (*b)[1].is_number_unsigned()) {
+      const auto k = (*b)[0].get<std::uint64_t>(), n = (*b)[1].get<std::uint64_t>();
+      if (n >= 2 && k < n) *batch = {static_cast<std::size_t>(k), static_cast<std::size_t>(n)};
+    }
+  }
   knowledge_item it;
   const auto str = [&](const char* key, std::string& out, bool required) -> result<void> {
     const auto f = j.find(key);
@@ -212,6 +226,43 @@ namespace detail {
 [[nodiscard]] inline result<load_report> parse_jsonl(std::string_view text, const jsonl_options& opt = {}) {
   load_report rep;
   std::unordered_map<std::string, std::size_t> by_id;
+  struct grouped {
+    knowledge_item item;
+    std::size_t line_no, line_begin;
+  };
+  std::vector<grouped> group;  // the lines of an unfinished batch
+  std::size_t group_n = 0, group_begin = 0;
+  const auto publish = [&](knowledge_item&& item, std::size_t line_no, std::size_t line_begin) -> result<void> {
+    if (auto f = by_id.find(item.id); f != by_id.end()) {
+      knowledge_item& old = rep.items[f->second];
+      if (item.revision > old.revision) {
+        old = std::move(item);
+        return {};
+      }
+      error e{make_error_code(knowledge_errc::duplicate_id),
+              "line " + std::to_string(line_no) + ": id " + item.id + " repeats (revision " +
+                  std::to_string(item.revision) + " <= " + std::to_string(old.revision) + "), skipped",
+              line_begin, line_no};
+      if (opt.strict) return forward_error(std::move(e));
+      rep.issues.push_back(std::move(e));
+      return {};
+    }
+    by_id.emplace(item.id, rep.items.size());
+    rep.items.push_back(std::move(item));
+    return {};
+  };
+  // A batch cut short in the middle of the file (hand edits): its lines are reported.
+  const auto drop_group = [&]() -> result<void> {
+    if (group.empty()) return {};
+    error e{make_error_code(knowledge_errc::corrupt_line),
+            "line " + std::to_string(group.front().line_no) + ": a batch of " + std::to_string(group_n) + " items has only " +
+                std::to_string(group.size()) + " lines, skipped",
+            group.front().line_begin, group.front().line_no};
+    group.clear();
+    if (opt.strict) return forward_error(std::move(e));
+    rep.issues.push_back(std::move(e));
+    return {};
+  };
   std::size_t pos = 0;
   std::size_t line_no = 0;
   while (pos < text.size()) {
@@ -229,11 +280,14 @@ namespace detail {
     std::string_view line = text.substr(pos, nl - pos);
     const std::size_t line_begin = pos;
     pos = nl + 1;
-    rep.valid_bytes = pos;
+    if (group.empty()) rep.valid_bytes = pos;
     if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
     if (line.find_first_not_of(" \t") == std::string_view::npos) continue;
-    auto it = item_from_json_line(line, opt);
+    std::pair<std::size_t, std::size_t> batch{0, 0};
+    auto it = item_from_json_line(line, opt, &batch);
     if (!it) {
+      if (auto d = drop_group(); !d) return forward_error(std::move(d.error()));
+      rep.valid_bytes = pos;
       error e = std::move(it.error());
       e.message = "line " + std::to_string(line_no) + ": " + e.message;
       e.offset = line_begin;
@@ -242,22 +296,41 @@ namespace detail {
       rep.issues.push_back(std::move(e));
       continue;
     }
-    if (auto f = by_id.find(it->id); f != by_id.end()) {
-      knowledge_item& old = rep.items[f->second];
-      if (it->revision > old.revision) {
-        old = std::move(*it);
-        continue;
+    if (batch.second != 0) {  // one line of an n-item batch: published when all n are there
+      if (batch.first != group.size() || (!group.empty() && batch.second != group_n)) {
+        if (auto d = drop_group(); !d) return forward_error(std::move(d.error()));
+        if (batch.first != 0) {
+          error e{make_error_code(knowledge_errc::corrupt_line),
+                  "line " + std::to_string(line_no) + ": a batch line out of order, skipped", line_begin, line_no};
+          if (opt.strict) return forward_error(std::move(e));
+          rep.issues.push_back(std::move(e));
+          rep.valid_bytes = pos;
+          continue;
+        }
       }
-      error e{make_error_code(knowledge_errc::duplicate_id),
-              "line " + std::to_string(line_no) + ": id " + it->id + " repeats (revision " +
-                  std::to_string(it->revision) + " <= " + std::to_string(old.revision) + "), skipped",
-              line_begin, line_no};
-      if (opt.strict) return forward_error(std::move(e));
-      rep.issues.push_back(std::move(e));
+      if (group.empty()) {
+        group_n = batch.second;
+        group_begin = line_begin;
+      }
+      group.push_back(grouped{std::move(*it), line_no, line_begin});
+      if (group.size() < group_n) continue;
+      for (auto& g : group)
+        if (auto r = publish(std::move(g.item), g.line_no, g.line_begin); !r) return forward_error(std::move(r.error()));
+      group.clear();
+      rep.valid_bytes = pos;
       continue;
     }
-    by_id.emplace(it->id, rep.items.size());
-    rep.items.push_back(std::move(*it));
+    if (auto d = drop_group(); !d) return forward_error(std::move(d.error()));
+    rep.valid_bytes = pos;
+    if (auto r = publish(std::move(*it), line_no, line_begin); !r) return forward_error(std::move(r.error()));
+  }
+  if (!group.empty()) {  // the file ends inside a batch: a crash mid-write; none of it counts
+    rep.torn_tail = true;
+    rep.valid_bytes = group_begin;
+    rep.issues.push_back(error{make_error_code(knowledge_errc::torn_line),
+                               "the file ends inside a batch of " + std::to_string(group_n) + " items (" +
+                                   std::to_string(group.size()) + " lines written): an interrupted write, skipped",
+                               group.front().line_begin, group.front().line_no});
   }
   return rep;
 }
@@ -330,13 +403,15 @@ class jsonl_file {
   jsonl_file() = default;
   jsonl_file(const jsonl_file&) = delete;
   jsonl_file& operator=(const jsonl_file&) = delete;
-  jsonl_file(jsonl_file&& o) noexcept : fd_(std::exchange(o.fd_, -1)), path_(std::move(o.path_)), opt_(o.opt_) {}
+  jsonl_file(jsonl_file&& o) noexcept
+      : fd_(std::exchange(o.fd_, -1)), path_(std::move(o.path_)), opt_(o.opt_), repaired_bytes_(o.repaired_bytes_) {}
   jsonl_file& operator=(jsonl_file&& o) noexcept {
     if (this != &o) {
       close();
       fd_ = std::exchange(o.fd_, -1);
       path_ = std::move(o.path_);
       opt_ = o.opt_;
+      repaired_bytes_ = o.repaired_bytes_;
     }
     return *this;
   }
@@ -360,11 +435,23 @@ class jsonl_file {
   /// @brief Appends items, one line each, in one `write`, then fsyncs (per `sync` mode).
   /// @pre each item passes `validate_item`
   /// @return nothing; or `io_error` (the file is truncated back, so no partial line stays).
+  /// Several items are one batch: each line carries `"batch": [k, n]`, and a batch whose n
+  /// lines are not all in the file (a crash mid-write) is dropped whole, by the reader and
+  /// by the next writer's tail repair, so a batch persists all or nothing.
   [[nodiscard]] result<void> append(std::span<const knowledge_item> items) {
     std::string buf;
-    for (const auto& it : items) buf += item_to_json_line(it, opt_.store_embeddings);
+    for (std::size_t k = 0; k < items.size(); ++k) {
+      std::string line = item_to_json_line(items[k], opt_.store_embeddings);
+      if (items.size() > 1)  // before the closing "}\n"
+        line.insert(line.size() - 2, ",\"batch\":[" + std::to_string(k) + "," + std::to_string(items.size()) + "]");
+      buf += line;
+    }
     return append_bytes(buf);
   }
+
+  /// @brief Bytes the last tail repair dropped (a torn line or an unfinished batch left by
+  /// an interrupted writer); 0 when the tail was clean.
+  [[nodiscard]] std::uint64_t repaired_bytes() const noexcept { return repaired_bytes_; }
 
   /// @brief Appends pre-serialised complete lines (each ending in `'\n'`).
   [[nodiscard]] result<void> append_bytes(std::string_view lines) {
@@ -382,7 +469,7 @@ class jsonl_file {
   [[nodiscard]] result<void> sync() {
     std::scoped_lock lock(mutex_);
     if (fd_ < 0) return make_error(knowledge_errc::io_error, "file is not open");
-    if (::fsync(fd_) != 0) return make_error(knowledge_errc::io_error, detail::errno_text("fsync " + path_, errno));
+    if (do_fsync() != 0) return make_error(knowledge_errc::io_error, detail::errno_text("fsync " + path_, errno));
     return {};
   }
 
@@ -430,11 +517,53 @@ class jsonl_file {
     }
     ::close(rfd);
     if (::ftruncate(fd_, keep) != 0) return make_error(knowledge_errc::io_error, detail::errno_text("ftruncate " + path_, errno));
+    repaired_bytes_ += static_cast<std::uint64_t>(end - keep);
     return {};
   }
 
+  // Truncates an unfinished batch at the end of the file (its last line has "batch": [k, n]
+  // with k < n - 1). Reads the file: done only when the last line carries a batch marker.
+  [[nodiscard]] result<void> repair_batch() {
+    struct ::stat st {};
+    if (::fstat(fd_, &st) != 0) return make_error(knowledge_errc::io_error, detail::errno_text("fstat " + path_, errno));
+    if (st.st_size == 0) return {};
+    const off_t end = st.st_size;
+    const int rfd = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC);
+    if (rfd < 0) return make_error(knowledge_errc::io_error, detail::errno_text("open " + path_, errno));
+    // The marker is written last on its line: the file's last 96 bytes show it.
+    const off_t from = end > 96 ? end - 96 : 0;
+    std::string tail(static_cast<std::size_t>(end - from), '\0');
+    const bool ok = ::pread(rfd, tail.data(), tail.size(), from) == static_cast<ssize_t>(tail.size());
+    ::close(rfd);
+    if (!ok) return make_error(knowledge_errc::io_error, detail::errno_text("pread " + path_, errno));
+    const auto at = tail.rfind("\"batch\":[");
+    if (at == std::string::npos || tail.find('\n', at) + 1 != tail.size()) return {};
+    std::size_t k = 0, n = 0;
+    const char* p = tail.data() + at + 9;
+    const char* e = tail.data() + tail.size();
+    auto r1 = std::from_chars(p, e, k);
+    if (r1.ec == std::errc{} && r1.ptr < e && *r1.ptr == ',') {
+      auto r2 = std::from_chars(r1.ptr + 1, e, n);
+      if (r2.ec == std::errc{} && n >= 2 && k + 1 == n) return {};  // the batch's last line: complete
+    }
+    auto bytes = detail::read_file_bytes(path_, opt_.max_file_bytes);
+    if (!bytes) return forward_error(std::move(bytes.error()));
+    jsonl_options lenient = opt_;
+    lenient.strict = false;
+    auto rep = parse_jsonl(*bytes, lenient);
+    if (!rep || rep->valid_bytes >= bytes->size()) return {};
+    if (::ftruncate(fd_, static_cast<off_t>(rep->valid_bytes)) != 0)
+      return make_error(knowledge_errc::io_error, detail::errno_text("ftruncate " + path_, errno));
+    repaired_bytes_ += bytes->size() - rep->valid_bytes;
+    return {};
+  }
+
+  int do_fsync() { return opt_.fsync_fn ? opt_.fsync_fn(fd_) : ::fsync(fd_); }
+
   [[nodiscard]] result<void> locked_append(std::string_view lines) {
+    repaired_bytes_ = 0;
     if (auto r = repair_tail(); !r) return r;
+    if (auto r = repair_batch(); !r) return r;
     if (lines.empty()) return {};
     struct ::stat st {};
     if (::fstat(fd_, &st) != 0) return make_error(knowledge_errc::io_error, detail::errno_text("fstat " + path_, errno));
@@ -450,14 +579,21 @@ class jsonl_file {
       }
       done += static_cast<std::size_t>(n);
     }
-    if (opt_.sync == fsync_mode::each_write && ::fsync(fd_) != 0)
-      return make_error(knowledge_errc::io_error, detail::errno_text("fsync " + path_, errno));
+    if (opt_.sync == fsync_mode::each_write && do_fsync() != 0) {
+      // Not known to be on disk: take the lines back, so that a retry is not a duplicate.
+      const int e = errno;
+      const bool undone = ::ftruncate(fd_, before) == 0;
+      return make_error(knowledge_errc::io_error,
+                        detail::errno_text("fsync " + path_, e) +
+                            (undone ? "; the lines were removed again" : "; the lines may remain (truncate failed)"));
+    }
     return {};
   }
 
   int fd_{-1};
   std::string path_;
   jsonl_options opt_{};
+  std::uint64_t repaired_bytes_{0};
   std::mutex mutex_;
 };
 
