@@ -20,6 +20,12 @@
 ///    doubling, capped at `backoff_max_s`) on connection errors, time-outs, 429 and 5xx;
 ///    a `Retry-After` header (seconds) replaces the backoff, capped at `retry_after_max_s`.
 ///    Never retried: 400, 401, 403, 404, 422 and other 4xx, and malformed answers.
+///  - Bounds (`http_client_settings`): the whole call, retries and waits included, ends
+///    within `call_timeout_s` (600 s); each wait for progress within `read_timeout_s`;
+///    response headers at most `max_response_header_bytes` (100 KiB), bodies at most
+///    `max_response_body_bytes` (16 MiB), checked while reading (plain `http://`, through
+///    http_wire.hpp); the body JSON through the bounded reader (depth 64). A reset or
+///    closed connection is `unavailable` (retried), not `timeout`.
 ///  - The answer: `choices[0].message.content`; the reasoning from `reasoning_content` or
 ///    `reasoning`, else from an inline `<think>...</think>` at the start of the content
 ///    (also an unopened one: everything before a lone `</think>`), which is then removed
@@ -33,6 +39,7 @@
 ///
 /// Thread-safety: `complete` is const and thread-safe (each call uses its own connection).
 
+#include "gvla/backends/http_wire.hpp"
 #include "gvla/knowledge/concepts.hpp"
 #include "gvla/planning/concepts.hpp"
 #include "gvla/text/json_reader.hpp"
@@ -76,6 +83,12 @@ struct http_client_settings {
   double backoff_initial_s{0.5};                  ///< seconds before the 2nd try
   double backoff_max_s{8.0};                      ///< cap of the doubling backoff, seconds
   double retry_after_max_s{30.0};                 ///< cap on an honoured Retry-After, seconds
+  /// The whole call, seconds: every attempt, every backoff and Retry-After wait. A wait
+  /// that would end past it is not started (the last error is returned, `timeout` when
+  /// the deadline itself cut an attempt short). `read_timeout_s` bounds each single wait.
+  double call_timeout_s{600.0};
+  std::size_t max_response_header_bytes{100u << 10};  ///< status line + headers, bytes (as curl)
+  std::size_t max_response_body_bytes{16u << 20};     ///< a larger answer is `bad_response`, not retried
   std::map<std::string, std::string> extra_headers{};
   /// How to wait between tries (tests replace it). Default: `std::this_thread::sleep_for`.
   std::function<void(double seconds)> sleep{};
@@ -127,22 +140,34 @@ inline finish_reason parse_finish(const nlohmann::json& j) {
   return finish_reason::other;
 }
 
-/// @brief One POST with bounded retries; returns the 2xx body or an error.
+/// @brief One POST with bounded retries within `call_timeout_s`; returns the 2xx body or an error.
+/// `http://` goes through the bounded wire client (http_wire.hpp); `https://` through
+/// cpp-httplib, whose timeouts are clamped to what is left of the call and whose body is
+/// refused past `max_response_body_bytes` (its header size is not bounded).
 inline result<std::string> post_with_retries(const http_client_settings& s, const std::string& path,
                                              const std::string& body) {
   if (s.max_attempts < 1) return make_error(backend_errc::bad_request, "max_attempts must be >= 1");
-  httplib::Headers headers;
-  for (const auto& [k, v] : s.extra_headers) headers.emplace(k, v);
+  if (!(s.call_timeout_s > 0)) return make_error(backend_errc::bad_request, "call_timeout_s must be > 0");
+  std::vector<std::pair<std::string, std::string>> header_list;
+  for (const auto& [k, v] : s.extra_headers) header_list.emplace_back(k, v);
   if (!s.api_key_env.empty()) {
     if (const char* key = std::getenv(s.api_key_env.c_str()); key != nullptr && *key != '\0')
-      headers.emplace("Authorization", std::string("Bearer ") + key);
+      header_list.emplace_back("Authorization", std::string("Bearer ") + key);
   }
+  // Time of the call: the clock plus the waits a test's `sleep` only pretended to take.
+  using clock = std::chrono::steady_clock;
+  const auto start = clock::now();
+  double simulated_s = 0;
+  const auto elapsed_s = [&] { return std::chrono::duration<double>(clock::now() - start).count() + simulated_s; };
+  const auto left_s = [&] { return s.call_timeout_s - elapsed_s(); };
   auto wait = [&](double seconds) {
     if (seconds <= 0) return;
-    if (s.sleep)
+    if (s.sleep) {
       s.sleep(seconds);
-    else
+      simulated_s += seconds;
+    } else {
       std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
+    }
   };
   auto to_timeval = [](double seconds, auto setter) {
     const double clamped = std::clamp(seconds, 0.0, 1e6);
@@ -150,35 +175,69 @@ inline result<std::string> post_with_retries(const http_client_settings& s, cons
     const auto usec = static_cast<time_t>((clamped - static_cast<double>(sec)) * 1e6);
     setter(sec, usec);
   };
+  const auto plain = wire::parse_http_url(s.base_url);
   double backoff = s.backoff_initial_s;
   error last{make_error_code(backend_errc::unavailable), "no attempt made"};
   for (int attempt = 1; attempt <= s.max_attempts; ++attempt) {
-    httplib::Client client(s.base_url);
-    if (!client.is_valid())
-      return make_error(backend_errc::bad_request, "invalid base_url '" + s.base_url + "'");
-    to_timeval(s.connect_timeout_s, [&](time_t a, time_t b) { client.set_connection_timeout(a, b); });
-    to_timeval(s.read_timeout_s, [&](time_t a, time_t b) { client.set_read_timeout(a, b); });
-    to_timeval(s.write_timeout_s, [&](time_t a, time_t b) { client.set_write_timeout(a, b); });
     const std::string tries = " (attempt " + std::to_string(attempt) + " of " + std::to_string(s.max_attempts) + ")";
-    auto res = client.Post(path, headers, body, "application/json");
-    double delay = backoff;
-    if (!res) {
-      const auto e = res.error();
-      const bool timed_out = e == httplib::Error::ConnectionTimeout || e == httplib::Error::Read;
-      last = error{make_error_code(timed_out ? backend_errc::timeout : backend_errc::unavailable),
-                   "HTTP request to " + s.base_url + path + " failed: " + httplib::to_string(e) + tries};
+    const std::string where = s.base_url + path;
+    const double left = left_s();
+    if (left <= 0)
+      return make_error(backend_errc::timeout, "the call deadline of " + std::to_string(s.call_timeout_s) +
+                                                   " s passed; last: " + last.message);
+    int status = 0;
+    std::string res_body;
+    std::optional<std::string> retry_after;
+    if (plain) {
+      const auto deadline = clock::now() + std::chrono::microseconds(static_cast<long long>(std::min(left, 1e9) * 1e6));
+      wire::wire_limits lim{s.max_response_header_bytes, s.max_response_body_bytes};
+      auto r = wire::post(*plain, path, header_list, body, "application/json", deadline, s.connect_timeout_s,
+                          s.read_timeout_s, lim);
+      if (!r) {
+        const auto k = r.error().kind;
+        const std::string what = "HTTP request to " + where + " failed: " + r.error().message + tries;
+        if (k == wire::wire_failure::too_large || k == wire::wire_failure::bad_response)
+          return make_error(backend_errc::bad_response, what);  // the server's answer is wrong: not retried
+        if (k == wire::wire_failure::bad_request) return make_error(backend_errc::bad_request, what);
+        last = error{make_error_code(k == wire::wire_failure::timeout ? backend_errc::timeout : backend_errc::unavailable), what};
+      } else {
+        status = r->status;
+        res_body = std::move(r->body);
+        retry_after = r->header("retry-after");
+      }
     } else {
-      const int status = res->status;
-      if (status >= 200 && status < 300) return res->body;
-      const std::string what = "HTTP " + std::to_string(status) + " from " + s.base_url + path + ": " +
-                               body_excerpt(res->body) + tries;
+      httplib::Client client(s.base_url);
+      if (!client.is_valid())
+        return make_error(backend_errc::bad_request, "invalid base_url '" + s.base_url + "'");
+      to_timeval(std::min(s.connect_timeout_s, left), [&](time_t a, time_t b) { client.set_connection_timeout(a, b); });
+      to_timeval(std::min(s.read_timeout_s, left), [&](time_t a, time_t b) { client.set_read_timeout(a, b); });
+      to_timeval(std::min(s.write_timeout_s, left), [&](time_t a, time_t b) { client.set_write_timeout(a, b); });
+      httplib::Headers headers(header_list.begin(), header_list.end());
+      auto res = client.Post(path, headers, body, "application/json");
+      if (!res) {
+        const auto e = res.error();
+        const bool timed_out = e == httplib::Error::ConnectionTimeout || e == httplib::Error::Read;
+        last = error{make_error_code(timed_out ? backend_errc::timeout : backend_errc::unavailable),
+                     "HTTP request to " + where + " failed: " + httplib::to_string(e) + tries};
+      } else {
+        status = res->status;
+        if (res->body.size() > s.max_response_body_bytes)
+          return make_error(backend_errc::bad_response, "HTTP response body from " + where + " larger than " +
+                                                            std::to_string(s.max_response_body_bytes) + " bytes");
+        res_body = std::move(res->body);
+        if (res->has_header("Retry-After")) retry_after = res->get_header_value("Retry-After");
+      }
+    }
+    double delay = backoff;
+    if (status != 0) {
+      if (status >= 200 && status < 300) return res_body;
+      const std::string what = "HTTP " + std::to_string(status) + " from " + where + ": " + body_excerpt(res_body) + tries;
       if (status == 429 || status >= 500) {
         last = error{make_error_code(status == 429 ? backend_errc::rate_limited : backend_errc::server_error), what};
-        if (res->has_header("Retry-After")) {
-          const std::string ra = res->get_header_value("Retry-After");
+        if (retry_after) {
           char* end = nullptr;
-          const double v = std::strtod(ra.c_str(), &end);
-          if (end != ra.c_str() && std::isfinite(v) && v >= 0) delay = std::min(v, s.retry_after_max_s);
+          const double v = std::strtod(retry_after->c_str(), &end);
+          if (end != retry_after->c_str() && std::isfinite(v) && v >= 0) delay = std::min(v, s.retry_after_max_s);
         }
       } else if (status == 401 || status == 403) {
         return make_error(backend_errc::unauthorized, what);
@@ -187,6 +246,10 @@ inline result<std::string> post_with_retries(const http_client_settings& s, cons
       }
     }
     if (attempt < s.max_attempts) {
+      if (delay >= left_s()) {  // the wait alone would pass the deadline: stop now
+        last.message += "; no retry: waiting " + std::to_string(delay) + " s would pass the call deadline";
+        return forward_error(std::move(last));
+      }
       wait(delay);
       backoff = std::min(backoff * 2.0, s.backoff_max_s);
     }
