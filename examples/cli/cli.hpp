@@ -13,10 +13,20 @@
 //    "gvla.cli", exit 2.
 
 #include "gvla/core/result.hpp"
+#include "gvla/text/json_reader.hpp"
 
 #include <nlohmann/json.hpp>
 
+#include <cerrno>
+#include <cstring>
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
 #include <charconv>
+#include <cstdint>
 #include <functional>
 #include <iostream>
 #include <map>
@@ -97,6 +107,59 @@ class args {
   std::map<std::string, std::vector<std::string>> all_;
   std::vector<std::string> positional_;
 };
+
+/// Largest text input (stdin, --file, --path, --item, JSON files) a subcommand reads: 64 MiB.
+inline constexpr std::size_t max_text_input_bytes = std::size_t{64} << 20;
+
+/// Reads a whole input, bounded: the file at `path`, or stdin when `path` is empty or "-".
+/// A regular file's size is checked before reading; pipes, FIFOs and devices (/dev/zero)
+/// are read in 64 KiB chunks and refused as soon as they pass `limit`, so memory stays
+/// within twice `limit` (the string's growth) whatever the input. A directory or an unreadable path is `core_errc::io_error`, a
+/// longer input `core_errc::too_large` (offset = `limit`).
+[[nodiscard]] inline gvla::result<std::string> read_input(const std::string& path, std::size_t limit = max_text_input_bytes) {
+  const bool use_stdin = path.empty() || path == "-";
+  const std::string name = use_stdin ? std::string("stdin") : "'" + path + "'";
+  const int fd = use_stdin ? 0 : ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return gvla::make_error(gvla::core_errc::io_error, "cannot open " + name + ": " + std::strerror(errno));
+  struct closer {
+    int fd;
+    bool own;
+    ~closer() {
+      if (own) ::close(fd);
+    }
+  } guard{fd, !use_stdin};
+  struct stat st{};
+  if (::fstat(fd, &st) != 0) return gvla::make_error(gvla::core_errc::io_error, "cannot stat " + name + ": " + std::strerror(errno));
+  if (S_ISDIR(st.st_mode)) return gvla::make_error(gvla::core_errc::io_error, name + " is a directory");
+  if (S_ISREG(st.st_mode) && static_cast<std::uint64_t>(st.st_size) > limit)
+    return gvla::make_error(gvla::core_errc::too_large,
+                            name + " has " + std::to_string(st.st_size) + " bytes, more than the limit of " +
+                                std::to_string(limit),
+                            limit);
+  std::string text;
+  if (S_ISREG(st.st_mode)) text.reserve(static_cast<std::size_t>(st.st_size));
+  char chunk[1 << 16];
+  for (;;) {
+    const ssize_t n = ::read(fd, chunk, sizeof chunk);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) return gvla::make_error(gvla::core_errc::io_error, "cannot read " + name + ": " + std::strerror(errno));
+    if (n == 0) break;
+    if (text.size() + static_cast<std::size_t>(n) > limit)
+      return gvla::make_error(gvla::core_errc::too_large, name + " is longer than the limit of " + std::to_string(limit) + " bytes",
+                              limit);
+    text.append(chunk, static_cast<std::size_t>(n));
+  }
+  return text;
+}
+
+/// Reads a JSON input (see `read_input`) through the bounded JSON reader.
+[[nodiscard]] inline gvla::result<nlohmann::json> read_json_input(const std::string& path, const char* what,
+                                                                  gvla::text::json_limits limits = {}) {
+  limits.max_bytes = std::min(limits.max_bytes, max_text_input_bytes);
+  auto text = read_input(path, limits.max_bytes);
+  if (!text) return gvla::forward_error(std::move(text.error()));
+  return gvla::text::read_json(*text, limits, what);
+}
 
 /// A subcommand. `run` gets the arguments after the subcommand's name.
 struct command {

@@ -71,7 +71,7 @@ int run_bank(const args& a, std::ostream& out, std::ostream& err) {
   const auto k = a.number<long>("k", bad).value_or(5);
   const auto threshold = a.number<double>("threshold", bad).value_or(0.95);
   if (bad) return gvla::cli::usage_error(err, "--dim and --k take integers, --threshold a number");
-  if (dim < 1 || dim > 65536) return gvla::cli::usage_error(err, "--dim must be in [1, 65536]");
+  if (dim < 1 || dim > 8192) return gvla::cli::usage_error(err, "--dim must be in [1, 8192]");
   if (k < 0 || k > 100000) return gvla::cli::usage_error(err, "--k must be in [0, 100000]");
   gvla::bank_settings s;
   const std::string embed = a.get_or("embed", "task");
@@ -124,14 +124,21 @@ int run_bank(const args& a, std::ostream& out, std::ostream& err) {
     if (auto item = a.get("item")) {
       text = *item;
     } else {
-      text.assign(std::istreambuf_iterator<char>(std::cin), std::istreambuf_iterator<char>());
+      auto in = gvla::cli::read_input("");
+      if (!in) return gvla::cli::fail(err, in.error());
+      text = std::move(*in);
     }
-    json j = json::parse(text, nullptr, false);
-    if (j.is_discarded()) return gvla::cli::fail(err, gvla::make_error(gvla::knowledge_errc::bad_item, "the item is not valid JSON").value());
+    auto parsed = gvla::text::read_json(text, {}, "the item");
+    if (!parsed) {
+      gvla::error e = std::move(parsed.error());
+      if (e.code == gvla::core_errc::bad_format) e.code = gvla::knowledge_errc::bad_item;
+      return gvla::cli::fail(err, e);
+    }
+    const json& j = *parsed;
     std::vector<gvla::knowledge_item> items;
-    const json arr = j.is_array() ? j : json::array({j});
-    for (std::size_t i = 0; i < arr.size(); ++i) {
-      auto it = item_from(arr[i], i);
+    const std::size_t n = j.is_array() ? j.size() : 1;  // one item or an array of items (no copy of the tree)
+    for (std::size_t i = 0; i < n; ++i) {
+      auto it = item_from(j.is_array() ? j[i] : j, i);
       if (!it) return gvla::cli::fail(err, it.error());
       items.push_back(std::move(*it));
     }
@@ -189,7 +196,7 @@ const gvla::cli::registrar reg{gvla::cli::command{
     "options:\n"
     "  --bank FILE        the bank file (required)\n"
     "  --embed task|text  what is embedded: the item's source task (default) or its text\n"
-    "  --dim N            embedding dimension (default 384; must match stored embeddings)\n"
+    "  --dim N            embedding dimension, 1..8192 (default 384; must match stored embeddings)\n"
     "  --dedup off|skip|merge  near-duplicate rule on add (default off: pure addition)\n"
     "  --threshold C      cosine for the near-duplicate rule (default 0.95)\n"
     "  --strict           a corrupt line fails the load (default: reported in \"issues\", skipped)\n"

@@ -124,10 +124,10 @@ json candidate_json(const gvla::grasp_candidate& c, std::size_t index) {
 
 #ifdef GVLA_CLI_HAS_COLLISION
 gvla::result<gvla::obstacle_set> read_obstacles(const std::string& path) {
-  auto bytes = gvla::io::read_file_bytes(path, std::uint64_t{64} << 20);
-  if (!bytes) return gvla::forward_error(bytes.error());
-  const json j = json::parse(bytes->begin(), bytes->end(), nullptr, false);
-  if (j.is_discarded() || !j.is_object())
+  auto parsed = gvla::cli::read_json_input(path, "obstacles file");
+  if (!parsed) return gvla::forward_error(parsed.error());
+  const json& j = *parsed;
+  if (!j.is_object())
     return gvla::make_error(gvla::core_errc::bad_format, "obstacles file is not a JSON object");
   gvla::obstacle_set set;
   auto pose = [](const json& o, const char* key) -> gvla::result<Eigen::Isometry3d> {
@@ -137,23 +137,35 @@ gvla::result<gvla::obstacle_set> read_obstacles(const std::string& path) {
     return gvla::make_isometry(*T);
   };
   std::size_t i = 0;
-  for (const json& b : j.value("boxes", json::array())) {
+  const json none = json::array();
+  const auto list_of = [&](const char* key) -> const json& {  // a reference, not a copy of the read tree
+    const auto it = j.find(key);
+    return it == j.end() ? none : *it;
+  };
+  if (!list_of("boxes").is_array() || !list_of("cylinders").is_array())
+    return gvla::make_error(gvla::core_errc::bad_format, "\"boxes\" and \"cylinders\" must be arrays");
+  const auto name_of = [](const json& o) {
+    return o.contains("name") && o["name"].is_string() ? o["name"].get<std::string>() : std::string();
+  };
+  for (const json& b : list_of("boxes")) {
+    if (!b.is_object()) return gvla::make_error(gvla::core_errc::bad_format, "a box is an object", std::nullopt, i);
     auto T = pose(b, "T_world_box");
     if (!T) return gvla::forward_error(gvla::error{T.error().code, T.error().message, std::nullopt, i});
-    const json h = b.value("half_extents", json());
+    const json& h = b.contains("half_extents") ? b["half_extents"] : none;
     if (!h.is_array() || h.size() != 3 || !h[0].is_number() || !h[1].is_number() || !h[2].is_number())
       return gvla::make_error(gvla::core_errc::bad_format, "\"half_extents\" must be 3 numbers", std::nullopt, i);
-    auto r = set.add_box(*T, {h[0].get<double>(), h[1].get<double>(), h[2].get<double>()}, b.value("name", ""));
+    auto r = set.add_box(*T, {h[0].get<double>(), h[1].get<double>(), h[2].get<double>()}, name_of(b));
     if (!r) return gvla::forward_error(gvla::error{r.error().code, r.error().message, std::nullopt, i});
     ++i;
   }
-  for (const json& c : j.value("cylinders", json::array())) {
+  for (const json& c : list_of("cylinders")) {
+    if (!c.is_object()) return gvla::make_error(gvla::core_errc::bad_format, "a cylinder is an object", std::nullopt, i);
     auto T = pose(c, "T_world_cylinder");
     if (!T) return gvla::forward_error(gvla::error{T.error().code, T.error().message, std::nullopt, i});
     auto r = json_num(c, "radius");
     auto h = json_num(c, "half_height");
     if (!r || !h) return gvla::make_error(gvla::core_errc::bad_format, "a cylinder needs radius and half_height", std::nullopt, i);
-    auto k = set.add_cylinder(*T, *r, *h, c.value("name", ""));
+    auto k = set.add_cylinder(*T, *r, *h, name_of(c));
     if (!k) return gvla::forward_error(gvla::error{k.error().code, k.error().message, std::nullopt, i});
     ++i;
   }
@@ -208,10 +220,9 @@ gvla::result<loaded_candidates> read_candidates(const args& a, std::string& usag
       usage = "--object-id applies to CSV / NPY rows only";
       return out;
     }
-    auto bytes = gvla::io::read_file_bytes(path, std::uint64_t{256} << 20);
-    if (!bytes) return gvla::forward_error(bytes.error());
-    const json j = json::parse(bytes->begin(), bytes->end(), nullptr, false);
-    if (j.is_discarded()) return gvla::make_error(gvla::core_errc::bad_format, "candidates file is not valid JSON");
+    auto parsed = gvla::cli::read_json_input(path, "candidates file");
+    if (!parsed) return gvla::forward_error(parsed.error());
+    const json& j = *parsed;
     const json* list = &j;
     if (j.is_object()) {
       if (j.contains("convention")) {

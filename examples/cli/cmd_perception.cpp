@@ -52,17 +52,9 @@ int run_parse_asm(const gvla::cli::args& a, std::ostream& out, std::ostream& err
   if (a.has("grid-1000")) opt.coordinates = gvla::asm_coordinates::grid_1000;
   if (min_points) opt.min_points = *min_points;
 
-  std::string text;
-  if (auto path = a.get("file")) {
-    std::ifstream f(*path, std::ios::binary);
-    if (!f) return gvla::cli::fail(err, gvla::error{gvla::make_error_code(gvla::core_errc::io_error),
-                                                    "cannot open " + *path, {}, {}});
-    std::ostringstream ss;
-    ss << f.rdbuf();
-    text = ss.str();
-  } else {
-    text.assign(std::istreambuf_iterator<char>(std::cin), std::istreambuf_iterator<char>());
-  }
+  auto input = gvla::cli::read_input(a.get_or("file", ""));
+  if (!input) return gvla::cli::fail(err, input.error());
+  const std::string& text = *input;
 
   auto r = gvla::parse_asm_answer(text, opt);
   if (!r) return gvla::cli::fail(err, r.error());

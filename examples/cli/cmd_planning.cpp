@@ -81,18 +81,12 @@ constexpr const char* grammar_usage =
     "errors: exit 2 for bad usage.\n";
 
 std::optional<std::string> read_input(const gvla::cli::args& a, std::ostream& err, int& rc) {
-  std::ostringstream ss;
-  if (auto f = a.get("file")) {
-    std::ifstream in(*f, std::ios::binary);
-    if (!in) {
-      rc = gvla::cli::fail(err, gvla::error{gvla::make_error_code(gvla::core_errc::io_error), "cannot open " + *f});
-      return std::nullopt;
-    }
-    ss << in.rdbuf();
-  } else {
-    ss << std::cin.rdbuf();
+  auto text = gvla::cli::read_input(a.get_or("file", ""));
+  if (!text) {
+    rc = gvla::cli::fail(err, text.error());
+    return std::nullopt;
   }
-  return ss.str();
+  return std::move(*text);
 }
 
 nlohmann::json steps_json(const gvla::unit_path& steps, bool offsets) {
@@ -169,10 +163,9 @@ int run_validate_path(const gvla::cli::args& a, std::ostream& out, std::ostream&
   st.bounds = a.has("clamp") ? gvla::bounds_policy::clamp : gvla::bounds_policy::reject;
   st.start_open = !a.has("start-closed");
 
-  std::ifstream pin(*a.get("path"), std::ios::binary);
-  if (!pin) return gvla::cli::fail(err, gvla::error{gvla::make_error_code(gvla::core_errc::io_error), "cannot open " + *a.get("path")});
-  const std::string ptext((std::istreambuf_iterator<char>(pin)), std::istreambuf_iterator<char>());
-  auto path = gvla::parse_path_json(ptext);
+  auto ptext = gvla::cli::read_input(*a.get("path"));
+  if (!ptext) return gvla::cli::fail(err, ptext.error());
+  auto path = gvla::parse_path_json(*ptext);
   if (!path) return gvla::cli::fail(err, path.error());
 
   std::vector<Eigen::Vector3f> obstacles;
@@ -183,10 +176,10 @@ int run_validate_path(const gvla::cli::args& a, std::ostream& out, std::ostream&
       if (!cloud) return gvla::cli::fail(err, cloud.error());
       obstacles = cloud->xyz;
     } else {
-      std::ifstream oin(name, std::ios::binary);
-      if (!oin) return gvla::cli::fail(err, gvla::error{gvla::make_error_code(gvla::core_errc::io_error), "cannot open " + name});
-      auto j = nlohmann::json::parse(oin, nullptr, false);
-      if (j.is_discarded() || !j.is_array())
+      auto parsed = gvla::cli::read_json_input(name, "obstacles JSON");
+      if (!parsed) return gvla::cli::fail(err, parsed.error());
+      const nlohmann::json& j = *parsed;
+      if (!j.is_array())
         return gvla::cli::fail(err, gvla::error{gvla::make_error_code(gvla::core_errc::bad_format),
                                                 "obstacles JSON must be an array of [x, y, z]"});
       for (std::size_t i = 0; i < j.size(); ++i) {

@@ -73,6 +73,19 @@ inline bool ends_with(const std::string& s, const std::string& suffix) {
          });
 }
 
+/// Checks a PNG's header against the camera before anything is decoded, so a small file
+/// that claims a huge image (a PNG bomb) costs nothing: `shape_mismatch` when its size is
+/// not the camera's.
+[[nodiscard]] inline result<io::png_info> check_png_header(const std::string& path, int W, int H, const char* what) {
+  auto info = io::read_png_info(path);
+  if (!info) return forward_error(info.error());
+  if (info->width != W || info->height != H)
+    return make_error(core_errc::shape_mismatch, std::string(what) + " '" + path + "' is " + std::to_string(info->width) + "x" +
+                                                     std::to_string(info->height) + ", the camera is " + std::to_string(W) +
+                                                     "x" + std::to_string(H));
+  return info;
+}
+
 /// Reads the frame named by the options. On failure returns the failure to report.
 [[nodiscard]] inline tl::expected<loaded_frame, load_failure> load_frame(const args& a, bool need_mask = false) {
   auto usage = [](std::string m) { return tl::unexpected<load_failure>(load_failure{true, error{{}, std::move(m)}}); };
@@ -117,6 +130,7 @@ inline bool ends_with(const std::string& s, const std::string& suffix) {
         f.depth_source = "npy_f32";
       }
     } else {
+      if (auto h = check_png_header(path, W, H, "the depth PNG"); !h) return data(h.error());
       auto d = io::read_png_gray16(path);
       if (!d) return data(d.error());
       auto s = need_scale();
@@ -127,6 +141,7 @@ inline bool ends_with(const std::string& s, const std::string& suffix) {
     }
   }
   if (a.has("rgb")) {
+    if (auto h = check_png_header(*a.get("rgb"), W, H, "the RGB PNG"); !h) return data(h.error());
     auto c = io::read_png_rgb8(*a.get("rgb"));
     if (!c) return data(c.error());
     f.rgb = std::move(*c);
@@ -139,7 +154,7 @@ inline bool ends_with(const std::string& s, const std::string& suffix) {
   }
   if (a.has("mask")) {
     const std::string path = *a.get("mask");
-    auto info = io::read_png_info(path);
+    auto info = check_png_header(path, W, H, "the mask PNG");
     if (!info) return data(info.error());
     if (info->bit_depth == 16) {
       if (!f.label) return usage("a 16-bit mask holds labels: give --label V");

@@ -47,7 +47,8 @@ def run(label, argv, stdin=b"", expect_code=None, max_rss_mb=200, timeout_s=60, 
     if not fin:
         def feed():
             try:
-                p.stdin.write(stdin)
+                for chunk in (stdin() if callable(stdin) else [stdin]):
+                    p.stdin.write(chunk)
                 p.stdin.close()
             except (BrokenPipeError, OSError):
                 pass
@@ -65,7 +66,7 @@ def run(label, argv, stdin=b"", expect_code=None, max_rss_mb=200, timeout_s=60, 
         fin.close()
     out, err = b"".join(chunks["out"]), b"".join(chunks["err"])
     rc = p.returncode
-    rss_mb = usage.ru_maxrss / 1024.0
+    rss_mb = usage.ru_maxrss / 1024.0  # the child's peak (this script stays small: inputs are streamed)
     dt = time.monotonic() - t0
     where = f"{label}: exit {rc}, {rss_mb:.0f} MiB, {dt:.2f} s"
     print(where)
@@ -105,6 +106,93 @@ for v in ["1e61", "-1e61", "1e308", "-1e308", "4.9e-324", "1e-320"]:
     run(f"validate-path {v}", ["validate-path", "--path", p] + WS)
 run("unknown option with invalid UTF-8", ["validate-path", "--\xff".encode("latin-1").decode("utf-8", "surrogateescape")],
     expect_exit=2)
+
+# 2. Deeply nested JSON wherever the CLI reads JSON (2 x 10^5 levels segfaulted the copies).
+deep = "[" * 200000 + "]" * 200000
+deep_obj = '{"a":' * 100000 + "1" + "}" * 100000
+run("bank add, deep array on stdin", ["bank", "add", "--bank", path("b.jsonl")], stdin=deep.encode(),
+    expect_code=("gvla.core", "too large"))
+run("bank add, deep object", ["bank", "add", "--bank", path("b.jsonl")], stdin=deep_obj.encode(), expect_code="gvla.core")
+run("bank add, id of the wrong type", ["bank", "add", "--bank", path("b.jsonl"), "--item", '{"id": 5, "title": "t", "content": "c"}'],
+    expect_code="gvla.knowledge")
+run("bank add, batch", ["bank", "add", "--bank", path("b.jsonl"), "--item",
+                        '[{"title": "a", "content": "x"}, {"title": "b", "content": "y"}]'], expect_exit=0)
+run("bank stats", ["bank", "stats", "--bank", path("b.jsonl")], expect_exit=0)
+run("bank search, huge --dim", ["bank", "search", "--bank", path("b.jsonl"), "--query", "q", "--dim", "65536"], expect_exit=2)
+cube = "".join(f"{x * 0.005} {y * 0.005} {z * 0.005}\n" for x in range(-3, 4) for y in range(-3, 4) for z in range(0, 7)
+               if x in (-3, 3) or y in (-3, 3) or z in (0, 6))
+n = cube.count("\n")
+write("object.ply", f"ply\nformat ascii 1.0\nelement vertex {n}\nproperty float x\nproperty float y\nproperty float z\nend_header\n{cube}")
+write("deep.json", deep)
+write("deep_obj.json", deep_obj)
+fg = ["filter-grasps", "--scene", path("object.ply"), "--object", path("object.ply")]
+run("filter-grasps, deep candidates", fg + ["--candidates", path("deep.json")], expect_code="gvla.core")
+run("filter-grasps, deep obstacles", fg + ["--obstacles", path("deep_obj.json")], expect_code="gvla.core")
+write("obst_types.json", '{"boxes": [{"T_world_box": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]], "half_extents": [1,1,1], "name": 7}], "cylinders": 3}')
+run("filter-grasps, obstacles of the wrong types", fg + ["--obstacles", path("obst_types.json")])
+run("validate-path, deep obstacles", ["validate-path", "--path", path("path_1e61.json"), "--obstacles", path("deep.json")] + WS,
+    expect_code="gvla.core")
+write("cam_deep.json", '{"width": 4, "height": 4, "fx": 1, "fy": 1, "cx": 1, "cy": 1, "K": ' + deep + "}")
+write("depth.f32", b"\0" * 64)
+run("backproject, deep camera JSON", ["backproject", "--camera", path("cam_deep.json"), "--depth-f32", path("depth.f32")],
+    expect_code=("gvla.core", "too large"))
+
+# 3. Limits before allocation: unbounded and huge inputs, directories, FIFOs.
+run("parse-asm --file /dev/zero", ["parse-asm", "--file", "/dev/zero"], expect_code=("gvla.core", "too large"),
+    max_rss_mb=200)
+run("validate-path --path /dev/zero", ["validate-path", "--path", "/dev/zero"] + WS, expect_code=("gvla.core", "too large"),
+    max_rss_mb=200)
+run("parse-asm --file <directory>", ["parse-asm", "--file", WORK], expect_code=("gvla.core", "i/o error"))
+run("parse-asm, 100 MB on stdin", ["parse-asm"], stdin=lambda: (b"x" * 65536 for _ in range(1600)),
+    expect_code=("gvla.core", "too large"), max_rss_mb=200)
+with open(path("big.txt"), "wb") as f:
+    f.truncate(100 << 20)  # sparse: refused from its size, never read
+run("parse-asm, 100 MB file", ["parse-asm", "--file", path("big.txt")], expect_code=("gvla.core", "too large"), max_rss_mb=60)
+fifo = path("fifo")
+if not os.path.exists(fifo):
+    os.mkfifo(fifo)
+
+
+def feed_fifo():
+    with open(fifo, "wb") as f:
+        try:
+            for _ in range(2000):
+                f.write(b"y" * 65536)
+        except BrokenPipeError:
+            pass
+
+
+t = threading.Thread(target=feed_fifo)
+t.start()
+run("parse-asm --file FIFO (125 MB)", ["parse-asm", "--file", fifo], expect_code=("gvla.core", "too large"), max_rss_mb=200)
+t.join()
+# A PNG bomb as --mask: a small file that claims 30000 x 30000 pixels.
+import struct
+import zlib
+
+
+def png(w, h, bit_depth=8, color=0, rows=None):
+    def chunk(t, d):
+        return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d) & 0xFFFFFFFF)
+    raw = rows if rows is not None else zlib.compress(b"\0" * 1000)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, bit_depth, color, 0, 0, 0)) +
+            chunk(b"IDAT", raw) + chunk(b"IEND", b""))
+
+
+write("bomb.png", png(30000, 30000, rows=zlib.compress(b"\0" * (30001 * 200), 9)))
+write("cam.json", '{"width": 4, "height": 4, "fx": 2, "fy": 2, "cx": 2, "cy": 2}')
+run("backproject --mask PNG bomb", ["backproject", "--camera", path("cam.json"), "--depth-f32", path("depth.f32"),
+                                    "--mask", path("bomb.png")], expect_code=("gvla.core", "shape mismatch"), max_rss_mb=60)
+
+# 4. Numeric options outside their documented ranges are errors, not allocations.
+frame = ["--camera", path("cam.json"), "--depth-f32", path("depth.f32")]
+run("backproject --stride 0", ["backproject"] + frame + ["--stride", "0"], expect_code=("gvla.core", "invalid argument"))
+run("backproject --min-depth nan", ["backproject"] + frame + ["--min-depth", "nan"], expect_code=("gvla.core", "invalid argument"))
+run("lookup --radius 1e9", ["lookup"] + frame + ["--px", "1,1", "--radius", "1000000000"], expect_code=("gvla.core", "invalid argument"))
+write("mask.png", png(4, 4, rows=zlib.compress(b"\0\xff\xff\xff\xff" * 4)))
+run("sample --k 1e9", ["sample"] + frame + ["--mask", path("mask.png"), "--k", "1000000000"], expect_exit=1, max_rss_mb=60)
+run("bank search --k -1", ["bank", "search", "--bank", path("b.jsonl"), "--query", "q", "--k", "-1"])
+run("demo --width 100000", ["demo", "--width", "100000", "--no-files"])
 
 if failures:
     print("\nFAILED:\n" + "\n".join(failures))

@@ -34,6 +34,7 @@
 #include "gvla/planning/concepts.hpp"
 #include "gvla/planning/path.hpp"
 #include "gvla/text/answer.hpp"
+#include "gvla/text/json_reader.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -109,13 +110,14 @@ class tape {
       ++n;
       if (line.empty()) continue;
       const bool last = in.peek() == std::char_traits<char>::eof();
-      auto j = nlohmann::json::parse(line, nullptr, false);
-      if (j.is_discarded() || !j.is_object() || !j.contains("kind") || !j.contains("key") || !j["kind"].is_string() ||
+      auto parsed = text::read_json(line, {}, "tape line");  // bounded: depth, size, values
+      nlohmann::json j = parsed ? std::move(*parsed) : nlohmann::json(nlohmann::json::value_t::discarded);
+      if (!parsed || !j.is_object() || !j.contains("kind") || !j.contains("key") || !j["kind"].is_string() ||
           !j["key"].is_string() || (!j.contains("response") && !j.contains("error"))) {
         if (last) break;  // a torn last line (a crash mid-write) is skipped
         return make_error(core_errc::bad_format, "tape line " + std::to_string(n) + " is not a record", std::nullopt, n);
       }
-      if (j.value("v", 1) > 1)
+      if (j.contains("v") && (!j["v"].is_number_integer() || j["v"].get<std::int64_t>() > 1))
         return make_error(core_errc::bad_format, "tape line " + std::to_string(n) + " has a newer format version",
                           std::nullopt, n);
       t->records_[{j["kind"].get<std::string>(), j["key"].get<std::string>()}].push_back(std::move(j));

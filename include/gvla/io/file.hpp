@@ -25,6 +25,8 @@
 #include <string_view>
 #include <vector>
 
+#include <sys/stat.h>
+
 namespace gvla::io {
 
 /// @brief Largest file any gvla reader loads: 1 GiB (`core_errc::too_large` above).
@@ -46,6 +48,13 @@ inline constexpr std::uint64_t max_decoded_bytes = std::uint64_t{1} << 30;
     std::FILE* f;
     ~closer() { std::fclose(f); }
   } guard{f};
+  // A regular file's size is checked before reading (pipes and devices are read up to the limit).
+  struct stat st{};
+  if (::fstat(::fileno(f), &st) == 0) {
+    if (S_ISDIR(st.st_mode)) return make_error(core_errc::io_error, "'" + path.string() + "' is a directory");
+    if (S_ISREG(st.st_mode) && static_cast<std::uint64_t>(st.st_size) > limit)
+      return make_error(core_errc::too_large, "'" + path.string() + "' is larger than " + std::to_string(limit) + " bytes");
+  }
   std::vector<std::uint8_t> bytes;
   std::uint8_t chunk[1 << 16];
   for (;;) {
