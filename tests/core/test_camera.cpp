@@ -199,3 +199,16 @@ TEST_CASE("make_isometry and camera") {
   CHECK(c.T_world_camera.matrix() == Eigen::Matrix4d::Identity());
   CHECK(c.intrinsics.width == 0);
 }
+
+TEST_CASE("intrinsics and poses outside the documented ranges are refused (they would give non-finite points)") {
+  CHECK(pinhole::create(1e-308, 500, 320, 240, 640, 480).error().code == core_errc::invalid_argument);
+  CHECK(pinhole::create(500, 1e-4, 320, 240, 640, 480).error().code == core_errc::invalid_argument);
+  CHECK(pinhole::create(1e8, 500, 320, 240, 640, 480).error().code == core_errc::invalid_argument);
+  CHECK(pinhole::create(500, 500, 1e300, 240, 640, 480).error().code == core_errc::invalid_argument);
+  CHECK(pinhole::create(1e-3, 1e7, -1e7, 1e7, 640, 480).has_value());  // the range is inclusive
+  Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+  T(0, 3) = 1e308;
+  CHECK(make_isometry(T).error().code == core_errc::invalid_argument);
+  T(0, 3) = 1e6;
+  CHECK(make_isometry(T).has_value());
+}

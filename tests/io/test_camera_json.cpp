@@ -150,7 +150,11 @@ TEST_CASE("camera json: syntax errors carry the byte offset") {
   CHECK(has_code(io::parse_camera_json(""), core_errc::bad_format));
   CHECK(has_code(io::parse_camera_json(R"({"width": 640)"), core_errc::bad_format));
   CHECK(has_code(io::parse_camera_json(R"({"width": NaN})"), core_errc::bad_format));
-  CHECK(has_code(io::parse_camera_json(std::string(1000, '[')), core_errc::bad_format));
+  // Nesting beyond the camera reader's depth limit (16) is refused before any parsing.
+  auto deep = io::parse_camera_json(std::string(1000, '['));
+  REQUIRE(has_code(deep, core_errc::too_large));
+  CHECK(deep.error().offset == std::optional<std::size_t>(16));
+  CHECK(has_code(io::parse_camera_json(std::string(10, '[')), core_errc::bad_format));
 }
 
 TEST_CASE("camera json: write then read is exact; file errors") {

@@ -219,3 +219,19 @@ TEST_CASE("grasp files on disk: CSV / NPY by extension, missing file") {
   CHECK(gvla::io::read_graspnet_file(dir / "missing.npy").error().code == gvla::core_errc::io_error);
   CHECK(gvla::io::read_graspnet_csv(dir / "missing.csv").error().code == gvla::core_errc::io_error);
 }
+
+TEST_CASE("GraspNet CSV: a first row that fails to parse is a bad row, not a header") {
+  for (const char* first : {"1e400", "0x10", "-nan(x)", ".5e", "+"}) {
+    CAPTURE(first);
+    std::string row = kRow1;
+    row.replace(0, row.find(','), first);
+    auto r = gvla::io::parse_graspnet_csv(row + kRow2);
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == gvla::grasp_errc::bad_row);
+    CHECK(r.error().index == std::optional<std::size_t>{0});
+  }
+  // A real header still is one.
+  auto h = gvla::io::parse_graspnet_csv(std::string(kHeader) + kRow1);
+  REQUIRE(h.has_value());
+  CHECK(h->rows() == 1);
+}

@@ -38,15 +38,17 @@ struct pinhole {
   double cx{0}, cy{0};  ///< principal point, pixels (pixel-centre convention, see file doc)
   int width{0}, height{0};
 
-  /// @brief Validated intrinsics: finite values, `fx, fy > 0`, `0 < width, height <= max_image_side`.
+  /// @brief Validated intrinsics: `fx, fy` in [1e-3, 1e7], finite `|cx|, |cy|` <= 1e7, `0 < width, height <= max_image_side`.
   /// @return `core_errc::invalid_argument` (or `too_large`) with the offending field named.
   /// Example: `auto K = gvla::pinhole::create(615.0, 615.0, 319.5, 239.5, 640, 480);`
   [[nodiscard]] static result<pinhole> create(double fx, double fy, double cx, double cy, int width,
                                               int height) {
-    if (!(std::isfinite(fx) && fx > 0.0)) return make_error(core_errc::invalid_argument, "fx must be finite and > 0");
-    if (!(std::isfinite(fy) && fy > 0.0)) return make_error(core_errc::invalid_argument, "fy must be finite and > 0");
-    if (!std::isfinite(cx)) return make_error(core_errc::invalid_argument, "cx must be finite");
-    if (!std::isfinite(cy)) return make_error(core_errc::invalid_argument, "cy must be finite");
+    // Ranges that keep back-projection finite for any depth a frame can hold (1e-3..1e7 px
+    // focal lengths, principal point within 1e7 px): fx = 1e-308 would give infinite points.
+    if (!(std::isfinite(fx) && fx >= 1e-3 && fx <= 1e7)) return make_error(core_errc::invalid_argument, "fx must be in [1e-3, 1e7] pixels");
+    if (!(std::isfinite(fy) && fy >= 1e-3 && fy <= 1e7)) return make_error(core_errc::invalid_argument, "fy must be in [1e-3, 1e7] pixels");
+    if (!(std::isfinite(cx) && std::abs(cx) <= 1e7)) return make_error(core_errc::invalid_argument, "cx must be finite, |cx| <= 1e7");
+    if (!(std::isfinite(cy) && std::abs(cy) <= 1e7)) return make_error(core_errc::invalid_argument, "cy must be finite, |cy| <= 1e7");
     if (width <= 0 || height <= 0) return make_error(core_errc::invalid_argument, "image size must be positive");
     if (width > (1 << 15) || height > (1 << 15))
       return make_error(core_errc::too_large, "image side larger than 32768 pixels");
@@ -150,9 +152,12 @@ struct camera {
 };
 
 /// @brief `core_errc::invalid_argument` unless `T` is finite with an orthonormal,
-/// right-handed rotation (to `tol`) and a last row (0, 0, 0, 1).
+/// right-handed rotation (to `tol`), a translation within 1e6 m and a last row (0, 0, 0, 1).
 [[nodiscard]] inline result<Eigen::Isometry3d> make_isometry(const Eigen::Matrix4d& T, double tol = 1e-3) {
   if (!T.allFinite()) return make_error(core_errc::invalid_argument, "transform has a non-finite entry");
+  // 1e6 m: far beyond any scene, near enough that transformed points stay finite.
+  if (T.topRightCorner<3, 1>().cwiseAbs().maxCoeff() > 1e6)
+    return make_error(core_errc::invalid_argument, "transform's translation is beyond 1e6 m");
   if (T(3, 0) != 0.0 || T(3, 1) != 0.0 || T(3, 2) != 0.0 || T(3, 3) != 1.0)
     return make_error(core_errc::invalid_argument, "transform's last row must be (0, 0, 0, 1)");
   const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();

@@ -11,8 +11,8 @@
 ///
 /// **CSV**: one row per line, 17 comma-separated numbers (spaces / tabs around a field are
 /// ignored; `\n` or `\r\n` line ends; empty lines are skipped). The first non-empty line may
-/// be a header: when its first field is not a number it must have 17 fields and is kept as
-/// the column names. Numbers are parsed with `std::from_chars` (locale-independent).
+/// be a header: when its first field is not a number and no field starts like one (a digit,
+/// sign or point) it must have 17 fields and is kept as the column names. Numbers are parsed with `std::from_chars` (locale-independent).
 ///
 /// **NPY**: format 1.0 / 2.0 / 3.0 (header parsed by `io::parse_npy_header`), dtype `'<f8'`
 /// or `'<f4'`, C order, shape `(N, 17)` or `(17,)` (one row).
@@ -41,6 +41,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstddef>
+#include <algorithm>
 #include <cstdint>
 #include <filesystem>
 #include <span>
@@ -115,7 +116,12 @@ namespace detail {
       b = c + 1;
     }
     double v = 0.0;
-    if (first && !detail::parse_field(fields.front(), v)) {
+    // A header names its columns: no field starts like a number (so "1e400" or "0x10" in
+    // the first row is a bad row, not a header that silently drops the row).
+    const auto numeric_start = [](std::string_view f) {
+      return !f.empty() && ((f[0] >= '0' && f[0] <= '9') || f[0] == '+' || f[0] == '-' || f[0] == '.');
+    };
+    if (first && !detail::parse_field(fields.front(), v) && std::none_of(fields.begin(), fields.end(), numeric_start)) {
       first = false;
       if (fields.size() != graspnet_row_size)
         return make_error(grasp_errc::bad_row,

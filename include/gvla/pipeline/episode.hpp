@@ -137,17 +137,16 @@ namespace detail {
   return j;
 }
 
-/// @brief Reads an episode document (strict: every required field, finite numbers, unit
-/// quaternions to 1e-6, valid intrinsics and camera pose).
-/// @return `core_errc::bad_format` with the offending field in the message (and the
-/// waypoint or object in `index`).
-[[nodiscard]] inline result<demonstration> demonstration_from_json(const nlohmann::json& j) {
+namespace detail {
+
+/// @brief `demonstration_from_json` without the guard against mistyped fields.
+[[nodiscard]] inline result<demonstration> demonstration_from_json_unchecked(const nlohmann::json& j) {
   auto bad = [](std::string m, std::optional<std::size_t> index = {}) {
     return make_error(core_errc::bad_format, std::move(m), std::nullopt, index);
   };
   if (!j.is_object() || j.value("format", "") != "gvla.episode") return bad("not a gvla.episode document");
   if (!j.contains("version") || !j["version"].is_number_integer()) return bad("missing version");
-  if (j["version"].get<int>() > 1) return bad("episode format version " + j["version"].dump() + " is newer than 1");
+  if (j["version"].get<std::int64_t>() > 1) return bad("episode format version " + j["version"].dump() + " is newer than 1");
   demonstration d;
   if (!j.contains("instruction") || !j["instruction"].is_string()) return bad("missing instruction");
   d.instruction = j["instruction"].get<std::string>();
@@ -156,6 +155,9 @@ namespace detail {
   const auto& c = j["camera"];
   for (const char* k : {"width", "height", "fx", "fy", "cx", "cy"})
     if (!c.contains(k) || !c[k].is_number()) return bad(std::string("camera.") + k + " missing or not a number");
+  for (const char* k : {"width", "height"})  // checked before the conversion to int (a float cast would overflow)
+    if (!c[k].is_number_integer() || c[k].get<std::int64_t>() < 1 || c[k].get<std::int64_t>() > (1 << 15))
+      return bad(std::string("camera.") + k + " must be an integer in [1, 32768]");
   auto K = pinhole::create(c["fx"].get<double>(), c["fy"].get<double>(), c["cx"].get<double>(), c["cy"].get<double>(),
                            c["width"].get<int>(), c["height"].get<int>());
   if (!K) return bad("camera: " + K.error().message);
@@ -236,6 +238,24 @@ namespace detail {
     d.waypoints.push_back(e);
   }
   return d;
+}
+
+}  // namespace detail
+
+/// @brief Reads an episode document (strict: every required field, finite numbers, unit
+/// quaternions to 1e-6, valid intrinsics and camera pose).
+/// @return `core_errc::bad_format` with the offending field in the message (and the
+/// waypoint or object in `index`); a field of the wrong type (e.g. a number where a string
+/// belongs) is `bad_format` too, never an exception.
+[[nodiscard]] inline result<demonstration> demonstration_from_json(const nlohmann::json& j) {
+  try {
+    return detail::demonstration_from_json_unchecked(j);
+  } catch (const nlohmann::json::exception& e) {  // j.value(...) of a mistyped field
+    std::string what = e.what();
+    for (char& ch : what)
+      if (static_cast<unsigned char>(ch) < 0x20 || static_cast<unsigned char>(ch) > 0x7E) ch = '?';
+    return make_error(core_errc::bad_format, "an episode field has the wrong type: " + what);
+  }
 }
 
 namespace detail {
