@@ -434,7 +434,7 @@ TEST_CASE("crash test: SIGKILL during batch adds leaves only whole batches") {
       for (int i = 0; i < 100000; ++i) {
         std::vector<gvla::knowledge_item> batch;
         for (int k = 0; k < 3; ++k) {
-          char id[32];
+          char id[48];
           std::snprintf(id, sizeof id, "r%02d-%05d-%d", round, i, k);
           batch.push_back(make(id, emb));
         }

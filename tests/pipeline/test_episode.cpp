@@ -159,12 +159,12 @@ TEST_CASE("dataset: parallel writer processes and SIGKILLs leave an index of exa
         if (!w) ::_exit(3);
         for (int i = 0; i < per; ++i) {
           demonstration d = sample(i);
-          char id[32];
+          char id[48];
           std::snprintf(id, sizeof id, "r%d-w%d-%02d", round, c, i);
           if (c % 2 == 0) d.id = id;  // half the writers let the writer name the episode
           auto name = (*w)->add(std::move(d));
           if (!name) ::_exit(4);
-          char rec[32] = {};
+          char rec[48] = {};
           std::snprintf(rec, sizeof rec, "%s", c % 2 == 0 ? id : name->substr(0, 14).c_str());
           if (::write(fds[1], rec, sizeof rec) != static_cast<ssize_t>(sizeof rec)) ::_exit(5);
         }
@@ -184,8 +184,8 @@ TEST_CASE("dataset: parallel writer processes and SIGKILLs leave an index of exa
       if (WIFSIGNALED(status)) ++killed;
       else CHECK((WIFEXITED(status) && WEXITSTATUS(status) == 0));
     }
-    char rec[32];
-    while (::read(fds[0], rec, sizeof rec) == static_cast<ssize_t>(sizeof rec)) acknowledged.insert(std::string(rec, strnlen(rec, 32)));
+    char rec[48];
+    while (::read(fds[0], rec, sizeof rec) == static_cast<ssize_t>(sizeof rec)) acknowledged.insert(std::string(rec, strnlen(rec, 48)));
     ::close(fds[0]);
   }
   MESSAGE("episodes acknowledged: " << acknowledged.size() << ", writers killed: " << killed);
