@@ -33,8 +33,10 @@ for bin in "$build"/fuzz/fuzz_*; do
   mkdir -p "$work/$name/found" "$work/$name/merged" "$work/$name/artifacts"
   [ -d "$seeds" ] && cp -r "$seeds"/. "$work/$name/found"/
   log="$work/$name/run.log"
+  parallel=()
+  [ "$jobs" -gt 1 ] && parallel=(-jobs="$jobs" -workers="$jobs")
   "$bin" -max_total_time="$seconds" -timeout=5 -rss_limit_mb=2048 -max_len=65536 -print_final_stats=1 \
-    -jobs="$jobs" -workers="$jobs" -artifact_prefix="$work/$name/artifacts/" "$work/$name/found" >"$log" 2>&1
+    "${parallel[@]}" -artifact_prefix="$work/$name/artifacts/" "$work/$name/found" >"$log" 2>&1
   rc=$?
   if [ "$jobs" -gt 1 ]; then cat fuzz-*.log >>"$log" 2>/dev/null; rm -f fuzz-*.log; fi
   execs=$(grep -E '^stat::number_of_executed_units' "$log" | awk '{s += $2} END {print s + 0}')
