@@ -129,7 +129,7 @@ json report_json(const gvla::pipeline_report& r) {
   j["objects"] = objs;
   j["segments"] = r.perception.segments.size();
   j["lift_drops"] = r.lifted.drops.size();
-  j["knowledge"] = r.knowledge.size();
+  j["knowledge"] = r.knowledge.items.size();
   json attempts = json::array();
   for (const auto& a : r.plan.attempts) {
     json errs = json::array();
@@ -685,7 +685,7 @@ int run_demo(const args& a, std::ostream& out, std::ostream& err) {
       const std::string name = a.get_or("name", "object");
       gvla::result<void> added = std::visit(
           [&](const auto& img) -> gvla::result<void> {
-            using L = typename std::decay_t<decltype(img)>::value_type;
+            using L = std::decay_t<decltype(img(0, 0))>;
             if (f->label) return p.segmenter.add_label(img.view(), static_cast<L>(*f->label), name, gvla::object_role::target);
             gvla::image<std::uint8_t> binary(img.width(), img.height(), 0);
             for (int y = 0; y < img.height(); ++y)

@@ -53,6 +53,7 @@
 
 #include "gvla/core/camera.hpp"
 #include "gvla/core/result.hpp"
+#include "gvla/perception/object_mask.hpp"
 #include "gvla/text/answer.hpp"
 
 #include <Eigen/Core>
