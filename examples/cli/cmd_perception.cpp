@@ -3,6 +3,7 @@
 #include "cli.hpp"
 
 #include "gvla/core/image.hpp"
+#include "gvla/perception/asm_grammar.hpp"
 #include "gvla/perception/asm_parser.hpp"
 
 #include <fstream>
@@ -13,6 +14,7 @@ namespace {
 
 constexpr const char* parse_asm_usage =
     "usage: gvla parse-asm [--file PATH] [--width W --height H] [--grid-1000] [--min-points N]\n"
+    "                      [--strict [--reasoning]] [--json-answer]\n"
     "\n"
     "Parses an ASM answer, e.g. <ans>[[cube,(0.25, 0.21),(0.22, 0.23),(0.23, 0.24)]]</ans>,\n"
     "read from stdin or from --file. The whole model output may be given: a reasoning block\n"
@@ -23,8 +25,20 @@ constexpr const char* parse_asm_usage =
     "  --file PATH      read the answer from PATH instead of stdin\n"
     "  --width W        image width in pixels (with --height: also output pixel points)\n"
     "  --height H       image height in pixels\n"
-    "  --grid-1000      coordinates are on a 0-1000 grid instead of [0, 1]\n"
-    "  --min-points N   fewest points per object (default 1)\n"
+    "  --grid-1000      coordinates are on a 0-1000 grid instead of [0, 1] (not with --strict)\n"
+    "  --min-points N   fewest points per object (default 1; JSON answers: at least 3)\n"
+    "  --strict         accept exactly the language of `gvla grammar asm`: the WHOLE input is\n"
+    "                     <ans>[[LABEL, (X, Y), (X, Y), (X, Y), ...], ...]</ans>\n"
+    "                   with 1 to 64 objects of 3 to 63 points; LABEL [A-Za-z][A-Za-z0-9 _-]*,\n"
+    "                   at most 256 bytes, not ending in a space; numbers 0.d, 0.dd, 0.ddd,\n"
+    "                   1.0, 1.00 or 1.000; \",\" or \", \" as separators and no other whitespace,\n"
+    "                   no prose, no quotes. With --json-answer: exactly the documents valid\n"
+    "                   against `gvla grammar asm --format json-schema`, JSON whitespace around only.\n"
+    "  --reasoning      with --strict: also accept the reasoning preamble of\n"
+    "                   `gvla grammar asm --reasoning` ([<think>] TEXT </think>, at most two\n"
+    "                   newlines; TEXT without '<', at most 8192 characters)\n"
+    "  --json-answer    the answer is the JSON format\n"
+    "                   {\"objects\": [{\"label\": \"cube\", \"points\": [[x, y], ...]}, ...]}\n"
     "\n"
     "output (stdout, exit 0):\n"
     "  {\"objects\": [{\"label\", \"offset\", \"points_normalized\": [[x, y], ...],\n"
@@ -34,7 +48,7 @@ constexpr const char* parse_asm_usage =
     "  continuous, origin top-left, pixel centres at integers.\n"
     "\n"
     "errors (stderr, JSON): exit 1 for an unparseable answer (with its code, name and byte\n"
-    "offset), exit 2 for bad usage.\n";
+    "offset, at the first byte that deviates), exit 2 for bad usage.\n";
 
 int run_parse_asm(const gvla::cli::args& a, std::ostream& out, std::ostream& err) {
   bool bad = false;
@@ -51,6 +65,10 @@ int run_parse_asm(const gvla::cli::args& a, std::ostream& out, std::ostream& err
   gvla::asm_parse_options opt;
   if (a.has("grid-1000")) opt.coordinates = gvla::asm_coordinates::grid_1000;
   if (min_points) opt.min_points = *min_points;
+  opt.strict = a.has("strict");
+  if (opt.strict && a.has("grid-1000")) return gvla::cli::usage_error(err, "--strict reads unit coordinates only");
+  if (a.has("reasoning") && !opt.strict) return gvla::cli::usage_error(err, "--reasoning goes with --strict");
+  opt.form.reasoning = a.has("reasoning");
 
   std::string text;
   if (auto path = a.get("file")) {
@@ -64,7 +82,7 @@ int run_parse_asm(const gvla::cli::args& a, std::ostream& out, std::ostream& err
     text.assign(std::istreambuf_iterator<char>(std::cin), std::istreambuf_iterator<char>());
   }
 
-  auto r = gvla::parse_asm_answer(text, opt);
+  auto r = a.has("json-answer") ? gvla::parse_asm_json(text, opt) : gvla::parse_asm_answer(text, opt);
   if (!r) return gvla::cli::fail(err, r.error());
 
   nlohmann::json j;
@@ -95,7 +113,7 @@ const gvla::cli::registrar parse_asm_cmd{gvla::cli::command{
     "parse an ASM answer (labelled objects with 2D points) to JSON",
     parse_asm_usage,
     {"file", "width", "height", "min-points"},
-    {"grid-1000"},
+    {"grid-1000", "strict", "reasoning", "json-answer"},
     run_parse_asm,
 }};
 

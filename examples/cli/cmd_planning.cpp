@@ -5,6 +5,7 @@
 
 #include "gvla/core/workspace.hpp"
 #include "gvla/io/ply.hpp"
+#include "gvla/perception/asm_grammar.hpp"
 #include "gvla/planning/grammar.hpp"
 #include "gvla/planning/path_parser.hpp"
 #include "gvla/planning/validator.hpp"
@@ -17,7 +18,7 @@
 namespace {
 
 constexpr const char* parse_path_usage =
-    "usage: gvla parse-path [--file PATH] [--strict] [--json-answer]\n"
+    "usage: gvla parse-path [--file PATH] [--strict [--reasoning]] [--json-answer]\n"
     "\n"
     "Parses a 3DAgent path answer, e.g.\n"
     "  <ans>[(0.25, 0.32, 0.10), <action>Close Gripper</action>, (0.74, 0.21, 0.20)]</ans>\n"
@@ -29,7 +30,17 @@ constexpr const char* parse_path_usage =
     "\n"
     "options:\n"
     "  --file PATH     read the answer from PATH instead of stdin\n"
-    "  --strict        reject any deviation from the canonical form (what the grammar emits)\n"
+    "  --strict        accept exactly the language of `gvla grammar path`: the WHOLE input is\n"
+    "                    <ans>[STEP, STEP, ...]</ans>\n"
+    "                  with 1 to 20 points \"(X, Y, Z)\" and at most 3 actions in a row\n"
+    "                  \"<action>Open Gripper|Close Gripper|Grasp</action>\"; numbers 0.d, 0.dd,\n"
+    "                  0.ddd, 1.0, 1.00 or 1.000; \",\" or \", \" between numbers and steps and\n"
+    "                  no other whitespace (no tab, CR, newline, leading or trailing blank), no\n"
+    "                  prose, no sign. With --json-answer: exactly the documents valid against\n"
+    "                  `gvla grammar path --format json-schema`, JSON whitespace around only.\n"
+    "  --reasoning     with --strict: also accept the reasoning preamble of\n"
+    "                  `gvla grammar path --reasoning`: [<think>] TEXT </think>, then at most two\n"
+    "                  newlines; TEXT holds no '<' and at most 8192 characters\n"
     "  --json-answer   the answer is the JSON format {\"steps\": [{\"point\": [x, y, z]}, {\"action\": \"Grasp\"}]}\n"
     "\n"
     "output (stdout, exit 0):\n"
@@ -38,7 +49,7 @@ constexpr const char* parse_path_usage =
     "  Points are normalised workspace coordinates; offsets are bytes into the input.\n"
     "\n"
     "errors (stderr, JSON): exit 1 for an unparseable answer (category gvla.parse, its code, name,\n"
-    "message and byte offset), exit 2 for bad usage.\n";
+    "message and byte offset, at the first byte that deviates), exit 2 for bad usage.\n";
 
 constexpr const char* validate_path_usage =
     "usage: gvla validate-path --path FILE --workspace-min X,Y,Z --workspace-max X,Y,Z\n"
@@ -66,18 +77,35 @@ constexpr const char* validate_path_usage =
     "errors (stderr, JSON): exit 1 for unreadable files, exit 2 for bad usage.\n";
 
 constexpr const char* grammar_usage =
-    "usage: gvla grammar path|asm [--format gbnf|json-schema] [--raw]\n"
+    "usage: gvla grammar path|asm [--format gbnf|json-schema|json-gbnf] [--reasoning] [--raw]\n"
     "\n"
-    "Prints the constrained-decoding grammar of an answer: a llama.cpp GBNF grammar (default)\n"
-    "or the JSON schema of the JSON answer format (for vLLM / OpenAI-style structured output).\n"
-    "Every string the grammar admits parses with parse-path --strict (path) or parse-asm (asm).\n"
+    "Prints the constrained-decoding grammar of an answer:\n"
+    "  gbnf         a llama.cpp GBNF grammar of the text answer (default; send it as \"grammar\")\n"
+    "  json-schema  the JSON schema of the JSON answer (vLLM \"guided_json\", OpenAI-style\n"
+    "               \"response_format\"); numbers in [0, 1], bounded item counts\n"
+    "  json-gbnf    a llama.cpp GBNF of the JSON answer: only schema-valid documents (llama.cpp's\n"
+    "               own schema conversion drops minimum/maximum), numbers with <= 16 decimals\n"
+    "\n"
+    "The gbnf grammar is exact both ways: a text is in its language if and only if\n"
+    "parse-path --strict (path) or parse-asm --strict (asm) accepts it (with --reasoning:\n"
+    "parse-path/parse-asm --strict --reasoning). Path: 1 to 20 points, at most 3 actions in a\n"
+    "row. ASM: 1 to 64 objects of 3 to 63 points; labels [A-Za-z][A-Za-z0-9 _-]* of at most\n"
+    "256 bytes, not ending in a space (\"green block\", \"cup_2\", \"red-cube\").\n"
+    "Numbers 0.d to 0.ddd, 1.0 to 1.000; \",\" or \", \" as separators.\n"
     "\n"
     "options:\n"
-    "  --format F   gbnf (default) or json-schema\n"
+    "  --format F   gbnf (default), json-schema or json-gbnf\n"
+    "  --reasoning  gbnf only: admit a reasoning preamble first, [<think>] TEXT </think> and at\n"
+    "               most two newlines, TEXT without '<', at most 8192 characters. For reasoning\n"
+    "               models on llama.cpp (the grammar applies from the first token); run the\n"
+    "               server with --reasoning-format deepseek (or send \"reasoning_format\") so the\n"
+    "               thought is returned in reasoning_content. vLLM with --reasoning-parser\n"
+    "               constrains only the text after the reasoning: use the plain grammar there.\n"
     "  --raw        print the grammar / schema itself instead of a JSON wrapper\n"
     "\n"
-    "output (stdout, exit 0): {\"answer\": \"path\"|\"asm\", \"format\", \"grammar\": text} (gbnf) or\n"
-    "  {\"answer\", \"format\", \"schema\": {...}} (json-schema); with --raw the text / schema only.\n"
+    "output (stdout, exit 0): {\"answer\": \"path\"|\"asm\", \"format\", \"grammar\": text} (gbnf,\n"
+    "  json-gbnf) or {\"answer\", \"format\", \"schema\": {...}} (json-schema); with --raw the\n"
+    "  text / schema only.\n"
     "errors: exit 2 for bad usage.\n";
 
 std::optional<std::string> read_input(const gvla::cli::args& a, std::ostream& err, int& rc) {
@@ -114,6 +142,8 @@ int run_parse_path(const gvla::cli::args& a, std::ostream& out, std::ostream& er
   if (!text) return rc;
   gvla::path_parse_settings st;
   st.strict = a.has("strict");
+  if (a.has("reasoning") && !st.strict) return gvla::cli::usage_error(err, "--reasoning goes with --strict");
+  st.form.reasoning = a.has("reasoning");
   auto r = a.has("json-answer") ? gvla::parse_path_json(*text, st) : gvla::parse_path(*text, st);
   if (!r) return gvla::cli::fail(err, r.error());
   nlohmann::json w = nlohmann::json::array();
@@ -228,11 +258,16 @@ int run_grammar(const gvla::cli::args& a, std::ostream& out, std::ostream& err) 
     return gvla::cli::usage_error(err, "grammar takes one argument: path or asm");
   const std::string which = a.positional()[0];
   const std::string format = a.get_or("format", "gbnf");
-  if (format != "gbnf" && format != "json-schema")
-    return gvla::cli::usage_error(err, "--format must be gbnf or json-schema");
+  if (format != "gbnf" && format != "json-schema" && format != "json-gbnf")
+    return gvla::cli::usage_error(err, "--format must be gbnf, json-schema or json-gbnf");
+  if (a.has("reasoning") && format != "gbnf") return gvla::cli::usage_error(err, "--reasoning goes with --format gbnf");
   const bool raw = a.has("raw");
-  if (format == "gbnf") {
-    const std::string g = which == "path" ? gvla::path_gbnf() : gvla::asm_gbnf();
+  if (format != "json-schema") {
+    gvla::path_form pf;
+    gvla::asm_form af;
+    pf.reasoning = af.reasoning = a.has("reasoning");
+    const std::string g = format == "gbnf" ? (which == "path" ? gvla::path_gbnf(pf) : gvla::asm_gbnf(af))
+                                           : (which == "path" ? gvla::path_json_gbnf() : gvla::asm_json_gbnf());
     if (raw) out << g;
     else out << nlohmann::json{{"answer", which}, {"format", format}, {"grammar", g}}.dump(2) << "\n";
   } else {
@@ -245,13 +280,13 @@ int run_grammar(const gvla::cli::args& a, std::ostream& out, std::ostream& err) 
 
 const gvla::cli::registrar reg_parse_path{gvla::cli::command{
     "parse-path", "parse a 3DAgent path answer to JSON steps + warnings", parse_path_usage, {"file"},
-    {"strict", "json-answer"}, run_parse_path}};
+    {"strict", "reasoning", "json-answer"}, run_parse_path}};
 const gvla::cli::registrar reg_validate_path{gvla::cli::command{
     "validate-path", "validate a path (bounds, gripper logic, step length, obstacle clearance)", validate_path_usage,
     {"path", "workspace-min", "workspace-max", "obstacles", "clearance", "max-step", "max-points", "tolerance"},
     {"clamp", "start-closed"}, run_validate_path}};
 const gvla::cli::registrar reg_grammar{gvla::cli::command{
-    "grammar", "print the GBNF grammar or JSON schema of the path / ASM answer", grammar_usage, {"format"}, {"raw"},
+    "grammar", "print the GBNF grammar or JSON schema of the path / ASM answer", grammar_usage, {"format"}, {"raw", "reasoning"},
     run_grammar}};
 
 }  // namespace

@@ -40,6 +40,7 @@
 #include "gvla/knowledge/jsonl.hpp"
 #include "gvla/knowledge/judge.hpp"
 #include "gvla/knowledge/learn.hpp"
+#include "gvla/perception/asm_grammar.hpp"
 #include "gvla/perception/asm_parser.hpp"
 #include "gvla/perception/asm_prompt.hpp"
 #include "gvla/perception/concepts.hpp"
@@ -59,3 +60,4 @@
 #include "gvla/planning/validator.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
 #include "gvla/text/answer.hpp"
+#include "gvla/text/json_answer.hpp"

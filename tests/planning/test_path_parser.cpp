@@ -202,7 +202,7 @@ TEST_CASE("limits: huge input, too many steps, capped warnings; strict mode") {
   auto s = gvla::parse_path(many, st);
   REQUIRE_FALSE(s);
   CHECK(s.error().code == parse_errc::unexpected_character);
-  CHECK(s.error().offset == many.find(",,"));
+  CHECK(s.error().offset == many.find(",,"));  // the first deviation: two commas
 }
 
 TEST_CASE("a completion with a separate reasoning field: only the text is read") {

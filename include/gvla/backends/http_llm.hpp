@@ -16,6 +16,14 @@
 ///  - An output constraint goes into the server's own field (`constraint_dialect`):
 ///    llama.cpp takes `grammar` (GBNF) and `json_schema`; vLLM takes `guided_grammar` and
 ///    `guided_json`; OpenAI-style servers take `response_format: {type: json_schema}`.
+///    A JSON-schema constraint with a GBNF twin (`output_constraint::gbnf`, e.g. from
+///    `path_constraint`) goes to llama.cpp as that `grammar`, not as `json_schema`: its
+///    schema conversion drops `minimum`/`maximum`. Reasoning models: llama.cpp applies a
+///    grammar from the first token, so use a grammar's reasoning variant and start the
+///    server with `--reasoning-format deepseek` (the thought then comes back in
+///    `reasoning_content`); vLLM with `--reasoning-parser` constrains only the answer. A
+///    llama.cpp server that cannot parse a grammar logs it and answers unconstrained
+///    (HTTP 200): the planner notes an answer that is not in the grammar's language.
 ///  - Retries, bounded by `max_attempts`, with exponential backoff (`backoff_initial_s`,
 ///    doubling, capped at `backoff_max_s`) on connection errors, time-outs, 429 and 5xx;
 ///    a `Retry-After` header (seconds) replaces the backoff, capped at `retry_after_max_s`.
@@ -204,6 +212,8 @@ inline result<std::string> post_with_retries(const http_client_settings& s, cons
       case constraint_dialect::llama_cpp:
         if (gbnf)
           body["grammar"] = c.text;
+        else if (!c.gbnf.empty())
+          body["grammar"] = c.gbnf;  // the schema's GBNF twin: llama.cpp drops minimum/maximum of a schema
         else
           body["json_schema"] = schema;
         break;

@@ -27,11 +27,28 @@
 /// `（）`, U+FF3B/3D `［］`; warns fullwidth_punctuation). Integers warn integer_value, `.5`
 /// leading_dot, `5.` trailing_dot, exponents exponent.
 ///
-/// **Canonical form** (what a grammar-constrained model should emit; parses with no
-/// warning): `'<ans>' '[' object (',' ws object)* ']' '</ans>'`, object
-/// `'[' label ',' ws point (',' ws point)* ']'`, point `'(' dec ',' ws dec ')'`,
-/// dec `'0' '.' [0-9]+ | '1' '.' '0'+`, label `[A-Za-z][A-Za-z0-9 _-]*` (no trailing
-/// space), ws `[ \n]*`.
+/// **Canonical form** (exactly what `asm_gbnf` admits and what strict mode accepts;
+/// parses with no warning), the whole text being:
+/// ```
+/// text   ::= [preamble] "<ans>[" object (sep object){0,63} "]</ans>"   (preamble: form.reasoning only)
+/// object ::= "[" label sep point (sep point){2,62} "]"               (3 to 63 points)
+/// label  ::= [A-Za-z] ([A-Za-z0-9 _-]{0,254} [A-Za-z0-9_-])?        (1 to 256 bytes, no space at the end)
+/// point  ::= "(" num sep num ")"
+/// num    ::= "0." [0-9]{1,3} | "1." "0"{1,3}
+/// sep    ::= "," " "?
+/// ```
+/// The bounds are `asm_form`'s (defaults shown: 64 objects of at most 63 points are
+/// 4096 items, the parser's default `max_items`; 256 bytes is the parser's label bound).
+///
+/// **Strict mode** (`asm_parse_options::strict`): the whole text must be in the
+/// canonical form of `options.form`, else an error at the first deviating byte:
+/// `value_out_of_range` (a negative number or one above 1), `bad_number` (another number
+/// shape, a fourth decimal), `too_many_items` (past the object or point bounds),
+/// `missing_field` (fewer than `form.min_points` points), `missing_label` / `bad_value`
+/// (a label off the alphabet, too long or ending in a space), `too_large` (the
+/// preamble's bound), `unexpected_end`, else `unexpected_character`. A text the tolerant
+/// parser rejects keeps its error. Strict mode reads unit coordinates only
+/// (`asm_coordinates::grid_1000` with strict is `bad_value`).
 ///
 /// **Strict**: a coordinate outside [0, 1] is `value_out_of_range` (or, with
 /// `asm_coordinates::grid_1000`, outside [0, 1000], then divided by 1000); a tuple
@@ -71,11 +88,23 @@ enum class asm_coordinates : std::uint8_t {
   grid_1000,  ///< numbers in [0, 1000] (models trained on a 0-1000 grid); divided by 1000
 };
 
+/// @brief The bounds of the canonical ASM answer: what `asm_gbnf` admits and strict mode accepts.
+struct asm_form {
+  std::size_t max_objects{64};      ///< objects in an answer, 1..max_objects
+  std::size_t min_points{3};        ///< points of an object, at least (>= 1)
+  std::size_t max_points{63};       ///< points of an object, at most (>= min_points)
+  std::size_t max_label_bytes{256};  ///< label length, 1..max_label_bytes (the parser's own bound is 256)
+  bool reasoning{false};            ///< admit the reasoning preamble (`canonical::match_preamble`) before `<ans>`
+  std::size_t max_reasoning_chars{canonical::default_max_reasoning_chars};  ///< its bound, code points
+};
+
 /// @brief Parser settings.
 struct asm_parse_options {
   asm_coordinates coordinates{asm_coordinates::unit};
   std::size_t min_points{1};  ///< points each object must have (the prompt asks for > 3; lifting checks its own minimum)
   parse_limits limits{};
+  bool strict{false};  ///< the whole text must be in the canonical form `form` (see the file doc)
+  asm_form form{};     ///< the canonical form strict mode checks
 };
 
 /// @brief One object of the answer.
@@ -312,6 +341,65 @@ class asm_body_parser {
   std::size_t items_{0};
 };
 
+/// @brief The label alphabet of the canonical form, after the first letter.
+[[nodiscard]] constexpr bool canonical_label_char(char c) noexcept {
+  return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == ' ' || c == '_' || c == '-';
+}
+
+/// @brief The strict check: is the whole `text` in the canonical form `form`? Returns the first deviation.
+[[nodiscard]] inline std::optional<canonical::mismatch> match_canonical_asm(std::string_view text, const asm_form& form) {
+  using canonical::mismatch;
+  std::size_t p = 0;
+  if (form.reasoning)
+    if (auto m = canonical::match_preamble(text, p, form.max_reasoning_chars)) return m;
+  if (auto m = canonical::match_literal(text, p, "<ans>[")) return m;
+  for (std::size_t objects = 1;; ++objects) {
+    if (objects > form.max_objects)
+      return mismatch{parse_errc::too_many_items, p, "strict: more than " + std::to_string(form.max_objects) + " objects"};
+    if (auto m = canonical::match_literal(text, p, "[")) return m;
+    const std::size_t lb = p;
+    auto letter = [](char c) { return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z'); };
+    if (p >= text.size() || !letter(text[p]))
+      return mismatch{p >= text.size() ? parse_errc::unexpected_end : parse_errc::missing_label, p,
+                      "strict: a label starts with a letter A-Z or a-z"};
+    ++p;
+    while (p < text.size() && canonical_label_char(text[p])) ++p;
+    if (p - lb > form.max_label_bytes)
+      return mismatch{parse_errc::bad_value, lb, "strict: a label longer than " + std::to_string(form.max_label_bytes) + " bytes"};
+    if (text[p - 1] == ' ') return mismatch{parse_errc::bad_value, p - 1, "strict: a label ends with a space"};
+    if (p < text.size() && text[p] != ',')
+      return mismatch{parse_errc::bad_value, p, "strict: a label holds only A-Z a-z 0-9 space _ -"};
+    std::size_t points = 0;
+    while (true) {
+      if (!canonical::match_sep(text, p))
+        return mismatch{p >= text.size() ? parse_errc::unexpected_end : parse_errc::unexpected_character, p,
+                        "strict: expected \",\" or \", \""};
+      if (++points > form.max_points)
+        return mismatch{parse_errc::too_many_items, p, "strict: more than " + std::to_string(form.max_points) + " points"};
+      if (auto m = canonical::match_literal(text, p, "(")) return m;
+      double v = 0;
+      if (auto m = canonical::match_decimal(text, p, v)) return m;
+      if (!canonical::match_sep(text, p))
+        return mismatch{p >= text.size() ? parse_errc::unexpected_end : parse_errc::unexpected_character, p,
+                        "strict: expected \",\" or \", \" between the coordinates"};
+      if (auto m = canonical::match_decimal(text, p, v)) return m;
+      if (auto m = canonical::match_literal(text, p, ")")) return m;
+      if (p < text.size() && text[p] == ']') break;
+    }
+    if (points < form.min_points)
+      return mismatch{parse_errc::missing_field, p,
+                      "strict: an object has fewer than " + std::to_string(form.min_points) + " points"};
+    ++p;
+    if (p < text.size() && text[p] == ']') break;
+    if (!canonical::match_sep(text, p))
+      return mismatch{p >= text.size() ? parse_errc::unexpected_end : parse_errc::unexpected_character, p,
+                      "strict: expected \",\" or \"]\" after an object"};
+  }
+  if (auto m = canonical::match_literal(text, p, "]</ans>")) return m;
+  if (p != text.size()) return mismatch{parse_errc::unexpected_character, p, "strict: text after </ans>"};
+  return std::nullopt;
+}
+
 }  // namespace detail
 
 /// @brief Parses a model's ASM answer (the whole output: reasoning, prose, fences and all).
@@ -333,6 +421,12 @@ class asm_body_parser {
   auto objs = p.run();
   if (!objs) return forward_error(std::move(objs.error()));
   out.objects = std::move(*objs);
+  if (options.strict) {
+    if (options.coordinates != asm_coordinates::unit)
+      return make_error(parse_errc::bad_value, "strict mode reads unit coordinates only", std::size_t{0});
+    if (auto m = detail::match_canonical_asm(text, options.form))
+      return make_error(m->code, std::move(m->message), m->offset);
+  }
   return out;
 }
 

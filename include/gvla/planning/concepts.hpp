@@ -41,6 +41,10 @@ struct output_constraint {
   enum class kind : unsigned char { none, gbnf, json_schema };
   kind type{kind::none};
   std::string text;  ///< the grammar or the schema document
+  /// For `json_schema`: an equivalent GBNF (admitting only schema-valid documents) that a
+  /// llama.cpp backend sends instead of the schema, whose conversion there drops
+  /// `minimum`/`maximum`; empty = send the schema.
+  std::string gbnf{};
   friend bool operator==(const output_constraint&, const output_constraint&) = default;
 };
 

@@ -2,37 +2,56 @@
 #pragma once
 
 /// @file
-/// @brief Constrained decoding: llama.cpp GBNF grammars and JSON-schema twins for the
-/// 3DAgent path answer and the ASM answer, and the parsers of the JSON answer format.
+/// @brief Constrained decoding of the 3DAgent path answer: the llama.cpp GBNF grammar of
+/// the canonical text answer (and its reasoning variant), the JSON schema of the JSON
+/// answer, a GBNF of the JSON answer for llama.cpp, and the JSON answer's parser. (The
+/// ASM answer's twins are in perception/asm_grammar.hpp.)
 ///
-/// The grammars are built from the same definitions as the parsers (the tags and the
-/// action names in `gvla::vocabulary`), and emit only the canonical form, so every
-/// string a grammar admits parses with `parse_path(..., strict)` / `parse_asm_answer`
-/// without a single warning (tested by expanding the grammar text randomly).
+/// **Exact in both directions.** `path_gbnf(form)` admits exactly the texts that
+/// `parse_path(text, {.strict = true, .form = form})` accepts: every string the grammar
+/// admits parses strictly without a warning, and every canonical answer (1 to
+/// `form.max_points` points, every action, at most `form.max_action_run` actions in a
+/// row, numbers with 1 to 3 decimals in [0, 1]) is admitted. Tested with a GBNF
+/// recogniser of llama.cpp's semantics on generated and mutated answers.
 ///
-/// Path grammar (GBNF):
+/// Path grammar (GBNF, default form; `think` and `think?` only in the reasoning variant):
 /// ```
-/// root   ::= "<ans>[" step ("," ws step)* "]</ans>"
-/// step   ::= point | action
-/// point  ::= "(" num "," ws num "," ws num ")"
+/// root   ::= think? "<ans>[" lead point (sep lead point){0,19} trail "]</ans>"
+/// lead   ::= (action sep){0,3}
+/// trail  ::= (sep action){0,3}
+/// point  ::= "(" num sep num sep num ")"
 /// action ::= "<action>" ("Open Gripper" | "Close Gripper" | "Grasp") "</action>"
-/// num    ::= "0." [0-9] [0-9]? [0-9]? | "1.0" "0"? "0"?
-/// ws     ::= " "?
+/// num    ::= "0." [0-9]{1,3} | "1." "0"{1,3}
+/// sep    ::= "," " "?
+/// think  ::= "<think>"? [^<]{0,8192} "</think>" "\n"{0,2}
 /// ```
-/// Whitespace and digits are bounded (a grammar with `[ \n]*` lets a sampler loop on
-/// blanks). The point limit (20) is not in the grammar; the validator checks it.
+/// Whitespace and digits are bounded (a grammar with `[ \n]*` lets a sampler loop on blanks).
 ///
-/// JSON path answer (the twin): `{"steps": [{"point": [x, y, z]}, {"action": "Grasp"}, ...]}`
-/// with x, y, z numbers in [0, 1] and the action one of the vocabulary's names.
-/// JSON ASM answer: `{"objects": [{"label": "cube", "points": [[x, y], ...]}, ...]}`
-/// (at least 3 points each, numbers in [0, 1], origin bottom-left).
+/// **Reasoning models.** llama.cpp applies a grammar from the first generated token, so a
+/// model that thinks first needs the reasoning variant (`form.reasoning = true`,
+/// `gvla grammar path --reasoning`); run the server with `--reasoning-format deepseek`
+/// (or send `"reasoning_format": "deepseek"`) so that the thought comes back in
+/// `reasoning_content` and `content` holds the answer alone. vLLM started with
+/// `--reasoning-parser <name>` (e.g. `deepseek_r1`, `qwen3`) constrains only the text after
+/// the reasoning, so there the plain grammar is right; Ollama (`"think": true`) returns
+/// the thought in `message.thinking` and takes only JSON schemas (`format`).
+///
+/// **JSON answer** (the twin): `{"steps": [{"point": [x, y, z]}, {"action": "Grasp"}, ...]}`.
+/// `path_json_schema()` (draft 2020-12) requires x, y, z numbers in [0, 1], each step
+/// exactly one of "point" / "action", 1 to 83 steps (20 points with 3 actions around
+/// each). llama.cpp's schema conversion drops `minimum`/`maximum`, so for llama.cpp the
+/// JSON form is sent as a GBNF, `path_json_gbnf()`, which admits only schema-valid
+/// documents: numbers `0`, `1`, `0.d...` (at most 16 decimals, llama.cpp's own JSON
+/// number bound) and `1.0...`, at most 20 points, `" "?` between tokens.
+/// `path_constraint(kind::json_schema)` carries both (`output_constraint::gbnf`).
 
 #include "gvla/core/result.hpp"
-#include "gvla/perception/asm_parser.hpp"
+#include "gvla/planning/concepts.hpp"
 #include "gvla/planning/path.hpp"
 #include "gvla/planning/path_parser.hpp"
 #include "gvla/planning/prompt.hpp"
 #include "gvla/text/answer.hpp"
+#include "gvla/text/json_answer.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -47,57 +66,77 @@ namespace gvla {
 
 namespace detail {
 
-/// @brief `s` as a GBNF string literal.
-[[nodiscard]] inline std::string gbnf_literal(std::string_view s) {
-  std::string out = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') out += '\\';
-    out += c;
+/// @brief The `root`, `lead`, `trail` rules over items named `point` / `action`.
+[[nodiscard]] inline std::string path_steps_gbnf(const path_form& form, std::string_view open, std::string_view close,
+                                                 bool reasoning) {
+  using canonical::gbnf_literal;
+  const bool acts = form.max_action_run > 0;
+  const std::string run = std::to_string(form.max_action_run);
+  std::string g = "root ::= ";
+  if (reasoning) g += "think? ";
+  g += gbnf_literal(open) + (acts ? " lead" : "") + " point";
+  if (form.max_points > 1)
+    g += " (sep" + std::string(acts ? " lead" : "") + " point){0," + std::to_string(form.max_points - 1) + "}";
+  g += std::string(acts ? " trail " : " ") + gbnf_literal(close) + "\n";
+  if (acts) {
+    g += "lead ::= (action sep){0," + run + "}\n";
+    g += "trail ::= (sep action){0," + run + "}\n";
   }
-  return out + "\"";
+  return g;
 }
 
 }  // namespace detail
 
 /// @brief The llama.cpp GBNF grammar of the canonical path answer (see the file doc).
-[[nodiscard]] inline std::string path_gbnf() {
+/// @pre `form.max_points >= 1`.
+[[nodiscard]] inline std::string path_gbnf(const path_form& form = {}) {
   using namespace vocabulary;
+  using canonical::gbnf_literal;
   std::string actions;
   for (std::size_t i = 0; i < action_names.size(); ++i) {
     if (i) actions += " | ";
-    actions += detail::gbnf_literal(action_names[i]);
+    actions += gbnf_literal(action_names[i]);
   }
   std::string g;
-  g += "# gvla 3DAgent path answer (canonical form; parses with gvla::parse_path without warnings)\n";
-  g += "root ::= " + detail::gbnf_literal(std::string(answer_open) + "[") + " step (\",\" ws step)* " +
-       detail::gbnf_literal("]" + std::string(answer_close)) + "\n";
-  g += "step ::= point | action\n";
-  g += "point ::= \"(\" num \",\" ws num \",\" ws num \")\"\n";
-  g += "action ::= " + detail::gbnf_literal(action_open) + " (" + actions + ") " + detail::gbnf_literal(action_close) + "\n";
-  g += "num ::= \"0.\" [0-9] [0-9]? [0-9]? | \"1.0\" \"0\"? \"0\"?\n";
-  g += "ws ::= \" \"?\n";
+  g += "# gvla 3DAgent path answer: exactly what gvla::parse_path accepts in strict mode\n";
+  g += detail::path_steps_gbnf(form, std::string(answer_open) + "[", "]" + std::string(answer_close), form.reasoning);
+  g += "point ::= \"(\" num sep num sep num \")\"\n";
+  g += "action ::= " + gbnf_literal(action_open) + " (" + actions + ") " + gbnf_literal(action_close) + "\n";
+  g += canonical::gbnf_common_rules(form.reasoning ? std::optional<std::size_t>(form.max_reasoning_chars) : std::nullopt);
   return g;
 }
 
-/// @brief The llama.cpp GBNF grammar of the canonical ASM answer (the canonical form
-/// documented in perception/asm_parser.hpp; at least 3 points per object).
-[[nodiscard]] inline std::string asm_gbnf() {
-  using namespace vocabulary;
+/// @brief Most steps of a JSON path answer: every point with a full action run before it, and one after.
+[[nodiscard]] constexpr std::size_t max_json_steps(const path_form& form) noexcept {
+  return form.max_points + (form.max_points + 1) * form.max_action_run;
+}
+
+/// @brief A GBNF of the JSON path answer for llama.cpp (see the file doc): every document
+/// it admits is valid against `path_json_schema(form)` and parses strictly with
+/// `parse_path_json`; its point and action-run bounds are those of `form`.
+[[nodiscard]] inline std::string path_json_gbnf(const path_form& form = {}) {
+  using canonical::gbnf_literal;
+  std::string actions;
+  for (std::size_t i = 0; i < vocabulary::action_names.size(); ++i) {
+    if (i) actions += " | ";
+    actions += gbnf_literal("\"" + std::string(vocabulary::action_names[i]) + "\"");
+  }
   std::string g;
-  g += "# gvla ASM answer (canonical form; parses with gvla::parse_asm_answer without warnings)\n";
-  g += "root ::= " + detail::gbnf_literal(std::string(answer_open) + "[") + " object (\",\" ws object)* " +
-       detail::gbnf_literal("]" + std::string(answer_close)) + "\n";
-  g += "object ::= \"[\" label \",\" ws point \",\" ws point \",\" ws point (\",\" ws point)* \"]\"\n";
-  g += "label ::= [A-Za-z] [A-Za-z0-9_-]? [A-Za-z0-9_-]? [A-Za-z0-9_-]? (\" \" [A-Za-z] [A-Za-z0-9_-]? [A-Za-z0-9_-]?)?\n";
-  g += "point ::= \"(\" num \",\" ws num \")\"\n";
-  g += "num ::= \"0.\" [0-9] [0-9]? [0-9]? | \"1.0\" \"0\"? \"0\"?\n";
+  g += "# gvla 3DAgent path answer, JSON form: only documents valid against gvla's path JSON schema\n";
+  g += detail::path_steps_gbnf(form, "{\"steps\":[", "]}", false);
+  // Between JSON tokens: " "? (bounded).
+  g += "point ::= \"{\\\"point\\\":\" ws \"[\" ws jnum ws \",\" ws jnum ws \",\" ws jnum ws \"]}\"\n";
+  g += "action ::= \"{\\\"action\\\":\" ws (" + actions + ") \"}\"\n";
+  g += "sep ::= \",\" \" \"?\n";
   g += "ws ::= \" \"?\n";
+  g += "jnum ::= \"0\" (\".\" [0-9]{1,16})? | \"1\" (\".\" \"0\"{1,16})?\n";
   return g;
 }
 
 /// @brief The JSON schema of the JSON path answer (draft 2020-12 subset that vLLM /
-/// OpenAI-style structured outputs accept).
-[[nodiscard]] inline nlohmann::json path_json_schema() {
+/// OpenAI-style structured outputs accept); `parse_path_json` in strict mode accepts
+/// exactly the documents valid against it.
+[[nodiscard]] inline nlohmann::json path_json_schema(const path_form& form = {}) {
   nlohmann::json names = nlohmann::json::array();
   for (auto n : vocabulary::action_names) names.push_back(std::string(n));
   const nlohmann::json coord = {{"type", "number"}, {"minimum", 0}, {"maximum", 1}};
@@ -112,32 +151,18 @@ namespace detail {
   return {{"$schema", "https://json-schema.org/draft/2020-12/schema"},
           {"title", "gvla 3DAgent path answer"},
           {"type", "object"},
-          {"properties", {{"steps", {{"type", "array"}, {"minItems", 1}, {"items", {{"anyOf", {point, action}}}}}}}},
+          {"properties",
+           {{"steps",
+             {{"type", "array"}, {"minItems", 1}, {"maxItems", max_json_steps(form)}, {"items", {{"anyOf", {point, action}}}}}}}},
           {"required", {"steps"}},
           {"additionalProperties", false}};
 }
 
-/// @brief The JSON schema of the JSON ASM answer.
-[[nodiscard]] inline nlohmann::json asm_json_schema() {
-  const nlohmann::json coord = {{"type", "number"}, {"minimum", 0}, {"maximum", 1}};
-  const nlohmann::json point = {{"type", "array"}, {"items", coord}, {"minItems", 2}, {"maxItems", 2}};
-  const nlohmann::json object = {
-      {"type", "object"},
-      {"properties", {{"label", {{"type", "string"}, {"minLength", 1}}}, {"points", {{"type", "array"}, {"items", point}, {"minItems", 3}}}}},
-      {"required", {"label", "points"}},
-      {"additionalProperties", false}};
-  return {{"$schema", "https://json-schema.org/draft/2020-12/schema"},
-          {"title", "gvla ASM answer"},
-          {"type", "object"},
-          {"properties", {{"objects", {{"type", "array"}, {"minItems", 1}, {"items", object}}}}},
-          {"required", {"objects"}},
-          {"additionalProperties", false}};
-}
-
-/// @brief The output constraint for a backend: the path grammar (`gbnf`) or schema (`json_schema`).
-[[nodiscard]] inline output_constraint path_constraint(output_constraint::kind k) {
-  if (k == output_constraint::kind::gbnf) return {k, path_gbnf()};
-  if (k == output_constraint::kind::json_schema) return {k, path_json_schema().dump()};
+/// @brief The output constraint for a backend: the path grammar (`gbnf`), or the schema
+/// (`json_schema`) with its GBNF twin `path_json_gbnf` for llama.cpp.
+[[nodiscard]] inline output_constraint path_constraint(output_constraint::kind k, const path_form& form = {}) {
+  if (k == output_constraint::kind::gbnf) return {k, path_gbnf(form), {}};
+  if (k == output_constraint::kind::json_schema) return {k, path_json_schema(form).dump(), path_json_gbnf(form)};
   return {};
 }
 
@@ -177,146 +202,81 @@ namespace detail {
   return {{"steps", steps}};
 }
 
-namespace detail {
-
-/// @brief The JSON document inside a model's output: after the last `</think>`, with
-/// whitespace and markdown fences around it dropped. Checks size and nesting depth
-/// (nlohmann::json recurses, so depth is bounded before parsing).
-[[nodiscard]] inline result<nlohmann::json> locate_json(std::string_view text, const parse_limits& limits,
-                                                        std::vector<parse_warning>& warnings, std::size_t& base) {
-  if (text.size() > limits.max_input_bytes)
-    return make_error(parse_errc::too_large, "input larger than " + std::to_string(limits.max_input_bytes) + " bytes",
-                      std::size_t{0});
-  std::size_t b = 0, e = text.size();
-  if (auto close = rfind_tag(text, 0, text.size(), "think", true)) {
-    b = close->pos + close->len;
-    push_warning(warnings, limits.max_warnings, warning_kind::reasoning_block, close->pos, "reasoning dropped");
-  }
-  while (b < e && is_ascii_space(text[b])) ++b;
-  while (e > b && is_ascii_space(text[e - 1])) --e;
-  if (e - b >= 3 && text.substr(b, 3) == "```") {
-    push_warning(warnings, limits.max_warnings, warning_kind::code_fence, b, "markdown code fence dropped");
-    b += 3;
-    while (b < e && text[b] != '\n' && text[b] != '{') ++b;
-    if (e - b >= 3 && text.substr(e - 3, 3) == "```") e -= 3;
-  }
-  if (b >= e) return make_error(parse_errc::empty_answer, "no JSON document", b);
-  if (const json_nesting n = scan_json_nesting(text, b, e, limits.max_depth, false);
-      n.too_deep_at != std::string_view::npos)
-    return make_error(parse_errc::too_deep, "JSON nested deeper than " + std::to_string(limits.max_depth),
-                      n.too_deep_at);
-  base = b;
-  auto j = nlohmann::json::parse(text.substr(b, e - b), nullptr, false);
-  if (j.is_discarded()) {
-    // Re-run with exceptions to learn the byte position (nlohmann reports it 1-based).
-    try {
-      const auto again = nlohmann::json::parse(text.substr(b, e - b));
-      static_cast<void>(again);
-    } catch (const nlohmann::json::parse_error& pe) {
-      const std::size_t at = b + (pe.byte > 0 ? pe.byte - 1 : 0);
-      return make_error(parse_errc::unexpected_character, "not valid JSON", std::min(at, text.size()));
-    } catch (const nlohmann::json::exception&) {
-      // e.g. out_of_range 406: a number literal too large for a double ("88e850").
-      return make_error(parse_errc::bad_number, "a JSON number is out of range", b);
-    }
-    return make_error(parse_errc::unexpected_character, "not valid JSON", b);
-  }
-  return j;
-}
-
-}  // namespace detail
-
 /// @brief Parses the JSON path answer (see the file doc); tolerant of a reasoning block
-/// and code fences (warned). Errors (`parse_errc`, offset at the document, index = step):
-/// `too_large`, `too_deep`, `unexpected_character` (not JSON), `missing_field` (no
-/// "steps", a step with neither "point" nor "action"), `empty_answer`, `bad_tuple` (a
-/// point not of 3 numbers), `bad_number` (a non-number coordinate), `unknown_action`,
-/// `too_many_items`.
+/// and code fences (warned) unless strict.
+///
+/// Errors (`parse_errc`; the offset is at the offending value, the index is the step):
+/// `too_large`, `too_deep`, `unexpected_character` (not JSON, at the byte where it stops
+/// being JSON), `bad_number` (a number literal too large for a double, at it; a
+/// coordinate that is not a number), `missing_field` (no "steps", a step with neither
+/// "point" nor "action"), `bad_value` ("steps" not an array; a step with both "point"
+/// and "action"), `empty_answer`, `bad_tuple` (a point not of 3 numbers),
+/// `unknown_action`, `too_many_items` (past `limits.max_items`).
+///
+/// **Strict** (`settings.strict`): the text must be exactly one JSON document valid
+/// against `path_json_schema(settings.form)` (JSON whitespace around it only; no
+/// reasoning, fences or prose); additionally `value_out_of_range` (a coordinate outside
+/// [0, 1]), `too_many_items` (more than `max_json_steps(form)` steps) and
+/// `unexpected_character` (a key the schema does not name).
 [[nodiscard]] inline result<parsed_path> parse_path_json(std::string_view text, const path_parse_settings& settings = {}) {
   parsed_path out;
   std::size_t base = 0;
-  auto doc = detail::locate_json(text, settings.limits, out.warnings, base);
+  auto doc = json_answer::locate(text, settings.limits, out.warnings, base, settings.strict);
   if (!doc) return forward_error(doc.error());
   out.block = answer_block{base, text.size()};
   const auto& j = *doc;
+  using json_answer::key;
+  auto at = [&](std::initializer_list<key> path) { return json_answer::offset_of(text, base, path); };
   if (!j.is_object() || !j.contains("steps"))
     return make_error(parse_errc::missing_field, "expected an object with \"steps\"", base);
+  if (settings.strict)
+    if (auto k = json_answer::first_extra_key(j, {"steps"}))
+      return make_error(parse_errc::unexpected_character, "strict: unknown key \"" + *k + "\"", at({*k}));
   const auto& steps = j["steps"];
-  if (!steps.is_array()) return make_error(parse_errc::bad_value, "\"steps\" must be an array", base);
-  if (steps.empty()) return make_error(parse_errc::empty_answer, "\"steps\" is empty", base);
-  if (steps.size() > settings.limits.max_items)
-    return make_error(parse_errc::too_many_items, "more than " + std::to_string(settings.limits.max_items) + " steps", base);
+  if (!steps.is_array()) return make_error(parse_errc::bad_value, "\"steps\" must be an array", at({"steps"}));
+  if (steps.empty()) return make_error(parse_errc::empty_answer, "\"steps\" is empty", at({"steps"}));
+  const std::size_t most = settings.strict ? std::min(settings.limits.max_items, max_json_steps(settings.form))
+                                           : settings.limits.max_items;
+  if (steps.size() > most)
+    return make_error(parse_errc::too_many_items, "more than " + std::to_string(most) + " steps", at({"steps", most}));
   for (std::size_t i = 0; i < steps.size(); ++i) {
     const auto& s = steps[i];
-    if (s.is_object() && s.contains("point")) {
+    const std::string name = "step " + std::to_string(i) + ": ";
+    const bool has_point = s.is_object() && s.contains("point"), has_action = s.is_object() && s.contains("action");
+    if (has_point && has_action)
+      return make_error(parse_errc::bad_value, name + "a step is either a \"point\" or an \"action\", not both",
+                        at({"steps", i, "action"}), i);
+    if (settings.strict && (has_point || has_action))
+      if (auto k = json_answer::first_extra_key(s, {has_point ? "point" : "action"}))
+        return make_error(parse_errc::unexpected_character, name + "strict: unknown key \"" + *k + "\"",
+                          at({"steps", i, *k}), i);
+    if (has_point) {
       const auto& p = s["point"];
       if (!p.is_array() || p.size() != 3)
-        return make_error(parse_errc::bad_tuple, "step " + std::to_string(i) + ": \"point\" must be [x, y, z]", base, i);
+        return make_error(parse_errc::bad_tuple, name + "\"point\" must be [x, y, z]", at({"steps", i, "point"}), i);
       Eigen::Vector3d v;
       for (std::size_t a = 0; a < 3; ++a) {
         if (!p[a].is_number())
-          return make_error(parse_errc::bad_number, "step " + std::to_string(i) + ": a coordinate is not a number", base, i);
+          return make_error(parse_errc::bad_number, name + "a coordinate is not a number", at({"steps", i, "point", a}), i);
         v[static_cast<Eigen::Index>(a)] = p[a].get<double>();
+        if (settings.strict && !(v[static_cast<Eigen::Index>(a)] >= 0.0 && v[static_cast<Eigen::Index>(a)] <= 1.0))
+          return make_error(parse_errc::value_out_of_range, name + "strict: a coordinate outside [0, 1]",
+                            at({"steps", i, "point", a}), i);
       }
-      out.steps.push_back(path_step::point(v, base));
-    } else if (s.is_object() && s.contains("action")) {
+      out.steps.push_back(path_step::point(v, at({"steps", i})));
+    } else if (has_action) {
       const auto& a = s["action"];
-      bool found = false;
-      if (a.is_string()) {
-        const std::string name = a.get<std::string>();
-        for (std::size_t k = 0; k < vocabulary::action_names.size(); ++k)
-          if (name == vocabulary::action_names[k]) {
-            out.steps.push_back(path_step::act(static_cast<gripper_action>(k), base));
-            found = true;
-          }
-      }
-      if (!found)
+      const auto* name_ptr = a.is_string() ? a.get_ptr<const std::string*>() : nullptr;
+      const auto it = name_ptr ? std::find(vocabulary::action_names.begin(), vocabulary::action_names.end(), *name_ptr)
+                               : vocabulary::action_names.end();
+      if (it == vocabulary::action_names.end())
         return make_error(parse_errc::unknown_action,
-                          "step " + std::to_string(i) + ": \"action\" must be \"Open Gripper\", \"Close Gripper\" or \"Grasp\"",
-                          base, i);
+                          name + "\"action\" must be \"Open Gripper\", \"Close Gripper\" or \"Grasp\"",
+                          at({"steps", i, "action"}), i);
+      out.steps.push_back(path_step::act(static_cast<gripper_action>(it - vocabulary::action_names.begin()), at({"steps", i})));
     } else {
-      return make_error(parse_errc::missing_field, "step " + std::to_string(i) + ": needs \"point\" or \"action\"", base, i);
+      return make_error(parse_errc::missing_field, name + "needs \"point\" or \"action\"", at({"steps", i}), i);
     }
-  }
-  return out;
-}
-
-/// @brief Parses the JSON ASM answer into the ASM parser's result type. Errors as
-/// `parse_path_json`, plus `missing_label` and `value_out_of_range` (a coordinate
-/// outside [0, 1]); index = object.
-[[nodiscard]] inline result<asm_answer> parse_asm_json(std::string_view text, const parse_limits& limits = {}) {
-  asm_answer out;
-  std::size_t base = 0;
-  auto doc = detail::locate_json(text, limits, out.warnings, base);
-  if (!doc) return forward_error(doc.error());
-  out.block = answer_block{base, text.size()};
-  const auto& j = *doc;
-  if (!j.is_object() || !j.contains("objects") || !j["objects"].is_array())
-    return make_error(parse_errc::missing_field, "expected an object with an \"objects\" array", base);
-  const auto& objs = j["objects"];
-  if (objs.empty()) return make_error(parse_errc::empty_answer, "\"objects\" is empty", base);
-  std::size_t items = 0;
-  for (std::size_t i = 0; i < objs.size(); ++i) {
-    const auto& o = objs[i];
-    const std::string at = "object " + std::to_string(i) + ": ";
-    if (!o.is_object() || !o.contains("label") || !o["label"].is_string() || o["label"].get<std::string>().empty())
-      return make_error(parse_errc::missing_label, at + "needs a non-empty \"label\"", base, i);
-    if (!o.contains("points") || !o["points"].is_array() || o["points"].size() < 3)
-      return make_error(parse_errc::missing_field, at + "needs \"points\" with at least 3 [x, y]", base, i);
-    asm_object ao;
-    ao.label = o["label"].get<std::string>();
-    ao.offset = base;
-    for (const auto& p : o["points"]) {
-      if (++items > limits.max_items) return make_error(parse_errc::too_many_items, "too many points", base, i);
-      if (!p.is_array() || p.size() != 2) return make_error(parse_errc::bad_tuple, at + "a point must be [x, y]", base, i);
-      if (!p[0].is_number() || !p[1].is_number())
-        return make_error(parse_errc::bad_number, at + "a coordinate is not a number", base, i);
-      const Eigen::Vector2d v(p[0].get<double>(), p[1].get<double>());
-      if (!(v.array() >= 0.0).all() || !(v.array() <= 1.0).all())
-        return make_error(parse_errc::value_out_of_range, at + "coordinates must be in [0, 1]", base, i);
-      ao.points_n.push_back(v);
-    }
-    out.objects.push_back(std::move(ao));
   }
   return out;
 }

@@ -55,12 +55,36 @@
 
 namespace gvla {
 
+/// @brief The bounds of the canonical path answer: what `path_gbnf` admits and what
+/// `parse_path` accepts in strict mode (the same definition feeds both).
+struct path_form {
+  std::size_t max_points{vocabulary::default_max_points};  ///< points in a path, 1..max_points (the paper: 20)
+  std::size_t max_action_run{3};                           ///< actions in a row, at most
+  bool reasoning{false};  ///< admit the reasoning preamble (`canonical::match_preamble`) before `<ans>`
+  std::size_t max_reasoning_chars{canonical::default_max_reasoning_chars};  ///< its bound, code points
+};
+
 /// @brief Settings of the path parser.
 struct path_parse_settings {
   parse_limits limits{};
-  /// When true, a tolerated deviation is an error (`unexpected_character` at the first
-  /// warning's offset): the answer must be exactly canonical (what the grammar emits).
+  /// When true, the **whole text** must be a canonical answer, exactly the language of
+  /// `path_gbnf(form)`; anything else is an error at the first byte that deviates:
+  /// ```
+  /// text  ::= [preamble] "<ans>[" steps "]</ans>"            (preamble only with form.reasoning)
+  /// steps ::= item (sep item)*   with 1..form.max_points points and at most
+  ///                              form.max_action_run actions in a row
+  /// item  ::= "(" num sep num sep num ")" | "<action>" ("Open Gripper" | "Close Gripper" | "Grasp") "</action>"
+  /// num   ::= "0." [0-9]{1,3} | "1." "0"{1,3}
+  /// sep   ::= "," " "?
+  /// ```
+  /// No other whitespace (no tab, CR, newline, leading or trailing space), no prose, no
+  /// sign, no value outside [0, 1], no fourth decimal. Codes: `value_out_of_range` (a
+  /// negative number or one above 1), `bad_number` (another number shape, a fourth
+  /// decimal), `too_many_items` (past max_points points or max_action_run actions in a
+  /// row), `too_large` (the preamble's bound), `unexpected_end`, else
+  /// `unexpected_character`; a text the tolerant parser rejects keeps its error.
   bool strict{false};
+  path_form form{};  ///< the canonical form strict mode checks
 };
 
 /// @brief A parsed path answer.
@@ -326,6 +350,64 @@ inline std::size_t eat_commas(text_scanner& sc) {
   }
 }
 
+/// @brief The strict check: is the whole `text` in the canonical form `form` (see
+/// `path_parse_settings::strict`)? Returns the first deviation.
+[[nodiscard]] inline std::optional<canonical::mismatch> match_canonical_path(std::string_view text, const path_form& form) {
+  using canonical::mismatch;
+  std::size_t p = 0;
+  if (form.reasoning)
+    if (auto m = canonical::match_preamble(text, p, form.max_reasoning_chars)) return m;
+  if (auto m = canonical::match_literal(text, p, std::string(vocabulary::answer_open) + "[")) return m;
+  std::size_t points = 0, run = 0;
+  while (true) {
+    if (p >= text.size()) return mismatch{parse_errc::unexpected_end, p, "strict: the answer ends; expected a step"};
+    const std::size_t item = p;
+    if (text[p] == '(') {
+      if (++points > form.max_points)
+        return mismatch{parse_errc::too_many_items, item,
+                        "strict: more than " + std::to_string(form.max_points) + " points"};
+      run = 0;
+      ++p;
+      for (int k = 0; k < 3; ++k) {
+        double v = 0;
+        if (k > 0 && !canonical::match_sep(text, p))
+          return mismatch{p < text.size() ? parse_errc::unexpected_character : parse_errc::unexpected_end, p,
+                          "strict: expected \",\" or \", \" between the numbers"};
+        if (auto m = canonical::match_decimal(text, p, v)) return m;
+      }
+      if (auto m = canonical::match_literal(text, p, ")")) return m;
+    } else if (text[p] == '<') {
+      if (++run > form.max_action_run)
+        return mismatch{parse_errc::too_many_items, item,
+                        "strict: more than " + std::to_string(form.max_action_run) + " actions in a row"};
+      if (auto m = canonical::match_literal(text, p, vocabulary::action_open)) return m;
+      bool hit = false;
+      for (const std::string_view n : vocabulary::action_names)
+        if (text.substr(p, n.size()) == n && text.substr(p + n.size(), vocabulary::action_close.size()) == vocabulary::action_close) {
+          p += n.size() + vocabulary::action_close.size();
+          hit = true;
+          break;
+        }
+      if (!hit)
+        return mismatch{parse_errc::unknown_action, p,
+                        "strict: expected exactly Open Gripper, Close Gripper or Grasp, then </action>"};
+    } else {
+      return mismatch{parse_errc::unexpected_character, p, "strict: expected a point \"(\" or \"<action>\""};
+    }
+    const std::size_t sep_at = p;
+    if (canonical::match_sep(text, p)) {
+      if (p < text.size() && text[p] == ',')
+        return mismatch{parse_errc::unexpected_character, sep_at, "strict: two commas in a row"};
+      continue;
+    }
+    break;
+  }
+  if (points == 0) return mismatch{parse_errc::empty_answer, p, "strict: a path needs at least one point"};
+  if (auto m = canonical::match_literal(text, p, "]" + std::string(vocabulary::answer_close))) return m;
+  if (p != text.size()) return mismatch{parse_errc::unexpected_character, p, "strict: text after </ans>"};
+  return std::nullopt;
+}
+
 }  // namespace detail
 
 /// @brief Parses a 3DAgent answer (see the file doc for the syntax, warnings and errors).
@@ -338,11 +420,14 @@ inline std::size_t eat_commas(text_scanner& sc) {
   auto block = locate_answer(text, out.warnings, settings.limits);
   if (!block) return forward_error(block.error());
   out.block = *block;
+  auto strict_check = [&]() -> std::optional<error> {
+    if (!settings.strict) return std::nullopt;
+    if (auto m = detail::match_canonical_path(text, settings.form))
+      return error{make_error_code(m->code), std::move(m->message), m->offset};
+    return std::nullopt;
+  };
   if (detail::parse_canonical_body(text, block->begin, block->end, out.steps, settings.limits.max_items)) {
-    if (settings.strict && !out.warnings.empty())
-      return make_error(parse_errc::unexpected_character,
-                        "strict: " + std::string(to_string(out.warnings.front().kind)) + ": " + out.warnings.front().message,
-                        out.warnings.front().offset);
+    if (auto e = strict_check()) return forward_error(std::move(*e));
     return out;
   }
   out.steps.clear();
@@ -396,10 +481,7 @@ inline std::size_t eat_commas(text_scanner& sc) {
   if (closed && !sc.at_end())
     return make_error(parse_errc::unexpected_character, "text after the closing ']' of the steps", sc.offset());
   if (out.steps.empty()) return make_error(parse_errc::empty_answer, "the answer holds no step", block->begin);
-  if (settings.strict && !out.warnings.empty())
-    return make_error(parse_errc::unexpected_character,
-                      "strict: " + std::string(to_string(out.warnings.front().kind)) + ": " + out.warnings.front().message,
-                      out.warnings.front().offset);
+  if (auto e = strict_check()) return forward_error(std::move(*e));
   return out;
 }
 

@@ -67,6 +67,11 @@ struct plan_attempt {
   std::vector<error> errors;             ///< the backend error, the parse error or every finding (index = step)
   std::vector<parse_warning> warnings;   ///< the parser's warnings (when it parsed)
   std::string feedback;                  ///< the retry message sent after this attempt (empty when none was sent)
+  /// Set when an output constraint was sent and the answer is not in its language (not
+  /// strict, see `path_parse_settings::strict`; a reasoning preamble is allowed): the
+  /// server may have ignored the grammar (a llama.cpp server that cannot parse one logs
+  /// it and answers unconstrained with HTTP 200). Empty otherwise.
+  std::string constraint_note;
 };
 
 /// @brief A planned path.
@@ -151,6 +156,17 @@ class planner {
         return report;
       }
       rec.answer = *c;
+      if (const auto& oc = settings.options.constraint; oc.type != output_constraint::kind::none && c->finish != finish_reason::length) {
+        path_parse_settings exact = settings.parse;
+        exact.strict = true;
+        exact.form.reasoning = true;
+        const bool json = oc.type == output_constraint::kind::json_schema;
+        if (auto s = json ? parse_path_json(c->text, exact) : parse_path(std::string_view(c->text), exact); !s)
+          rec.constraint_note = std::string("the answer is not in the language of the ") +
+                                (json ? "JSON schema" : "GBNF grammar") + " sent (" + s.error().what() +
+                                "): the server may have ignored the grammar (llama.cpp answers unconstrained when it "
+                                "cannot parse one; see its log, and that the dialect puts the grammar in the right field)";
+      }
       std::string feedback;
       if (c->finish == finish_reason::length) {
         last = error{make_error_code(planning_errc::truncated_answer),

@@ -801,4 +801,145 @@ class text_scanner {
   std::size_t max_warnings_;
 };
 
+/// @brief The pieces of the canonical answer forms shared by the path and the ASM
+/// grammars and by their strict parsers (one definition, so a grammar and its strict
+/// parser cannot drift apart).
+///
+/// ```
+/// decimal   ::= "0." [0-9]{1,3} | "1." "0"{1,3}          (a number in [0, 1], 1 to 3 decimals)
+/// sep       ::= "," " "?                                   (between items)
+/// preamble  ::= "<think>"? [^<]{0,N} "</think>" "\n"{0,2}  (the reasoning variants only)
+/// ```
+/// The preamble's opening tag is optional because many reasoning chat templates
+/// (DeepSeek-R1 and its distillations, QwQ) open `<think>` in the prompt, so the model's
+/// own output starts inside the thought. The thought may hold any character but `<`,
+/// counted in Unicode code points as llama.cpp counts them (the text must be valid UTF-8).
+namespace canonical {
+
+/// @brief Most decimals of a canonical number.
+inline constexpr std::size_t max_decimals = 3;
+/// @brief Default bound on the reasoning preamble, in code points.
+inline constexpr std::size_t default_max_reasoning_chars = 8192;
+
+/// @brief `s` as a GBNF string literal (`"`, `\` escaped; the vocabulary has no control characters).
+[[nodiscard]] inline std::string gbnf_literal(std::string_view s) {
+  std::string out = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') out += '\\';
+    out += c;
+  }
+  return out + "\"";
+}
+
+/// @brief The GBNF rules `num`, `sep` (and, with `max_reasoning_chars`, `think`), one per line.
+[[nodiscard]] inline std::string gbnf_common_rules(std::optional<std::size_t> max_reasoning_chars) {
+  std::string g;
+  g += "num ::= \"0.\" [0-9]{1," + std::to_string(max_decimals) + "} | \"1.\" \"0\"{1," + std::to_string(max_decimals) + "}\n";
+  g += "sep ::= \",\" \" \"?\n";
+  if (max_reasoning_chars)
+    g += "think ::= \"<think>\"? [^<]{0," + std::to_string(*max_reasoning_chars) + "} \"</think>\" \"\\n\"{0,2}\n";
+  return g;
+}
+
+/// @brief What a strict matcher found wrong, at a byte offset.
+struct mismatch {
+  parse_errc code{parse_errc::unexpected_character};
+  std::size_t offset{0};
+  std::string message;
+};
+
+/// @brief Matches a canonical decimal at `p`; on success moves `p` past it and stores the value.
+[[nodiscard]] inline std::optional<mismatch> match_decimal(std::string_view t, std::size_t& p, double& value) {
+  const std::size_t b = p;
+  auto digit = [&](std::size_t q) { return q < t.size() && t[q] >= '0' && t[q] <= '9'; };
+  if (!digit(p) && !(p < t.size() && (t[p] == '-' || t[p] == '+' || t[p] == '.')))
+    return mismatch{parse_errc::bad_number, b, "strict: expected a number 0.d to 0.ddd or 1.0 to 1.000"};
+  // Classify the token as the tolerant reader would see it, for a precise message.
+  std::size_t q = p;
+  if (t[q] == '-' || t[q] == '+') ++q;
+  std::size_t int_digits = 0, frac_digits = 0;
+  while (digit(q)) ++q, ++int_digits;
+  const bool dot = q < t.size() && t[q] == '.';
+  if (dot) {
+    ++q;
+    while (digit(q)) ++q, ++frac_digits;
+  }
+  const bool signed_ = t[p] == '-' || t[p] == '+';
+  const bool shape_ok = !signed_ && int_digits == 1 && dot && frac_digits >= 1;
+  if (!shape_ok) {
+    if (signed_ && t[p] == '-')
+      return mismatch{parse_errc::value_out_of_range, b, "strict: a negative number (the range is [0, 1])"};
+    return mismatch{parse_errc::bad_number, b, "strict: a number must be written 0.d to 0.ddd or 1.0 to 1.000"};
+  }
+  if (frac_digits > max_decimals)
+    return mismatch{parse_errc::bad_number, b, "strict: more than 3 decimals"};
+  if (t[p] != '0') {
+    bool zeros = t[p] == '1';
+    for (std::size_t k = p + 2; k < q; ++k) zeros = zeros && t[k] == '0';
+    if (!zeros) return mismatch{parse_errc::value_out_of_range, b, "strict: a number above 1 (the range is [0, 1])"};
+  }
+  std::uint32_t m = 0;
+  for (std::size_t k = p + 2; k < q; ++k) m = m * 10 + static_cast<std::uint32_t>(t[k] - '0');
+  static constexpr double pow10[] = {1e0, 1e1, 1e2, 1e3};
+  value = t[p] == '1' ? 1.0 : static_cast<double>(m) / pow10[frac_digits];
+  p = q;
+  return std::nullopt;
+}
+
+/// @brief Matches `sep` at `p` (moves past it); false when no comma is there.
+[[nodiscard]] constexpr bool match_sep(std::string_view t, std::size_t& p) noexcept {
+  if (p >= t.size() || t[p] != ',') return false;
+  ++p;
+  if (p < t.size() && t[p] == ' ') ++p;
+  return true;
+}
+
+/// @brief Matches the literal `lit` at `p` (moves past it), or a mismatch at the first differing byte.
+[[nodiscard]] inline std::optional<mismatch> match_literal(std::string_view t, std::size_t& p, std::string_view lit) {
+  for (std::size_t k = 0; k < lit.size(); ++k) {
+    if (p + k >= t.size())
+      return mismatch{parse_errc::unexpected_end, t.size(), "strict: the answer ends; expected \"" + std::string(lit) + "\""};
+    if (t[p + k] != lit[k])
+      return mismatch{parse_errc::unexpected_character, p + k, "strict: expected \"" + std::string(lit) + "\""};
+  }
+  p += lit.size();
+  return std::nullopt;
+}
+
+/// @brief Matches the reasoning preamble at `p` when the text has one (a `</think>`
+/// anywhere); moves `p` past it. No `</think>`: nothing to match, `p` unchanged.
+[[nodiscard]] inline std::optional<mismatch> match_preamble(std::string_view t, std::size_t& p, std::size_t max_chars) {
+  constexpr std::string_view open = "<think>", close = "</think>";
+  std::size_t q = p;
+  if (t.substr(q, open.size()) == open) q += open.size();
+  else if (t.find(close, p) == std::string_view::npos) return std::nullopt;
+  std::size_t chars = 0;
+  while (q < t.size() && t[q] != '<') {
+    const auto c = static_cast<unsigned char>(t[q]);
+    std::size_t len = c < 0x80 ? 1 : (c >> 5) == 0x6 ? 2 : (c >> 4) == 0xE ? 3 : (c >> 3) == 0x1E ? 4 : 0;
+    bool ok = len > 0 && q + len <= t.size();
+    for (std::size_t k = 1; ok && k < len; ++k) ok = (static_cast<unsigned char>(t[q + k]) & 0xC0) == 0x80;
+    if (ok && len > 1) {  // no overlong forms, surrogates or values past U+10FFFF
+      std::uint32_t cp = c & (0xFFu >> (len + 1));
+      for (std::size_t k = 1; k < len; ++k) cp = (cp << 6) | (static_cast<unsigned char>(t[q + k]) & 0x3Fu);
+      static constexpr std::uint32_t least[] = {0, 0, 0x80, 0x800, 0x10000};
+      ok = cp >= least[len] && cp <= 0x10FFFF && !(cp >= 0xD800 && cp <= 0xDFFF);
+    }
+    if (!ok) return mismatch{parse_errc::unexpected_character, q, "strict: the reasoning is not valid UTF-8"};
+    if (++chars > max_chars)
+      return mismatch{parse_errc::too_large, q,
+                      "strict: reasoning longer than " + std::to_string(max_chars) + " characters"};
+    q += len;
+  }
+  if (auto m = match_literal(t, q, close)) {
+    m->message = "strict: the reasoning may hold no '<' and must end with </think>";
+    return m;
+  }
+  for (int k = 0; k < 2 && q < t.size() && t[q] == '\n'; ++k) ++q;
+  p = q;
+  return std::nullopt;
+}
+
+}  // namespace canonical
+
 }  // namespace gvla
