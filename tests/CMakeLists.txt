@@ -89,6 +89,24 @@ foreach(src ${fail_sources})
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/check.cmake)
 endforeach()
 
+# gvla's JSON schemas against a standard validator (python3-jsonschema), in agreement
+# with gvla's JSON answer parsers on generated valid and invalid answers.
+find_package(Python3 COMPONENTS Interpreter)
+if(Python3_Interpreter_FOUND)
+  execute_process(COMMAND ${Python3_EXECUTABLE} -c "import jsonschema" RESULT_VARIABLE gvla_jsonschema_missing
+                  OUTPUT_QUIET ERROR_QUIET)
+  if(gvla_jsonschema_missing EQUAL 0)
+    add_executable(gvla_json_answer_tool json_schema/json_answer_tool.cpp)
+    target_link_libraries(gvla_json_answer_tool PRIVATE gvla_core gvla_warnings gvla_sanitize)
+    add_test(NAME json_schema.agreement
+             COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/json_schema/check_schemas.py
+                     $<TARGET_FILE:gvla_json_answer_tool>)
+    set_tests_properties(json_schema.agreement PROPERTIES TIMEOUT 600)
+  else()
+    message(STATUS "python3-jsonschema not found: test json_schema.agreement skipped")
+  endif()
+endif()
+
 # Packaging: a consumer that uses find_package against an install into a temporary
 # prefix, and one that uses add_subdirectory.
 add_test(NAME consumer.find_package

@@ -295,6 +295,20 @@ TEST_CASE("http chat: constraints go into the dialect's field") {
   CHECK(nlohmann::json::parse(server.body())["response_format"]["json_schema"]["schema"]["type"] == "object");
 }
 
+TEST_CASE("http chat: a JSON schema with a GBNF twin goes to llama.cpp as the grammar") {
+  completion_options opt;
+  opt.constraint = {output_constraint::kind::json_schema, R"({"type":"object"})", "root ::= \"{}\""};
+  http_client_settings s;
+  s.dialect = constraint_dialect::llama_cpp;
+  auto body = make_chat_request(s, messages, opt);
+  CHECK(body["grammar"] == "root ::= \"{}\"");
+  CHECK_FALSE(body.contains("json_schema"));
+  s.dialect = constraint_dialect::vllm;
+  body = make_chat_request(s, messages, opt);
+  CHECK(body["guided_json"]["type"] == "object");
+  CHECK_FALSE(body.contains("guided_grammar"));
+}
+
 TEST_CASE("http chat: connection refused is unavailable after the retries") {
   // A port that was free a moment ago and has no listener: bind a socket, read its port, close it.
   int port = 0;

@@ -87,8 +87,10 @@ TEST_CASE("ASM grammar: exact both ways against strict parsing (generated, canon
     CHECK(g.accepts(green));
     CHECK(strict(green));
     // Past the bounds: 257-byte label, 65 objects, 64 points, 2 points.
-    for (const std::string& over : {canonical_asm(rng, 1, 3, 257), canonical_asm(rng, 65, 3, 4), canonical_asm(rng, 1, 64, 4),
-                                    canonical_asm(rng, 1, 2, 4)}) {
+    const std::string long_label = canonical_asm(rng, 1, 3, 257);
+    CHECK_FALSE(g.accepts(long_label));
+    CHECK_FALSE(strict(long_label));  // the tolerant parser's own label bound is 256 bytes too
+    for (const std::string& over : {canonical_asm(rng, 65, 3, 4), canonical_asm(rng, 1, 64, 4), canonical_asm(rng, 1, 2, 4)}) {
       CHECK_FALSE(g.accepts(over));
       CHECK_FALSE(strict(over));
       CHECK(gvla::parse_asm_answer(over).has_value());  // the tolerant parser takes them
@@ -96,7 +98,7 @@ TEST_CASE("ASM grammar: exact both ways against strict parsing (generated, canon
     // Generated and mutated.
     std::size_t generated = 0, mutated = 0, agree = 0, in_language = 0;
     for (int i = 0; i < 2000; ++i) {
-      const std::string a = g.generate(rng, 5);
+      const std::string a = g.generate(rng, 5, 40);
       ++generated;
       const bool s = strict(a), m = g.accepts(a);
       CHECK_MESSAGE(m, a);
@@ -160,7 +162,7 @@ TEST_CASE("JSON ASM GBNF: admits only schema-valid documents, and the canonical 
   std::mt19937 rng{9};
   std::size_t mutants = 0, admitted = 0;
   for (int i = 0; i < 1000; ++i) {
-    const std::string doc = g.generate(rng, 4);
+    const std::string doc = g.generate(rng, 4, 40);
     auto r = gvla::parse_asm_json(doc, st);
     REQUIRE_MESSAGE(r, std::string(doc + " : " + (r ? std::string() : r.error().what())));
     for (int k = 0; k < 4; ++k) {

@@ -84,10 +84,10 @@ class gbnf_grammar {
   }
 
   /// A random member of the language (repetitions uniform in [min, min(max, min + cap)],
-  /// sometimes at the bound; characters of negated classes and `.` drawn from a pool).
-  [[nodiscard]] std::string generate(std::mt19937& rng, std::size_t cap = 6) const {
+  /// at the bound max once in `bound_every`; characters of negated classes and `.` drawn from a pool).
+  [[nodiscard]] std::string generate(std::mt19937& rng, std::size_t cap = 6, unsigned bound_every = 8) const {
     std::u32string out;
-    expand(*rules_.at("root"), rng, out, cap, 0);
+    expand(*rules_.at("root"), rng, out, cap, bound_every, 0);
     return encode(out);
   }
 
@@ -371,21 +371,21 @@ class gbnf_grammar {
     }
   };
 
-  void expand(const alts& a, std::mt19937& rng, std::u32string& out, std::size_t cap, int depth) const {
+  void expand(const alts& a, std::mt19937& rng, std::u32string& out, std::size_t cap, unsigned bound_every, int depth) const {
     if (a.seqs.empty()) return;
     if (depth > 64) throw std::runtime_error("gbnf: expansion too deep");
     const auto& seq = a.seqs[rng() % a.seqs.size()];
     for (const auto& e : seq) {
       std::size_t hi = e.max == unbounded ? e.min + cap : std::min(e.max, e.min + cap);
       std::size_t reps = e.min + rng() % (hi - e.min + 1);
-      if (e.max != unbounded && rng() % 8 == 0) reps = e.max;  // reach the bound now and then
+      if (e.max != unbounded && rng() % bound_every == 0) reps = e.max;  // reach the bound now and then
       for (std::size_t r = 0; r < reps; ++r) {
         switch (e.k) {
           case element::literal: out += e.text; break;
           case element::char_class:
           case element::any: out += pick(e, rng); break;
           case element::rule_ref:
-          case element::group: expand(*e.sub, rng, out, cap, depth + 1); break;
+          case element::group: expand(*e.sub, rng, out, cap, bound_every, depth + 1); break;
         }
       }
     }

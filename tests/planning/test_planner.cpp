@@ -165,3 +165,34 @@ TEST_CASE("planner: with a JSON-schema constraint the answer is read as JSON and
   CHECK(p.llm.requests()[0].options.constraint.type == gvla::output_constraint::kind::json_schema);
   CHECK(p.llm.requests()[0].options.constraint.text == gvla::path_json_schema().dump());
 }
+
+TEST_CASE("planner: an answer outside the grammar sent is noted (the server may have ignored the grammar)") {
+  auto p = make_planner();
+  p.settings.options.constraint = gvla::path_constraint(gvla::output_constraint::kind::gbnf);
+  // Parses (tolerant), but is not in the grammar's language: prose and a tab.
+  p.llm.then_text("Sure! <ans>[(0.2, 0.2,\t0.1), <action>Grasp</action>]</ans>");
+  const auto objs = scene();
+  auto r = p.plan(objs, ws(), "t");
+  REQUIRE(r.ok());
+  REQUIRE(r.attempts.size() == 1);
+  CHECK(r.attempts[0].constraint_note.find("may have ignored the grammar") != std::string::npos);
+  // In the language (a reasoning preamble is allowed): no note.
+  auto q = make_planner();
+  q.settings.options.constraint = gvla::path_constraint(gvla::output_constraint::kind::gbnf);
+  q.llm.then_text("<think>low cube</think>\n<ans>[(0.2, 0.2, 0.1), <action>Grasp</action>]</ans>");
+  r = q.plan(objs, ws(), "t");
+  REQUIRE(r.ok());
+  CHECK(r.attempts[0].constraint_note.empty());
+  // No constraint: no note.
+  auto n = make_planner();
+  n.llm.then_text("Sure! <ans>[(0.2, 0.2,\t0.1)]</ans>");
+  r = n.plan(objs, ws(), "t");
+  CHECK(r.attempts[0].constraint_note.empty());
+  // JSON: outside the schema (a coordinate above 1 that the validator clamps is still noted).
+  auto j = make_planner();
+  j.settings.options.constraint = gvla::path_constraint(gvla::output_constraint::kind::json_schema);
+  j.llm.then_text("{\"steps\": [{\"point\": [0.2, 0.2, 0.1], \"why\": \"x\"}, {\"action\": \"Grasp\"}]}");
+  r = j.plan(objs, ws(), "t");
+  REQUIRE(r.ok());
+  CHECK(r.attempts[0].constraint_note.find("JSON schema") != std::string::npos);
+}
