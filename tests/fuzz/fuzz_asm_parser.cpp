@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 // libFuzzer target for the ASM answer parser (locate_answer + text_scanner + the object
 // grammar). Checks beyond "no crash, no hang, no sanitizer report": a success has points
-// in [0, 1], labels within the documented 256-byte bound, and every offset inside the input.
+// in [0, 1], labels within the documented 256-byte bound, and every offset inside the input;
+// a strict success is within the canonical form's bounds and warns of nothing but reasoning.
 #include "gvla/perception/asm_parser.hpp"
 
 #include <cstddef>
@@ -30,5 +31,21 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   for (const auto& w : r->warnings)
     if (w.offset > size) std::abort();
   if (r->warnings.size() > opt.limits.max_warnings) std::abort();
+  // Strict mode (the grammar's language): a strict success has no warning but the
+  // reasoning ones, the canonical bounds, and an error's offset is inside the input.
+  gvla::asm_parse_options st = opt;
+  st.coordinates = gvla::asm_coordinates::unit;
+  st.strict = true;
+  st.form.reasoning = size > 0 && (data[size - 1] & 1u);
+  auto s = gvla::parse_asm_answer(text, st);
+  if (!s) {
+    if (s.error().offset && *s.error().offset > size) std::abort();
+    return 0;
+  }
+  if (s->objects.empty() || s->objects.size() > st.form.max_objects) std::abort();
+  for (const auto& o : s->objects)
+    if (o.points_n.size() < st.form.min_points || o.points_n.size() > st.form.max_points) std::abort();
+  for (const auto& w : s->warnings)
+    if (w.kind != gvla::warning_kind::reasoning_block && w.kind != gvla::warning_kind::unopened_think) std::abort();
   return 0;
 }
