@@ -210,8 +210,40 @@ TEST_CASE("planner_settings::validate: every field, and plan() returns the error
     p.llm.then_text(good);
     p.settings = s;
     const auto r = p.plan(scene(), ws(), "t");
-    check_setting_error(r.path, bad, s.validate().error().message);
-    CHECK(r.attempts.empty());
+    REQUIRE_FALSE(r.ok());
+    CHECK(r.failure->step == "settings");
+    CHECK(r.failure->error.code == bad);
+    CHECK(r.failure->error.message == s.validate().error().message);
+    CHECK(r.report.attempts.empty());
     CHECK(p.llm.remaining() == 1);  // the model was not asked
   }
+TEST_CASE("planner: an answer outside the grammar sent is noted (the server may have ignored the grammar)") {
+  auto p = make_planner();
+  p.settings.options.constraint = gvla::path_constraint(gvla::output_constraint::kind::gbnf);
+  // Parses (tolerant), but is not in the grammar's language: prose and a tab.
+  p.llm.then_text("Sure! <ans>[(0.2, 0.2,\t0.1), <action>Grasp</action>]</ans>");
+  const auto objs = scene();
+  auto r = p.plan(objs, ws(), "t");
+  REQUIRE(r.ok());
+  REQUIRE(r.report.attempts.size() == 1);
+  CHECK(r.report.attempts[0].constraint_note.find("may have ignored the grammar") != std::string::npos);
+  // In the language (a reasoning preamble is allowed): no note.
+  auto q = make_planner();
+  q.settings.options.constraint = gvla::path_constraint(gvla::output_constraint::kind::gbnf);
+  q.llm.then_text("<think>low cube</think>\n<ans>[(0.2, 0.2, 0.1), <action>Grasp</action>]</ans>");
+  r = q.plan(objs, ws(), "t");
+  REQUIRE(r.ok());
+  CHECK(r.report.attempts[0].constraint_note.empty());
+  // No constraint: no note.
+  auto n = make_planner();
+  n.llm.then_text("Sure! <ans>[(0.2, 0.2,\t0.1)]</ans>");
+  r = n.plan(objs, ws(), "t");
+  CHECK(r.report.attempts[0].constraint_note.empty());
+  // JSON: outside the schema (a coordinate above 1 that the validator clamps is still noted).
+  auto j = make_planner();
+  j.settings.options.constraint = gvla::path_constraint(gvla::output_constraint::kind::json_schema);
+  j.llm.then_text("{\"steps\": [{\"point\": [0.2, 0.2, 0.1], \"why\": \"x\"}, {\"action\": \"Grasp\"}]}");
+  r = j.plan(objs, ws(), "t");
+  REQUIRE(r.ok());
+  CHECK(r.report.attempts[0].constraint_note.find("JSON schema") != std::string::npos);
 }
