@@ -210,8 +210,11 @@ TEST_CASE("planner_settings::validate: every field, and plan() returns the error
     p.llm.then_text(good);
     p.settings = s;
     const auto r = p.plan(scene(), ws(), "t");
-    check_setting_error(r.path, bad, s.validate().error().message);
-    CHECK(r.attempts.empty());
+    REQUIRE_FALSE(r.ok());
+    CHECK(r.failure->step == "settings");
+    CHECK(r.failure->error.code == bad);
+    CHECK(r.failure->error.message == s.validate().error().message);
+    CHECK(r.report.attempts.empty());
     CHECK(p.llm.remaining() == 1);  // the model was not asked
   }
 }
