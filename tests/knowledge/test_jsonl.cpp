@@ -418,6 +418,8 @@ TEST_CASE("jsonl_options::validate: every field, and every reader / writer retur
     check_setting_error(bank.open_file(p, o), bad, field);
     CHECK_FALSE(std::ifstream(p).good());  // nothing was created
   }
+}
+
 TEST_CASE("a batch persists all or nothing: an unfinished batch is dropped on load and by the next writer") {
   const auto p = tmp_path("batch_torn");
   {

@@ -217,6 +217,8 @@ TEST_CASE("planner_settings::validate: every field, and plan() returns the error
     CHECK(r.report.attempts.empty());
     CHECK(p.llm.remaining() == 1);  // the model was not asked
   }
+}
+
 TEST_CASE("planner: an answer outside the grammar sent is noted (the server may have ignored the grammar)") {
   auto p = make_planner();
   p.settings.options.constraint = gvla::path_constraint(gvla::output_constraint::kind::gbnf);

@@ -183,6 +183,9 @@ TEST_CASE("agent_prompt_settings::validate: every field, and the prompt builders
     check_setting_error(s.validate(), bad, field);
     check_setting_error(gvla::render_scene_objects(demo_scene(), unit_ws(), s), bad, field);
     check_setting_error(gvla::build_agent_prompt(demo_scene(), unit_ws(), "t", "", s), bad, field);
+  }
+}
+
 TEST_CASE("scene block: extreme coordinates (1e308, denormals) print completely, as printable ASCII") {
   using L = std::numeric_limits<double>;
   const std::vector<Eigen::Vector3d> pts{{1e308, -1e308, L::denorm_min()}, {L::max(), L::lowest(), -L::denorm_min()},

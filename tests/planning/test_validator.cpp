@@ -249,6 +249,10 @@ TEST_CASE("path_validation_settings::validate: every field, and the validators r
       CHECK(codes(v) == std::vector{planning_errc::invalid_settings});  // the only finding: nothing else checked
       CHECK(steps(v) == std::vector<std::size_t>{p.size()});
       CHECK(v.findings[0].message.find(field) != std::string::npos);
+    }
+  }
+}
+
 namespace {
 /// The most digits before a '.' anywhere in `s` (a complete fixed-notation number).
 std::size_t longest_integer_part(const std::string& s) {
