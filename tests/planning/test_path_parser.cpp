@@ -3,6 +3,7 @@
 
 #include "gvla/planning/grammar.hpp"
 #include "planning/planning_test_util.hpp"
+#include "test_util.hpp"
 
 #include <doctest/doctest.h>
 

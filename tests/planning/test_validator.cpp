@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "gvla/planning/validator.hpp"
 #include "planning/planning_test_util.hpp"
+#include "test_util.hpp"
 
 #include <doctest/doctest.h>
 
