@@ -7,12 +7,12 @@
 
 namespace {
 
-gvla::world_step pt(double x, double y, double z) {
+gvla::world_step step_point(double x, double y, double z) {
   return gvla::world_step{gvla::path_step::kind::point, {x, y, z}, gvla::gripper_action::open_gripper};
 }
-gvla::world_step act(gvla::gripper_action a) { return gvla::world_step{gvla::path_step::kind::action, {}, a}; }
+gvla::world_step step_action(gvla::gripper_action a) { return gvla::world_step{gvla::path_step::kind::action, {}, a}; }
 
-gvla::grasp_candidate top_grasp(const Eigen::Vector3d& tcp) {
+gvla::grasp_candidate top_down_grasp(const Eigen::Vector3d& tcp) {
   gvla::grasp_candidate c;
   c.T_world_grasp.linear() << 1, 0, 0, 0, -1, 0, 0, 0, -1;
   c.T_world_grasp.translation() = tcp;
@@ -23,9 +23,9 @@ gvla::grasp_candidate top_grasp(const Eigen::Vector3d& tcp) {
 }  // namespace
 
 TEST_CASE("assemble_stage: a validated trajectory, and its text") {
-  const std::vector<gvla::world_step> path{pt(0.1, 0.0, 0.2), act(gvla::gripper_action::grasp), pt(0.3, 0.0, 0.3),
-                                           act(gvla::gripper_action::open_gripper)};
-  const auto t = gvla::assemble_stage(path, top_grasp({0.1, 0.0, 0.05}));
+  const std::vector<gvla::world_step> path{step_point(0.1, 0.0, 0.2), step_action(gvla::gripper_action::grasp), step_point(0.3, 0.0, 0.3),
+                                           step_action(gvla::gripper_action::open_gripper)};
+  const auto t = gvla::assemble_stage(path, top_down_grasp({0.1, 0.0, 0.05}));
   REQUIRE(t.ok());
   REQUIRE(t.report.grasp_waypoint.has_value());
   const std::string text = gvla::describe_trajectory(t.report);
@@ -38,7 +38,7 @@ TEST_CASE("assemble_stage: a validated trajectory, and its text") {
 
 TEST_CASE("assemble_stage: failures name their step") {
   SUBCASE("a Grasp with no grasp") {
-    const std::vector<gvla::world_step> path{pt(0, 0, 0.2), act(gvla::gripper_action::grasp)};
+    const std::vector<gvla::world_step> path{step_point(0, 0, 0.2), step_action(gvla::gripper_action::grasp)};
     const auto t = gvla::assemble_stage(path, std::nullopt);
     REQUIRE_FALSE(t.ok());
     CHECK(t.failure->step == "assemble");
@@ -50,7 +50,7 @@ TEST_CASE("assemble_stage: failures name their step") {
     CHECK(t.failure->error.code == gvla::trajectory_errc::empty_path);
   }
   SUBCASE("a Close Gripper action alone is described as such") {
-    const std::vector<gvla::world_step> path{pt(0, 0, 0.2), act(gvla::gripper_action::close_gripper)};
+    const std::vector<gvla::world_step> path{step_point(0, 0, 0.2), step_action(gvla::gripper_action::close_gripper)};
     const auto t = gvla::assemble_stage(path, std::nullopt);
     REQUIRE(t.ok());
     const std::string text = gvla::describe_trajectory(t.report);
