@@ -55,7 +55,7 @@ struct target_fixture {
 };
 
 /// A top-down canonical grasp at `tcp`, closing along the green block's x axis (yaw 0.3 rad).
-grasp_candidate top_down(const Eigen::Vector3d& tcp, double width = 0.07) {
+grasp_candidate top_down_candidate(const Eigen::Vector3d& tcp, double width = 0.07) {
   const double c = std::cos(0.3), s = std::sin(0.3);
   Eigen::Matrix3d R;
   R.col(0) = Eigen::Vector3d(c, s, 0);   // closing
@@ -113,7 +113,7 @@ TEST_CASE("grasp_object_of: one range, cloud and centre rule") {
 }
 
 TEST_CASE("canonicalise_candidates: rotations close to orthonormal are projected, the rest reported") {
-  grasp_candidate good = top_down({0, 0, 0.1});
+  grasp_candidate good = top_down_candidate({0, 0, 0.1});
   grasp_candidate near = good;
   near.T_world_grasp.linear()(0, 1) += 4e-4;  // the kind of error float32 rows carry
   grasp_candidate bad = good;
@@ -147,11 +147,11 @@ TEST_CASE("grasp_stage: proposes, filters, selects; failures name their step") {
   const Eigen::Vector3d top = f.s.object_centre(0) + Eigen::Vector3d(0, 0, f.s.config.objects[0].size.z() / 2.0 - 0.02);
   SUBCASE("the nearest free candidate is chosen; an invalid one is rejected and counted") {
     fixed_proposer<grasp_convention::canonical> p;
-    grasp_candidate wide = top_down(top, 0.2);  // wider than the gripper opens
-    grasp_candidate far = top_down(top + Eigen::Vector3d(0.3, 0.3, 0.3));
-    grasp_candidate broken = top_down(top);
+    grasp_candidate wide = top_down_candidate(top, 0.2);  // wider than the gripper opens
+    grasp_candidate far = top_down_candidate(top + Eigen::Vector3d(0.3, 0.3, 0.3));
+    grasp_candidate broken = top_down_candidate(top);
     broken.T_world_grasp.linear()(0, 0) = 3.0;
-    p.out = {wide, far, broken, top_down(top)};
+    p.out = {wide, far, broken, top_down_candidate(top)};
     const auto g = grasp_stage(p, no_obstacle_check{}, f.scene, f.target(), f.s.depth_view_m(), f.s.cam, st);
     INFO((g.failure ? g.failure->what() : std::string()));
     REQUIRE(g.ok());
@@ -167,7 +167,7 @@ TEST_CASE("grasp_stage: proposes, filters, selects; failures name their step") {
   }
   SUBCASE("canonical poses declared as GraspNet are refused, not converted twice") {
     fixed_proposer<grasp_convention::graspnet> p;
-    p.out = {top_down(top), top_down(top + Eigen::Vector3d(0.01, 0, 0))};  // depth_m = 0: not GraspNet rows
+    p.out = {top_down_candidate(top), top_down_candidate(top + Eigen::Vector3d(0.01, 0, 0))};  // depth_m = 0: not GraspNet rows
     const auto g = grasp_stage(p, no_obstacle_check{}, f.scene, f.target(), f.s.depth_view_m(), f.s.cam, st);
     REQUIRE_FALSE(g.ok());
     CHECK(g.failure->step == "convert");
@@ -176,9 +176,9 @@ TEST_CASE("grasp_stage: proposes, filters, selects; failures name their step") {
   SUBCASE("with on_invalid = fail, an unconvertible candidate fails at convert") {
     st.filter.on_invalid = invalid_candidate_policy::fail;
     fixed_proposer<grasp_convention::canonical> p;
-    grasp_candidate broken = top_down(top);
+    grasp_candidate broken = top_down_candidate(top);
     broken.T_world_grasp.linear()(0, 0) = 3.0;
-    p.out = {top_down(top), broken};
+    p.out = {top_down_candidate(top), broken};
     const auto g = grasp_stage(p, no_obstacle_check{}, f.scene, f.target(), f.s.depth_view_m(), f.s.cam, st);
     REQUIRE_FALSE(g.ok());
     CHECK(g.failure->step == "convert");
@@ -193,7 +193,7 @@ TEST_CASE("grasp_stage: proposes, filters, selects; failures name their step") {
   }
   SUBCASE("every candidate collides: select / no_feasible_grasp, reasons kept") {
     fixed_proposer<grasp_convention::canonical> p;
-    p.out = {top_down(f.s.object_centre(0), 0.01)};  // fingers inside the block
+    p.out = {top_down_candidate(f.s.object_centre(0), 0.01)};  // fingers inside the block
     const auto g = grasp_stage(p, no_obstacle_check{}, f.scene, f.target(), f.s.depth_view_m(), f.s.cam, st);
     REQUIRE_FALSE(g.ok());
     CHECK(g.failure->step == "select");
@@ -263,8 +263,8 @@ TEST_CASE("grasp_stage: the occluded-space test is on by default and rejects a f
   // from the camera, and the same grasp 3 cm higher.
   const Eigen::Vector3d c0 = f.s.object_centre(0);
   fixed_proposer<grasp_convention::canonical> p;
-  grasp_candidate deep = top_down(c0 + Eigen::Vector3d(0, 0, -0.02));
-  grasp_candidate shallow = top_down(c0 + Eigen::Vector3d(0, 0, 0.015));
+  grasp_candidate deep = top_down_candidate(c0 + Eigen::Vector3d(0, 0, -0.02));
+  grasp_candidate shallow = top_down_candidate(c0 + Eigen::Vector3d(0, 0, 0.015));
   p.out = {deep, shallow};
   const auto g = grasp_stage(p, no_obstacle_check{}, f.scene, f.target(), f.s.depth_view_m(), f.s.cam, st);
   REQUIRE(g.report.filter.occlusion.size() == 2);
