@@ -308,6 +308,6 @@ TEST_CASE("http_wire: URLs and request headers are checked") {
   s.extra_headers["X-Evil"] = "a\r\nInjected: 1";
   const auto o = call(s);
   REQUIRE_FALSE(o.r.has_value());
-  CHECK(o.r.error().code == backend_errc::bad_request);
+  CHECK(o.r.error().code == backend_errc::invalid_settings);  // refused by http_client_settings::validate, before any connection
   CHECK(srv.connections == 0);
 }
