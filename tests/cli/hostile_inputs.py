@@ -186,9 +186,9 @@ run("backproject --mask PNG bomb", ["backproject", "--camera", path("cam.json"),
 
 # 4. Numeric options outside their documented ranges are errors, not allocations.
 frame = ["--camera", path("cam.json"), "--depth-f32", path("depth.f32")]
-run("backproject --stride 0", ["backproject"] + frame + ["--stride", "0"], expect_code=("gvla.core", "invalid argument"))
-run("backproject --min-depth nan", ["backproject"] + frame + ["--min-depth", "nan"], expect_code=("gvla.core", "invalid argument"))
-run("lookup --radius 1e9", ["lookup"] + frame + ["--px", "1,1", "--radius", "1000000000"], expect_code=("gvla.core", "invalid argument"))
+run("backproject --stride 0", ["backproject"] + frame + ["--stride", "0"], expect_code=("gvla.core", "invalid settings"))
+run("backproject --min-depth nan", ["backproject"] + frame + ["--min-depth", "nan"], expect_code=("gvla.core", "invalid settings"))
+run("lookup --radius 1e9", ["lookup"] + frame + ["--px", "1,1", "--radius", "1000000000"], expect_code=("gvla.core", "invalid settings"))
 write("mask.png", png(4, 4, rows=zlib.compress(b"\0\xff\xff\xff\xff" * 4)))
 run("sample --k 1e9", ["sample"] + frame + ["--mask", path("mask.png"), "--k", "1000000000"], expect_exit=1, max_rss_mb=60)
 run("bank search --k -1", ["bank", "search", "--bank", path("b.jsonl"), "--query", "q", "--k", "-1"])
