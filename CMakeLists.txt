@@ -107,11 +107,16 @@ target_compile_options(gvla_warnings INTERFACE
 # The sanitized programs are compiled at GVLA_SANITIZE_OPT (appended after the build
 # type's flags, so it wins): -Og -g1 builds ~3x faster than -O2 -g under ASan, keeps the
 # line tables that reports need, and still optimises enough for the tests to run quickly.
+# UBSan's `alignment` and `null` checks are left out: they instrument every pointer and
+# reference access (nearly all of Eigen's), which doubled the build (126 s -> 70 s of CPU
+# for examples/custom_backend under g++ 12), while a null dereference still faults under
+# ASan and x86 tolerates the misalignment they report. Every other UBSan check stays on;
+# the fuzzers (tests/fuzz) add float-cast-overflow.
 set(GVLA_SANITIZE_OPT "-Og;-g1" CACHE STRING "Optimisation and debug flags of the sanitized tests, CLI and examples")
 add_library(gvla_sanitize INTERFACE)
 if(GVLA_SANITIZE)
-  target_compile_options(gvla_sanitize INTERFACE -fsanitize=address,undefined -fno-sanitize-recover=all
-                                                 -fno-omit-frame-pointer ${GVLA_SANITIZE_OPT})
+  target_compile_options(gvla_sanitize INTERFACE -fsanitize=address,undefined -fno-sanitize=alignment,null
+                                                 -fno-sanitize-recover=all -fno-omit-frame-pointer ${GVLA_SANITIZE_OPT})
   target_link_options(gvla_sanitize INTERFACE -fsanitize=address,undefined)
 endif()
 

@@ -14,7 +14,9 @@ if(TARGET gvla_io)
     target_compile_definitions(gvla_cli PRIVATE GVLA_CLI_HAS_HTTP=1)
   endif()
   target_include_directories(gvla_cli PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cli)
-  set_target_properties(gvla_cli PROPERTIES UNITY_BUILD ${GVLA_UNITY_BUILD})
+  # Three translation units, not one: a single unity TU of the whole CLI was the longest
+  # job of the build (8 min under the sanitizers), so the two cores sat half idle.
+  set_target_properties(gvla_cli PROPERTIES UNITY_BUILD ${GVLA_UNITY_BUILD} UNITY_BUILD_BATCH_SIZE 3)
 endif()
 
 # Other examples: one folder each with a main.cpp.

@@ -63,6 +63,18 @@ foreach(t gvla_io gvla_collision)
 endforeach()
 gvla_add_test_area(pipeline LIBS ${pipeline_libs})
 
+# The suites that run threads, as one program for ThreadSanitizer (.ci/run): the knowledge
+# bank (threads adding and retrieving, processes appending), the episode writer, and the
+# pipeline (concurrent branches, parallel episodes). Built only when asked for.
+set(gvla_thread_test_sources knowledge/test_bank.cpp knowledge/test_jsonl.cpp pipeline/test_episode.cpp
+                             pipeline/test_pipeline.cpp)
+list(TRANSFORM gvla_thread_test_sources PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
+add_executable(test_threads EXCLUDE_FROM_ALL ${gvla_thread_test_sources} $<TARGET_OBJECTS:gvla_doctest_main>)
+target_link_libraries(test_threads PRIVATE doctest::doctest gvla_core gvla_warnings gvla_sanitize ${pipeline_libs})
+target_include_directories(test_threads PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(test_threads PRIVATE GVLA_TEST_BINARY_DIR="${CMAKE_CURRENT_BINARY_DIR}"
+                                                GVLA_TEST_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+
 # Compile-only concept tests: building them is the test.
 file(GLOB static_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/static/*.cpp)
 if(NOT TARGET gvla_collision)
