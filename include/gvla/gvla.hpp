@@ -19,6 +19,7 @@
 #include "gvla/core/scene.hpp"
 #include "gvla/core/stage.hpp"
 #include "gvla/core/workspace.hpp"
+#include "gvla/geometry/align_to_depth.hpp"
 #include "gvla/geometry/backproject.hpp"
 #include "gvla/geometry/crop.hpp"
 #include "gvla/geometry/fps.hpp"

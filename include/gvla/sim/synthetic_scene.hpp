@@ -64,6 +64,10 @@ struct scene_config {
   std::uint32_t seed{42};
   rgb8 table_colour{150, 130, 110};
   std::vector<object_spec> objects;
+  /// The rendering camera's pose in the frame of the default camera (`camera_pose`): a
+  /// second camera beside the first renders the same scene from there (tests of
+  /// colour-to-depth registration). Identity: the default camera.
+  Eigen::Isometry3d camera_offset{Eigen::Isometry3d::Identity()};
 
   /// @brief The benchmark scene of BENCHMARKS.md: four boxes, the target 0.28 x 0.21 x 0.14 m.
   [[nodiscard]] static scene_config benchmark(int width, int height, std::uint32_t seed = 42) {
@@ -273,7 +277,7 @@ inline bool ray_cylinder(const Eigen::Vector3d& o, const Eigen::Vector3d& d, dou
   s.config = config;
   const int W = config.width, H = config.height;
   s.cam.intrinsics = pinhole::create(0.9 * W, 0.9 * W, (W - 1) / 2.0, (H - 1) / 2.0, W, H).value();
-  s.cam.T_world_camera = camera_pose(config);
+  s.cam.T_world_camera = camera_pose(config) * config.camera_offset;
   s.depth = image<float>(W, H, 0.0f);
   s.depth_mm = image<std::uint16_t>(W, H, 0);
   s.depth_true = image<float>(W, H, std::numeric_limits<float>::infinity());
