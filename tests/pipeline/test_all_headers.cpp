@@ -6,6 +6,7 @@
 #include "gvla/io/camera_json.hpp"
 #include "gvla/io/depth_file.hpp"
 #include "gvla/io/file.hpp"
+#include "gvla/io/frame.hpp"
 #include "gvla/io/grasp_files.hpp"
 #include "gvla/io/ply.hpp"
 #include "gvla/io/png.hpp"

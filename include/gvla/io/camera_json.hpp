@@ -111,6 +111,15 @@ template <int Rows, int Cols>
 
 }  // namespace detail
 
+/// @brief A rigid transform from a JSON array of 4 rows of 4 numbers (as `T_world_camera`);
+/// `key` names it in messages. Errors: `bad_format` (shape, types), `invalid_argument`
+/// (not rigid, see `make_isometry`).
+[[nodiscard]] inline result<Eigen::Isometry3d> isometry_from_json(const nlohmann::json& j, const char* key) {
+  auto T = detail::json_matrix<4, 4>(j, key);
+  if (!T) return forward_error(std::move(T.error()));
+  return make_isometry(*T);
+}
+
 /// @brief Reads a camera from a parsed JSON value (see the file doc for keys and errors).
 [[nodiscard]] inline result<camera_file> camera_from_json(const nlohmann::json& root) {
   if (!root.is_object()) return make_error(core_errc::bad_format, "camera JSON must be an object");
