@@ -6,6 +6,7 @@
 /// word unigrams, word bigrams and character n-grams), and vector helpers.
 
 #include "gvla/knowledge/concepts.hpp"
+#include "gvla/knowledge/detail/hash.hpp"
 
 #include <cmath>
 #include <cstddef>

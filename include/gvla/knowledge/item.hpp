@@ -6,6 +6,7 @@
 /// block of text the planner's system instruction receives.
 
 #include "gvla/core/result.hpp"
+#include "gvla/knowledge/detail/hash.hpp"
 
 #include <cstddef>
 #include <cstdint>
@@ -128,26 +129,6 @@ struct add_report {
 };
 
 namespace detail {
-
-/// @brief 64-bit FNV-1a, fixed constants: the same value on every machine and run.
-[[nodiscard]] constexpr std::uint64_t fnv1a64(std::string_view s,
-                                              std::uint64_t h = 0xcbf29ce484222325ull) noexcept {
-  for (unsigned char c : s) {
-    h ^= c;
-    h *= 0x100000001b3ull;
-  }
-  return h;
-}
-
-/// @brief A strong finaliser (splitmix64) applied after FNV-1a for better low bits.
-[[nodiscard]] constexpr std::uint64_t mix64(std::uint64_t x) noexcept {
-  x ^= x >> 30;
-  x *= 0xbf58476d1ce4e5b9ull;
-  x ^= x >> 27;
-  x *= 0x94d049bb133111ebull;
-  x ^= x >> 31;
-  return x;
-}
 
 /// @brief True when `s` is well-formed UTF-8 (no overlongs, no surrogates, <= U+10FFFF).
 [[nodiscard]] constexpr bool valid_utf8(std::string_view s) noexcept {

@@ -52,6 +52,7 @@
 #include "gvla/planning/prompt.hpp"
 #include "gvla/text/answer.hpp"
 #include "gvla/text/json_answer.hpp"
+#include "gvla/text/number.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -178,7 +179,7 @@ namespace detail {
       for (int a = 0; a < 3; ++a) {
         if (a) s += ", ";
         const double v = std::isfinite(path[i].p_unit[a]) ? std::min(1.0, std::max(0.0, path[i].p_unit[a])) : 0.0;
-        detail::append_fixed(s, v, 3);
+        text::append_fixed(s, v, 3);
       }
       s += ')';
     } else {
