@@ -5,6 +5,8 @@
 
 #include <doctest/doctest.h>
 
+#include "test_util.hpp"
+
 #include <string>
 
 namespace {
@@ -46,4 +48,15 @@ TEST_CASE("retrieve_stage: k = 0 does not call the retriever; its error names th
   CHECK(bad.failure->step == "retrieve");
   CHECK(bad.failure->error.code == gvla::knowledge_errc::dimension_mismatch);
   CHECK(gvla::retrieve_stage(gvla::no_knowledge{}, "q").report.items.empty());
+}
+
+TEST_CASE("retrieve_settings::validate: k at most 4096, the render options' own check") {
+  CHECK(gvla::retrieve_settings{}.validate().has_value());
+  CHECK(gvla::retrieve_settings{.k = 4096, .render = {}}.validate().has_value());
+  gvla::test::check_setting_error(gvla::retrieve_settings{.k = 4097, .render = {}}.validate(), gvla::knowledge_errc::invalid_settings,
+                      "retrieve_settings::k");
+  gvla::retrieve_settings bad_header;
+  bad_header.render.header = "\xc3";
+  gvla::test::check_setting_error(bad_header.validate(), gvla::knowledge_errc::invalid_settings,
+                      "retrieve_settings::render: render_options::header");
 }

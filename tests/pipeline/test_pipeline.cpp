@@ -10,6 +10,10 @@
 
 #include <doctest/doctest.h>
 
+#include <functional>
+#include <utility>
+#include <vector>
+
 using namespace gvla;
 
 namespace {
@@ -288,4 +292,27 @@ TEST_CASE("pipeline: invalid settings are refused before any stage runs, naming 
   refused([](pipeline_settings& s) { s.grasp.crop_margin_m = -1.0f; }, "crop_margin_m");
   refused([](pipeline_settings& s) { s.grasp.filter.min_points = 0; }, "min_points");
   refused([](pipeline_settings& s) { s.plan.auto_workspace_margin_m = -1.0; }, "auto_workspace_margin_m");
+  // Every stage's settings are checked, under the member's name.
+  refused([](pipeline_settings& s) { s.refine.max_iterations = -1; }, "refine_options::max_iterations");
+  refused([](pipeline_settings& s) { s.lift.min_points = 0; }, "lift_options::min_points");
+  refused([](pipeline_settings& s) { s.knowledge.k = 1u << 20; }, "retrieve_settings::k");
+  refused([](pipeline_settings& s) { s.knowledge.render.header = "\xff"; }, "render_options::header");
+  refused([](pipeline_settings& s) { s.trajectory.pre_grasp_backoff_m = -0.1; }, "trajectory_settings::pre_grasp_backoff_m");
+  refused([](pipeline_settings& s) { s.learn.max_items = 0; }, "learn_options::max_items");
+  for (const auto& [member, mutate] :
+       std::vector<std::pair<std::string, std::function<void(pipeline_settings&)>>>{
+           {"pipeline_settings.refine:", [](pipeline_settings& s) { s.refine.max_iterations = -1; }},
+           {"pipeline_settings.lift:", [](pipeline_settings& s) { s.lift.min_points = 0; }},
+           {"pipeline_settings.knowledge:", [](pipeline_settings& s) { s.knowledge.k = 1u << 20; }},
+           {"pipeline_settings.trajectory:", [](pipeline_settings& s) { s.trajectory.pre_grasp_backoff_m = -0.1; }},
+           {"pipeline_settings.learn:", [](pipeline_settings& s) { s.learn.max_items = 0; }}}) {
+    pipeline_settings s;
+    mutate(s);
+    const auto v = s.validate();
+    REQUIRE_FALSE(v.has_value());
+    CHECK(v.error().code == pipeline_errc::invalid_settings);
+    CHECK(v.error().message.rfind(member, 0) == 0);
+  }
+  // The defaults are valid.
+  CHECK(pipeline_settings{}.validate().has_value());
 }

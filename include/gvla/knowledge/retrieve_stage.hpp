@@ -24,6 +24,16 @@ namespace gvla {
 struct retrieve_settings {
   std::size_t k{3};               ///< items retrieved (0 = none, the stage does not call the retriever)
   render_options render{};        ///< how the items are rendered into the prompt
+
+  /// @brief Nothing, or `knowledge_errc::invalid_settings` naming the field: `k` above
+  /// 4096 (a retriever asked for millions of items is a typo, not a request), or an
+  /// invalid `render` (see `render_options::validate`).
+  [[nodiscard]] result<void> validate() const {
+    if (k > 4096)
+      return setting_error(knowledge_errc::invalid_settings, "retrieve_settings::k", "must be in [0, 4096]",
+                           std::to_string(k));
+    return nested_settings(knowledge_errc::invalid_settings, "retrieve_settings::render", render.validate());
+  }
 };
 
 /// @brief What the `retrieve` stage produced.

@@ -42,9 +42,14 @@ struct pipeline_settings {
       return make_error(pipeline_errc::invalid_settings, "pipeline_settings." + std::string(member) + ": " + e.what());
     };
     if (auto ok = scene.validate(); !ok) return wrap("scene", ok.error());
+    if (auto ok = refine.validate(); !ok) return wrap("refine", ok.error());
+    if (auto ok = lift.validate(); !ok) return wrap("lift", ok.error());
     if (auto ok = depth_band.validate(); !ok) return wrap("depth_band", ok.error());
+    if (auto ok = knowledge.validate(); !ok) return wrap("knowledge", ok.error());
     if (auto ok = plan.validate(); !ok) return wrap("plan", ok.error());
     if (auto ok = grasp.validate(); !ok) return wrap("grasp", ok.error());
+    if (auto ok = trajectory.validate(); !ok) return wrap("trajectory", ok.error());
+    if (auto ok = learn.validate(); !ok) return wrap("learn", ok.error());
     return {};
   }
 };
