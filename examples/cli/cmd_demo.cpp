@@ -657,7 +657,7 @@ int run_demo(const args& a, std::ostream& out, std::ostream& err) {
     if (!ws) return gvla::cli::fail(err, ws.error());
     o.workspace = *ws;
   }
-  const bool user_frame = a.has("camera") || a.has("depth") || a.has("depth-f32") || a.has("rgb");
+  const bool user_frame = a.has("frame") || a.has("camera") || a.has("depth") || a.has("depth-f32") || a.has("rgb");
   if (episodes > 0) {
     if (user_frame) return gvla::cli::usage_error(err, "--episodes makes its own scenes: drop the frame options");
     if (a.has("bank") || a.has("learn")) return gvla::cli::usage_error(err, "--bank and --learn are for a single run");
@@ -668,8 +668,10 @@ int run_demo(const args& a, std::ostream& out, std::ostream& err) {
   const std::string task = a.get_or("task", default_task);
 
   if (user_frame) {
-    if (!a.has("rgb")) return gvla::cli::usage_error(err, "--rgb FILE is required (the segmenter and the overlay read colours)");
-    if (a.has("name") && !a.has("mask")) return gvla::cli::usage_error(err, "--name goes with --mask");
+    if (!a.has("rgb") && !a.has("frame"))
+      return gvla::cli::usage_error(err, "--rgb FILE (or --frame FILE) is required (the segmenter and the overlay read colours)");
+    if (a.has("name") && !a.has("mask") && !(a.has("frame") && a.has("label")))
+      return gvla::cli::usage_error(err, "--name goes with --mask (or --frame with --label)");
     auto f = gvla::cli::load_frame(a);
     if (!f) return gvla::cli::report(err, f.error());
     json header{{"frame", {{"source", "user frame"}, {"depth", gvla::cli::depth_json(*f)}}}};
@@ -746,7 +748,11 @@ const gvla::cli::registrar reg_demo{gvla::cli::command{
     "  --seed S               noise / hole seed (default 42); with --episodes, the dataset seed\n"
     "  --k N                  samples of the true target mask in the truth check (default 3)\n\n"
     "user frame (instead of the built-in scene; T_world_camera from the camera JSON):\n"
-    "  --rgb FILE         8-bit RGB PNG registered to the depth (required)\n"
+    "  --frame FILE       a camera JSON that names its depth, colour and label files\n"
+    "                     (gvla/io/frame.hpp; a colour image at k x the depth's size or with\n"
+    "                     its own color_camera is registered onto the depth grid), instead of\n"
+    "                     --camera, --depth and --rgb; with --label V the frame's labels pick the target\n"
+    "  --rgb FILE         8-bit RGB PNG registered to the depth (required without --frame)\n"
     "  --camera FILE      camera JSON: width, height, fx, fy, cx, cy (or K), depth_scale,\n"
     "                     optional 4x4 T_world_camera (required)\n"
     "  --depth FILE       16-bit PNG in units of depth_scale, or .npy ('<f4' metres / '<u2' units)\n"
@@ -765,7 +771,7 @@ const gvla::cli::registrar reg_demo{gvla::cli::command{
     "                     stderr; a summary (successes, failures by stage, episodes/s) on stdout.\n"
     "  --threads T        worker threads (default 0 = all cores), one pipeline each\n"
     "  --overlays         also write overlay_NNNNNN.png per episode\n",
-    {"task", "out", "workspace", "ply-stride", "bank", "width", "height", "seed", "k", "episodes", "threads", "camera",
+    {"task", "out", "workspace", "ply-stride", "bank", "width", "height", "seed", "k", "episodes", "threads", "frame", "camera",
      "depth", "depth-f32", "rgb", "mask", "label", "name"},
     {"json", "no-files", "concurrent", "learn", "overlays"},
     run_demo}};

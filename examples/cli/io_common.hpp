@@ -12,6 +12,7 @@
 #include "gvla/core/result.hpp"
 #include "gvla/io/camera_json.hpp"
 #include "gvla/io/depth_file.hpp"
+#include "gvla/io/frame.hpp"
 #include "gvla/io/png.hpp"
 #include "gvla/io/ply.hpp"
 
@@ -31,10 +32,15 @@
 namespace gvla::cli {
 
 /// The options `load_frame` reads (add them to a command's `options`).
-inline const std::set<std::string> frame_options = {"camera", "depth", "depth-f32", "rgb", "mask", "label"};
+inline const std::set<std::string> frame_options = {"frame", "camera", "depth", "depth-f32", "rgb", "mask", "label"};
 
 /// The --help text of those options.
 inline const char* frame_options_help =
+    "  --frame FILE      a camera JSON that names its files (depth_png / depth_npy / depth_bin,\n"
+    "                    color, seg; see gvla/io/frame.hpp), instead of --camera, --depth and\n"
+    "                    --rgb; a colour image at k x the depth's size or with its own\n"
+    "                    color_camera is registered onto the depth grid; --label V then picks\n"
+    "                    the frame's labels\n"
     "  --camera FILE     camera JSON: width, height, fx, fy, cx, cy (or K), depth_scale,\n"
     "                    optional 4x4 T_world_camera (required)\n"
     "  --depth FILE      depth image: a 16-bit gray PNG in units (metres = value / depth_scale,\n"
@@ -90,12 +96,27 @@ inline bool ends_with(const std::string& s, const std::string& suffix) {
 [[nodiscard]] inline tl::expected<loaded_frame, load_failure> load_frame(const args& a, bool need_mask = false) {
   auto usage = [](std::string m) { return tl::unexpected<load_failure>(load_failure{true, error{{}, std::move(m)}}); };
   auto data = [](gvla::error e) { return tl::unexpected<load_failure>(load_failure{false, std::move(e)}); };
-  if (!a.has("camera")) return usage("--camera FILE is required");
-  if (a.has("depth") == a.has("depth-f32")) return usage("give exactly one of --depth FILE and --depth-f32 FILE");
-  if (need_mask && !a.has("mask")) return usage("--mask FILE is required");
-  if (a.has("label") && !a.has("mask")) return usage("--label needs --mask");
+  const bool whole_frame = a.has("frame");
+  if (whole_frame && (a.has("camera") || a.has("depth") || a.has("depth-f32") || a.has("rgb")))
+    return usage("--frame FILE replaces --camera, --depth, --depth-f32 and --rgb");
+  if (!whole_frame && !a.has("camera")) return usage("--camera FILE (or --frame FILE) is required");
+  if (!whole_frame && a.has("depth") == a.has("depth-f32")) return usage("give exactly one of --depth FILE and --depth-f32 FILE");
+  if (need_mask && !a.has("mask") && !(whole_frame && a.has("label")))
+    return usage("--mask FILE is required (or --frame FILE --label V)");
+  if (a.has("label") && !a.has("mask") && !whole_frame) return usage("--label needs --mask (or --frame)");
 
   loaded_frame f;
+  std::optional<image<std::uint8_t>> frame_labels;
+  if (whole_frame) {
+    // The library's loader: the camera JSON names the files; colour registered onto the depth grid.
+    auto lf = io::load_frame(*a.get("frame"));
+    if (!lf) return data(lf.error());
+    f.camera = lf->camera;
+    f.depth = std::move(lf->depth);
+    f.depth_source = "frame, colour " + std::string(io::to_string(lf->registration));
+    f.rgb = std::move(lf->rgb);
+    frame_labels = std::move(lf->labels);
+  } else {
   auto cam = io::read_camera_json(*a.get("camera"));
   if (!cam) return data(cam.error());
   f.camera = *cam;
@@ -146,6 +167,8 @@ inline bool ends_with(const std::string& s, const std::string& suffix) {
     if (!c) return data(c.error());
     f.rgb = std::move(*c);
   }
+  }  // not --frame
+  const int W = f.camera.cam.intrinsics.width, H = f.camera.cam.intrinsics.height;
   if (a.has("label")) {
     bool bad = false;
     auto v = a.number<long>("label", bad);
@@ -167,6 +190,12 @@ inline bool ends_with(const std::string& s, const std::string& suffix) {
       if (f.label && *f.label > 255) return usage("--label must be in [0, 255] for an 8-bit mask");
       f.mask = std::move(*m);
     }
+  } else if (whole_frame && f.label) {
+    if (!frame_labels) return data(make_error(core_errc::bad_format,
+                                              "the frame's camera JSON names no label image ('seg' or 'labels'): give --mask FILE")
+                                       .value());
+    if (*f.label > 255) return usage("--label must be in [0, 255] for the frame's 8-bit labels");
+    f.mask = std::move(*frame_labels);
   }
   return f;
 }
