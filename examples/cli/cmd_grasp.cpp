@@ -17,6 +17,7 @@
 #include "gvla/io/ply.hpp"
 #ifdef GVLA_CLI_HAS_COLLISION
 #include "gvla/collision/grasp_obstacles.hpp"
+#include "gvla/collision/obstacles_json.hpp"
 #endif
 
 #include <Eigen/SVD>
@@ -92,36 +93,6 @@ std::set<std::string> options() {
   return o;
 }
 
-gvla::result<Eigen::Matrix4d> json_pose(const json& j, const char* what) {
-  auto bad = [&](const std::string& m) { return gvla::make_error(gvla::core_errc::bad_format, std::string(what) + ": " + m); };
-  if (!j.is_array() || j.size() != 4) return bad("a pose is a 4x4 array of rows");
-  Eigen::Matrix4d T;
-  for (int r = 0; r < 4; ++r) {
-    if (!j[r].is_array() || j[r].size() != 4) return bad("a pose is a 4x4 array of rows");
-    for (int c = 0; c < 4; ++c) {
-      if (!j[r][c].is_number()) return bad("pose entries must be numbers");
-      T(r, c) = j[r][c].get<double>();
-    }
-  }
-  return T;
-}
-
-gvla::result<double> json_num(const json& o, const char* key, std::optional<double> def = std::nullopt) {
-  if (!o.contains(key)) {
-    if (def) return *def;
-    return gvla::make_error(gvla::core_errc::bad_format, std::string("missing \"") + key + "\"");
-  }
-  if (!o[key].is_number()) return gvla::make_error(gvla::core_errc::bad_format, std::string("\"") + key + "\" must be a number");
-  return o[key].get<double>();
-}
-
-std::optional<gvla::grasp_convention> parse_convention(const std::string& s) {
-  if (s == "graspnet") return gvla::grasp_convention::graspnet;
-  if (s == "contact-graspnet" || s == "contact_graspnet") return gvla::grasp_convention::contact_graspnet;
-  if (s == "canonical") return gvla::grasp_convention::canonical;
-  return std::nullopt;
-}
-
 json candidate_json(const gvla::grasp_candidate& c, std::size_t index) {
   json j{{"index", index},
          {"score", c.score},
@@ -140,52 +111,10 @@ json candidate_json(const gvla::grasp_candidate& c, std::size_t index) {
 
 #ifdef GVLA_CLI_HAS_COLLISION
 gvla::result<gvla::obstacle_set> read_obstacles(const std::string& path) {
-  auto parsed = gvla::cli::read_json_input(path, "obstacles file");
-  if (!parsed) return gvla::forward_error(parsed.error());
-  const json& j = *parsed;
-  if (!j.is_object())
-    return gvla::make_error(gvla::core_errc::bad_format, "obstacles file is not a JSON object");
-  gvla::obstacle_set set;
-  auto pose = [](const json& o, const char* key) -> gvla::result<Eigen::Isometry3d> {
-    if (!o.contains(key)) return gvla::make_error(gvla::core_errc::bad_format, std::string("missing \"") + key + "\"");
-    auto T = json_pose(o[key], key);
-    if (!T) return gvla::forward_error(T.error());
-    return gvla::make_isometry(*T);
-  };
-  std::size_t i = 0;
-  const json none = json::array();
-  const auto list_of = [&](const char* key) -> const json& {  // a reference, not a copy of the read tree
-    const auto it = j.find(key);
-    return it == j.end() ? none : *it;
-  };
-  if (!list_of("boxes").is_array() || !list_of("cylinders").is_array())
-    return gvla::make_error(gvla::core_errc::bad_format, "\"boxes\" and \"cylinders\" must be arrays");
-  const auto name_of = [](const json& o) {
-    return o.contains("name") && o["name"].is_string() ? o["name"].get<std::string>() : std::string();
-  };
-  for (const json& b : list_of("boxes")) {
-    if (!b.is_object()) return gvla::make_error(gvla::core_errc::bad_format, "a box is an object", std::nullopt, i);
-    auto T = pose(b, "T_world_box");
-    if (!T) return gvla::forward_error(gvla::error{T.error().code, T.error().message, std::nullopt, i});
-    const json& h = b.contains("half_extents") ? b["half_extents"] : none;
-    if (!h.is_array() || h.size() != 3 || !h[0].is_number() || !h[1].is_number() || !h[2].is_number())
-      return gvla::make_error(gvla::core_errc::bad_format, "\"half_extents\" must be 3 numbers", std::nullopt, i);
-    auto r = set.add_box(*T, {h[0].get<double>(), h[1].get<double>(), h[2].get<double>()}, name_of(b));
-    if (!r) return gvla::forward_error(gvla::error{r.error().code, r.error().message, std::nullopt, i});
-    ++i;
-  }
-  for (const json& c : list_of("cylinders")) {
-    if (!c.is_object()) return gvla::make_error(gvla::core_errc::bad_format, "a cylinder is an object", std::nullopt, i);
-    auto T = pose(c, "T_world_cylinder");
-    if (!T) return gvla::forward_error(gvla::error{T.error().code, T.error().message, std::nullopt, i});
-    auto r = json_num(c, "radius");
-    auto h = json_num(c, "half_height");
-    if (!r || !h) return gvla::make_error(gvla::core_errc::bad_format, "a cylinder needs radius and half_height", std::nullopt, i);
-    auto k = set.add_cylinder(*T, *r, *h, name_of(c));
-    if (!k) return gvla::forward_error(gvla::error{k.error().code, k.error().message, std::nullopt, i});
-    ++i;
-  }
-  return set;
+  // Read through the CLI's bounded input reader (stdin, FIFOs), parsed by the library.
+  auto text = gvla::cli::read_input(path, gvla::max_obstacles_json_bytes);
+  if (!text) return gvla::forward_error(std::move(text.error()));
+  return gvla::read_obstacle_set(*text);
 }
 #endif
 
@@ -236,50 +165,18 @@ gvla::result<loaded_candidates> read_candidates(const args& a, std::string& usag
       usage = "--object-id applies to CSV / NPY rows only";
       return out;
     }
-    auto parsed = gvla::cli::read_json_input(path, "candidates file");
-    if (!parsed) return gvla::forward_error(parsed.error());
-    const json& j = *parsed;
-    const json* list = &j;
-    if (j.is_object()) {
-      if (j.contains("convention")) {
-        if (!j["convention"].is_string() || !parse_convention(j["convention"].get<std::string>()))
-          return gvla::make_error(gvla::core_errc::bad_format, "\"convention\" must be graspnet, contact-graspnet or canonical");
-        out.convention = *parse_convention(j["convention"].get<std::string>());
-      }
-      if (j.contains("frame")) {
-        if (!j["frame"].is_string() || (j["frame"] != "camera" && j["frame"] != "world"))
-          return gvla::make_error(gvla::core_errc::bad_format, "\"frame\" must be camera or world");
-        out.frame = j["frame"].get<std::string>();
-      }
-      if (!j.contains("candidates")) return gvla::make_error(gvla::core_errc::bad_format, "missing \"candidates\"");
-      list = &j["candidates"];
-    }
-    if (!list->is_array()) return gvla::make_error(gvla::core_errc::bad_format, "candidates must be an array");
-    out.file_rows = list->size();
-    for (std::size_t i = 0; i < list->size(); ++i) {
-      const json& o = (*list)[i];
-      auto fail_at = [&](const gvla::error& e) { return gvla::forward_error(gvla::error{e.code, e.message, std::nullopt, i}); };
-      if (!o.is_object()) return fail_at(gvla::error{gvla::make_error_code(gvla::core_errc::bad_format), "a candidate is an object"});
-      if (!o.contains("T")) return fail_at(gvla::error{gvla::make_error_code(gvla::core_errc::bad_format), "missing \"T\""});
-      auto T = json_pose(o["T"], "T");
-      if (!T) return fail_at(T.error());
-      auto w = json_num(o, "width");
-      if (!w) return fail_at(w.error());
-      auto s = json_num(o, "score", 0.0);
-      if (!s) return fail_at(s.error());
-      auto d = json_num(o, "depth", 0.0);
-      if (!d) return fail_at(d.error());
-      gvla::grasp_candidate c;
-      c.T_world_grasp.matrix() = *T;
-      c.width_m = *w;
-      c.score = *s;
-      c.depth_m = *d;
-      out.raw.push_back(c);
-      out.source_index.push_back(i);
-    }
+    auto text = gvla::cli::read_input(path, static_cast<std::size_t>(gvla::io::max_candidates_json_bytes));
+    if (!text) return gvla::forward_error(std::move(text.error()));
+    auto f = gvla::io::parse_candidates_json(*text);
+    if (!f) return gvla::forward_error(std::move(f.error()));
+    if (f->convention) out.convention = *f->convention;
+    if (f->frame) out.frame = *f->frame == gvla::io::grasp_pose_frame::camera ? "camera" : "world";
+    out.file_rows = f->candidates.size();
+    out.raw = std::move(f->candidates);
+    for (std::size_t i = 0; i < out.raw.size(); ++i) out.source_index.push_back(i);
   }
   if (a.has("convention")) {
-    auto c = parse_convention(*a.get("convention"));
+    auto c = gvla::io::parse_grasp_convention(*a.get("convention"));
     if (!c) {
       usage = "--convention must be graspnet, contact-graspnet or canonical";
       return out;

@@ -235,3 +235,116 @@ TEST_CASE("GraspNet CSV: a first row that fails to parse is a bad row, not a hea
   REQUIRE(h.has_value());
   CHECK(h->rows() == 1);
 }
+
+namespace candidates_json_test {
+
+const char* kIdentity = "[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]";
+
+std::string one(const std::string& fields) { return "[{" + fields + "}]"; }
+
+void expect_bad(const std::string& text, gvla::core_errc code, std::optional<std::size_t> index = std::nullopt) {
+  CAPTURE(text);
+  auto r = gvla::io::parse_candidates_json(text);
+  REQUIRE_FALSE(r);
+  CHECK(r.error().code == gvla::make_error_code(code));
+  CHECK_FALSE(r.error().message.empty());
+  if (index) CHECK(r.error().index == index);
+}
+
+}  // namespace candidates_json_test
+
+TEST_CASE("parse_candidates_json: a bare array, defaults, and the pose kept as written") {
+  using namespace candidates_json_test;
+  const std::string text = std::string("[{\"T\": ") + kIdentity + ", \"width\": 0.04}, {\"T\": " +
+                           "[[2,0,0,0.1],[0,1,0,0.2],[0,0,1,0.3],[0,0,0,1]], \"width\": 0.05, \"score\": 0.7, \"depth\": 0.02, \"x\": {}}]";
+  auto r = gvla::io::parse_candidates_json(text);
+  REQUIRE(r);
+  CHECK_FALSE(r->convention);
+  CHECK_FALSE(r->frame);
+  REQUIRE(r->candidates.size() == 2);
+  CHECK(r->candidates[0].width_m == 0.04);
+  CHECK(r->candidates[0].score == 0.0);
+  CHECK(r->candidates[0].depth_m == 0.0);
+  // Not orthonormal: kept as written; the collision filter decides (invalid / re-orthonormalised).
+  CHECK(r->candidates[1].T_world_grasp.matrix()(0, 0) == 2.0);
+  CHECK(r->candidates[1].T_world_grasp.translation().isApprox(Eigen::Vector3d(0.1, 0.2, 0.3)));
+  CHECK(r->candidates[1].score == 0.7);
+  CHECK(r->candidates[1].depth_m == 0.02);
+}
+
+TEST_CASE("parse_candidates_json: the object form with convention and frame") {
+  using namespace candidates_json_test;
+  auto r = gvla::io::parse_candidates_json(std::string("{\"convention\": \"contact-graspnet\", \"frame\": \"camera\", "
+                                                       "\"candidates\": [{\"T\": ") + kIdentity + ", \"width\": 0.01}]}");
+  REQUIRE(r);
+  CHECK(r->convention == gvla::grasp_convention::contact_graspnet);
+  CHECK(r->frame == gvla::io::grasp_pose_frame::camera);
+  CHECK(r->candidates.size() == 1);
+  auto empty = gvla::io::parse_candidates_json(R"({"convention": "graspnet", "frame": "world", "candidates": []})");
+  REQUIRE(empty);
+  CHECK(empty->convention == gvla::grasp_convention::graspnet);
+  CHECK(empty->frame == gvla::io::grasp_pose_frame::world);
+  CHECK(empty->candidates.empty());
+  CHECK(gvla::io::parse_grasp_convention("contact_graspnet") == gvla::grasp_convention::contact_graspnet);
+  CHECK(gvla::io::parse_grasp_convention("canonical") == gvla::grasp_convention::canonical);
+  CHECK_FALSE(gvla::io::parse_grasp_convention("GraspNet"));
+}
+
+TEST_CASE("parse_candidates_json: wrong types and missing fields are bad_format with the candidate index") {
+  using namespace candidates_json_test;
+  using gvla::core_errc;
+  const std::string T = std::string("\"T\": ") + kIdentity;
+  expect_bad("{}", core_errc::bad_format);                                      // no candidates
+  expect_bad(R"({"candidates": {}})", core_errc::bad_format);                   // not an array
+  expect_bad("42", core_errc::bad_format);
+  expect_bad(R"("text")", core_errc::bad_format);
+  expect_bad(R"({"convention": 3, "candidates": []})", core_errc::bad_format);
+  expect_bad(R"({"convention": "openai", "candidates": []})", core_errc::bad_format);
+  expect_bad(R"({"frame": "robot", "candidates": []})", core_errc::bad_format);
+  expect_bad(R"({"frame": null, "candidates": []})", core_errc::bad_format);
+  expect_bad("[" + std::string("{") + T + ", \"width\": 0.04}, 7]", core_errc::bad_format, 1);  // not an object
+  expect_bad(one("\"width\": 0.04"), core_errc::bad_format, 0);                 // no T
+  expect_bad(one(T), core_errc::bad_format, 0);                                 // no width
+  expect_bad(one(T + ", \"width\": \"0.04\""), core_errc::bad_format, 0);
+  expect_bad(one(T + ", \"width\": 0.04, \"score\": true"), core_errc::bad_format, 0);
+  expect_bad(one(T + ", \"width\": 0.04, \"depth\": null"), core_errc::bad_format, 0);
+  expect_bad(one("\"T\": [[1,0,0,0],[0,1,0,0],[0,0,1,0]], \"width\": 0.04"), core_errc::bad_format, 0);
+  expect_bad(one("\"T\": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0]], \"width\": 0.04"), core_errc::bad_format, 0);
+  expect_bad(one("\"T\": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,\"1\"]], \"width\": 0.04"), core_errc::bad_format, 0);
+  expect_bad(one("\"T\": 1, \"width\": 0.04"), core_errc::bad_format, 0);
+}
+
+TEST_CASE("parse_candidates_json: syntax, NaN, huge numbers and deep nesting give a code and a byte offset") {
+  using namespace candidates_json_test;
+  auto deep = gvla::io::parse_candidates_json(std::string(200000, '[') + std::string(200000, ']'));
+  REQUIRE_FALSE(deep);
+  CHECK(deep.error().code == gvla::make_error_code(gvla::core_errc::too_large));
+  CHECK(deep.error().offset == std::size_t{16});  // the 17th '[' is over the depth limit of 16
+  for (const char* t : {"[{\"T\": 1e400, \"width\": 0.04}]", "[{\"width\": NaN}]", "[{\"width\": -Infinity}]",
+                        "[{\"width\": 0.04}", "[] []", ""}) {
+    CAPTURE(t);
+    auto r = gvla::io::parse_candidates_json(t);
+    REQUIRE_FALSE(r);
+    CHECK(r.error().code == gvla::make_error_code(gvla::core_errc::bad_format));
+    CHECK(r.error().offset.has_value());
+  }
+  auto off = gvla::io::parse_candidates_json("[{\"width\": 1e400}]");
+  REQUIRE_FALSE(off);
+  CHECK(off.error().offset.value() >= 11);
+  CHECK(off.error().offset.value() <= 17);
+  // The largest finite doubles are JSON numbers: accepted as written (the filter rejects the pose).
+  auto big = gvla::io::parse_candidates_json(
+      "[{\"T\": [[1e308,0,0,-1e308],[0,1,0,0],[0,0,1,0],[0,0,0,1]], \"width\": 4.9e-324}]");
+  REQUIRE(big);
+  CHECK(big->candidates[0].T_world_grasp.matrix()(0, 3) == -1e308);
+  CHECK(big->candidates[0].width_m > 0.0);
+}
+
+TEST_CASE("read_candidates_json: missing file and the size limit") {
+  auto r = gvla::io::read_candidates_json("/nonexistent/candidates.json");
+  REQUIRE_FALSE(r);
+  CHECK(r.error().code == gvla::make_error_code(gvla::core_errc::io_error));
+  auto lim = gvla::io::candidates_json_limits();
+  CHECK(lim.max_bytes == gvla::io::max_candidates_json_bytes);
+  CHECK(lim.max_depth == 16);
+}

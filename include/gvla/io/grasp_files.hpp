@@ -28,6 +28,20 @@
 ///  - `core_errc::too_large`: more than `max_grasp_rows` rows.
 /// An empty file (no data rows) is not an error: it gives zero rows.
 ///
+/// **Candidates JSON** (`parse_candidates_json`): either an object
+/// `{"convention"?: "graspnet" | "contact-graspnet" | "canonical", "frame"?: "camera" | "world",
+/// "candidates": [...]}` or a bare array of candidates; a candidate is an object
+/// `{"T": 4x4 rows (metres), "width": m, "score"?: number (default 0), "depth"?: m (default 0)}`.
+/// Unknown keys are ignored. The pose is kept exactly as written (no check of its rotation
+/// here: the collision filter rejects, or with `fail_on_invalid` refuses, a candidate whose
+/// rotation is not orthonormal, after re-orthonormalising one within 1e-3). The text is read
+/// by the bounded JSON reader (`candidates_json_limits`): larger than
+/// `max_candidates_json_bytes`, nested deeper than 16 levels or more than 4 Mi values is
+/// `core_errc::too_large` with the byte offset; not JSON (a number beyond a double such as
+/// 1e400, a NaN, trailing text) is `bad_format` with the byte offset; a value of the wrong
+/// type, a missing `T` / `width` / `candidates`, an unknown convention or frame is
+/// `bad_format` (with `index` = the candidate for a candidate's fields).
+///
 /// Thread-safe: no shared state.
 
 #include "gvla/core/result.hpp"
@@ -35,8 +49,10 @@
 #include "gvla/grasp/grasp.hpp"
 #include "gvla/io/depth_file.hpp"
 #include "gvla/io/file.hpp"
+#include "gvla/text/json_reader.hpp"
 
 #include <Eigen/Geometry>
+#include <nlohmann/json.hpp>
 
 #include <charconv>
 #include <cmath>
@@ -44,6 +60,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <span>
 #include <string>
 #include <string_view>
@@ -229,6 +246,138 @@ namespace detail {
   if (!c) return c;
   for (grasp_candidate& g : *c) g.T_world_grasp = T_world_frame * g.T_world_grasp;
   return c;
+}
+
+/// @brief Largest candidates JSON text accepted: 64 MiB (`core_errc::too_large` above).
+inline constexpr std::uint64_t max_candidates_json_bytes = std::uint64_t{64} << 20;
+
+/// @brief The frame a candidates file gives its poses in.
+enum class grasp_pose_frame : std::uint8_t { world, camera };
+
+/// @brief What a candidates JSON holds (see the file doc). `candidates[i].T_world_grasp`
+/// is the file's `T` of element `i` as written, in `convention` and `frame`.
+struct candidates_file {
+  std::vector<grasp_candidate> candidates;
+  std::optional<grasp_convention> convention{};  ///< the file's "convention", absent when it has none
+  std::optional<grasp_pose_frame> frame{};       ///< the file's "frame", absent when it has none
+};
+
+/// @brief The bounds of a candidates read: `max_candidates_json_bytes`, depth 16, 4 Mi values
+/// (a candidate is about 25 values, so some 160 000 candidates; peak memory about
+/// 100 bytes x values + the text).
+[[nodiscard]] inline text::json_limits candidates_json_limits() {
+  text::json_limits lim;
+  lim.max_bytes = static_cast<std::size_t>(max_candidates_json_bytes);
+  lim.max_depth = 16;
+  lim.max_values = std::size_t{4} << 20;
+  return lim;
+}
+
+/// @brief Parses a convention name: graspnet, contact-graspnet (or contact_graspnet), canonical.
+[[nodiscard]] inline std::optional<grasp_convention> parse_grasp_convention(std::string_view s) noexcept {
+  if (s == "graspnet") return grasp_convention::graspnet;
+  if (s == "contact-graspnet" || s == "contact_graspnet") return grasp_convention::contact_graspnet;
+  if (s == "canonical") return grasp_convention::canonical;
+  return std::nullopt;
+}
+
+namespace detail {
+
+[[nodiscard]] inline error candidate_error(std::string message, std::optional<std::size_t> index = std::nullopt) {
+  return error{make_error_code(core_errc::bad_format), std::move(message), std::nullopt, index};
+}
+
+/// @brief A 4x4 array of numbers (`what` names it in messages), as written.
+[[nodiscard]] inline result<Eigen::Matrix4d> json_pose4(const nlohmann::json& j, std::string_view what) {
+  const auto bad = [&] { return make_error(core_errc::bad_format, std::string(what) + ": a pose is a 4x4 array of rows of numbers"); };
+  if (!j.is_array() || j.size() != 4) return bad();
+  Eigen::Matrix4d T;
+  for (std::size_t r = 0; r < 4; ++r) {
+    const nlohmann::json& row = j[r];
+    if (!row.is_array() || row.size() != 4) return bad();
+    for (std::size_t c = 0; c < 4; ++c) {
+      if (!row[c].is_number()) return bad();
+      T(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) = row[c].get<double>();
+    }
+  }
+  return T;
+}
+
+/// @brief The number at `o[key]`, `def` when absent (an error when absent and no default).
+[[nodiscard]] inline result<double> json_field_number(const nlohmann::json& o, const char* key,
+                                                      std::optional<double> def = std::nullopt) {
+  const auto it = o.find(key);
+  if (it == o.end()) {
+    if (def) return *def;
+    return make_error(core_errc::bad_format, std::string("missing \"") + key + "\"");
+  }
+  if (!it->is_number()) return make_error(core_errc::bad_format, std::string("\"") + key + "\" must be a number");
+  return it->get<double>();
+}
+
+}  // namespace detail
+
+/// @brief Reads candidates from a parsed JSON value (see the file doc for the layout and errors).
+[[nodiscard]] inline result<candidates_file> candidates_from_json(const nlohmann::json& j) {
+  candidates_file out;
+  const nlohmann::json* list = &j;
+  if (j.is_object()) {
+    if (const auto it = j.find("convention"); it != j.end()) {
+      const auto c = it->is_string() ? parse_grasp_convention(it->get_ref<const std::string&>()) : std::nullopt;
+      if (!c) return forward_error(detail::candidate_error("\"convention\" must be graspnet, contact-graspnet or canonical"));
+      out.convention = *c;
+    }
+    if (const auto it = j.find("frame"); it != j.end()) {
+      if (!it->is_string() || (*it != "camera" && *it != "world"))
+        return forward_error(detail::candidate_error("\"frame\" must be camera or world"));
+      out.frame = *it == "camera" ? grasp_pose_frame::camera : grasp_pose_frame::world;
+    }
+    const auto it = j.find("candidates");
+    if (it == j.end()) return forward_error(detail::candidate_error("missing \"candidates\""));
+    list = &*it;
+  }
+  if (!list->is_array()) return forward_error(detail::candidate_error("candidates must be an array"));
+  out.candidates.reserve(list->size());
+  for (std::size_t i = 0; i < list->size(); ++i) {
+    const nlohmann::json& o = (*list)[i];
+    const auto fail_at = [i](const error& e) { return forward_error(error{e.code, e.message, std::nullopt, i}); };
+    if (!o.is_object()) return fail_at(detail::candidate_error("a candidate is an object"));
+    const auto t = o.find("T");
+    if (t == o.end()) return fail_at(detail::candidate_error("missing \"T\""));
+    auto T = detail::json_pose4(*t, "T");
+    if (!T) return fail_at(T.error());
+    auto w = detail::json_field_number(o, "width");
+    if (!w) return fail_at(w.error());
+    auto s = detail::json_field_number(o, "score", 0.0);
+    if (!s) return fail_at(s.error());
+    auto d = detail::json_field_number(o, "depth", 0.0);
+    if (!d) return fail_at(d.error());
+    grasp_candidate c;
+    c.T_world_grasp.matrix() = *T;
+    c.width_m = *w;
+    c.score = *s;
+    c.depth_m = *d;
+    out.candidates.push_back(c);
+  }
+  return out;
+}
+
+/// @brief Parses candidates JSON text (see the file doc) through the bounded JSON reader.
+/// @return the candidates; `too_large` / `bad_format` with the byte offset for a text that is
+///         too big, too deep or not JSON, and the errors of `candidates_from_json`.
+/// Example: `auto f = gvla::io::parse_candidates_json(R"([{"T": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]], "width": 0.04}])");`
+[[nodiscard]] inline result<candidates_file> parse_candidates_json(std::string_view text) {
+  auto parsed = text::read_json(text, candidates_json_limits(), "candidates JSON");
+  if (!parsed) return forward_error(std::move(parsed.error()));
+  return candidates_from_json(*parsed);
+}
+
+/// @brief `parse_candidates_json` of the file at `path` (`io_error` when it cannot be read,
+/// `too_large` above `max_candidates_json_bytes`, checked before reading).
+[[nodiscard]] inline result<candidates_file> read_candidates_json(const std::filesystem::path& path) {
+  auto bytes = read_file_bytes(path, max_candidates_json_bytes);
+  if (!bytes) return forward_error(std::move(bytes.error()));
+  return parse_candidates_json(std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()));
 }
 
 }  // namespace gvla::io
