@@ -97,10 +97,15 @@ TEST_CASE("parse_obstacles_json: poses rejected by make_isometry and sizes rejec
   expect_bad(box_with("[[1,0,0,1e7],[0,1,0,0],[0,0,1,0],[0,0,0,1]]"), core_errc::invalid_argument, 1); // beyond 1e6 m
   expect_bad(box_with("[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,1,1]]"), core_errc::invalid_argument, 1);   // last row
   expect_bad(box_with("[[1,0,0,1e308],[0,1,0,0],[0,0,1,0],[0,0,0,1]]"), core_errc::invalid_argument, 1);
-  // Within 1e-3 of orthonormal: accepted as written.
-  auto near = gvla::parse_obstacles_json(box_with("[[1.0005,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]"));
+  // Within make_isometry's 1e-3 of orthonormal: parsed as written, then refused by the FCL
+  // set, which wants 1e-6 (nothing is re-orthonormalised).
+  auto near = gvla::parse_obstacles_json(box_with("[[1.0004,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]"));
   REQUIRE(near);
-  CHECK(near->boxes[1].T_world_box.matrix()(0, 0) == 1.0005);
+  CHECK(near->boxes[1].T_world_box.matrix()(0, 0) == 1.0004);
+  expect_bad(box_with("[[1.0004,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]"), gvla::collision_errc::invalid_pose, 1);
+  auto tiny = gvla::read_obstacle_set(box_with("[[1.0000001,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]"));
+  REQUIRE(tiny);
+  CHECK(tiny->size() == 2);
   expect_bad(box_with(kIdentity, "[0, 0.1, 0.1]"), gvla::collision_errc::invalid_shape, 1);
   expect_bad(box_with(kIdentity, "[-0.1, 0.1, 0.1]"), gvla::collision_errc::invalid_shape, 1);
   expect_bad(box_with(kIdentity, "[1e308, 1e308, 4.9e-324]"), gvla::collision_errc::invalid_shape, 1);

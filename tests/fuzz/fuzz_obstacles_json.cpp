@@ -27,7 +27,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     if (!c.T_world_cylinder.matrix().allFinite()) std::abort();
   auto set = gvla::make_obstacle_set(*f);
   if (!set) {
-    if (set.error().code != gvla::make_error_code(gvla::collision_errc::invalid_shape)) std::abort();
+    if (set.error().code != gvla::make_error_code(gvla::collision_errc::invalid_shape) &&
+        set.error().code != gvla::make_error_code(gvla::collision_errc::invalid_pose))
+      std::abort();
     return 0;
   }
   if (set->size() != f->boxes.size() + f->cylinders.size()) std::abort();

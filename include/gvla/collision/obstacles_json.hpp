@@ -11,8 +11,9 @@
 /// ```
 /// Metres. Unknown keys are ignored; a `name` that is not a string is ignored. A pose must be
 /// finite with an orthonormal, right-handed rotation to within 1e-3 (`make_isometry`), a
-/// translation within 1e6 m and a last row (0, 0, 0, 1); it is kept as written (a rotation
-/// within the tolerance is not re-orthonormalised here).
+/// translation within 1e6 m and a last row (0, 0, 0, 1); it is kept as written (nothing is
+/// re-orthonormalised), so `make_obstacle_set` then refuses a rotation more than 1e-6 from
+/// orthonormal (`obstacle_set::add_box`'s own check).
 ///
 /// Reading is two steps: `parse_obstacles_json` (text -> `obstacles_file`, no FCL object is
 /// made) and `make_obstacle_set` (-> FCL shapes, which checks the sizes). `read_obstacle_set`
@@ -28,7 +29,8 @@
 ///    obstacle that is not an object, a missing or malformed pose, `half_extents` not 3
 ///    numbers, a cylinder without numeric `radius` and `half_height`;
 ///  - `core_errc::invalid_argument`: a pose rejected by `make_isometry`;
-///  - `collision_errc::invalid_shape` (from `make_obstacle_set`): a size not finite and > 0.
+///  - `collision_errc::invalid_shape` / `invalid_pose` (from `make_obstacle_set`): a size
+///    not finite and > 0, a rotation more than 1e-6 from orthonormal.
 ///
 /// Thread-safe: no shared state.
 
@@ -169,7 +171,7 @@ namespace detail {
 }
 
 /// @brief The FCL obstacle set of `f` (boxes, then cylinders, in file order).
-/// @return the set, or `collision_errc::invalid_shape` with `index` as in the file doc.
+/// @return the set, or `collision_errc::invalid_shape` / `invalid_pose` with `index` as in the file doc.
 [[nodiscard]] inline result<obstacle_set> make_obstacle_set(const obstacles_file& f) {
   obstacle_set set;
   std::size_t i = 0;
