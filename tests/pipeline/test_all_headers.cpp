@@ -11,6 +11,7 @@
 #include "gvla/io/png.hpp"
 #include "gvla/collision/grasp_obstacles.hpp"
 #include "gvla/collision/obstacles.hpp"
+#include "gvla/collision/obstacles_json.hpp"
 #include "gvla/collision/swept.hpp"
 #include "gvla/backends/http_llm.hpp"
 
