@@ -289,3 +289,171 @@ TEST_CASE("pipeline: invalid settings are refused before any stage runs, naming 
   refused([](pipeline_settings& s) { s.grasp.filter.min_points = 0; }, "min_points");
   refused([](pipeline_settings& s) { s.plan.auto_workspace_margin_m = -1.0; }, "auto_workspace_margin_m");
 }
+
+namespace {
+
+/// A path in the answer format through the world points `pts` (the workspace's unit
+/// coordinates), with `Grasp` after the second point and `Open Gripper` at the end.
+std::string path_answer(const workspace& ws, const std::vector<Eigen::Vector3d>& pts) {
+  std::string s = "<ans>[";
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    const Eigen::Vector3d u = ws.to_unit(pts[i]);
+    char buf[96];
+    std::snprintf(buf, sizeof buf, "(%.4f, %.4f, %.4f), ", u.x(), u.y(), u.z());
+    s += buf;
+    if (i == 1) s += "<action>Grasp</action>, ";
+  }
+  return s + "<action>Open Gripper</action>]</ans>";
+}
+
+/// A path that grasps at `at` and puts down above the mat.
+std::string grasp_path_at(const fixture& f, const Eigen::Vector3d& at) {
+  const Eigen::Vector3d up(0, 0, 0.10);
+  const Eigen::Vector3d mat = f.scene.object_centre(1) + Eigen::Vector3d(0, 0, 0.08);
+  return path_answer(f.scene.suggested_workspace(), {at + up, at, at + up, mat});
+}
+
+using scripted_pipeline = pipeline<color_segmenter, scripted_llm, antipodal_proposer, no_knowledge>;
+
+}  // namespace
+
+TEST_CASE("pipeline: plan-grasp consistency, by policy") {
+  fixture f;
+  const Eigen::Vector3d block = f.scene.object_centre(0);
+  // 15 cm beside the block, in free space: not where the gripper will grasp.
+  const Eigen::Vector3d off = block + Eigen::Vector3d(0.0, 0.15, 0.0);
+  scripted_pipeline p;
+  p.settings.plan.workspace_world = f.scene.suggested_workspace();
+  // Oracle: the path's Grasp point (world) is the point before Grasp, to within the answer's rounding.
+  const auto check_first = [&](const pipeline_report& r) {
+    REQUIRE(!r.plan_grasp.checks.empty());
+    const auto& c = r.plan_grasp.checks.front();
+    CHECK(c.plan_attempt == 1);
+    CHECK((c.path_grasp_world - off).norm() < 1e-3);
+    REQUIRE(r.grasp.chosen().has_value());
+    CHECK(c.grasp_tcp_world == r.grasp.chosen()->tcp_world());
+    CHECK(c.distance_m == doctest::Approx((off - r.grasp.chosen()->tcp_world()).norm()));
+    CHECK(c.distance_m > p.settings.plan_grasp.max_distance_m);
+    CHECK(!c.within);
+  };
+
+  SUBCASE("a path at the grasped object passes without a warning") {
+    p.llm.then_text(grasp_path_at(f, block));
+    const auto r = p.run(f.frame, task);
+    INFO((r.failure ? r.failure->what() : std::string("ok")));
+    REQUIRE(r.ok());
+    REQUIRE(r.plan_grasp.checks.size() == 1);
+    CHECK(r.plan_grasp.checks[0].within);
+    CHECK(r.plan_grasp.consistent());
+    CHECK(r.warnings.empty());
+    CHECK(p.llm.requests().size() == 1);
+  }
+  SUBCASE("warn (the default): the run succeeds with a warning naming both points and the distance") {
+    CHECK(p.settings.plan_grasp.policy == plan_grasp_policy::warn);
+    CHECK(p.settings.plan_grasp.max_distance_m == 0.05);
+    p.llm.then_text(grasp_path_at(f, off));
+    const auto r = p.run(f.frame, task);
+    INFO((r.failure ? r.failure->what() : std::string("ok")));
+    REQUIRE(r.ok());
+    check_first(r);
+    CHECK(!r.plan_grasp.replanned);
+    REQUIRE(r.warnings.size() == 1);
+    const auto& c = r.plan_grasp.checks[0];
+    char dist[32];
+    std::snprintf(dist, sizeof dist, "%.3f m", c.distance_m);
+    char at[64];
+    std::snprintf(at, sizeof at, "(%.3f, %.3f, %.3f)", c.path_grasp_world.x(), c.path_grasp_world.y(), c.path_grasp_world.z());
+    CHECK(r.warnings[0].find(dist) != std::string::npos);
+    CHECK(r.warnings[0].find(at) != std::string::npos);
+    std::snprintf(at, sizeof at, "(%.3f, %.3f, %.3f)", c.grasp_tcp_world.x(), c.grasp_tcp_world.y(), c.grasp_tcp_world.z());
+    CHECK(r.warnings[0].find(at) != std::string::npos);
+    CHECK(r.trajectory_world.has_value());
+    CHECK(p.llm.requests().size() == 1);
+  }
+  SUBCASE("fail: assemble fails at step consistency with plan_grasp_mismatch") {
+    p.settings.plan_grasp.policy = plan_grasp_policy::fail;
+    p.llm.then_text(grasp_path_at(f, off));
+    const auto r = p.run(f.frame, task);
+    REQUIRE(r.failed_stage == std::optional<stage>(stage::assemble));
+    CHECK(r.failure->step == "consistency");
+    CHECK(r.failure->error.code == pipeline_errc::plan_grasp_mismatch);
+    check_first(r);
+    CHECK(!r.trajectory_world.has_value());
+    CHECK(r.warnings.empty());
+  }
+  SUBCASE("fail: a larger limit accepts the same path") {
+    p.settings.plan_grasp.policy = plan_grasp_policy::fail;
+    p.settings.plan_grasp.max_distance_m = 0.5;
+    p.llm.then_text(grasp_path_at(f, off));
+    const auto r = p.run(f.frame, task);
+    REQUIRE(r.ok());
+    CHECK(r.plan_grasp.checks.at(0).within);
+  }
+  SUBCASE("replan: the grasp's position reaches the second prompt; a consistent replan is used") {
+    p.settings.plan_grasp.policy = plan_grasp_policy::replan;
+    p.llm.then_text(grasp_path_at(f, off)).then_text(grasp_path_at(f, block));
+    recording_observer obs;
+    const auto r = p.run(f.frame, task, &obs);
+    INFO((r.failure ? r.failure->what() : std::string("ok")));
+    REQUIRE(r.ok());
+    check_first(r);
+    CHECK(r.plan_grasp.replanned);
+    REQUIRE(r.plan_grasp.checks.size() == 2);
+    CHECK(r.plan_grasp.checks[1].plan_attempt == 2);
+    CHECK(r.plan_grasp.checks[1].within);
+    CHECK(r.plan_grasp.consistent());
+    CHECK(r.warnings.empty());
+    REQUIRE(r.plan_grasp.first_plan.has_value());
+    CHECK(r.plan_grasp.first_plan->path.has_value());
+    // The trajectory follows the second plan: its last point is the second answer's.
+    CHECK((Eigen::Vector3d(r.plan.path->path_world[1].p_world) - block).norm() < 1e-3);
+    const auto reqs = p.llm.requests();
+    REQUIRE(reqs.size() == 2);
+    const Eigen::Vector3d g = f.scene.suggested_workspace().to_unit(r.grasp.chosen()->tcp_world());
+    char at[64];
+    std::snprintf(at, sizeof at, "(%.3f, %.3f, %.3f)", g.x(), g.y(), g.z());
+    CHECK(reqs[1].messages.back().content.find(at) != std::string::npos);
+    CHECK(reqs[0].messages.back().content.find(at) == std::string::npos);
+    CHECK(std::count(obs.events.begin(), obs.events.end(), std::string("start plan")) == 2);
+  }
+  SUBCASE("replan: a second mismatch is a warning naming plan 2") {
+    p.settings.plan_grasp.policy = plan_grasp_policy::replan;
+    p.llm.then_text(grasp_path_at(f, off)).then_text(grasp_path_at(f, off));
+    const auto r = p.run(f.frame, task);
+    REQUIRE(r.ok());
+    REQUIRE(r.plan_grasp.checks.size() == 2);
+    CHECK(!r.plan_grasp.checks[1].within);
+    REQUIRE(r.warnings.size() == 1);
+    CHECK(r.warnings[0].find("plan 2") != std::string::npos);
+  }
+  SUBCASE("replan: a replan that fails keeps the first path, with a warning") {
+    p.settings.plan_grasp.policy = plan_grasp_policy::replan;
+    p.llm.then_text(grasp_path_at(f, off)).then_error(backend_errc::timeout, "no answer");
+    const auto r = p.run(f.frame, task);
+    REQUIRE(r.ok());
+    CHECK(r.plan_grasp.replanned);
+    REQUIRE(r.plan_grasp.replan_error.has_value());
+    CHECK(r.plan_grasp.replan_error->code == backend_errc::timeout);
+    CHECK(!r.plan_grasp.first_plan.has_value());
+    CHECK(r.warnings.size() == 2);  // the failed replan, the mismatch
+  }
+}
+
+TEST_CASE("pipeline: invalid plan-grasp settings are refused, naming the field") {
+  fixture f;
+  for (const double d : {0.0, -0.1, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
+    CAPTURE(d);
+    default_pipeline p;
+    p.settings.plan_grasp.max_distance_m = d;
+    const auto r = run_on(p, f);
+    REQUIRE(r.failed_stage == std::optional<stage>(stage::validate));
+    CHECK(r.failure->error.code == pipeline_errc::invalid_settings);
+    CHECK(r.failure->error.message.find("plan_grasp_settings::max_distance_m") != std::string::npos);
+  }
+  default_pipeline p;
+  p.settings.plan_grasp.policy = static_cast<plan_grasp_policy>(7);
+  const auto r = run_on(p, f);
+  REQUIRE(r.failed_stage == std::optional<stage>(stage::validate));
+  CHECK(r.failure->error.code == pipeline_errc::invalid_settings);
+  CHECK(r.failure->error.message.find("plan_grasp_settings::policy") != std::string::npos);
+}

@@ -17,13 +17,21 @@
 /// | `retrieve` | `retrieve_stage` (knowledge/retrieve_stage.hpp)     | `retrieve` |
 /// | `plan`     | `plan_stage` (planning/plan_stage.hpp)              | `settings`, `workspace`, `prompt`, `complete`, `attempts` |
 /// | `grasp`    | `grasp_stage` (grasp/grasp_stage.hpp)               | `settings`, `object`, `propose`, `convert`, `filter`, `select` |
-/// | `assemble` | `assemble_stage` (trajectory/assemble_stage.hpp)    | `assemble`, `validate` |
+/// | `assemble` | plan-grasp check, `assemble_stage` (trajectory/assemble_stage.hpp) | `consistency`, `assemble`, `validate` |
 /// | `learn`    | `learn_stage` (knowledge/learn.hpp), `run_and_learn` only | `judge`, `extract`, `add` |
 ///
 /// The frame's depth is back-projected once per run (`scene_cloud`, world frame); the lift
 /// stage takes each object's mask cloud from it and the grasp stage its filter scene, so
 /// the plan and grasp branches share only the lifted objects and can run concurrently
 /// (`settings.concurrent_branches`); both are deterministic, so the result is the same.
+///
+/// Before assembling, the path point just before the first `Grasp` (world frame) is
+/// compared with the chosen grasp's TCP (`settings.plan_grasp`, default limit 5 cm): a
+/// larger gap is a warning in `pipeline_report::warnings` (policy `warn`, the default),
+/// a second plan with the grasp's position in the task text (`replan`: the observer sees
+/// a second `plan` stage; `pipeline_report::plan_grasp` keeps both plans and checks), or
+/// a failure of `assemble` at step `consistency` with `pipeline_errc::plan_grasp_mismatch`
+/// (`fail`).
 ///
 /// Thread-safety: `run` is const. One pipeline per thread is always safe; a pipeline
 /// shared by threads is safe when its backends' const members are (the shipped defaults
@@ -49,9 +57,11 @@
 #include "gvla/trajectory/assemble_stage.hpp"
 
 #include <chrono>
+#include <cstdio>
 #include <future>
 #include <mutex>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -201,12 +211,95 @@ class pipeline {
     if (!grasped) r.record_failure(stage::grasp, std::move(*grasped.failure));
     if (!r.ok()) return r;
 
+    // Plan-grasp consistency (settings.plan_grasp): the path's Grasp point against the chosen grasp.
+    const std::optional<grasp_candidate> chosen = r.grasp.chosen();
+    const auto check = [&](std::size_t attempt) -> std::optional<plan_grasp_check> {
+      const auto p = path_grasp_point(r.plan.path->path_world);
+      if (!p || !chosen) return std::nullopt;
+      plan_grasp_check c;
+      c.plan_attempt = attempt;
+      c.path_grasp_world = *p;
+      c.grasp_tcp_world = chosen->tcp_world();
+      c.distance_m = (c.path_grasp_world - c.grasp_tcp_world).norm();
+      c.within = c.distance_m <= settings.plan_grasp.max_distance_m;
+      r.plan_grasp.checks.push_back(c);
+      return c;
+    };
+    if (auto first = check(1); first && !first->within && settings.plan_grasp.policy == plan_grasp_policy::replan) {
+      const std::string again = replan_instruction(instruction, *first, r.lifted.objects, settings.plan);
+      auto replanned = clock.time(stage::plan, [&] {
+        return plan_stage(llm, r.lifted.objects, again, r.knowledge.block, settings.plan);
+      });
+      r.plan_grasp.replanned = true;
+      if (replanned) {
+        r.plan_grasp.first_plan = std::move(r.plan);
+        r.plan = std::move(replanned.report);
+        check(2);
+      } else {
+        r.plan_grasp.replan_error = replanned.failure->error;
+        r.warnings.push_back("plan-grasp consistency: the replan gave no path (" + replanned.failure->what() +
+                             "); the first path is kept");
+      }
+    }
+    if (!r.plan_grasp.consistent()) {
+      const plan_grasp_check& last = r.plan_grasp.checks.back();
+      if (settings.plan_grasp.policy != plan_grasp_policy::fail) r.warnings.push_back(describe_mismatch(last, settings.plan_grasp));
+    }
+
     auto assembled = clock.time(stage::assemble, [&] {
-      return assemble_stage(r.plan.path->path_world, r.grasp.chosen(), settings.trajectory);
+      if (!r.plan_grasp.consistent() && settings.plan_grasp.policy == plan_grasp_policy::fail)
+        return std::move(stage_result<trajectory>{}.fail(
+            "consistency", error{make_error_code(pipeline_errc::plan_grasp_mismatch),
+                                 describe_mismatch(r.plan_grasp.checks.back(), settings.plan_grasp)}));
+      return assemble_stage(r.plan.path->path_world, chosen, settings.trajectory);
     });
     if (!assembled) return failed(std::move(r), stage::assemble, std::move(*assembled.failure));
     r.trajectory_world = std::move(assembled.report);
     return r;
+  }
+
+  /// @brief The world point of `path` just before its first `Grasp` action (where the
+  /// assembled trajectory puts the grasp pose), or nothing when the path does not grasp.
+  [[nodiscard]] static std::optional<Eigen::Vector3d> path_grasp_point(std::span<const world_step> path) {
+    std::optional<Eigen::Vector3d> last;
+    for (const auto& s : path) {
+      if (s.is_point()) last = s.p_world;
+      else if (s.action == gripper_action::grasp) return last;
+    }
+    return std::nullopt;
+  }
+
+  /// @brief The text of a plan-grasp mismatch: both points (world, metres), the distance and the limit.
+  [[nodiscard]] static std::string describe_mismatch(const plan_grasp_check& c, const plan_grasp_settings& s) {
+    char buf[256];
+    const int n = std::snprintf(buf, sizeof buf,
+                                "plan-grasp mismatch (plan %zu): the path grasps at (%.3f, %.3f, %.3f), %.3f m from the "
+                                "chosen grasp's TCP at (%.3f, %.3f, %.3f) (limit %.3f m)",
+                                c.plan_attempt, c.path_grasp_world.x(), c.path_grasp_world.y(), c.path_grasp_world.z(),
+                                c.distance_m, c.grasp_tcp_world.x(), c.grasp_tcp_world.y(), c.grasp_tcp_world.z(),
+                                s.max_distance_m);
+    return n > 0 && static_cast<std::size_t>(n) < sizeof buf ? std::string(buf) : std::string("plan-grasp mismatch");
+  }
+
+  /// @brief The task text of a replan: the instruction, then where the gripper will grasp
+  /// (the chosen grasp's TCP in the planner's normalised coordinates) and where the first
+  /// path grasped, asking for the `Grasp` point at the former.
+  [[nodiscard]] static std::string replan_instruction(std::string_view instruction, const plan_grasp_check& c,
+                                                      std::span<const scene_object> objects,
+                                                      const plan_stage_settings& plan) {
+    std::string out(instruction);
+    auto ws = plan_workspace(objects, plan);
+    if (!ws) return out;  // not reached: the first plan had this workspace
+    const Eigen::Vector3d g = ws->to_unit(c.grasp_tcp_world);
+    const Eigen::Vector3d p = ws->to_unit(c.path_grasp_world);
+    char buf[320];
+    const int n = std::snprintf(buf, sizeof buf,
+                                " The gripper will grasp the target at (%.3f, %.3f, %.3f); a previous path grasped at "
+                                "(%.3f, %.3f, %.3f), which is not on the target. Put the point just before "
+                                "<action>Grasp</action> at (%.3f, %.3f, %.3f).",
+                                g.x(), g.y(), g.z(), p.x(), p.y(), p.z(), g.x(), g.y(), g.z());
+    if (n > 0 && static_cast<std::size_t>(n) < sizeof buf) out += buf;
+    return out;
   }
 
   /// @brief Stage `learn`: judge the finished run, extract items, add them to the bank.

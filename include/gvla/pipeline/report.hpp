@@ -16,6 +16,9 @@
 #include "gvla/planning/planner.hpp"
 #include "gvla/trajectory/trajectory.hpp"
 
+#include <Eigen/Core>
+
+#include <cstddef>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -31,6 +34,7 @@ enum class pipeline_errc : std::uint8_t {
   no_target = 1,     ///< no lifted object has the `target` role (reported by the lift stage as perception_errc::no_target)
   invalid_settings,  ///< a pipeline setting outside its domain (the message names the field)
   not_run,           ///< a stage was not reached because an earlier one failed
+  plan_grasp_mismatch,  ///< assemble, step "consistency": the path's Grasp point is too far from the chosen grasp (policy `fail`)
 };
 
 [[nodiscard]] constexpr const char* category_name(pipeline_errc) noexcept { return "gvla.pipeline"; }
@@ -39,6 +43,7 @@ enum class pipeline_errc : std::uint8_t {
     case pipeline_errc::no_target: return "no target object";
     case pipeline_errc::invalid_settings: return "invalid settings";
     case pipeline_errc::not_run: return "stage not run";
+    case pipeline_errc::plan_grasp_mismatch: return "plan and grasp disagree";
   }
   return "unknown pipeline error";
 }
@@ -86,6 +91,25 @@ struct stage_timing {
   double seconds{0.0};
 };
 
+/// @brief One plan-grasp consistency check (see `plan_grasp_settings`), world frame, metres.
+struct plan_grasp_check {
+  std::size_t plan_attempt{1};     ///< 1: the first plan, 2: the replan
+  Eigen::Vector3d path_grasp_world{Eigen::Vector3d::Zero()};  ///< the path point just before the first Grasp
+  Eigen::Vector3d grasp_tcp_world{Eigen::Vector3d::Zero()};   ///< the chosen grasp's TCP
+  double distance_m{0.0};          ///< |path_grasp_world - grasp_tcp_world|
+  bool within{true};               ///< distance_m <= plan_grasp_settings::max_distance_m
+};
+
+/// @brief What the plan-grasp consistency check found and did.
+struct plan_grasp_report {
+  std::vector<plan_grasp_check> checks;  ///< one per checked plan (empty: the path has no Grasp, or no run got there)
+  bool replanned{false};                 ///< the `replan` policy called the planner a second time
+  /// The first plan when a replan was made (`pipeline_report::plan` is then the plan used).
+  std::optional<plan_report> first_plan{};
+  std::optional<error> replan_error{};   ///< why the replan gave no path, when it did not
+  [[nodiscard]] bool consistent() const noexcept { return checks.empty() || checks.back().within; }
+};
+
 /// @brief Everything a run produced, for debugging: every stage's report, the timings,
 /// and which stage failed, at which step, with what error.
 struct pipeline_report {
@@ -95,8 +119,12 @@ struct pipeline_report {
   retrieve_report knowledge;                ///< retrieved items and their prompt block
   plan_report plan;                         ///< the path and every planning attempt
   grasp_report grasp;                       ///< candidates, reasons, the chosen grasp
+  plan_grasp_report plan_grasp;             ///< the path's Grasp point against the chosen grasp (and a replan)
   std::optional<trajectory> trajectory_world{};
   std::optional<learn_report> learned{};
+  /// Things a run did not fail on but a user must see: a plan-grasp mismatch ("the path
+  /// grasps at (x, y, z), 0.061 m from the chosen grasp's TCP at (...)", `warn` policy).
+  std::vector<std::string> warnings;
   std::vector<stage_timing> timings;
   std::optional<stage> failed_stage{};
   std::optional<stage_failure> failure{};   ///< the failing step and its error (`failure->what()` for logs)
