@@ -168,6 +168,11 @@ if(GVLA_BUILD_EXAMPLES AND TARGET gvla_io)
              COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/cli/hostile_inputs.py $<TARGET_FILE:gvla_cli>
                      ${cli_out}/hostile_inputs)
     set_tests_properties(cli.hostile_inputs PROPERTIES TIMEOUT 600)
+    # gvla eval on the built-in scene's files, checked against the scene's exact truth.
+    add_test(NAME cli.eval
+             COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/cli/eval_synthetic.py $<TARGET_FILE:gvla_cli>
+                     ${cli_out}/eval)
+    set_tests_properties(cli.eval PROPERTIES TIMEOUT 600)
   endif()
 endif()
 if(GVLA_BUILD_EXAMPLES)

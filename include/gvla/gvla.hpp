@@ -32,6 +32,7 @@
 #include "gvla/grasp/concepts.hpp"
 #include "gvla/grasp/conventions.hpp"
 #include "gvla/grasp/grasp.hpp"
+#include "gvla/grasp/grasp_metrics.hpp"
 #include "gvla/grasp/grasp_stage.hpp"
 #include "gvla/grasp/gripper.hpp"
 #include "gvla/grasp/normals.hpp"
