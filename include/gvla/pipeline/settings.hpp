@@ -91,6 +91,7 @@ struct pipeline_settings {
     if (auto ok = depth_band.validate(); !ok) return wrap("depth_band", ok.error());
     if (auto ok = plan.validate(); !ok) return wrap("plan", ok.error());
     if (auto ok = grasp.validate(); !ok) return wrap("grasp", ok.error());
+    if (auto ok = plan_grasp.validate(); !ok) return wrap("plan_grasp", ok.error());
     return {};
   }
 };
