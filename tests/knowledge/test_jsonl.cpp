@@ -508,7 +508,9 @@ TEST_CASE("crash test: SIGKILL during batch adds leaves only whole batches") {
   std::map<std::string, int> per_batch;
   for (const auto& it : r.items) ++per_batch[it.id.substr(0, it.id.size() - 2)];
   std::size_t whole = 0;
-  for (const auto& [b, n] : per_batch) {
+  for (const auto& batch : per_batch) {  // no structured binding: clang 14 cannot capture one (CAPTURE)
+    const std::string& b = batch.first;
+    const int n = batch.second;
     CAPTURE(b);
     CHECK(n == 3);  // never a part of a batch
     whole += n == 3;

@@ -299,15 +299,16 @@ TEST_CASE("pipeline: invalid settings are refused before any stage runs, naming 
   refused([](pipeline_settings& s) { s.knowledge.render.header = "\xff"; }, "render_options::header");
   refused([](pipeline_settings& s) { s.trajectory.pre_grasp_backoff_m = -0.1; }, "trajectory_settings::pre_grasp_backoff_m");
   refused([](pipeline_settings& s) { s.learn.max_items = 0; }, "learn_options::max_items");
-  for (const auto& [member, mutate] :
+  for (const auto& member_and_mutation :
        std::vector<std::pair<std::string, std::function<void(pipeline_settings&)>>>{
            {"pipeline_settings.refine:", [](pipeline_settings& s) { s.refine.max_iterations = -1; }},
            {"pipeline_settings.lift:", [](pipeline_settings& s) { s.lift.min_points = 0; }},
            {"pipeline_settings.knowledge:", [](pipeline_settings& s) { s.knowledge.k = 1u << 20; }},
            {"pipeline_settings.trajectory:", [](pipeline_settings& s) { s.trajectory.pre_grasp_backoff_m = -0.1; }},
            {"pipeline_settings.learn:", [](pipeline_settings& s) { s.learn.max_items = 0; }}}) {
+    const std::string& member = member_and_mutation.first;  // no structured binding: clang 14 lambdas
     pipeline_settings s;
-    mutate(s);
+    member_and_mutation.second(s);
     const auto v = s.validate();
     REQUIRE_FALSE(v.has_value());
     CHECK(v.error().code == pipeline_errc::invalid_settings);
