@@ -184,6 +184,30 @@ write("cam.json", '{"width": 4, "height": 4, "fx": 2, "fy": 2, "cx": 2, "cy": 2}
 run("backproject --mask PNG bomb", ["backproject", "--camera", path("cam.json"), "--depth-f32", path("depth.f32"),
                                     "--mask", path("bomb.png")], expect_code=("gvla.core", "shape mismatch"), max_rss_mb=60)
 
+# --frame: a camera JSON that names its files; every PNG's size is read from its header first.
+d = str(path("depth.f32"))
+b = str(path("bomb.png"))
+write("frame_bomb_depth.json", '{"width": 4, "height": 4, "fx": 2, "fy": 2, "cx": 2, "cy": 2, "depth_scale": 1000, '
+                               '"depth_png": "%s"}' % b)
+run("backproject --frame, depth PNG bomb", ["backproject", "--frame", path("frame_bomb_depth.json")],
+    expect_code=("gvla.core", "shape mismatch"), max_rss_mb=60)
+write("frame_bomb_colour.json", '{"width": 4, "height": 4, "fx": 2, "fy": 2, "cx": 2, "cy": 2, '
+                                '"depth_bin": "%s", "color": "%s"}' % (d, b))
+run("backproject --frame, colour PNG bomb", ["backproject", "--frame", path("frame_bomb_colour.json")],
+    expect_code=("gvla.core", "shape mismatch"), max_rss_mb=60)
+write("frame_bomb_labels.json", '{"width": 4, "height": 4, "fx": 2, "fy": 2, "cx": 2, "cy": 2, '
+                                '"depth_bin": "%s", "seg": "%s"}' % (d, b))
+run("backproject --frame, label PNG bomb", ["backproject", "--frame", path("frame_bomb_labels.json"), "--label", "1"],
+    expect_code=("gvla.core", "shape mismatch"), max_rss_mb=60)
+write("frame_no_depth.json", '{"width": 4, "height": 4, "fx": 2, "fy": 2, "cx": 2, "cy": 2}')
+run("backproject --frame, no depth named", ["backproject", "--frame", path("frame_no_depth.json")],
+    expect_code=("gvla.core", "bad format"))
+write("frame_missing.json", '{"width": 4, "height": 4, "fx": 2, "fy": 2, "cx": 2, "cy": 2, "depth_bin": "nothere.bin"}')
+run("backproject --frame, missing depth file", ["backproject", "--frame", path("frame_missing.json")],
+    expect_code=("gvla.core", "i/o error"))
+run("backproject --frame with --camera", ["backproject", "--frame", path("frame_missing.json"), "--camera", path("cam.json")],
+    expect_exit=2)
+
 # 4. Numeric options outside their documented ranges are errors, not allocations.
 frame = ["--camera", path("cam.json"), "--depth-f32", path("depth.f32")]
 run("backproject --stride 0", ["backproject"] + frame + ["--stride", "0"], expect_code=("gvla.core", "invalid settings"))
