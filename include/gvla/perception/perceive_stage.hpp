@@ -17,6 +17,12 @@
 #include "gvla/perception/concepts.hpp"
 #include "gvla/perception/refine.hpp"
 #include "gvla/perception/object_mask.hpp"
+#include "gvla/perception/zoom.hpp"
+#include "gvla/text/answer.hpp"
+
+#include <Eigen/Core>
+
+#include <string>
 
 #include <string_view>
 #include <type_traits>
@@ -25,10 +31,25 @@
 
 namespace gvla {
 
+/// @brief Where the point front end (perception/locate_stage.hpp) put one segment's clicks.
+struct located_points {
+  std::string label;
+  object_role role{object_role::target};
+  std::vector<Eigen::Vector2d> points_px;  ///< the positive clicks sent to the mask predictor, full-image pixels
+  std::vector<zoom_trace> zoom;            ///< per point, when zoom-in re-localisation ran
+};
+
 /// @brief What the `perceive` stage produced.
 struct perceive_report {
-  std::vector<object_mask> segments;            ///< final segments (after refinement), segmenter order
+  std::vector<object_mask> segments;        ///< final segments (after refinement), segmenter order
   std::vector<refine_outcome> refinement;   ///< per segment, when the refinement loop ran
+  /// The point front end only (`locate_stage`): per segment, the located points; the
+  /// locator's parser warnings and raw texts; the stage's own warnings (an object without
+  /// a mask dropped, a zoom that stopped early).
+  std::vector<located_points> located;
+  std::vector<parse_warning> answer_warnings;
+  std::vector<std::string> texts;
+  std::vector<std::string> warnings;
 };
 
 /// @brief True when `R` is the null refiner (refinement off).

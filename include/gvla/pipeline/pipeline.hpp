@@ -12,7 +12,7 @@
 /// | stage      | function (header)                                   | steps that can fail |
 /// |------------|-----------------------------------------------------|---------------------|
 /// | `validate` | `rgbd_view::validate`, `pipeline_settings::validate` | `frame`, `settings` |
-/// | `perceive` | `perceive_stage` (perception/perceive_stage.hpp)    | `input`, `segment`, `refine` |
+/// | `perceive` | `perceive_stage` (perception/perceive_stage.hpp), or `locate_stage` (perception/locate_stage.hpp) for a `point_front_end` | `input`, `segment`, `refine`; `settings`, `locate`, `predict` |
 /// | `lift`     | `scene_cloud::create`, `lift_stage` (perception/lift_stage.hpp) | `scene`, `settings`, `lift`, `cloud`, `target` |
 /// | `retrieve` | `retrieve_stage` (knowledge/retrieve_stage.hpp)     | `retrieve` |
 /// | `plan`     | `plan_stage` (planning/plan_stage.hpp)              | `settings`, `workspace`, `prompt`, `complete`, `attempts` |
@@ -50,6 +50,7 @@
 #include "gvla/llm/concepts.hpp"
 #include "gvla/perception/concepts.hpp"
 #include "gvla/perception/lift_stage.hpp"
+#include "gvla/perception/locate_stage.hpp"
 #include "gvla/perception/perceive_stage.hpp"
 #include "gvla/pipeline/report.hpp"
 #include "gvla/pipeline/settings.hpp"
@@ -99,7 +100,9 @@ class stage_clock {
 }  // namespace detail
 
 /// @brief The generic pipeline (see the file doc).
-/// @tparam Segmenter a `segmenter` (your VLM + SAM, or `color_segmenter`)
+/// @tparam Segmenter a `segmenter` (your VLM + SAM, or `color_segmenter`), or a
+///   `point_front_end<Locator, Predictor>` (a VLM answering points + a mask predictor, the
+///   paper's front end; settings in `settings.locate`; always refinable with clicks)
 /// @tparam Llm an `llm_backend` (e.g. `openai_chat_client`, `template_llm`)
 /// @tparam Proposer a `grasp_proposer`; `antipodal_proposer` by default (your M2T2 client)
 /// @tparam Retriever a `knowledge_retriever`; `no_knowledge` (knowledge off) by default
@@ -117,9 +120,9 @@ class stage_clock {
 template <class Segmenter, class Llm, class Proposer = antipodal_proposer, class Retriever = no_knowledge,
           class Refiner = no_refiner, class Obstacle = no_obstacle_check>
 class pipeline {
-  static_assert(segmenter<Segmenter>,
+  static_assert(segmenter<Segmenter> || is_point_front_end_v<Segmenter>,
                 "Segmenter must model gvla::segmenter: segment(image_view<rgb8>, std::string_view) -> "
-                "result<std::vector<object_mask>>");
+                "result<std::vector<object_mask>>, or be a gvla::point_front_end<Locator, Predictor>");
   static_assert(llm_backend<Llm>,
                 "Llm must model gvla::llm_backend: complete(std::span<const chat_message>, const "
                 "completion_options&) -> result<completion>");
@@ -130,7 +133,7 @@ class pipeline {
                 "Retriever must model gvla::knowledge_retriever (use gvla::no_knowledge to turn knowledge off)");
   static_assert(point_refiner<Refiner>,
                 "Refiner must model gvla::point_refiner (use gvla::no_refiner to turn refinement off)");
-  static_assert(refiner_fits_segmenter_v<Segmenter, Refiner>,
+  static_assert(is_point_front_end_v<Segmenter> || refiner_fits_segmenter_v<Segmenter, Refiner>,
                 "gvla::pipeline: a point refiner needs an interactive segmenter (one with resegment(rgb, query, "
                 "clicks, previous_mask)); use gvla::no_refiner with a plain segmenter");
   static_assert(grasp_obstacle_check<Obstacle>, "Obstacle must model gvla::grasp_obstacle_check");
@@ -160,7 +163,10 @@ class pipeline {
     if (!checked) return failed(std::move(r), stage::validate, std::move(*checked.failure));
 
     auto perceived = clock.time(stage::perceive, [&] {
-      return perceive_stage(segmenter, refiner, frame.rgb, instruction, settings.refine);
+      if constexpr (is_point_front_end_v<Segmenter>)
+        return locate_stage(segmenter, refiner, frame, instruction, settings.locate, settings.refine);
+      else
+        return perceive_stage(segmenter, refiner, frame.rgb, instruction, settings.refine);
     });
     r.perception = std::move(perceived.report);
     if (!perceived) return failed(std::move(r), stage::perceive, std::move(*perceived.failure));

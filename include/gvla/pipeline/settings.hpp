@@ -12,6 +12,7 @@
 #include "gvla/knowledge/retrieve_stage.hpp"
 #include "gvla/perception/lift.hpp"
 #include "gvla/perception/lift_stage.hpp"
+#include "gvla/perception/locate_stage.hpp"
 #include "gvla/perception/refine.hpp"
 #include "gvla/pipeline/report.hpp"
 #include "gvla/planning/plan_stage.hpp"
@@ -70,7 +71,8 @@ struct plan_grasp_settings {
 /// @brief Settings of the pipeline: plain values, one member per stage.
 struct pipeline_settings {
   scene_depth_range scene{};          ///< depth range of the scene cloud (back-projected once per run)
-  refine_options refine{};            ///< perceive: the click refinement loop (interactive segmenters only)
+  locate_options locate{};            ///< perceive: the point front end (`point_front_end` only): zoom, negatives
+  refine_options refine{};            ///< perceive: the click refinement loop (interactive segmenters, point front end)
   lift_options lift{};                ///< lift: mask -> points -> 3D
   depth_band_options depth_band{};    ///< lift: each object's robust depth band (outliers at mask edges dropped)
   retrieve_settings knowledge{};      ///< retrieve: items for the planner (k = 0: none) and their rendering
@@ -88,6 +90,7 @@ struct pipeline_settings {
       return make_error(pipeline_errc::invalid_settings, "pipeline_settings." + std::string(member) + ": " + e.what());
     };
     if (auto ok = scene.validate(); !ok) return wrap("scene", ok.error());
+    if (auto ok = locate.validate(); !ok) return wrap("locate", ok.error());
     if (auto ok = refine.validate(); !ok) return wrap("refine", ok.error());
     if (auto ok = lift.validate(); !ok) return wrap("lift", ok.error());
     if (auto ok = depth_band.validate(); !ok) return wrap("depth_band", ok.error());
