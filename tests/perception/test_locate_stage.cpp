@@ -157,6 +157,26 @@ static_assert(gvla::point_locator<zooming_locator> && !gvla::object_locator<zoom
 static_assert(gvla::is_point_front_end_v<gvla::point_front_end<gvla::fixed_locator, label_predictor>>);
 static_assert(!gvla::is_point_front_end_v<label_predictor>);
 
+namespace {
+// Near misses of the contract: not mask predictors.
+struct mutable_predictor {  // predict is not const
+  gvla::result<std::vector<gvla::scored_mask>> predict(const gvla::mask_frame&, const gvla::mask_prompt&);
+};
+struct object_mask_predictor {  // answers object masks, not scored masks
+  gvla::result<std::vector<gvla::object_mask>> predict(const gvla::mask_frame&, const gvla::mask_prompt&) const;
+};
+struct clicks_only_predictor {  // takes bare clicks, not a prompt
+  gvla::result<std::vector<gvla::scored_mask>> predict(const gvla::mask_frame&, std::span<const gvla::click>) const;
+};
+struct untyped_locator {  // answers raw text, not a location answer
+  gvla::result<std::string> locate_objects(gvla::image_view<gvla::rgb8>, std::string_view) const;
+};
+}  // namespace
+static_assert(!gvla::mask_predictor<mutable_predictor>);
+static_assert(!gvla::mask_predictor<object_mask_predictor>);
+static_assert(!gvla::mask_predictor<clicks_only_predictor>);
+static_assert(!gvla::object_locator<untyped_locator>);
+
 TEST_CASE("locate_stage: points -> masks on the synthetic scene, the others' points as negatives") {
   locate_fixture f;
   label_predictor pred{&f.scene.labels};

@@ -2,15 +2,19 @@
 #include "gvla/pipeline/pipeline.hpp"
 
 #include "gvla/backends/color_segmenter.hpp"
+#include "gvla/backends/fixed_locator.hpp"
 #include "gvla/backends/scripted_llm.hpp"
 #include "gvla/backends/template_llm.hpp"
 #include "gvla/grasp/antipodal.hpp"
 #include "gvla/knowledge/bank.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
 
+#include "pipeline/front_end_test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <functional>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -485,3 +489,43 @@ TEST_CASE("pipeline: invalid plan-grasp settings are refused, naming the field")
   CHECK(r.failure->error.code == pipeline_errc::invalid_settings);
   CHECK(r.failure->error.message.find("plan_grasp_settings::policy") != std::string::npos);
 }
+
+TEST_CASE("pipeline: the point front end (VLM points -> masks) end to end on the built-in scene") {
+  fixture f;
+  using front = point_front_end<asm_text_locator, gvla_test::gt_label_predictor>;
+  pipeline<front, template_llm> p{front{asm_text_locator{gvla_test::asm_text_for(f.scene, {0, 1}), {}},
+                                        gvla_test::gt_label_predictor{&f.scene.labels}}};
+  p.settings.plan.workspace_world = f.scene.suggested_workspace();
+  const auto r = p.run(f.frame, "pick up the green block and put it on the red mat");
+  INFO((r.failure ? r.failure->what() : std::string("ok")));
+  REQUIRE(r.ok());
+  REQUIRE(r.perception.segments.size() == 2);
+  REQUIRE(r.perception.located.size() == 2);
+  CHECK(r.perception.texts.size() == 1);
+  REQUIRE(r.target() != nullptr);
+  CHECK(r.target()->label == "green block");
+  const auto chosen = r.grasp.chosen();
+  REQUIRE(chosen.has_value());
+  CHECK((chosen->tcp_world() - f.scene.object_centre(0)).norm() < 0.05);
+  REQUIRE(r.trajectory_world.has_value());
+
+  SUBCASE("locate settings are validated with the others") {
+    p.settings.locate.max_objects = 0;
+    const auto bad = p.run(f.frame, "pick up the green block");
+    REQUIRE_FALSE(bad.ok());
+    CHECK(*bad.failed_stage == stage::validate);
+    CHECK(bad.failure->error.code == pipeline_errc::invalid_settings);
+    CHECK(bad.failure->error.message.find("pipeline_settings.locate") != std::string::npos);
+  }
+  SUBCASE("a VLM answer that does not parse fails perceive at step locate") {
+    p.segmenter.locator.text = "I see no block.";
+    const auto bad = p.run(f.frame, "pick up the green block");
+    REQUIRE_FALSE(bad.ok());
+    CHECK(*bad.failed_stage == stage::perceive);
+    CHECK(bad.failure->step == "locate");
+  }
+}
+
+// The point front end takes a refiner (the mask predictor takes clicks).
+static_assert(std::is_class_v<pipeline<point_front_end<asm_text_locator, gvla_test::gt_label_predictor>, template_llm,
+                                       antipodal_proposer, no_knowledge, no_refiner>>);

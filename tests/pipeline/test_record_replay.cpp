@@ -2,11 +2,14 @@
 #include "gvla/backends/record_replay.hpp"
 
 #include "gvla/backends/color_segmenter.hpp"
+#include "gvla/backends/fixed_locator.hpp"
 #include "gvla/backends/scripted_llm.hpp"
 #include "gvla/backends/template_llm.hpp"
 #include "gvla/grasp/antipodal.hpp"
 #include "gvla/pipeline/pipeline.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
+
+#include "pipeline/front_end_test_util.hpp"
 
 #include <doctest/doctest.h>
 
@@ -142,4 +145,87 @@ TEST_CASE("replay: mask run-length code round trips and rejects bad codes") {
   CHECK(detail::decode_mask(nlohmann::json::parse("[2, 2, 0, 3]")).error().code == backend_errc::bad_response);
   CHECK(detail::decode_mask(nlohmann::json::parse("[100000, 2, 0, 3]")).error().code == backend_errc::bad_response);
   CHECK(detail::decode_mask(nlohmann::json::parse("\"x\"")).error().code == backend_errc::bad_response);
+}
+
+TEST_CASE("record -> replay of the point front end: the VLM's points and the predictor's masks") {
+  const sim::scene scene = sim::render(sim::scene_config::tabletop(320, 240, 5));
+  const rgbd_view<float> frame{scene.rgb.view(), scene.depth_view_m(), scene.cam};
+  const std::string path = temp_path("vlm_tape.jsonl");
+  const std::string task = "pick up the green block and put it on the red mat";
+  const asm_text_locator vlm{gvla_test::asm_text_for(scene, {0, 1}), {}};
+  pipeline_report recorded;
+  {
+    auto t = tape::record_to(path);
+    REQUIRE(t.has_value());
+    using front = point_front_end<recording_locator<asm_text_locator>, recording_predictor<gvla_test::gt_label_predictor>>;
+    pipeline<front, template_llm> p{front{{vlm, *t}, {gvla_test::gt_label_predictor{&scene.labels}, *t}}};
+    p.settings.plan.workspace_world = scene.suggested_workspace();
+    recorded = p.run(frame, task);
+    INFO((recorded.failure ? recorded.failure->what() : std::string()));
+    REQUIRE(recorded.ok());
+    CHECK((*t)->size() == 3);  // one locator answer, two masks
+    REQUIRE(recorded.perception.texts.size() == 1);
+    CHECK(recorded.perception.texts[0] == vlm.text);
+  }
+  auto t = tape::load(path);
+  REQUIRE(t.has_value());
+  pipeline<point_front_end<replaying_locator, replaying_predictor>, template_llm> replay{
+      point_front_end<replaying_locator, replaying_predictor>{replaying_locator{*t}, replaying_predictor{*t}}};
+  replay.settings.plan.workspace_world = scene.suggested_workspace();
+  const auto replayed = replay.run(frame, task);
+  INFO((replayed.failure ? replayed.failure->what() : std::string()));
+  check_same(recorded, replayed);
+  REQUIRE(replayed.perception.texts.size() == 1);
+  CHECK(replayed.perception.texts[0] == vlm.text);
+  REQUIRE(replayed.perception.located.size() == 2);
+  CHECK(replayed.perception.located[0].points_px == recorded.perception.located[0].points_px);
+
+  // Another frame was never shown to the VLM: not_recorded at perceive.
+  const sim::scene other = sim::render(sim::scene_config::tabletop(320, 240, 6));
+  const rgbd_view<float> other_frame{other.rgb.view(), other.depth_view_m(), other.cam};
+  const auto miss = replay.run(other_frame, task);
+  REQUIRE_FALSE(miss.ok());
+  CHECK(*miss.failed_stage == stage::perceive);
+  CHECK(miss.failure->error.code == backend_errc::not_recorded);
+  std::remove(path.c_str());
+}
+
+TEST_CASE("replay: locator and predictor records that do not decode are bad_response, errors replay") {
+  auto t = tape::in_memory();
+  std::vector<rgb8> px(4 * 3);
+  const image_view<rgb8> rgb(px.data(), 4, 3);
+  // A recorded VLM failure replays as that failure.
+  struct down_vlm {
+    [[nodiscard]] result<location_answer> locate_objects(image_view<rgb8>, std::string_view) const {
+      return make_error(backend_errc::timeout, "VLM timed out");
+    }
+  };
+  recording_locator<down_vlm> rec(down_vlm{}, t);
+  CHECK(rec.locate_objects(rgb, "cup").error().code == backend_errc::timeout);
+  CHECK(replaying_locator(t).locate_objects(rgb, "cup").error().code == backend_errc::timeout);
+  CHECK(replaying_locator(nullptr).locate_objects(rgb, "cup").error().code == backend_errc::not_recorded);
+  CHECK(replaying_predictor(nullptr).predict(mask_frame{rgb, {}, {}}, mask_prompt{}).error().code ==
+        backend_errc::not_recorded);
+
+  // Hand-written records with a broken answer.
+  const std::string path = temp_path("bad_vlm.jsonl");
+  const std::string k = detail::image_key(rgb, "cup");
+  const mask_frame mf{rgb, {}, {}};
+  const std::string pk = detail::prompt_key(mf, mask_prompt{});
+  for (const std::string response :
+       {R"({"objects": 3})", R"({"objects": [{"label": "cup"}]})", R"({"objects": [{"label": "cup", "points_n": [[0.5]]}]})",
+        R"({"objects": [], "warnings": [{"kind": 999}]})", R"({"objects": [], "texts": [1]})"}) {
+    // (the predictor record's mask: a bad run-length code, a non-integer start bit)
+    {
+      std::ofstream f(path, std::ios::binary | std::ios::trunc);
+      f << R"({"v":1,"kind":"locator","key":")" << k << R"(","response":)" << response << "}\n";
+      f << R"({"v":1,"kind":"predictor","key":")" << pk << R"(","response":[{"score":1,"mask":"nonsense"}]})" << "\n";
+    }
+    auto loaded = tape::load(path);
+    REQUIRE(loaded.has_value());
+    INFO(response);
+    CHECK(replaying_locator(*loaded).locate_objects(rgb, "cup").error().code == backend_errc::bad_response);
+    CHECK(replaying_predictor(*loaded).predict(mf, mask_prompt{}).error().code == backend_errc::bad_response);
+  }
+  std::remove(path.c_str());
 }

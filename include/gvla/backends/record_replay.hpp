@@ -8,15 +8,19 @@
 ///
 /// Wrappers: `recording_llm<L>` / `replaying_llm` (`llm_backend`),
 /// `recording_segmenter<S>` / `replaying_segmenter` (`segmenter`),
-/// `recording_proposer<P>` / `replaying_proposer` (`grasp_proposer`). Each recording
+/// `recording_proposer<P>` / `replaying_proposer` (`grasp_proposer`),
+/// `recording_locator<L>` / `replaying_locator` (`object_locator`: a VLM's labelled points,
+/// with its raw texts and parser warnings), `recording_predictor<P>` / `replaying_predictor`
+/// (`mask_predictor`). Each recording
 /// wrapper models its concept and forwards to the wrapped backend; each replaying one
 /// models it too and needs no model.
 ///
 /// Tape format: one JSON object per line, `{"v": 1, "kind": "llm" | "segmenter" |
-/// "proposer", "key": "<16 hex digits>", "request": {...}, "response": {...}}` or
+/// "proposer" | "locator" | "predictor", "key": "<16 hex digits>", "request": {...}, "response": {...}}` or
 /// `... "error": {"category", "value", "message"}` for a recorded failure (errors replay
-/// as errors). The key is a 64-bit FNV-1a hash of the request (for the segmenter, of the
-/// query and the image's pixels; for the proposer, of every cloud, point and the camera),
+/// as errors). The key is a 64-bit FNV-1a hash of the request (for the segmenter and the
+/// locator, of the query and the image's pixels; for the predictor, of the image, the depth
+/// and the prompt; for the proposer, of every cloud, point and the camera),
 /// so replay matches requests by content. The n-th identical request replays the n-th
 /// recording of it; a request that was never recorded (or asked more often than
 /// recorded) is `backend_errc::not_recorded`.
@@ -30,6 +34,7 @@
 
 #include "gvla/grasp/concepts.hpp"
 #include "gvla/perception/concepts.hpp"
+#include "gvla/perception/mask_predictor.hpp"
 #include "gvla/llm/concepts.hpp"
 #include "gvla/planning/path.hpp"
 #include "gvla/text/answer.hpp"
@@ -243,7 +248,7 @@ namespace detail {
 }
 
 [[nodiscard]] inline result<image<std::uint8_t>> decode_mask(const nlohmann::json& j) {
-  if (!j.is_array() || j.size() < 4 || !j[0].is_number_integer() || !j[1].is_number_integer())
+  if (!j.is_array() || j.size() < 4 || !j[0].is_number_integer() || !j[1].is_number_integer() || !j[2].is_number_integer())
     return make_error(backend_errc::bad_response, "recorded mask is not a run-length code");
   const auto w = j[0].get<std::int64_t>(), h = j[1].get<std::int64_t>();
   if (w < 0 || h < 0 || w > max_image_side || h > max_image_side)
@@ -264,6 +269,10 @@ namespace detail {
   return m;
 }
 
+[[nodiscard]] inline object_role role_from_string(std::string_view role) noexcept {
+  return role == "target" ? object_role::target : role == "obstacle" ? object_role::obstacle : object_role::other;
+}
+
 [[nodiscard]] inline nlohmann::json to_json(const std::vector<object_mask>& segs) {
   nlohmann::json a = nlohmann::json::array();
   for (const auto& s : segs)
@@ -278,8 +287,7 @@ namespace detail {
     if (!x.is_object()) return make_error(backend_errc::bad_response, "recorded segment is not an object");
     object_mask s;
     s.label = x.value("label", "");
-    const std::string role = x.value("role", "other");
-    s.role = role == "target" ? object_role::target : role == "obstacle" ? object_role::obstacle : object_role::other;
+    s.role = role_from_string(x.value("role", "other"));
     s.score = x.value("score", 1.0);
     auto m = decode_mask(x.contains("mask") ? x["mask"] : nlohmann::json());
     if (!m) return forward_error(std::move(m.error()));
@@ -348,6 +356,95 @@ namespace detail {
   h.pod(K.width);
   h.pod(K.height);
   return h.hex();
+}
+
+[[nodiscard]] inline nlohmann::json to_json(const location_answer& a) {
+  nlohmann::json objs = nlohmann::json::array();
+  for (const auto& o : a.objects) {
+    nlohmann::json pts = nlohmann::json::array();
+    for (const auto& p : o.points_n) pts.push_back({p.x(), p.y()});
+    objs.push_back({{"label", o.label}, {"role", std::string(to_string(o.role))}, {"points_n", std::move(pts)}});
+  }
+  nlohmann::json warns = nlohmann::json::array();
+  for (const auto& w : a.warnings)
+    warns.push_back({{"kind", static_cast<int>(w.kind)}, {"offset", w.offset}, {"message", w.message}});
+  return {{"objects", std::move(objs)}, {"warnings", std::move(warns)}, {"texts", a.texts}};
+}
+
+[[nodiscard]] inline result<location_answer> location_from_json(const nlohmann::json& j) {
+  const auto bad = [](std::string what) { return make_error(backend_errc::bad_response, "recorded location answer: " + what); };
+  if (!j.is_object() || !j.contains("objects") || !j["objects"].is_array()) return bad("no objects array");
+  location_answer a;
+  for (const auto& o : j["objects"]) {
+    if (!o.is_object() || !o.contains("label") || !o["label"].is_string() || !o.contains("points_n") ||
+        !o["points_n"].is_array())
+      return bad("an object without label or points_n");
+    located_object lo;
+    lo.label = o["label"].get<std::string>();
+    lo.role = role_from_string(o.contains("role") && o["role"].is_string() ? o["role"].get<std::string>() : "other");
+    for (const auto& p : o["points_n"]) {
+      if (!p.is_array() || p.size() != 2 || !p[0].is_number() || !p[1].is_number()) return bad("a point is not [x, y]");
+      lo.points_n.emplace_back(p[0].get<double>(), p[1].get<double>());
+    }
+    a.objects.push_back(std::move(lo));
+  }
+  if (j.contains("warnings") && j["warnings"].is_array())
+    for (const auto& w : j["warnings"]) {
+      if (!w.is_object() || !w.contains("kind") || !w["kind"].is_number_unsigned() ||
+          w["kind"].get<std::uint64_t>() > static_cast<std::uint64_t>(warning_kind::trailing_dot))
+        return bad("a warning without a known kind");
+      const auto off = w.contains("offset") && w["offset"].is_number_unsigned() ? w["offset"].get<std::size_t>() : 0;
+      const std::string msg = w.contains("message") && w["message"].is_string() ? w["message"].get<std::string>() : "";
+      a.warnings.push_back(parse_warning{static_cast<warning_kind>(w["kind"].get<std::uint64_t>()), off, msg});
+    }
+  if (j.contains("texts") && j["texts"].is_array())
+    for (const auto& t : j["texts"]) {
+      if (!t.is_string()) return bad("a text is not a string");
+      a.texts.push_back(t.get<std::string>());
+    }
+  return a;
+}
+
+[[nodiscard]] inline std::string prompt_key(const mask_frame& f, const mask_prompt& q) {
+  fnv1a h;
+  h.text(image_key(f.rgb, "predictor"));
+  h.pod(f.depth_m.width());
+  h.pod(f.depth_m.height());
+  for (int y = 0; y < f.depth_m.height(); ++y)
+    h.bytes(f.depth_m.row(y), static_cast<std::size_t>(f.depth_m.width()) * sizeof(float));
+  h.pod(q.clicks.size());
+  for (const auto& c : q.clicks) {
+    h.bytes(c.px.data(), 2 * sizeof(double));
+    h.pod(static_cast<unsigned char>(c.positive));
+  }
+  h.pod(static_cast<unsigned char>(q.box.has_value()));
+  if (q.box) {
+    for (const int v : {q.box->x0, q.box->y0, q.box->x1, q.box->y1}) h.pod(v);
+  }
+  h.pod(q.previous.width());
+  h.pod(q.previous.height());
+  for (int y = 0; y < q.previous.height(); ++y) h.bytes(q.previous.row(y), static_cast<std::size_t>(q.previous.width()));
+  h.pod(static_cast<unsigned char>(q.multimask));
+  return h.hex();
+}
+
+[[nodiscard]] inline nlohmann::json to_json(const std::vector<scored_mask>& ms) {
+  nlohmann::json a = nlohmann::json::array();
+  for (const auto& m : ms) a.push_back({{"score", m.score}, {"mask", encode_mask(m.mask)}});
+  return a;
+}
+
+[[nodiscard]] inline result<std::vector<scored_mask>> scored_masks_from_json(const nlohmann::json& j) {
+  if (!j.is_array()) return make_error(backend_errc::bad_response, "recorded masks are not an array");
+  std::vector<scored_mask> out;
+  for (const auto& x : j) {
+    if (!x.is_object()) return make_error(backend_errc::bad_response, "recorded mask is not an object");
+    auto m = decode_mask(x.contains("mask") ? x["mask"] : nlohmann::json());
+    if (!m) return forward_error(std::move(m.error()));
+    const double score = x.contains("score") && x["score"].is_number() ? x["score"].get<double>() : 1.0;
+    out.push_back(scored_mask{std::move(*m), score});
+  }
+  return out;
 }
 
 [[nodiscard]] inline const std::error_category* known_category(std::string_view name) {
@@ -502,5 +599,91 @@ class replaying_proposer {
   }
 };
 static_assert(grasp_proposer<replaying_proposer<>>, "replaying_proposer must model gvla::grasp_proposer");
+
+// ---------------------------------------------------------------------------------
+// Locator (a VLM answering labelled points) and mask predictor
+// ---------------------------------------------------------------------------------
+
+/// @brief Forwards to `inner` and records every request (the instruction and the image)
+/// and answer (objects, warnings, raw texts). Models `object_locator`.
+template <class L>
+class recording_locator {
+  static_assert(object_locator<L>, "recording_locator wraps a gvla::object_locator");
+
+ public:
+  L inner;
+  std::shared_ptr<tape> recording;
+
+  recording_locator(L backend, std::shared_ptr<tape> t) : inner(std::move(backend)), recording(std::move(t)) {}
+
+  [[nodiscard]] result<location_answer> locate_objects(image_view<rgb8> rgb, std::string_view instruction) const {
+    result<location_answer> r = inner.locate_objects(rgb, instruction);
+    if (recording) {
+      nlohmann::json req{{"instruction", std::string(instruction)}, {"width", rgb.width()}, {"height", rgb.height()}};
+      if (r)
+        recording->append("locator", detail::image_key(rgb, instruction), std::move(req), detail::to_json(*r));
+      else
+        recording->append("locator", detail::image_key(rgb, instruction), std::move(req), tl::unexpected<error>(r.error()));
+    }
+    return r;
+  }
+};
+
+/// @brief Replays recorded locator answers. Models `object_locator`.
+class replaying_locator {
+ public:
+  std::shared_ptr<tape> recording;
+  explicit replaying_locator(std::shared_ptr<tape> t) : recording(std::move(t)) {}
+
+  [[nodiscard]] result<location_answer> locate_objects(image_view<rgb8> rgb, std::string_view instruction) const {
+    if (!recording) return make_error(backend_errc::not_recorded, "no tape");
+    auto j = recording->next("locator", detail::image_key(rgb, instruction));
+    if (!j) return forward_error(std::move(j.error()));
+    return detail::location_from_json(*j);
+  }
+};
+static_assert(object_locator<replaying_locator>, "replaying_locator must model gvla::object_locator");
+static_assert(object_locator<recording_locator<replaying_locator>>, "recording_locator must model gvla::object_locator");
+
+/// @brief Forwards to `inner` and records every prompt (by content hash of the frame and
+/// the prompt) and the masks. Models `mask_predictor`.
+template <class P>
+class recording_predictor {
+  static_assert(mask_predictor<P>, "recording_predictor wraps a gvla::mask_predictor");
+
+ public:
+  P inner;
+  std::shared_ptr<tape> recording;
+
+  recording_predictor(P backend, std::shared_ptr<tape> t) : inner(std::move(backend)), recording(std::move(t)) {}
+
+  [[nodiscard]] result<std::vector<scored_mask>> predict(const mask_frame& f, const mask_prompt& q) const {
+    result<std::vector<scored_mask>> r = inner.predict(f, q);
+    if (recording) {
+      nlohmann::json req{{"clicks", q.clicks.size()}, {"width", f.rgb.width()}, {"height", f.rgb.height()}};
+      if (r)
+        recording->append("predictor", detail::prompt_key(f, q), std::move(req), detail::to_json(*r));
+      else
+        recording->append("predictor", detail::prompt_key(f, q), std::move(req), tl::unexpected<error>(r.error()));
+    }
+    return r;
+  }
+};
+
+/// @brief Replays recorded masks. Models `mask_predictor`.
+class replaying_predictor {
+ public:
+  std::shared_ptr<tape> recording;
+  explicit replaying_predictor(std::shared_ptr<tape> t) : recording(std::move(t)) {}
+
+  [[nodiscard]] result<std::vector<scored_mask>> predict(const mask_frame& f, const mask_prompt& q) const {
+    if (!recording) return make_error(backend_errc::not_recorded, "no tape");
+    auto j = recording->next("predictor", detail::prompt_key(f, q));
+    if (!j) return forward_error(std::move(j.error()));
+    return detail::scored_masks_from_json(*j);
+  }
+};
+static_assert(mask_predictor<replaying_predictor>, "replaying_predictor must model gvla::mask_predictor");
+static_assert(mask_predictor<recording_predictor<replaying_predictor>>, "recording_predictor must model gvla::mask_predictor");
 
 }  // namespace gvla
