@@ -199,9 +199,27 @@ TEST_CASE("locate_stage: points -> masks on the synthetic scene, the others' poi
   CHECK((*pred.prompts)[0][0].positive);
   CHECK(!(*pred.prompts)[0][1].positive);
   CHECK(((*pred.prompts)[0][1].px - f.centre_px(1)).norm() < 1e-9);
+  REQUIRE((*pred.prompts)[1].size() == 2);  // the mat: its own click, then the block's as negative
+  CHECK(!(*pred.prompts)[1][1].positive);
+  CHECK(((*pred.prompts)[1][1].px - f.centre_px(0)).norm() < 1e-9);
   CHECK((*pred.had_depth)[0]);
   CHECK(p.report.warnings.empty());
 
+  SUBCASE("an object's own negative points") {
+    label_predictor pred2{&f.scene.labels};
+    auto loc2 = loc;
+    loc2.answer.objects[0].negatives_n.push_back(Eigen::Vector2d(0.1, 0.2));
+    const auto q = gvla::locate_stage(loc2, pred2, gvla::no_refiner{}, f.frame, "x");
+    REQUIRE(q.ok());
+    REQUIRE((*pred2.prompts)[0].size() == 3);
+    CHECK(!(*pred2.prompts)[0][1].positive);
+    CHECK(((*pred2.prompts)[0][1].px - gvla::normalized_to_pixel(Eigen::Vector2d(0.1, 0.2), 160, 120)).norm() < 1e-9);
+    CHECK((*pred2.prompts)[1].size() == 2);  // the mat: its own click, the block's as negative
+    loc2.answer.objects[0].negatives_n.push_back(Eigen::Vector2d(2.0, 0.2));
+    const auto bad = gvla::locate_stage(loc2, pred2, gvla::no_refiner{}, f.frame, "x");
+    REQUIRE(!bad.ok());
+    CHECK(bad.failure->error.code == gvla::perception_errc::bad_feedback);
+  }
   SUBCASE("without negatives") {
     label_predictor pred2{&f.scene.labels};
     gvla::locate_options o;
@@ -429,6 +447,9 @@ TEST_CASE("fixed_locator: pixels checked against the image") {
   CHECK(gvla::fixed_locator::from_pixels({po{"a", {{std::nan(""), 0.0}}}}, 10, 10).error().code ==
         gvla::perception_errc::bad_feedback);
   CHECK(gvla::fixed_locator::from_pixels({po{"a", {{1.0, 1.0}}}}, 0, 10).error().code == gvla::core_errc::invalid_argument);
+  CHECK(gvla::fixed_locator::from_pixels({po{"a", {{1.0, 1.0}}, gvla::object_role::target, {{-1.0, 1.0}}}}, 10, 10)
+            .error()
+            .code == gvla::perception_errc::bad_feedback);
   const auto l = gvla::fixed_locator::from_pixels({po{"a", {{0.0, 9.0}, {9.0, 0.0}}}}, 10, 10);
   REQUIRE(l.has_value());
   // Pixel (0, 9) is the bottom-left pixel centre: normalised (0.05, 0.05).

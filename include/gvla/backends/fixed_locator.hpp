@@ -56,6 +56,7 @@ struct fixed_locator {
     std::string label;
     std::vector<Eigen::Vector2d> points_px;
     object_role role{object_role::target};
+    std::vector<Eigen::Vector2d> negatives_px{};  ///< pixels that are not this object (negative clicks)
   };
 
   /// @brief From pixel points of a `width` x `height` image (the first object is the target
@@ -72,10 +73,19 @@ struct fixed_locator {
       if (o.points_px.empty())
         return make_error(perception_errc::no_points, "object '" + o.label + "' has no point", std::nullopt, i);
       located_object lo{std::move(o.label), o.role, {}};
+      const auto on_image = [&](const Eigen::Vector2d& p) {
+        return p.allFinite() && p.x() >= 0.0 && p.y() >= 0.0 && p.x() <= width - 1 && p.y() <= height - 1;
+      };
       for (const Eigen::Vector2d& p : o.points_px) {
-        if (!p.allFinite() || p.x() < 0.0 || p.y() < 0.0 || p.x() > width - 1 || p.y() > height - 1)
+        if (!on_image(p))
           return make_error(perception_errc::bad_feedback, "point of '" + lo.label + "' is off the image", std::nullopt, i);
         lo.points_n.push_back(pixel_to_normalized(p, width, height));
+      }
+      for (const Eigen::Vector2d& p : o.negatives_px) {
+        if (!on_image(p))
+          return make_error(perception_errc::bad_feedback, "negative point of '" + lo.label + "' is off the image",
+                            std::nullopt, i);
+        lo.negatives_n.push_back(pixel_to_normalized(p, width, height));
       }
       l.answer.objects.push_back(std::move(lo));
     }

@@ -362,8 +362,13 @@ namespace detail {
   nlohmann::json objs = nlohmann::json::array();
   for (const auto& o : a.objects) {
     nlohmann::json pts = nlohmann::json::array();
+    nlohmann::json neg = nlohmann::json::array();
     for (const auto& p : o.points_n) pts.push_back({p.x(), p.y()});
-    objs.push_back({{"label", o.label}, {"role", std::string(to_string(o.role))}, {"points_n", std::move(pts)}});
+    for (const auto& p : o.negatives_n) neg.push_back({p.x(), p.y()});
+    objs.push_back({{"label", o.label},
+                    {"role", std::string(to_string(o.role))},
+                    {"points_n", std::move(pts)},
+                    {"negatives_n", std::move(neg)}});
   }
   nlohmann::json warns = nlohmann::json::array();
   for (const auto& w : a.warnings)
@@ -382,10 +387,16 @@ namespace detail {
     located_object lo;
     lo.label = o["label"].get<std::string>();
     lo.role = role_from_string(o.contains("role") && o["role"].is_string() ? o["role"].get<std::string>() : "other");
-    for (const auto& p : o["points_n"]) {
-      if (!p.is_array() || p.size() != 2 || !p[0].is_number() || !p[1].is_number()) return bad("a point is not [x, y]");
-      lo.points_n.emplace_back(p[0].get<double>(), p[1].get<double>());
-    }
+    const auto points = [&](const nlohmann::json& arr, std::vector<Eigen::Vector2d>& to) {
+      for (const auto& p : arr) {
+        if (!p.is_array() || p.size() != 2 || !p[0].is_number() || !p[1].is_number()) return false;
+        to.emplace_back(p[0].get<double>(), p[1].get<double>());
+      }
+      return true;
+    };
+    if (!points(o["points_n"], lo.points_n)) return bad("a point is not [x, y]");
+    if (o.contains("negatives_n") && (!o["negatives_n"].is_array() || !points(o["negatives_n"], lo.negatives_n)))
+      return bad("a negative point is not [x, y]");
     a.objects.push_back(std::move(lo));
   }
   if (j.contains("warnings") && j["warnings"].is_array())

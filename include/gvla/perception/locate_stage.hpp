@@ -15,7 +15,7 @@
 /// target's mask: the predictor's error, no mask, a mask of the wrong size or empty),
 /// `"refine"` (the refinement loop's settings).
 ///
-/// Per object: its points are positive clicks; with `others_as_negative` the other objects'
+/// Per object: its points are positive clicks, its `negatives_n` negative ones; with `others_as_negative` the other objects'
 /// points are negative clicks (SAM separates touching objects this way). An object that is
 /// not the target and gets no mask is dropped with a warning (`perceive_report::warnings`);
 /// the target's failure fails the stage. A zoom that stops early keeps the last estimate and
@@ -222,7 +222,9 @@ template <class L, class P, class R, class DepthT>
     if (answer.objects[i].points_n.empty())
       return std::move(out.fail("locate", make_error(perception_errc::no_points,
                                                      "object '" + answer.objects[i].label + "' has no point", std::nullopt, i)));
-    if (auto ok = detail::check_normalised(answer.objects[i].points_n); !ok)
+    auto ok = detail::check_normalised(answer.objects[i].points_n);
+    if (ok) ok = detail::check_normalised(answer.objects[i].negatives_n);
+    if (!ok)
       return std::move(out.fail("locate", make_error(perception_errc::bad_feedback,
                                                      "object '" + answer.objects[i].label + "': " + ok.error().message,
                                                      std::nullopt, i)));
@@ -263,6 +265,8 @@ template <class L, class P, class R, class DepthT>
   for (std::size_t i = 0; i < located.size(); ++i) {
     detail::predictor_segmenter<P> seg{&pred, &mf, {}, located[i].label, located[i].role, opt.multimask};
     for (const auto& px : located[i].points_px) seg.base.push_back(click{px, true});
+    for (const auto& n : answer.objects[i].negatives_n)
+      seg.base.push_back(click{normalized_to_pixel(n, rgb.width(), rgb.height()), false});
     if (opt.others_as_negative)
       for (std::size_t j = 0; j < located.size(); ++j)
         if (j != i)
@@ -281,7 +285,7 @@ template <class L, class P, class R, class DepthT>
     } else {
       rep.segments.push_back(std::move(*m));
     }
-    rep.located.push_back(std::move(located[i]));
+    rep.located.push_back(located[i]);  // a copy: later objects still read this one's points as negatives
   }
   return out;
 }

@@ -88,7 +88,8 @@ concept mask_predictor = requires(const P& p, const mask_frame& f, const mask_pr
 struct located_object {
   std::string label;
   object_role role{object_role::target};
-  std::vector<Eigen::Vector2d> points_n;  ///< normalised, [0, 1], origin bottom-left
+  std::vector<Eigen::Vector2d> points_n;     ///< normalised, [0, 1], origin bottom-left
+  std::vector<Eigen::Vector2d> negatives_n{};  ///< points that are not this object (negative clicks), normalised
 };
 
 /// @brief A locator's answer: the objects, the parser's tolerated deviations and the model's
