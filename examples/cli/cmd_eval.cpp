@@ -43,6 +43,7 @@ namespace fs = std::filesystem;
 const char* kUsage =
     "usage: gvla eval --camera FILE (--depth FILE | --depth-f32 FILE) --mask FILE [--grasps FILE|-]\n"
     "                 [--camera ... --depth ... --mask ... [--grasps ...]] [options]\n"
+    "       gvla eval --frame FILE [--grasps FILE|-] [--frame ... [--grasps ...]] [options]\n"
     "       gvla eval --write-synthetic DIR [--width W] [--height H] [--seed S]\n"
     "\n"
     "Runs the library's lift and grasp stages with the default pipeline settings (robust\n"
@@ -59,7 +60,9 @@ const char* kUsage =
     "                 from the chosen grasp to the nearest ground-truth grasp of the object\n"
     "\n"
     "Frames: --camera, --depth (or --depth-f32) and --mask are repeated once per frame, in order;\n"
-    "--grasps and --rgb, when given, once per frame too (\"-\" for none).\n"
+    "--grasps and --rgb, when given, once per frame too (\"-\" for none). Or --frame FILE once per\n"
+    "frame: a camera JSON that names its depth, colour and label files (as for demo --frame);\n"
+    "the labels are the mask, the colour (registered onto the depth) draws the overlay.\n"
     "  --camera FILE     camera JSON (as for filter-grasps)\n"
     "  --depth FILE      16-bit PNG in depth_scale units or .npy; --depth-f32 FILE raw float32 metres\n"
     "  --mask FILE       8-bit or 16-bit label PNG of the depth's size (0 = background)\n"
@@ -74,7 +77,7 @@ const char* kUsage =
     "  --seed N          antipodal proposer seed (default 42)\n"
     "  --overlay DIR     write an overlay PNG per object (frame<i>_label<L>.png)\n"
     "  --json            JSON on stdout instead of the table\n"
-    "  --write-synthetic DIR  write the built-in scene (camera.json, depth.png in mm, labels.png,\n"
+    "  --write-synthetic DIR  write the built-in scene (camera.json, frame.json, depth.png in mm, labels.png,\n"
     "                    rgb.png, grasps.csv: one top-down ground-truth row per object over its true\n"
     "                    centre, truth.json: each label's exact visible-surface centroid), then exit\n"
     "\n"
@@ -82,7 +85,7 @@ const char* kUsage =
     "error); data errors 1, usage errors 2.\n";
 
 std::set<std::string> options() {
-  return {"camera", "depth", "depth-f32", "mask", "grasps", "rgb", "labels", "label-offset", "proposer",
+  return {"frame", "camera", "depth", "depth-f32", "mask", "grasps", "rgb", "labels", "label-offset", "proposer",
           "seed",   "overlay", "write-synthetic", "width", "height"};
 }
 
@@ -325,6 +328,17 @@ int write_synthetic(const args& a, std::ostream& out, std::ostream& err) {
   if (auto ok = write_png(dir / "depth.png", s.depth_mm.view()); !ok) return gvla::cli::fail(err, ok.error());
   if (auto ok = write_png(dir / "labels.png", s.labels.view()); !ok) return gvla::cli::fail(err, ok.error());
   if (auto ok = write_png(dir / "rgb.png", s.rgb.view()); !ok) return gvla::cli::fail(err, ok.error());
+  // frame.json: the camera JSON naming its files, for --frame.
+  {
+    auto cam_text = gvla::cli::read_input((dir / "camera.json").string());
+    if (!cam_text) return gvla::cli::fail(err, cam_text.error());
+    json frame = json::parse(*cam_text, nullptr, false);
+    if (!frame.is_object()) return gvla::cli::fail(err, gvla::error{gvla::make_error_code(gvla::core_errc::bad_format), "camera.json"});
+    frame["depth"] = "depth.png";
+    frame["color"] = "rgb.png";
+    frame["seg"] = "labels.png";
+    if (auto ok = gvla::io::write_file_text(dir / "frame.json", frame.dump(2)); !ok) return gvla::cli::fail(err, ok.error());
+  }
   // Exact truth: each label's visible surface (the noise-free depth) back-projected.
   json truth = json::array();
   std::string csv = "score,width,height,depth,r00,r01,r02,r10,r11,r12,r20,r21,r22,tx,ty,tz,object_id\n";
@@ -369,11 +383,13 @@ int write_synthetic(const args& a, std::ostream& out, std::ostream& err) {
 int run(const args& a, std::ostream& out, std::ostream& err) {
   if (a.has("write-synthetic")) return write_synthetic(a, out, err);
   const auto cams = a.all("camera"), depths = a.all("depth"), depthf = a.all("depth-f32"), masks = a.all("mask");
-  const auto grasps = a.all("grasps"), rgbs = a.all("rgb");
-  const std::size_t n = cams.size();
-  if (n == 0) return gvla::cli::usage_error(err, "--camera FILE is required (once per frame)");
+  const auto grasps = a.all("grasps"), rgbs = a.all("rgb"), whole = a.all("frame");
+  if (!whole.empty() && (!cams.empty() || !depths.empty() || !depthf.empty() || !masks.empty() || !rgbs.empty()))
+    return gvla::cli::usage_error(err, "--frame FILE replaces --camera, --depth, --depth-f32, --mask and --rgb");
+  const std::size_t n = whole.empty() ? cams.size() : whole.size();
+  if (n == 0) return gvla::cli::usage_error(err, "--camera FILE (or --frame FILE) is required (once per frame)");
   if (!depths.empty() && !depthf.empty()) return gvla::cli::usage_error(err, "give --depth or --depth-f32 for every frame, not both");
-  if (depths.size() + depthf.size() != n || masks.size() != n)
+  if (whole.empty() && (depths.size() + depthf.size() != n || masks.size() != n))
     return gvla::cli::usage_error(err, "give --depth (or --depth-f32) and --mask once per --camera");
   if (!grasps.empty() && grasps.size() != n) return gvla::cli::usage_error(err, "give --grasps once per frame (\"-\" for none)");
   if (!rgbs.empty() && rgbs.size() != n) return gvla::cli::usage_error(err, "give --rgb once per frame (\"-\" for none)");
@@ -410,8 +426,11 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
   json frames = json::array();
   for (std::size_t i = 0; i < n; ++i) {
     // The frame through the common loader (the label option only lets a 16-bit mask in).
-    std::vector<std::string> argv_s{"--camera", cams[i], depths.empty() ? "--depth-f32" : "--depth",
-                                    depths.empty() ? depthf[i] : depths[i], "--mask", masks[i], "--label", "0"};
+    // With --frame: the camera JSON names the depth, colour and label files (the labels are the mask).
+    std::vector<std::string> argv_s =
+        whole.empty() ? std::vector<std::string>{"--camera", cams[i], depths.empty() ? "--depth-f32" : "--depth",
+                                                 depths.empty() ? depthf[i] : depths[i], "--mask", masks[i], "--label", "0"}
+                      : std::vector<std::string>{"--frame", whole[i], "--label", "0"};
     std::vector<char*> argv;
     for (auto& s : argv_s) argv.push_back(s.data());
     std::string perr;
@@ -441,7 +460,10 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
     if (proposer == "grasps" && !truth) return gvla::cli::usage_error(err, "--proposer grasps needs --grasps FILE for every frame");
     std::optional<gvla::image<gvla::rgb8>> rgb;
     json rgb_note = nullptr;
-    if (!rgbs.empty() && rgbs[i] != "-") {
+    if (!whole.empty() && f->rgb) {
+      rgb = std::move(*f->rgb);
+      rgb_note = "the frame's, " + f->depth_source;
+    } else if (!rgbs.empty() && rgbs[i] != "-") {
       auto img = gvla::io::read_png_rgb8(rgbs[i]);
       if (!img) return gvla::cli::fail(err, img.error());
       if (img->width() == f->camera.cam.intrinsics.width && img->height() == f->camera.cam.intrinsics.height) {
@@ -459,8 +481,12 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
     if (!fr) return gvla::cli::fail(err, fr.error());
     json j = *fr;
     j["index"] = i;
-    j["camera"] = cams[i];
-    j["mask"] = masks[i];
+    if (whole.empty()) {
+      j["camera"] = cams[i];
+      j["mask"] = masks[i];
+    } else {
+      j["frame"] = whole[i];
+    }
     j["proposer"] = proposer;
     if (truth) j["grasps"] = grasps[i];
     if (!rgb_note.is_null()) j["rgb"] = rgb_note;

@@ -65,6 +65,22 @@ def main():
                 else:
                     assert gt["translation_mm"] < 40.0, f"{where}: {gt}"
         assert grasped > 0, f"{proposer}: no object grasped"
+    # The same frame through --frame (frame.json names the files): the same objects and figures.
+    whole = json.loads(run(gvla, "eval", "--frame", os.path.join(scene, "frame.json"), "--grasps",
+                           os.path.join(scene, "grasps.csv"), "--json"))
+    base = json.loads(run(gvla, "eval", *frame, "--json"))
+    # (the two loaders convert millimetres to metres in another order: equal to float rounding)
+    def close(a, b):
+        if isinstance(a, dict):
+            return isinstance(b, dict) and a.keys() == b.keys() and all(close(a[k], b[k]) for k in a)
+        if isinstance(a, list):
+            return isinstance(b, list) and len(a) == len(b) and all(close(x, y) for x, y in zip(a, b))
+        if isinstance(a, float) or isinstance(b, float):
+            return abs(a - b) <= 1e-5 * max(1.0, abs(a), abs(b))
+        return a == b
+    assert close(whole["frames"][0]["objects"], base["frames"][0]["objects"]), "--frame differs"
+    run(gvla, "eval", "--frame", os.path.join(scene, "frame.json"), "--camera", os.path.join(scene, "camera.json"),
+        expect=2)
     table = run(gvla, "eval", *frame)
     assert "centre_err_mm" in table and "gt_deg" in table, table
     run(gvla, "eval", "--camera", os.path.join(scene, "camera.json"), expect=2)
