@@ -1,6 +1,13 @@
 // SPDX-License-Identifier: Apache-2.0
 // A consumer of the installed / add_subdirectory'd package.
+#ifdef GVLA_CONSUMER_CORE_ONLY
+// add_subdirectory: the targets and include paths are what is checked; the umbrella's
+// self-containedness is the find_package consumer's check (it compiles gvla.hpp).
+#include <gvla/core/camera.hpp>
+#include <gvla/core/workspace.hpp>
+#else
 #include <gvla/gvla.hpp>  // every core header must be installed and self-contained
+#endif
 
 #include <cstdio>
 
