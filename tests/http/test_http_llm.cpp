@@ -2,6 +2,7 @@
 // The OpenAI-compatible client against a loopback HTTP server started by the test.
 #include "gvla/backends/http_llm.hpp"
 
+#include "http/http_test_util.hpp"
 #include "test_util.hpp"
 
 #include <doctest/doctest.h>
@@ -17,76 +18,10 @@
 #include <thread>
 
 using namespace gvla;
+using gvla::test::chat_body;
+using gvla::test::loopback_server;
 
 namespace {
-
-/// A loopback server on 127.0.0.1 with a scripted handler; stops in the destructor.
-class loopback_server {
- public:
-  using handler = std::function<void(const httplib::Request&, httplib::Response&, int call)>;
-  explicit loopback_server(handler h) : handler_(std::move(h)) {
-    auto route = [this](const httplib::Request& req, httplib::Response& res) {
-      const int call = ++calls;
-      {
-        std::lock_guard lock(mutex_);
-        last_body = req.body;
-        last_auth = req.get_header_value("Authorization");
-      }
-      handler_(req, res, call);
-    };
-    server_.Post("/v1/chat/completions", route);
-    server_.Post("/v1/embeddings", route);
-    port = server_.bind_to_any_port("127.0.0.1");
-    REQUIRE(port > 0);
-    thread_ = std::thread([this] { server_.listen_after_bind(); });
-    for (int i = 0; i < 500 && !server_.is_running(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(2));
-  }
-  ~loopback_server() {
-    server_.stop();
-    thread_.join();
-  }
-  loopback_server(const loopback_server&) = delete;
-  loopback_server& operator=(const loopback_server&) = delete;
-
-  [[nodiscard]] http_client_settings settings() const {
-    http_client_settings s;
-    s.base_url = "http://127.0.0.1:" + std::to_string(port);
-    s.model = "test-model";
-    s.api_key_env = "GVLA_TEST_API_KEY";
-    s.connect_timeout_s = 2.0;
-    s.read_timeout_s = 5.0;
-    s.max_attempts = 3;
-    s.sleep = [](double) {};  // no real waiting in tests
-    return s;
-  }
-  [[nodiscard]] std::string body() {
-    std::lock_guard lock(mutex_);
-    return last_body;
-  }
-  [[nodiscard]] std::string auth() {
-    std::lock_guard lock(mutex_);
-    return last_auth;
-  }
-
-  std::atomic<int> calls{0};
-  int port{0};
-
- private:
-  handler handler_;
-  httplib::Server server_;
-  std::thread thread_;
-  std::mutex mutex_;
-  std::string last_body, last_auth;
-};
-
-std::string chat_body(const std::string& content, const std::string& finish = "stop",
-                      const std::string& reasoning_key = "", const std::string& reasoning = "") {
-  nlohmann::json msg{{"role", "assistant"}, {"content", content}};
-  if (!reasoning_key.empty()) msg[reasoning_key] = reasoning;
-  nlohmann::json j{{"choices", {{{"index", 0}, {"message", msg}, {"finish_reason", finish}}}},
-                   {"usage", {{"prompt_tokens", 11}, {"completion_tokens", 7}}}};
-  return j.dump();
-}
 
 const std::vector<chat_message> messages{{chat_role::system, "be brief"}, {chat_role::user, "plan"}};
 

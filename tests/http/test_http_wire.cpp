@@ -4,6 +4,8 @@
 #include "gvla/backends/http_llm.hpp"
 #include "gvla/backends/http_wire.hpp"
 
+#include "http/http_test_util.hpp"
+
 #include <doctest/doctest.h>
 
 #include <arpa/inet.h>
@@ -20,102 +22,10 @@
 #include <thread>
 
 using namespace gvla;
+using gvla::test::hostile_server;
+using gvla::test::send_all;
 
 namespace {
-
-/// A raw TCP server on 127.0.0.1 (never any other address): reads each request's head and
-/// body, then runs `behave(fd, stop)`; every loop ends when the test stops the server.
-class hostile_server {
- public:
-  using behaviour = std::function<void(int fd, const std::atomic<bool>& stop)>;
-  explicit hostile_server(behaviour b) : behave_(std::move(b)) {
-    listen_fd_ = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
-    REQUIRE(listen_fd_ >= 0);
-    const int one = 1;
-    ::setsockopt(listen_fd_, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
-    sockaddr_in addr{};
-    addr.sin_family = AF_INET;
-    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    REQUIRE(::bind(listen_fd_, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0);
-    REQUIRE(::listen(listen_fd_, 8) == 0);
-    socklen_t len = sizeof addr;
-    REQUIRE(::getsockname(listen_fd_, reinterpret_cast<sockaddr*>(&addr), &len) == 0);
-    port = ntohs(addr.sin_port);
-    thread_ = std::thread([this] { run(); });
-  }
-  ~hostile_server() {
-    stop_ = true;
-    thread_.join();
-    ::close(listen_fd_);
-  }
-  hostile_server(const hostile_server&) = delete;
-  hostile_server& operator=(const hostile_server&) = delete;
-
-  [[nodiscard]] http_client_settings settings(double call_s) const {
-    http_client_settings s;
-    s.base_url = "http://127.0.0.1:" + std::to_string(port);
-    s.api_key_env.clear();
-    s.connect_timeout_s = 1.0;
-    s.read_timeout_s = 0.8;
-    s.call_timeout_s = call_s;
-    s.max_attempts = 3;
-    s.backoff_initial_s = 0.05;
-    s.max_response_body_bytes = 1u << 20;
-    s.max_response_header_bytes = 16u << 10;
-    return s;
-  }
-
-  int port{0};
-  std::atomic<int> connections{0};
-
- private:
-  void run() {
-    while (!stop_) {
-      pollfd p{listen_fd_, POLLIN, 0};
-      if (::poll(&p, 1, 20) <= 0) continue;
-      const int fd = ::accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC);
-      if (fd < 0) continue;
-      ++connections;
-      read_request(fd);
-      behave_(fd, stop_);
-      ::close(fd);
-    }
-  }
-  // Reads the head and a Content-Length body (bounded by time and size).
-  void read_request(int fd) {
-    std::string req;
-    char buf[4096];
-    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(2);
-    while (std::chrono::steady_clock::now() < until && req.size() < (1u << 20)) {
-      const auto head_end = req.find("\r\n\r\n");
-      if (head_end != std::string::npos) {
-        const auto cl = req.find("Content-Length: ");
-        const std::size_t n = cl == std::string::npos ? 0 : std::stoul(req.substr(cl + 16));
-        if (req.size() >= head_end + 4 + n) return;
-      }
-      pollfd p{fd, POLLIN, 0};
-      if (::poll(&p, 1, 50) <= 0) continue;
-      const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
-      if (n <= 0) return;
-      req.append(buf, static_cast<std::size_t>(n));
-    }
-  }
-
-  behaviour behave_;
-  int listen_fd_{-1};
-  std::atomic<bool> stop_{false};
-  std::thread thread_;
-};
-
-bool send_all(int fd, const std::string& s) {
-  std::size_t done = 0;
-  while (done < s.size()) {
-    const ssize_t n = ::send(fd, s.data() + done, s.size() - done, MSG_NOSIGNAL);
-    if (n <= 0) return false;
-    done += static_cast<std::size_t>(n);
-  }
-  return true;
-}
 
 std::string ok_head(const std::string& body) {
   return "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: " + std::to_string(body.size()) + "\r\n\r\n" + body;
