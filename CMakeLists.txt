@@ -79,6 +79,10 @@ if(GVLA_WITH_HTTP)
   add_library(gvla::http ALIAS gvla_http)
   set_target_properties(gvla_http PROPERTIES EXPORT_NAME http)
   target_link_libraries(gvla_http INTERFACE gvla_core PkgConfig::gvla_httplib)
+  # backends/http_vision.hpp sends the frame as a PNG (gvla::io's encoder).
+  if(TARGET gvla_io)
+    target_link_libraries(gvla_http INTERFACE gvla_io)
+  endif()
   list(APPEND GVLA_EXPORTED_TARGETS gvla_http)
 endif()
 
