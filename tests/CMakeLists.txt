@@ -182,5 +182,15 @@ if(GVLA_BUILD_EXAMPLES)
   set_tests_properties(example.geometry PROPERTIES PASS_REGULAR_EXPRESSION "kd-tree over [0-9]+ points")
   if(TARGET gvla_http)
     add_test(NAME example.http_llm.no_server COMMAND $<TARGET_FILE:gvla_example_http_llm>)
+    if(TARGET gvla_io)
+      # No server at the URL: the error as JSON, exit 1 (two tests: the text, then the exit code).
+      set(vlm_no_server $<TARGET_FILE:gvla_example_http_vlm> --url http://127.0.0.1:9 --instruction "pick up the cube"
+                        --http-attempts 1 --timeout 5)
+      add_test(NAME example.http_vlm.no_server COMMAND ${vlm_no_server})
+      set_tests_properties(example.http_vlm.no_server PROPERTIES
+                           PASS_REGULAR_EXPRESSION "\"category\":\"gvla.backend\".*\"name\":\"backend unavailable\"")
+      add_test(NAME example.http_vlm.no_server.exit_code COMMAND ${vlm_no_server})
+      set_tests_properties(example.http_vlm.no_server.exit_code PROPERTIES WILL_FAIL TRUE)
+    endif()
   endif()
 endif()
