@@ -191,6 +191,13 @@ if(GVLA_BUILD_EXAMPLES)
                            PASS_REGULAR_EXPRESSION "\"category\":\"gvla.backend\".*\"name\":\"backend unavailable\"")
       add_test(NAME example.http_vlm.no_server.exit_code COMMAND ${vlm_no_server})
       set_tests_properties(example.http_vlm.no_server.exit_code PROPERTIES WILL_FAIL TRUE)
+      if(Python3_Interpreter_FOUND)
+        # Against a fake VLM on 127.0.0.1: the request's shape, a re-ask, the JSON output.
+        add_test(NAME example.http_vlm.fake_server
+                 COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/examples/http_vlm_fake_server.py
+                         $<TARGET_FILE:gvla_example_http_vlm>)
+        set_tests_properties(example.http_vlm.fake_server PROPERTIES TIMEOUT 300)
+      endif()
     endif()
   endif()
 endif()
