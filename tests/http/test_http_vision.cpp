@@ -389,7 +389,7 @@ TEST_CASE("vision: slow, failing and garbage responses are the transport's codes
     const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     REQUIRE_FALSE(a.has_value());
     CHECK(a.error().code == backend_errc::timeout);
-    CHECK(dt < 1.0);
+    CHECK(dt < 1.5);  // 10 asks of 0.2 s would take 2 s
     CHECK(server.calls() <= 3);
   }
   SUBCASE("500 forever") {

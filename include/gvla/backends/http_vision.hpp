@@ -360,9 +360,13 @@ class openai_vision_locator {
       auto parsed = json ? parse_asm_json(c->text, settings.parse) : parse_asm_answer(c->text, settings.parse);
       if (parsed) {
         location_answer out;
-        for (std::size_t i = 0; i < parsed->objects.size(); ++i)
-          out.objects.push_back({std::move(parsed->objects[i].label), i == 0 ? object_role::target : object_role::other,
-                                 std::move(parsed->objects[i].points_n)});
+        for (std::size_t i = 0; i < parsed->objects.size(); ++i) {
+          located_object o;
+          o.label = std::move(parsed->objects[i].label);
+          o.role = i == 0 ? object_role::target : object_role::other;
+          o.points_n = std::move(parsed->objects[i].points_n);
+          out.objects.push_back(std::move(o));
+        }
         out.warnings = std::move(parsed->warnings);
         out.texts = ex.texts;
         ex.answer = std::move(out);
