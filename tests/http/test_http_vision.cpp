@@ -4,7 +4,12 @@
 // ASM texts, malformed texts, slow and failing responses.
 #include "gvla/backends/http_vision.hpp"
 
+#include "gvla/backends/template_llm.hpp"
+#include "gvla/pipeline/pipeline.hpp"
+#include "gvla/sim/synthetic_scene.hpp"
+
 #include "http/http_test_util.hpp"
+#include "pipeline/front_end_test_util.hpp"
 #include "test_util.hpp"
 
 #include <doctest/doctest.h>
@@ -601,4 +606,41 @@ TEST_CASE("vision: bad input and bad settings fail without a request") {
     check_setting_error(vlm.locate(frame.view(), "cube"), bad, field);
   }
   CHECK(server.calls() == 0);
+}
+
+TEST_CASE("vision: the point front end of the pipeline, zoom-in crops sent as their own pixels") {
+  const sim::scene scene = sim::render(sim::scene_config::tabletop(320, 240, 42));
+  const rgbd_view<float> frame{scene.rgb.view(), scene.depth_view_m(), scene.cam};
+  // The first ask is the instruction's (two objects, three points each); the others are the
+  // crops, answered with the crop's centre.
+  vision_server server({gvla_test::asm_text_for(scene, {0, 1}), "<ans>[[green block,(0.5, 0.5),(0.5, 0.5),(0.5, 0.5)]]</ans>"});
+  using front = point_front_end<openai_vision_locator, gvla_test::gt_label_predictor>;
+  pipeline<front, template_llm> p{front{openai_vision_locator(server.settings()), gvla_test::gt_label_predictor{&scene.labels}}};
+  p.settings.plan.workspace_world = scene.suggested_workspace();
+  p.settings.locate.zoom = true;
+  p.settings.locate.zoom_settings.rounds = 2;
+  const auto r = p.run(frame, "pick up the green block and put it on the red mat");
+  INFO((r.failure ? r.failure->what() : std::string("ok")));
+  REQUIRE(r.ok());
+  REQUIRE(r.target() != nullptr);
+  CHECK(r.target()->label == "green block");
+  CHECK(r.perception.texts.size() == 1);
+  REQUIRE(r.perception.located.size() == 2);
+
+  const auto reqs = server.requests();
+  REQUIRE(reqs.size() == 1 + 2 * 3);
+  REQUIRE(reqs[0].png.has_value());
+  CHECK(vision_same_pixels(reqs[0].png->view(), scene.rgb.view()));
+  std::size_t k = 1;
+  for (const auto& lp : r.perception.located)
+    for (const auto& trace : lp.zoom)
+      for (std::size_t step = 1; step < trace.steps.size(); ++step, ++k) {
+        const crop_rect c = trace.steps[step].crop;
+        CAPTURE(k);
+        REQUIRE(k < reqs.size());
+        REQUIRE(reqs[k].png.has_value());
+        CHECK(vision_same_pixels(reqs[k].png->view(), scene.rgb.view().sub(c.x0, c.y0, c.width, c.height)));
+        CHECK(reqs[k].body["messages"][0]["content"][0]["text"] == *build_asm_prompt(lp.label, default_point_template));
+      }
+  CHECK(k == reqs.size());
 }
