@@ -67,7 +67,7 @@ def check_request(body):
 def run(binary, port, answers):
     Fake.answers, Fake.calls = answers, 0
     p = subprocess.run([binary, "--url", f"http://127.0.0.1:{port}", "--model", "fake-vlm",
-                        "--instruction", "pick up the cube", "--http-attempts", "1", "--timeout", "30"],
+                        "--instruction", "pick up the cube", "--locate-only", "--http-attempts", "1", "--timeout", "30"],
                        capture_output=True, text=True, timeout=120)
     return p
 
