@@ -15,6 +15,7 @@
 #include "gvla/collision/obstacles_json.hpp"
 #include "gvla/collision/swept.hpp"
 #include "gvla/backends/http_llm.hpp"
+#include "gvla/backends/http_vision.hpp"
 
 #include <doctest/doctest.h>
 
