@@ -533,6 +533,20 @@ TEST_CASE("vision: a large frame is downscaled by block means; points stay norma
   REQUIRE(again.size() == 2);
   REQUIRE(again[1].png.has_value());
   CHECK(vision_same_pixels(again[1].png->view(), frame.view()));
+  // A side above gvla::max_image_side: downscaled by default, too_large when sent as it is.
+  const image<rgb8> strip = vision_frame(40000, 1);
+  s.max_image_side = 1536;
+  REQUIRE(openai_vision_locator(s).locate_objects(strip.view(), "pick up the cube").has_value());
+  const auto third = server.requests();
+  REQUIRE(third.size() == 3);
+  REQUIRE(third[2].png.has_value());
+  CHECK(third[2].png->width() == 1536);
+  CHECK(third[2].png->height() == 1);
+  s.max_image_side = 0;
+  auto too_large = openai_vision_locator(s).locate_objects(strip.view(), "pick up the cube");
+  REQUIRE_FALSE(too_large.has_value());
+  CHECK(too_large.error().code == core_errc::too_large);
+  CHECK(server.calls() == 3);
 }
 
 TEST_CASE("vision: bad input and bad settings fail without a request") {

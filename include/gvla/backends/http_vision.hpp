@@ -213,16 +213,16 @@ struct vision_exchange {
 
 namespace detail {
 
-/// @brief `rgb` with its longer side at most `max_side` (area average of integer blocks);
-/// a copy of the pixels (packed rows) either way.
-[[nodiscard]] inline image<rgb8> fit_image_side(const image_view<rgb8>& rgb, int max_side) {
+/// @brief Whether `rgb` is sent downscaled: its longer side exceeds `max_side` (0 = never).
+[[nodiscard]] inline bool needs_downscale(const image_view<rgb8>& rgb, int max_side) noexcept {
+  return max_side > 0 && std::max(rgb.width(), rgb.height()) > max_side;
+}
+
+/// @brief `rgb` with its longer side `max_side` (area average of integer blocks).
+/// @pre `needs_downscale(rgb, max_side)`.
+[[nodiscard]] inline image<rgb8> downscale_to_side(const image_view<rgb8>& rgb, int max_side) {
   const int w = rgb.width(), h = rgb.height();
   const int longer = std::max(w, h);
-  if (max_side <= 0 || longer <= max_side) {
-    image<rgb8> out(w, h);
-    for (int y = 0; y < h; ++y) std::copy(rgb.row(y), rgb.row(y) + w, &out(0, y));
-    return out;
-  }
   const auto scaled = [&](int side) {
     return std::max(1, static_cast<int>((static_cast<long long>(side) * max_side + longer / 2) / longer));
   };
@@ -323,8 +323,10 @@ class openai_vision_locator {
     const bool json = settings.constraint == output_constraint::kind::json_schema;
     if (json) *prompt += json_answer_note;
     if (rgb.empty()) return fail(make_error(core_errc::empty_input, "the image to locate in is empty"));
-    const image<rgb8> sent = detail::fit_image_side(rgb, settings.max_image_side);
-    auto png = io::encode_png(sent.view());
+    // A view within the bound is encoded as it is (the encoder reads any row stride).
+    const bool scale = detail::needs_downscale(rgb, settings.max_image_side);
+    const image<rgb8> scaled = scale ? detail::downscale_to_side(rgb, settings.max_image_side) : image<rgb8>{};
+    auto png = io::encode_png(scale ? scaled.view() : rgb);
     if (!png) return fail(forward_error(png.error()));
 
     completion_options opt;
