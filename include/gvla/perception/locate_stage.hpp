@@ -74,7 +74,7 @@ struct locate_options {
 /// Use it as the pipeline's `Segmenter`:
 /// @code
 ///   gvla::pipeline<gvla::point_front_end<gvla::openai_vision_locator, gvla::region_grow_predictor>, my_llm> p;
-///   p.segmenter.locator.settings.base_url = "http://127.0.0.1:8080";
+///   p.segmenter.locator.settings.http.base_url = "http://127.0.0.1:8080";
 /// @endcode
 template <class Locator, class Predictor>
 struct point_front_end {
