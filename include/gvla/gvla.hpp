@@ -9,6 +9,7 @@
 #include "gvla/backends/color_segmenter.hpp"
 #include "gvla/backends/mask_segmenter.hpp"
 #include "gvla/backends/record_replay.hpp"
+#include "gvla/backends/region_predictor.hpp"
 #include "gvla/backends/scripted_llm.hpp"
 #include "gvla/backends/template_llm.hpp"
 #include "gvla/core/camera.hpp"

@@ -1,0 +1,762 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+/// @file
+/// @brief `region_grow_predictor`: the embedded, weight-free `mask_predictor` for RGB-D
+/// frames. A baseline, not a model: the mask is the region grown from the positive clicks
+/// over the frame's points, stopped by the cues a depth camera gives without learning.
+///
+/// How it predicts, on a frame with depth (`mask_frame::has_depth()`):
+///  1. **Points and normals.** Every valid depth pixel is back-projected with the frame's
+///     camera (optical frame). Normals come from the organised cloud: the horizontal and
+///     vertical 3D differences of neighbouring pixels (differences across a depth jump are
+///     left out) are summed over a `(2 normal_radius_px + 1)^2` window and crossed, then
+///     turned to face the camera.
+///  2. **The supporting plane.** RANSAC over a grid of the valid pixels (every
+///     `plane_sample_stride_px`-th pixel, `std::mt19937` seeded with `plane_seed`, samples
+///     whose normal is within `plane_normal_deg` of the hypothesis), then a least-squares
+///     refit on the inliers. When it holds at least `plane_min_fraction` of the samples, every
+///     pixel within `plane_band_m` of it, or beyond it (the side away from the camera), is a
+///     plane pixel, and regions are not grown into plane pixels.
+///     **A click on the plane** (its seed pixel is a plane pixel) grows *over* the plane: that
+///     seed's region is the plane's part connected to the click, bounded like any other
+///     region (objects standing on it are left out by their depth jumps and concave folds).
+///  3. **Growing.** One region per click, all grown at the same time, breadth first
+///     (4- or 8-neighbours, `connectivity`); a pixel belongs to the first region that reaches
+///     it (ties: the click given first). A step from pixel p to its neighbour q is taken when
+///     q has valid depth, is not a plane pixel (see 2), lies in the box (when given), and
+///      - **depth:** the 3D distance `|P_q - P_p|` is at most `depth_jump_rel * z_p` (times
+///        √2 for a diagonal step);
+///      - **normals:** the normals half a window before p and half a window after q
+///        (`normal_radius_px` pixels along the step, so that two independent windows are
+///        compared and the whole bend between them shows) differ by at most `fold_deg` where
+///        the surface turns concave (`(n_b - n_a) . (P_b - P_a) < 0`: where an object meets
+///        another one or the table), or by at most `convex_deg` where it turns convex (the edges
+///        of a box, a cylinder's side; 180 by default: convex bends never stop a region);
+///        curved surfaces still grow, their normals change little over a window;
+///      - **colour:** the colours (box-filtered over `(2 colour_radius_px + 1)^2`) of p and q
+///        differ by at most `colour_step`, and q's colour is within `colour_from_click` of the
+///        click's (Euclidean distances in 8-bit RGB).
+///     Pixels without valid depth are reached from the region up to `invalid_hops` steps deep,
+///     by the colour test alone; a step from them back onto depth is checked against the last
+///     pixel with depth before them (the depth test, scaled by the steps).
+///  4. **The mask** is the union of the positive clicks' regions; holes enclosed by it
+///     (pixels not connected to the region's bounding box border through unclaimed pixels)
+///     are filled unless they are plane pixels or belong to another click's region.
+///     **Negative clicks** grow competing regions: what they reach first is not in the mask.
+///
+/// Colour-only frames (no depth or no camera): with `colour_fallback` (the default) the
+/// regions grow by the colour test alone; without it the prediction is refused with
+/// `core_errc::no_valid_depth`.
+///
+/// The defaults were tuned on the shared real frames (README, "Masks from clicks"); the same
+/// values serve every frame.
+///
+/// Prompt: the box, when set, bounds every region; `mask_prompt::previous` is **ignored**
+/// (the prediction is a function of the frame and the clicks; refine by adding clicks);
+/// `multimask` is ignored (one mask is returned).
+///
+/// Score: the share of the mask's boundary (4-neighbour pairs of a mask pixel and a pixel
+/// outside it, the image border excluded) that a geometric cue closes — a depth jump, a
+/// concave fold, the plane, another click's region — rather than colour, missing depth or
+/// the box. 1.0 for a mask closed by geometry alone; low for a region that leaked or was cut
+/// by colour only.
+///
+/// Errors: `perception_errc::invalid_settings` (the settings, naming the field);
+/// `core_errc::empty_input` (no colour image); `core_errc::too_large` (an image side above
+/// `max_image_side`, more than `max_pixels` pixels, more than `max_clicks` clicks);
+/// `core_errc::shape_mismatch` (depth, camera or previous mask of another size than the
+/// colour); `perception_errc::bad_feedback` (a click non-finite or off the image, index =
+/// the click; no positive click; a positive click outside the box);
+/// `core_errc::out_of_range` (a box that is empty or not inside the image);
+/// `core_errc::no_valid_depth` (a frame with no valid depth pixel; a positive click with no
+/// valid depth within `click_search_px`, index = the click; no depth and no
+/// `colour_fallback`).
+///
+/// Cost: linear in the pixels (a few passes over the image plus the regions), deterministic.
+/// Measured in the README (1280 x 720, Release). Thread-safety: `predict` is const and keeps
+/// no state; concurrent calls are safe.
+///
+/// Example:
+/// ```
+/// gvla::region_grow_predictor p;
+/// const gvla::click c{{412.0, 230.0}, true};
+/// gvla::mask_frame f{rgb, depth_m, cam};
+/// auto masks = p.predict(f, gvla::mask_prompt{std::span(&c, 1)});  // masks->front().mask
+/// ```
+
+#include "gvla/core/camera.hpp"
+#include "gvla/core/image.hpp"
+#include "gvla/core/result.hpp"
+#include "gvla/perception/mask_predictor.hpp"
+#include "gvla/perception/object_mask.hpp"
+
+#include <Eigen/Core>
+#include <Eigen/Eigenvalues>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <numbers>
+#include <optional>
+#include <random>
+#include <type_traits>
+#include <vector>
+
+namespace gvla {
+
+/// @brief Settings of `region_grow_predictor` (see the file doc for what each bounds).
+struct region_grow_options {
+  int connectivity{4};              ///< neighbours of a pixel: 4 or 8
+  double depth_jump_rel{0.008};     ///< largest 3D step between neighbours, times the depth, in (0, 1]
+  int normal_radius_px{8};          ///< half width of the normal window, pixels, in [1, 32]
+  double fold_deg{40.0};            ///< largest normal change at a concave fold, degrees, in [0, 180]
+  double convex_deg{180.0};          ///< largest normal change where the surface turns convex, degrees, in [fold_deg, 180]
+  int colour_radius_px{1};          ///< half width of the colour box filter, pixels, in [0, 16]
+  double colour_step{36.0};         ///< largest colour distance between neighbours (8-bit RGB), in (0, 442]
+  double colour_from_click{110.0};   ///< largest colour distance to the click's colour, in (0, 442]
+  int invalid_hops{0};              ///< steps into pixels without depth, in [0, 64]
+  int click_search_px{6};           ///< a click without depth snaps to the nearest valid pixel within this radius, in [0, 64]
+  bool remove_plane{true};          ///< find the supporting plane and keep regions off it
+  double plane_band_m{0.008};       ///< plane pixels: within this distance of the plane, metres, in (0, 1]
+  double plane_normal_deg{30.0};    ///< RANSAC samples: normal within this angle of the plane's, degrees, in (0, 90]
+  double plane_min_fraction{0.15};  ///< the plane must hold this share of the samples, in (0, 1]
+  int plane_iterations{200};        ///< RANSAC hypotheses, in [1, 100000]
+  int plane_sample_stride_px{6};    ///< RANSAC sample grid, pixels, in [1, 64]
+  std::uint32_t plane_seed{42};     ///< RANSAC's `std::mt19937` seed
+  bool colour_fallback{true};       ///< frames without depth: grow by colour (else `no_valid_depth`)
+  std::size_t max_clicks{256};      ///< more clicks are `core_errc::too_large`, in [1, 65535]
+  std::size_t max_pixels{std::size_t{1} << 25};  ///< larger images are `core_errc::too_large`, >= 1
+
+  /// @brief Nothing, or `perception_errc::invalid_settings` naming the first field outside its domain.
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = perception_errc::invalid_settings;
+    if (connectivity != 4 && connectivity != 8)
+      return setting_error(code, "region_grow_options::connectivity", "must be 4 or 8", connectivity);
+    if (!(depth_jump_rel > 0.0 && depth_jump_rel <= 1.0))
+      return setting_error(code, "region_grow_options::depth_jump_rel", "must be in (0, 1]", depth_jump_rel);
+    if (normal_radius_px < 1 || normal_radius_px > 32)
+      return setting_error(code, "region_grow_options::normal_radius_px", "must be in [1, 32]", normal_radius_px);
+    if (!(fold_deg >= 0.0 && fold_deg <= 180.0))
+      return setting_error(code, "region_grow_options::fold_deg", "must be in [0, 180]", fold_deg);
+    if (!(convex_deg >= fold_deg && convex_deg <= 180.0))
+      return setting_error(code, "region_grow_options::convex_deg", "must be in [fold_deg, 180]", convex_deg);
+    if (colour_radius_px < 0 || colour_radius_px > 16)
+      return setting_error(code, "region_grow_options::colour_radius_px", "must be in [0, 16]", colour_radius_px);
+    if (!(colour_step > 0.0 && colour_step <= 442.0))
+      return setting_error(code, "region_grow_options::colour_step", "must be in (0, 442]", colour_step);
+    if (!(colour_from_click > 0.0 && colour_from_click <= 442.0))
+      return setting_error(code, "region_grow_options::colour_from_click", "must be in (0, 442]", colour_from_click);
+    if (invalid_hops < 0 || invalid_hops > 64)
+      return setting_error(code, "region_grow_options::invalid_hops", "must be in [0, 64]", invalid_hops);
+    if (click_search_px < 0 || click_search_px > 64)
+      return setting_error(code, "region_grow_options::click_search_px", "must be in [0, 64]", click_search_px);
+    if (!(plane_band_m > 0.0 && plane_band_m <= 1.0))
+      return setting_error(code, "region_grow_options::plane_band_m", "must be in (0, 1]", plane_band_m);
+    if (!(plane_normal_deg > 0.0 && plane_normal_deg <= 90.0))
+      return setting_error(code, "region_grow_options::plane_normal_deg", "must be in (0, 90]", plane_normal_deg);
+    if (!(plane_min_fraction > 0.0 && plane_min_fraction <= 1.0))
+      return setting_error(code, "region_grow_options::plane_min_fraction", "must be in (0, 1]", plane_min_fraction);
+    if (plane_iterations < 1 || plane_iterations > 100000)
+      return setting_error(code, "region_grow_options::plane_iterations", "must be in [1, 100000]", plane_iterations);
+    if (plane_sample_stride_px < 1 || plane_sample_stride_px > 64)
+      return setting_error(code, "region_grow_options::plane_sample_stride_px", "must be in [1, 64]",
+                           plane_sample_stride_px);
+    if (max_clicks < 1 || max_clicks > 65535)
+      return setting_error(code, "region_grow_options::max_clicks", "must be in [1, 65535]", max_clicks);
+    if (max_pixels < 1) return setting_error(code, "region_grow_options::max_pixels", "must be >= 1", max_pixels);
+    return {};
+  }
+};
+
+/// @brief A plane `n . p + d = 0` in the camera frame (`n` unit, facing the camera).
+struct region_plane {
+  Eigen::Vector3f n{0.0f, 0.0f, -1.0f};
+  float d{0.0f};
+  std::size_t inliers{0};  ///< RANSAC samples within the band after the refit
+  std::size_t samples{0};  ///< samples considered
+};
+
+/// @brief Why a step between two neighbouring pixels was refused (see the file doc, step 3).
+enum class grow_cut : std::uint8_t {
+  none,     ///< taken
+  outside,  ///< outside the box
+  depth,    ///< a depth jump
+  fold,     ///< a concave fold (or a convex one sharper than `convex_deg`)
+  plane,    ///< a plane pixel
+  colour,   ///< a colour edge (or, colour-only, too far from the click's colour)
+  invalid,  ///< no depth, and more than `invalid_hops` steps or a colour edge
+  claimed,  ///< held by another click's region
+};
+inline constexpr std::size_t grow_cut_count = 8;
+
+/// @brief The prediction with what shaped it.
+struct region_grow_result {
+  gvla::scored_mask mask;
+  std::optional<region_plane> plane;               ///< the plane removed, if any
+  std::size_t plane_pixels{0};                     ///< pixels classified as the plane
+  std::array<std::size_t, grow_cut_count> cuts{};  ///< refused steps of the positive regions, by `grow_cut`
+  bool geometric{false};                           ///< grown over depth (false: colour only)
+};
+
+namespace detail {
+
+/// Zero of a scalar or a fixed-size Eigen vector (`T{}` leaves Eigen's coefficients unset).
+template <class T>
+[[nodiscard]] T zero_of() noexcept {
+  if constexpr (std::is_arithmetic_v<T>)
+    return T(0);
+  else
+    return T::Zero();
+}
+
+/// Separable box sum of `src` (W x H) over a (2r+1)^2 window, clipped at the borders.
+template <class T>
+void box_sum(const std::vector<T>& src, std::vector<T>& dst, std::vector<T>& tmp, int W, int H, int r) {
+  tmp.resize(src.size());
+  dst.resize(src.size());
+  for (int y = 0; y < H; ++y) {
+    const T* s = src.data() + static_cast<std::size_t>(y) * W;
+    T* t = tmp.data() + static_cast<std::size_t>(y) * W;
+    T acc = zero_of<T>();
+    for (int x = 0; x < std::min(r, W); ++x) acc += s[x];
+    for (int x = 0; x < W; ++x) {
+      if (x + r < W) acc += s[x + r];
+      if (x - r - 1 >= 0) acc -= s[x - r - 1];
+      t[x] = acc;
+    }
+  }
+  // Vertical pass row by row (a running sum per column), so memory is read in order.
+  std::vector<T> acc(static_cast<std::size_t>(W), zero_of<T>());
+  const auto add_row = [&](int y, float sign) {
+    const T* t = tmp.data() + static_cast<std::size_t>(y) * W;
+    for (int x = 0; x < W; ++x) acc[static_cast<std::size_t>(x)] += sign * t[x];
+  };
+  for (int y = 0; y < std::min(r, H); ++y) add_row(y, 1.0f);
+  for (int y = 0; y < H; ++y) {
+    if (y + r < H) add_row(y + r, 1.0f);
+    if (y - r - 1 >= 0) add_row(y - r - 1, -1.0f);
+    std::copy(acc.begin(), acc.end(), dst.begin() + static_cast<std::ptrdiff_t>(y) * W);
+  }
+}
+
+}  // namespace detail
+
+/// @brief The embedded weight-free `mask_predictor` (see the file doc). A baseline.
+class region_grow_predictor {
+ public:
+  region_grow_options options{};
+
+  /// @brief One mask grown from the prompt's clicks (see the file doc for the steps,
+  /// the score and the errors).
+  [[nodiscard]] result<std::vector<gvla::scored_mask>> predict(const mask_frame& f, const mask_prompt& q) const {
+    auto r = predict_region(f, q);
+    if (!r) return forward_error(std::move(r.error()));
+    std::vector<gvla::scored_mask> masks;
+    masks.push_back(std::move(r->mask));
+    return masks;
+  }
+
+  /// @brief `predict` with the plane and the refused steps by cause (for diagnostics).
+  [[nodiscard]] result<region_grow_result> predict_region(const mask_frame& f, const mask_prompt& q) const {
+    if (auto ok = options.validate(); !ok) return forward_error(ok.error());
+    const int W = f.rgb.width(), H = f.rgb.height();
+    if (f.rgb.empty()) return make_error(core_errc::empty_input, "the colour image is empty");
+    if (W > max_image_side || H > max_image_side)
+      return make_error(core_errc::too_large, "image side larger than gvla::max_image_side");
+    const std::size_t n = static_cast<std::size_t>(W) * static_cast<std::size_t>(H);
+    if (n > options.max_pixels)
+      return make_error(core_errc::too_large, "the image has " + std::to_string(n) +
+                                                  " pixels, more than region_grow_options::max_pixels");
+    const bool depth_given = !f.depth_m.empty();
+    if (depth_given) {
+      if (auto ok = check_same_shape(f.depth_m, f.rgb, "depth and colour"); !ok) return forward_error(ok.error());
+    }
+    if (f.has_depth() && (f.cam->intrinsics.width != W || f.cam->intrinsics.height != H))
+      return make_error(core_errc::shape_mismatch, "the camera is " + std::to_string(f.cam->intrinsics.width) + "x" +
+                                                       std::to_string(f.cam->intrinsics.height) + " but the image is " +
+                                                       std::to_string(W) + "x" + std::to_string(H));
+    if (!q.previous.empty()) {
+      if (auto ok = check_same_shape(q.previous, f.rgb, "previous mask and colour"); !ok) return forward_error(ok.error());
+    }
+    if (q.clicks.size() > options.max_clicks)
+      return make_error(core_errc::too_large, std::to_string(q.clicks.size()) +
+                                                  " clicks, more than region_grow_options::max_clicks");
+    for (std::size_t i = 0; i < q.clicks.size(); ++i) {
+      const Eigen::Vector2d& p = q.clicks[i].px;
+      if (!p.allFinite() || p.x() < -0.5 || p.y() < -0.5 || p.x() >= W - 0.5 || p.y() >= H - 0.5)
+        return make_error(perception_errc::bad_feedback, "click outside the image or not finite", std::nullopt, i);
+    }
+    if (std::none_of(q.clicks.begin(), q.clicks.end(), [](const click& c) { return c.positive; }))
+      return make_error(perception_errc::bad_feedback, "the prompt has no positive click");
+    if (q.box) {
+      const pixel_box& b = *q.box;
+      if (b.x0 < 0 || b.y0 < 0 || b.x1 > W || b.y1 > H || b.x0 >= b.x1 || b.y0 >= b.y1)
+        return make_error(core_errc::out_of_range, "the box [" + std::to_string(b.x0) + ", " + std::to_string(b.x1) +
+                                                       ") x [" + std::to_string(b.y0) + ", " + std::to_string(b.y1) +
+                                                       ") is empty or not inside the image");
+    }
+    const bool geometric = f.has_depth();
+    if (!geometric && !options.colour_fallback)
+      return make_error(core_errc::no_valid_depth,
+                        "the frame has no depth (or no camera) and region_grow_options::colour_fallback is off");
+
+    work w;
+    w.W = W;
+    w.H = H;
+    w.geometric = geometric;
+    w.box = q.box.value_or(pixel_box{0, 0, W, H});
+    w.cos_fold = static_cast<float>(std::cos(options.fold_deg * std::numbers::pi / 180.0));
+    w.cos_convex = static_cast<float>(std::cos(options.convex_deg * std::numbers::pi / 180.0));
+    w.colour_step2 = static_cast<float>(options.colour_step * options.colour_step);
+    w.colour_click2 = static_cast<float>(options.colour_from_click * options.colour_from_click);
+    prepare_colour(f.rgb, w);
+    if (geometric) {
+      if (!prepare_points(f, w)) return make_error(core_errc::no_valid_depth, "the frame has no valid depth pixel");
+      prepare_normals(w);
+      if (options.remove_plane) prepare_plane(w);
+    }
+
+    // Seeds: the click's pixel (snapped to valid depth for geometric frames).
+    std::vector<seed> seeds;
+    for (std::size_t i = 0; i < q.clicks.size(); ++i) {
+      const click& c = q.clicks[i];
+      const int x = std::clamp(static_cast<int>(round_half_up(c.px.x())), 0, W - 1);
+      const int y = std::clamp(static_cast<int>(round_half_up(c.px.y())), 0, H - 1);
+      if (c.positive && (x < w.box.x0 || x >= w.box.x1 || y < w.box.y0 || y >= w.box.y1))
+        return make_error(perception_errc::bad_feedback, "a positive click outside the box", std::nullopt, i);
+      std::optional<std::int32_t> at = idx(w, x, y);
+      if (geometric) {
+        at = snap(w, x, y);
+        if (!at) {
+          if (c.positive)
+            return make_error(core_errc::no_valid_depth,
+                              "no valid depth within region_grow_options::click_search_px of the click", std::nullopt, i);
+          continue;  // a negative click on a hole: nothing to grow
+        }
+      }
+      seed s;
+      s.pixel = *at;
+      s.positive = c.positive;
+      s.on_plane = !w.plane.empty() && w.plane[static_cast<std::size_t>(*at)] != 0;
+      s.colour = w.col[static_cast<std::size_t>(*at)];
+      seeds.push_back(s);
+    }
+
+    region_grow_result res;
+    res.geometric = geometric;
+    res.plane = w.plane_model;
+    for (const std::uint8_t v : w.plane) res.plane_pixels += v;
+    grow(w, seeds, res.cuts);
+    scored_mask& out = res.mask;
+    out.mask = image<std::uint8_t>(W, H, 0);
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::uint16_t o = w.owner[i];
+      if (o != 0 && seeds[o - 1u].positive) out.mask.storage()[i] = 1;
+    }
+    fill_holes(w, seeds, out.mask);
+    out.score = boundary_score(w, seeds, out.mask);
+    return res;
+  }
+
+  /// @brief The supporting plane the predictor would remove from a frame with depth, for
+  /// inspection; `std::nullopt` when there is none (or `remove_plane` is off or no depth).
+  [[nodiscard]] result<std::optional<region_plane>> plane_of(const mask_frame& f) const {
+    if (auto ok = options.validate(); !ok) return forward_error(ok.error());
+    if (!f.has_depth() || !options.remove_plane) return std::optional<region_plane>{};
+    if (auto ok = check_same_shape(f.depth_m, f.rgb, "depth and colour"); !ok) return forward_error(ok.error());
+    if (f.cam->intrinsics.width != f.rgb.width() || f.cam->intrinsics.height != f.rgb.height())
+      return make_error(core_errc::shape_mismatch, "the camera's size is not the image's");
+    work w;
+    w.W = f.rgb.width();
+    w.H = f.rgb.height();
+    w.geometric = true;
+    if (!prepare_points(f, w)) return make_error(core_errc::no_valid_depth, "the frame has no valid depth pixel");
+    prepare_normals(w);
+    prepare_plane(w);
+    return w.plane_model;
+  }
+
+ private:
+  struct seed {
+    std::int32_t pixel{0};
+    bool positive{true};
+    bool on_plane{false};
+    Eigen::Vector3f colour{0, 0, 0};
+  };
+
+  struct work {
+    int W{0}, H{0};
+    bool geometric{false};
+    pixel_box box{};
+    std::vector<Eigen::Vector3f> col;  // box-filtered colour
+    std::vector<Eigen::Vector3f> P;    // camera-frame points (z = 0: invalid)
+    std::vector<Eigen::Vector3f> N;    // unit normals facing the camera (zero: unknown)
+    std::vector<std::uint8_t> plane;   // 1 = plane pixel
+    std::optional<region_plane> plane_model;
+    std::vector<std::uint16_t> owner;  // 0 = unclaimed, else seed index + 1
+    float cos_fold{1.0f}, cos_convex{1.0f}, colour_step2{0.0f}, colour_click2{0.0f};
+  };
+
+  [[nodiscard]] static std::int32_t idx(const work& w, int x, int y) noexcept { return y * w.W + x; }
+  [[nodiscard]] static bool valid(const work& w, std::int32_t i) noexcept {
+    return !w.geometric || w.P[static_cast<std::size_t>(i)].z() > 0.0f;
+  }
+
+  void prepare_colour(image_view<rgb8> rgb, work& w) const {
+    const int W = w.W, H = w.H;
+    std::vector<Eigen::Vector3f> c(static_cast<std::size_t>(W) * H);
+    for (int y = 0; y < H; ++y) {
+      const rgb8* row = rgb.row(y);
+      for (int x = 0; x < W; ++x) c[static_cast<std::size_t>(y) * W + x] = Eigen::Vector3f(row[x].r, row[x].g, row[x].b);
+    }
+    const int r = options.colour_radius_px;
+    if (r == 0) {
+      w.col = std::move(c);
+      return;
+    }
+    std::vector<Eigen::Vector3f> tmp;
+    detail::box_sum(c, w.col, tmp, W, H, r);
+    std::vector<float> ones(c.size(), 1.0f), cnt, tmpf;
+    detail::box_sum(ones, cnt, tmpf, W, H, r);
+    for (std::size_t i = 0; i < w.col.size(); ++i) w.col[i] /= cnt[i];
+  }
+
+  [[nodiscard]] bool prepare_points(const mask_frame& f, work& w) const {
+    const pinhole& K = f.cam->intrinsics;
+    const int W = w.W, H = w.H;
+    w.P.assign(static_cast<std::size_t>(W) * H, Eigen::Vector3f::Zero());
+    const float ifx = static_cast<float>(1.0 / K.fx), ify = static_cast<float>(1.0 / K.fy);
+    const float cx = static_cast<float>(K.cx), cy = static_cast<float>(K.cy);
+    std::size_t count = 0;
+    for (int y = 0; y < H; ++y) {
+      const float* row = f.depth_m.row(y);
+      const float ry = (static_cast<float>(y) - cy) * ify;
+      for (int x = 0; x < W; ++x) {
+        const float z = row[x];
+        if (!(z > 0.0f && z < std::numeric_limits<float>::infinity())) continue;
+        w.P[static_cast<std::size_t>(y) * W + x] = Eigen::Vector3f((static_cast<float>(x) - cx) * ifx * z, ry * z, z);
+        ++count;
+      }
+    }
+    return count > 0;
+  }
+
+  /// The largest 3D step between neighbours at depth z (the depth cue).
+  [[nodiscard]] float jump(float z, bool diagonal) const noexcept {
+    return static_cast<float>(options.depth_jump_rel) * z * (diagonal ? 1.41421356f : 1.0f);
+  }
+
+  void prepare_normals(work& w) const {
+    const int W = w.W, H = w.H;
+    const std::size_t n = w.P.size();
+    std::vector<Eigen::Vector3f> gx(n, Eigen::Vector3f::Zero()), gy(n, Eigen::Vector3f::Zero());
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        const std::size_t i = static_cast<std::size_t>(y) * W + x;
+        const Eigen::Vector3f& p = w.P[i];
+        if (!(p.z() > 0.0f)) continue;
+        const float lim = jump(p.z(), false);
+        if (x + 1 < W) {
+          const Eigen::Vector3f& r = w.P[i + 1];
+          if (r.z() > 0.0f && (r - p).norm() <= lim) gx[i] = r - p;
+        }
+        if (y + 1 < H) {
+          const Eigen::Vector3f& d = w.P[i + static_cast<std::size_t>(W)];
+          if (d.z() > 0.0f && (d - p).norm() <= lim) gy[i] = d - p;
+        }
+      }
+    std::vector<Eigen::Vector3f> sx, sy, tmp;
+    detail::box_sum(gx, sx, tmp, W, H, options.normal_radius_px);
+    detail::box_sum(gy, sy, tmp, W, H, options.normal_radius_px);
+    w.N.assign(n, Eigen::Vector3f::Zero());
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3f& p = w.P[i];
+      if (!(p.z() > 0.0f)) continue;
+      Eigen::Vector3f c = sx[i].cross(sy[i]);
+      const float len = c.norm();
+      if (!(len > 0.0f) || !std::isfinite(len)) continue;
+      c /= len;
+      if (c.dot(p) > 0.0f) c = -c;
+      w.N[i] = c;
+    }
+  }
+
+  void prepare_plane(work& w) const {
+    const int W = w.W, H = w.H, s = options.plane_sample_stride_px;
+    std::vector<std::size_t> samples;
+    for (int y = s / 2; y < H; y += s)
+      for (int x = s / 2; x < W; x += s) {
+        const std::size_t i = static_cast<std::size_t>(y) * W + x;
+        if (w.P[i].z() > 0.0f && w.N[i].squaredNorm() > 0.0f) samples.push_back(i);
+      }
+    if (samples.size() < 3) return;
+    const float band = static_cast<float>(options.plane_band_m);
+    const float cos_n = static_cast<float>(std::cos(options.plane_normal_deg * std::numbers::pi / 180.0));
+    const auto count_inliers = [&](const Eigen::Vector3f& nrm, float d) {
+      std::size_t c = 0;
+      for (const std::size_t i : samples)
+        if (std::abs(nrm.dot(w.P[i]) + d) <= band && std::abs(nrm.dot(w.N[i])) >= cos_n) ++c;
+      return c;
+    };
+    std::mt19937 rng(options.plane_seed);
+    const auto pick = [&]() { return samples[static_cast<std::size_t>(rng() % samples.size())]; };
+    std::size_t best = 0;
+    Eigen::Vector3f best_n(0, 0, -1);
+    float best_d = 0.0f;
+    for (int it = 0; it < options.plane_iterations; ++it) {
+      const Eigen::Vector3f a = w.P[pick()], b = w.P[pick()], c = w.P[pick()];
+      Eigen::Vector3f nrm = (b - a).cross(c - a);
+      const float len = nrm.norm();
+      if (!(len > 1e-9f)) continue;
+      nrm /= len;
+      const float d = -nrm.dot(a);
+      const std::size_t k = count_inliers(nrm, d);
+      if (k > best) {
+        best = k;
+        best_n = nrm;
+        best_d = d;
+      }
+    }
+    if (best < 3) return;
+    // Least-squares refit on the inliers (twice: the refit can gain points near the band).
+    for (int pass = 0; pass < 2; ++pass) {
+      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+      std::size_t k = 0;
+      for (const std::size_t i : samples)
+        if (std::abs(best_n.dot(w.P[i]) + best_d) <= band && std::abs(best_n.dot(w.N[i])) >= cos_n) {
+          mean += w.P[i].cast<double>();
+          ++k;
+        }
+      if (k < 3) break;
+      mean /= static_cast<double>(k);
+      Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+      for (const std::size_t i : samples)
+        if (std::abs(best_n.dot(w.P[i]) + best_d) <= band && std::abs(best_n.dot(w.N[i])) >= cos_n) {
+          const Eigen::Vector3d v = w.P[i].cast<double>() - mean;
+          C += v * v.transpose();
+        }
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
+      Eigen::Vector3d nd = es.eigenvectors().col(0);
+      if (nd.dot(mean) > 0.0) nd = -nd;
+      best_n = nd.cast<float>();
+      best_d = static_cast<float>(-nd.dot(mean));
+    }
+    region_plane pm;
+    pm.n = best_n;
+    pm.d = best_d;
+    pm.inliers = count_inliers(best_n, best_d);
+    pm.samples = samples.size();
+    if (static_cast<double>(pm.inliers) < options.plane_min_fraction * static_cast<double>(samples.size())) return;
+    w.plane_model = pm;
+    w.plane.assign(w.P.size(), 0);
+    // Height above the plane, positive on the camera's side (n faces the camera).
+    const float side = best_d > 0.0f ? 1.0f : -1.0f;
+    for (std::size_t i = 0; i < w.P.size(); ++i) {
+      if (!(w.P[i].z() > 0.0f)) continue;
+      if (side * (best_n.dot(w.P[i]) + best_d) > band) continue;
+      w.plane[i] = 1;
+    }
+  }
+
+  [[nodiscard]] std::optional<std::int32_t> snap(const work& w, int x, int y) const {
+    if (valid(w, idx(w, x, y))) return idx(w, x, y);
+    const int R = options.click_search_px;
+    std::optional<std::int32_t> best;
+    int best_d2 = std::numeric_limits<int>::max();
+    for (int dy = -R; dy <= R; ++dy)
+      for (int dx = -R; dx <= R; ++dx) {
+        const int xx = x + dx, yy = y + dy, d2 = dx * dx + dy * dy;
+        if (xx < 0 || yy < 0 || xx >= w.W || yy >= w.H || d2 > R * R || d2 >= best_d2) continue;
+        if (!valid(w, idx(w, xx, yy))) continue;
+        best = idx(w, xx, yy);
+        best_d2 = d2;
+      }
+    return best;
+  }
+
+  /// The verdict on a step from claimed pixel p (of seed s) to its neighbour q = p + (dx, dy).
+  /// `anchor` is p, or the last pixel with depth before p when p has none (`hops` steps back).
+  [[nodiscard]] grow_cut step(const work& w, const seed& s, std::int32_t p, std::int32_t q, int dx, int dy,
+                              std::int32_t anchor, int hops) const noexcept {
+    const int qx = q % w.W, qy = q / w.W;
+    if (qx < w.box.x0 || qx >= w.box.x1 || qy < w.box.y0 || qy >= w.box.y1) return grow_cut::outside;
+    const auto pi = static_cast<std::size_t>(p), qi = static_cast<std::size_t>(q);
+    const bool colour_ok = (w.col[qi] - w.col[pi]).squaredNorm() <= w.colour_step2 &&
+                           (w.col[qi] - s.colour).squaredNorm() <= w.colour_click2;
+    if (!w.geometric) return colour_ok ? grow_cut::none : grow_cut::colour;
+    const Eigen::Vector3f& Q = w.P[qi];
+    if (!(Q.z() > 0.0f)) return colour_ok ? grow_cut::none : grow_cut::invalid;
+    if (!w.plane.empty() && w.plane[qi] && !s.on_plane) return grow_cut::plane;
+    const bool diagonal = dx != 0 && dy != 0;
+    const Eigen::Vector3f& A = w.P[static_cast<std::size_t>(anchor)];
+    if ((Q - A).norm() > jump(A.z(), diagonal) * static_cast<float>(hops + 1)) return grow_cut::depth;
+    if (anchor == p) {
+      // Folds: the normals half a window before p and half a window after q (independent
+      // windows, so the whole bend between them shows, and the noise of one pixel does not).
+      const int h = options.normal_radius_px;
+      const int ax = std::clamp(p % w.W - h * dx, 0, w.W - 1), ay = std::clamp(p / w.W - h * dy, 0, w.H - 1);
+      const int bx = std::clamp(qx + h * dx, 0, w.W - 1), by = std::clamp(qy + h * dy, 0, w.H - 1);
+      const auto ai = static_cast<std::size_t>(idx(w, ax, ay)), bi = static_cast<std::size_t>(idx(w, bx, by));
+      const Eigen::Vector3f& na = w.N[ai];
+      const Eigen::Vector3f& nb = w.N[bi];
+      const Eigen::Vector3f& Pa = w.P[ai];
+      const Eigen::Vector3f& Pb = w.P[bi];
+      const float reach = jump(A.z(), false) * static_cast<float>(h + 1);
+      if (na.squaredNorm() > 0.0f && nb.squaredNorm() > 0.0f && (Pa - A).norm() <= reach && (Pb - Q).norm() <= reach) {
+        const float c = std::clamp(na.dot(nb), -1.0f, 1.0f);
+        const bool convex = (nb - na).dot(Pb - Pa) > 0.0f;
+        if (c < (convex ? w.cos_convex : w.cos_fold)) return grow_cut::fold;
+      }
+    }
+    if (!colour_ok) return grow_cut::colour;
+    return grow_cut::none;
+  }
+
+  void grow(work& w, const std::vector<seed>& seeds, std::array<std::size_t, grow_cut_count>& cuts) const {
+    const std::size_t n = static_cast<std::size_t>(w.W) * w.H;
+    w.owner.assign(n, 0);
+    std::vector<std::uint8_t> hops;     // steps taken through pixels without depth
+    std::vector<std::int32_t> anchors;  // for those: the last pixel with depth before them
+    if (w.geometric) {
+      hops.assign(n, 0);
+      anchors.assign(n, 0);
+    }
+    std::vector<std::int32_t> queue;
+    queue.reserve(1024);
+    for (std::size_t k = 0; k < seeds.size(); ++k) {
+      const auto at = static_cast<std::size_t>(seeds[k].pixel);
+      if (w.owner[at] != 0) continue;  // an earlier click holds the pixel
+      w.owner[at] = static_cast<std::uint16_t>(k + 1);
+      queue.push_back(seeds[k].pixel);
+    }
+    static constexpr std::array<int, 8> ddx{-1, 1, 0, 0, -1, 1, -1, 1}, ddy{0, 0, -1, 1, -1, -1, 1, 1};
+    const int nn = options.connectivity;
+    for (std::size_t head = 0; head < queue.size(); ++head) {
+      const std::int32_t p = queue[head];
+      const auto pi = static_cast<std::size_t>(p);
+      const std::uint16_t o = w.owner[pi];
+      const seed& s = seeds[o - 1u];
+      const int px = p % w.W, py = p / w.W;
+      const bool p_valid = valid(w, p);
+      const std::int32_t anchor = !w.geometric || p_valid ? p : anchors[pi];
+      const int h = !w.geometric || p_valid ? 0 : hops[pi];
+      for (int k = 0; k < nn; ++k) {
+        const int dx = ddx[static_cast<std::size_t>(k)], dy = ddy[static_cast<std::size_t>(k)];
+        const int qx = px + dx, qy = py + dy;
+        if (qx < 0 || qy < 0 || qx >= w.W || qy >= w.H) continue;
+        const std::int32_t q = idx(w, qx, qy);
+        const auto qi = static_cast<std::size_t>(q);
+        if (w.owner[qi] != 0) {
+          if (s.positive && w.owner[qi] != o && !seeds[w.owner[qi] - 1u].positive)
+            ++cuts[static_cast<std::size_t>(grow_cut::claimed)];
+          continue;
+        }
+        const bool q_valid = valid(w, q);
+        if (!q_valid && h + 1 > options.invalid_hops) {
+          if (s.positive) ++cuts[static_cast<std::size_t>(grow_cut::invalid)];
+          continue;
+        }
+        if (const auto c = step(w, s, p, q, dx, dy, anchor, h); c != grow_cut::none) {
+          if (s.positive) ++cuts[static_cast<std::size_t>(c)];
+          continue;
+        }
+        if (!q_valid) {
+          hops[qi] = static_cast<std::uint8_t>(h + 1);
+          anchors[qi] = anchor;
+        }
+        w.owner[qi] = o;
+        queue.push_back(q);
+      }
+    }
+  }
+
+  void fill_holes(const work& w, const std::vector<seed>& seeds, image<std::uint8_t>& mask) const {
+    const int W = w.W, H = w.H;
+    int x0 = W, y0 = H, x1 = -1, y1 = -1;
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x)
+        if (mask(x, y)) {
+          x0 = std::min(x0, x);
+          x1 = std::max(x1, x);
+          y0 = std::min(y0, y);
+          y1 = std::max(y1, y);
+        }
+    if (x1 < 0) return;
+    // Flood the complement from the bounding box's border; what it does not reach is enclosed.
+    const int bw = x1 - x0 + 1, bh = y1 - y0 + 1;
+    std::vector<std::uint8_t> outside(static_cast<std::size_t>(bw) * bh, 0);
+    std::vector<std::int32_t> stack;
+    const auto push = [&](int x, int y) {
+      const std::size_t i = static_cast<std::size_t>(y - y0) * bw + (x - x0);
+      if (outside[i] || mask(x, y)) return;
+      outside[i] = 1;
+      stack.push_back(static_cast<std::int32_t>(i));
+    };
+    for (int x = x0; x <= x1; ++x) {
+      push(x, y0);
+      push(x, y1);
+    }
+    for (int y = y0; y <= y1; ++y) {
+      push(x0, y);
+      push(x1, y);
+    }
+    while (!stack.empty()) {
+      const std::int32_t i = stack.back();
+      stack.pop_back();
+      const int x = x0 + i % bw, y = y0 + i / bw;
+      if (x > x0) push(x - 1, y);
+      if (x < x1) push(x + 1, y);
+      if (y > y0) push(x, y - 1);
+      if (y < y1) push(x, y + 1);
+    }
+    for (int y = y0; y <= y1; ++y)
+      for (int x = x0; x <= x1; ++x) {
+        const std::size_t bi = static_cast<std::size_t>(y - y0) * bw + (x - x0);
+        if (outside[bi] || mask(x, y)) continue;
+        const std::size_t i = static_cast<std::size_t>(y) * W + x;
+        if (!w.plane.empty() && w.plane[i]) continue;
+        const std::uint16_t o = w.owner[i];
+        if (o != 0 && !seeds[o - 1u].positive) continue;
+        mask(x, y) = 1;
+      }
+  }
+
+  [[nodiscard]] double boundary_score(const work& w, const std::vector<seed>& seeds,
+                                      const image<std::uint8_t>& mask) const {
+    std::size_t strong = 0, total = 0;
+    const int W = w.W, H = w.H;
+    static constexpr std::array<int, 4> ddx{-1, 1, 0, 0}, ddy{0, 0, -1, 1};
+    seed any;
+    for (const seed& s : seeds)
+      if (s.positive) {
+        any = s;
+        break;
+      }
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        if (!mask(x, y)) continue;
+        for (std::size_t k = 0; k < 4; ++k) {
+          const int qx = x + ddx[k], qy = y + ddy[k];
+          if (qx < 0 || qy < 0 || qx >= W || qy >= H || mask(qx, qy)) continue;
+          ++total;
+          const std::int32_t p = idx(w, x, y), q = idx(w, qx, qy);
+          const std::uint16_t o = w.owner[static_cast<std::size_t>(q)];
+          if (o != 0 && !seeds[o - 1u].positive) {
+            ++strong;
+            continue;
+          }
+          const auto cut = step(w, any, p, q, qx - x, qy - y, valid(w, p) ? p : q, 0);
+          if (cut == grow_cut::depth || cut == grow_cut::fold || cut == grow_cut::plane) ++strong;
+        }
+      }
+    return total == 0 ? 1.0 : static_cast<double>(strong) / static_cast<double>(total);
+  }
+};
+
+static_assert(mask_predictor<region_grow_predictor>, "region_grow_predictor must model gvla::mask_predictor");
+
+}  // namespace gvla

@@ -1,0 +1,390 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "gvla/backends/region_predictor.hpp"
+
+#include "gvla/sim/synthetic_scene.hpp"
+
+#include "test_util.hpp"
+
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+using namespace gvla;
+
+namespace {
+
+static_assert(mask_predictor<region_grow_predictor>);
+static_assert(mask_predictor<const region_grow_predictor>);
+
+/// IoU of a predicted mask against the pixels of `labels` equal to `label`.
+double region_iou(const image<std::uint8_t>& mask, const image<std::uint8_t>& labels, std::uint8_t label) {
+  std::size_t inter = 0, uni = 0;
+  for (std::size_t i = 0; i < mask.storage().size(); ++i) {
+    const bool a = mask.storage()[i] != 0, b = labels.storage()[i] == label;
+    inter += (a && b) ? 1u : 0u;
+    uni += (a || b) ? 1u : 0u;
+  }
+  return uni == 0 ? 0.0 : static_cast<double>(inter) / static_cast<double>(uni);
+}
+
+/// Share of the mask's pixels whose label is `label`.
+double share_of(const image<std::uint8_t>& mask, const image<std::uint8_t>& labels, std::uint8_t label) {
+  std::size_t in = 0, n = 0;
+  for (std::size_t i = 0; i < mask.storage().size(); ++i) {
+    if (!mask.storage()[i]) continue;
+    ++n;
+    in += labels.storage()[i] == label ? 1u : 0u;
+  }
+  return n == 0 ? 0.0 : static_cast<double>(in) / static_cast<double>(n);
+}
+
+/// The pixel of `label` farthest from the other labels (brute force over the label's border pixels).
+Eigen::Vector2d interior_click(const image<std::uint8_t>& labels, std::uint8_t label) {
+  const int W = labels.width(), H = labels.height();
+  std::vector<Eigen::Vector2i> border;
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      if (labels(x, y) == label) continue;
+      bool next_to = false;
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx)
+          if (labels.view().contains(x + dx, y + dy) && labels(x + dx, y + dy) == label) next_to = true;
+      if (next_to) border.emplace_back(x, y);
+    }
+  double best = -1;
+  Eigen::Vector2d at(0, 0);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      if (labels(x, y) != label) continue;
+      double d = std::numeric_limits<double>::infinity();
+      for (const auto& b : border) d = std::min(d, std::hypot(double(b.x() - x), double(b.y() - y)));
+      if (d > best) {
+        best = d;
+        at = Eigen::Vector2d(x, y);
+      }
+    }
+  return at;
+}
+
+sim::scene rp_render(std::vector<sim::object_spec> objects, int W = 320, int H = 240) {
+  sim::scene_config c;
+  c.width = W;
+  c.height = H;
+  c.seed = 7;
+  c.objects = std::move(objects);
+  return sim::render(c);
+}
+
+result<std::vector<scored_mask>> rp_predict(const region_grow_predictor& p, const sim::scene& s,
+                                            const std::vector<click>& clicks) {
+  mask_prompt q;
+  q.clicks = clicks;
+  return p.predict(mask_frame{s.rgb.view(), s.depth.view(), s.cam}, q);
+}
+
+}  // namespace
+
+TEST_CASE("region predictor: a box and a cylinder on a table match the generator's labels") {
+  const sim::scene s = rp_render({
+      {"box", sim::shape_kind::box, {0.10, 0.08, 0.09}, {-0.10, 0.02}, 0.4, {40, 170, 60}},
+      {"can", sim::shape_kind::cylinder, {0.08, 0.08, 0.12}, {0.12, -0.04}, 0.0, {210, 60, 40}},
+  });
+  const region_grow_predictor p;
+  for (std::uint8_t label = 1; label <= 2; ++label) {
+    CAPTURE(int(label));
+    const auto masks = rp_predict(p, s, {click{interior_click(s.labels, label), true}});
+    REQUIRE(masks.has_value());
+    REQUIRE(masks->size() == 1);
+    const auto& m = masks->front();
+    REQUIRE(m.mask.width() == s.rgb.width());
+    REQUIRE(m.mask.height() == s.rgb.height());
+    // The misses: the bottom plane_band_m of the sides (taken for the table), edge pixels.
+    CHECK(region_iou(m.mask, s.labels, label) > 0.8);
+    CHECK(share_of(m.mask, s.labels, 0) < 0.02);  // the table is not in the mask
+    CHECK(m.score >= 0.0);
+    CHECK(m.score <= 1.0);
+  }
+}
+
+TEST_CASE("region predictor: the supporting plane is the table") {
+  const sim::scene s = rp_render({{"box", sim::shape_kind::box, {0.10, 0.08, 0.09}, {0.0, 0.0}, 0.2, {40, 170, 60}}});
+  const region_grow_predictor p;
+  const auto plane = p.plane_of(mask_frame{s.rgb.view(), s.depth.view(), s.cam});
+  REQUIRE(plane.has_value());
+  REQUIRE(plane->has_value());
+  const Eigen::Vector3d n_world = s.cam.T_world_camera.linear() * (*plane)->n.cast<double>();
+  CHECK(n_world.z() > 0.999);  // facing the camera, which is above the table
+  // The camera's height above the table is the plane's offset (n . 0 + d).
+  CHECK(std::abs(static_cast<double>((*plane)->d) - s.cam.T_world_camera.translation().z()) < 0.005);
+  region_grow_predictor off;
+  off.options.remove_plane = false;
+  const auto none = off.plane_of(mask_frame{s.rgb.view(), s.depth.view(), s.cam});
+  REQUIRE(none.has_value());
+  CHECK_FALSE(none->has_value());
+}
+
+TEST_CASE("region predictor: a click on the table segments the table, not the objects") {
+  const sim::scene s = rp_render({{"box", sim::shape_kind::box, {0.10, 0.08, 0.09}, {0.0, 0.0}, 0.2, {40, 170, 60}}});
+  const region_grow_predictor p;
+  const auto masks = rp_predict(p, s, {click{{20.0, 220.0}, true}});
+  REQUIRE(masks.has_value());
+  const auto& m = masks->front();
+  CHECK(share_of(m.mask, s.labels, 1) < 0.03);
+  CHECK(count_set(m.mask) > s.labels.storage().size() / 4);
+}
+
+TEST_CASE("region predictor: touching objects are separated by depth and by colour") {
+  SUBCASE("a low box in front of a tall one of the same colour, touching in the image (depth)") {
+    // 3 cm apart on the table: in the image the low box's top edge runs along the tall box's
+    // front face, with nothing but the depth jump between them.
+    const sim::scene s = rp_render({
+        {"tall", sim::shape_kind::box, {0.10, 0.08, 0.16}, {0.0, 0.05}, 0.0, {60, 120, 200}},
+        {"low", sim::shape_kind::box, {0.10, 0.06, 0.04}, {0.0, -0.04}, 0.0, {60, 120, 200}},
+    });
+    const region_grow_predictor p;
+    for (std::uint8_t label = 1; label <= 2; ++label) {
+      CAPTURE(int(label));
+      const auto masks = rp_predict(p, s, {click{interior_click(s.labels, label), true}});
+      REQUIRE(masks.has_value());
+      CHECK(region_iou(masks->front().mask, s.labels, label) > 0.8);
+      CHECK(share_of(masks->front().mask, s.labels, static_cast<std::uint8_t>(3 - label)) < 0.02);
+    }
+  }
+  SUBCASE("two boxes of the same size side by side, red and blue (colour)") {
+    const sim::scene s = rp_render({
+        {"red", sim::shape_kind::box, {0.08, 0.08, 0.08}, {-0.04, 0.0}, 0.0, {210, 40, 40}},
+        {"blue", sim::shape_kind::box, {0.08, 0.08, 0.08}, {0.04, 0.0}, 0.0, {40, 60, 210}},
+    });
+    const region_grow_predictor p;
+    for (std::uint8_t label = 1; label <= 2; ++label) {
+      CAPTURE(int(label));
+      const auto masks = rp_predict(p, s, {click{interior_click(s.labels, label), true}});
+      REQUIRE(masks.has_value());
+      CHECK(region_iou(masks->front().mask, s.labels, label) > 0.8);
+      CHECK(share_of(masks->front().mask, s.labels, static_cast<std::uint8_t>(3 - label)) < 0.02);
+    }
+  }
+}
+
+TEST_CASE("region predictor: a negative click keeps the touching neighbour out") {
+  // Same colour, same height, touching: nothing but the negative click tells them apart.
+  const sim::scene s = rp_render({
+      {"left", sim::shape_kind::box, {0.08, 0.08, 0.08}, {-0.04, 0.0}, 0.0, {200, 180, 40}},
+      {"right", sim::shape_kind::box, {0.08, 0.08, 0.08}, {0.04, 0.0}, 0.0, {200, 180, 40}},
+  });
+  const region_grow_predictor p;
+  const Eigen::Vector2d left = interior_click(s.labels, 1), right = interior_click(s.labels, 2);
+  const auto both = rp_predict(p, s, {click{left, true}});
+  REQUIRE(both.has_value());
+  CHECK(share_of(both->front().mask, s.labels, 2) > 0.3);  // without it, the region takes both
+  const auto one = rp_predict(p, s, {click{left, true}, click{right, false}});
+  REQUIRE(one.has_value());
+  CHECK(share_of(one->front().mask, s.labels, 2) < 0.1);
+  CHECK(region_iou(one->front().mask, s.labels, 1) > 0.75);
+  CHECK(one->front().mask(static_cast<int>(right.x()), static_cast<int>(right.y())) == 0);
+  // Several positive clicks: the union of their regions.
+  const auto union_mask = rp_predict(p, s, {click{left, true}, click{right, true}});
+  REQUIRE(union_mask.has_value());
+  CHECK(region_iou(union_mask->front().mask, s.labels, 1) < 0.6);
+}
+
+TEST_CASE("region predictor: a box bounds the region, the previous mask is ignored, results are deterministic") {
+  const sim::scene s = rp_render({{"box", sim::shape_kind::box, {0.12, 0.10, 0.08}, {0.0, 0.0}, 0.3, {40, 170, 60}}});
+  const region_grow_predictor p;
+  const Eigen::Vector2d c = interior_click(s.labels, 1);
+  const click ck{c, true};
+  mask_prompt q;
+  q.clicks = std::span<const click>(&ck, 1);
+  const mask_frame f{s.rgb.view(), s.depth.view(), s.cam};
+  const auto full = p.predict(f, q);
+  REQUIRE(full.has_value());
+  const auto again = p.predict(f, q);
+  REQUIRE(again.has_value());
+  CHECK(full->front().mask.storage() == again->front().mask.storage());
+  CHECK(full->front().score == again->front().score);
+  const int cx = static_cast<int>(c.x()), cy = static_cast<int>(c.y());
+  q.box = pixel_box{cx - 5, cy - 5, cx + 6, cy + 6};
+  const auto boxed = p.predict(f, q);
+  REQUIRE(boxed.has_value());
+  for (int y = 0; y < s.rgb.height(); ++y)
+    for (int x = 0; x < s.rgb.width(); ++x)
+      if (boxed->front().mask(x, y)) {
+        CHECK(x >= cx - 5);
+        CHECK(x < cx + 6);
+        CHECK(y >= cy - 5);
+        CHECK(y < cy + 6);
+      }
+  CHECK(count_set(boxed->front().mask) > 60);
+  q.box.reset();
+  const image<std::uint8_t> prev(s.rgb.width(), s.rgb.height(), 1);
+  q.previous = prev.view();
+  const auto with_prev = p.predict(f, q);
+  REQUIRE(with_prev.has_value());
+  CHECK(with_prev->front().mask.storage() == full->front().mask.storage());
+}
+
+TEST_CASE("region predictor: colour-only frames grow by colour, or are refused") {
+  const sim::scene s = rp_render({{"box", sim::shape_kind::box, {0.12, 0.10, 0.003}, {0.0, 0.0}, 0.3, {210, 40, 40}}});
+  const Eigen::Vector2d c = interior_click(s.labels, 1);
+  const click ck{c, true};
+  mask_prompt q;
+  q.clicks = std::span<const click>(&ck, 1);
+  const mask_frame colour_only{s.rgb.view(), {}, std::nullopt};
+  region_grow_predictor p;
+  auto r = p.predict(colour_only, q);
+  REQUIRE(r.has_value());
+  CHECK(region_iou(r->front().mask, s.labels, 1) > 0.85);
+  auto detailed = p.predict_region(colour_only, q);
+  REQUIRE(detailed.has_value());
+  CHECK_FALSE(detailed->geometric);
+  p.options.colour_fallback = false;
+  CHECK(p.predict(colour_only, q).error().code == core_errc::no_valid_depth);
+  // Depth without a camera is colour-only too.
+  CHECK(p.predict(mask_frame{s.rgb.view(), s.depth.view(), std::nullopt}, q).error().code == core_errc::no_valid_depth);
+}
+
+TEST_CASE("region predictor: every bad input has its own error") {
+  const sim::scene s = rp_render({{"box", sim::shape_kind::box, {0.10, 0.08, 0.09}, {0.0, 0.0}, 0.2, {40, 170, 60}}}, 64, 48);
+  const region_grow_predictor p;
+  const mask_frame f{s.rgb.view(), s.depth.view(), s.cam};
+  const auto run = [&](std::vector<click> clicks) {
+    mask_prompt q;
+    q.clicks = clicks;
+    return p.predict(f, q);
+  };
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  // Clicks off the image or not finite: bad_feedback with the click's index.
+  for (const Eigen::Vector2d& bad : {Eigen::Vector2d(-0.6, 10), Eigen::Vector2d(63.5, 10), Eigen::Vector2d(10, 47.5),
+                                    Eigen::Vector2d(nan, 10), Eigen::Vector2d(10, inf), Eigen::Vector2d(1e300, 1e300)}) {
+    CAPTURE(bad.transpose());
+    const auto r = run({click{{30, 20}, true}, click{bad, false}});
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == perception_errc::bad_feedback);
+    CHECK(r.error().index == std::optional<std::size_t>(1));
+  }
+  CHECK(run({click{{63.49, 47.49}, true}}).has_value());  // the last pixel's far edge is still on the image
+  // No positive click.
+  CHECK(run({}).error().code == perception_errc::bad_feedback);
+  CHECK(run({click{{30, 20}, false}}).error().code == perception_errc::bad_feedback);
+  // Empty colour image.
+  {
+    mask_prompt q;
+    const click ck{{1, 1}, true};
+    q.clicks = std::span<const click>(&ck, 1);
+    CHECK(p.predict(mask_frame{}, q).error().code == core_errc::empty_input);
+  }
+  // Sizes: depth, camera and previous mask against the colour image.
+  {
+    const click ck{{30, 20}, true};
+    mask_prompt q;
+    q.clicks = std::span<const click>(&ck, 1);
+    const image<float> small_depth(32, 48, 1.0f);
+    CHECK(p.predict(mask_frame{s.rgb.view(), small_depth.view(), s.cam}, q).error().code == core_errc::shape_mismatch);
+    camera other = s.cam;
+    other.intrinsics.width = 32;
+    CHECK(p.predict(mask_frame{s.rgb.view(), s.depth.view(), other}, q).error().code == core_errc::shape_mismatch);
+    const image<std::uint8_t> prev(64, 47, 0);
+    q.previous = prev.view();
+    CHECK(p.predict(f, q).error().code == core_errc::shape_mismatch);
+  }
+  // Boxes: empty, inverted, off the image; a positive click outside the box.
+  {
+    const click ck{{30, 20}, true};
+    mask_prompt q;
+    q.clicks = std::span<const click>(&ck, 1);
+    for (const pixel_box b : {pixel_box{10, 10, 10, 20}, pixel_box{20, 10, 10, 20}, pixel_box{-1, 0, 10, 10},
+                              pixel_box{0, 0, 65, 10}, pixel_box{0, 0, 10, 49}}) {
+      q.box = b;
+      CHECK(p.predict(f, q).error().code == core_errc::out_of_range);
+    }
+    q.box = pixel_box{0, 0, 10, 10};
+    const auto r = p.predict(f, q);
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == perception_errc::bad_feedback);
+    CHECK(r.error().index == std::optional<std::size_t>(0));
+  }
+  // Absurd sizes: too many clicks, too many pixels.
+  {
+    std::vector<click> many(300, click{{30, 20}, true});
+    CHECK(run(many).error().code == core_errc::too_large);
+    region_grow_predictor tiny;
+    tiny.options.max_pixels = 100;
+    const click ck{{30, 20}, true};
+    mask_prompt q;
+    q.clicks = std::span<const click>(&ck, 1);
+    CHECK(tiny.predict(f, q).error().code == core_errc::too_large);
+  }
+  // No valid depth: everywhere, or around a positive click.
+  {
+    const click ck{{30, 20}, true};
+    mask_prompt q;
+    q.clicks = std::span<const click>(&ck, 1);
+    const image<float> none(64, 48, 0.0f);
+    CHECK(p.predict(mask_frame{s.rgb.view(), none.view(), s.cam}, q).error().code == core_errc::no_valid_depth);
+    image<float> holed = s.depth;
+    for (int y = 5; y < 35; ++y)
+      for (int x = 15; x < 45; ++x) holed(x, y) = std::numeric_limits<float>::quiet_NaN();
+    const auto r = p.predict(mask_frame{s.rgb.view(), holed.view(), s.cam}, q);
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == core_errc::no_valid_depth);
+    CHECK(r.error().index == std::optional<std::size_t>(0));
+    // A click on a small hole snaps to the nearest valid pixel.
+    image<float> pin = s.depth;
+    pin(30, 20) = 0.0f;
+    pin(31, 20) = 0.0f;
+    CHECK(p.predict(mask_frame{s.rgb.view(), pin.view(), s.cam}, q).has_value());
+  }
+  // Invalid settings are refused before anything else.
+  {
+    region_grow_predictor bad;
+    bad.options.connectivity = 6;
+    test::check_setting_error(bad.predict(f, mask_prompt{}), perception_errc::invalid_settings,
+                              "region_grow_options::connectivity");
+    test::check_setting_error(bad.plane_of(f), perception_errc::invalid_settings, "region_grow_options::connectivity");
+  }
+}
+
+TEST_CASE("region predictor: 8-neighbour growing gives the same object") {
+  const sim::scene s = rp_render({{"box", sim::shape_kind::box, {0.10, 0.08, 0.09}, {0.0, 0.0}, 0.2, {40, 170, 60}}});
+  region_grow_predictor p;
+  p.options.connectivity = 8;
+  const auto masks = rp_predict(p, s, {click{interior_click(s.labels, 1), true}});
+  REQUIRE(masks.has_value());
+  CHECK(region_iou(masks->front().mask, s.labels, 1) > 0.8);
+}
+
+TEST_CASE("region_grow_options::validate names the field") {
+  CHECK(region_grow_options{}.validate().has_value());
+  const auto bad = [](auto&& set, std::string_view field) {
+    region_grow_options o;
+    set(o);
+    test::check_setting_error(o.validate(), perception_errc::invalid_settings, field);
+  };
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  bad([](region_grow_options& o) { o.connectivity = 6; }, "region_grow_options::connectivity");
+  bad([](region_grow_options& o) { o.depth_jump_rel = 0.0; }, "region_grow_options::depth_jump_rel");
+  bad([&](region_grow_options& o) { o.depth_jump_rel = nan; }, "region_grow_options::depth_jump_rel");
+  bad([](region_grow_options& o) { o.normal_radius_px = 0; }, "region_grow_options::normal_radius_px");
+  bad([](region_grow_options& o) { o.normal_radius_px = 33; }, "region_grow_options::normal_radius_px");
+  bad([](region_grow_options& o) { o.fold_deg = -1.0; }, "region_grow_options::fold_deg");
+  bad([&](region_grow_options& o) { o.fold_deg = nan; }, "region_grow_options::fold_deg");
+  bad([](region_grow_options& o) {
+    o.fold_deg = 50.0;
+    o.convex_deg = 40.0;
+  }, "region_grow_options::convex_deg");
+  bad([](region_grow_options& o) { o.colour_radius_px = -1; }, "region_grow_options::colour_radius_px");
+  bad([](region_grow_options& o) { o.colour_step = 0.0; }, "region_grow_options::colour_step");
+  bad([](region_grow_options& o) { o.colour_from_click = 500.0; }, "region_grow_options::colour_from_click");
+  bad([](region_grow_options& o) { o.invalid_hops = 65; }, "region_grow_options::invalid_hops");
+  bad([](region_grow_options& o) { o.click_search_px = -1; }, "region_grow_options::click_search_px");
+  bad([](region_grow_options& o) { o.plane_band_m = 0.0; }, "region_grow_options::plane_band_m");
+  bad([](region_grow_options& o) { o.plane_normal_deg = 91.0; }, "region_grow_options::plane_normal_deg");
+  bad([](region_grow_options& o) { o.plane_min_fraction = 0.0; }, "region_grow_options::plane_min_fraction");
+  bad([](region_grow_options& o) { o.plane_iterations = 0; }, "region_grow_options::plane_iterations");
+  bad([](region_grow_options& o) { o.plane_sample_stride_px = 0; }, "region_grow_options::plane_sample_stride_px");
+  bad([](region_grow_options& o) { o.max_clicks = 0; }, "region_grow_options::max_clicks");
+  bad([](region_grow_options& o) { o.max_pixels = 0; }, "region_grow_options::max_pixels");
+}
