@@ -173,6 +173,11 @@ if(GVLA_BUILD_EXAMPLES AND TARGET gvla_io)
              COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/cli/eval_synthetic.py $<TARGET_FILE:gvla_cli>
                      ${cli_out}/eval)
     set_tests_properties(cli.eval PROPERTIES TIMEOUT 600)
+    # gvla segment on the built-in scene's files: the mask PNG, the evaluation, error codes.
+    add_test(NAME cli.segment
+             COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/cli/segment_synthetic.py $<TARGET_FILE:gvla_cli>
+                     ${cli_out}/segment)
+    set_tests_properties(cli.segment PROPERTIES TIMEOUT 600)
   endif()
 endif()
 if(GVLA_BUILD_EXAMPLES)
