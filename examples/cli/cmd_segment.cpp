@@ -57,7 +57,8 @@ constexpr const char* usage =
     "  --out FILE        write the mask as an 8-bit PNG (255 = set)\n"
     "  --set NAME=VALUE  override a region_grow_options field (repeatable): connectivity,\n"
     "                    depth_jump_rel, normal_radius_px, fold_deg, convex_deg, colour_radius_px,\n"
-    "                    colour_step, colour_from_click, invalid_hops, click_search_px, remove_plane,\n"
+    "                    colour_step, colour_from_click, colour_only_from_click, invalid_hops,\n"
+    "                    click_search_px, remove_plane, roi_margin_px,\n"
     "                    plane_band_m, plane_normal_deg, plane_min_fraction, plane_iterations,\n"
     "                    plane_sample_stride_px, plane_seed, colour_fallback\n"
     "\n"
@@ -123,6 +124,8 @@ std::optional<std::string> apply_sets(const args& a, gvla::region_grow_options& 
     else if (k == "colour_radius_px") as_int(o.colour_radius_px);
     else if (k == "colour_step") o.colour_step = d;
     else if (k == "colour_from_click") o.colour_from_click = d;
+    else if (k == "colour_only_from_click") o.colour_only_from_click = d;
+    else if (k == "roi_margin_px") as_int(o.roi_margin_px);
     else if (k == "invalid_hops") as_int(o.invalid_hops);
     else if (k == "click_search_px") as_int(o.click_search_px);
     else if (k == "remove_plane") o.remove_plane = d != 0;

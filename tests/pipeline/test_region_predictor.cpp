@@ -378,6 +378,7 @@ TEST_CASE("region_grow_options::validate names the field") {
   bad([](region_grow_options& o) { o.colour_radius_px = -1; }, "region_grow_options::colour_radius_px");
   bad([](region_grow_options& o) { o.colour_step = 0.0; }, "region_grow_options::colour_step");
   bad([](region_grow_options& o) { o.colour_from_click = 500.0; }, "region_grow_options::colour_from_click");
+  bad([](region_grow_options& o) { o.colour_only_from_click = 0.0; }, "region_grow_options::colour_only_from_click");
   bad([](region_grow_options& o) { o.invalid_hops = 65; }, "region_grow_options::invalid_hops");
   bad([](region_grow_options& o) { o.click_search_px = -1; }, "region_grow_options::click_search_px");
   bad([](region_grow_options& o) { o.plane_band_m = 0.0; }, "region_grow_options::plane_band_m");
@@ -385,6 +386,7 @@ TEST_CASE("region_grow_options::validate names the field") {
   bad([](region_grow_options& o) { o.plane_min_fraction = 0.0; }, "region_grow_options::plane_min_fraction");
   bad([](region_grow_options& o) { o.plane_iterations = 0; }, "region_grow_options::plane_iterations");
   bad([](region_grow_options& o) { o.plane_sample_stride_px = 0; }, "region_grow_options::plane_sample_stride_px");
+  bad([](region_grow_options& o) { o.roi_margin_px = -1; }, "region_grow_options::roi_margin_px");
   bad([](region_grow_options& o) { o.max_clicks = 0; }, "region_grow_options::max_clicks");
   bad([](region_grow_options& o) { o.max_pixels = 0; }, "region_grow_options::max_pixels");
 }

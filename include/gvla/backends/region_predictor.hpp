@@ -12,9 +12,11 @@
 ///     vertical 3D differences of neighbouring pixels (differences across a depth jump are
 ///     left out) are summed over a `(2 normal_radius_px + 1)^2` window and crossed, then
 ///     turned to face the camera.
-///  2. **The supporting plane.** RANSAC over a grid of the valid pixels (every
-///     `plane_sample_stride_px`-th pixel, `std::mt19937` seeded with `plane_seed`, samples
-///     whose normal is within `plane_normal_deg` of the hypothesis), then a least-squares
+///  2. **The supporting plane.** RANSAC over a grid of the whole frame's valid pixels (every
+///     `plane_sample_stride_px`-th pixel, `std::mt19937` seeded with `plane_seed`; a sample
+///     counts when it is within `plane_band_m` of the hypothesis and its normal — the cross
+///     product of central differences `normal_radius_px` apart — within `plane_normal_deg`
+///     of the hypothesis'), then a least-squares
 ///     refit on the inliers. When it holds at least `plane_min_fraction` of the samples, every
 ///     pixel within `plane_band_m` of it, or beyond it (the side away from the camera), is a
 ///     plane pixel, and regions are not grown into plane pixels.
@@ -40,13 +42,18 @@
 ///     Pixels without valid depth are reached from the region up to `invalid_hops` steps deep,
 ///     by the colour test alone; a step from them back onto depth is checked against the last
 ///     pixel with depth before them (the depth test, scaled by the steps).
+///     The regions grow in a window: the clicks' bounding box widened by `roi_margin_px` (within
+///     the box, when given). When the mask reaches an edge of the window that is not the
+///     box's or the image's, the window's margin is doubled and the regions are grown again,
+///     so the result is the one of the whole image while the work stays near the object.
 ///  4. **The mask** is the union of the positive clicks' regions; holes enclosed by it
 ///     (pixels not connected to the region's bounding box border through unclaimed pixels)
 ///     are filled unless they are plane pixels or belong to another click's region.
 ///     **Negative clicks** grow competing regions: what they reach first is not in the mask.
 ///
 /// Colour-only frames (no depth or no camera): with `colour_fallback` (the default) the
-/// regions grow by the colour test alone; without it the prediction is refused with
+/// regions grow by the colour test alone, with `colour_only_from_click` in place of
+/// `colour_from_click` (colour is the only cue there, so it is tighter); without it the prediction is refused with
 /// `core_errc::no_valid_depth`.
 ///
 /// The defaults were tuned on the shared real frames (README, "Masks from clicks"); the same
@@ -111,13 +118,14 @@ namespace gvla {
 /// @brief Settings of `region_grow_predictor` (see the file doc for what each bounds).
 struct region_grow_options {
   int connectivity{4};              ///< neighbours of a pixel: 4 or 8
-  double depth_jump_rel{0.008};     ///< largest 3D step between neighbours, times the depth, in (0, 1]
+  double depth_jump_rel{0.015};     ///< largest 3D step between neighbours, times the depth, in (0, 1]
   int normal_radius_px{8};          ///< half width of the normal window, pixels, in [1, 32]
   double fold_deg{40.0};            ///< largest normal change at a concave fold, degrees, in [0, 180]
   double convex_deg{180.0};          ///< largest normal change where the surface turns convex, degrees, in [fold_deg, 180]
   int colour_radius_px{1};          ///< half width of the colour box filter, pixels, in [0, 16]
   double colour_step{36.0};         ///< largest colour distance between neighbours (8-bit RGB), in (0, 442]
-  double colour_from_click{110.0};   ///< largest colour distance to the click's colour, in (0, 442]
+  double colour_from_click{160.0};  ///< largest colour distance to the click's colour, in (0, 442]
+  double colour_only_from_click{60.0};  ///< the same on colour-only frames (colour is the only cue there), in (0, 442]
   int invalid_hops{0};              ///< steps into pixels without depth, in [0, 64]
   int click_search_px{6};           ///< a click without depth snaps to the nearest valid pixel within this radius, in [0, 64]
   bool remove_plane{true};          ///< find the supporting plane and keep regions off it
@@ -128,6 +136,7 @@ struct region_grow_options {
   int plane_sample_stride_px{6};    ///< RANSAC sample grid, pixels, in [1, 64]
   std::uint32_t plane_seed{42};     ///< RANSAC's `std::mt19937` seed
   bool colour_fallback{true};       ///< frames without depth: grow by colour (else `no_valid_depth`)
+  int roi_margin_px{128};           ///< first window: the clicks' bounding box and this margin (0: the whole box / image), in [0, 32768]
   std::size_t max_clicks{256};      ///< more clicks are `core_errc::too_large`, in [1, 65535]
   std::size_t max_pixels{std::size_t{1} << 25};  ///< larger images are `core_errc::too_large`, >= 1
 
@@ -150,6 +159,9 @@ struct region_grow_options {
       return setting_error(code, "region_grow_options::colour_step", "must be in (0, 442]", colour_step);
     if (!(colour_from_click > 0.0 && colour_from_click <= 442.0))
       return setting_error(code, "region_grow_options::colour_from_click", "must be in (0, 442]", colour_from_click);
+    if (!(colour_only_from_click > 0.0 && colour_only_from_click <= 442.0))
+      return setting_error(code, "region_grow_options::colour_only_from_click", "must be in (0, 442]",
+                           colour_only_from_click);
     if (invalid_hops < 0 || invalid_hops > 64)
       return setting_error(code, "region_grow_options::invalid_hops", "must be in [0, 64]", invalid_hops);
     if (click_search_px < 0 || click_search_px > 64)
@@ -165,6 +177,8 @@ struct region_grow_options {
     if (plane_sample_stride_px < 1 || plane_sample_stride_px > 64)
       return setting_error(code, "region_grow_options::plane_sample_stride_px", "must be in [1, 64]",
                            plane_sample_stride_px);
+    if (roi_margin_px < 0 || roi_margin_px > 32768)
+      return setting_error(code, "region_grow_options::roi_margin_px", "must be in [0, 32768]", roi_margin_px);
     if (max_clicks < 1 || max_clicks > 65535)
       return setting_error(code, "region_grow_options::max_clicks", "must be in [1, 65535]", max_clicks);
     if (max_pixels < 1) return setting_error(code, "region_grow_options::max_pixels", "must be >= 1", max_pixels);
@@ -197,7 +211,7 @@ inline constexpr std::size_t grow_cut_count = 8;
 struct region_grow_result {
   gvla::scored_mask mask;
   std::optional<region_plane> plane;               ///< the plane removed, if any
-  std::size_t plane_pixels{0};                     ///< pixels classified as the plane
+  std::size_t plane_pixels{0};                     ///< pixels of the last window classified as the plane
   std::array<std::size_t, grow_cut_count> cuts{};  ///< refused steps of the positive regions, by `grow_cut`
   bool geometric{false};                           ///< grown over depth (false: colour only)
 };
@@ -304,61 +318,53 @@ class region_grow_predictor {
       return make_error(core_errc::no_valid_depth,
                         "the frame has no depth (or no camera) and region_grow_options::colour_fallback is off");
 
-    work w;
-    w.W = W;
-    w.H = H;
-    w.geometric = geometric;
-    w.box = q.box.value_or(pixel_box{0, 0, W, H});
-    w.cos_fold = static_cast<float>(std::cos(options.fold_deg * std::numbers::pi / 180.0));
-    w.cos_convex = static_cast<float>(std::cos(options.convex_deg * std::numbers::pi / 180.0));
-    w.colour_step2 = static_cast<float>(options.colour_step * options.colour_step);
-    w.colour_click2 = static_cast<float>(options.colour_from_click * options.colour_from_click);
-    prepare_colour(f.rgb, w);
     if (geometric) {
-      if (!prepare_points(f, w)) return make_error(core_errc::no_valid_depth, "the frame has no valid depth pixel");
-      prepare_normals(w);
-      if (options.remove_plane) prepare_plane(w);
+      bool any = false;
+      for (int y = 0; y < H && !any; ++y) {
+        const float* row = f.depth_m.row(y);
+        for (int x = 0; x < W; ++x)
+          if (row[x] > 0.0f && row[x] < std::numeric_limits<float>::infinity()) {
+            any = true;
+            break;
+          }
+      }
+      if (!any) return make_error(core_errc::no_valid_depth, "the frame has no valid depth pixel");
     }
-
-    // Seeds: the click's pixel (snapped to valid depth for geometric frames).
-    std::vector<seed> seeds;
+    const pixel_box B = q.box.value_or(pixel_box{0, 0, W, H});
+    // The clicks' pixels; positive ones must lie in the box, negative ones outside it do nothing.
+    std::vector<std::pair<pixel, bool>> at;
+    int cx0 = W, cy0 = H, cx1 = -1, cy1 = -1;
     for (std::size_t i = 0; i < q.clicks.size(); ++i) {
       const click& c = q.clicks[i];
       const int x = std::clamp(static_cast<int>(round_half_up(c.px.x())), 0, W - 1);
       const int y = std::clamp(static_cast<int>(round_half_up(c.px.y())), 0, H - 1);
-      if (c.positive && (x < w.box.x0 || x >= w.box.x1 || y < w.box.y0 || y >= w.box.y1))
+      const bool in_box = x >= B.x0 && x < B.x1 && y >= B.y0 && y < B.y1;
+      if (c.positive && !in_box)
         return make_error(perception_errc::bad_feedback, "a positive click outside the box", std::nullopt, i);
-      std::optional<std::int32_t> at = idx(w, x, y);
-      if (geometric) {
-        at = snap(w, x, y);
-        if (!at) {
-          if (c.positive)
-            return make_error(core_errc::no_valid_depth,
-                              "no valid depth within region_grow_options::click_search_px of the click", std::nullopt, i);
-          continue;  // a negative click on a hole: nothing to grow
-        }
-      }
-      seed s;
-      s.pixel = *at;
-      s.positive = c.positive;
-      s.on_plane = !w.plane.empty() && w.plane[static_cast<std::size_t>(*at)] != 0;
-      s.colour = w.col[static_cast<std::size_t>(*at)];
-      seeds.push_back(s);
+      at.emplace_back(pixel{x, y}, c.positive);
+      if (!in_box) continue;
+      cx0 = std::min(cx0, x);
+      cy0 = std::min(cy0, y);
+      cx1 = std::max(cx1, x);
+      cy1 = std::max(cy1, y);
     }
-
     region_grow_result res;
     res.geometric = geometric;
-    res.plane = w.plane_model;
-    for (const std::uint8_t v : w.plane) res.plane_pixels += v;
-    grow(w, seeds, res.cuts);
-    scored_mask& out = res.mask;
-    out.mask = image<std::uint8_t>(W, H, 0);
-    for (std::size_t i = 0; i < n; ++i) {
-      const std::uint16_t o = w.owner[i];
-      if (o != 0 && seeds[o - 1u].positive) out.mask.storage()[i] = 1;
+    if (geometric && options.remove_plane) res.plane = global_plane(f);
+    // Grow in a window around the clicks; a region that reaches the window's edge (not the
+    // box's) is grown again in a window twice the margin, up to the box.
+    int margin = options.roi_margin_px;
+    for (;;) {
+      pixel_box roi = B;
+      if (margin > 0) {
+        roi = pixel_box{std::max(B.x0, cx0 - margin), std::max(B.y0, cy0 - margin), std::min(B.x1, cx1 + 1 + margin),
+                        std::min(B.y1, cy1 + 1 + margin)};
+      }
+      auto touches = grow_window(f, roi, B, at, res);
+      if (!touches) return forward_error(std::move(touches.error()));
+      if (!*touches || roi == B) break;
+      margin = margin > (1 << 14) ? (1 << 15) : 2 * margin;
     }
-    fill_holes(w, seeds, out.mask);
-    out.score = boundary_score(w, seeds, out.mask);
     return res;
   }
 
@@ -370,14 +376,15 @@ class region_grow_predictor {
     if (auto ok = check_same_shape(f.depth_m, f.rgb, "depth and colour"); !ok) return forward_error(ok.error());
     if (f.cam->intrinsics.width != f.rgb.width() || f.cam->intrinsics.height != f.rgb.height())
       return make_error(core_errc::shape_mismatch, "the camera's size is not the image's");
-    work w;
-    w.W = f.rgb.width();
-    w.H = f.rgb.height();
-    w.geometric = true;
-    if (!prepare_points(f, w)) return make_error(core_errc::no_valid_depth, "the frame has no valid depth pixel");
-    prepare_normals(w);
-    prepare_plane(w);
-    return w.plane_model;
+    bool any = false;
+    for (int y = 0; y < f.depth_m.height() && !any; ++y)
+      for (int x = 0; x < f.depth_m.width(); ++x)
+        if (f.depth_m(x, y) > 0.0f && f.depth_m(x, y) < std::numeric_limits<float>::infinity()) {
+          any = true;
+          break;
+        }
+    if (!any) return make_error(core_errc::no_valid_depth, "the frame has no valid depth pixel");
+    return global_plane(f);
   }
 
  private:
@@ -389,14 +396,14 @@ class region_grow_predictor {
   };
 
   struct work {
-    int W{0}, H{0};
+    int ox{0}, oy{0};  // the window's origin in the frame
+    int W{0}, H{0};    // the window's size
     bool geometric{false};
     pixel_box box{};
     std::vector<Eigen::Vector3f> col;  // box-filtered colour
     std::vector<Eigen::Vector3f> P;    // camera-frame points (z = 0: invalid)
     std::vector<Eigen::Vector3f> N;    // unit normals facing the camera (zero: unknown)
     std::vector<std::uint8_t> plane;   // 1 = plane pixel
-    std::optional<region_plane> plane_model;
     std::vector<std::uint16_t> owner;  // 0 = unclaimed, else seed index + 1
     float cos_fold{1.0f}, cos_convex{1.0f}, colour_step2{0.0f}, colour_click2{0.0f};
   };
@@ -404,6 +411,72 @@ class region_grow_predictor {
   [[nodiscard]] static std::int32_t idx(const work& w, int x, int y) noexcept { return y * w.W + x; }
   [[nodiscard]] static bool valid(const work& w, std::int32_t i) noexcept {
     return !w.geometric || w.P[static_cast<std::size_t>(i)].z() > 0.0f;
+  }
+
+  /// Grows the clicks' regions in the window `roi` (inside the box `B`) into `res`.
+  /// @return whether the mask reaches an edge of the window that is not an edge of `B`.
+  [[nodiscard]] result<bool> grow_window(const mask_frame& f, const pixel_box& roi, const pixel_box& B,
+                                         const std::vector<std::pair<pixel, bool>>& at,
+                                         region_grow_result& res) const {
+    work w;
+    w.ox = roi.x0;
+    w.oy = roi.y0;
+    w.W = roi.x1 - roi.x0;
+    w.H = roi.y1 - roi.y0;
+    w.geometric = res.geometric;
+    w.box = pixel_box{B.x0 - w.ox, B.y0 - w.oy, B.x1 - w.ox, B.y1 - w.oy};
+    w.cos_fold = static_cast<float>(std::cos(options.fold_deg * std::numbers::pi / 180.0));
+    w.cos_convex = static_cast<float>(std::cos(options.convex_deg * std::numbers::pi / 180.0));
+    w.colour_step2 = static_cast<float>(options.colour_step * options.colour_step);
+    const double from_click = w.geometric ? options.colour_from_click : options.colour_only_from_click;
+    w.colour_click2 = static_cast<float>(from_click * from_click);
+    prepare_colour(f.rgb.sub(w.ox, w.oy, w.W, w.H), w);
+    if (w.geometric) {
+      prepare_points(f, w);
+      prepare_normals(w);
+      if (res.plane) classify_plane(w, *res.plane);
+    }
+    std::vector<seed> seeds;
+    for (std::size_t i = 0; i < at.size(); ++i) {
+      const int x = at[i].first.x - w.ox, y = at[i].first.y - w.oy;
+      if (x < 0 || y < 0 || x >= w.W || y >= w.H) continue;  // a negative click outside the box
+      std::optional<std::int32_t> p = idx(w, x, y);
+      if (w.geometric) {
+        p = snap(w, x, y);
+        if (!p) {
+          if (at[i].second)
+            return make_error(core_errc::no_valid_depth,
+                              "no valid depth within region_grow_options::click_search_px of the click", std::nullopt, i);
+          continue;  // a negative click on a hole: nothing to grow
+        }
+      }
+      seed s;
+      s.pixel = *p;
+      s.positive = at[i].second;
+      s.on_plane = !w.plane.empty() && w.plane[static_cast<std::size_t>(*p)] != 0;
+      s.colour = w.col[static_cast<std::size_t>(*p)];
+      seeds.push_back(s);
+    }
+    res.cuts.fill(0);
+    res.plane_pixels = 0;
+    for (const std::uint8_t v : w.plane) res.plane_pixels += v;
+    grow(w, seeds, res.cuts);
+    image<std::uint8_t> local(w.W, w.H, 0);
+    for (std::size_t i = 0; i < local.storage().size(); ++i) {
+      const std::uint16_t o = w.owner[i];
+      if (o != 0 && seeds[o - 1u].positive) local.storage()[i] = 1;
+    }
+    fill_holes(w, seeds, local);
+    res.mask.score = boundary_score(w, seeds, local);
+    bool touches = false;
+    for (int x = 0; x < w.W && !touches; ++x)
+      touches = (roi.y0 > B.y0 && local(x, 0)) || (roi.y1 < B.y1 && local(x, w.H - 1));
+    for (int y = 0; y < w.H && !touches; ++y)
+      touches = (roi.x0 > B.x0 && local(0, y)) || (roi.x1 < B.x1 && local(w.W - 1, y));
+    res.mask.mask = image<std::uint8_t>(f.rgb.width(), f.rgb.height(), 0);
+    for (int y = 0; y < w.H; ++y)
+      std::copy_n(local.data() + static_cast<std::size_t>(y) * w.W, w.W, &res.mask.mask(w.ox, w.oy + y));
+    return touches;
   }
 
   void prepare_colour(image_view<rgb8> rgb, work& w) const {
@@ -425,15 +498,16 @@ class region_grow_predictor {
     for (std::size_t i = 0; i < w.col.size(); ++i) w.col[i] /= cnt[i];
   }
 
-  [[nodiscard]] bool prepare_points(const mask_frame& f, work& w) const {
+  bool prepare_points(const mask_frame& f, work& w) const {
     const pinhole& K = f.cam->intrinsics;
     const int W = w.W, H = w.H;
     w.P.assign(static_cast<std::size_t>(W) * H, Eigen::Vector3f::Zero());
     const float ifx = static_cast<float>(1.0 / K.fx), ify = static_cast<float>(1.0 / K.fy);
-    const float cx = static_cast<float>(K.cx), cy = static_cast<float>(K.cy);
+    // Window pixel (x, y) is frame pixel (x + ox, y + oy).
+    const float cx = static_cast<float>(K.cx - w.ox), cy = static_cast<float>(K.cy - w.oy);
     std::size_t count = 0;
     for (int y = 0; y < H; ++y) {
-      const float* row = f.depth_m.row(y);
+      const float* row = f.depth_m.row(y + w.oy) + w.ox;
       const float ry = (static_cast<float>(y) - cy) * ify;
       for (int x = 0; x < W; ++x) {
         const float z = row[x];
@@ -485,30 +559,51 @@ class region_grow_predictor {
     }
   }
 
-  void prepare_plane(work& w) const {
-    const int W = w.W, H = w.H, s = options.plane_sample_stride_px;
-    std::vector<std::size_t> samples;
-    for (int y = s / 2; y < H; y += s)
-      for (int x = s / 2; x < W; x += s) {
-        const std::size_t i = static_cast<std::size_t>(y) * W + x;
-        if (w.P[i].z() > 0.0f && w.N[i].squaredNorm() > 0.0f) samples.push_back(i);
+  /// The dominant plane of the whole frame (see the file doc, step 2), from a grid of samples
+  /// whose normals are the cross product of central differences `normal_radius_px` apart.
+  [[nodiscard]] std::optional<region_plane> global_plane(const mask_frame& f) const {
+    const pinhole& K = f.cam->intrinsics;
+    const int W = f.rgb.width(), H = f.rgb.height(), st = options.plane_sample_stride_px, r = options.normal_radius_px;
+    const auto point = [&](int x, int y) -> Eigen::Vector3f {
+      const float z = f.depth_m(x, y);
+      if (!(z > 0.0f && z < std::numeric_limits<float>::infinity())) return Eigen::Vector3f::Zero();
+      return Eigen::Vector3f(static_cast<float>((x - K.cx) / K.fx) * z, static_cast<float>((y - K.cy) / K.fy) * z, z);
+    };
+    std::vector<Eigen::Vector3f> SP, SN;
+    for (int y = std::max(st / 2, r); y + r < H; y += st)
+      for (int x = std::max(st / 2, r); x + r < W; x += st) {
+        const Eigen::Vector3f p = point(x, y);
+        if (!(p.z() > 0.0f)) continue;
+        const Eigen::Vector3f l = point(x - r, y), rr = point(x + r, y), u = point(x, y - r), d = point(x, y + r);
+        const float lim = jump(p.z(), false) * static_cast<float>(r);
+        if (!(l.z() > 0.0f && rr.z() > 0.0f && u.z() > 0.0f && d.z() > 0.0f)) continue;
+        if ((l - p).norm() > lim || (rr - p).norm() > lim || (u - p).norm() > lim || (d - p).norm() > lim) continue;
+        Eigen::Vector3f n = (rr - l).cross(d - u);
+        const float len = n.norm();
+        if (!(len > 0.0f) || !std::isfinite(len)) continue;
+        n /= len;
+        if (n.dot(p) > 0.0f) n = -n;
+        SP.push_back(p);
+        SN.push_back(n);
       }
-    if (samples.size() < 3) return;
+    if (SP.size() < 3) return std::nullopt;
     const float band = static_cast<float>(options.plane_band_m);
     const float cos_n = static_cast<float>(std::cos(options.plane_normal_deg * std::numbers::pi / 180.0));
+    const auto inlier = [&](std::size_t i, const Eigen::Vector3f& nrm, float d) {
+      return std::abs(nrm.dot(SP[i]) + d) <= band && std::abs(nrm.dot(SN[i])) >= cos_n;
+    };
     const auto count_inliers = [&](const Eigen::Vector3f& nrm, float d) {
       std::size_t c = 0;
-      for (const std::size_t i : samples)
-        if (std::abs(nrm.dot(w.P[i]) + d) <= band && std::abs(nrm.dot(w.N[i])) >= cos_n) ++c;
+      for (std::size_t i = 0; i < SP.size(); ++i) c += inlier(i, nrm, d) ? 1u : 0u;
       return c;
     };
     std::mt19937 rng(options.plane_seed);
-    const auto pick = [&]() { return samples[static_cast<std::size_t>(rng() % samples.size())]; };
+    const auto pick = [&]() { return SP[static_cast<std::size_t>(rng() % SP.size())]; };
     std::size_t best = 0;
     Eigen::Vector3f best_n(0, 0, -1);
     float best_d = 0.0f;
     for (int it = 0; it < options.plane_iterations; ++it) {
-      const Eigen::Vector3f a = w.P[pick()], b = w.P[pick()], c = w.P[pick()];
+      const Eigen::Vector3f a = pick(), b = pick(), c = pick();
       Eigen::Vector3f nrm = (b - a).cross(c - a);
       const float len = nrm.norm();
       if (!(len > 1e-9f)) continue;
@@ -521,22 +616,22 @@ class region_grow_predictor {
         best_d = d;
       }
     }
-    if (best < 3) return;
+    if (best < 3) return std::nullopt;
     // Least-squares refit on the inliers (twice: the refit can gain points near the band).
     for (int pass = 0; pass < 2; ++pass) {
       Eigen::Vector3d mean = Eigen::Vector3d::Zero();
       std::size_t k = 0;
-      for (const std::size_t i : samples)
-        if (std::abs(best_n.dot(w.P[i]) + best_d) <= band && std::abs(best_n.dot(w.N[i])) >= cos_n) {
-          mean += w.P[i].cast<double>();
+      for (std::size_t i = 0; i < SP.size(); ++i)
+        if (inlier(i, best_n, best_d)) {
+          mean += SP[i].cast<double>();
           ++k;
         }
       if (k < 3) break;
       mean /= static_cast<double>(k);
       Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
-      for (const std::size_t i : samples)
-        if (std::abs(best_n.dot(w.P[i]) + best_d) <= band && std::abs(best_n.dot(w.N[i])) >= cos_n) {
-          const Eigen::Vector3d v = w.P[i].cast<double>() - mean;
+      for (std::size_t i = 0; i < SP.size(); ++i)
+        if (inlier(i, best_n, best_d)) {
+          const Eigen::Vector3d v = SP[i].cast<double>() - mean;
           C += v * v.transpose();
         }
       const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
@@ -549,15 +644,20 @@ class region_grow_predictor {
     pm.n = best_n;
     pm.d = best_d;
     pm.inliers = count_inliers(best_n, best_d);
-    pm.samples = samples.size();
-    if (static_cast<double>(pm.inliers) < options.plane_min_fraction * static_cast<double>(samples.size())) return;
-    w.plane_model = pm;
-    w.plane.assign(w.P.size(), 0);
+    pm.samples = SP.size();
+    if (static_cast<double>(pm.inliers) < options.plane_min_fraction * static_cast<double>(SP.size())) return std::nullopt;
+    return pm;
+  }
+
+  /// Plane pixels of the window: within the band of the plane, or beyond it.
+  void classify_plane(work& w, const region_plane& pm) const {
+    const float band = static_cast<float>(options.plane_band_m);
     // Height above the plane, positive on the camera's side (n faces the camera).
-    const float side = best_d > 0.0f ? 1.0f : -1.0f;
+    const float side = pm.d > 0.0f ? 1.0f : -1.0f;
+    w.plane.assign(w.P.size(), 0);
     for (std::size_t i = 0; i < w.P.size(); ++i) {
       if (!(w.P[i].z() > 0.0f)) continue;
-      if (side * (best_n.dot(w.P[i]) + best_d) > band) continue;
+      if (side * (pm.n.dot(w.P[i]) + pm.d) > band) continue;
       w.plane[i] = 1;
     }
   }
