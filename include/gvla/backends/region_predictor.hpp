@@ -354,13 +354,14 @@ class region_grow_predictor {
     // Grow in a window around the clicks; a region that reaches the window's edge (not the
     // box's) is grown again in a window twice the margin, up to the box.
     int margin = options.roi_margin_px;
+    work w;  // reused by the wider windows: their buffers are allocated once
     for (;;) {
       pixel_box roi = B;
       if (margin > 0) {
         roi = pixel_box{std::max(B.x0, cx0 - margin), std::max(B.y0, cy0 - margin), std::min(B.x1, cx1 + 1 + margin),
                         std::min(B.y1, cy1 + 1 + margin)};
       }
-      auto touches = grow_window(f, roi, B, at, res);
+      auto touches = grow_window(f, roi, B, at, w, res);
       if (!touches) return forward_error(std::move(touches.error()));
       if (!*touches || roi == B) break;
       margin = margin > (1 << 14) ? (1 << 15) : 2 * margin;
@@ -405,6 +406,10 @@ class region_grow_predictor {
     std::vector<Eigen::Vector3f> N;    // unit normals facing the camera (zero: unknown)
     std::vector<std::uint8_t> plane;   // 1 = plane pixel
     std::vector<std::uint16_t> owner;  // 0 = unclaimed, else seed index + 1
+    std::vector<Eigen::Vector3f> a, b, c, d, tmp;  // scratch of the filters
+    std::vector<std::uint8_t> hops;     // steps taken through pixels without depth
+    std::vector<std::int32_t> anchors;  // for those: the last pixel with depth before them
+    std::vector<std::int32_t> queue;
     float cos_fold{1.0f}, cos_convex{1.0f}, colour_step2{0.0f}, colour_click2{0.0f};
   };
 
@@ -416,9 +421,9 @@ class region_grow_predictor {
   /// Grows the clicks' regions in the window `roi` (inside the box `B`) into `res`.
   /// @return whether the mask reaches an edge of the window that is not an edge of `B`.
   [[nodiscard]] result<bool> grow_window(const mask_frame& f, const pixel_box& roi, const pixel_box& B,
-                                         const std::vector<std::pair<pixel, bool>>& at,
+                                         const std::vector<std::pair<pixel, bool>>& at, work& w,
                                          region_grow_result& res) const {
-    work w;
+    w.plane.clear();
     w.ox = roi.x0;
     w.oy = roi.y0;
     w.W = roi.x1 - roi.x0;
@@ -480,22 +485,23 @@ class region_grow_predictor {
   }
 
   void prepare_colour(image_view<rgb8> rgb, work& w) const {
-    const int W = w.W, H = w.H;
-    std::vector<Eigen::Vector3f> c(static_cast<std::size_t>(W) * H);
+    const int W = w.W, H = w.H, r = options.colour_radius_px;
+    std::vector<Eigen::Vector3f>& c = r == 0 ? w.col : w.a;
+    c.resize(static_cast<std::size_t>(W) * H);
     for (int y = 0; y < H; ++y) {
       const rgb8* row = rgb.row(y);
       for (int x = 0; x < W; ++x) c[static_cast<std::size_t>(y) * W + x] = Eigen::Vector3f(row[x].r, row[x].g, row[x].b);
     }
-    const int r = options.colour_radius_px;
-    if (r == 0) {
-      w.col = std::move(c);
-      return;
+    if (r == 0) return;
+    detail::box_sum(c, w.col, w.tmp, W, H, r);
+    // The clipped window's pixel count, to turn sums into means.
+    for (int y = 0; y < H; ++y) {
+      const int ny = std::min(y + r, H - 1) - std::max(y - r, 0) + 1;
+      for (int x = 0; x < W; ++x) {
+        const int nx = std::min(x + r, W - 1) - std::max(x - r, 0) + 1;
+        w.col[static_cast<std::size_t>(y) * W + x] /= static_cast<float>(nx * ny);
+      }
     }
-    std::vector<Eigen::Vector3f> tmp;
-    detail::box_sum(c, w.col, tmp, W, H, r);
-    std::vector<float> ones(c.size(), 1.0f), cnt, tmpf;
-    detail::box_sum(ones, cnt, tmpf, W, H, r);
-    for (std::size_t i = 0; i < w.col.size(); ++i) w.col[i] /= cnt[i];
   }
 
   bool prepare_points(const mask_frame& f, work& w) const {
@@ -527,7 +533,10 @@ class region_grow_predictor {
   void prepare_normals(work& w) const {
     const int W = w.W, H = w.H;
     const std::size_t n = w.P.size();
-    std::vector<Eigen::Vector3f> gx(n, Eigen::Vector3f::Zero()), gy(n, Eigen::Vector3f::Zero());
+    std::vector<Eigen::Vector3f>& gx = w.a;
+    std::vector<Eigen::Vector3f>& gy = w.b;
+    gx.assign(n, Eigen::Vector3f::Zero());
+    gy.assign(n, Eigen::Vector3f::Zero());
     for (int y = 0; y < H; ++y)
       for (int x = 0; x < W; ++x) {
         const std::size_t i = static_cast<std::size_t>(y) * W + x;
@@ -543,9 +552,10 @@ class region_grow_predictor {
           if (d.z() > 0.0f && (d - p).norm() <= lim) gy[i] = d - p;
         }
       }
-    std::vector<Eigen::Vector3f> sx, sy, tmp;
-    detail::box_sum(gx, sx, tmp, W, H, options.normal_radius_px);
-    detail::box_sum(gy, sy, tmp, W, H, options.normal_radius_px);
+    std::vector<Eigen::Vector3f>& sx = w.c;
+    std::vector<Eigen::Vector3f>& sy = w.d;
+    detail::box_sum(gx, sx, w.tmp, W, H, options.normal_radius_px);
+    detail::box_sum(gy, sy, w.tmp, W, H, options.normal_radius_px);
     w.N.assign(n, Eigen::Vector3f::Zero());
     for (std::size_t i = 0; i < n; ++i) {
       const Eigen::Vector3f& p = w.P[i];
@@ -719,14 +729,14 @@ class region_grow_predictor {
   void grow(work& w, const std::vector<seed>& seeds, std::array<std::size_t, grow_cut_count>& cuts) const {
     const std::size_t n = static_cast<std::size_t>(w.W) * w.H;
     w.owner.assign(n, 0);
-    std::vector<std::uint8_t> hops;     // steps taken through pixels without depth
-    std::vector<std::int32_t> anchors;  // for those: the last pixel with depth before them
+    std::vector<std::uint8_t>& hops = w.hops;
+    std::vector<std::int32_t>& anchors = w.anchors;
     if (w.geometric) {
       hops.assign(n, 0);
       anchors.assign(n, 0);
     }
-    std::vector<std::int32_t> queue;
-    queue.reserve(1024);
+    std::vector<std::int32_t>& queue = w.queue;
+    queue.clear();
     for (std::size_t k = 0; k < seeds.size(); ++k) {
       const auto at = static_cast<std::size_t>(seeds[k].pixel);
       if (w.owner[at] != 0) continue;  // an earlier click holds the pixel
