@@ -286,6 +286,12 @@ TEST_CASE("region predictor: every bad input has its own error") {
     camera other = s.cam;
     other.intrinsics.width = 32;
     CHECK(p.predict(mask_frame{s.rgb.view(), s.depth.view(), other}, q).error().code == core_errc::shape_mismatch);
+    camera broken = s.cam;
+    broken.intrinsics.fx = 0.0;
+    CHECK(p.predict(mask_frame{s.rgb.view(), s.depth.view(), broken}, q).error().code == core_errc::invalid_argument);
+    broken.intrinsics.fx = s.cam.intrinsics.fx;
+    broken.intrinsics.cy = std::numeric_limits<double>::quiet_NaN();
+    CHECK(p.predict(mask_frame{s.rgb.view(), s.depth.view(), broken}, q).error().code == core_errc::invalid_argument);
     const image<std::uint8_t> prev(64, 47, 0);
     q.previous = prev.view();
     CHECK(p.predict(f, q).error().code == core_errc::shape_mismatch);

@@ -73,7 +73,7 @@
 /// `core_errc::empty_input` (no colour image); `core_errc::too_large` (an image side above
 /// `max_image_side`, more than `max_pixels` pixels, more than `max_clicks` clicks);
 /// `core_errc::shape_mismatch` (depth, camera or previous mask of another size than the
-/// colour); `perception_errc::bad_feedback` (a click non-finite or off the image, index =
+/// colour); `core_errc::invalid_argument` (intrinsics not finite, or focal lengths not > 0); `perception_errc::bad_feedback` (a click non-finite or off the image, index =
 /// the click; no positive click; a positive click outside the box);
 /// `core_errc::out_of_range` (a box that is empty or not inside the image);
 /// `core_errc::no_valid_depth` (a frame with no valid depth pixel; a positive click with no
@@ -289,6 +289,10 @@ class region_grow_predictor {
     if (depth_given) {
       if (auto ok = check_same_shape(f.depth_m, f.rgb, "depth and colour"); !ok) return forward_error(ok.error());
     }
+    if (f.has_depth() && !(std::isfinite(f.cam->intrinsics.fx) && f.cam->intrinsics.fx > 0.0 &&
+                           std::isfinite(f.cam->intrinsics.fy) && f.cam->intrinsics.fy > 0.0 &&
+                           std::isfinite(f.cam->intrinsics.cx) && std::isfinite(f.cam->intrinsics.cy)))
+      return make_error(core_errc::invalid_argument, "the camera's intrinsics are not finite and positive");
     if (f.has_depth() && (f.cam->intrinsics.width != W || f.cam->intrinsics.height != H))
       return make_error(core_errc::shape_mismatch, "the camera is " + std::to_string(f.cam->intrinsics.width) + "x" +
                                                        std::to_string(f.cam->intrinsics.height) + " but the image is " +
