@@ -218,6 +218,23 @@ run("sample --k 1e9", ["sample"] + frame + ["--mask", path("mask.png"), "--k", "
 run("bank search --k -1", ["bank", "search", "--bank", path("b.jsonl"), "--query", "q", "--k", "-1"])
 run("demo --width 100000", ["demo", "--width", "100000", "--no-files"])
 
+# 5. segment: clicks, boxes, settings and label images that are wrong or huge.
+run("segment, all depth invalid", ["segment"] + frame + ["--points", "1,1"], expect_code=("gvla.core", "no valid depth"))
+run("segment, nan click", ["segment"] + frame + ["--points", "nan,nan"], expect_code=("gvla.perception", "bad feedback"))
+run("segment, 20000 clicks", ["segment"] + frame + ["--points", ";".join(["1,1"] * 20000)],
+    expect_code=("gvla.core", "too large"), max_rss_mb=100)
+run("segment, huge box", ["segment"] + frame + ["--points", "1,1", "--box", "0,0,2147483647,2147483647"],
+    expect_code=("gvla.core", "out of range"))
+run("segment, box beyond int", ["segment"] + frame + ["--points", "1,1", "--box", "0,0,99999999999,1"], expect_exit=2)
+run("segment --set plane_iterations=1e9", ["segment"] + frame + ["--points", "1,1", "--set", "plane_iterations=1e9"],
+    expect_code=("gvla.perception", "invalid settings"))
+run("segment --set normal_radius_px=-1e300", ["segment"] + frame + ["--points", "1,1", "--set", "normal_radius_px=-1e300"],
+    expect_code=("gvla.perception", "invalid settings"))
+run("segment --eval-labels, label PNG bomb", ["segment"] + frame + ["--mask", path("bomb.png"), "--eval-labels"],
+    expect_code=("gvla.core", "shape mismatch"), max_rss_mb=60)
+run("segment --frame, colour PNG bomb", ["segment", "--frame", path("frame_bomb_colour.json"), "--points", "1,1"],
+    expect_code=("gvla.core", "shape mismatch"), max_rss_mb=60)
+
 if failures:
     print("\nFAILED:\n" + "\n".join(failures))
     sys.exit(1)
