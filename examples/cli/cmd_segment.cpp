@@ -74,7 +74,9 @@ constexpr const char* usage =
     "\n"
     "output (stdout, JSON): prediction: {\"masks\": [{\"score\", \"pixels\", \"bbox\": [x0, y0, x1, y1]}],\n"
     "  \"clicks\", \"ms\", \"plane\", \"out\"}; evaluation: {\"objects\": [{\"label\", \"pixels\", \"click\",\n"
-    "  \"iou\", \"score\", \"predicted_pixels\", \"ms\", \"colour\"?}], \"median_iou\", \"min_iou\", \"median_ms\", ...}\n"
+    "  \"iou\", \"score\", \"predicted_pixels\", \"bbox\", \"extent_m\" (the diagonal of the predicted\n"
+    "  points' box), \"cuts\" (refused steps by cause), \"ms\", \"colour\"?}], \"median_iou\", \"min_iou\",\n"
+    "  \"median_ms\", ...}\n"
     "errors (stderr, JSON): exit 1 for bad data (clicks off the image: gvla.perception bad_feedback;\n"
     "a box off the image: gvla.core out_of_range; ...), exit 2 for bad usage.\n";
 
@@ -316,6 +318,23 @@ json cuts_json(const gvla::region_grow_result& r) {
   return j;
 }
 
+/// The diagonal of the axis-aligned box of the mask's valid points (camera frame), metres.
+double extent_m(const frame_data& fd, const gvla::image<std::uint8_t>& m) {
+  const auto& K = fd.cam.intrinsics;
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+  bool any = false;
+  for (int y = 0; y < m.height(); ++y)
+    for (int x = 0; x < m.width(); ++x) {
+      const float z = fd.depth(x, y);
+      if (!m(x, y) || !(z > 0.0f)) continue;
+      const Eigen::Vector3d p = K.unproject(Eigen::Vector2d(x, y), z);
+      lo = lo.cwiseMin(p);
+      hi = hi.cwiseMax(p);
+      any = true;
+    }
+  return any ? (hi - lo).norm() : 0.0;
+}
+
 struct object_ref {
   int label{0};
   int component{-1};
@@ -465,6 +484,7 @@ int run_eval(const args& a, const frame_data& fd, const gvla::region_grow_predic
       j["iou"] = v;
       j["score"] = m.score;
       j["predicted_pixels"] = np;
+      j["extent_m"] = extent_m(fd, m.mask);
       ious.push_back(v);
       if (!overlay.empty()) {
         const std::string name = "label" + std::to_string(o.label) +
