@@ -178,6 +178,11 @@ if(GVLA_BUILD_EXAMPLES AND TARGET gvla_io)
              COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/cli/segment_synthetic.py $<TARGET_FILE:gvla_cli>
                      ${cli_out}/segment)
     set_tests_properties(cli.segment PROPERTIES TIMEOUT 600)
+    # The point front end: a VLM text -> masks -> grasp, recorded and replayed; clicks; errors.
+    add_test(NAME cli.demo.front_end
+             COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/cli/front_end_demo.py $<TARGET_FILE:gvla_cli>
+                     ${cli_out}/front_end)
+    set_tests_properties(cli.demo.front_end PROPERTIES TIMEOUT 600)
   endif()
 endif()
 if(GVLA_BUILD_EXAMPLES)

@@ -5,10 +5,12 @@
 // the gripper, and the demonstration JSON. With --episodes N: a dataset of N randomised
 // scenes made on a small thread pool (one pipeline per thread).
 #include "cli.hpp"
+#include "front_end.hpp"
 #include "io_common.hpp"
 
 #include "gvla/backends/color_segmenter.hpp"
 #include "gvla/backends/mask_segmenter.hpp"
+#include "gvla/backends/region_predictor.hpp"
 #include "gvla/backends/template_llm.hpp"
 #include "gvla/geometry/backproject.hpp"
 #include "gvla/geometry/mask_sampling.hpp"
@@ -44,6 +46,11 @@ using demo_pipeline = gvla::pipeline<gvla::color_segmenter, gvla::template_llm, 
 /// On a user frame with --mask: the user's segmentation instead of the colour segmenter.
 using mask_pipeline = gvla::pipeline<gvla::given_mask_segmenter, gvla::template_llm, gvla::antipodal_proposer,
                                      gvla::knowledge_bank<>>;
+
+/// With --points / --vlm-*: the point front end (the clicks or the VLM's points -> masks by
+/// region growing over the frame's points).
+using point_pipeline = gvla::pipeline<gvla::point_front_end<gvla::cli::any_locator, gvla::region_grow_predictor>,
+                                      gvla::template_llm, gvla::antipodal_proposer, gvla::knowledge_bank<>>;
 
 const char* default_task = "pick up the green block and put it on the red mat";
 
@@ -128,6 +135,7 @@ json report_json(const gvla::pipeline_report& r) {
   }
   j["objects"] = objs;
   j["segments"] = r.perception.segments.size();
+  if (!r.perception.located.empty() || !r.perception.texts.empty()) j["located"] = gvla::cli::located_json(r.perception);
   j["lift_drops"] = r.lifted.drops.size();
   j["knowledge"] = r.knowledge.items.size();
   json attempts = json::array();
@@ -622,6 +630,22 @@ int run_one(const args& a, std::ostream& out, std::ostream& err, Pipeline& p, co
   return 0;
 }
 
+/// Runs `f` with a point pipeline whose locator the command line names (--points, --vlm-*);
+/// a bad option is a usage error, an unreadable file or tape a data error.
+template <class F>
+int with_point_pipeline(const args& a, std::ostream& err, int width, int height, const std::string& label, json& header,
+                        F&& f) {
+  auto loc = gvla::cli::make_locator(a, width, height, label);
+  if (!loc) {
+    if (loc.error().code == gvla::core_errc::invalid_argument) return gvla::cli::usage_error(err, loc.error().message);
+    return gvla::cli::fail(err, loc.error());
+  }
+  point_pipeline p;
+  p.segmenter.locator = std::move(*loc);
+  header["frame"]["front_end"] = "points";
+  return f(p);
+}
+
 int run_demo(const args& a, std::ostream& out, std::ostream& err) {
   bool bad = false;
   const int width = a.number<int>("width", bad).value_or(640);
@@ -660,11 +684,15 @@ int run_demo(const args& a, std::ostream& out, std::ostream& err) {
   const bool user_frame = a.has("frame") || a.has("camera") || a.has("depth") || a.has("depth-f32") || a.has("rgb");
   if (episodes > 0) {
     if (user_frame) return gvla::cli::usage_error(err, "--episodes makes its own scenes: drop the frame options");
+    if (gvla::cli::wants_point_front_end(a) || a.has("record-vlm"))
+      return gvla::cli::usage_error(err, "--points and --vlm-* are for a single run");
     if (a.has("bank") || a.has("learn")) return gvla::cli::usage_error(err, "--bank and --learn are for a single run");
     return run_episodes(a, out, err, static_cast<std::size_t>(episodes), static_cast<std::uint64_t>(seed), width, height,
                         dir, o, as_json);
   }
   if (a.has("learn") && !a.has("bank")) return gvla::cli::usage_error(err, "--learn needs --bank FILE");
+  if (!gvla::cli::wants_point_front_end(a) && (a.has("record-vlm") || a.has("negative") || a.has("normalised")))
+    return gvla::cli::usage_error(err, "--record-vlm, --negative and --normalised go with --points or --vlm-*");
   const std::string task = a.get_or("task", default_task);
 
   if (user_frame) {
@@ -678,6 +706,14 @@ int run_demo(const args& a, std::ostream& out, std::ostream& err) {
     return gvla::cli::with_depth(*f, [&](const auto& depth) {
       using D = typename std::decay_t<decltype(depth)>::value_type;
       const gvla::rgbd_view<D> frame{f->rgb->view(), depth, f->camera.cam};
+      if (gvla::cli::wants_point_front_end(a)) {
+        if (f->mask) return gvla::cli::usage_error(err, "--points / --vlm-* replace the segmentation: drop --mask / --label");
+        const std::string name = a.get_or("name", "object");
+        return with_point_pipeline(a, err, frame.rgb.width(), frame.rgb.height(), name, header, [&](point_pipeline& p) {
+          return run_one(a, out, err, p, frame, a.get_or("task", "pick up the " + name), dir, o, as_json, header, nullptr,
+                         static_cast<std::size_t>(k));
+        });
+      }
       if (!f->mask) {  // the colour segmenter reads the task's colour words
         demo_pipeline p;
         return run_one(a, out, err, p, frame, task, dir, o, as_json, header, nullptr, static_cast<std::size_t>(k));
@@ -712,6 +748,11 @@ int run_demo(const args& a, std::ostream& out, std::ostream& err) {
                 {"objects", s.config.objects.size()},
                 {"invalid_pixels", s.invalid_count}}}};
   const gvla::rgbd_view<std::uint16_t> frame{s.rgb.view(), s.depth_view_mm(), s.cam};
+  if (gvla::cli::wants_point_front_end(a)) {
+    return with_point_pipeline(a, err, width, height, a.get_or("name", "green block"), header, [&](point_pipeline& p) {
+      return run_one(a, out, err, p, frame, task, dir, o, as_json, header, &s, static_cast<std::size_t>(k));
+    });
+  }
   demo_pipeline p;
   return run_one(a, out, err, p, frame, task, dir, o, as_json, header, &s, static_cast<std::size_t>(k));
 }
@@ -762,6 +803,16 @@ const gvla::cli::registrar reg_demo{gvla::cli::command{
     "  --label V          with --mask: the target is the pixels whose label is V\n"
     "  --name TEXT        with --mask: the target's name in the planner's prompt (default\n"
     "                     \"object\"; the default task is then \"pick up the TEXT\")\n\n"
+    "point front end (a VLM's points or your clicks -> masks by RGB-D region growing), on the\n"
+    "built-in scene or your frame; exactly one of --points, --vlm-text, --vlm-file, --vlm-tape:\n"
+    "  --points [LABEL=]U,V[;U,V...]  one object's clicks, repeatable (the first is the target,\n"
+    "                     default label --name, or \"green block\" on the built-in scene); pixels\n"
+    "                     (origin top-left), or normalised (origin bottom-left) with --normalised\n"
+    "  --negative U,V[;U,V...]  negative clicks of the target (same units)\n"
+    "  --vlm-text TEXT    a VLM's ASM answer, e.g. \"<ans>[[cup, (0.41, 0.52), (0.42, 0.50)]]</ans>\"\n"
+    "  --vlm-file FILE    the same, from a file\n"
+    "  --vlm-tape FILE    replay the locator answers recorded in FILE (gvla's record/replay tape)\n"
+    "  --record-vlm FILE  record the locator's answers to FILE (replay with --vlm-tape)\n\n"
     "dataset:\n"
     "  --episodes N       N randomised scenes (2-4 coloured blocks or cans and a mat, random\n"
     "                     placement, colours, target and task: pick-and-place, pick-and-lift or\n"
@@ -772,8 +823,9 @@ const gvla::cli::registrar reg_demo{gvla::cli::command{
     "  --threads T        worker threads (default 0 = all cores), one pipeline each\n"
     "  --overlays         also write overlay_NNNNNN.png per episode\n",
     {"task", "out", "workspace", "ply-stride", "bank", "width", "height", "seed", "k", "episodes", "threads", "frame", "camera",
-     "depth", "depth-f32", "rgb", "mask", "label", "name"},
-    {"json", "no-files", "concurrent", "learn", "overlays"},
+     "depth", "depth-f32", "rgb", "mask", "label", "name", "points", "negative", "vlm-text", "vlm-file", "vlm-tape",
+     "record-vlm"},
+    {"json", "no-files", "concurrent", "learn", "overlays", "normalised"},
     run_demo}};
 
 }  // namespace

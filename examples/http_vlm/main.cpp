@@ -28,14 +28,7 @@
 #include "gvla/pipeline/pipeline.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
 
-// The embedded mask predictor comes with its own header; an older gvla without it still
-// builds this example, in locate-only mode.
-#if __has_include("gvla/backends/region_predictor.hpp")
 #include "gvla/backends/region_predictor.hpp"
-#define GVLA_EXAMPLE_PIPELINE 1
-#else
-#define GVLA_EXAMPLE_PIPELINE 0
-#endif
 
 #include <nlohmann/json.hpp>
 
@@ -63,7 +56,6 @@ int fail(const gvla::error& e) {
   return 1;
 }
 
-#if GVLA_EXAMPLE_PIPELINE
 nlohmann::json vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
 /// The pipeline's report, in short: the located objects, the VLM's texts, the plan, the grasp.
@@ -102,7 +94,6 @@ nlohmann::json report_json(const gvla::pipeline_report& r) {
   }
   return j;
 }
-#endif
 
 int usage(const char* argv0, const std::string& why) {
   nlohmann::json j{{"error", {{"category", "gvla.example"}, {"code", 2}, {"name", "usage"}, {"message", why}}}};
@@ -128,7 +119,7 @@ int main(int argc, char** argv) {
   s.max_tokens = 1024;
   std::string instruction, frame_path;
   std::optional<std::string> llm_url, llm_model;
-  bool have_url = false, locate_only = !GVLA_EXAMPLE_PIPELINE;
+  bool have_url = false, locate_only = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     static constexpr std::string_view takes_value[] = {"--url",    "--model",     "--instruction", "--frame",
@@ -199,7 +190,6 @@ int main(int argc, char** argv) {
   }
   const gvla::image<gvla::rgb8>& rgb = scene ? scene->rgb : loaded ? loaded->rgb : png;
 
-#if GVLA_EXAMPLE_PIPELINE
   if (!locate_only) {
     if (!scene && !loaded) return usage(argv[0], "the pipeline needs depth: give --frame camera.json (or --locate-only)");
     gvla::http_client_settings planner_http = s.http;
@@ -221,11 +211,6 @@ int main(int argc, char** argv) {
     if (!r.ok()) return fail(r.failure->error);
     return 0;
   }
-#else
-  if (!locate_only) return usage(argv[0], "this build has no region_grow_predictor: only --locate-only");
-  (void)llm_url;
-  (void)llm_model;
-#endif
 
   const gvla::openai_vision_locator vlm(s);
   auto answer = vlm.locate_objects(rgb.view(), instruction);
