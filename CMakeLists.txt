@@ -18,6 +18,10 @@ option(GVLA_WERROR "Treat warnings as errors in gvla's own tests and examples" O
 option(GVLA_SANITIZE "Build gvla's tests, CLI and examples with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(GVLA_UNITY_BUILD "Compile each test area, and the CLI, as one translation unit (about 2x faster to build)" ON)
 option(GVLA_INSTALL "Generate the install target" ${PROJECT_IS_TOP_LEVEL})
+# AUTO: build the Python module when gvla is the top-level project and Python 3 (with its
+# development files and NumPy) and pybind11 are found; ON: require them; OFF: never.
+set(GVLA_BUILD_PYTHON AUTO CACHE STRING "Build the gvla Python module (AUTO, ON or OFF)")
+set_property(CACHE GVLA_BUILD_PYTHON PROPERTY STRINGS AUTO ON OFF)
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
@@ -150,4 +154,7 @@ if(GVLA_BUILD_BENCHMARKS)
 endif()
 if(GVLA_BUILD_FUZZERS)
   add_subdirectory(tests/fuzz)
+endif()
+if(GVLA_BUILD_PYTHON STREQUAL "ON" OR (GVLA_BUILD_PYTHON STREQUAL "AUTO" AND PROJECT_IS_TOP_LEVEL))
+  add_subdirectory(python)
 endif()

@@ -1,0 +1,1175 @@
+// SPDX-License-Identifier: Apache-2.0
+/// @file
+/// @brief The `gvla` Python module: the geometry and grasp kernels on NumPy arrays (read in
+/// place, never copied), and the text protocols (parsers with their warnings, prompts,
+/// grammars).
+///
+/// **Arrays in.** Every array argument must already be a `numpy.ndarray` of the documented
+/// dtype in native byte order (else `TypeError`, which is also what `None` or a list gives),
+/// of the documented shape (else `ValueError`), aligned, and laid out with positive strides:
+/// point arrays C-contiguous, images with contiguous rows (a row stride larger than a row,
+/// as from `depth[:, :320]`, is fine; a negative or gapped stride, as from `depth[::-1]` or
+/// `depth[:, ::2]`, is a `ValueError` that names `numpy.ascontiguousarray`). Nothing is cast
+/// or copied: the kernels read the caller's buffer, with the GIL released, so the caller must
+/// not write to it from another thread during the call.
+///
+/// **Arrays out.** New arrays that own their memory (the C++ result is moved into them).
+///
+/// **Errors.** A gvla `error` raises `gvla.Error` or the subclass of its category
+/// (`gvla.CoreError` for "gvla.core", `gvla.ParseError` for "gvla.parse", ...) with the
+/// attributes `category`, `code` (the enum value), `code_name`, `message`, `offset` and
+/// `index` (None when unset).
+
+#include "gvla/core/camera.hpp"
+#include "gvla/core/cloud.hpp"
+#include "gvla/core/image.hpp"
+#include "gvla/core/result.hpp"
+#include "gvla/geometry/backproject.hpp"
+#include "gvla/geometry/crop.hpp"
+#include "gvla/geometry/fps.hpp"
+#include "gvla/geometry/kdtree.hpp"
+#include "gvla/geometry/mask_sampling.hpp"
+#include "gvla/geometry/pixel_lookup.hpp"
+#include "gvla/grasp/collision_filter.hpp"
+#include "gvla/grasp/conventions.hpp"
+#include "gvla/grasp/grasp.hpp"
+#include "gvla/grasp/selection.hpp"
+#include "gvla/knowledge/extract.hpp"
+#include "gvla/knowledge/judge.hpp"
+#include "gvla/perception/asm_grammar.hpp"
+#include "gvla/perception/asm_parser.hpp"
+#include "gvla/perception/asm_prompt.hpp"
+#include "gvla/planning/grammar.hpp"
+#include "gvla/planning/path_parser.hpp"
+
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include <cctype>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <map>
+#include <numbers>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+namespace py = pybind11;
+
+namespace gvla::python {
+
+// ---------------------------------------------------------------------------------------
+// Errors
+// ---------------------------------------------------------------------------------------
+
+/// @brief A gvla `error` on its way to Python (translated to `gvla.Error` and subclasses).
+struct raised_error {
+  error e;
+};
+
+template <class T>
+T unwrap(result<T>&& r) {
+  if (!r) throw raised_error{std::move(r.error())};
+  return std::move(*r);
+}
+
+inline void unwrap(const result<void>& r) {
+  if (!r) throw raised_error{r.error()};
+}
+
+/// @brief The exception classes, created once at import (they live as long as the module).
+struct exception_types {
+  PyObject* base{nullptr};
+  std::map<std::string, PyObject*, std::less<>> by_category;
+};
+
+inline exception_types& exceptions() {
+  static exception_types t;
+  return t;
+}
+
+/// @brief "invalid argument" -> "invalid_argument", "i/o error" -> "io_error".
+inline std::string code_name(const std::string& description) {
+  std::string out;
+  for (const char c : description) {
+    if (c == '/' || c == '\'') continue;
+    if (std::isalnum(static_cast<unsigned char>(c)))
+      out.push_back(static_cast<char>(std::tolower(static_cast<unsigned char>(c))));
+    else if (!out.empty() && out.back() != '_')
+      out.push_back('_');
+  }
+  while (!out.empty() && out.back() == '_') out.pop_back();
+  return out;
+}
+
+inline void raise(const error& e) {
+  const exception_types& t = exceptions();
+  const std::string category = e.code.category().name();
+  PyObject* type = t.base;
+  if (auto it = t.by_category.find(category); it != t.by_category.end()) type = it->second;
+  py::object cls = py::reinterpret_borrow<py::object>(type);
+  py::object inst = cls(e.what());
+  inst.attr("category") = category;
+  inst.attr("code") = e.code.value();
+  inst.attr("code_name") = code_name(e.code.message());
+  inst.attr("message") = e.message;
+  inst.attr("offset") = e.offset ? py::object(py::int_(*e.offset)) : py::object(py::none());
+  inst.attr("index") = e.index ? py::object(py::int_(*e.index)) : py::object(py::none());
+  PyErr_SetObject(type, inst.ptr());
+}
+
+// ---------------------------------------------------------------------------------------
+// Arrays in
+// ---------------------------------------------------------------------------------------
+
+inline std::string type_name(const py::handle& o) { return py::str(py::type::handle_of(o).attr("__name__")); }
+
+inline py::array as_array(const py::handle& o, const char* name) {
+  if (!py::isinstance<py::array>(o))
+    throw py::type_error(std::string(name) + " must be a numpy.ndarray, got " + type_name(o));
+  return py::reinterpret_borrow<py::array>(o);
+}
+
+inline std::string dtype_str(const py::array& a) { return py::str(a.dtype()); }
+
+template <class T>
+bool has_dtype(const py::array& a) {
+  return a.dtype().equal(py::dtype::of<T>()) && a.dtype().itemsize() == static_cast<py::ssize_t>(sizeof(T));
+}
+
+[[noreturn]] inline void bad_dtype(const py::array& a, const char* name, const char* want) {
+  throw py::type_error(std::string(name) + " must have dtype " + want + " (native byte order), got " + dtype_str(a));
+}
+
+inline void check_aligned(const py::array& a, const char* name, std::size_t align) {
+  if (reinterpret_cast<std::uintptr_t>(a.data()) % align != 0)
+    throw py::value_error(std::string(name) + " is not aligned; pass numpy.ascontiguousarray(" + name + ")");
+}
+
+/// @brief A C-contiguous array of `shape` (-1 = any size); the element pointer.
+template <class T>
+const T* c_contiguous(const py::array& a, const char* name, std::initializer_list<py::ssize_t> shape,
+                      const char* want_dtype, const char* want_shape) {
+  if (!has_dtype<T>(a)) bad_dtype(a, name, want_dtype);
+  if (a.ndim() != static_cast<py::ssize_t>(shape.size()))
+    throw py::value_error(std::string(name) + " must have shape " + want_shape + ", got ndim " + std::to_string(a.ndim()));
+  std::size_t d = 0;
+  for (const py::ssize_t s : shape) {
+    if (s >= 0 && a.shape(static_cast<py::ssize_t>(d)) != s)
+      throw py::value_error(std::string(name) + " must have shape " + want_shape + ", got dimension " +
+                            std::to_string(d) + " of size " + std::to_string(a.shape(static_cast<py::ssize_t>(d))));
+    ++d;
+  }
+  if (a.size() > 0) {
+    py::ssize_t expect = static_cast<py::ssize_t>(sizeof(T));
+    for (py::ssize_t k = a.ndim() - 1; k >= 0; --k) {
+      if (a.shape(k) > 1 && a.strides(k) != expect)
+        throw py::value_error(std::string(name) +
+                              " must be C-contiguous (no negative or gapped strides); pass numpy.ascontiguousarray(" +
+                              name + ")");
+      expect *= a.shape(k);
+    }
+    check_aligned(a, name, alignof(T));
+  }
+  return static_cast<const T*>(a.data());
+}
+
+/// @brief (N, 3) float32 points, read in place.
+inline std::span<const Eigen::Vector3f> points_arg(const py::handle& o, const char* name) {
+  const py::array a = as_array(o, name);
+  const float* p = c_contiguous<float>(a, name, {-1, 3}, "float32", "(N, 3)");
+  return {reinterpret_cast<const Eigen::Vector3f*>(p), static_cast<std::size_t>(a.shape(0))};
+}
+
+/// @brief An (H, W) image with contiguous rows, read in place.
+template <class T>
+image_view<T> image_arg(const py::array& a, const char* name) {
+  if (a.ndim() != 2) throw py::value_error(std::string(name) + " must have shape (H, W), got ndim " + std::to_string(a.ndim()));
+  const py::ssize_t h = a.shape(0), w = a.shape(1);
+  if (h > max_image_side || w > max_image_side)
+    throw raised_error{error{make_error_code(core_errc::too_large), std::string(name) + " is larger than 32768 pixels"}};
+  const py::ssize_t row = a.strides(0), col = a.strides(1);
+  const auto item = static_cast<py::ssize_t>(sizeof(T));
+  if (h > 0 && w > 0) {
+    if ((w > 1 && col != item) || (h > 1 && (row < w * item || row % item != 0)))
+      throw py::value_error(std::string(name) +
+                            " must have contiguous rows and a positive row stride (no negative or gapped strides); "
+                            "pass numpy.ascontiguousarray(" + name + ")");
+    check_aligned(a, name, alignof(T));
+  }
+  const py::ssize_t stride = h > 1 ? row : w * item;
+  const auto* data = static_cast<const T*>(a.data());
+  const std::size_t elems = h == 0 || w == 0 ? 0
+                                              : static_cast<std::size_t>((h - 1) * stride / item + w);
+  return unwrap(image_view<T>::create(std::span<const T>(data, elems), static_cast<int>(w), static_cast<int>(h),
+                                      stride));
+}
+
+inline Eigen::Matrix4d matrix4_arg(const py::handle& o, const char* name) {
+  const py::array a = as_array(o, name);
+  const double* p = c_contiguous<double>(a, name, {4, 4}, "float64", "(4, 4)");
+  Eigen::Matrix4d m;
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) m(r, c) = p[r * 4 + c];
+  return m;
+}
+
+inline Eigen::Vector3d vector3_arg(const py::handle& o, const char* name) {
+  const py::array a = as_array(o, name);
+  if (has_dtype<float>(a)) {
+    const float* p = c_contiguous<float>(a, name, {3}, "float64 or float32", "(3,)");
+    return Eigen::Vector3f(p[0], p[1], p[2]).cast<double>();
+  }
+  const double* p = c_contiguous<double>(a, name, {3}, "float64 or float32", "(3,)");
+  return {p[0], p[1], p[2]};
+}
+
+inline float finite_float(double v, const char* name, bool allow_inf = false) {
+  if (std::isnan(v) || (!allow_inf && !std::isfinite(v)))
+    throw py::value_error(std::string(name) + " must be " + (allow_inf ? "a number (not NaN)" : "finite") +
+                          ", got " + std::to_string(v));
+  return static_cast<float>(v);
+}
+
+// ---------------------------------------------------------------------------------------
+// Arrays out
+// ---------------------------------------------------------------------------------------
+
+/// @brief Moves `v` into a new array of `shape` viewing `data` (which points into `*v`).
+template <class T, class V>
+py::array_t<T> owned(V&& v, const T* data, std::vector<py::ssize_t> shape) {
+  if (data == nullptr) return py::array_t<T>(shape);
+  auto* keep = new std::decay_t<V>(std::forward<V>(v));
+  py::capsule base(keep, [](void* p) { delete static_cast<std::decay_t<V>*>(p); });
+  // The move keeps the heap buffer, so `data` still points into `*keep`.
+  return py::array_t<T>(shape, data, base);
+}
+
+inline py::array_t<float> points_out(std::vector<Eigen::Vector3f>&& xyz) {
+  const auto n = static_cast<py::ssize_t>(xyz.size());
+  const float* d = xyz.empty() ? nullptr : xyz.front().data();
+  return owned<float>(std::move(xyz), d, {n, 3});
+}
+
+template <class T>
+py::array_t<T> vector_out(std::vector<T>&& v) {
+  const auto n = static_cast<py::ssize_t>(v.size());
+  const T* d = v.empty() ? nullptr : v.data();
+  return owned<T>(std::move(v), d, {n});
+}
+
+inline py::array_t<double> matrix4_out(const Eigen::Matrix4d& m) {
+  py::array_t<double> a({4, 4});
+  auto r = a.mutable_unchecked<2>();
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) r(i, j) = m(i, j);
+  return a;
+}
+
+// ---------------------------------------------------------------------------------------
+// Depth, masks and the back-projection
+// ---------------------------------------------------------------------------------------
+
+/// @brief Calls `f(depth_view<T>)` for a float32 or uint16 depth array.
+template <class F>
+auto with_depth(const py::handle& o, std::optional<double> depth_scale, F&& f) {
+  const py::array a = as_array(o, "depth");
+  if (depth_scale && !(std::isfinite(*depth_scale) && *depth_scale > 0.0))
+    throw raised_error{error{make_error_code(core_errc::invalid_argument), "depth_scale must be finite and > 0"}};
+  if (has_dtype<float>(a)) {
+    const auto img = image_arg<float>(a, "depth");
+    return f(unwrap(depth_view<float>::create(img, static_cast<float>(depth_scale.value_or(1.0)))));
+  }
+  if (has_dtype<std::uint16_t>(a)) {
+    if (!depth_scale)
+      throw py::value_error("uint16 depth needs depth_scale (units per metre, e.g. 1000 for millimetres)");
+    const auto img = image_arg<std::uint16_t>(a, "depth");
+    return f(unwrap(depth_view<std::uint16_t>::create(img, static_cast<float>(*depth_scale))));
+  }
+  bad_dtype(a, "depth", "float32 (metres) or uint16 (with depth_scale)");
+}
+
+/// @brief A mask array (bool or uint8, non-zero = set), or a label image with its label.
+struct mask_arg {
+  std::optional<binary_mask> binary;
+  std::optional<label_mask<std::uint8_t>> labels8;
+  std::optional<label_mask<std::uint16_t>> labels16;
+  [[nodiscard]] bool any() const noexcept { return binary || labels8 || labels16; }
+};
+
+inline mask_arg make_mask(const py::object& mask, const py::object& labels, const py::object& label) {
+  mask_arg m;
+  if (!mask.is_none() && !labels.is_none()) throw py::value_error("pass mask or labels, not both");
+  if (!mask.is_none()) {
+    const py::array a = as_array(mask, "mask");
+    if (!(a.dtype().kind() == 'b' || has_dtype<std::uint8_t>(a)) || a.dtype().itemsize() != 1)
+      bad_dtype(a, "mask", "bool or uint8");
+    m.binary = binary_mask{image_arg<std::uint8_t>(a, "mask")};
+  }
+  if (!labels.is_none()) {
+    if (label.is_none()) throw py::value_error("labels needs label (the instance id to keep)");
+    const py::array a = as_array(labels, "labels");
+    const long long v = py::cast<long long>(label);
+    if (has_dtype<std::uint8_t>(a)) {
+      if (v < 0 || v > 255) throw py::value_error("label must be in [0, 255] for uint8 labels");
+      m.labels8 = label_mask<std::uint8_t>{image_arg<std::uint8_t>(a, "labels"), static_cast<std::uint8_t>(v)};
+    } else if (has_dtype<std::uint16_t>(a)) {
+      if (v < 0 || v > 65535) throw py::value_error("label must be in [0, 65535] for uint16 labels");
+      m.labels16 = label_mask<std::uint16_t>{image_arg<std::uint16_t>(a, "labels"), static_cast<std::uint16_t>(v)};
+    } else {
+      bad_dtype(a, "labels", "uint8 or uint16");
+    }
+  } else if (!label.is_none()) {
+    throw py::value_error("label given without labels");
+  }
+  return m;
+}
+
+template <class F>
+auto with_mask(const mask_arg& m, F&& f) {
+  if (m.binary) return f(*m.binary);
+  if (m.labels8) return f(*m.labels8);
+  return f(*m.labels16);
+}
+
+inline cloud_frame frame_arg(const std::string& s) {
+  if (s == "camera") return cloud_frame::camera;
+  if (s == "world") return cloud_frame::world;
+  throw py::value_error("frame must be 'camera' or 'world', got '" + s + "'");
+}
+
+inline camera make_camera(double fx, double fy, double cx, double cy, int width, int height, const py::object& T) {
+  camera c;
+  c.intrinsics = unwrap(pinhole::create(fx, fy, cx, cy, width, height));
+  if (!T.is_none()) c.T_world_camera = unwrap(make_isometry(matrix4_arg(T, "T_world_camera")));
+  return c;
+}
+
+py::object backproject_py(const py::object& depth, const camera& cam, std::optional<double> depth_scale,
+                          const py::object& mask, const py::object& labels, const py::object& label,
+                          const std::string& frame, bool organized, double min_depth, double max_depth, int stride,
+                          const std::optional<std::tuple<int, int, int, int>>& roi, bool return_pixels) {
+  backproject_options opt;
+  opt.min_depth = finite_float(min_depth, "min_depth", true);
+  opt.max_depth = finite_float(max_depth, "max_depth", true);
+  opt.stride = stride;
+  if (roi) opt.roi = pixel_roi{std::get<0>(*roi), std::get<1>(*roi), std::get<2>(*roi), std::get<3>(*roi)};
+  opt.frame = frame_arg(frame);
+  const mask_arg m = make_mask(mask, labels, label);
+  if (organized && m.any()) throw py::value_error("organized=True takes no mask or labels");
+  if (organized && return_pixels) throw py::value_error("organized=True has no pixel indices (the layout is the index)");
+  return with_depth(depth, depth_scale, [&](const auto& dv) -> py::object {
+    if (organized) {
+      image<Eigen::Vector3f> img;
+      {
+        py::gil_scoped_release nogil;
+        img = unwrap(backproject_organized(dv, cam, opt));
+      }
+      const auto h = static_cast<py::ssize_t>(img.height()), w = static_cast<py::ssize_t>(img.width());
+      const float* d = img.empty() ? nullptr : img.data()->data();
+      return owned<float>(std::move(img.storage()), d, {h, w, 3});
+    }
+    point_cloud pc;
+    {
+      py::gil_scoped_release nogil;
+      if (m.any())
+        pc = with_mask(m, [&](const auto& mk) { return unwrap(backproject(dv, mk, cam, opt)); });
+      else
+        pc = unwrap(backproject(dv, cam, opt));
+    }
+    py::object pts = points_out(std::move(pc.xyz));
+    if (!return_pixels) return pts;
+    return py::make_tuple(pts, vector_out(std::move(pc.pixel_index)));
+  });
+}
+
+// ---------------------------------------------------------------------------------------
+// Kd-tree
+// ---------------------------------------------------------------------------------------
+
+/// @brief A kd-tree over its own copy of the points (so later writes to the caller's array
+/// cannot reach it).
+class py_kdtree {
+ public:
+  py_kdtree(std::vector<Eigen::Vector3f> pts, std::size_t leaf_size)
+      : pts_(std::move(pts)), tree_(pts_, leaf_size) {}
+  [[nodiscard]] const kdtree<std::vector<Eigen::Vector3f>>& tree() const noexcept { return tree_; }
+  [[nodiscard]] std::size_t points() const noexcept { return pts_.size(); }
+
+ private:
+  std::vector<Eigen::Vector3f> pts_;
+  kdtree<std::vector<Eigen::Vector3f>> tree_;
+};
+
+inline std::unique_ptr<py_kdtree> make_kdtree(const py::object& points, std::size_t leaf_size) {
+  if (leaf_size == 0) throw py::value_error("leaf_size must be at least 1");
+  const auto span = points_arg(points, "points");
+  if (span.size() >= std::size_t{0xFFFFFFFEu}) throw py::value_error("more than 2^32 - 2 points");
+  std::vector<Eigen::Vector3f> copy(span.begin(), span.end());
+  py::gil_scoped_release nogil;
+  return std::make_unique<py_kdtree>(std::move(copy), leaf_size);
+}
+
+inline Eigen::Vector3f query_arg(const py::handle& o) {
+  const Eigen::Vector3d q = vector3_arg(o, "query");
+  return q.cast<float>();
+}
+
+// ---------------------------------------------------------------------------------------
+// Grasps
+// ---------------------------------------------------------------------------------------
+
+struct py_candidates {
+  std::vector<grasp_candidate> items;
+};
+
+inline py_candidates candidates_from_graspnet(const py::object& rows, const py::object& T) {
+  const py::array a = as_array(rows, "rows");
+  Eigen::Isometry3d T_world_frame = Eigen::Isometry3d::Identity();
+  if (!T.is_none()) T_world_frame = unwrap(make_isometry(matrix4_arg(T, "T_world_frame")));
+  py_candidates out;
+  if (has_dtype<float>(a)) {
+    const float* p = c_contiguous<float>(a, "rows", {-1, 17}, "float64 or float32", "(N, 17)");
+    out.items = unwrap(from_graspnet_array(std::span<const float>(p, static_cast<std::size_t>(a.size()))));
+  } else {
+    const double* p = c_contiguous<double>(a, "rows", {-1, 17}, "float64 or float32", "(N, 17)");
+    out.items = unwrap(from_graspnet_array(std::span<const double>(p, static_cast<std::size_t>(a.size()))));
+  }
+  for (grasp_candidate& c : out.items) c.T_world_grasp = T_world_frame * c.T_world_grasp;
+  return out;
+}
+
+inline py_candidates candidates_from_poses(const py::object& poses, const py::object& widths, const py::object& scores,
+                                           const std::string& convention, double tcp_offset_m) {
+  const py::array pa = as_array(poses, "poses");
+  const double* p = c_contiguous<double>(pa, "poses", {-1, 4, 4}, "float64", "(N, 4, 4)");
+  const auto n = pa.shape(0);
+  const py::array wa = as_array(widths, "widths");
+  const double* w = c_contiguous<double>(wa, "widths", {n}, "float64", "(N,) with N = len(poses)");
+  const double* s = nullptr;
+  if (!scores.is_none()) {
+    const py::array sa = as_array(scores, "scores");
+    s = c_contiguous<double>(sa, "scores", {n}, "float64", "(N,) with N = len(poses)");
+  }
+  if (convention != "contact_graspnet" && convention != "canonical")
+    throw py::value_error("convention must be 'contact_graspnet' or 'canonical', got '" + convention + "'");
+  py_candidates out;
+  out.items.reserve(static_cast<std::size_t>(n));
+  for (py::ssize_t i = 0; i < n; ++i) {
+    Eigen::Matrix4d T;
+    for (int r = 0; r < 4; ++r)
+      for (int c = 0; c < 4; ++c) T(r, c) = p[i * 16 + r * 4 + c];
+    const double score = s ? s[i] : 0.0;
+    result<grasp_candidate> c = make_error(grasp_errc::bad_row, "unreachable");
+    if (convention == "contact_graspnet") {
+      c = from_contact_graspnet(T, w[i], score, std::nullopt, tcp_offset_m);
+    } else {
+      grasp_candidate g;
+      g.T_world_grasp.matrix() = T;
+      g.width_m = w[i];
+      g.score = score;
+      c = to_canonical(g, grasp_convention::canonical);
+    }
+    if (!c) {
+      error e = c.error();
+      e.index = static_cast<std::size_t>(i);
+      throw raised_error{std::move(e)};
+    }
+    out.items.push_back(*c);
+  }
+  return out;
+}
+
+inline invalid_candidate_policy policy_arg(const std::string& s) {
+  if (s == "fail") return invalid_candidate_policy::fail;
+  if (s == "reject") return invalid_candidate_policy::reject;
+  throw py::value_error("on_invalid must be 'fail' or 'reject', got '" + s + "'");
+}
+
+inline py::dict counts_dict(const rejection_counts& c) {
+  py::dict d;
+  d["accepted"] = c.accepted;
+  d["invalid"] = c.invalid;
+  d["finger"] = c.finger;
+  d["palm"] = c.palm;
+  d["corridor"] = c.corridor;
+  d["empty"] = c.empty;
+  d["occluded"] = c.occluded;
+  d["obstacle"] = c.obstacle;
+  return d;
+}
+
+// ---------------------------------------------------------------------------------------
+// Text
+// ---------------------------------------------------------------------------------------
+
+inline parse_limits limits_arg(std::size_t max_input_bytes, std::size_t max_items, std::size_t max_warnings) {
+  parse_limits l;
+  l.max_input_bytes = max_input_bytes;
+  l.max_items = max_items;
+  l.max_warnings = max_warnings;
+  return l;
+}
+
+inline py::list messages_out(const std::vector<chat_message>& msgs) {
+  py::list out;
+  for (const chat_message& m : msgs) {
+    py::dict d;
+    d["role"] = std::string(to_string(m.role));
+    d["content"] = m.content;
+    out.append(d);
+  }
+  return out;
+}
+
+inline episode_summary episode_arg(std::string task, std::string scene_summary, std::string trajectory) {
+  episode_summary ep;
+  ep.task = std::move(task);
+  ep.scene_summary = std::move(scene_summary);
+  ep.trajectory = std::move(trajectory);
+  return ep;
+}
+
+inline path_form path_form_arg(std::size_t max_points, std::size_t max_action_run, bool reasoning) {
+  path_form f;
+  f.max_points = max_points;
+  f.max_action_run = max_action_run;
+  f.reasoning = reasoning;
+  return f;
+}
+
+inline asm_form asm_form_arg(std::size_t max_objects, std::size_t min_points, std::size_t max_points, bool reasoning) {
+  asm_form f;
+  f.max_objects = max_objects;
+  f.min_points = min_points;
+  f.max_points = max_points;
+  f.reasoning = reasoning;
+  return f;
+}
+
+inline asm_parse_options asm_options_arg(const std::string& coordinates, std::size_t min_points, bool strict,
+                                         std::size_t max_input_bytes, std::size_t max_items) {
+  asm_parse_options o;
+  if (coordinates == "unit")
+    o.coordinates = asm_coordinates::unit;
+  else if (coordinates == "grid_1000")
+    o.coordinates = asm_coordinates::grid_1000;
+  else
+    throw py::value_error("coordinates must be 'unit' or 'grid_1000', got '" + coordinates + "'");
+  o.min_points = min_points;
+  o.strict = strict;
+  o.limits.max_input_bytes = max_input_bytes;
+  o.limits.max_items = max_items;
+  return o;
+}
+
+inline std::string action_name(gripper_action a) {
+  const auto i = static_cast<std::size_t>(a);
+  return i < vocabulary::action_names.size() ? std::string(vocabulary::action_names[i]) : std::string("?");
+}
+
+}  // namespace gvla::python
+
+PYBIND11_MODULE(gvla, m) {
+  using namespace gvla;
+  using namespace gvla::python;
+  namespace gp = gvla::python;
+  using namespace pybind11::literals;
+
+  m.doc() =
+      "gvla: depth back-projection, point-cloud kernels, grasp filtering and the VLA text protocols "
+      "on NumPy arrays (see the README's Python section).";
+
+  // Exceptions: gvla.Error and one subclass per error category.
+  exception_types& ex = exceptions();
+  ex.base = PyErr_NewExceptionWithDoc("gvla.Error",
+                                      "A gvla error: attributes category, code, code_name, message, offset, index.",
+                                      PyExc_Exception, nullptr);
+  m.attr("Error") = py::handle(ex.base);
+  const std::pair<const char*, const char*> categories[] = {
+      {"CoreError", "gvla.core"},           {"ParseError", "gvla.parse"},     {"PlanningError", "gvla.planning"},
+      {"PerceptionError", "gvla.perception"}, {"GraspError", "gvla.grasp"},     {"KnowledgeError", "gvla.knowledge"},
+      {"BackendError", "gvla.backend"},     {"PipelineError", "gvla.pipeline"}, {"TrajectoryError", "gvla.trajectory"},
+      {"CollisionError", "gvla.collision"}};
+  for (const auto& [name, category] : categories) {
+    const std::string qualified = std::string("gvla.") + name;
+    PyObject* t = PyErr_NewExceptionWithDoc(qualified.c_str(), (std::string("Errors of category ") + category).c_str(),
+                                            ex.base, nullptr);
+    ex.by_category.emplace(category, t);
+    m.attr(name) = py::handle(t);
+  }
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const raised_error& e) {
+      gp::raise(e.e);
+    }
+  });
+
+  // ----- Camera --------------------------------------------------------------------------
+  py::class_<camera>(m, "Camera",
+                     "A pinhole camera: intrinsics in pixels (pixel-centre convention: pixel (x, y) covers "
+                     "[x - 0.5, x + 0.5)) and T_world_camera (4x4, metres; camera optical frame x right, y down, "
+                     "z forward).")
+      .def(py::init(&make_camera), "fx"_a, "fy"_a, "cx"_a, "cy"_a, "width"_a, "height"_a,
+           "T_world_camera"_a = py::none(),
+           "Raises CoreError(invalid_argument / too_large) for intrinsics outside their domain or a "
+           "T_world_camera that is not a rigid transform.")
+      .def_property_readonly("fx", [](const camera& c) { return c.intrinsics.fx; })
+      .def_property_readonly("fy", [](const camera& c) { return c.intrinsics.fy; })
+      .def_property_readonly("cx", [](const camera& c) { return c.intrinsics.cx; })
+      .def_property_readonly("cy", [](const camera& c) { return c.intrinsics.cy; })
+      .def_property_readonly("width", [](const camera& c) { return c.intrinsics.width; })
+      .def_property_readonly("height", [](const camera& c) { return c.intrinsics.height; })
+      .def_property_readonly("K", [](const camera& c) {
+        Eigen::Matrix4d m4 = Eigen::Matrix4d::Identity();
+        m4.topLeftCorner<3, 3>() = c.intrinsics.K();
+        py::array_t<double> a({3, 3});
+        auto r = a.mutable_unchecked<2>();
+        for (int i = 0; i < 3; ++i)
+          for (int j = 0; j < 3; ++j) r(i, j) = m4(i, j);
+        return a;
+      })
+      .def_property_readonly("T_world_camera", [](const camera& c) { return matrix4_out(c.T_world_camera.matrix()); })
+      .def("__repr__", [](const camera& c) {
+        return "gvla.Camera(fx=" + std::to_string(c.intrinsics.fx) + ", fy=" + std::to_string(c.intrinsics.fy) +
+               ", cx=" + std::to_string(c.intrinsics.cx) + ", cy=" + std::to_string(c.intrinsics.cy) +
+               ", width=" + std::to_string(c.intrinsics.width) + ", height=" + std::to_string(c.intrinsics.height) + ")";
+      });
+
+  // ----- Back-projection -----------------------------------------------------------------
+  m.def("backproject", &backproject_py, "depth"_a, "camera"_a, py::kw_only(), "depth_scale"_a = py::none(),
+        "mask"_a = py::none(), "labels"_a = py::none(), "label"_a = py::none(), "frame"_a = "camera",
+        "organized"_a = false, "min_depth"_a = 0.0, "max_depth"_a = std::numeric_limits<double>::infinity(),
+        "stride"_a = 1, "roi"_a = py::none(), "return_pixels"_a = false,
+        "Depth image to points (float32, metres).\n\n"
+        "depth: (H, W) float32 metres (depth_scale optional, value / depth_scale) or uint16 (depth_scale "
+        "required, e.g. 1000 for millimetres). A depth is valid when finite, > 0 and in [min_depth, max_depth].\n"
+        "mask: (H, W) bool/uint8 (non-zero = keep), or labels (H, W) uint8/uint16 with label.\n"
+        "frame: 'camera' (optical frame) or 'world' (camera.T_world_camera * p_camera).\n"
+        "roi: (x, y, width, height) pixels; stride: every stride-th pixel from the roi corner.\n"
+        "Returns (N, 3) float32 in row-major pixel order (with return_pixels, also (N,) uint32 pixel indices "
+        "y * W + x); organized=True returns (ny, nx, 3) float32 with NaN where the depth is invalid.");
+
+  // ----- Robust pixel lookup -------------------------------------------------------------
+  m.def(
+      "lookup_points",
+      [](const py::object& depth, const camera& cam, const py::object& uv, std::optional<double> depth_scale,
+         int radius, int min_valid, double min_depth, double max_depth) {
+        lookup_options opt;
+        opt.radius = radius;
+        opt.min_valid = min_valid;
+        opt.min_depth = finite_float(min_depth, "min_depth", true);
+        opt.max_depth = finite_float(max_depth, "max_depth", true);
+        const py::array ua = as_array(uv, "uv");
+        const double* u = c_contiguous<double>(ua, "uv", {-1, 2}, "float64", "(M, 2)");
+        const auto n = static_cast<std::size_t>(ua.shape(0));
+        std::vector<Eigen::Vector2d> q(n);
+        for (std::size_t i = 0; i < n; ++i) q[i] = Eigen::Vector2d(u[2 * i], u[2 * i + 1]);
+        return with_depth(depth, depth_scale, [&](const auto& dv) {
+          std::vector<Eigen::Vector3f> out(n);
+          std::vector<std::uint8_t> status(n);
+          {
+            py::gil_scoped_release nogil;
+            (void)unwrap(lookup_points(dv, cam.intrinsics, std::span<const Eigen::Vector2d>(q),
+                                       std::span<Eigen::Vector3f>(out), opt, std::span<std::uint8_t>(status)));
+          }
+          return py::make_tuple(points_out(std::move(out)), vector_out(std::move(status)));
+        });
+      },
+      "depth"_a, "camera"_a, "uv"_a, py::kw_only(), "depth_scale"_a = py::none(), "radius"_a = 2, "min_valid"_a = 3,
+      "min_depth"_a = 0.0, "max_depth"_a = std::numeric_limits<double>::infinity(),
+      "Robust (median of a (2r+1)^2 window) lift of continuous pixel positions uv (M, 2) float64 (pixel-centre "
+      "convention) to camera-frame points. Returns ((M, 3) float32 with NaN rows for failed queries, (M,) uint8 "
+      "status: 0 ok, else the core error code: 6 out_of_range, 4 no_valid_depth).");
+  m.def(
+      "lookup_point",
+      [](const py::object& depth, const camera& cam, double u, double v, std::optional<double> depth_scale, int radius,
+         int min_valid) {
+        lookup_options opt;
+        opt.radius = radius;
+        opt.min_valid = min_valid;
+        return with_depth(depth, depth_scale, [&](const auto& dv) {
+          const Eigen::Vector3d p = unwrap(lookup_point(dv, cam.intrinsics, Eigen::Vector2d(u, v), opt));
+          return py::make_tuple(p.x(), p.y(), p.z());
+        });
+      },
+      "depth"_a, "camera"_a, "u"_a, "v"_a, py::kw_only(), "depth_scale"_a = py::none(), "radius"_a = 2,
+      "min_valid"_a = 3,
+      "One robust lookup; returns (x, y, z) metres in the camera frame or raises CoreError "
+      "(out_of_range, no_valid_depth, invalid_settings, shape_mismatch).");
+
+  // ----- Mask sampling -------------------------------------------------------------------
+  m.def(
+      "sample_mask_points",
+      [](const py::object& depth, const py::object& mask, const camera& cam, std::size_t k,
+         std::optional<double> depth_scale, const py::object& labels, const py::object& label, bool prefer_interior,
+         int interior_margin, double min_depth, double max_depth, const std::string& spread) {
+        mask_sampling_options opt;
+        opt.k = k;
+        opt.prefer_interior = prefer_interior;
+        opt.interior_margin = interior_margin;
+        opt.min_depth = finite_float(min_depth, "min_depth", true);
+        opt.max_depth = finite_float(max_depth, "max_depth", true);
+        if (spread == "camera")
+          opt.spread = mask_sampling_options::space::camera;
+        else if (spread == "pixel")
+          opt.spread = mask_sampling_options::space::pixel;
+        else
+          throw py::value_error("spread must be 'camera' or 'pixel', got '" + spread + "'");
+        if (mask.is_none() && labels.is_none()) throw py::type_error("sample_mask_points needs mask or labels");
+        const mask_arg mk = make_mask(mask, labels, label);
+        return with_depth(depth, depth_scale, [&](const auto& dv) {
+          std::vector<pixel> px;
+          {
+            py::gil_scoped_release nogil;
+            px = with_mask(mk, [&](const auto& mm) { return unwrap(sample_mask_points(dv, mm, cam.intrinsics, opt)); });
+          }
+          py::array_t<std::int32_t> out({static_cast<py::ssize_t>(px.size()), py::ssize_t{2}});
+          auto r = out.mutable_unchecked<2>();
+          for (std::size_t i = 0; i < px.size(); ++i) {
+            r(static_cast<py::ssize_t>(i), 0) = px[i].x;
+            r(static_cast<py::ssize_t>(i), 1) = px[i].y;
+          }
+          return out;
+        });
+      },
+      "depth"_a, "mask"_a, "camera"_a, "k"_a = 3, py::kw_only(), "depth_scale"_a = py::none(), "labels"_a = py::none(),
+      "label"_a = py::none(), "prefer_interior"_a = true, "interior_margin"_a = 2, "min_depth"_a = 0.0,
+      "max_depth"_a = std::numeric_limits<double>::infinity(), "spread"_a = "camera",
+      "k well-spread mask pixels with valid depth, (k, 2) int32 (x, y) in pick order. mask may be None when "
+      "labels/label are given.");
+
+  // ----- Crop ----------------------------------------------------------------------------
+  m.def(
+      "crop_aabb",
+      [](const py::object& points, const py::object& lo, const py::object& hi) {
+        const auto pts = points_arg(points, "points");
+        const Eigen::Vector3d l = vector3_arg(lo, "lo"), h = vector3_arg(hi, "hi");
+        if (!l.allFinite() || !h.allFinite())
+          throw raised_error{error{make_error_code(core_errc::invalid_argument), "box corners must be finite"}};
+        if ((l.array() > h.array()).any())
+          throw raised_error{error{make_error_code(core_errc::invalid_argument), "box lo must be <= hi on every axis"}};
+        const Eigen::AlignedBox3f box(l.cast<float>(), h.cast<float>());
+        std::vector<std::uint32_t> idx;
+        {
+          py::gil_scoped_release nogil;
+          idx = crop_indices(pts, box);
+        }
+        return vector_out(std::move(idx));
+      },
+      "points"_a, "lo"_a, "hi"_a,
+      "Indices (uint32, ascending) of the points (N, 3) float32 inside the closed box [lo, hi] (any frame, "
+      "metres). NaN points are never inside.");
+
+  // ----- Farthest point sampling ---------------------------------------------------------
+  m.def(
+      "farthest_point_sampling",
+      [](const py::object& points, std::size_t k, std::size_t start) {
+        const auto pts = points_arg(points, "points");
+        std::vector<std::uint32_t> idx;
+        {
+          py::gil_scoped_release nogil;
+          idx = unwrap(farthest_point_sampling(pts, k, start));
+        }
+        return vector_out(std::move(idx));
+      },
+      "points"_a, "k"_a, "start"_a = 0,
+      "k distinct indices (uint32) in pick order, starting at start. Raises CoreError too_few_points (k > N), "
+      "out_of_range (start >= N), invalid_argument (a non-finite point; index names it).");
+
+  // ----- Kd-tree -------------------------------------------------------------------------
+  py::class_<py_kdtree>(m, "KDTree",
+                        "A kd-tree over a copy of the finite points of an (N, 3) float32 array; results index the "
+                        "original array, distances are Euclidean metres (float32).")
+      .def(py::init(&make_kdtree), "points"_a, "leaf_size"_a = 10)
+      .def_property_readonly("size", [](const py_kdtree& t) { return t.tree().size(); }, "finite points indexed")
+      .def_property_readonly("skipped", [](const py_kdtree& t) { return t.tree().skipped(); }, "non-finite points left out")
+      .def("__len__", [](const py_kdtree& t) { return t.tree().size(); })
+      .def(
+          "knn",
+          [](const py_kdtree& t, const py::object& q, std::size_t k) {
+            const Eigen::Vector3f qf = query_arg(q);
+            std::vector<neighbor> hits;
+            {
+              py::gil_scoped_release nogil;
+              hits = t.tree().knn(qf, k);
+            }
+            std::vector<std::uint32_t> idx(hits.size());
+            std::vector<float> dist(hits.size());
+            for (std::size_t i = 0; i < hits.size(); ++i) {
+              idx[i] = hits[i].index;
+              dist[i] = hits[i].distance;
+            }
+            return py::make_tuple(vector_out(std::move(idx)), vector_out(std::move(dist)));
+          },
+          "query"_a, "k"_a,
+          "The min(k, size) nearest points to query (3,), nearest first (ties by index): (indices uint32, distances "
+          "float32). A non-finite query gives empty arrays.")
+      .def(
+          "knn_batch",
+          [](const py_kdtree& t, const py::object& queries, std::size_t k) {
+            const auto q = points_arg(queries, "queries");
+            const std::size_t kk = std::min(k, t.tree().size());
+            std::vector<std::uint32_t> idx(q.size() * kk, 0xFFFFFFFFu);
+            std::vector<float> dist(q.size() * kk, std::numeric_limits<float>::infinity());
+            {
+              py::gil_scoped_release nogil;
+              std::vector<neighbor> buf(kk);
+              for (std::size_t i = 0; i < q.size(); ++i) {
+                const std::size_t n = t.tree().knn(q[i], kk, std::span<neighbor>(buf));
+                for (std::size_t j = 0; j < n; ++j) {
+                  idx[i * kk + j] = buf[j].index;
+                  dist[i * kk + j] = buf[j].distance;
+                }
+              }
+            }
+            const auto rows = static_cast<py::ssize_t>(q.size()), cols = static_cast<py::ssize_t>(kk);
+            const std::uint32_t* ip = idx.empty() ? nullptr : idx.data();
+            const float* dp = dist.empty() ? nullptr : dist.data();
+            return py::make_tuple(owned<std::uint32_t>(std::move(idx), ip, {rows, cols}),
+                                  owned<float>(std::move(dist), dp, {rows, cols}));
+          },
+          "queries"_a, "k"_a,
+          "knn for each row of queries (M, 3) float32: (M, min(k, size)) uint32 indices and float32 distances; a "
+          "non-finite query's row is 0xFFFFFFFF / inf.")
+      .def(
+          "radius",
+          [](const py_kdtree& t, const py::object& q, double r, bool sorted) {
+            const Eigen::Vector3f qf = query_arg(q);
+            if (std::isnan(r)) throw py::value_error("r must not be NaN");
+            std::vector<neighbor> hits;
+            {
+              py::gil_scoped_release nogil;
+              (void)t.tree().radius(qf, static_cast<float>(r), hits, sorted);
+            }
+            std::vector<std::uint32_t> idx(hits.size());
+            std::vector<float> dist(hits.size());
+            for (std::size_t i = 0; i < hits.size(); ++i) {
+              idx[i] = hits[i].index;
+              dist[i] = hits[i].distance;
+            }
+            return py::make_tuple(vector_out(std::move(idx)), vector_out(std::move(dist)));
+          },
+          "query"_a, "r"_a, "sorted"_a = true,
+          "Every point within distance r (closed ball) of query (3,): (indices uint32, distances float32), nearest "
+          "first when sorted. A negative r or non-finite query gives empty arrays.");
+
+  // ----- Grasps --------------------------------------------------------------------------
+  py::class_<py_candidates>(m, "GraspCandidates",
+                            "Grasp candidates in gvla's canonical convention (x closing, z approach, origin at the "
+                            "TCP between the finger pads), world frame, metres.")
+      .def("__len__", [](const py_candidates& c) { return c.items.size(); })
+      .def_property_readonly("poses", [](const py_candidates& c) {
+        py::array_t<double> a({static_cast<py::ssize_t>(c.items.size()), py::ssize_t{4}, py::ssize_t{4}});
+        auto r = a.mutable_unchecked<3>();
+        for (std::size_t i = 0; i < c.items.size(); ++i)
+          for (int j = 0; j < 4; ++j)
+            for (int k = 0; k < 4; ++k) r(static_cast<py::ssize_t>(i), j, k) = c.items[i].T_world_grasp.matrix()(j, k);
+        return a;
+      }, "(N, 4, 4) float64 T_world_grasp")
+      .def_property_readonly("widths", [](const py_candidates& c) {
+        std::vector<double> v;
+        for (const auto& g : c.items) v.push_back(g.width_m);
+        return vector_out(std::move(v));
+      })
+      .def_property_readonly("scores", [](const py_candidates& c) {
+        std::vector<double> v;
+        for (const auto& g : c.items) v.push_back(g.score);
+        return vector_out(std::move(v));
+      })
+      .def(
+          "to_graspnet",
+          [](const py_candidates& c, double depth_m, double height_m) {
+            std::vector<double> v;
+            v.reserve(c.items.size() * graspnet_row_size);
+            for (const auto& g : c.items) {
+              const auto row = to_graspnet_row(g, depth_m, height_m);
+              v.insert(v.end(), row.begin(), row.end());
+            }
+            const double* d = v.empty() ? nullptr : v.data();
+            return owned<double>(std::move(v), d, {static_cast<py::ssize_t>(c.items.size()), 17});
+          },
+          "depth_m"_a = 0.02, "height_m"_a = 0.02, "(N, 17) float64 GraspNet rows (graspnetAPI layout)")
+      .def(
+          "to_contact_graspnet",
+          [](const py_candidates& c, double tcp_offset_m) {
+            std::vector<double> v;
+            v.reserve(c.items.size() * 16);
+            for (const auto& g : c.items) {
+              const Eigen::Matrix4d T = to_contact_graspnet(g, tcp_offset_m);
+              for (int j = 0; j < 4; ++j)
+                for (int k = 0; k < 4; ++k) v.push_back(T(j, k));
+            }
+            const double* d = v.empty() ? nullptr : v.data();
+            return owned<double>(std::move(v), d, {static_cast<py::ssize_t>(c.items.size()), 4, 4});
+          },
+          "tcp_offset_m"_a = contact_graspnet_tcp_offset_m, "(N, 4, 4) float64 Contact-GraspNet / M2T2 hand poses");
+  m.def("candidates_from_graspnet", &candidates_from_graspnet, "rows"_a, "T_world_frame"_a = py::none(),
+        "GraspNet rows (N, 17) float64/float32 (score, width, height, depth, R row-major, t, object_id; frame F) "
+        "to candidates in the world (T_world_frame maps F to the world; identity when None). Raises GraspError "
+        "(bad_row, not_orthonormal, non_finite_pose, negative_width, non_finite_score) with index = the row.");
+  m.def("candidates_from_poses", &candidates_from_poses, "poses"_a, "widths"_a, "scores"_a = py::none(),
+        py::kw_only(), "convention"_a = "contact_graspnet", "tcp_offset_m"_a = contact_graspnet_tcp_offset_m,
+        "Poses (N, 4, 4) float64 in the world (Contact-GraspNet / M2T2 hand poses, or gvla canonical TCP poses) "
+        "with widths (N,) and scores (N,) float64. Raises GraspError with index = the pose.");
+
+  py::class_<filter_result>(m, "FilterResult", "What the collision filter decided, per candidate.")
+      .def_property_readonly("reasons", [](const filter_result& f) {
+        py::list l;
+        for (const rejection_reason r : f.reasons) l.append(std::string(to_string(r)));
+        return l;
+      }, "one of 'none' (accepted), 'invalid', 'finger', 'palm', 'corridor', 'empty', 'occluded', 'obstacle'")
+      .def_property_readonly("accepted", [](const filter_result& f) {
+        return vector_out(std::vector<std::uint32_t>(f.accepted));
+      })
+      .def_property_readonly("counts", [](const filter_result& f) { return counts_dict(f.counts); })
+      .def_readonly("non_finite_scene_points", &filter_result::non_finite_scene_points)
+      .def_readonly("non_finite_object_points", &filter_result::non_finite_object_points);
+  m.def(
+      "filter_grasps",
+      [](const py_candidates& c, const py::object& scene, const py::object& object, std::size_t min_points,
+         std::size_t min_object_points, const std::string& on_invalid, double cell_m) {
+        filter_settings s;
+        s.min_points = min_points;
+        s.min_object_points = min_object_points;
+        s.on_invalid = policy_arg(on_invalid);
+        s.cell_m = cell_m;
+        const auto sc = points_arg(scene, "scene");
+        const auto ob = points_arg(object, "object");
+        py::gil_scoped_release nogil;
+        return unwrap(filter_grasps(std::span<const grasp_candidate>(c.items), sc, ob, parallel_jaw_gripper{}, s));
+      },
+      "candidates"_a, "scene"_a, "object"_a, py::kw_only(), "min_points"_a = 1, "min_object_points"_a = 1,
+      "on_invalid"_a = "fail", "cell_m"_a = 0.0,
+      "The collision filter with the Franka Panda hand: scene and object (N, 3) float32, world frame, metres. "
+      "on_invalid='fail' raises GraspError for an invalid candidate (index = it); 'reject' marks it 'invalid'.");
+  m.def(
+      "object_centre",
+      [](const py::object& points) {
+        const py::array a = as_array(points, "points");
+        const double* p = c_contiguous<double>(a, "points", {-1, 3}, "float64", "(N, 3)");
+        const auto* v = reinterpret_cast<const Eigen::Vector3d*>(p);
+        const Eigen::Vector3d c = unwrap(object_centre(std::span<const Eigen::Vector3d>(v, static_cast<std::size_t>(a.shape(0)))));
+        return py::make_tuple(c.x(), c.y(), c.z());
+      },
+      "points"_a, "Mean of the finite rows of (N, 3) float64; GraspError empty_object when none is finite.");
+  m.def(
+      "select_nearest_centre",
+      [](const py_candidates& c, const filter_result& f, const py::object& centre, double score_weight_m,
+         const py::object& cone_axis, double cone_half_angle_rad) {
+        selection_settings s;
+        s.score_weight_m = score_weight_m;
+        if (!cone_axis.is_none()) s.cone = approach_cone{vector3_arg(cone_axis, "cone_axis"), cone_half_angle_rad};
+        const grasp_selection g =
+            unwrap(select_nearest_centre(std::span<const grasp_candidate>(c.items), f, vector3_arg(centre, "centre"), s));
+        py::dict d;
+        d["index"] = g.index;
+        d["distance_m"] = g.distance_m;
+        d["cost"] = g.cost;
+        d["considered"] = g.considered;
+        d["outside_cone"] = g.outside_cone;
+        return d;
+      },
+      "candidates"_a, "filtered"_a, "centre"_a, py::kw_only(), "score_weight_m"_a = 0.0, "cone_axis"_a = py::none(),
+      "cone_half_angle_rad"_a = std::numbers::pi / 6.0,
+      "The accepted candidate whose TCP is nearest the object centre (minus score_weight_m per unit of score), "
+      "optionally within an approach cone: dict(index, distance_m, cost, considered, outside_cone). Raises "
+      "GraspError (no_candidates, size_mismatch, invalid_settings, no_feasible_grasp).");
+
+  // ----- Text protocols ------------------------------------------------------------------
+  py::class_<parse_warning>(m, "ParseWarning", "A tolerated deviation: kind, byte offset, message.")
+      .def_property_readonly("kind", [](const parse_warning& w) { return std::string(to_string(w.kind)); })
+      .def_readonly("offset", &parse_warning::offset)
+      .def_readonly("message", &parse_warning::message)
+      .def("__repr__", [](const parse_warning& w) {
+        return "ParseWarning(" + std::string(to_string(w.kind)) + " at " + std::to_string(w.offset) + ": " + w.message + ")";
+      });
+  py::class_<path_step>(m, "PathStep", "A path step: kind 'point' (p_unit in [0, 1]^3) or 'action'.")
+      .def_property_readonly("kind", [](const path_step& s) { return s.is_point() ? "point" : "action"; })
+      .def_property_readonly("p_unit", [](const path_step& s) { return py::make_tuple(s.p_unit.x(), s.p_unit.y(), s.p_unit.z()); })
+      .def_property_readonly("action", [](const path_step& s) -> py::object {
+        if (s.is_point()) return py::none();
+        return py::str(action_name(s.action));
+      })
+      .def_readonly("offset", &path_step::offset);
+  py::class_<parsed_path>(m, "ParsedPath")
+      .def_readonly("steps", &parsed_path::steps)
+      .def_readonly("warnings", &parsed_path::warnings)
+      .def_property_readonly("block", [](const parsed_path& p) { return py::make_tuple(p.block.begin, p.block.end); })
+      .def_property_readonly("points", [](const parsed_path& p) {
+        std::vector<double> v;
+        for (const auto& s : p.steps)
+          if (s.is_point()) v.insert(v.end(), {s.p_unit.x(), s.p_unit.y(), s.p_unit.z()});
+        const auto n = static_cast<py::ssize_t>(v.size() / 3);
+        const double* d = v.empty() ? nullptr : v.data();
+        return owned<double>(std::move(v), d, {n, 3});
+      }, "(P, 3) float64: the points only, unit cube");
+  const auto path_settings = [](bool strict, std::size_t max_points, std::size_t max_action_run, bool reasoning,
+                                std::size_t max_input_bytes, std::size_t max_items) {
+    path_parse_settings s;
+    s.strict = strict;
+    s.form = path_form_arg(max_points, max_action_run, reasoning);
+    s.limits.max_input_bytes = max_input_bytes;
+    s.limits.max_items = max_items;
+    return s;
+  };
+  m.def(
+      "parse_path",
+      [path_settings](std::string_view text, bool strict, std::size_t max_points, std::size_t max_action_run,
+                      bool reasoning, std::size_t max_input_bytes, std::size_t max_items) {
+        return unwrap(parse_path(text, path_settings(strict, max_points, max_action_run, reasoning, max_input_bytes, max_items)));
+      },
+      "text"_a, py::kw_only(), "strict"_a = false, "max_points"_a = 20, "max_action_run"_a = 3, "reasoning"_a = false,
+      "max_input_bytes"_a = std::size_t{1} << 20, "max_items"_a = 4096,
+      "Parses the planner's <ans>[(x, y, z), <action>Close Gripper</action>, ...]</ans> answer. Lenient by "
+      "default (every tolerated deviation is a ParseWarning); strict=True requires the canonical form. Raises "
+      "ParseError / PlanningError with the byte offset.");
+  m.def(
+      "parse_path_json",
+      [path_settings](std::string_view text, bool strict, std::size_t max_points, std::size_t max_action_run) {
+        return unwrap(parse_path_json(text, path_settings(strict, max_points, max_action_run, false, std::size_t{1} << 20, 4096)));
+      },
+      "text"_a, py::kw_only(), "strict"_a = false, "max_points"_a = 20, "max_action_run"_a = 3,
+      "The JSON twin of parse_path (the answer of path_json_schema).");
+  py::class_<asm_object>(m, "AsmObject", "A labelled object: points_n normalised [0, 1], origin bottom-left.")
+      .def_readonly("label", &asm_object::label)
+      .def_readonly("offset", &asm_object::offset)
+      .def_property_readonly("points_n", [](const asm_object& o) {
+        py::array_t<double> a({static_cast<py::ssize_t>(o.points_n.size()), py::ssize_t{2}});
+        auto r = a.mutable_unchecked<2>();
+        for (std::size_t i = 0; i < o.points_n.size(); ++i) {
+          r(static_cast<py::ssize_t>(i), 0) = o.points_n[i].x();
+          r(static_cast<py::ssize_t>(i), 1) = o.points_n[i].y();
+        }
+        return a;
+      })
+      .def(
+          "pixels",
+          [](const asm_object& o, int width, int height) {
+            if (width <= 0 || height <= 0) throw py::value_error("width and height must be positive");
+            const auto px = to_pixels(o, width, height);
+            py::array_t<double> a({static_cast<py::ssize_t>(px.size()), py::ssize_t{2}});
+            auto r = a.mutable_unchecked<2>();
+            for (std::size_t i = 0; i < px.size(); ++i) {
+              r(static_cast<py::ssize_t>(i), 0) = px[i].x();
+              r(static_cast<py::ssize_t>(i), 1) = px[i].y();
+            }
+            return a;
+          },
+          "width"_a, "height"_a, "(K, 2) float64 continuous pixel positions (pixel-centre convention)");
+  py::class_<asm_answer>(m, "AsmAnswer")
+      .def_readonly("objects", &asm_answer::objects)
+      .def_readonly("warnings", &asm_answer::warnings)
+      .def_property_readonly("block", [](const asm_answer& a) { return py::make_tuple(a.block.begin, a.block.end); });
+  m.def(
+      "parse_asm_answer",
+      [](std::string_view text, const std::string& coordinates, std::size_t min_points, bool strict,
+         std::size_t max_input_bytes, std::size_t max_items) {
+        return unwrap(parse_asm_answer(text, asm_options_arg(coordinates, min_points, strict, max_input_bytes, max_items)));
+      },
+      "text"_a, py::kw_only(), "coordinates"_a = "unit", "min_points"_a = 1, "strict"_a = false,
+      "max_input_bytes"_a = std::size_t{1} << 20, "max_items"_a = 4096,
+      "Parses the VLM's <ans>[[label, (x, y), ...], ...]</ans> object answer (coordinates 'unit' or "
+      "'grid_1000'). Raises ParseError / PerceptionError with the byte offset.");
+  m.def(
+      "parse_asm_json",
+      [](std::string_view text, const std::string& coordinates, std::size_t min_points, bool strict) {
+        return unwrap(parse_asm_json(text, asm_options_arg(coordinates, min_points, strict, std::size_t{1} << 20, 4096)));
+      },
+      "text"_a, py::kw_only(), "coordinates"_a = "unit", "min_points"_a = 1, "strict"_a = false,
+      "The JSON twin of parse_asm_answer (the answer of asm_json_schema).");
+  py::class_<judge_parse>(m, "JudgeParse")
+      .def_property_readonly("status", [](const judge_parse& j) { return std::string(to_string(j.verdict.status)); })
+      .def_property_readonly("thoughts", [](const judge_parse& j) { return j.verdict.thoughts; })
+      .def_readonly("warnings", &judge_parse::warnings);
+  m.def(
+      "parse_judge",
+      [](std::string_view text, std::size_t max_input_bytes, std::size_t max_warnings) {
+        return unwrap(parse_judge(text, limits_arg(max_input_bytes, 4096, max_warnings)));
+      },
+      "text"_a, py::kw_only(), "max_input_bytes"_a = std::size_t{1} << 20, "max_warnings"_a = 256,
+      "Parses 'Thoughts: ...' / 'Status: success|failure' (or its JSON twin). Raises ParseError (too_large, "
+      "unclosed_block, empty_answer, missing_field, bad_value) with the byte offset.");
+  py::class_<extracted_item>(m, "ExtractedItem")
+      .def_readonly("title", &extracted_item::title)
+      .def_readonly("description", &extracted_item::description)
+      .def_readonly("content", &extracted_item::content)
+      .def_readonly("offset", &extracted_item::offset);
+  py::class_<extraction_parse>(m, "ExtractionParse")
+      .def_readonly("items", &extraction_parse::items)
+      .def_readonly("warnings", &extraction_parse::warnings);
+  m.def(
+      "parse_extraction",
+      [](std::string_view text, std::size_t max_items, std::size_t max_input_bytes) {
+        return unwrap(parse_extraction(text, max_items, limits_arg(max_input_bytes, 4096, 256)));
+      },
+      "text"_a, "max_items"_a = 3, py::kw_only(), "max_input_bytes"_a = std::size_t{1} << 20,
+      "Parses '# Memory Item N / ## Title / ## Description / ## Content' blocks. Raises ParseError.");
+
+  // Prompts
+  m.def(
+      "build_asm_prompt",
+      [](std::string_view quest, std::optional<std::string> tpl) {
+        return unwrap(tpl ? build_asm_prompt(quest, *tpl) : build_asm_prompt(quest));
+      },
+      "quest"_a, "template"_a = py::none(),
+      "The paper's object-query prompt for the VLM with the task inserted ({quest} in the template). Raises "
+      "PerceptionError (empty_query, unknown_placeholder, bad_template, missing_placeholder).");
+  m.attr("default_asm_template") = std::string(default_asm_template);
+  m.def(
+      "judge_messages",
+      [](std::string task, std::string scene_summary, std::string trajectory) {
+        return messages_out(judge_messages(episode_arg(std::move(task), std::move(scene_summary), std::move(trajectory))));
+      },
+      "task"_a, "scene_summary"_a, "trajectory"_a, "The judge's chat: a list of {'role', 'content'} dicts.");
+  m.def(
+      "extraction_messages",
+      [](std::string task, std::string scene_summary, std::string trajectory, const std::string& status,
+         std::string thoughts, std::size_t max_items) {
+        judge_verdict v;
+        if (status == "success")
+          v.status = outcome::success;
+        else if (status == "failure")
+          v.status = outcome::failure;
+        else
+          throw py::value_error("status must be 'success' or 'failure', got '" + status + "'");
+        v.thoughts = std::move(thoughts);
+        return messages_out(
+            extraction_messages(episode_arg(std::move(task), std::move(scene_summary), std::move(trajectory)), v, max_items));
+      },
+      "task"_a, "scene_summary"_a, "trajectory"_a, "status"_a, "thoughts"_a, "max_items"_a = 3,
+      "The extractor's chat for a judged episode: a list of {'role', 'content'} dicts.");
+
+  // Grammars
+  m.def("path_gbnf", [](std::size_t max_points, std::size_t max_action_run, bool reasoning) {
+    return path_gbnf(path_form_arg(max_points, max_action_run, reasoning));
+  }, py::kw_only(), "max_points"_a = 20, "max_action_run"_a = 3, "reasoning"_a = false,
+        "GBNF (llama.cpp) grammar of the canonical path answer.");
+  m.def("path_json_gbnf", [](std::size_t max_points, std::size_t max_action_run) {
+    return path_json_gbnf(path_form_arg(max_points, max_action_run, false));
+  }, py::kw_only(), "max_points"_a = 20, "max_action_run"_a = 3, "GBNF of the JSON path answer.");
+  m.def("path_json_schema", [](std::size_t max_points, std::size_t max_action_run) {
+    return path_json_schema(path_form_arg(max_points, max_action_run, false)).dump();
+  }, py::kw_only(), "max_points"_a = 20, "max_action_run"_a = 3, "JSON Schema (a JSON string) of the JSON path answer.");
+  m.def("asm_gbnf", [](std::size_t max_objects, std::size_t min_points, std::size_t max_points, bool reasoning) {
+    return asm_gbnf(asm_form_arg(max_objects, min_points, max_points, reasoning));
+  }, py::kw_only(), "max_objects"_a = 64, "min_points"_a = 3, "max_points"_a = 63, "reasoning"_a = false,
+        "GBNF grammar of the canonical object answer.");
+  m.def("asm_json_gbnf", [](std::size_t max_objects, std::size_t min_points, std::size_t max_points) {
+    return asm_json_gbnf(asm_form_arg(max_objects, min_points, max_points, false));
+  }, py::kw_only(), "max_objects"_a = 64, "min_points"_a = 3, "max_points"_a = 63, "GBNF of the JSON object answer.");
+  m.def("asm_json_schema", [](std::size_t max_objects, std::size_t min_points, std::size_t max_points) {
+    return asm_json_schema(asm_form_arg(max_objects, min_points, max_points, false)).dump();
+  }, py::kw_only(), "max_objects"_a = 64, "min_points"_a = 3, "max_points"_a = 63,
+        "JSON Schema (a JSON string) of the JSON object answer.");
+}
