@@ -97,10 +97,118 @@ inline exception_types& exceptions() {
   return t;
 }
 
-/// @brief "invalid argument" -> "invalid_argument", "i/o error" -> "io_error".
-inline std::string code_name(const std::string& description) {
+/// @brief The enumerator names of every error enum the module includes (a renamed or removed
+/// enumerator fails to compile; tests/test_errors.py checks that none is missing).
+inline const std::map<std::pair<std::string, int>, std::string>& code_names() {
+  static const std::map<std::pair<std::string, int>, std::string> names = [] {
+    std::map<std::pair<std::string, int>, std::string> t;
+    const auto add = [&t](auto e, const char* name) {
+      t[{make_error_code(e).category().name(), static_cast<int>(e)}] = name;
+    };
+    add(core_errc::invalid_argument, "invalid_argument");
+    add(core_errc::shape_mismatch, "shape_mismatch");
+    add(core_errc::empty_input, "empty_input");
+    add(core_errc::no_valid_depth, "no_valid_depth");
+    add(core_errc::too_few_points, "too_few_points");
+    add(core_errc::out_of_range, "out_of_range");
+    add(core_errc::buffer_too_small, "buffer_too_small");
+    add(core_errc::too_large, "too_large");
+    add(core_errc::io_error, "io_error");
+    add(core_errc::bad_format, "bad_format");
+    add(core_errc::invalid_settings, "invalid_settings");
+    add(parse_errc::no_answer_block, "no_answer_block");
+    add(parse_errc::unclosed_block, "unclosed_block");
+    add(parse_errc::empty_answer, "empty_answer");
+    add(parse_errc::bad_tuple, "bad_tuple");
+    add(parse_errc::bad_number, "bad_number");
+    add(parse_errc::unknown_action, "unknown_action");
+    add(parse_errc::missing_label, "missing_label");
+    add(parse_errc::value_out_of_range, "value_out_of_range");
+    add(parse_errc::unexpected_character, "unexpected_character");
+    add(parse_errc::unexpected_end, "unexpected_end");
+    add(parse_errc::too_large, "too_large");
+    add(parse_errc::too_deep, "too_deep");
+    add(parse_errc::too_many_items, "too_many_items");
+    add(parse_errc::missing_field, "missing_field");
+    add(parse_errc::bad_value, "bad_value");
+    add(planning_errc::too_few_object_points, "too_few_object_points");
+    add(planning_errc::non_finite_input, "non_finite_input");
+    add(planning_errc::empty_task, "empty_task");
+    add(planning_errc::no_points, "no_points");
+    add(planning_errc::too_many_points, "too_many_points");
+    add(planning_errc::non_finite_point, "non_finite_point");
+    add(planning_errc::outside_workspace, "outside_workspace");
+    add(planning_errc::gripper_already_closed, "gripper_already_closed");
+    add(planning_errc::gripper_already_open, "gripper_already_open");
+    add(planning_errc::action_before_point, "action_before_point");
+    add(planning_errc::step_too_long, "step_too_long");
+    add(planning_errc::obstacle_too_close, "obstacle_too_close");
+    add(planning_errc::truncated_answer, "truncated_answer");
+    add(planning_errc::invalid_answer, "invalid_answer");
+    add(planning_errc::invalid_path, "invalid_path");
+    add(planning_errc::segment_hits_obstacle, "segment_hits_obstacle");
+    add(planning_errc::obstacle_check_failed, "obstacle_check_failed");
+    add(planning_errc::invalid_settings, "invalid_settings");
+    add(planning_errc::no_objects, "no_objects");
+    add(perception_errc::no_segments, "no_segments");
+    add(perception_errc::empty_mask, "empty_mask");
+    add(perception_errc::unknown_placeholder, "unknown_placeholder");
+    add(perception_errc::missing_placeholder, "missing_placeholder");
+    add(perception_errc::bad_template, "bad_template");
+    add(perception_errc::empty_query, "empty_query");
+    add(perception_errc::too_few_points, "too_few_points");
+    add(perception_errc::bad_feedback, "bad_feedback");
+    add(perception_errc::no_points, "no_points");
+    add(perception_errc::no_target, "no_target");
+    add(perception_errc::invalid_settings, "invalid_settings");
+    add(grasp_errc::non_finite_pose, "non_finite_pose");
+    add(grasp_errc::not_orthonormal, "not_orthonormal");
+    add(grasp_errc::negative_width, "negative_width");
+    add(grasp_errc::width_too_large, "width_too_large");
+    add(grasp_errc::non_finite_score, "non_finite_score");
+    add(grasp_errc::invalid_gripper, "invalid_gripper");
+    add(grasp_errc::invalid_settings, "invalid_settings");
+    add(grasp_errc::bad_row, "bad_row");
+    add(grasp_errc::empty_scene, "empty_scene");
+    add(grasp_errc::empty_object, "empty_object");
+    add(grasp_errc::no_candidates, "no_candidates");
+    add(grasp_errc::no_feasible_grasp, "no_feasible_grasp");
+    add(grasp_errc::size_mismatch, "size_mismatch");
+    add(grasp_errc::convention_mismatch, "convention_mismatch");
+    add(knowledge_errc::dimension_mismatch, "dimension_mismatch");
+    add(knowledge_errc::bad_embedding, "bad_embedding");
+    add(knowledge_errc::bad_item, "bad_item");
+    add(knowledge_errc::duplicate_id, "duplicate_id");
+    add(knowledge_errc::corrupt_line, "corrupt_line");
+    add(knowledge_errc::torn_line, "torn_line");
+    add(knowledge_errc::unsupported_version, "unsupported_version");
+    add(knowledge_errc::io_error, "io_error");
+    add(knowledge_errc::too_large, "too_large");
+    add(knowledge_errc::judge_unparseable, "judge_unparseable");
+    add(knowledge_errc::extraction_unparseable, "extraction_unparseable");
+    add(knowledge_errc::invalid_settings, "invalid_settings");
+    add(backend_errc::unavailable, "unavailable");
+    add(backend_errc::timeout, "timeout");
+    add(backend_errc::rate_limited, "rate_limited");
+    add(backend_errc::server_error, "server_error");
+    add(backend_errc::bad_request, "bad_request");
+    add(backend_errc::unauthorized, "unauthorized");
+    add(backend_errc::bad_response, "bad_response");
+    add(backend_errc::refused, "refused");
+    add(backend_errc::not_recorded, "not_recorded");
+    add(backend_errc::internal, "internal");
+    add(backend_errc::invalid_settings, "invalid_settings");
+    return t;
+  }();
+  return names;
+}
+
+/// @brief The enumerator's name, or for a category the module does not include its
+/// description in snake case ("i/o error" -> "io_error").
+inline std::string code_name(const std::error_code& code) {
+  if (auto it = code_names().find({code.category().name(), code.value()}); it != code_names().end()) return it->second;
   std::string out;
-  for (const char c : description) {
+  for (const char c : code.message()) {
     if (c == '/' || c == '\'') continue;
     if (std::isalnum(static_cast<unsigned char>(c)))
       out.push_back(static_cast<char>(std::tolower(static_cast<unsigned char>(c))));
@@ -120,7 +228,7 @@ inline void raise(const error& e) {
   py::object inst = cls(e.what());
   inst.attr("category") = category;
   inst.attr("code") = e.code.value();
-  inst.attr("code_name") = code_name(e.code.message());
+  inst.attr("code_name") = code_name(e.code);
   inst.attr("message") = e.message;
   inst.attr("offset") = e.offset ? py::object(py::int_(*e.offset)) : py::object(py::none());
   inst.attr("index") = e.index ? py::object(py::int_(*e.index)) : py::object(py::none());
@@ -607,6 +715,17 @@ PYBIND11_MODULE(gvla, m) {
     ex.by_category.emplace(category, t);
     m.attr(name) = py::handle(t);
   }
+  m.def(
+      "_error_code_names",
+      [] {
+        py::dict d;
+        for (const auto& [key, name] : code_names()) {
+          if (!d.contains(key.first)) d[py::str(key.first)] = py::dict();
+          d[py::str(key.first)][py::int_(key.second)] = name;
+        }
+        return d;
+      },
+      "{category: {code: enumerator name}} of the error enums the module knows by name.");
   py::register_exception_translator([](std::exception_ptr p) {
     try {
       if (p) std::rethrow_exception(p);
