@@ -12,6 +12,7 @@ set(ENV{PYTHONDONTWRITEBYTECODE} 1)
 execute_process(COMMAND ${PYTHON} -c
                         "import gvla, os, sys; p = os.path.realpath(gvla.__file__); print(p); sys.exit(0 if p.startswith(os.path.realpath(sys.argv[1])) else 1)"
                         ${PREFIX}
+                WORKING_DIRECTORY ${PREFIX}  # not the build tree, which holds the module too
                 RESULT_VARIABLE rc)
 if(NOT rc EQUAL 0)
   message(FATAL_ERROR "gvla was not imported from the installed prefix ${PREFIX}/${SITE}")
