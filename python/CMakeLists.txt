@@ -44,6 +44,7 @@ if(NOT DEFINED GVLA_PYTHON_INSTALL_DIR)
   set(GVLA_PYTHON_INSTALL_DIR "${gvla_py_site}" CACHE STRING "Where `cmake --install` puts the gvla module, relative to the prefix")
 endif()
 install(TARGETS gvla_python LIBRARY DESTINATION ${GVLA_PYTHON_INSTALL_DIR} COMPONENT python)
+install(FILES gvla.pyi DESTINATION ${GVLA_PYTHON_INSTALL_DIR} COMPONENT python)
 
 if(GVLA_BUILD_TESTS)
   # The pytest suite against the module in the build tree.
@@ -56,3 +57,9 @@ if(GVLA_BUILD_TESTS)
                    -DSITE=${GVLA_PYTHON_INSTALL_DIR} -DPYTHON=${Python3_EXECUTABLE}
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/install_test.cmake)
 endif()
+
+# The C++ side of python/benchmarks/bench_binding.py (built only when asked for).
+add_executable(gvla_python_bench EXCLUDE_FROM_ALL benchmarks/bench_binding.cpp)
+set_target_properties(gvla_python_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+target_link_libraries(gvla_python_bench PRIVATE gvla_core gvla_warnings)
+target_compile_options(gvla_python_bench PRIVATE ${GVLA_PYTHON_OPT})

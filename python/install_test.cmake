@@ -7,6 +7,9 @@ execute_process(COMMAND ${CMAKE_COMMAND} --install ${BUILD_DIR} --prefix ${PREFI
 if(NOT rc EQUAL 0)
   message(FATAL_ERROR "cmake --install failed (${rc})")
 endif()
+if(NOT EXISTS ${PREFIX}/${SITE}/gvla.pyi)
+  message(FATAL_ERROR "the type stubs were not installed next to the module")
+endif()
 set(ENV{PYTHONPATH} ${PREFIX}/${SITE})
 set(ENV{PYTHONDONTWRITEBYTECODE} 1)
 execute_process(COMMAND ${PYTHON} -c

@@ -56,3 +56,10 @@ def test_error_attributes():
     assert err.message == "fx must be in [1e-3, 1e7] pixels"
     assert err.offset is None and err.index is None
     assert str(err) == "gvla.core: invalid argument: fx must be in [1e-3, 1e7] pixels"
+
+
+def test_stubs_name_every_public_name():
+    stub = (pathlib.Path(__file__).resolve().parents[1] / "gvla.pyi").read_text()
+    declared = set(re.findall(r"^(?:def|class) (\w+)", stub, re.M)) | set(re.findall(r"^(\w+): ", stub, re.M))
+    public = {n for n in dir(gvla) if not n.startswith("_")}
+    assert public == declared - {"F32", "F64", "U32"}

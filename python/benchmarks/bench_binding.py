@@ -1,0 +1,81 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Binding overhead: gvla.backproject from Python against the same C++ call (bench_binding.cpp,
+built as target gvla_python_bench), on the same synthetic frames (checked against the NumPy
+formula first).
+
+    cmake --build build --target gvla_python gvla_python_bench
+    PYTHONPATH=build/python /usr/bin/python3 python/benchmarks/bench_binding.py build/python/gvla_python_bench
+"""
+import statistics
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+import gvla
+
+
+def synthetic_depth(w, h):
+    ys, xs = np.mgrid[0:h, 0:w]
+    z = (1.0 + ((7 * xs + 13 * ys) % 100).astype(np.float32) / np.float32(1000.0)).astype(np.float32)
+    z[(xs + ys) % 17 == 0] = 0.0
+    return z
+
+
+def numpy_backproject(depth, fx, fy, cx, cy):
+    h, w = depth.shape
+    ys, xs = np.mgrid[0:h, 0:w]
+    ok = depth > 0
+    z = depth[ok]
+    return np.stack([(xs[ok] - cx) * (1 / fx) * z, (ys[ok] - cy) * (1 / fy) * z, z], axis=1).astype(np.float32)
+
+
+def median_ns(f, reps):
+    ts = []
+    for _ in range(reps):
+        t0 = time.perf_counter_ns()
+        f()
+        ts.append(time.perf_counter_ns() - t0)
+    return statistics.median(ts)
+
+
+ROUNDS = 5
+
+
+def cases():
+    """((size, dtype), call) for every frame, each checked against the NumPy formula."""
+    out = []
+    for w, h in [(256, 256), (640, 480), (1024, 768)]:
+        cam = gvla.Camera(525.0, 525.0, (w - 1) / 2, (h - 1) / 2, w, h)
+        d32 = synthetic_depth(w, h)
+        d16 = np.round(d32 * 1000.0).astype(np.uint16)
+        for dtype, d, kw in [("float32", d32, {}), ("uint16", d16, {"depth_scale": 1000.0})]:
+            ref = numpy_backproject(d.astype(np.float32) / (1000.0 if kw else 1.0), 525.0, 525.0, (w - 1) / 2, (h - 1) / 2)
+            np.testing.assert_allclose(gvla.backproject(d, cam, **kw), ref, rtol=1e-5, atol=1e-6)
+            out.append(((f"{w}x{h}", dtype), lambda d=d, cam=cam, kw=kw: gvla.backproject(d, cam, **kw)))
+    return out
+
+
+def main():
+    # The machine is shared: each side is the smallest of ROUNDS medians, the rounds of the
+    # C++ program interleaved with the Python ones.
+    cpp = {}
+    py = {}
+    for _ in range(ROUNDS):
+        if len(sys.argv) > 1:
+            for line in subprocess.run([sys.argv[1]], check=True, capture_output=True, text=True).stdout.splitlines():
+                size, dtype, ns, _ = line.split()
+                cpp[(size, dtype)] = min(float(ns), cpp.get((size, dtype), float("inf")))
+        for key, f in cases():
+            py[key] = min(median_ns(f, 300), py.get(key, float("inf")))
+    print("| frame | dtype | C++ `backproject` | `gvla.backproject` | ratio |")
+    print("|---|---|---|---|---|")
+    for (size, dtype), _ in cases():
+        p, c = py[(size, dtype)], cpp.get((size, dtype))
+        cs, ratio = (f"{c / 1e3:.0f} µs", f"{p / c:.2f}×") if c else ("-", "-")
+        print(f"| {size.replace('x', '×')} | {dtype} | {cs} | {p / 1e3:.0f} µs | {ratio} |")
+
+
+if __name__ == "__main__":
+    main()
