@@ -43,8 +43,14 @@ if(NOT DEFINED GVLA_PYTHON_INSTALL_DIR)
   string(REGEX REPLACE "^\\./" "" gvla_py_site "${gvla_py_site}")
   set(GVLA_PYTHON_INSTALL_DIR "${gvla_py_site}" CACHE STRING "Where `cmake --install` puts the gvla module, relative to the prefix")
 endif()
-install(TARGETS gvla_python LIBRARY DESTINATION ${GVLA_PYTHON_INSTALL_DIR} COMPONENT python)
-install(FILES gvla.pyi DESTINATION ${GVLA_PYTHON_INSTALL_DIR} COMPONENT python)
+# OPTIONAL: `cmake --install` of a build tree where only headers matter (nothing built, as a
+# header-only install is) must not fail for the module; the stubs are copied next to the
+# module when it is built, so they are installed with it or not at all.
+add_custom_command(TARGET gvla_python POST_BUILD
+                   COMMAND ${CMAKE_COMMAND} -E copy_if_different ${CMAKE_CURRENT_SOURCE_DIR}/gvla.pyi
+                           ${CMAKE_CURRENT_BINARY_DIR}/gvla.pyi)
+install(TARGETS gvla_python LIBRARY DESTINATION ${GVLA_PYTHON_INSTALL_DIR} COMPONENT python OPTIONAL)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/gvla.pyi DESTINATION ${GVLA_PYTHON_INSTALL_DIR} COMPONENT python OPTIONAL)
 
 if(GVLA_BUILD_TESTS)
   # The pytest suite against the module in the build tree.
