@@ -7,7 +7,7 @@ Units and frames follow the C++ headers: metres, pixel-centre pixel coordinates 
 have the stated dtype (native byte order) and a positive-stride layout (see the README's
 Python section); results are new arrays that own their memory.
 """
-from typing import Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 import numpy.typing as npt
@@ -100,6 +100,9 @@ def object_centre(points: F64) -> Tuple[float, float, float]: ...
 def select_nearest_centre(candidates: GraspCandidates, filtered: FilterResult, centre: np.ndarray, *,
                           score_weight_m: float = 0.0, cone_axis: Optional[np.ndarray] = None,
                           cone_half_angle_rad: float = ...) -> Dict[str, float]: ...
+
+def synthetic_scene(kind: str = "tabletop", *, width: int = 640, height: int = 480,
+                    seed: int = 42) -> Dict[str, Any]: ...
 
 class ParseWarning:
     kind: str

@@ -41,6 +41,7 @@
 #include "gvla/perception/asm_prompt.hpp"
 #include "gvla/planning/grammar.hpp"
 #include "gvla/planning/path_parser.hpp"
+#include "gvla/sim/synthetic_scene.hpp"
 
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
@@ -685,6 +686,60 @@ inline std::string action_name(gripper_action a) {
   return i < vocabulary::action_names.size() ? std::string(vocabulary::action_names[i]) : std::string("?");
 }
 
+
+// ---------------------------------------------------------------------------------------
+// The built-in synthetic scene
+// ---------------------------------------------------------------------------------------
+
+template <class T>
+py::array_t<T> image_out(image<T>&& img) {
+  const auto h = static_cast<py::ssize_t>(img.height()), w = static_cast<py::ssize_t>(img.width());
+  const T* d = img.empty() ? nullptr : img.data();
+  return owned<T>(std::move(img.storage()), d, {h, w});
+}
+
+inline py::dict scene_out(sim::scene&& s) {
+  py::dict d;
+  const auto h = static_cast<py::ssize_t>(s.rgb.height()), w = static_cast<py::ssize_t>(s.rgb.width());
+  static_assert(sizeof(rgb8) == 3);
+  const auto* rgb = reinterpret_cast<const std::uint8_t*>(s.rgb.data());
+  d["rgb"] = owned<std::uint8_t>(std::move(s.rgb.storage()), rgb, {h, w, 3});
+  d["depth"] = image_out(std::move(s.depth));
+  d["depth_mm"] = image_out(std::move(s.depth_mm));
+  d["labels"] = image_out(std::move(s.labels));
+  d["camera"] = s.cam;
+  py::list objects;
+  for (std::size_t i = 0; i < s.config.objects.size(); ++i) {
+    py::dict o;
+    o["label"] = s.config.objects[i].label;
+    o["label_id"] = i + 1;
+    const Eigen::Vector3d c = s.object_centre(i);
+    o["centre_world"] = py::make_tuple(c.x(), c.y(), c.z());
+    o["T_world_object"] = matrix4_out(s.T_world_object(i).matrix());
+    objects.append(o);
+  }
+  d["objects"] = objects;
+  return d;
+}
+
+inline py::dict render_scene(const std::string& kind, int width, int height, std::uint32_t seed) {
+  if (width < 1 || width > 8192 || height < 1 || height > 8192)
+    throw raised_error{error{make_error_code(core_errc::invalid_argument), "scene width and height must be in [1, 8192]"}};
+  sim::scene_config c;
+  if (kind == "tabletop")
+    c = sim::scene_config::tabletop(width, height, seed);
+  else if (kind == "benchmark")
+    c = sim::scene_config::benchmark(width, height, seed);
+  else
+    throw py::value_error("kind must be 'tabletop' or 'benchmark', got '" + kind + "'");
+  sim::scene s;
+  {
+    py::gil_scoped_release nogil;
+    s = sim::render(c);
+  }
+  return scene_out(std::move(s));
+}
+
 }  // namespace gvla::python
 
 PYBIND11_MODULE(gvla, m) {
@@ -1104,6 +1159,14 @@ PYBIND11_MODULE(gvla, m) {
       "The accepted candidate whose TCP is nearest the object centre (minus score_weight_m per unit of score), "
       "optionally within an approach cone: dict(index, distance_m, cost, considered, outside_cone). Raises "
       "GraspError (no_candidates, size_mismatch, invalid_settings, no_feasible_grasp).");
+
+  // ----- The built-in scene -------------------------------------------------------------
+  m.def("synthetic_scene", &render_scene, "kind"_a = "tabletop", py::kw_only(), "width"_a = 640, "height"_a = 480,
+        "seed"_a = 42,
+        "The built-in synthetic RGB-D scene (gvla::sim::render; deterministic for a seed): dict with rgb "
+        "(H, W, 3) uint8, depth (H, W) float32 metres (noisy, 0 = invalid), depth_mm uint16 (scale 1000), labels "
+        "uint8 (0 = table, i + 1 = objects[i]), camera (Camera), objects (label, label_id, centre_world, "
+        "T_world_object). kind 'tabletop' (four objects on a table) or 'benchmark'.");
 
   // ----- Text protocols ------------------------------------------------------------------
   py::class_<parse_warning>(m, "ParseWarning", "A tolerated deviation: kind, byte offset, message.")
