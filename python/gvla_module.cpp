@@ -39,6 +39,7 @@
 #include "gvla/perception/asm_grammar.hpp"
 #include "gvla/perception/asm_parser.hpp"
 #include "gvla/perception/asm_prompt.hpp"
+#include "gvla/pipeline/pipeline.hpp"
 #include "gvla/planning/grammar.hpp"
 #include "gvla/planning/path_parser.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
@@ -52,6 +53,7 @@
 
 #include <cctype>
 #include <cmath>
+#include <cstring>
 #include <cstddef>
 #include <cstdint>
 #include <limits>
@@ -199,6 +201,15 @@ inline const std::map<std::pair<std::string, int>, std::string>& code_names() {
     add(backend_errc::not_recorded, "not_recorded");
     add(backend_errc::internal, "internal");
     add(backend_errc::invalid_settings, "invalid_settings");
+    add(pipeline_errc::no_target, "no_target");
+    add(pipeline_errc::invalid_settings, "invalid_settings");
+    add(pipeline_errc::not_run, "not_run");
+    add(pipeline_errc::plan_grasp_mismatch, "plan_grasp_mismatch");
+    add(trajectory_errc::empty_path, "empty_path");
+    add(trajectory_errc::bad_path, "bad_path");
+    add(trajectory_errc::bad_grasp, "bad_grasp");
+    add(trajectory_errc::invalid_settings, "invalid_settings");
+    add(trajectory_errc::invalid_trajectory, "invalid_trajectory");
     return t;
   }();
   return names;
@@ -740,6 +751,263 @@ inline py::dict render_scene(const std::string& kind, int width, int height, std
   return scene_out(std::move(s));
 }
 
+// ---------------------------------------------------------------------------------------
+// The pipeline with Python backends
+// ---------------------------------------------------------------------------------------
+
+/// @brief A Python exception (or a result Python cannot convert) as the backend's error.
+inline error python_error(const char* method, const std::exception& e) {
+  return error{make_error_code(backend_errc::internal), std::string("Python ") + method + "() raised: " + e.what()};
+}
+
+inline object_role role_arg(const std::string& s) {
+  if (s == "target") return object_role::target;
+  if (s == "obstacle") return object_role::obstacle;
+  if (s == "other") return object_role::other;
+  throw py::value_error("role must be 'target', 'obstacle' or 'other', got '" + s + "'");
+}
+
+/// @brief The segmenter concept over a Python object's `segment(rgb, query)`. Holds a borrowed
+/// pointer: the object outlives the run (it is an argument of `run_pipeline`), and copies of
+/// this wrapper made without the GIL never touch a reference count.
+struct py_segmenter {
+  PyObject* obj{nullptr};
+  [[nodiscard]] result<std::vector<gvla::object_mask>> segment(image_view<rgb8> rgb, std::string_view query) const {
+    py::gil_scoped_acquire gil;
+    try {
+      py::array_t<std::uint8_t> img({static_cast<py::ssize_t>(rgb.height()), static_cast<py::ssize_t>(rgb.width()),
+                                     py::ssize_t{3}});
+      auto* dst = img.mutable_data();
+      for (int y = 0; y < rgb.height(); ++y)
+        std::memcpy(dst + static_cast<std::size_t>(y) * static_cast<std::size_t>(rgb.width()) * 3, rgb.row(y),
+                    static_cast<std::size_t>(rgb.width()) * 3);
+      py::object out = py::reinterpret_borrow<py::object>(obj).attr("segment")(img, py::str(std::string(query)));
+      std::vector<gvla::object_mask> masks;
+      for (const py::handle item : out) {
+        py::object label, mask, role = py::str("target"), score = py::float_(1.0);
+        if (py::isinstance<py::dict>(item)) {
+          const py::dict d = py::reinterpret_borrow<py::dict>(item);
+          label = d["label"];
+          mask = d["mask"];
+          if (d.contains("role")) role = d["role"];
+          if (d.contains("score")) score = d["score"];
+        } else {
+          const py::tuple t = py::cast<py::tuple>(item);
+          if (t.size() < 2 || t.size() > 4) throw py::value_error("a segment is (label, mask[, role[, score]]) or a dict");
+          label = t[0];
+          mask = t[1];
+          if (t.size() > 2) role = t[2];
+          if (t.size() > 3) score = t[3];
+        }
+        const py::array a = as_array(mask, "mask");
+        if (!(a.dtype().kind() == 'b' || has_dtype<std::uint8_t>(a)) || a.dtype().itemsize() != 1)
+          bad_dtype(a, "mask", "bool or uint8");
+        const image_view<std::uint8_t> v = image_arg<std::uint8_t>(a, "mask");
+        gvla::object_mask m{py::cast<std::string>(label), role_arg(py::cast<std::string>(role)), py::cast<double>(score),
+                            image<std::uint8_t>(v.width(), v.height())};
+        for (int y = 0; y < v.height(); ++y)
+          for (int x = 0; x < v.width(); ++x) m.mask(x, y) = v(x, y) != 0 ? 255 : 0;
+        masks.push_back(std::move(m));
+      }
+      return masks;
+    } catch (const raised_error& e) {
+      return forward_error(e.e);
+    } catch (const std::exception& e) {
+      return forward_error(python_error("segment", e));
+    }
+  }
+};
+
+/// @brief The llm_backend concept over a Python object's `complete(messages, options)`.
+struct py_llm {
+  PyObject* obj{nullptr};
+  [[nodiscard]] result<completion> complete(std::span<const chat_message> msgs, const completion_options& opt) const {
+    py::gil_scoped_acquire gil;
+    try {
+      py::dict o;
+      o["temperature"] = opt.temperature ? py::object(py::float_(*opt.temperature)) : py::object(py::none());
+      o["max_tokens"] = opt.max_tokens ? py::object(py::int_(*opt.max_tokens)) : py::object(py::none());
+      o["stop"] = opt.stop;
+      o["seed"] = opt.seed ? py::object(py::int_(*opt.seed)) : py::object(py::none());
+      o["constraint"] = opt.constraint.type == output_constraint::kind::gbnf          ? "gbnf"
+                        : opt.constraint.type == output_constraint::kind::json_schema ? "json_schema"
+                                                                                       : "none";
+      py::object out = py::reinterpret_borrow<py::object>(obj).attr("complete")(
+          messages_out(std::vector<chat_message>(msgs.begin(), msgs.end())), o);
+      completion c;
+      if (py::isinstance<py::dict>(out)) {
+        const py::dict d = py::reinterpret_borrow<py::dict>(out);
+        c.text = py::cast<std::string>(d["text"]);
+        if (d.contains("reasoning")) c.reasoning = py::cast<std::string>(d["reasoning"]);
+      } else {
+        c.text = py::cast<std::string>(out);
+      }
+      return c;
+    } catch (const std::exception& e) {
+      return forward_error(python_error("complete", e));
+    }
+  }
+};
+
+/// @brief The grasp_proposer concept: a Python object's `propose(query)` returning canonical
+/// world poses, or gvla's antipodal proposer when there is none.
+struct py_proposer {
+  static constexpr grasp_convention convention = grasp_convention::canonical;
+  PyObject* obj{nullptr};
+  antipodal_proposer fallback{};
+  [[nodiscard]] result<std::vector<grasp_candidate>> propose(const grasp_query& q) const {
+    if (obj == nullptr) return fallback.propose(q);
+    py::gil_scoped_acquire gil;
+    try {
+      py::dict d;
+      d["object_cloud_world"] = points_out(std::vector<Eigen::Vector3f>(q.object_cloud_world.begin(), q.object_cloud_world.end()));
+      d["scene_cloud_world"] = points_out(std::vector<Eigen::Vector3f>(q.scene_cloud_world.begin(), q.scene_cloud_world.end()));
+      std::vector<double> op;
+      for (const auto& p : q.object_points_world) op.insert(op.end(), {p.x(), p.y(), p.z()});
+      const double* opd = op.empty() ? nullptr : op.data();
+      d["object_points_world"] = owned<double>(std::move(op), opd, {static_cast<py::ssize_t>(q.object_points_world.size()), 3});
+      d["object_centre_world"] = py::make_tuple(q.object_centre_world.x(), q.object_centre_world.y(), q.object_centre_world.z());
+      d["camera"] = q.cam;
+      py::object out = py::reinterpret_borrow<py::object>(obj).attr("propose")(d);
+      const py::tuple t = py::cast<py::tuple>(out);
+      if (t.size() != 3) throw py::value_error("propose() returns (poses (N, 4, 4), widths (N,), scores (N,))");
+      return candidates_from_poses(t[0], t[1], t[2], "canonical", contact_graspnet_tcp_offset_m).items;
+    } catch (const raised_error& e) {
+      return forward_error(e.e);
+    } catch (const std::exception& e) {
+      return forward_error(python_error("propose", e));
+    }
+  }
+};
+
+inline py::dict error_dict(const error& e) {
+  py::dict d;
+  d["category"] = std::string(e.code.category().name());
+  d["code"] = e.code.value();
+  d["code_name"] = code_name(e.code);
+  d["message"] = e.message;
+  d["offset"] = e.offset ? py::object(py::int_(*e.offset)) : py::object(py::none());
+  d["index"] = e.index ? py::object(py::int_(*e.index)) : py::object(py::none());
+  d["what"] = e.what();
+  return d;
+}
+
+inline py::dict failure_dict(stage s, const stage_failure& f) {
+  py::dict d = error_dict(f.error);
+  d["stage"] = std::string(to_string(s));
+  d["step"] = std::string(f.step);
+  return d;
+}
+
+inline py::dict report_out(const pipeline_report& r) {
+  py::dict d;
+  d["ok"] = r.ok();
+  d["instruction"] = r.instruction;
+  d["failed_stage"] = r.failed_stage ? py::object(py::str(std::string(to_string(*r.failed_stage)))) : py::object(py::none());
+  d["failure"] = r.failure ? py::object(failure_dict(*r.failed_stage, *r.failure)) : py::object(py::none());
+  py::list others;
+  for (const auto& [s, f] : r.other_failures) others.append(failure_dict(s, f));
+  d["other_failures"] = others;
+  d["warnings"] = r.warnings;
+  py::dict timings;
+  for (const auto& t : r.timings) {
+    const std::string k(to_string(t.which));
+    timings[py::str(k)] = (timings.contains(k) ? py::cast<double>(timings[py::str(k)]) : 0.0) + t.seconds;
+  }
+  d["timings"] = timings;
+  py::list objects;
+  for (const scene_object& o : r.objects()) {
+    py::dict od;
+    od["label"] = o.label;
+    od["role"] = std::string(to_string(o.role));
+    od["score"] = o.score;
+    std::vector<double> v;
+    for (const auto& p : o.points_world) v.insert(v.end(), {p.x(), p.y(), p.z()});
+    const double* vd = v.empty() ? nullptr : v.data();
+    od["points_world"] = owned<double>(std::move(v), vd, {static_cast<py::ssize_t>(o.points_world.size()), 3});
+    objects.append(od);
+  }
+  d["objects"] = objects;
+  d["target"] = r.target() ? py::object(py::str(r.target()->label)) : py::object(py::none());
+  if (r.plan.path) {
+    py::list steps;
+    for (const world_step& s : r.plan.path->path_world) {
+      py::dict sd;
+      sd["kind"] = s.is_point() ? "point" : "action";
+      sd["p_world"] = s.is_point() ? py::object(py::make_tuple(s.p_world.x(), s.p_world.y(), s.p_world.z())) : py::object(py::none());
+      sd["action"] = s.is_point() ? py::object(py::none()) : py::object(py::str(action_name(s.action)));
+      steps.append(sd);
+    }
+    d["path"] = steps;
+    d["plan_attempts"] = r.plan.path->attempts;
+  } else {
+    d["path"] = py::none();
+    d["plan_attempts"] = r.plan.attempts.size();
+  }
+  py::dict g;
+  g["candidates"] = r.grasp.candidates.size();
+  g["counts"] = counts_dict(r.grasp.filter.counts);
+  if (const auto c = r.grasp.chosen()) {
+    py::dict cd;
+    cd["T_world_grasp"] = matrix4_out(c->T_world_grasp.matrix());
+    cd["width_m"] = c->width_m;
+    cd["score"] = c->score;
+    cd["index"] = r.grasp.selection->index;
+    g["chosen"] = cd;
+  } else {
+    g["chosen"] = py::none();
+  }
+  d["grasp"] = g;
+  if (r.trajectory_world) {
+    py::list wps;
+    for (const ee_waypoint& w : r.trajectory_world->waypoints) {
+      py::dict wd;
+      wd["kind"] = std::string(to_string(w.kind));
+      wd["p_world"] = py::make_tuple(w.p_world.x(), w.p_world.y(), w.p_world.z());
+      wd["q_world_tcp"] = py::make_tuple(w.q_world_tcp.w(), w.q_world_tcp.x(), w.q_world_tcp.y(), w.q_world_tcp.z());
+      wd["gripper_closed"] = w.gripper_closed;
+      wps.append(wd);
+    }
+    d["trajectory"] = wps;
+  } else {
+    d["trajectory"] = py::none();
+  }
+  return d;
+}
+
+inline py::dict run_pipeline(const py::object& rgb, const py::object& depth, const camera& cam, const std::string& instruction,
+                             const py::object& segmenter, const py::object& llm, const py::object& proposer,
+                             std::optional<double> depth_scale, const py::object& workspace_lo, const py::object& workspace_hi) {
+  if (segmenter.is_none() || !py::hasattr(segmenter, "segment"))
+    throw py::type_error("segmenter must have a segment(rgb, query) method");
+  if (llm.is_none() || !py::hasattr(llm, "complete")) throw py::type_error("llm must have a complete(messages, options) method");
+  if (!proposer.is_none() && !py::hasattr(proposer, "propose")) throw py::type_error("proposer must have a propose(query) method");
+  const py::array ra = as_array(rgb, "rgb");
+  const std::uint8_t* rp = c_contiguous<std::uint8_t>(ra, "rgb", {-1, -1, 3}, "uint8", "(H, W, 3)");
+  if (ra.shape(0) > max_image_side || ra.shape(1) > max_image_side)
+    throw raised_error{error{make_error_code(core_errc::too_large), "rgb is larger than 32768 pixels"}};
+  const auto rw = static_cast<int>(ra.shape(1)), rh = static_cast<int>(ra.shape(0));
+  const image_view<rgb8> rgb_view(reinterpret_cast<const rgb8*>(rp), rw, rh);
+  pipeline<py_segmenter, py_llm, py_proposer> p;
+  p.segmenter.obj = segmenter.ptr();
+  p.llm.obj = llm.ptr();
+  p.proposer.obj = proposer.is_none() ? nullptr : proposer.ptr();
+  if (!workspace_lo.is_none() || !workspace_hi.is_none()) {
+    if (workspace_lo.is_none() || workspace_hi.is_none()) throw py::value_error("give both workspace_lo and workspace_hi");
+    p.settings.plan.workspace_world = unwrap(workspace::create(vector3_arg(workspace_lo, "workspace_lo"), vector3_arg(workspace_hi, "workspace_hi")));
+  }
+  return with_depth(depth, depth_scale, [&](const auto& dv) {
+    using D = typename std::decay_t<decltype(dv)>::value_type;
+    const rgbd_view<D> frame{rgb_view, dv, cam};
+    pipeline_report r;
+    {
+      py::gil_scoped_release nogil;
+      r = p.run(frame, instruction);
+    }
+    return report_out(r);
+  });
+}
+
 }  // namespace gvla::python
 
 PYBIND11_MODULE(gvla, m) {
@@ -1167,6 +1435,22 @@ PYBIND11_MODULE(gvla, m) {
         "(H, W, 3) uint8, depth (H, W) float32 metres (noisy, 0 = invalid), depth_mm uint16 (scale 1000), labels "
         "uint8 (0 = table, i + 1 = objects[i]), camera (Camera), objects (label, label_id, centre_world, "
         "T_world_object). kind 'tabletop' (four objects on a table) or 'benchmark'.");
+
+  // ----- The pipeline --------------------------------------------------------------------
+  m.def("run_pipeline", &run_pipeline, "rgb"_a, "depth"_a, "camera"_a, "instruction"_a, py::kw_only(), "segmenter"_a,
+        "llm"_a, "proposer"_a = py::none(), "depth_scale"_a = py::none(), "workspace_lo"_a = py::none(),
+        "workspace_hi"_a = py::none(),
+        "Runs gvla's pipeline (perceive, lift, plan, grasp, assemble) on one RGB-D frame with Python backends, "
+        "the GIL released in the C++ stages and re-acquired for each backend call:\n"
+        "segmenter.segment(rgb (H, W, 3) uint8, query str) -> iterable of dict(label, mask (H, W) bool/uint8, "
+        "role='target'|'obstacle'|'other', score) or (label, mask[, role[, score]]);\n"
+        "llm.complete(messages [{'role', 'content'}], options dict) -> str or dict(text, reasoning);\n"
+        "proposer.propose(query dict: object_cloud_world, scene_cloud_world, object_points_world, "
+        "object_centre_world, camera) -> (poses (N, 4, 4) float64 canonical world, widths (N,), scores (N,)); "
+        "None = gvla's antipodal proposer.\n"
+        "An exception raised by a backend becomes that stage's failure in the report (category gvla.backend, "
+        "code internal), never a crash. Returns the report as a dict (ok, failed_stage, failure, objects, "
+        "target, path, grasp, trajectory, timings, warnings).");
 
   // ----- Text protocols ------------------------------------------------------------------
   py::class_<parse_warning>(m, "ParseWarning", "A tolerated deviation: kind, byte offset, message.")
