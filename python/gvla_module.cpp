@@ -977,7 +977,8 @@ inline py::dict report_out(const pipeline_report& r) {
 
 inline py::dict run_pipeline(const py::object& rgb, const py::object& depth, const camera& cam, const std::string& instruction,
                              const py::object& segmenter, const py::object& llm, const py::object& proposer,
-                             std::optional<double> depth_scale, const py::object& workspace_lo, const py::object& workspace_hi) {
+                             std::optional<double> depth_scale, const py::object& workspace_lo, const py::object& workspace_hi,
+                             bool concurrent_branches) {
   if (segmenter.is_none() || !py::hasattr(segmenter, "segment"))
     throw py::type_error("segmenter must have a segment(rgb, query) method");
   if (llm.is_none() || !py::hasattr(llm, "complete")) throw py::type_error("llm must have a complete(messages, options) method");
@@ -992,6 +993,7 @@ inline py::dict run_pipeline(const py::object& rgb, const py::object& depth, con
   p.segmenter.obj = segmenter.ptr();
   p.llm.obj = llm.ptr();
   p.proposer.obj = proposer.is_none() ? nullptr : proposer.ptr();
+  p.settings.concurrent_branches = concurrent_branches;
   if (!workspace_lo.is_none() || !workspace_hi.is_none()) {
     if (workspace_lo.is_none() || workspace_hi.is_none()) throw py::value_error("give both workspace_lo and workspace_hi");
     p.settings.plan.workspace_world = unwrap(workspace::create(vector3_arg(workspace_lo, "workspace_lo"), vector3_arg(workspace_hi, "workspace_hi")));
@@ -1439,7 +1441,7 @@ PYBIND11_MODULE(gvla, m) {
   // ----- The pipeline --------------------------------------------------------------------
   m.def("run_pipeline", &run_pipeline, "rgb"_a, "depth"_a, "camera"_a, "instruction"_a, py::kw_only(), "segmenter"_a,
         "llm"_a, "proposer"_a = py::none(), "depth_scale"_a = py::none(), "workspace_lo"_a = py::none(),
-        "workspace_hi"_a = py::none(),
+        "workspace_hi"_a = py::none(), "concurrent_branches"_a = false,
         "Runs gvla's pipeline (perceive, lift, plan, grasp, assemble) on one RGB-D frame with Python backends, "
         "the GIL released in the C++ stages and re-acquired for each backend call:\n"
         "segmenter.segment(rgb (H, W, 3) uint8, query str) -> iterable of dict(label, mask (H, W) bool/uint8, "
@@ -1448,6 +1450,8 @@ PYBIND11_MODULE(gvla, m) {
         "proposer.propose(query dict: object_cloud_world, scene_cloud_world, object_points_world, "
         "object_centre_world, camera) -> (poses (N, 4, 4) float64 canonical world, widths (N,), scores (N,)); "
         "None = gvla's antipodal proposer.\n"
+        "concurrent_branches: run the grasp branch on a second thread (the backends then run on two threads, "
+        "their Python code serialised by the GIL).\n"
         "An exception raised by a backend becomes that stage's failure in the report (category gvla.backend, "
         "code internal), never a crash. Returns the report as a dict (ok, failed_stage, failure, objects, "
         "target, path, grasp, trajectory, timings, warnings).");

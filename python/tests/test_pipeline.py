@@ -215,3 +215,23 @@ def test_other_python_threads_run_during_the_cpp_stages():
         t.join()
     assert r["ok"], r["failure"]
     assert marks["planning"] - marks["segmented"] > 1000, (marks, r["timings"])
+
+
+def test_concurrent_branches_call_the_backends_from_two_threads():
+    class ThreadLLM(LLM):
+        pass
+
+    class ThreadProposer(TopDownProposer):
+        def propose(self, q):
+            self.thread = threading.get_ident()
+            return super().propose(q)
+
+    llm, prop = ThreadLLM(), ThreadProposer()
+    r = run(llm=llm, proposer=prop, concurrent_branches=True)
+    assert r["ok"], r["failure"]
+    assert prop.thread != threading.get_ident()          # the grasp branch's thread
+    sequential = run(proposer=TopDownProposer())
+    np.testing.assert_array_equal(r["grasp"]["chosen"]["T_world_grasp"], sequential["grasp"]["chosen"]["T_world_grasp"])
+    assert r["path"] == sequential["path"]
+    r = run(proposer=Raises("propose"), concurrent_branches=True)
+    assert r["failed_stage"] == "grasp" and "ZeroDivisionError" in r["failure"]["message"]
