@@ -105,10 +105,11 @@ def synthetic_scene(kind: str = "tabletop", *, width: int = 640, height: int = 4
                     seed: int = 42) -> Dict[str, Any]: ...
 
 def run_pipeline(rgb: npt.NDArray[np.uint8], depth: np.ndarray, camera: Camera, instruction: str, *,
-                 segmenter: Any, llm: Any, proposer: Any = None, depth_scale: Optional[float] = None,
+                 segmenter: Any = None, llm: Any = None, proposer: Any = None, depth_scale: Optional[float] = None,
                  workspace_lo: Optional[np.ndarray] = None,
                  workspace_hi: Optional[np.ndarray] = None, concurrent_branches: bool = False) -> Dict[str, Any]:
-    """segmenter.segment(rgb, query) -> masks; llm.complete(messages, options) -> str;
+    """segmenter.segment(rgb, query) -> masks (None: gvla's colour segmenter);
+    llm.complete(messages, options) -> str (None: gvla's template LLM);
     proposer.propose(query) -> (poses (N, 4, 4) canonical world, widths, scores) or None for
     gvla's antipodal proposer. A backend's exception is the report's failure."""
     ...

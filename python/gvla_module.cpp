@@ -20,6 +20,8 @@
 /// attributes `category`, `code` (the enum value), `code_name`, `message`, `offset` and
 /// `index` (None when unset).
 
+#include "gvla/backends/color_segmenter.hpp"
+#include "gvla/backends/template_llm.hpp"
 #include "gvla/core/camera.hpp"
 #include "gvla/core/cloud.hpp"
 #include "gvla/core/image.hpp"
@@ -767,12 +769,15 @@ inline object_role role_arg(const std::string& s) {
   throw py::value_error("role must be 'target', 'obstacle' or 'other', got '" + s + "'");
 }
 
-/// @brief The segmenter concept over a Python object's `segment(rgb, query)`. Holds a borrowed
-/// pointer: the object outlives the run (it is an argument of `run_pipeline`), and copies of
-/// this wrapper made without the GIL never touch a reference count.
+/// @brief The segmenter concept over a Python object's `segment(rgb, query)`, or gvla's colour
+/// segmenter when there is none. Holds a borrowed pointer: the object outlives the run (it is
+/// an argument of `run_pipeline`), and copies of this wrapper made without the GIL never
+/// touch a reference count.
 struct py_segmenter {
   PyObject* obj{nullptr};
+  color_segmenter fallback{};
   [[nodiscard]] result<std::vector<gvla::object_mask>> segment(image_view<rgb8> rgb, std::string_view query) const {
+    if (obj == nullptr) return fallback.segment(rgb, query);
     py::gil_scoped_acquire gil;
     try {
       py::array_t<std::uint8_t> img({static_cast<py::ssize_t>(rgb.height()), static_cast<py::ssize_t>(rgb.width()),
@@ -818,10 +823,13 @@ struct py_segmenter {
   }
 };
 
-/// @brief The llm_backend concept over a Python object's `complete(messages, options)`.
+/// @brief The llm_backend concept over a Python object's `complete(messages, options)`, or
+/// gvla's template LLM when there is none.
 struct py_llm {
   PyObject* obj{nullptr};
+  template_llm fallback{};
   [[nodiscard]] result<completion> complete(std::span<const chat_message> msgs, const completion_options& opt) const {
+    if (obj == nullptr) return fallback.complete(msgs, opt);
     py::gil_scoped_acquire gil;
     try {
       py::dict o;
@@ -979,9 +987,10 @@ inline py::dict run_pipeline(const py::object& rgb, const py::object& depth, con
                              const py::object& segmenter, const py::object& llm, const py::object& proposer,
                              std::optional<double> depth_scale, const py::object& workspace_lo, const py::object& workspace_hi,
                              bool concurrent_branches) {
-  if (segmenter.is_none() || !py::hasattr(segmenter, "segment"))
-    throw py::type_error("segmenter must have a segment(rgb, query) method");
-  if (llm.is_none() || !py::hasattr(llm, "complete")) throw py::type_error("llm must have a complete(messages, options) method");
+  if (!segmenter.is_none() && !py::hasattr(segmenter, "segment"))
+    throw py::type_error("segmenter must have a segment(rgb, query) method (or be None: gvla's colour segmenter)");
+  if (!llm.is_none() && !py::hasattr(llm, "complete"))
+    throw py::type_error("llm must have a complete(messages, options) method (or be None: gvla's template LLM)");
   if (!proposer.is_none() && !py::hasattr(proposer, "propose")) throw py::type_error("proposer must have a propose(query) method");
   const py::array ra = as_array(rgb, "rgb");
   const std::uint8_t* rp = c_contiguous<std::uint8_t>(ra, "rgb", {-1, -1, 3}, "uint8", "(H, W, 3)");
@@ -990,8 +999,8 @@ inline py::dict run_pipeline(const py::object& rgb, const py::object& depth, con
   const auto rw = static_cast<int>(ra.shape(1)), rh = static_cast<int>(ra.shape(0));
   const image_view<rgb8> rgb_view(reinterpret_cast<const rgb8*>(rp), rw, rh);
   pipeline<py_segmenter, py_llm, py_proposer> p;
-  p.segmenter.obj = segmenter.ptr();
-  p.llm.obj = llm.ptr();
+  p.segmenter.obj = segmenter.is_none() ? nullptr : segmenter.ptr();
+  p.llm.obj = llm.is_none() ? nullptr : llm.ptr();
   p.proposer.obj = proposer.is_none() ? nullptr : proposer.ptr();
   p.settings.concurrent_branches = concurrent_branches;
   if (!workspace_lo.is_none() || !workspace_hi.is_none()) {
@@ -1439,14 +1448,16 @@ PYBIND11_MODULE(gvla, m) {
         "T_world_object). kind 'tabletop' (four objects on a table) or 'benchmark'.");
 
   // ----- The pipeline --------------------------------------------------------------------
-  m.def("run_pipeline", &run_pipeline, "rgb"_a, "depth"_a, "camera"_a, "instruction"_a, py::kw_only(), "segmenter"_a,
-        "llm"_a, "proposer"_a = py::none(), "depth_scale"_a = py::none(), "workspace_lo"_a = py::none(),
+  m.def("run_pipeline", &run_pipeline, "rgb"_a, "depth"_a, "camera"_a, "instruction"_a, py::kw_only(),
+        "segmenter"_a = py::none(), "llm"_a = py::none(), "proposer"_a = py::none(), "depth_scale"_a = py::none(), "workspace_lo"_a = py::none(),
         "workspace_hi"_a = py::none(), "concurrent_branches"_a = false,
         "Runs gvla's pipeline (perceive, lift, plan, grasp, assemble) on one RGB-D frame with Python backends, "
         "the GIL released in the C++ stages and re-acquired for each backend call:\n"
         "segmenter.segment(rgb (H, W, 3) uint8, query str) -> iterable of dict(label, mask (H, W) bool/uint8, "
-        "role='target'|'obstacle'|'other', score) or (label, mask[, role[, score]]);\n"
-        "llm.complete(messages [{'role', 'content'}], options dict) -> str or dict(text, reasoning);\n"
+        "role='target'|'obstacle'|'other', score) or (label, mask[, role[, score]]); None = gvla's colour "
+        "segmenter (colour words of the instruction);\n"
+        "llm.complete(messages [{'role', 'content'}], options dict) -> str or dict(text, reasoning); None = "
+        "gvla's template LLM (a rule-based planner for pick / place / lift instructions);\n"
         "proposer.propose(query dict: object_cloud_world, scene_cloud_world, object_points_world, "
         "object_centre_world, camera) -> (poses (N, 4, 4) float64 canonical world, widths (N,), scores (N,)); "
         "None = gvla's antipodal proposer.\n"

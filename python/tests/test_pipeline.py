@@ -158,8 +158,6 @@ def test_a_non_text_completion_is_the_plan_failure():
 
 def test_bad_arguments():
     with pytest.raises(TypeError):
-        run(segmenter=None)
-    with pytest.raises(TypeError):
         run(segmenter=object())
     with pytest.raises(TypeError):
         run(llm=object())
@@ -235,3 +233,28 @@ def test_concurrent_branches_call_the_backends_from_two_threads():
     assert r["path"] == sequential["path"]
     r = run(proposer=Raises("propose"), concurrent_branches=True)
     assert r["failed_stage"] == "grasp" and "ZeroDivisionError" in r["failure"]["message"]
+
+
+TASK = "pick up the green block and put it on the red mat"
+
+
+def test_the_embedded_defaults_run_the_demo():
+    """segmenter=None, llm=None: gvla's colour segmenter and template LLM (the CLI's demo)."""
+    r = gvla.run_pipeline(SCENE["rgb"], SCENE["depth"], SCENE["camera"], TASK)
+    assert r["ok"], r["failure"]
+    assert [(o["label"], o["role"]) for o in r["objects"]] == [("green block", "target"), ("red mat", "other")]
+    actions = [s["action"] for s in r["path"] if s["kind"] == "action"]
+    assert actions == ["Grasp", "Open Gripper"]
+    release = np.array([s["p_world"] for s in r["path"] if s["kind"] == "point"][-2])
+    T = SCENE["objects"][1]["T_world_object"]               # the red mat, 0.16 x 0.12 m
+    local = T[:3, :3].T @ (release - T[:3, 3])
+    assert abs(local[0]) < 0.08 and abs(local[1]) < 0.06
+
+
+def test_python_backends_mixed_with_the_defaults():
+    seg_only = gvla.run_pipeline(SCENE["rgb"], SCENE["depth"], SCENE["camera"], TASK, segmenter=Segmenter())
+    assert seg_only["ok"], seg_only["failure"]
+    llm = LLM()
+    llm_only = gvla.run_pipeline(SCENE["rgb"], SCENE["depth"], SCENE["camera"], TASK, llm=llm)
+    assert llm_only["ok"], llm_only["failure"]
+    assert llm.calls == 1 and llm_only["target"] == "green block"
