@@ -44,6 +44,7 @@
 #include "gvla/pipeline/pipeline.hpp"
 #include "gvla/planning/grammar.hpp"
 #include "gvla/planning/path_parser.hpp"
+#include "gvla/planning/prompt.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
 
 #include <pybind11/numpy.h>
@@ -888,6 +889,29 @@ struct py_proposer {
   }
 };
 
+
+/// @brief Scene objects from Python: dicts of label, role, points_world (K, 3) float64.
+inline std::vector<scene_object> scene_objects_arg(const py::handle& objects) {
+  std::vector<scene_object> out;
+  std::size_t i = 0;
+  for (const py::handle item : objects) {
+    if (!py::isinstance<py::dict>(item))
+      throw py::type_error("objects[" + std::to_string(i) + "] must be a dict(label, role, points_world)");
+    const py::dict d = py::reinterpret_borrow<py::dict>(item);
+    if (!d.contains("label") || !d.contains("points_world"))
+      throw py::value_error("objects[" + std::to_string(i) + "] needs label and points_world");
+    scene_object o;
+    o.label = py::cast<std::string>(d["label"]);
+    o.role = d.contains("role") ? role_arg(py::cast<std::string>(d["role"])) : object_role::target;
+    const py::array a = as_array(d["points_world"], "points_world");
+    const double* p = c_contiguous<double>(a, "points_world", {-1, 3}, "float64", "(K, 3)");
+    for (py::ssize_t k = 0; k < a.shape(0); ++k) o.points_world.emplace_back(p[3 * k], p[3 * k + 1], p[3 * k + 2]);
+    out.push_back(std::move(o));
+    ++i;
+  }
+  return out;
+}
+
 inline py::dict error_dict(const error& e) {
   py::dict d;
   d["category"] = std::string(e.code.category().name());
@@ -1607,6 +1631,32 @@ PYBIND11_MODULE(gvla, m) {
       "The paper's object-query prompt for the VLM with the task inserted ({quest} in the template). Raises "
       "PerceptionError (empty_query, unknown_placeholder, bad_template, missing_placeholder).");
   m.attr("default_asm_template") = std::string(default_asm_template);
+  m.def(
+      "build_agent_prompt",
+      [](const py::object& objects, const py::object& workspace_lo, const py::object& workspace_hi, std::string_view task,
+         std::string_view knowledge, std::size_t decimals, std::size_t max_points_per_object, std::size_t max_points,
+         const std::string& turn) {
+        const std::vector<scene_object> objs = scene_objects_arg(objects);
+        const workspace ws =
+            unwrap(workspace::create(vector3_arg(workspace_lo, "workspace_lo"), vector3_arg(workspace_hi, "workspace_hi")));
+        agent_prompt_settings st;
+        st.decimals = decimals;
+        st.max_points_per_object = max_points_per_object;
+        st.max_points = max_points;
+        if (turn == "system")
+          st.turn = instruction_turn::system;
+        else if (turn == "user")
+          st.turn = instruction_turn::user;
+        else
+          throw py::value_error("turn must be 'system' or 'user', got '" + turn + "'");
+        return messages_out(unwrap(build_agent_prompt(std::span<const scene_object>(objs), ws, task, knowledge, st)));
+      },
+      "objects"_a, "workspace_lo"_a, "workspace_hi"_a, "task"_a, "knowledge"_a = "", py::kw_only(), "decimals"_a = 3,
+      "max_points_per_object"_a = 8, "max_points"_a = 20, "turn"_a = "system",
+      "The planner's (3DAgent) chat: objects as dicts (label, role='target'|'obstacle'|'other', points_world "
+      "(K, 3) float64 metres), normalised to [0, 1]^3 by the workspace box [workspace_lo, workspace_hi] (world, "
+      "metres). Raises PlanningError (empty_task, too_few_object_points / non_finite_input with index = the "
+      "object, invalid_settings) or CoreError (a bad workspace).");
   m.def(
       "judge_messages",
       [](std::string task, std::string scene_summary, std::string trajectory) {

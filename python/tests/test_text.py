@@ -140,3 +140,41 @@ def test_grammars():
     assert "root ::=" in gvla.path_json_gbnf() and "root ::=" in gvla.asm_gbnf(max_objects=2)
     s = json.loads(gvla.path_json_schema(max_points=5))
     assert s["$schema"].startswith("https://json-schema.org/")
+
+
+def test_build_agent_prompt():
+    objs = [dict(label="green block", role="target", points_world=np.array([[0., 0., 0.], [0.1, 0., 0.], [0., 0.1, 0.05]])),
+            dict(label="red mat", role="other", points_world=np.array([[0.2, 0.2, 0.], [0.25, 0.2, 0.], [0.2, 0.25, 0.]]))]
+    lo, hi = np.array([-0.5, -0.5, 0.0]), np.array([0.5, 0.5, 0.5])
+    msgs = gvla.build_agent_prompt(objs, lo, hi, "put the block on the mat")
+    assert [m["role"] for m in msgs] == ["system", "user"]
+    user = msgs[1]["content"]
+    assert "<quest>put the block on the mat</quest>" in user
+    # (x - lo) / (hi - lo): (0, 0, 0) -> (0.5, 0.5, 0), (0, 0.1, 0.05) -> (0.5, 0.6, 0.1)
+    assert "[green block (target), (0.500, 0.500, 0.000), (0.600, 0.500, 0.000), (0.500, 0.600, 0.100)]" in user
+    assert "[red mat (other), (0.700, 0.700, 0.000)" in user
+    one = gvla.build_agent_prompt(objs, lo, hi, "t", "prefer top grasps", turn="user")
+    assert len(one) == 1 and "prefer top grasps" in one[0]["content"]
+    with pytest.raises(gvla.PlanningError) as e:
+        gvla.build_agent_prompt(objs, lo, hi, "  ")
+    assert e.value.code_name == "empty_task"
+    short = objs + [dict(label="x", points_world=np.zeros((2, 3)))]
+    with pytest.raises(gvla.PlanningError) as e:
+        gvla.build_agent_prompt(short, lo, hi, "t")
+    assert e.value.code_name == "too_few_object_points" and e.value.index == 2
+    nan = [dict(label="x", points_world=np.full((3, 3), np.nan))]
+    with pytest.raises(gvla.PlanningError) as e:
+        gvla.build_agent_prompt(nan, lo, hi, "t")
+    assert e.value.code_name == "non_finite_input" and e.value.index == 0
+    with pytest.raises(gvla.CoreError):
+        gvla.build_agent_prompt(objs, hi, lo, "t")
+    with pytest.raises(gvla.PlanningError) as e:
+        gvla.build_agent_prompt(objs, lo, hi, "t", decimals=0)
+    assert e.value.code_name == "invalid_settings"
+    for bad, exc in [([1], TypeError), ([dict(label="x")], ValueError), (None, TypeError),
+                     ([dict(label="x", points_world=np.zeros((3, 3), np.float32))], TypeError),
+                     ([dict(label="x", role="pet", points_world=np.zeros((3, 3)))], ValueError)]:
+        with pytest.raises(exc):
+            gvla.build_agent_prompt(bad, lo, hi, "t")
+    with pytest.raises(ValueError):
+        gvla.build_agent_prompt(objs, lo, hi, "t", turn="assistant")
