@@ -95,7 +95,9 @@ class FilterResult:
     non_finite_object_points: int
 
 def filter_grasps(candidates: GraspCandidates, scene: F32, object: F32, *, min_points: int = 1,
-                  min_object_points: int = 1, on_invalid: str = "fail", cell_m: float = 0.0) -> FilterResult: ...
+                  min_object_points: int = 1, on_invalid: str = "fail", cell_m: float = 0.0,
+                  gripper: Optional[Dict[str, float]] = None) -> FilterResult: ...
+def panda_gripper() -> Dict[str, float]: ...
 def object_centre(points: F64) -> Tuple[float, float, float]: ...
 def select_nearest_centre(candidates: GraspCandidates, filtered: FilterResult, centre: np.ndarray, *,
                           score_weight_m: float = 0.0, cone_axis: Optional[np.ndarray] = None,
@@ -107,7 +109,8 @@ def synthetic_scene(kind: str = "tabletop", *, width: int = 640, height: int = 4
 def run_pipeline(rgb: npt.NDArray[np.uint8], depth: np.ndarray, camera: Camera, instruction: str, *,
                  segmenter: Any = None, llm: Any = None, proposer: Any = None, depth_scale: Optional[float] = None,
                  workspace_lo: Optional[np.ndarray] = None,
-                 workspace_hi: Optional[np.ndarray] = None, concurrent_branches: bool = False) -> Dict[str, Any]:
+                 workspace_hi: Optional[np.ndarray] = None, concurrent_branches: bool = False,
+                 gripper: Optional[Dict[str, float]] = None) -> Dict[str, Any]:
     """segmenter.segment(rgb, query) -> masks (None: gvla's colour segmenter);
     llm.complete(messages, options) -> str (None: gvla's template LLM);
     proposer.propose(query) -> (poses (N, 4, 4) canonical world, widths, scores) or None for

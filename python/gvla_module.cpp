@@ -83,6 +83,7 @@ struct raised_error {
 };
 
 template <class T>
+  requires(!std::is_void_v<T>)
 T unwrap(result<T>&& r) {
   if (!r) throw raised_error{std::move(r.error())};
   return std::move(*r);
@@ -618,6 +619,50 @@ inline invalid_candidate_policy policy_arg(const std::string& s) {
   throw py::value_error("on_invalid must be 'fail' or 'reject', got '" + s + "'");
 }
 
+
+/// @brief A parallel-jaw gripper from a dict of its fields (metres; unset = the Panda's).
+inline parallel_jaw_gripper gripper_arg(const py::object& o) {
+  parallel_jaw_gripper g;
+  if (o.is_none()) return g;
+  if (!py::isinstance<py::dict>(o)) throw py::type_error("gripper must be a dict of parallel_jaw_gripper fields");
+  const std::pair<const char*, double parallel_jaw_gripper::*> fields[] = {
+      {"max_opening_m", &parallel_jaw_gripper::max_opening_m},
+      {"finger_width_m", &parallel_jaw_gripper::finger_width_m},
+      {"finger_length_m", &parallel_jaw_gripper::finger_length_m},
+      {"finger_height_m", &parallel_jaw_gripper::finger_height_m},
+      {"palm_thickness_m", &parallel_jaw_gripper::palm_thickness_m},
+      {"palm_height_m", &parallel_jaw_gripper::palm_height_m},
+      {"corridor_length_m", &parallel_jaw_gripper::corridor_length_m},
+      {"corridor_height_m", &parallel_jaw_gripper::corridor_height_m},
+      {"tcp_from_hand_base_m", &parallel_jaw_gripper::tcp_from_hand_base_m}};
+  for (const auto& [k, v] : py::reinterpret_borrow<py::dict>(o)) {
+    const std::string key = py::cast<std::string>(k);
+    bool found = false;
+    for (const auto& [name, member] : fields)
+      if (key == name) {
+        g.*member = py::cast<double>(v);
+        found = true;
+      }
+    if (!found) throw py::value_error("gripper has no field '" + key + "'");
+  }
+  unwrap(g.validate());
+  return g;
+}
+
+inline py::dict gripper_out(const parallel_jaw_gripper& g) {
+  py::dict d;
+  d["max_opening_m"] = g.max_opening_m;
+  d["finger_width_m"] = g.finger_width_m;
+  d["finger_length_m"] = g.finger_length_m;
+  d["finger_height_m"] = g.finger_height_m;
+  d["palm_thickness_m"] = g.palm_thickness_m;
+  d["palm_height_m"] = g.palm_height_m;
+  d["corridor_length_m"] = g.corridor_length_m;
+  d["corridor_height_m"] = g.corridor_height_m;
+  d["tcp_from_hand_base_m"] = g.tcp_from_hand_base_m;
+  return d;
+}
+
 inline py::dict counts_dict(const rejection_counts& c) {
   py::dict d;
   d["accepted"] = c.accepted;
@@ -1010,7 +1055,7 @@ inline py::dict report_out(const pipeline_report& r) {
 inline py::dict run_pipeline(const py::object& rgb, const py::object& depth, const camera& cam, const std::string& instruction,
                              const py::object& segmenter, const py::object& llm, const py::object& proposer,
                              std::optional<double> depth_scale, const py::object& workspace_lo, const py::object& workspace_hi,
-                             bool concurrent_branches) {
+                             bool concurrent_branches, const py::object& gripper) {
   if (!segmenter.is_none() && !py::hasattr(segmenter, "segment"))
     throw py::type_error("segmenter must have a segment(rgb, query) method (or be None: gvla's colour segmenter)");
   if (!llm.is_none() && !py::hasattr(llm, "complete"))
@@ -1027,6 +1072,7 @@ inline py::dict run_pipeline(const py::object& rgb, const py::object& depth, con
   p.llm.obj = llm.is_none() ? nullptr : llm.ptr();
   p.proposer.obj = proposer.is_none() ? nullptr : proposer.ptr();
   p.settings.concurrent_branches = concurrent_branches;
+  p.settings.grasp.gripper = gripper_arg(gripper);
   if (!workspace_lo.is_none() || !workspace_hi.is_none()) {
     if (workspace_lo.is_none() || workspace_hi.is_none()) throw py::value_error("give both workspace_lo and workspace_hi");
     p.settings.plan.workspace_world = unwrap(workspace::create(vector3_arg(workspace_lo, "workspace_lo"), vector3_arg(workspace_hi, "workspace_hi")));
@@ -1089,6 +1135,10 @@ PYBIND11_MODULE(gvla, m) {
       if (p) std::rethrow_exception(p);
     } catch (const raised_error& e) {
       gp::raise(e.e);
+    } catch (const py::cast_error& e) {
+      // A value of the wrong Python type inside a dict or tuple argument (pybind11 would say
+      // RuntimeError): the same TypeError as a wrong argument type.
+      PyErr_SetString(PyExc_TypeError, e.what());
     }
   });
 
@@ -1415,7 +1465,8 @@ PYBIND11_MODULE(gvla, m) {
   m.def(
       "filter_grasps",
       [](const py_candidates& c, const py::object& scene, const py::object& object, std::size_t min_points,
-         std::size_t min_object_points, const std::string& on_invalid, double cell_m) {
+         std::size_t min_object_points, const std::string& on_invalid, double cell_m, const py::object& gripper) {
+        const parallel_jaw_gripper g = gripper_arg(gripper);
         filter_settings s;
         s.min_points = min_points;
         s.min_object_points = min_object_points;
@@ -1424,12 +1475,15 @@ PYBIND11_MODULE(gvla, m) {
         const auto sc = points_arg(scene, "scene");
         const auto ob = points_arg(object, "object");
         py::gil_scoped_release nogil;
-        return unwrap(filter_grasps(std::span<const grasp_candidate>(c.items), sc, ob, parallel_jaw_gripper{}, s));
+        return unwrap(filter_grasps(std::span<const grasp_candidate>(c.items), sc, ob, g, s));
       },
       "candidates"_a, "scene"_a, "object"_a, py::kw_only(), "min_points"_a = 1, "min_object_points"_a = 1,
-      "on_invalid"_a = "fail", "cell_m"_a = 0.0,
-      "The collision filter with the Franka Panda hand: scene and object (N, 3) float32, world frame, metres. "
+      "on_invalid"_a = "fail", "cell_m"_a = 0.0, "gripper"_a = py::none(),
+      "The collision filter: scene and object (N, 3) float32, world frame, metres; gripper a dict of "
+      "parallel_jaw_gripper fields (metres; unset fields and None = the Franka Panda hand, see panda_gripper()). "
       "on_invalid='fail' raises GraspError for an invalid candidate (index = it); 'reject' marks it 'invalid'.");
+  m.def("panda_gripper", [] { return gripper_out(parallel_jaw_gripper::panda()); },
+        "The Franka Panda hand's dimensions (metres), the default gripper, as a dict.");
   m.def(
       "object_centre",
       [](const py::object& points) {
@@ -1474,7 +1528,7 @@ PYBIND11_MODULE(gvla, m) {
   // ----- The pipeline --------------------------------------------------------------------
   m.def("run_pipeline", &run_pipeline, "rgb"_a, "depth"_a, "camera"_a, "instruction"_a, py::kw_only(),
         "segmenter"_a = py::none(), "llm"_a = py::none(), "proposer"_a = py::none(), "depth_scale"_a = py::none(), "workspace_lo"_a = py::none(),
-        "workspace_hi"_a = py::none(), "concurrent_branches"_a = false,
+        "workspace_hi"_a = py::none(), "concurrent_branches"_a = false, "gripper"_a = py::none(),
         "Runs gvla's pipeline (perceive, lift, plan, grasp, assemble) on one RGB-D frame with Python backends, "
         "the GIL released in the C++ stages and re-acquired for each backend call:\n"
         "segmenter.segment(rgb (H, W, 3) uint8, query str) -> iterable of dict(label, mask (H, W) bool/uint8, "

@@ -24,8 +24,12 @@ def random_rotation(rng):
     return q
 
 
-def numpy_accepts(T, w, scene, obj):
+def numpy_accepts(T, w, scene, obj, g=None):
     """Accepted iff no scene point in a finger, the palm or the corridor and an object point between."""
+    WF, L, HF, P, HP, C, HC = (0.01, 0.06, 0.02, 0.01, 0.02, 0.03, 0.02) if g is None else (
+        g["finger_width_m"], g["finger_length_m"], g["finger_height_m"], g["palm_thickness_m"],
+        g["palm_height_m"], g["corridor_length_m"], g["corridor_height_m"])
+
     def local(p):
         return (p.astype(np.float64) - T[:3, 3]) @ T[:3, :3]
     q = local(scene)
@@ -145,3 +149,35 @@ def test_selection_errors_and_cone():
     with pytest.raises(gvla.GraspError) as e:
         gvla.object_centre(np.full((2, 3), np.nan))
     assert e.value.code_name == "empty_object"
+
+
+def test_custom_gripper():
+    panda = gvla.panda_gripper()
+    assert panda["max_opening_m"] == 0.08 and panda["finger_length_m"] == L
+    rng = np.random.default_rng(11)
+    obj = (rng.normal(size=(300, 3)) * 0.03).astype(np.float32)
+    scene = np.concatenate([obj, rng.uniform(-0.2, 0.2, (400, 3)).astype(np.float32)])
+    n = 150
+    poses = np.stack([canonical(rng.normal(size=3) * 0.03, random_rotation(rng)) for _ in range(n)])
+    widths = rng.uniform(0.05, 0.15, n)
+    cands = gvla.candidates_from_poses(poses, widths, convention="canonical")
+    big = dict(panda, max_opening_m=0.16, finger_length_m=0.09, finger_width_m=0.015, corridor_length_m=0.0)
+    f = gvla.filter_grasps(cands, scene, obj, gripper=big)
+    expect = [i for i in range(n) if numpy_accepts(poses[i], widths[i], scene, obj, big)]
+    np.testing.assert_array_equal(f.accepted, expect)
+    assert 0 < len(expect) < n
+    with pytest.raises(gvla.GraspError) as e:
+        gvla.filter_grasps(cands, scene, obj)                     # widths above the Panda's 0.08 m
+    assert e.value.code_name == "width_too_large"
+    with pytest.raises(gvla.GraspError) as e:
+        gvla.filter_grasps(cands, scene, obj, gripper=dict(finger_width_m=-0.01))
+    assert e.value.code_name == "invalid_gripper"
+    with pytest.raises(gvla.GraspError) as e:
+        gvla.filter_grasps(cands, scene, obj, gripper=dict(palm_height_m=float("nan")))
+    assert e.value.code_name == "invalid_gripper"
+    with pytest.raises(ValueError):
+        gvla.filter_grasps(cands, scene, obj, gripper=dict(finger_colour=1.0))
+    with pytest.raises(TypeError):
+        gvla.filter_grasps(cands, scene, obj, gripper=[0.1])
+    with pytest.raises(TypeError):
+        gvla.filter_grasps(cands, scene, obj, gripper=dict(max_opening_m="wide"))

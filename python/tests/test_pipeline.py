@@ -258,3 +258,14 @@ def test_python_backends_mixed_with_the_defaults():
     llm_only = gvla.run_pipeline(SCENE["rgb"], SCENE["depth"], SCENE["camera"], TASK, llm=llm)
     assert llm_only["ok"], llm_only["failure"]
     assert llm.calls == 1 and llm_only["target"] == "green block"
+
+
+def test_pipeline_gripper():
+    narrow = dict(gvla.panda_gripper(), max_opening_m=0.01)       # narrower than the block
+    r = run(gripper=narrow)
+    assert not r["ok"] and r["failed_stage"] == "grasp"
+    with pytest.raises(gvla.GraspError) as e:             # checked before the run
+        run(gripper=dict(finger_width_m=0.0))
+    assert e.value.code_name == "invalid_gripper"
+    with pytest.raises(ValueError):
+        run(gripper=dict(fingers=2))

@@ -173,7 +173,8 @@ def test_build_agent_prompt():
     assert e.value.code_name == "invalid_settings"
     for bad, exc in [([1], TypeError), ([dict(label="x")], ValueError), (None, TypeError),
                      ([dict(label="x", points_world=np.zeros((3, 3), np.float32))], TypeError),
-                     ([dict(label="x", role="pet", points_world=np.zeros((3, 3)))], ValueError)]:
+                     ([dict(label="x", role="pet", points_world=np.zeros((3, 3)))], ValueError),
+                     ([dict(label=3, points_world=np.zeros((3, 3)))], TypeError)]:
         with pytest.raises(exc):
             gvla.build_agent_prompt(bad, lo, hi, "t")
     with pytest.raises(ValueError):
