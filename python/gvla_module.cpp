@@ -1298,6 +1298,61 @@ PYBIND11_MODULE(gvla, m) {
       "Indices (uint32, ascending) of the points (N, 3) float32 inside the closed box [lo, hi] (any frame, "
       "metres). NaN points are never inside.");
 
+  m.def(
+      "object_range",
+      [](const py::object& points, double margin) {
+        const auto pts = points_arg(points, "points");
+        const Eigen::AlignedBox3f b = unwrap(object_range(pts, finite_float(margin, "margin")));
+        return py::make_tuple(vector_out(std::vector<double>{b.min().x(), b.min().y(), b.min().z()}),
+                              vector_out(std::vector<double>{b.max().x(), b.max().y(), b.max().z()}));
+      },
+      "points"_a, "margin"_a = 0.0,
+      "(lo, hi): the axis-aligned box of the finite points (N, 3) float32, grown by margin metres. CoreError "
+      "empty_input (no finite point) or invalid_argument (a negative margin).");
+  m.def(
+      "object_oriented_range",
+      [](const py::object& points, double margin, const py::object& up) {
+        const auto pts = points_arg(points, "points");
+        const float mg = finite_float(margin, "margin");
+        std::optional<Eigen::Vector3f> upv;
+        if (!up.is_none()) upv = vector3_arg(up, "up").cast<float>();
+        oriented_box b;
+        {
+          py::gil_scoped_release nogil;
+          b = upv ? unwrap(object_oriented_range(pts, mg, *upv)) : unwrap(object_oriented_range(pts, mg));
+        }
+        py::dict d;
+        d["T_frame_box"] = matrix4_out(b.T_frame_box.matrix().cast<double>());
+        d["half_extents"] = vector_out(std::vector<double>{b.half_extents.x(), b.half_extents.y(), b.half_extents.z()});
+        return d;
+      },
+      "points"_a, "margin"_a = 0.0, "up"_a = py::none(),
+      "The oriented box around the finite points (PCA axes, or z = up with the minimum-area rectangle about it), "
+      "grown by margin: dict(T_frame_box (4, 4), half_extents (3,)) in the points' frame.");
+  m.def(
+      "crop_obb",
+      [](const py::object& points, const py::object& T_frame_box, const py::object& half_extents) {
+        const auto pts = points_arg(points, "points");
+        const Eigen::Isometry3d T = unwrap(make_isometry(matrix4_arg(T_frame_box, "T_frame_box")));
+        const Eigen::Vector3d h = vector3_arg(half_extents, "half_extents");
+        if (!h.allFinite() || (h.array() < 0.0).any())
+          throw raised_error{error{make_error_code(core_errc::invalid_argument), "half_extents must be finite and >= 0"}};
+        oriented_box box;
+        box.T_frame_box = T.cast<float>();
+        // make_isometry accepts a rotation within 1e-3; re-orthonormalise so the float box is one.
+        box.T_frame_box.linear() = Eigen::Quaternionf(T.linear().cast<float>()).normalized().toRotationMatrix();
+        box.half_extents = h.cast<float>();
+        std::vector<std::uint32_t> idx;
+        {
+          py::gil_scoped_release nogil;
+          idx = crop_indices(pts, box);
+        }
+        return vector_out(std::move(idx));
+      },
+      "points"_a, "T_frame_box"_a, "half_extents"_a,
+      "Indices (uint32, ascending) of the points inside the closed oriented box: |R^T (p - t)| <= half_extents "
+      "per axis. CoreError invalid_argument for a T that is not a rigid transform or bad half_extents.");
+
   // ----- Farthest point sampling ---------------------------------------------------------
   m.def(
       "farthest_point_sampling",

@@ -222,3 +222,49 @@ def test_gil_is_released_for_kernels(depth, cam):
     for t in ts:
         t.join()
     assert len(set(out)) == 1 and len(out) == 4
+
+
+def test_object_range_and_oriented_crop():
+    rng = np.random.default_rng(21)
+    p = cloud(2000)
+    p[3] = np.nan
+    lo, hi = gvla.object_range(p, 0.01)
+    np.testing.assert_allclose(lo, np.nanmin(p, axis=0) - 0.01, atol=1e-6)
+    np.testing.assert_allclose(hi, np.nanmax(p, axis=0) + 0.01, atol=1e-6)
+    # a rotated slab: the oriented range about up = z is tighter than the axis-aligned one
+    yaw = 0.6
+    R = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+    slab = (rng.uniform(-1, 1, (1000, 3)) * [0.2, 0.05, 0.1]) @ R.T + [0.3, -0.1, 0.5]
+    slab = slab.astype(np.float32)
+    box = gvla.object_oriented_range(slab, 0.0, up=np.array([0.0, 0.0, 1.0]))
+    T, h = box["T_frame_box"], box["half_extents"]
+    np.testing.assert_allclose(np.sort(h), [0.05, 0.1, 0.2], atol=0.01)
+    assert np.prod(h) < np.prod((slab.max(0) - slab.min(0)) / 2)
+    assert len(gvla.crop_obb(slab, T, h)) == len(slab)             # every point inside its own box
+    # crop_obb against NumPy on random points and a random box
+    q = cloud(3000).astype(np.float64)
+    Tb = np.eye(4)
+    Tb[:3, :3] = R
+    Tb[:3, 3] = [0.1, 0.0, -0.1]
+    hb = np.array([0.3, 0.2, 0.4])
+    idx = gvla.crop_obb(q.astype(np.float32), Tb, hb)
+    local = (q - Tb[:3, 3]) @ Tb[:3, :3]
+    np.testing.assert_array_equal(idx, np.flatnonzero(np.all(np.abs(local) <= hb, axis=1)))
+    pca = gvla.object_oriented_range(slab, 0.0)
+    assert len(gvla.crop_obb(slab, pca["T_frame_box"], pca["half_extents"])) == len(slab)
+    with pytest.raises(gvla.CoreError) as e:
+        gvla.object_range(np.full((3, 3), np.nan, np.float32))
+    assert e.value.code_name == "empty_input"
+    with pytest.raises(gvla.CoreError) as e:
+        gvla.object_range(p, -1.0)
+    assert e.value.code_name == "invalid_argument"
+    with pytest.raises(ValueError):
+        gvla.object_range(p, float("nan"))
+    with pytest.raises(gvla.CoreError) as e:
+        gvla.object_oriented_range(slab, 0.0, up=np.zeros(3))
+    assert e.value.code_name == "invalid_argument"
+    for T_bad, h_bad in [(2 * np.eye(4), hb), (Tb, -hb), (Tb, np.array([np.nan, 1, 1]))]:
+        with pytest.raises(gvla.CoreError):
+            gvla.crop_obb(slab, T_bad, h_bad)
+    with pytest.raises(TypeError):
+        gvla.crop_obb(slab, Tb.astype(np.float32), hb)
