@@ -7,6 +7,7 @@
 /// in their own targets and are included on their own.
 
 #include "gvla/backends/color_segmenter.hpp"
+#include "gvla/backends/fixed_locator.hpp"
 #include "gvla/backends/mask_segmenter.hpp"
 #include "gvla/backends/record_replay.hpp"
 #include "gvla/backends/region_predictor.hpp"
@@ -56,6 +57,8 @@
 #include "gvla/perception/concepts.hpp"
 #include "gvla/perception/lift.hpp"
 #include "gvla/perception/lift_stage.hpp"
+#include "gvla/perception/locate_stage.hpp"
+#include "gvla/perception/mask_predictor.hpp"
 #include "gvla/perception/object_mask.hpp"
 #include "gvla/perception/perceive_stage.hpp"
 #include "gvla/perception/refine.hpp"
