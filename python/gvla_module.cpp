@@ -620,25 +620,27 @@ inline invalid_candidate_policy policy_arg(const std::string& s) {
 }
 
 
+/// The gripper's fields by name, for the dicts in and out.
+inline constexpr std::pair<const char*, double parallel_jaw_gripper::*> gripper_fields[] = {
+    {"max_opening_m", &parallel_jaw_gripper::max_opening_m},
+    {"finger_width_m", &parallel_jaw_gripper::finger_width_m},
+    {"finger_length_m", &parallel_jaw_gripper::finger_length_m},
+    {"finger_height_m", &parallel_jaw_gripper::finger_height_m},
+    {"palm_thickness_m", &parallel_jaw_gripper::palm_thickness_m},
+    {"palm_height_m", &parallel_jaw_gripper::palm_height_m},
+    {"corridor_length_m", &parallel_jaw_gripper::corridor_length_m},
+    {"corridor_height_m", &parallel_jaw_gripper::corridor_height_m},
+    {"tcp_from_hand_base_m", &parallel_jaw_gripper::tcp_from_hand_base_m}};
+
 /// @brief A parallel-jaw gripper from a dict of its fields (metres; unset = the Panda's).
 inline parallel_jaw_gripper gripper_arg(const py::object& o) {
   parallel_jaw_gripper g;
   if (o.is_none()) return g;
   if (!py::isinstance<py::dict>(o)) throw py::type_error("gripper must be a dict of parallel_jaw_gripper fields");
-  const std::pair<const char*, double parallel_jaw_gripper::*> fields[] = {
-      {"max_opening_m", &parallel_jaw_gripper::max_opening_m},
-      {"finger_width_m", &parallel_jaw_gripper::finger_width_m},
-      {"finger_length_m", &parallel_jaw_gripper::finger_length_m},
-      {"finger_height_m", &parallel_jaw_gripper::finger_height_m},
-      {"palm_thickness_m", &parallel_jaw_gripper::palm_thickness_m},
-      {"palm_height_m", &parallel_jaw_gripper::palm_height_m},
-      {"corridor_length_m", &parallel_jaw_gripper::corridor_length_m},
-      {"corridor_height_m", &parallel_jaw_gripper::corridor_height_m},
-      {"tcp_from_hand_base_m", &parallel_jaw_gripper::tcp_from_hand_base_m}};
   for (const auto& [k, v] : py::reinterpret_borrow<py::dict>(o)) {
     const std::string key = py::cast<std::string>(k);
     bool found = false;
-    for (const auto& [name, member] : fields)
+    for (const auto& [name, member] : gripper_fields)
       if (key == name) {
         g.*member = py::cast<double>(v);
         found = true;
@@ -651,15 +653,7 @@ inline parallel_jaw_gripper gripper_arg(const py::object& o) {
 
 inline py::dict gripper_out(const parallel_jaw_gripper& g) {
   py::dict d;
-  d["max_opening_m"] = g.max_opening_m;
-  d["finger_width_m"] = g.finger_width_m;
-  d["finger_length_m"] = g.finger_length_m;
-  d["finger_height_m"] = g.finger_height_m;
-  d["palm_thickness_m"] = g.palm_thickness_m;
-  d["palm_height_m"] = g.palm_height_m;
-  d["corridor_length_m"] = g.corridor_length_m;
-  d["corridor_height_m"] = g.corridor_height_m;
-  d["tcp_from_hand_base_m"] = g.tcp_from_hand_base_m;
+  for (const auto& [name, member] : gripper_fields) d[name] = g.*member;
   return d;
 }
 

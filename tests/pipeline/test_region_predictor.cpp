@@ -85,6 +85,18 @@ result<std::vector<scored_mask>> rp_predict(const region_grow_predictor& p, cons
   return p.predict(mask_frame{s.rgb.view(), s.depth.view(), s.cam}, q);
 }
 
+/// Objects 1 and 2 of `s`, each clicked once inside: its own label's mask, almost none of the other's.
+void check_two_apart(const sim::scene& s) {
+  const region_grow_predictor p;
+  for (std::uint8_t label = 1; label <= 2; ++label) {
+    CAPTURE(int(label));
+    const auto masks = rp_predict(p, s, {click{interior_click(s.labels, label), true}});
+    REQUIRE(masks.has_value());
+    CHECK(region_iou(masks->front().mask, s.labels, label) > 0.8);
+    CHECK(share_of(masks->front().mask, s.labels, static_cast<std::uint8_t>(3 - label)) < 0.02);
+  }
+}
+
 }  // namespace
 
 TEST_CASE("region predictor: a box and a cylinder on a table match the generator's labels") {
@@ -144,28 +156,14 @@ TEST_CASE("region predictor: touching objects are separated by depth and by colo
         {"tall", sim::shape_kind::box, {0.10, 0.08, 0.16}, {0.0, 0.05}, 0.0, {60, 120, 200}},
         {"low", sim::shape_kind::box, {0.10, 0.06, 0.04}, {0.0, -0.04}, 0.0, {60, 120, 200}},
     });
-    const region_grow_predictor p;
-    for (std::uint8_t label = 1; label <= 2; ++label) {
-      CAPTURE(int(label));
-      const auto masks = rp_predict(p, s, {click{interior_click(s.labels, label), true}});
-      REQUIRE(masks.has_value());
-      CHECK(region_iou(masks->front().mask, s.labels, label) > 0.8);
-      CHECK(share_of(masks->front().mask, s.labels, static_cast<std::uint8_t>(3 - label)) < 0.02);
-    }
+    check_two_apart(s);
   }
   SUBCASE("two boxes of the same size side by side, red and blue (colour)") {
     const sim::scene s = rp_render({
         {"red", sim::shape_kind::box, {0.08, 0.08, 0.08}, {-0.04, 0.0}, 0.0, {210, 40, 40}},
         {"blue", sim::shape_kind::box, {0.08, 0.08, 0.08}, {0.04, 0.0}, 0.0, {40, 60, 210}},
     });
-    const region_grow_predictor p;
-    for (std::uint8_t label = 1; label <= 2; ++label) {
-      CAPTURE(int(label));
-      const auto masks = rp_predict(p, s, {click{interior_click(s.labels, label), true}});
-      REQUIRE(masks.has_value());
-      CHECK(region_iou(masks->front().mask, s.labels, label) > 0.8);
-      CHECK(share_of(masks->front().mask, s.labels, static_cast<std::uint8_t>(3 - label)) < 0.02);
-    }
+    check_two_apart(s);
   }
 }
 
