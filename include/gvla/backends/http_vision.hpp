@@ -74,6 +74,7 @@
 // whose `_res` macro breaks Eigen's product kernels when they are parsed after it.
 #include <Eigen/Core>
 
+#include "gvla/backends/fixed_locator.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/io/png.hpp"
@@ -361,16 +362,8 @@ class openai_vision_locator {
       ex.texts.push_back(c->text);
       auto parsed = json ? parse_asm_json(c->text, settings.parse) : parse_asm_answer(c->text, settings.parse);
       if (parsed) {
-        location_answer out;
-        for (std::size_t i = 0; i < parsed->objects.size(); ++i) {
-          located_object o;
-          o.label = std::move(parsed->objects[i].label);
-          o.role = i == 0 ? object_role::target : object_role::other;
-          o.points_n = std::move(parsed->objects[i].points_n);
-          out.objects.push_back(std::move(o));
-        }
-        out.warnings = std::move(parsed->warnings);
-        out.texts = ex.texts;
+        location_answer out = to_location_answer(std::move(*parsed), {});
+        out.texts = ex.texts;  // every attempt's text, the parsed one last
         ex.answer = std::move(out);
         return ex;
       }
