@@ -1,0 +1,349 @@
+// SPDX-License-Identifier: Apache-2.0
+/// @file
+/// @brief What the `gvla` module's translation units share: the error translation, the
+/// checks of array arguments (dtype, shape, strides, alignment; never a copy), the owning
+/// array results, and the Python-facing forms of errors and chat messages. Only for the
+/// module's own sources (python/*.cpp).
+#pragma once
+
+#include "gvla/core/camera.hpp"
+#include "gvla/core/image.hpp"
+#include "gvla/core/result.hpp"
+#include "gvla/core/scene.hpp"
+#include "gvla/llm/concepts.hpp"
+
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <exception>
+#include <map>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+namespace gvla::python {
+
+namespace py = pybind11;
+
+// ---------------------------------------------------------------------------------------
+// Errors
+// ---------------------------------------------------------------------------------------
+
+/// @brief A gvla `error` on its way to Python (translated to `gvla.Error` and subclasses).
+struct raised_error {
+  error e;
+};
+
+template <class T>
+  requires(!std::is_void_v<T>)
+T unwrap(result<T>&& r) {
+  if (!r) throw raised_error{std::move(r.error())};
+  return std::move(*r);
+}
+
+inline void unwrap(const result<void>& r) {
+  if (!r) throw raised_error{r.error()};
+}
+
+/// @brief The exception classes, created once at import (they live as long as the module).
+struct exception_types {
+  PyObject* base{nullptr};
+  std::map<std::string, PyObject*, std::less<>> by_category;
+};
+
+inline exception_types& exceptions() {
+  static exception_types t;
+  return t;
+}
+
+/// @brief The enumerator's name of a gvla error code (defined in gvla_module.cpp).
+std::string code_name(const std::error_code& code);
+
+inline void raise(const error& e) {
+  const exception_types& t = exceptions();
+  const std::string category = e.code.category().name();
+  PyObject* type = t.base;
+  if (auto it = t.by_category.find(category); it != t.by_category.end()) type = it->second;
+  py::object cls = py::reinterpret_borrow<py::object>(type);
+  py::object inst = cls(e.what());
+  inst.attr("category") = category;
+  inst.attr("code") = e.code.value();
+  inst.attr("code_name") = code_name(e.code);
+  inst.attr("message") = e.message;
+  inst.attr("offset") = e.offset ? py::object(py::int_(*e.offset)) : py::object(py::none());
+  inst.attr("index") = e.index ? py::object(py::int_(*e.index)) : py::object(py::none());
+  PyErr_SetObject(type, inst.ptr());
+}
+
+// ---------------------------------------------------------------------------------------
+// Arrays in
+// ---------------------------------------------------------------------------------------
+
+inline std::string type_name(const py::handle& o) { return py::str(py::type::handle_of(o).attr("__name__")); }
+
+inline py::array as_array(const py::handle& o, const char* name) {
+  if (!py::isinstance<py::array>(o))
+    throw py::type_error(std::string(name) + " must be a numpy.ndarray, got " + type_name(o));
+  return py::reinterpret_borrow<py::array>(o);
+}
+
+inline std::string dtype_str(const py::array& a) { return py::str(a.dtype()); }
+
+template <class T>
+bool has_dtype(const py::array& a) {
+  return a.dtype().equal(py::dtype::of<T>()) && a.dtype().itemsize() == static_cast<py::ssize_t>(sizeof(T));
+}
+
+[[noreturn]] inline void bad_dtype(const py::array& a, const char* name, const char* want) {
+  throw py::type_error(std::string(name) + " must have dtype " + want + " (native byte order), got " + dtype_str(a));
+}
+
+inline void check_aligned(const py::array& a, const char* name, std::size_t align) {
+  if (reinterpret_cast<std::uintptr_t>(a.data()) % align != 0)
+    throw py::value_error(std::string(name) + " is not aligned; pass numpy.ascontiguousarray(" + name + ")");
+}
+
+/// @brief A C-contiguous array of `shape` (-1 = any size); the element pointer.
+template <class T>
+const T* c_contiguous(const py::array& a, const char* name, std::initializer_list<py::ssize_t> shape,
+                      const char* want_dtype, const char* want_shape) {
+  if (!has_dtype<T>(a)) bad_dtype(a, name, want_dtype);
+  if (a.ndim() != static_cast<py::ssize_t>(shape.size()))
+    throw py::value_error(std::string(name) + " must have shape " + want_shape + ", got ndim " + std::to_string(a.ndim()));
+  std::size_t d = 0;
+  for (const py::ssize_t s : shape) {
+    if (s >= 0 && a.shape(static_cast<py::ssize_t>(d)) != s)
+      throw py::value_error(std::string(name) + " must have shape " + want_shape + ", got dimension " +
+                            std::to_string(d) + " of size " + std::to_string(a.shape(static_cast<py::ssize_t>(d))));
+    ++d;
+  }
+  if (a.size() > 0) {
+    py::ssize_t expect = static_cast<py::ssize_t>(sizeof(T));
+    for (py::ssize_t k = a.ndim() - 1; k >= 0; --k) {
+      if (a.shape(k) > 1 && a.strides(k) != expect)
+        throw py::value_error(std::string(name) +
+                              " must be C-contiguous (no negative or gapped strides); pass numpy.ascontiguousarray(" +
+                              name + ")");
+      expect *= a.shape(k);
+    }
+    check_aligned(a, name, alignof(T));
+  }
+  return static_cast<const T*>(a.data());
+}
+
+/// @brief (N, 3) float32 points, read in place.
+inline std::span<const Eigen::Vector3f> points_arg(const py::handle& o, const char* name) {
+  const py::array a = as_array(o, name);
+  const float* p = c_contiguous<float>(a, name, {-1, 3}, "float32", "(N, 3)");
+  return {reinterpret_cast<const Eigen::Vector3f*>(p), static_cast<std::size_t>(a.shape(0))};
+}
+
+/// @brief An (H, W) image with contiguous rows, read in place.
+template <class T>
+image_view<T> image_arg(const py::array& a, const char* name) {
+  if (a.ndim() != 2) throw py::value_error(std::string(name) + " must have shape (H, W), got ndim " + std::to_string(a.ndim()));
+  const py::ssize_t h = a.shape(0), w = a.shape(1);
+  if (h > max_image_side || w > max_image_side)
+    throw raised_error{error{make_error_code(core_errc::too_large), std::string(name) + " is larger than 32768 pixels"}};
+  const py::ssize_t row = a.strides(0), col = a.strides(1);
+  const auto item = static_cast<py::ssize_t>(sizeof(T));
+  if (h > 0 && w > 0) {
+    if ((w > 1 && col != item) || (h > 1 && (row < w * item || row % item != 0)))
+      throw py::value_error(std::string(name) +
+                            " must have contiguous rows and a positive row stride (no negative or gapped strides); "
+                            "pass numpy.ascontiguousarray(" + name + ")");
+    check_aligned(a, name, alignof(T));
+  }
+  const py::ssize_t stride = h > 1 ? row : w * item;
+  const auto* data = static_cast<const T*>(a.data());
+  const std::size_t elems = h == 0 || w == 0 ? 0
+                                              : static_cast<std::size_t>((h - 1) * stride / item + w);
+  return unwrap(image_view<T>::create(std::span<const T>(data, elems), static_cast<int>(w), static_cast<int>(h),
+                                      stride));
+}
+
+inline Eigen::Matrix4d matrix4_arg(const py::handle& o, const char* name) {
+  const py::array a = as_array(o, name);
+  const double* p = c_contiguous<double>(a, name, {4, 4}, "float64", "(4, 4)");
+  Eigen::Matrix4d m;
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) m(r, c) = p[r * 4 + c];
+  return m;
+}
+
+inline Eigen::Vector3d vector3_arg(const py::handle& o, const char* name) {
+  const py::array a = as_array(o, name);
+  if (has_dtype<float>(a)) {
+    const float* p = c_contiguous<float>(a, name, {3}, "float64 or float32", "(3,)");
+    return Eigen::Vector3f(p[0], p[1], p[2]).cast<double>();
+  }
+  const double* p = c_contiguous<double>(a, name, {3}, "float64 or float32", "(3,)");
+  return {p[0], p[1], p[2]};
+}
+
+inline float finite_float(double v, const char* name, bool allow_inf = false) {
+  if (std::isnan(v) || (!allow_inf && !std::isfinite(v)))
+    throw py::value_error(std::string(name) + " must be " + (allow_inf ? "a number (not NaN)" : "finite") +
+                          ", got " + std::to_string(v));
+  return static_cast<float>(v);
+}
+
+// ---------------------------------------------------------------------------------------
+// Arrays out
+// ---------------------------------------------------------------------------------------
+
+/// @brief Moves `v` into a new array of `shape` viewing `data` (which points into `*v`).
+template <class T, class V>
+py::array_t<T> owned(V&& v, const T* data, std::vector<py::ssize_t> shape) {
+  if (data == nullptr) return py::array_t<T>(shape);
+  auto* keep = new std::decay_t<V>(std::forward<V>(v));
+  py::capsule base(keep, [](void* p) { delete static_cast<std::decay_t<V>*>(p); });
+  // The move keeps the heap buffer, so `data` still points into `*keep`.
+  return py::array_t<T>(shape, data, base);
+}
+
+inline py::array_t<float> points_out(std::vector<Eigen::Vector3f>&& xyz) {
+  const auto n = static_cast<py::ssize_t>(xyz.size());
+  const float* d = xyz.empty() ? nullptr : xyz.front().data();
+  return owned<float>(std::move(xyz), d, {n, 3});
+}
+
+template <class T>
+py::array_t<T> vector_out(std::vector<T>&& v) {
+  const auto n = static_cast<py::ssize_t>(v.size());
+  const T* d = v.empty() ? nullptr : v.data();
+  return owned<T>(std::move(v), d, {n});
+}
+
+inline py::array_t<double> matrix4_out(const Eigen::Matrix4d& m) {
+  py::array_t<double> a({4, 4});
+  auto r = a.mutable_unchecked<2>();
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) r(i, j) = m(i, j);
+  return a;
+}
+
+// ---------------------------------------------------------------------------------------
+// Depth, masks and the back-projection
+// ---------------------------------------------------------------------------------------
+
+/// @brief Calls `f(depth_view<T>)` for a float32 or uint16 depth array.
+template <class F>
+auto with_depth(const py::handle& o, std::optional<double> depth_scale, F&& f) {
+  const py::array a = as_array(o, "depth");
+  if (depth_scale && !(std::isfinite(*depth_scale) && *depth_scale > 0.0))
+    throw raised_error{error{make_error_code(core_errc::invalid_argument), "depth_scale must be finite and > 0"}};
+  if (has_dtype<float>(a)) {
+    const auto img = image_arg<float>(a, "depth");
+    return f(unwrap(depth_view<float>::create(img, static_cast<float>(depth_scale.value_or(1.0)))));
+  }
+  if (has_dtype<std::uint16_t>(a)) {
+    if (!depth_scale)
+      throw py::value_error("uint16 depth needs depth_scale (units per metre, e.g. 1000 for millimetres)");
+    const auto img = image_arg<std::uint16_t>(a, "depth");
+    return f(unwrap(depth_view<std::uint16_t>::create(img, static_cast<float>(*depth_scale))));
+  }
+  bad_dtype(a, "depth", "float32 (metres) or uint16 (with depth_scale)");
+}
+
+/// @brief A mask array (bool or uint8, non-zero = set), or a label image with its label.
+struct mask_arg {
+  std::optional<binary_mask> binary;
+  std::optional<label_mask<std::uint8_t>> labels8;
+  std::optional<label_mask<std::uint16_t>> labels16;
+  [[nodiscard]] bool any() const noexcept { return binary || labels8 || labels16; }
+};
+
+inline mask_arg make_mask(const py::object& mask, const py::object& labels, const py::object& label) {
+  mask_arg m;
+  if (!mask.is_none() && !labels.is_none()) throw py::value_error("pass mask or labels, not both");
+  if (!mask.is_none()) {
+    const py::array a = as_array(mask, "mask");
+    if (!(a.dtype().kind() == 'b' || has_dtype<std::uint8_t>(a)) || a.dtype().itemsize() != 1)
+      bad_dtype(a, "mask", "bool or uint8");
+    m.binary = binary_mask{image_arg<std::uint8_t>(a, "mask")};
+  }
+  if (!labels.is_none()) {
+    if (label.is_none()) throw py::value_error("labels needs label (the instance id to keep)");
+    const py::array a = as_array(labels, "labels");
+    const long long v = py::cast<long long>(label);
+    if (has_dtype<std::uint8_t>(a)) {
+      if (v < 0 || v > 255) throw py::value_error("label must be in [0, 255] for uint8 labels");
+      m.labels8 = label_mask<std::uint8_t>{image_arg<std::uint8_t>(a, "labels"), static_cast<std::uint8_t>(v)};
+    } else if (has_dtype<std::uint16_t>(a)) {
+      if (v < 0 || v > 65535) throw py::value_error("label must be in [0, 65535] for uint16 labels");
+      m.labels16 = label_mask<std::uint16_t>{image_arg<std::uint16_t>(a, "labels"), static_cast<std::uint16_t>(v)};
+    } else {
+      bad_dtype(a, "labels", "uint8 or uint16");
+    }
+  } else if (!label.is_none()) {
+    throw py::value_error("label given without labels");
+  }
+  return m;
+}
+
+template <class F>
+auto with_mask(const mask_arg& m, F&& f) {
+  if (m.binary) return f(*m.binary);
+  if (m.labels8) return f(*m.labels8);
+  return f(*m.labels16);
+}
+
+
+inline camera make_camera(double fx, double fy, double cx, double cy, int width, int height, const py::object& T) {
+  camera c;
+  c.intrinsics = unwrap(pinhole::create(fx, fy, cx, cy, width, height));
+  if (!T.is_none()) c.T_world_camera = unwrap(make_isometry(matrix4_arg(T, "T_world_camera")));
+  return c;
+}
+
+// ---------------------------------------------------------------------------------------
+// Backends and reports
+// ---------------------------------------------------------------------------------------
+
+/// @brief A Python exception (or a result Python cannot convert) as the backend's error.
+inline error python_error(const char* method, const std::exception& e) {
+  return error{make_error_code(backend_errc::internal), std::string("Python ") + method + "() raised: " + e.what()};
+}
+
+inline object_role role_arg(const std::string& s) {
+  if (s == "target") return object_role::target;
+  if (s == "obstacle") return object_role::obstacle;
+  if (s == "other") return object_role::other;
+  throw py::value_error("role must be 'target', 'obstacle' or 'other', got '" + s + "'");
+}
+
+inline py::list messages_out(const std::vector<chat_message>& msgs) {
+  py::list out;
+  for (const chat_message& m : msgs) {
+    py::dict d;
+    d["role"] = std::string(to_string(m.role));
+    d["content"] = m.content;
+    out.append(d);
+  }
+  return out;
+}
+
+inline py::dict error_dict(const error& e) {
+  py::dict d;
+  d["category"] = std::string(e.code.category().name());
+  d["code"] = e.code.value();
+  d["code_name"] = code_name(e.code);
+  d["message"] = e.message;
+  d["offset"] = e.offset ? py::object(py::int_(*e.offset)) : py::object(py::none());
+  d["index"] = e.index ? py::object(py::int_(*e.index)) : py::object(py::none());
+  d["what"] = e.what();
+  return d;
+}
+
+}  // namespace gvla::python
