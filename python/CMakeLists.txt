@@ -23,7 +23,7 @@ message(STATUS "gvla: Python module for ${Python3_EXECUTABLE} (${Python3_VERSION
 
 set(GVLA_PYTHON_OPT "-O2;-g0" CACHE STRING "Optimisation and debug flags of the Python module")
 # NO_EXTRAS: no LTO and no stripping (a link-time optimisation of one TU buys nothing).
-pybind11_add_module(gvla_python MODULE NO_EXTRAS gvla_module.cpp)
+pybind11_add_module(gvla_python MODULE NO_EXTRAS gvla_module.cpp bind_io.cpp bind_services.cpp)
 set_target_properties(gvla_python PROPERTIES OUTPUT_NAME gvla
                                              LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
                                              UNITY_BUILD OFF)

@@ -1505,4 +1505,8 @@ PYBIND11_MODULE(gvla, m) {
     return asm_json_schema(asm_form_arg(max_objects, min_points, max_points, false)).dump();
   }, py::kw_only(), "max_objects"_a = 64, "min_points"_a = 3, "max_points"_a = 63,
         "JSON Schema (a JSON string) of the JSON object answer.");
+
+  // The parts in their own translation units (after the classes above, which they use).
+  gp::bind_io(m);
+  gp::bind_services(m);
 }

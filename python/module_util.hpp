@@ -10,6 +10,7 @@
 #include "gvla/core/image.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/core/scene.hpp"
+#include "gvla/knowledge/item.hpp"
 #include "gvla/llm/concepts.hpp"
 
 #include <pybind11/numpy.h>
@@ -22,6 +23,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <exception>
 #include <map>
 #include <optional>
@@ -345,5 +347,81 @@ inline py::dict error_dict(const error& e) {
   d["what"] = e.what();
   return d;
 }
+
+// ---------------------------------------------------------------------------------------
+// Knowledge items
+// ---------------------------------------------------------------------------------------
+
+/// @brief A knowledge item as Python sees it: dict(id, title, description, content,
+/// outcome 'success' | 'failure', source_task, tags [str], created_unix_ms, revision,
+/// embedding (D,) float32, empty when the bank computes it).
+inline py::dict item_out(const knowledge_item& it) {
+  py::dict d;
+  d["id"] = it.id;
+  d["title"] = it.title;
+  d["description"] = it.description;
+  d["content"] = it.content;
+  d["outcome"] = std::string(to_string(it.source_outcome));
+  d["source_task"] = it.source_task;
+  d["tags"] = it.tags;
+  d["created_unix_ms"] = it.created_unix_ms;
+  d["revision"] = it.revision;
+  py::array_t<float> e(static_cast<py::ssize_t>(it.embedding.size()));
+  if (!it.embedding.empty()) std::memcpy(e.mutable_data(), it.embedding.data(), it.embedding.size() * sizeof(float));
+  d["embedding"] = e;
+  return d;
+}
+
+/// @brief A knowledge item from a dict of the `item_out` shape: every key but `title` may be
+/// left out (its default: empty, outcome 'success', time 0, revision 0); an unknown key is a
+/// `ValueError` (a misspelt field is never dropped silently).
+inline knowledge_item item_arg(const py::handle& o) {
+  if (!py::isinstance<py::dict>(o)) throw py::type_error("a knowledge item is a dict (title, description, content, ...), got " + type_name(o));
+  const py::dict d = py::reinterpret_borrow<py::dict>(o);
+  static constexpr const char* keys[] = {"id",     "title", "description",     "content",  "outcome", "source_task",
+                                         "tags",   "score", "created_unix_ms", "revision", "embedding"};
+  for (const auto& kv : d) {
+    const std::string k = py::cast<std::string>(kv.first);
+    bool known = false;
+    for (const char* key : keys) known = known || k == key;
+    if (!known) throw py::value_error("unknown knowledge item key '" + k + "'");
+  }
+  knowledge_item it;
+  const auto str = [&d](const char* k, std::string& out) {
+    if (d.contains(k)) out = py::cast<std::string>(d[k]);
+  };
+  str("id", it.id);
+  str("title", it.title);
+  str("description", it.description);
+  str("content", it.content);
+  str("source_task", it.source_task);
+  if (d.contains("outcome")) {
+    const std::string v = py::cast<std::string>(d["outcome"]);
+    if (v == "success")
+      it.source_outcome = outcome::success;
+    else if (v == "failure")
+      it.source_outcome = outcome::failure;
+    else
+      throw py::value_error("outcome must be 'success' or 'failure', got '" + v + "'");
+  }
+  if (d.contains("tags")) it.tags = py::cast<std::vector<std::string>>(d["tags"]);
+  if (d.contains("created_unix_ms")) it.created_unix_ms = py::cast<std::int64_t>(d["created_unix_ms"]);
+  if (d.contains("revision")) it.revision = py::cast<std::uint32_t>(d["revision"]);
+  if (d.contains("embedding") && !d["embedding"].is_none()) {
+    const py::array a = as_array(d["embedding"], "embedding");
+    const float* e = c_contiguous<float>(a, "embedding", {-1}, "float32", "(D,)");
+    it.embedding.assign(e, e + a.shape(0));
+  }
+  return it;
+}
+
+// ---------------------------------------------------------------------------------------
+// The module's parts, one translation unit each (registered by gvla_module.cpp)
+// ---------------------------------------------------------------------------------------
+
+/// @brief Frame and file readers, trajectory assembly, demonstration export, record/replay tapes.
+void bind_io(py::module_& m);
+/// @brief The knowledge bank and the HTTP clients (chat LLM, vision locator).
+void bind_services(py::module_& m);
 
 }  // namespace gvla::python
