@@ -21,6 +21,8 @@
 /// `index` (None when unset).
 
 #include "gvla/backends/color_segmenter.hpp"
+#include "gvla/backends/fixed_locator.hpp"
+#include "gvla/backends/region_predictor.hpp"
 #include "gvla/backends/template_llm.hpp"
 #include "gvla/core/camera.hpp"
 #include "gvla/core/cloud.hpp"
@@ -35,6 +37,7 @@
 #include "gvla/grasp/collision_filter.hpp"
 #include "gvla/grasp/conventions.hpp"
 #include "gvla/grasp/grasp.hpp"
+#include "gvla/grasp/grasp_stage.hpp"
 #include "gvla/grasp/selection.hpp"
 #include "gvla/knowledge/extract.hpp"
 #include "gvla/knowledge/judge.hpp"
@@ -77,11 +80,18 @@ namespace gvla::python {
 
 /// @brief The enumerator names of every error enum the module includes (a renamed or removed
 /// enumerator fails to compile; tests/test_errors.py checks that none is missing).
-inline const std::map<std::pair<std::string, int>, std::string>& code_names() {
-  static const std::map<std::pair<std::string, int>, std::string> names = [] {
-    std::map<std::pair<std::string, int>, std::string> t;
+struct error_tables {
+  std::map<std::pair<std::string, int>, std::string> names;                   ///< (category, value) -> enumerator
+  std::map<std::string, const std::error_category*, std::less<>> categories;  ///< category name -> category
+};
+
+inline const error_tables& errors_known() {
+  static const error_tables tables = [] {
+    error_tables t;
     const auto add = [&t](auto e, const char* name) {
-      t[{make_error_code(e).category().name(), static_cast<int>(e)}] = name;
+      const std::error_code code = make_error_code(e);
+      t.names[{code.category().name(), static_cast<int>(e)}] = name;
+      t.categories.emplace(code.category().name(), &code.category());
     };
     add(core_errc::invalid_argument, "invalid_argument");
     add(core_errc::shape_mismatch, "shape_mismatch");
@@ -187,7 +197,15 @@ inline const std::map<std::pair<std::string, int>, std::string>& code_names() {
     add(trajectory_errc::invalid_trajectory, "invalid_trajectory");
     return t;
   }();
-  return names;
+  return tables;
+}
+
+inline const std::map<std::pair<std::string, int>, std::string>& code_names() { return errors_known().names; }
+
+const std::error_category* category_named(std::string_view name) {
+  const auto& c = errors_known().categories;
+  const auto it = c.find(name);
+  return it == c.end() ? nullptr : it->second;
 }
 
 /// @brief The enumerator's name, or for a category the module does not include its
@@ -520,57 +538,196 @@ inline py::dict render_scene(const std::string& kind, int width, int height, std
 // The pipeline with Python backends
 // ---------------------------------------------------------------------------------------
 
-/// @brief The segmenter concept over a Python object's `segment(rgb, query)`, or gvla's colour
-/// segmenter when there is none. Holds a borrowed pointer: the object outlives the run (it is
-/// an argument of `run_pipeline`), and copies of this wrapper made without the GIL never
-/// touch a reference count.
+/// @brief A copy of an RGB view as a new (H, W, 3) uint8 array (the view may be strided, and a
+/// Python backend may keep what it is given).
+inline py::array_t<std::uint8_t> rgb_out(image_view<rgb8> rgb) {
+  py::array_t<std::uint8_t> img({static_cast<py::ssize_t>(rgb.height()), static_cast<py::ssize_t>(rgb.width()), py::ssize_t{3}});
+  auto* dst = img.mutable_data();
+  const auto row = static_cast<std::size_t>(rgb.width()) * 3;
+  for (int y = 0; y < rgb.height(); ++y) std::memcpy(dst + static_cast<std::size_t>(y) * row, rgb.row(y), row);
+  return img;
+}
+
+/// @brief A copy of a mask view as a new (H, W) uint8 array (non-zero = set).
+inline py::array_t<std::uint8_t> mask_out(image_view<std::uint8_t> m) {
+  py::array_t<std::uint8_t> a({static_cast<py::ssize_t>(m.height()), static_cast<py::ssize_t>(m.width())});
+  auto* dst = a.mutable_data();
+  const auto row = static_cast<std::size_t>(m.width());
+  for (int y = 0; y < m.height(); ++y) std::memcpy(dst + static_cast<std::size_t>(y) * row, m.row(y), row);
+  return a;
+}
+
+/// @brief A bool or uint8 (H, W) mask from Python as gvla's 0 / 255 mask.
+inline image<std::uint8_t> mask_in(const py::handle& o, const char* name) {
+  const py::array a = as_array(o, name);
+  if (!(a.dtype().kind() == 'b' || has_dtype<std::uint8_t>(a)) || a.dtype().itemsize() != 1) bad_dtype(a, name, "bool or uint8");
+  const image_view<std::uint8_t> v = image_arg<std::uint8_t>(a, name);
+  image<std::uint8_t> m(v.width(), v.height());
+  for (int y = 0; y < v.height(); ++y)
+    for (int x = 0; x < v.width(); ++x) m(x, y) = v(x, y) != 0 ? 255 : 0;
+  return m;
+}
+
+/// @brief Clicks as a Python list of (u, v, positive) tuples, pixels of the full image.
+inline py::list clicks_out(std::span<const click> cs) {
+  py::list l;
+  for (const click& c : cs) l.append(py::make_tuple(c.px.x(), c.px.y(), c.positive));
+  return l;
+}
+
+/// @brief Clicks from an iterable of (u, v) or (u, v, positive) (positive by default). Values
+/// are not checked here: the loops reject non-finite or off-image clicks (`bad_feedback`).
+inline std::vector<click> clicks_arg(const py::handle& o) {
+  std::vector<click> out;
+  for (const py::handle item : o) {
+    const py::tuple t = py::cast<py::tuple>(item);
+    if (t.size() < 2 || t.size() > 3) throw py::value_error("a click is (u, v) or (u, v, positive)");
+    out.push_back(click{Eigen::Vector2d(py::cast<double>(t[0]), py::cast<double>(t[1])), t.size() < 3 || py::cast<bool>(t[2])});
+  }
+  return out;
+}
+
+/// @brief A segment from Python: dict(label, mask, role='target', score=1) or
+/// (label, mask[, role[, score]]).
+inline gvla::object_mask segment_arg(const py::handle& item) {
+  py::object label, mask, role = py::str("target"), score = py::float_(1.0);
+  if (py::isinstance<py::dict>(item)) {
+    const py::dict d = py::reinterpret_borrow<py::dict>(item);
+    if (!d.contains("label") || !d.contains("mask")) throw py::value_error("a segment dict needs label and mask");
+    label = d["label"];
+    mask = d["mask"];
+    if (d.contains("role")) role = d["role"];
+    if (d.contains("score")) score = d["score"];
+  } else {
+    const py::tuple t = py::cast<py::tuple>(item);
+    if (t.size() < 2 || t.size() > 4) throw py::value_error("a segment is (label, mask[, role[, score]]) or a dict");
+    label = t[0];
+    mask = t[1];
+    if (t.size() > 2) role = t[2];
+    if (t.size() > 3) score = t[3];
+  }
+  return gvla::object_mask{py::cast<std::string>(label), role_arg(py::cast<std::string>(role)), py::cast<double>(score),
+                           mask_in(mask, "mask")};
+}
+
+inline py::dict segment_out(const gvla::object_mask& m) {
+  py::dict d;
+  d["label"] = m.label;
+  d["role"] = std::string(to_string(m.role));
+  d["score"] = m.score;
+  d["mask"] = mask_out(m.mask.view());
+  return d;
+}
+
+/// @brief Calls `f()` with the GIL held; a Python exception (or a result that does not convert)
+/// becomes the backend's error, a gvla error raised inside stays itself.
+template <class T, class F>
+result<T> call_python(const char* method, F&& f) {
+  py::gil_scoped_acquire gil;
+  try {
+    return f();
+  } catch (const raised_error& e) {
+    return forward_error(e.e);
+  } catch (const py::error_already_set& e) {
+    return forward_error(backend_error(method, e));
+  } catch (const std::exception& e) {
+    return forward_error(python_error(method, e));
+  }
+}
+
+inline py::object borrowed(PyObject* o) { return py::reinterpret_borrow<py::object>(o); }
+
+/// @brief The interactive segmenter over a Python object's `segment(rgb, query)` and, when the
+/// run has a refiner, `resegment(rgb, query, clicks, previous_mask)`; gvla's colour segmenter
+/// when there is none. Holds a borrowed pointer: the object outlives the run (it is an argument
+/// of `run_pipeline`), and copies of this wrapper made without the GIL never touch a reference
+/// count.
 struct py_segmenter {
   PyObject* obj{nullptr};
   color_segmenter fallback{};
   [[nodiscard]] result<std::vector<gvla::object_mask>> segment(image_view<rgb8> rgb, std::string_view query) const {
     if (obj == nullptr) return fallback.segment(rgb, query);
-    py::gil_scoped_acquire gil;
-    try {
-      py::array_t<std::uint8_t> img({static_cast<py::ssize_t>(rgb.height()), static_cast<py::ssize_t>(rgb.width()),
-                                     py::ssize_t{3}});
-      auto* dst = img.mutable_data();
-      for (int y = 0; y < rgb.height(); ++y)
-        std::memcpy(dst + static_cast<std::size_t>(y) * static_cast<std::size_t>(rgb.width()) * 3, rgb.row(y),
-                    static_cast<std::size_t>(rgb.width()) * 3);
-      py::object out = py::reinterpret_borrow<py::object>(obj).attr("segment")(img, py::str(std::string(query)));
+    return call_python<std::vector<gvla::object_mask>>("segment", [&] {
+      const py::object out = borrowed(obj).attr("segment")(rgb_out(rgb), py::str(std::string(query)));
       std::vector<gvla::object_mask> masks;
-      for (const py::handle item : out) {
-        py::object label, mask, role = py::str("target"), score = py::float_(1.0);
-        if (py::isinstance<py::dict>(item)) {
-          const py::dict d = py::reinterpret_borrow<py::dict>(item);
-          label = d["label"];
-          mask = d["mask"];
-          if (d.contains("role")) role = d["role"];
-          if (d.contains("score")) score = d["score"];
-        } else {
-          const py::tuple t = py::cast<py::tuple>(item);
-          if (t.size() < 2 || t.size() > 4) throw py::value_error("a segment is (label, mask[, role[, score]]) or a dict");
-          label = t[0];
-          mask = t[1];
-          if (t.size() > 2) role = t[2];
-          if (t.size() > 3) score = t[3];
-        }
-        const py::array a = as_array(mask, "mask");
-        if (!(a.dtype().kind() == 'b' || has_dtype<std::uint8_t>(a)) || a.dtype().itemsize() != 1)
-          bad_dtype(a, "mask", "bool or uint8");
-        const image_view<std::uint8_t> v = image_arg<std::uint8_t>(a, "mask");
-        gvla::object_mask m{py::cast<std::string>(label), role_arg(py::cast<std::string>(role)), py::cast<double>(score),
-                            image<std::uint8_t>(v.width(), v.height())};
-        for (int y = 0; y < v.height(); ++y)
-          for (int x = 0; x < v.width(); ++x) m.mask(x, y) = v(x, y) != 0 ? 255 : 0;
-        masks.push_back(std::move(m));
-      }
+      for (const py::handle item : out) masks.push_back(segment_arg(item));
       return masks;
-    } catch (const raised_error& e) {
-      return forward_error(e.e);
-    } catch (const std::exception& e) {
-      return forward_error(python_error("segment", e));
-    }
+    });
+  }
+  [[nodiscard]] result<gvla::object_mask> resegment(image_view<rgb8> rgb, std::string_view query, std::span<const click> clicks,
+                                                    image_view<std::uint8_t> previous) const {
+    // run_pipeline refuses a refiner with a segmenter that cannot re-segment, so this is
+    // reached only through a Python object that has the method.
+    if (obj == nullptr) return make_error(backend_errc::internal, "gvla's colour segmenter does not re-segment from clicks");
+    return call_python<gvla::object_mask>("resegment", [&] {
+      return segment_arg(borrowed(obj).attr("resegment")(rgb_out(rgb), py::str(std::string(query)), clicks_out(clicks),
+                                                         previous.empty() ? py::object(py::none()) : py::object(mask_out(previous))));
+    });
+  }
+};
+
+/// @brief The point refiner over a Python object's `refine(rgb, query, segment, history)`
+/// returning dict(clicks, done=False), an iterable of clicks, or None (accept); none = accept
+/// every segment at once.
+struct py_refiner {
+  PyObject* obj{nullptr};
+  [[nodiscard]] result<feedback> refine(image_view<rgb8> rgb, std::string_view query, const gvla::object_mask& current,
+                                        std::span<const click> history) const {
+    if (obj == nullptr) return feedback{{}, true};
+    return call_python<feedback>("refine", [&] {
+      const py::object out =
+          borrowed(obj).attr("refine")(rgb_out(rgb), py::str(std::string(query)), segment_out(current), clicks_out(history));
+      feedback f;
+      if (out.is_none()) {
+        f.done = true;
+      } else if (py::isinstance<py::dict>(out)) {
+        const py::dict d = py::reinterpret_borrow<py::dict>(out);
+        if (d.contains("clicks")) f.clicks = clicks_arg(d["clicks"]);
+        if (d.contains("done")) f.done = py::cast<bool>(d["done"]);
+      } else {
+        f.clicks = clicks_arg(out);
+      }
+      return f;
+    });
+  }
+};
+
+/// @brief The knowledge retriever over a Python object's `retrieve(query, k)` (item dicts with a
+/// `score`, best first) and `add(item)` (dict(id, action) or None = added), e.g. a
+/// gvla.KnowledgeBank; none = knowledge off.
+struct py_retriever {
+  PyObject* obj{nullptr};
+  [[nodiscard]] result<std::vector<scored_item>> retrieve(std::string_view query, std::size_t k) const {
+    if (obj == nullptr) return std::vector<scored_item>{};
+    return call_python<std::vector<scored_item>>("retrieve", [&] {
+      std::vector<scored_item> out;
+      for (const py::handle item : borrowed(obj).attr("retrieve")(py::str(std::string(query)), k)) {
+        scored_item s{item_arg(item), 0.0f};
+        const py::dict d = py::reinterpret_borrow<py::dict>(item);
+        if (d.contains("score")) s.score = py::cast<float>(d["score"]);
+        out.push_back(std::move(s));
+      }
+      return out;
+    });
+  }
+  [[nodiscard]] result<add_report> add(knowledge_item item) {
+    if (obj == nullptr) return add_report{std::move(item.id), add_action::discarded};
+    return call_python<add_report>("add", [&] {
+      const py::object out = borrowed(obj).attr("add")(item_out(item));
+      add_report r{item.id, add_action::added};
+      if (out.is_none()) return r;
+      const py::dict d = py::cast<py::dict>(out);
+      if (d.contains("id")) r.id = py::cast<std::string>(d["id"]);
+      if (d.contains("action")) {
+        const std::string a = py::cast<std::string>(d["action"]);
+        constexpr add_action actions[] = {add_action::added, add_action::skipped, add_action::merged, add_action::discarded};
+        bool known = false;
+        for (const add_action x : actions)
+          if (a == to_string(x)) r.action = x, known = true;
+        if (!known) throw py::value_error("add() action must be 'added', 'skipped', 'merged' or 'discarded', got '" + a + "'");
+      }
+      return r;
+    });
   }
 };
 
@@ -581,8 +738,7 @@ struct py_llm {
   template_llm fallback{};
   [[nodiscard]] result<completion> complete(std::span<const chat_message> msgs, const completion_options& opt) const {
     if (obj == nullptr) return fallback.complete(msgs, opt);
-    py::gil_scoped_acquire gil;
-    try {
+    return call_python<completion>("complete", [&] {
       py::dict o;
       o["temperature"] = opt.temperature ? py::object(py::float_(*opt.temperature)) : py::object(py::none());
       o["max_tokens"] = opt.max_tokens ? py::object(py::int_(*opt.max_tokens)) : py::object(py::none());
@@ -591,7 +747,9 @@ struct py_llm {
       o["constraint"] = opt.constraint.type == output_constraint::kind::gbnf          ? "gbnf"
                         : opt.constraint.type == output_constraint::kind::json_schema ? "json_schema"
                                                                                        : "none";
-      py::object out = py::reinterpret_borrow<py::object>(obj).attr("complete")(
+      o["constraint_text"] = opt.constraint.text;  // the grammar or the JSON schema
+      o["constraint_gbnf"] = opt.constraint.gbnf;  // for json_schema: an equivalent GBNF (may be empty)
+      py::object out = borrowed(obj).attr("complete")(
           messages_out(std::vector<chat_message>(msgs.begin(), msgs.end())), o);
       completion c;
       if (py::isinstance<py::dict>(out)) {
@@ -602,40 +760,265 @@ struct py_llm {
         c.text = py::cast<std::string>(out);
       }
       return c;
-    } catch (const std::exception& e) {
-      return forward_error(python_error("complete", e));
-    }
+    });
   }
 };
 
-/// @brief The grasp_proposer concept: a Python object's `propose(query)` returning canonical
-/// world poses, or gvla's antipodal proposer when there is none.
+/// @brief Normalised (K, 2) points from a Python array-like of (u, v) rows.
+inline std::vector<Eigen::Vector2d> points2_arg(const py::handle& o) {
+  std::vector<Eigen::Vector2d> out;
+  for (const py::handle row : o) {
+    const py::sequence s = py::cast<py::sequence>(row);
+    if (s.size() != 2) throw py::value_error("a point is (u, v)");
+    out.emplace_back(py::cast<double>(s[0]), py::cast<double>(s[1]));
+  }
+  return out;
+}
+
+/// @brief The VLM of the point front end over a Python object's `locate_objects(rgb,
+/// instruction)`: an ASM answer text (parsed as gvla.parse_asm_answer does; the first object is
+/// the target) or a list of dict(label, points_n, role='target' for the first else 'other',
+/// negatives_n=[]), points normalised [0, 1] with the origin at the bottom-left (the ASM
+/// convention); and `locate(rgb, query)` -> (K, 2) normalised points for the zoom-in
+/// re-localisation (run_pipeline asks for the method when zoom=True).
+struct py_locator {
+  PyObject* obj{nullptr};
+  [[nodiscard]] result<location_answer> locate_objects(image_view<rgb8> rgb, std::string_view instruction) const {
+    std::optional<std::string> text;
+    auto answer = call_python<location_answer>("locate_objects", [&] {
+      const py::object out = borrowed(obj).attr("locate_objects")(rgb_out(rgb), py::str(std::string(instruction)));
+      location_answer a;
+      if (py::isinstance<py::str>(out)) {
+        text = py::cast<std::string>(out);
+        return a;
+      }
+      std::size_t i = 0;
+      for (const py::handle item : out) {
+        const py::dict d = py::cast<py::dict>(item);
+        if (!d.contains("label") || !d.contains("points_n"))
+          throw py::value_error("a located object is dict(label, points_n[, role, negatives_n])");
+        located_object o{py::cast<std::string>(d["label"]),
+                         d.contains("role") ? role_arg(py::cast<std::string>(d["role"]))
+                                            : (i == 0 ? object_role::target : object_role::other),
+                         points2_arg(d["points_n"])};
+        if (d.contains("negatives_n")) o.negatives_n = points2_arg(d["negatives_n"]);
+        a.objects.push_back(std::move(o));
+        ++i;
+      }
+      return a;
+    });
+    if (!answer || !text) return answer;
+    // The text is parsed without the GIL (a tolerant parse of a long answer is real work).
+    auto parsed = parse_asm_answer(*text);
+    if (!parsed) return forward_error(std::move(parsed.error()));
+    return to_location_answer(std::move(*parsed), std::move(*text));
+  }
+  [[nodiscard]] result<std::vector<Eigen::Vector2d>> locate(image_view<rgb8> rgb, std::string_view query) const {
+    return call_python<std::vector<Eigen::Vector2d>>("locate", [&] {
+      return points2_arg(borrowed(obj).attr("locate")(rgb_out(rgb), py::str(std::string(query))));
+    });
+  }
+};
+
+/// @brief The mask predictor over a Python object's `predict(frame, prompt)`, with SAM's
+/// argument names: frame dict(rgb (H, W, 3) uint8, depth_m (H, W) float32 or None, camera or
+/// None), prompt dict(point_coords (K, 2) float64 pixels, point_labels (K,) int32 1 = positive
+/// 0 = negative, box (4,) float64 x0 y0 x1 y1 or None, mask_input (H, W) uint8 or None,
+/// multimask_output bool) -> (masks (M, H, W) or (H, W) bool/uint8, scores (M,)[, anything]),
+/// what SamPredictor.predict returns; none = gvla's region-growing predictor.
+struct py_predictor {
+  PyObject* obj{nullptr};
+  region_grow_predictor fallback{};
+  [[nodiscard]] result<std::vector<scored_mask>> predict(const mask_frame& f, const mask_prompt& q) const {
+    if (obj == nullptr) return fallback.predict(f, q);
+    return call_python<std::vector<scored_mask>>("predict", [&] {
+      py::dict frame;
+      frame["rgb"] = rgb_out(f.rgb);
+      if (f.has_depth()) {
+        py::array_t<float> d({static_cast<py::ssize_t>(f.depth_m.height()), static_cast<py::ssize_t>(f.depth_m.width())});
+        for (int y = 0; y < f.depth_m.height(); ++y)
+          std::memcpy(d.mutable_data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(f.depth_m.width()),
+                      f.depth_m.row(y), static_cast<std::size_t>(f.depth_m.width()) * sizeof(float));
+        frame["depth_m"] = d;
+        frame["camera"] = *f.cam;
+      } else {
+        frame["depth_m"] = py::none();
+        frame["camera"] = py::none();
+      }
+      const auto k = static_cast<py::ssize_t>(q.clicks.size());
+      py::array_t<double> coords({k, py::ssize_t{2}});
+      py::array_t<std::int32_t> labels(k);
+      for (py::ssize_t i = 0; i < k; ++i) {
+        coords.mutable_at(i, 0) = q.clicks[static_cast<std::size_t>(i)].px.x();
+        coords.mutable_at(i, 1) = q.clicks[static_cast<std::size_t>(i)].px.y();
+        labels.mutable_at(i) = q.clicks[static_cast<std::size_t>(i)].positive ? 1 : 0;
+      }
+      py::dict prompt;
+      prompt["point_coords"] = coords;
+      prompt["point_labels"] = labels;
+      if (q.box) {
+        py::array_t<double> b(4);
+        b.mutable_at(0) = q.box->x0, b.mutable_at(1) = q.box->y0, b.mutable_at(2) = q.box->x1, b.mutable_at(3) = q.box->y1;
+        prompt["box"] = b;
+      } else {
+        prompt["box"] = py::none();
+      }
+      prompt["mask_input"] = q.previous.empty() ? py::object(py::none()) : py::object(mask_out(q.previous));
+      prompt["multimask_output"] = q.multimask;
+      const py::tuple t = py::cast<py::tuple>(borrowed(obj).attr("predict")(frame, prompt));
+      if (t.size() < 2) throw py::value_error("predict() returns (masks, scores[, ...])");
+      const py::array masks = as_array(t[0], "masks");
+      const py::array scores = py::array::ensure(t[1]);
+      if (!scores || scores.ndim() > 1) throw py::value_error("predict() scores must be a number or a (M,) array");
+      std::vector<scored_mask> out;
+      if (masks.ndim() == 2) {
+        if (scores.size() != 1) throw py::value_error("predict() returned one mask and " + std::to_string(scores.size()) + " scores");
+        out.push_back(scored_mask{mask_in(masks, "masks"), py::cast<double>(scores.attr("item")(0))});
+        return out;
+      }
+      if (masks.ndim() != 3) throw py::value_error("predict() masks must be (M, H, W) or (H, W)");
+      if (scores.size() != masks.shape(0))
+        throw py::value_error("predict() returned " + std::to_string(masks.shape(0)) + " masks and " +
+                              std::to_string(scores.size()) + " scores");
+      for (py::ssize_t i = 0; i < masks.shape(0); ++i)
+        out.push_back(scored_mask{mask_in(masks[py::int_(i)], "masks[i]"), py::cast<double>(scores.attr("item")(i))});
+      return out;
+    });
+  }
+};
+
+/// @brief A grasp convention by name.
+inline grasp_convention convention_arg(const std::string& s) {
+  if (s == "canonical") return grasp_convention::canonical;
+  if (s == "graspnet") return grasp_convention::graspnet;
+  if (s == "contact_graspnet") return grasp_convention::contact_graspnet;
+  throw py::value_error("convention must be 'canonical', 'graspnet' or 'contact_graspnet', got '" + s + "'");
+}
+
+/// @brief The grasp proposer over a Python object's `propose(query)`, in the convention and frame
+/// the object declares (attributes `convention`: 'canonical' (default), 'graspnet' or
+/// 'contact_graspnet'; `frame`: 'world' (default) or 'camera', as Contact-GraspNet, M2T2 and
+/// graspnet-baseline answer); gvla's antipodal proposer when there is none. The candidates are
+/// converted here, with the stage's own conversion (re-orthonormalisation included); one that
+/// does not convert is handed on with a non-finite pose, so the stage counts it as `invalid`
+/// (or fails on it with `on_invalid = fail`), as it does for a C++ proposer's.
 struct py_proposer {
   static constexpr grasp_convention convention = grasp_convention::canonical;
   PyObject* obj{nullptr};
+  grasp_convention from{grasp_convention::canonical};
+  bool camera_frame{false};
+  double reorthonormalise_max{1e-3};
   antipodal_proposer fallback{};
+
   [[nodiscard]] result<std::vector<grasp_candidate>> propose(const grasp_query& q) const {
     if (obj == nullptr) return fallback.propose(q);
-    py::gil_scoped_acquire gil;
-    try {
-      py::dict d;
-      d["object_cloud_world"] = points_out(std::vector<Eigen::Vector3f>(q.object_cloud_world.begin(), q.object_cloud_world.end()));
-      d["scene_cloud_world"] = points_out(std::vector<Eigen::Vector3f>(q.scene_cloud_world.begin(), q.scene_cloud_world.end()));
-      std::vector<double> op;
-      for (const auto& p : q.object_points_world) op.insert(op.end(), {p.x(), p.y(), p.z()});
-      const double* opd = op.empty() ? nullptr : op.data();
-      d["object_points_world"] = owned<double>(std::move(op), opd, {static_cast<py::ssize_t>(q.object_points_world.size()), 3});
-      d["object_centre_world"] = py::make_tuple(q.object_centre_world.x(), q.object_centre_world.y(), q.object_centre_world.z());
-      d["camera"] = q.cam;
-      py::object out = py::reinterpret_borrow<py::object>(obj).attr("propose")(d);
+    auto raw = call_python<std::vector<grasp_candidate>>("propose", [&] {
+      const py::object out = borrowed(obj).attr("propose")(query_out(q));
+      if (py::isinstance<py::array>(out)) {
+        if (from != grasp_convention::graspnet)
+          throw py::value_error("propose() returned an (N, 17) array: GraspNet rows need convention = 'graspnet'");
+        return raw_rows(out);
+      }
       const py::tuple t = py::cast<py::tuple>(out);
-      if (t.size() != 3) throw py::value_error("propose() returns (poses (N, 4, 4), widths (N,), scores (N,))");
-      return candidates_from_poses(t[0], t[1], t[2], "canonical", contact_graspnet_tcp_offset_m).items;
-    } catch (const raised_error& e) {
-      return forward_error(e.e);
-    } catch (const std::exception& e) {
-      return forward_error(python_error("propose", e));
+      if (t.size() != 3) throw py::value_error("propose() returns (poses (N, 4, 4), widths (N,), scores (N,)) or GraspNet rows (N, 17)");
+      if (from == grasp_convention::graspnet)
+        throw py::value_error("a proposer in the GraspNet convention returns its (N, 17) rows (they carry the depth)");
+      return raw_poses(t[0], t[1], t[2]);
+    });
+    if (!raw) return raw;
+    if (camera_frame)
+      for (grasp_candidate& c : *raw) {
+        c.T_world_grasp = q.cam.T_world_camera * c.T_world_grasp;
+        if (c.contact_world) c.contact_world = q.cam.T_world_camera * *c.contact_world;
+      }
+    if (auto e = graspnet_depth_mismatch(*raw, from)) return tl::unexpected(std::move(*e));
+    canonical_candidates conv = canonicalise_candidates(*raw, from, reorthonormalise_max);
+    std::vector<grasp_candidate> out(raw->size());
+    for (std::size_t i = 0; i < conv.candidates.size(); ++i) out[conv.source_index[i]] = std::move(conv.candidates[i]);
+    for (const auto& [i, e] : conv.unconvertible) {
+      out[i] = (*raw)[i];
+      out[i].T_world_grasp.matrix().setConstant(std::numeric_limits<double>::quiet_NaN());
     }
+    return out;
+  }
+
+  /// @brief The query as the Python proposer's dict (see run_pipeline's doc).
+  static py::dict query_out(const grasp_query& q) {
+    py::dict d;
+    d["object_cloud_world"] = points_out(std::vector<Eigen::Vector3f>(q.object_cloud_world.begin(), q.object_cloud_world.end()));
+    d["scene_cloud_world"] = points_out(std::vector<Eigen::Vector3f>(q.scene_cloud_world.begin(), q.scene_cloud_world.end()));
+    std::vector<double> op;
+    for (const auto& p : q.object_points_world) op.insert(op.end(), {p.x(), p.y(), p.z()});
+    const double* opd = op.empty() ? nullptr : op.data();
+    d["object_points_world"] = owned<double>(std::move(op), opd, {static_cast<py::ssize_t>(q.object_points_world.size()), 3});
+    d["object_centre_world"] = py::make_tuple(q.object_centre_world.x(), q.object_centre_world.y(), q.object_centre_world.z());
+    d["camera"] = q.cam;
+    d["target_label"] = std::string(q.target_label);
+    d["target_mask"] = q.target_mask.empty() ? py::object(py::none()) : py::object(mask_out(q.target_mask));
+    d["target_pixels"] = vector_out(std::vector<std::uint32_t>(q.target_pixels.begin(), q.target_pixels.end()));
+    d["depth_m"] = std::visit(
+        [](const auto& dv) -> py::object {
+          if constexpr (std::is_same_v<std::decay_t<decltype(dv)>, std::monostate>) {
+            return py::none();
+          } else {
+            py::array_t<float> a({static_cast<py::ssize_t>(dv.height()), static_cast<py::ssize_t>(dv.width())});
+            float* p = a.mutable_data();
+            for (int y = 0; y < dv.height(); ++y)
+              for (int x = 0; x < dv.width(); ++x) {
+                const float m = dv.metres(x, y);
+                *p++ = std::isfinite(m) && m > 0.0f ? m : 0.0f;
+              }
+            return a;
+          }
+        },
+        q.depth);
+    return d;
+  }
+
+  /// @brief GraspNet rows (N, 17) float32/float64 as raw candidates in the GraspNet convention
+  /// (pose [R t], width, depth, score; no conversion or check yet, so one bad row is one
+  /// invalid candidate, not a failed batch).
+  static std::vector<grasp_candidate> raw_rows(const py::handle& rows) {
+    const py::array a = as_array(rows, "rows");
+    const auto read = [&a](const auto* p) {
+      std::vector<grasp_candidate> out(static_cast<std::size_t>(a.shape(0)));
+      for (std::size_t i = 0; i < out.size(); ++i, p += graspnet_row_size) {
+        grasp_candidate& c = out[i];
+        c.score = static_cast<double>(p[0]);
+        c.width_m = static_cast<double>(p[1]);
+        c.depth_m = static_cast<double>(p[3]);
+        for (int r = 0; r < 3; ++r) {
+          for (int k = 0; k < 3; ++k) c.T_world_grasp.matrix()(r, k) = static_cast<double>(p[4 + 3 * r + k]);
+          c.T_world_grasp.matrix()(r, 3) = static_cast<double>(p[13 + r]);
+        }
+      }
+      return out;
+    };
+    if (has_dtype<float>(a)) return read(c_contiguous<float>(a, "rows", {-1, 17}, "float64 or float32", "(N, 17)"));
+    return read(c_contiguous<double>(a, "rows", {-1, 17}, "float64 or float32", "(N, 17)"));
+  }
+
+  /// @brief (N, 4, 4) poses, widths and scores as raw candidates (no conversion yet).
+  static std::vector<grasp_candidate> raw_poses(const py::handle& poses, const py::handle& widths, const py::handle& scores) {
+    const py::array pa = as_array(poses, "poses");
+    const double* p = c_contiguous<double>(pa, "poses", {-1, 4, 4}, "float64", "(N, 4, 4)");
+    const auto n = pa.shape(0);
+    const py::array wa = as_array(widths, "widths");
+    const double* w = c_contiguous<double>(wa, "widths", {n}, "float64", "(N,) with N = len(poses)");
+    const double* s = nullptr;
+    if (!scores.is_none()) {
+      const py::array sa = as_array(scores, "scores");
+      s = c_contiguous<double>(sa, "scores", {n}, "float64", "(N,) with N = len(poses)");
+    }
+    std::vector<grasp_candidate> out(static_cast<std::size_t>(n));
+    for (py::ssize_t i = 0; i < n; ++i) {
+      grasp_candidate& c = out[static_cast<std::size_t>(i)];
+      for (int r = 0; r < 4; ++r)
+        for (int k = 0; k < 4; ++k) c.T_world_grasp.matrix()(r, k) = p[i * 16 + r * 4 + k];
+      c.width_m = w[i];
+      c.score = s ? s[i] : 0.0;
+    }
+    return out;
   }
 };
 
@@ -742,44 +1125,177 @@ inline py::dict report_out(const pipeline_report& r) {
   } else {
     d["trajectory"] = py::none();
   }
+  py::dict per;
+  py::list segs;
+  for (const gvla::object_mask& m : r.perception.segments) segs.append(segment_out(m));
+  per["segments"] = segs;
+  py::list located;
+  for (const located_points& l : r.perception.located) {
+    py::dict ld;
+    ld["label"] = l.label;
+    ld["role"] = std::string(to_string(l.role));
+    std::vector<double> v;
+    for (const auto& p : l.points_px) v.insert(v.end(), {p.x(), p.y()});
+    const double* vd = v.empty() ? nullptr : v.data();
+    ld["points_px"] = owned<double>(std::move(v), vd, {static_cast<py::ssize_t>(l.points_px.size()), 2});
+    located.append(ld);
+  }
+  per["located"] = located;
+  py::list refinement;
+  for (const refine_outcome& o : r.perception.refinement) {
+    py::dict od;
+    od["iterations"] = o.iterations;
+    od["resegmentations"] = o.resegmentations;
+    od["stop"] = std::string(to_string(o.reason));
+    od["clicks"] = clicks_out(o.clicks);
+    od["stop_error"] = o.stop_error ? py::object(error_dict(*o.stop_error)) : py::object(py::none());
+    refinement.append(od);
+  }
+  per["refinement"] = refinement;
+  per["texts"] = r.perception.texts;
+  py::list aw;
+  for (const parse_warning& w : r.perception.answer_warnings) aw.append(py::cast(w));
+  per["answer_warnings"] = aw;
+  per["warnings"] = r.perception.warnings;
+  d["perception"] = per;
+  py::list known;
+  for (const scored_item& s : r.knowledge.items) {
+    py::dict id = item_out(s.item);
+    id["score"] = s.score;
+    known.append(id);
+  }
+  d["knowledge"] = known;
+  if (r.learned) {
+    py::dict ld;
+    ld["status"] = std::string(to_string(r.learned->verdict.status));
+    ld["thoughts"] = r.learned->verdict.thoughts;
+    py::list items;
+    for (const knowledge_item& it : r.learned->items) items.append(item_out(it));
+    ld["items"] = items;
+    py::list added;
+    for (const add_report& a : r.learned->added) {
+      py::dict ad;
+      ad["id"] = a.id;
+      ad["action"] = std::string(to_string(a.action));
+      added.append(ad);
+    }
+    ld["added"] = added;
+    d["learned"] = ld;
+  } else {
+    d["learned"] = py::none();
+  }
   return d;
 }
 
+/// @brief The keyword arguments of run_pipeline (see its docstring).
+struct run_args {
+  py::object segmenter, llm, proposer, retriever, refiner, locator, predictor;
+  std::optional<double> depth_scale;
+  py::object workspace_lo, workspace_hi;
+  bool concurrent_branches{false};
+  py::object gripper;
+  std::optional<std::size_t> knowledge_k;    ///< unset: retrieve_settings' default
+  bool learn{false};
+  std::optional<int> refine_iterations;      ///< unset: refine_options' default
+  bool zoom{false};
+  bool multimask{false};
+  std::optional<std::string> occlusion;      ///< unset: the grasp stage's default (reject_above_fraction)
+};
+
+inline occlusion_policy occlusion_arg(const std::string& s) {
+  if (s == "off") return occlusion_policy::off;
+  if (s == "count_only") return occlusion_policy::count_only;
+  if (s == "reject_above_fraction") return occlusion_policy::reject_above_fraction;
+  throw py::value_error("occlusion must be 'off', 'count_only' or 'reject_above_fraction', got '" + s + "'");
+}
+
+/// @brief Whether a Python backend has `method`; a TypeError naming the argument if not.
+inline void require_method(const py::object& o, const char* arg, const char* method, const char* params, const char* what) {
+  if (!o.is_none() && !py::hasattr(o, method))
+    throw py::type_error(std::string(arg) + " must have a " + method + params + " method" + what);
+}
+
+template <class Front>
+py::dict run_with(pipeline<Front, py_llm, py_proposer, py_retriever, py_refiner>& p, const run_args& a,
+                  const image_view<rgb8>& rgb, const py::object& depth, const camera& cam, const std::string& instruction) {
+  p.llm.obj = a.llm.is_none() ? nullptr : a.llm.ptr();
+  p.proposer.obj = a.proposer.is_none() ? nullptr : a.proposer.ptr();
+  if (!a.proposer.is_none()) {
+    p.proposer.from = convention_arg(py::hasattr(a.proposer, "convention") ? py::cast<std::string>(a.proposer.attr("convention"))
+                                                                            : std::string("canonical"));
+    const std::string frame = py::hasattr(a.proposer, "frame") ? py::cast<std::string>(a.proposer.attr("frame")) : "world";
+    if (frame != "world" && frame != "camera")
+      throw py::value_error("proposer.frame must be 'world' or 'camera', got '" + frame + "'");
+    p.proposer.camera_frame = frame == "camera";
+  }
+  p.knowledge.obj = a.retriever.is_none() ? nullptr : a.retriever.ptr();
+  p.refiner.obj = a.refiner.is_none() ? nullptr : a.refiner.ptr();
+  p.settings.concurrent_branches = a.concurrent_branches;
+  p.settings.grasp.gripper = gripper_arg(a.gripper);
+  if (a.occlusion) p.settings.grasp.filter.occlusion.policy = occlusion_arg(*a.occlusion);
+  p.proposer.reorthonormalise_max = p.settings.grasp.reorthonormalise_max;
+  if (a.knowledge_k) p.settings.knowledge.k = *a.knowledge_k;
+  if (a.refine_iterations) p.settings.refine.max_iterations = *a.refine_iterations;
+  p.settings.locate.zoom = a.zoom;
+  p.settings.locate.multimask = a.multimask;
+  if (!a.workspace_lo.is_none() || !a.workspace_hi.is_none()) {
+    if (a.workspace_lo.is_none() || a.workspace_hi.is_none()) throw py::value_error("give both workspace_lo and workspace_hi");
+    p.settings.plan.workspace_world =
+        unwrap(workspace::create(vector3_arg(a.workspace_lo, "workspace_lo"), vector3_arg(a.workspace_hi, "workspace_hi")));
+  }
+  return with_depth(depth, a.depth_scale, [&](const auto& dv) {
+    using D = typename std::decay_t<decltype(dv)>::value_type;
+    pipeline_report r;
+    if constexpr (std::is_same_v<D, float>) {
+      const rgbd_view<float> frame{rgb, dv, cam};
+      py::gil_scoped_release nogil;
+      r = a.learn ? p.run_and_learn(frame, instruction) : p.run(frame, instruction);
+    } else {
+      // uint16 depth runs as float metres (the same values the uint16 view reads), so the
+      // module holds one instantiation of the pipeline per front end.
+      py::gil_scoped_release nogil;
+      image<float> metres(dv.width(), dv.height());
+      for (int y = 0; y < dv.height(); ++y)
+        for (int x = 0; x < dv.width(); ++x) metres(x, y) = dv.metres(x, y);
+      const rgbd_view<float> frame{rgb, unwrap(depth_view<float>::create(metres.view(), 1.0f)), cam};
+      r = a.learn ? p.run_and_learn(frame, instruction) : p.run(frame, instruction);
+    }
+    return report_out(r);
+  });
+}
+
 inline py::dict run_pipeline(const py::object& rgb, const py::object& depth, const camera& cam, const std::string& instruction,
-                             const py::object& segmenter, const py::object& llm, const py::object& proposer,
-                             std::optional<double> depth_scale, const py::object& workspace_lo, const py::object& workspace_hi,
-                             bool concurrent_branches, const py::object& gripper) {
-  if (!segmenter.is_none() && !py::hasattr(segmenter, "segment"))
-    throw py::type_error("segmenter must have a segment(rgb, query) method (or be None: gvla's colour segmenter)");
-  if (!llm.is_none() && !py::hasattr(llm, "complete"))
-    throw py::type_error("llm must have a complete(messages, options) method (or be None: gvla's template LLM)");
-  if (!proposer.is_none() && !py::hasattr(proposer, "propose")) throw py::type_error("proposer must have a propose(query) method");
+                             const run_args& a) {
+  require_method(a.segmenter, "segmenter", "segment", "(rgb, query)", " (or be None: gvla's colour segmenter)");
+  require_method(a.llm, "llm", "complete", "(messages, options)", " (or be None: gvla's template LLM)");
+  require_method(a.proposer, "proposer", "propose", "(query)", " (or be None: gvla's antipodal proposer)");
+  require_method(a.retriever, "retriever", "retrieve", "(query, k)", " (or be None: knowledge off)");
+  require_method(a.retriever, "retriever", "add", "(item)", " (or be None: knowledge off)");
+  require_method(a.refiner, "refiner", "refine", "(rgb, query, segment, history)", " (or be None: no refinement)");
+  require_method(a.locator, "locator", "locate_objects", "(rgb, instruction)", " (or be None: the segmenter front end)");
+  require_method(a.predictor, "predictor", "predict", "(frame, prompt)", " (or be None: gvla's region-growing predictor)");
+  if (!a.locator.is_none() && !a.segmenter.is_none())
+    throw py::value_error("pass a segmenter (text -> masks) or a locator (+ predictor: points -> masks), not both");
+  if (a.locator.is_none() && !a.predictor.is_none()) throw py::value_error("a predictor needs a locator (the VLM that answers the points)");
+  if (a.locator.is_none() && !a.refiner.is_none() && !py::hasattr(a.segmenter, "resegment"))
+    throw py::type_error("a refiner needs a segmenter with a resegment(rgb, query, clicks, previous_mask) method");
+  if (a.zoom && (a.locator.is_none() || !py::hasattr(a.locator, "locate")))
+    throw py::type_error("zoom=True needs a locator with a locate(rgb, query) method (the zoom-in re-localisation)");
+  if (a.learn && a.retriever.is_none()) throw py::value_error("learn=True needs a retriever (the bank the items are added to)");
   const py::array ra = as_array(rgb, "rgb");
   const std::uint8_t* rp = c_contiguous<std::uint8_t>(ra, "rgb", {-1, -1, 3}, "uint8", "(H, W, 3)");
   if (ra.shape(0) > max_image_side || ra.shape(1) > max_image_side)
     throw raised_error{error{make_error_code(core_errc::too_large), "rgb is larger than 32768 pixels"}};
-  const auto rw = static_cast<int>(ra.shape(1)), rh = static_cast<int>(ra.shape(0));
-  const image_view<rgb8> rgb_view(reinterpret_cast<const rgb8*>(rp), rw, rh);
-  pipeline<py_segmenter, py_llm, py_proposer> p;
-  p.segmenter.obj = segmenter.is_none() ? nullptr : segmenter.ptr();
-  p.llm.obj = llm.is_none() ? nullptr : llm.ptr();
-  p.proposer.obj = proposer.is_none() ? nullptr : proposer.ptr();
-  p.settings.concurrent_branches = concurrent_branches;
-  p.settings.grasp.gripper = gripper_arg(gripper);
-  if (!workspace_lo.is_none() || !workspace_hi.is_none()) {
-    if (workspace_lo.is_none() || workspace_hi.is_none()) throw py::value_error("give both workspace_lo and workspace_hi");
-    p.settings.plan.workspace_world = unwrap(workspace::create(vector3_arg(workspace_lo, "workspace_lo"), vector3_arg(workspace_hi, "workspace_hi")));
+  const image_view<rgb8> rgb_view(reinterpret_cast<const rgb8*>(rp), static_cast<int>(ra.shape(1)), static_cast<int>(ra.shape(0)));
+  if (a.locator.is_none()) {
+    pipeline<py_segmenter, py_llm, py_proposer, py_retriever, py_refiner> p;
+    p.segmenter.obj = a.segmenter.is_none() ? nullptr : a.segmenter.ptr();
+    return run_with(p, a, rgb_view, depth, cam, instruction);
   }
-  return with_depth(depth, depth_scale, [&](const auto& dv) {
-    using D = typename std::decay_t<decltype(dv)>::value_type;
-    const rgbd_view<D> frame{rgb_view, dv, cam};
-    pipeline_report r;
-    {
-      py::gil_scoped_release nogil;
-      r = p.run(frame, instruction);
-    }
-    return report_out(r);
-  });
+  pipeline<point_front_end<py_locator, py_predictor>, py_llm, py_proposer, py_retriever, py_refiner> p;
+  p.segmenter.locator.obj = a.locator.ptr();
+  p.segmenter.predictor.obj = a.predictor.is_none() ? nullptr : a.predictor.ptr();
+  return run_with(p, a, rgb_view, depth, cam, instruction);
 }
 
 }  // namespace gvla::python
@@ -1208,28 +1724,63 @@ PYBIND11_MODULE(gvla, m) {
         return vector_out(std::vector<std::uint32_t>(f.accepted));
       })
       .def_property_readonly("counts", [](const filter_result& f) { return counts_dict(f.counts); })
+      .def_property_readonly("occlusion", [](const filter_result& f) {
+        std::vector<std::uint64_t> v;
+        v.reserve(f.occlusion.size() * 4);
+        for (const occlusion_count& o : f.occlusion) v.insert(v.end(), {o.samples, o.occluded, o.unobserved, o.outside});
+        const std::uint64_t* d = v.empty() ? nullptr : v.data();
+        return owned<std::uint64_t>(std::move(v), d, {static_cast<py::ssize_t>(f.occlusion.size()), 4});
+      }, "(N, 4) uint64 per candidate when the occlusion test ran (else (0, 4)): samples, occluded, unobserved, "
+         "outside; zero for candidates rejected before the test")
+      .def_property_readonly("occluded_fraction", [](const filter_result& f) {
+        std::vector<double> v;
+        for (const occlusion_count& o : f.occlusion) v.push_back(o.fraction());
+        return vector_out(std::move(v));
+      }, "(N,) float64: occluded / samples per candidate when the occlusion test ran")
       .def_readonly("non_finite_scene_points", &filter_result::non_finite_scene_points)
       .def_readonly("non_finite_object_points", &filter_result::non_finite_object_points);
   m.def(
       "filter_grasps",
       [](const py_candidates& c, const py::object& scene, const py::object& object, std::size_t min_points,
-         std::size_t min_object_points, const std::string& on_invalid, double cell_m, const py::object& gripper) {
-        const parallel_jaw_gripper g = gripper_arg(gripper);
-        filter_settings s;
-        s.min_points = min_points;
-        s.min_object_points = min_object_points;
-        s.on_invalid = policy_arg(on_invalid);
-        s.cell_m = cell_m;
+         std::size_t min_object_points, const std::string& on_invalid, double cell_m, const py::object& gripper,
+         const py::object& depth, const py::object& cam, std::optional<double> depth_scale, const std::string& occlusion,
+         double occlusion_margin_m, double occlusion_max_fraction, double occlusion_spacing_m) {
+        grasp_filter<> f;
+        f.gripper = gripper_arg(gripper);
+        f.settings.min_points = min_points;
+        f.settings.min_object_points = min_object_points;
+        f.settings.on_invalid = policy_arg(on_invalid);
+        f.settings.cell_m = cell_m;
+        f.settings.occlusion.policy = occlusion_arg(occlusion);
+        f.settings.occlusion.margin_m = occlusion_margin_m;
+        f.settings.occlusion.max_fraction = occlusion_max_fraction;
+        f.settings.occlusion.sample_spacing_m = occlusion_spacing_m;
         const auto sc = points_arg(scene, "scene");
         const auto ob = points_arg(object, "object");
-        py::gil_scoped_release nogil;
-        return unwrap(filter_grasps(std::span<const grasp_candidate>(c.items), sc, ob, g, s));
+        const std::span<const grasp_candidate> cs(c.items);
+        if (depth.is_none() != cam.is_none()) throw py::value_error("the occlusion test takes both depth and camera");
+        if (depth.is_none()) {
+          py::gil_scoped_release nogil;
+          return unwrap(f.filter(cs, sc, ob));
+        }
+        const camera k = py::cast<camera>(cam);
+        return with_depth(depth, depth_scale, [&](const auto& dv) {
+          py::gil_scoped_release nogil;
+          return unwrap(f.filter(cs, sc, ob, dv, k));
+        });
       },
       "candidates"_a, "scene"_a, "object"_a, py::kw_only(), "min_points"_a = 1, "min_object_points"_a = 1,
-      "on_invalid"_a = "fail", "cell_m"_a = 0.0, "gripper"_a = py::none(),
+      "on_invalid"_a = "fail", "cell_m"_a = 0.0, "gripper"_a = py::none(), "depth"_a = py::none(),
+      "camera"_a = py::none(), "depth_scale"_a = py::none(), "occlusion"_a = "off",
+      "occlusion_margin_m"_a = occlusion_settings{}.margin_m, "occlusion_max_fraction"_a = occlusion_settings{}.max_fraction,
+      "occlusion_spacing_m"_a = occlusion_settings{}.sample_spacing_m,
       "The collision filter: scene and object (N, 3) float32, world frame, metres; gripper a dict of "
       "parallel_jaw_gripper fields (metres; unset fields and None = the Franka Panda hand, see panda_gripper()). "
-      "on_invalid='fail' raises GraspError for an invalid candidate (index = it); 'reject' marks it 'invalid'.");
+      "on_invalid='fail' raises GraspError for an invalid candidate (index = it); 'reject' marks it 'invalid'. "
+      "With depth and camera, the occluded-space test: occlusion 'count_only' counts the gripper-volume samples "
+      "more than occlusion_margin_m behind the observed surface (FilterResult.occlusion), "
+      "'reject_above_fraction' also rejects ('occluded') a candidate above occlusion_max_fraction of them; "
+      "'off' (the default of this call; the pipeline's grasp stage rejects by default) needs neither.");
   m.def("panda_gripper", [] { return gripper_out(parallel_jaw_gripper::panda()); },
         "The Franka Panda hand's dimensions (metres), the default gripper, as a dict.");
   m.def(
@@ -1274,24 +1825,59 @@ PYBIND11_MODULE(gvla, m) {
         "T_world_object). kind 'tabletop' (four objects on a table) or 'benchmark'.");
 
   // ----- The pipeline --------------------------------------------------------------------
-  m.def("run_pipeline", &run_pipeline, "rgb"_a, "depth"_a, "camera"_a, "instruction"_a, py::kw_only(),
-        "segmenter"_a = py::none(), "llm"_a = py::none(), "proposer"_a = py::none(), "depth_scale"_a = py::none(), "workspace_lo"_a = py::none(),
-        "workspace_hi"_a = py::none(), "concurrent_branches"_a = false, "gripper"_a = py::none(),
-        "Runs gvla's pipeline (perceive, lift, plan, grasp, assemble) on one RGB-D frame with Python backends, "
-        "the GIL released in the C++ stages and re-acquired for each backend call:\n"
-        "segmenter.segment(rgb (H, W, 3) uint8, query str) -> iterable of dict(label, mask (H, W) bool/uint8, "
-        "role='target'|'obstacle'|'other', score) or (label, mask[, role[, score]]); None = gvla's colour "
-        "segmenter (colour words of the instruction);\n"
-        "llm.complete(messages [{'role', 'content'}], options dict) -> str or dict(text, reasoning); None = "
-        "gvla's template LLM (a rule-based planner for pick / place / lift instructions);\n"
-        "proposer.propose(query dict: object_cloud_world, scene_cloud_world, object_points_world, "
-        "object_centre_world, camera) -> (poses (N, 4, 4) float64 canonical world, widths (N,), scores (N,)); "
-        "None = gvla's antipodal proposer.\n"
-        "concurrent_branches: run the grasp branch on a second thread (the backends then run on two threads, "
-        "their Python code serialised by the GIL).\n"
-        "An exception raised by a backend becomes that stage's failure in the report (category gvla.backend, "
-        "code internal), never a crash. Returns the report as a dict (ok, failed_stage, failure, objects, "
-        "target, path, grasp, trajectory, timings, warnings).");
+  m.def(
+      "run_pipeline",
+      [](const py::object& rgb, const py::object& depth, const camera& cam, const std::string& instruction,
+         py::object segmenter, py::object llm, py::object proposer, py::object retriever, py::object refiner,
+         py::object locator, py::object predictor, std::optional<double> depth_scale, py::object workspace_lo,
+         py::object workspace_hi, bool concurrent_branches, py::object gripper, std::optional<std::size_t> knowledge_k,
+         bool learn, std::optional<int> refine_iterations, bool zoom, bool multimask, std::optional<std::string> occlusion) {
+        return gp::run_pipeline(rgb, depth, cam, instruction,
+                                run_args{std::move(segmenter), std::move(llm), std::move(proposer), std::move(retriever),
+                                         std::move(refiner), std::move(locator), std::move(predictor), depth_scale,
+                                         std::move(workspace_lo), std::move(workspace_hi), concurrent_branches,
+                                         std::move(gripper), knowledge_k, learn, refine_iterations, zoom, multimask,
+                                         std::move(occlusion)});
+      },
+      "rgb"_a, "depth"_a, "camera"_a, "instruction"_a, py::kw_only(), "segmenter"_a = py::none(), "llm"_a = py::none(),
+      "proposer"_a = py::none(), "retriever"_a = py::none(), "refiner"_a = py::none(), "locator"_a = py::none(),
+      "predictor"_a = py::none(), "depth_scale"_a = py::none(), "workspace_lo"_a = py::none(),
+      "workspace_hi"_a = py::none(), "concurrent_branches"_a = false, "gripper"_a = py::none(),
+      "knowledge_k"_a = py::none(), "learn"_a = false, "refine_iterations"_a = py::none(), "zoom"_a = false,
+      "multimask"_a = false, "occlusion"_a = py::none(),
+      "Runs gvla's pipeline (perceive, lift, retrieve, plan, grasp, assemble [, learn]) on one RGB-D frame with "
+      "Python backends, the GIL released in the C++ stages and re-acquired for each backend call. Any backend left "
+      "None is gvla's embedded default.\n"
+      "Front end, either a segmenter (text -> masks):\n"
+      "  segmenter.segment(rgb (H, W, 3) uint8, query str) -> iterable of dict(label, mask (H, W) bool/uint8, "
+      "role='target'|'obstacle'|'other', score) or (label, mask[, role[, score]]); None = gvla's colour segmenter;\n"
+      "  with a refiner, also segmenter.resegment(rgb, query, clicks [(u, v, positive)], previous_mask (H, W) "
+      "uint8 or None) -> one segment;\n"
+      "or the paper's point front end (a VLM answering points, a mask predictor such as SAM):\n"
+      "  locator.locate_objects(rgb, instruction) -> an ASM answer text (parsed as parse_asm_answer; the first "
+      "object is the target) or a list of dict(label, points_n (K, 2) normalised [0, 1] origin bottom-left, "
+      "role, negatives_n); with zoom=True also locator.locate(rgb, query) -> (K, 2) normalised points;\n"
+      "  predictor.predict(frame dict(rgb, depth_m (H, W) float32 or None, camera or None), prompt "
+      "dict(point_coords (K, 2) float64 pixels, point_labels (K,) int32 1/0, box (4,) or None, mask_input (H, W) "
+      "uint8 or None, multimask_output bool)) -> (masks (M, H, W) or (H, W), scores (M,)[, ...]), SamPredictor's "
+      "names and answer; None = gvla's region-growing predictor (a weight-free baseline);\n"
+      "refiner.refine(rgb, query, segment dict(label, role, score, mask), history [(u, v, positive)]) -> "
+      "dict(clicks, done) or clicks or None (accept); refine_iterations caps the calls.\n"
+      "llm.complete(messages [{'role', 'content'}], options dict) -> str or dict(text, reasoning); None = gvla's "
+      "template LLM; learn=True then also judges the run and extracts items (needs a retriever).\n"
+      "retriever.retrieve(query, k) -> [item dict with 'score'] and retriever.add(item dict) -> dict(id, action) "
+      "or None (e.g. a gvla.KnowledgeBank); None = knowledge off; knowledge_k items are retrieved.\n"
+      "proposer.propose(query dict: object_cloud_world, scene_cloud_world, object_points_world, "
+      "object_centre_world, camera, target_label, target_mask, target_pixels, depth_m) -> (poses (N, 4, 4) "
+      "float64, widths (N,), scores (N,)) or GraspNet rows (N, 17), in proposer.convention ('canonical' default, "
+      "'graspnet', 'contact_graspnet') and proposer.frame ('world' default, 'camera'); a candidate that does not "
+      "convert is counted invalid. None = gvla's antipodal proposer. occlusion: 'reject_above_fraction' (the "
+      "default), 'count_only' or 'off'.\n"
+      "concurrent_branches: run the grasp branch on a second thread (the backends then run on two threads, their "
+      "Python code serialised by the GIL).\n"
+      "An exception raised by a backend becomes that stage's failure in the report (category gvla.backend, code "
+      "internal), never a crash. Returns the report as a dict (ok, failed_stage, failure, objects, target, "
+      "perception, knowledge, path, grasp, trajectory, learned, timings, warnings).");
 
   // ----- Text protocols ------------------------------------------------------------------
   py::class_<parse_warning>(m, "ParseWarning", "A tolerated deviation: kind, byte offset, message.")

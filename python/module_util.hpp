@@ -70,6 +70,9 @@ inline exception_types& exceptions() {
 
 /// @brief The enumerator's name of a gvla error code (defined in gvla_module.cpp).
 std::string code_name(const std::error_code& code);
+/// @brief The error category of that name among the module's error enums, or null (defined in
+/// gvla_module.cpp).
+const std::error_category* category_named(std::string_view name);
 
 inline void raise(const error& e) {
   const exception_types& t = exceptions();
@@ -316,6 +319,26 @@ inline camera make_camera(double fx, double fy, double cx, double cy, int width,
 /// @brief A Python exception (or a result Python cannot convert) as the backend's error.
 inline error python_error(const char* method, const std::exception& e) {
   return error{make_error_code(backend_errc::internal), std::string("Python ") + method + "() raised: " + e.what()};
+}
+
+/// @brief The error of a Python exception raised by a backend: a `gvla.Error` (for instance
+/// from gvla.OpenAIChat inside a Python LLM) keeps its category, code and message; any other
+/// exception is `python_error`. Call with the GIL held.
+inline error backend_error(const char* method, const py::error_already_set& e) {
+  if (exceptions().base != nullptr && e.matches(exceptions().base)) {
+    const py::object v = e.value();
+    if (py::hasattr(v, "category") && py::hasattr(v, "code")) {
+      const std::string category = py::cast<std::string>(v.attr("category"));
+      if (const std::error_category* c = category_named(category)) {
+        error out{std::error_code(py::cast<int>(v.attr("code")), *c),
+                  py::hasattr(v, "message") ? py::cast<std::string>(v.attr("message")) : std::string(py::str(v))};
+        if (py::hasattr(v, "offset") && !v.attr("offset").is_none()) out.offset = py::cast<std::size_t>(v.attr("offset"));
+        if (py::hasattr(v, "index") && !v.attr("index").is_none()) out.index = py::cast<std::size_t>(v.attr("index"));
+        return out;
+      }
+    }
+  }
+  return python_error(method, e);
 }
 
 inline object_role role_arg(const std::string& s) {

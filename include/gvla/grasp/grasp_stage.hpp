@@ -198,6 +198,22 @@ struct canonical_candidates {
   return out;
 }
 
+/// @brief `grasp_errc::convention_mismatch` when every candidate declared in the GraspNet
+/// convention has depth 0. GraspNet rows carry the approach depth (0.01 - 0.04 m in the
+/// dataset); candidates that all have depth 0 are almost surely canonical poses (e.g. from
+/// io::graspnet_rows_to_candidates) declared as GraspNet, which a second conversion would
+/// move by the depth and rotate by 90 degrees.
+[[nodiscard]] inline std::optional<error> graspnet_depth_mismatch(std::span<const grasp_candidate> raw,
+                                                                  grasp_convention convention) {
+  if (convention != grasp_convention::graspnet || raw.empty()) return std::nullopt;
+  for (const auto& c : raw)
+    if (c.depth_m != 0.0) return std::nullopt;
+  return make_error(grasp_errc::convention_mismatch,
+                    "every candidate declared in the GraspNet convention has depth 0: canonical poses (e.g. from "
+                    "io::graspnet_rows_to_candidates) declared as GraspNet? declare grasp_convention::canonical")
+      .value();
+}
+
 /// @brief What the `grasp` stage produced.
 struct grasp_report {
   std::size_t scene_points{0};                        ///< points the filter saw (the strided scene)
@@ -230,20 +246,7 @@ template <grasp_obstacle_check Obstacle, class DepthT>
                                                              const Obstacle& obstacle,
                                                              const grasp_stage_settings& settings,
                                                              std::size_t target_index, grasp_report& report) {
-  // GraspNet rows carry the approach depth (0.01 - 0.04 m in the dataset); candidates that
-  // all have depth 0 under the GraspNet convention are almost surely canonical poses (e.g.
-  // from io::graspnet_rows_to_candidates) declared as GraspNet, which a second conversion
-  // would move by the depth and rotate by 90 degrees.
-  if (convention == grasp_convention::graspnet && !raw.empty()) {
-    bool all_zero = true;
-    for (const auto& c : raw) all_zero = all_zero && c.depth_m == 0.0;
-    if (all_zero)
-      return stage_failure{"convert", make_error(grasp_errc::convention_mismatch,
-                                                 "every candidate declared in the GraspNet convention has depth 0: "
-                                                 "canonical poses (e.g. from io::graspnet_rows_to_candidates) declared "
-                                                 "as GraspNet? declare grasp_convention::canonical")
-                                          .value()};
-  }
+  if (auto e = graspnet_depth_mismatch(raw, convention)) return stage_failure{"convert", std::move(*e)};
   auto conv = canonicalise_candidates(raw, convention, settings.reorthonormalise_max);
   report.candidates = std::move(conv.candidates);
   report.source_index = std::move(conv.source_index);
