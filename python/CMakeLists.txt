@@ -29,6 +29,16 @@ set_target_properties(gvla_python PROPERTIES OUTPUT_NAME gvla
                                              UNITY_BUILD OFF)
 target_link_libraries(gvla_python PRIVATE gvla_core gvla_warnings)
 target_compile_options(gvla_python PRIVATE ${GVLA_PYTHON_OPT})
+# The HTTP clients (gvla.OpenAIChat, gvla.OpenAIEmbedder; gvla.OpenAIVisionLocator also
+# needs gvla::io) when gvla::http is built; without it the module has the knowledge bank only.
+if(TARGET gvla_http)
+  target_link_libraries(gvla_python PRIVATE gvla_http)
+  set(gvla_py_http_defs GVLA_PYTHON_WITH_HTTP=1)
+  if(TARGET gvla_io)  # the vision locator sends PNGs (gvla::io)
+    list(APPEND gvla_py_http_defs GVLA_PYTHON_WITH_VISION=1)
+  endif()
+  set_source_files_properties(bind_services.cpp PROPERTIES COMPILE_DEFINITIONS "${gvla_py_http_defs}")
+endif()
 
 # Installed into <prefix>/lib/python3.X/site-packages (the posix_prefix layout, which is
 # also a virtualenv's and ~/.local's); override with -DGVLA_PYTHON_INSTALL_DIR=<relative dir>

@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 /// @file
-/// @brief The `gvla` module's knowledge bank (`gvla.KnowledgeBank`). Every C++ call that
-/// embeds, searches or touches the file runs with the GIL released.
+/// @brief The `gvla` module's knowledge bank (`gvla.KnowledgeBank`) and HTTP clients
+/// (`gvla.OpenAIChat`, `gvla.OpenAIEmbedder`, `gvla.OpenAIVisionLocator`). Every C++ call
+/// that embeds, searches, touches the file or the network runs with the GIL released.
 
 #include "module_util.hpp"
 
@@ -9,6 +10,12 @@
 #include "gvla/knowledge/embedder.hpp"
 #include "gvla/knowledge/jsonl.hpp"
 
+#if defined(GVLA_PYTHON_WITH_HTTP)
+#include "gvla/backends/http_llm.hpp"
+#endif
+#if defined(GVLA_PYTHON_WITH_VISION)
+#include "gvla/backends/http_vision.hpp"
+#endif
 
 #include <algorithm>
 #include <cstddef>
@@ -360,10 +367,360 @@ void bind_bank(py::module_& m) {
       });
 }
 
+// ---------------------------------------------------------------------------------------
+// The HTTP clients
+// ---------------------------------------------------------------------------------------
+
+#if defined(GVLA_PYTHON_WITH_HTTP)
+
+/// @brief The settings of the HTTP transport, for any struct that holds them (`at`).
+template <class S, class At>
+std::vector<setting<S>> http_table(At at) {
+  const auto f = [at](auto member) { return [at, member](S& s) -> auto& { return member(at(s)); }; };
+  using H = http_client_settings;
+  return {
+      field<S>("chat_path", f([](H& h) -> auto& { return h.chat_path; })),
+      field<S>("embeddings_path", f([](H& h) -> auto& { return h.embeddings_path; })),
+      field<S>("model", f([](H& h) -> auto& { return h.model; })),
+      field<S>("api_key_env", f([](H& h) -> auto& { return h.api_key_env; })),
+      choice<S>("dialect", f([](H& h) -> auto& { return h.dialect; }),
+                std::vector<std::pair<const char*, constraint_dialect>>{{"llama_cpp", constraint_dialect::llama_cpp},
+                                                                        {"vllm", constraint_dialect::vllm},
+                                                                        {"openai", constraint_dialect::openai}}),
+      field<S>("connect_timeout_s", f([](H& h) -> auto& { return h.connect_timeout_s; })),
+      field<S>("read_timeout_s", f([](H& h) -> auto& { return h.read_timeout_s; })),
+      field<S>("write_timeout_s", f([](H& h) -> auto& { return h.write_timeout_s; })),
+      field<S>("max_attempts", f([](H& h) -> auto& { return h.max_attempts; })),
+      field<S>("backoff_initial_s", f([](H& h) -> auto& { return h.backoff_initial_s; })),
+      field<S>("backoff_max_s", f([](H& h) -> auto& { return h.backoff_max_s; })),
+      field<S>("retry_after_max_s", f([](H& h) -> auto& { return h.retry_after_max_s; })),
+      field<S>("call_timeout_s", f([](H& h) -> auto& { return h.call_timeout_s; })),
+      field<S>("max_response_header_bytes", f([](H& h) -> auto& { return h.max_response_header_bytes; })),
+      field<S>("max_response_body_bytes", f([](H& h) -> auto& { return h.max_response_body_bytes; })),
+      field<S>("extra_headers", f([](H& h) -> auto& { return h.extra_headers; })),
+  };
+}
+
+/// @brief The transport settings inside a client's settings.
+inline http_client_settings& http_of(http_client_settings& h) noexcept { return h; }
+#if defined(GVLA_PYTHON_WITH_VISION)
+inline http_client_settings& http_of(vision_locator_settings& v) noexcept { return v.http; }
+#endif
+
+/// @brief A C++ HTTP client (its settings in a member `settings`) made from `base_url`, the
+/// keyword settings (`table`) and an explicit `api_key`, which is sent as `Authorization:
+/// Bearer` and never shown by `settings()`.
+template <class C>
+struct py_client {
+  using settings_type = decltype(C::settings);
+
+  py_client(const std::string& base_url, const std::optional<std::string>& api_key, const py::kwargs& kw,
+            const std::vector<setting<settings_type>>& table, const char* owner)
+      : has_key(api_key.has_value()) {
+    http_client_settings& h = http_of(client.settings);
+    h.base_url = base_url;
+    apply_kwargs(client.settings, table, kw, owner);
+    if (api_key) {
+      if (api_key->empty() || api_key->find_first_of(std::string_view("\r\n\0", 3)) != std::string::npos)
+        throw py::value_error("api_key must be non-empty, without CR, LF or NUL");
+      h.extra_headers["Authorization"] = "Bearer " + *api_key;
+      h.api_key_env.clear();
+    }
+    unwrap(client.settings.validate());
+  }
+
+  [[nodiscard]] py::dict settings_out(const std::vector<setting<settings_type>>& table) const {
+    py::dict d = settings_dict(client.settings, table);
+    const http_client_settings& h = http_of(const_cast<settings_type&>(client.settings));
+    d["base_url"] = h.base_url;
+    if (has_key) {
+      auto headers = h.extra_headers;
+      headers.erase("Authorization");
+      d["extra_headers"] = headers;
+    }
+    d["api_key"] = has_key ? py::object(py::str("<set>")) : py::object(py::none());
+    return d;
+  }
+
+  [[nodiscard]] std::string repr(const char* owner) const {
+    const http_client_settings& h = http_of(const_cast<settings_type&>(client.settings));
+    return std::string(owner) + "('" + h.base_url + "', model='" + h.model + "')";
+  }
+
+  C client{};
+  bool has_key{false};
+};
+
+const std::vector<setting<http_client_settings>>& chat_table() {
+  static const auto t = http_table<http_client_settings>([](http_client_settings& h) -> auto& { return h; });
+  return t;
+}
+
+/// @brief The options dict of the Python LLM protocol (what `py_llm` passes): temperature,
+/// max_tokens, stop, seed, constraint 'none' | 'gbnf' | 'json_schema', constraint_text (the
+/// grammar or the schema), constraint_gbnf (a schema's GBNF twin); None = unset.
+completion_options options_arg(const py::handle& o) {
+  completion_options opt;
+  if (o.is_none()) return opt;
+  if (!py::isinstance<py::dict>(o)) throw py::type_error("options must be a dict, got " + type_name(o));
+  const py::dict d = py::reinterpret_borrow<py::dict>(o);
+  for (const auto& kv : d) {
+    const std::string k = py::cast<std::string>(kv.first);
+    if (k != "temperature" && k != "max_tokens" && k != "stop" && k != "seed" && k != "constraint" &&
+        k != "constraint_text" && k != "constraint_gbnf")
+      throw py::value_error("unknown completion option '" + k + "'");
+  }
+  const auto get = [&d](const char* k) { return d.contains(k) ? py::object(d[k]) : py::object(py::none()); };
+  if (const auto v = get("temperature"); !v.is_none()) opt.temperature = py::cast<double>(v);
+  if (const auto v = get("max_tokens"); !v.is_none()) opt.max_tokens = py::cast<int>(v);
+  if (const auto v = get("stop"); !v.is_none()) opt.stop = py::cast<std::vector<std::string>>(v);
+  if (const auto v = get("seed"); !v.is_none()) opt.seed = py::cast<std::uint64_t>(v);
+  if (const auto v = get("constraint"); !v.is_none()) {
+    const std::string c = py::cast<std::string>(v);
+    if (c == "none")
+      opt.constraint.type = output_constraint::kind::none;
+    else if (c == "gbnf")
+      opt.constraint.type = output_constraint::kind::gbnf;
+    else if (c == "json_schema")
+      opt.constraint.type = output_constraint::kind::json_schema;
+    else
+      throw py::value_error("constraint must be 'none', 'gbnf' or 'json_schema', got '" + c + "'");
+  }
+  if (const auto v = get("constraint_text"); !v.is_none()) opt.constraint.text = py::cast<std::string>(v);
+  if (const auto v = get("constraint_gbnf"); !v.is_none()) opt.constraint.gbnf = py::cast<std::string>(v);
+  return opt;
+}
+
+py::dict completion_out(const completion& c) {
+  py::dict d;
+  d["text"] = c.text;
+  d["reasoning"] = c.reasoning;
+  d["finish"] = std::string(to_string(c.finish));
+  d["usage"] = py::dict("prompt_tokens"_a = c.usage.prompt_tokens, "completion_tokens"_a = c.usage.completion_tokens);
+  return d;
+}
+
+using py_chat = py_client<openai_chat_client>;
+using py_embedder = py_client<openai_embedder>;
+
+void bind_chat(py::module_& m) {
+  py::class_<py_chat>(m, "OpenAIChat",
+                      "An OpenAI-compatible chat client (llama.cpp server, vLLM, Ollama, OpenAI, ...): POST "
+                      "{base_url}{chat_path} with bounded retries (connection errors, time-outs, 429 with Retry-After, "
+                      "5xx), time-outs and size caps. complete(messages, options) is the Python LLM protocol, so an "
+                      "instance can be run_pipeline's llm. Thread-safe; the GIL is released during the request.")
+      .def(py::init([](const std::string& base_url, const std::optional<std::string>& api_key, const py::kwargs& kw) {
+             return std::make_unique<py_chat>(base_url, api_key, kw, chat_table(), "OpenAIChat");
+           }),
+           "base_url"_a, py::kw_only(), "api_key"_a = py::none(),
+           "OpenAIChat(base_url, *, api_key=None, **settings): settings are http_client_settings' fields with its "
+           "defaults (model, chat_path, embeddings_path, api_key_env, dialect 'llama_cpp' | 'vllm' | 'openai', "
+           "connect_timeout_s, read_timeout_s, write_timeout_s, max_attempts, backoff_initial_s, backoff_max_s, "
+           "retry_after_max_s, call_timeout_s, max_response_header_bytes, max_response_body_bytes, extra_headers). "
+           "api_key is sent as 'Authorization: Bearer' (else the key is read from the environment variable "
+           "api_key_env at each call). Raises BackendError invalid_settings naming the field.")
+      .def(
+          "complete",
+          [](const py_chat& c, const py::handle& messages, const py::handle& options) {
+            const std::vector<chat_message> msgs = messages_arg(messages);
+            const completion_options opt = options_arg(options);
+            result<completion> r;
+            {
+              py::gil_scoped_release nogil;
+              r = c.client.complete(msgs, opt);
+            }
+            return completion_out(unwrap(std::move(r)));
+          },
+          "messages"_a, "options"_a = py::none(),
+          "One chat completion: messages [{'role', 'content'}], options dict(temperature, max_tokens, stop, seed, "
+          "constraint 'none' | 'gbnf' | 'json_schema', constraint_text, constraint_gbnf; None = unset) -> "
+          "dict(text, reasoning, finish 'stop' | 'length' | 'filter' | 'other', usage dict(prompt_tokens, "
+          "completion_tokens)). Raises BackendError (unavailable, timeout, rate_limited, server_error, bad_request, "
+          "unauthorized, bad_response, refused, invalid_settings).")
+      .def("settings", [](const py_chat& c) { return c.settings_out(chat_table()); })
+      .def_property_readonly("base_url", [](const py_chat& c) { return c.client.settings.base_url; })
+      .def_property_readonly("model", [](const py_chat& c) { return c.client.settings.model; })
+      .def("__repr__", [](const py_chat& c) { return c.repr("OpenAIChat"); });
+
+  py::class_<py_embedder>(m, "OpenAIEmbedder",
+                          "An OpenAI-compatible /v1/embeddings client: text -> L2-normalised float32 vector. "
+                          "Thread-safe; the GIL is released during the request.")
+      .def(py::init([](const std::string& base_url, std::size_t dimension, const std::optional<std::string>& api_key,
+                       const py::kwargs& kw) {
+             auto e = std::make_unique<py_embedder>(base_url, api_key, kw, chat_table(), "OpenAIEmbedder");
+             e->client = openai_embedder(e->client.settings, dimension);
+             return e;
+           }),
+           "base_url"_a, py::kw_only(), "dimension"_a = 0, "api_key"_a = py::none(),
+           "OpenAIEmbedder(base_url, *, dimension=0, api_key=None, **settings): the settings as OpenAIChat's; "
+           "dimension 0 = fixed by the first answer.")
+      .def(
+          "embed",
+          [](const py_embedder& e, const std::string& text) {
+            result<std::vector<float>> r;
+            {
+              py::gil_scoped_release nogil;
+              r = e.client.embed(text);
+            }
+            return vector_out(unwrap(std::move(r)));
+          },
+          "text"_a,
+          "The text's embedding, (D,) float32 L2-normalised. Raises BackendError (the transport's codes; "
+          "bad_response for an answer without data[0].embedding or of another dimension).")
+      .def_property_readonly("dimension", [](const py_embedder& e) { return e.client.dimension(); })
+      .def("settings", [](const py_embedder& e) { return e.settings_out(chat_table()); })
+      .def("__repr__", [](const py_embedder& e) { return e.repr("OpenAIEmbedder"); });
+}
+
+#endif  // GVLA_PYTHON_WITH_HTTP
+
+#if defined(GVLA_PYTHON_WITH_VISION)
+
+const std::vector<setting<vision_locator_settings>>& vision_table() {
+  using V = vision_locator_settings;
+  static const auto t = [] {
+    auto t = http_table<V>([](V& v) -> auto& { return v.http; });
+    const std::vector<setting<V>> own = {
+        field<V>("system_prompt", [](V& v) -> auto& { return v.system_prompt; }),
+        field<V>("objects_template", [](V& v) -> auto& { return v.objects_template; }),
+        field<V>("point_template", [](V& v) -> auto& { return v.point_template; }),
+        choice<V>("coordinates", [](V& v) -> auto& { return v.parse.coordinates; },
+                  std::vector<std::pair<const char*, asm_coordinates>>{{"unit", asm_coordinates::unit},
+                                                                       {"grid_1000", asm_coordinates::grid_1000}}),
+        field<V>("min_points", [](V& v) -> auto& { return v.parse.min_points; }),
+        field<V>("strict", [](V& v) -> auto& { return v.parse.strict; }),
+        field<V>("reasoning", [](V& v) -> auto& { return v.parse.form.reasoning; }),
+        choice<V>("constraint", [](V& v) -> auto& { return v.constraint; },
+                  std::vector<std::pair<const char*, output_constraint::kind>>{
+                      {"none", output_constraint::kind::none},
+                      {"gbnf", output_constraint::kind::gbnf},
+                      {"json_schema", output_constraint::kind::json_schema}}),
+        field<V>("temperature", [](V& v) -> auto& { return v.temperature; }),
+        field<V>("max_tokens", [](V& v) -> auto& { return v.max_tokens; }),
+        field<V>("seed", [](V& v) -> auto& { return v.seed; }),
+        field<V>("max_answer_attempts", [](V& v) -> auto& { return v.max_answer_attempts; }),
+        field<V>("feedback_retry", [](V& v) -> auto& { return v.feedback_retry; }),
+        field<V>("max_image_side", [](V& v) -> auto& { return v.max_image_side; }),
+        field<V>("image_detail", [](V& v) -> auto& { return v.image_detail; }),
+    };
+    t.insert(t.end(), own.begin(), own.end());
+    return t;
+  }();
+  return t;
+}
+
+py::array_t<double> points2_out(const std::vector<Eigen::Vector2d>& pts) {
+  std::vector<double> flat;
+  flat.reserve(pts.size() * 2);
+  for (const auto& p : pts) flat.insert(flat.end(), {p.x(), p.y()});
+  const auto n = static_cast<py::ssize_t>(pts.size());
+  const double* d = flat.empty() ? nullptr : flat.data();
+  return owned<double>(std::move(flat), d, {n, 2});
+}
+
+py::dict location_out(const location_answer& a) {
+  py::list objects;
+  for (const located_object& o : a.objects) {
+    py::dict d;
+    d["label"] = o.label;
+    d["role"] = std::string(to_string(o.role));
+    d["points_n"] = points2_out(o.points_n);
+    d["negatives_n"] = points2_out(o.negatives_n);
+    objects.append(d);
+  }
+  py::dict d;
+  d["objects"] = objects;
+  d["warnings"] = a.warnings;
+  d["texts"] = a.texts;
+  return d;
+}
+
+using py_vision = py_client<openai_vision_locator>;
+
+void bind_vision(py::module_& m) {
+  py::class_<py_vision>(m, "OpenAIVisionLocator",
+                        "A VLM behind an OpenAI-compatible chat server that answers the ASM points: the prompt and the "
+                        "frame as a base64 PNG data URL, with the chat client's retries, and re-asks (with the parse "
+                        "error as feedback) while the answer does not parse. Thread-safe; the GIL is released during "
+                        "the requests.")
+      .def(py::init([](const std::string& base_url, const std::optional<std::string>& api_key, const py::kwargs& kw) {
+             return std::make_unique<py_vision>(base_url, api_key, kw, vision_table(), "OpenAIVisionLocator");
+           }),
+           "base_url"_a, py::kw_only(), "api_key"_a = py::none(),
+           "OpenAIVisionLocator(base_url, *, api_key=None, **settings): OpenAIChat's settings, and "
+           "vision_locator_settings' system_prompt, objects_template, point_template, coordinates 'unit' | "
+           "'grid_1000', min_points, strict, reasoning, constraint 'none' | 'gbnf' | 'json_schema', temperature, "
+           "max_tokens, seed, max_answer_attempts, feedback_retry, max_image_side, image_detail (their C++ defaults). "
+           "Raises BackendError invalid_settings naming the field.")
+      .def(
+          "locate_objects",
+          [](const py_vision& v, const py::handle& rgb, const std::string& instruction) {
+            const image_view<rgb8> img = rgb_arg(rgb, "rgb");
+            result<location_answer> r;
+            {
+              py::gil_scoped_release nogil;
+              r = v.client.locate_objects(img, instruction);
+            }
+            return location_out(unwrap(std::move(r)));
+          },
+          "rgb"_a, "instruction"_a,
+          "The instruction's objects: rgb (H, W, 3) uint8 -> dict(objects: [dict(label, role 'target' (the first) | "
+          "'other', points_n (K, 2) float64 normalised, origin bottom-left, negatives_n (M, 2))], warnings "
+          "[ParseWarning], texts [every answer's text]). Raises BackendError (the transport's codes), ParseError (the "
+          "last unreadable answer's code), PerceptionError (no_points, empty_query), CoreError (empty_input).")
+      .def(
+          "locate",
+          [](const py_vision& v, const py::handle& rgb, const std::string& query) {
+            const image_view<rgb8> img = rgb_arg(rgb, "rgb");
+            result<std::vector<Eigen::Vector2d>> r;
+            {
+              py::gil_scoped_release nogil;
+              r = v.client.locate(img, query);
+            }
+            return points2_out(unwrap(std::move(r)));
+          },
+          "rgb"_a, "query"_a,
+          "Points on the one object `query` names (the zoom-in prompt): (K, 2) float64 normalised, origin "
+          "bottom-left. Raises as locate_objects; PerceptionError no_points when the answer has none.")
+      .def(
+          "ask",
+          [](const py_vision& v, const py::handle& rgb, const std::string& quest, const std::optional<std::string>& tmpl) {
+            const image_view<rgb8> img = rgb_arg(rgb, "rgb");
+            std::optional<vision_exchange> ex;
+            {
+              py::gil_scoped_release nogil;
+              ex = v.client.ask(img, quest, tmpl ? std::string_view(*tmpl) : std::string_view(v.client.settings.objects_template));
+            }
+            py::dict d;
+            d["ok"] = ex->answer.has_value();
+            d["answer"] = ex->answer ? py::object(location_out(*ex->answer)) : py::object(py::none());
+            d["error"] = ex->answer ? py::object(py::none()) : py::object(error_dict(ex->answer.error()));
+            d["texts"] = ex->texts;
+            py::list errs;
+            for (const error& e : ex->attempt_errors) errs.append(error_dict(e));
+            d["attempt_errors"] = errs;
+            return d;
+          },
+          "rgb"_a, "quest"_a, "template"_a = py::none(),
+          "One ask with a template ({quest} = quest; None = objects_template), never raising for the model's "
+          "answers: dict(ok, answer (the locate_objects dict) or None, error (an error dict) or None, texts, "
+          "attempt_errors).")
+      .def("settings", [](const py_vision& v) { return v.settings_out(vision_table()); })
+      .def("__repr__", [](const py_vision& v) { return v.repr("OpenAIVisionLocator"); });
+}
+
+#endif  // GVLA_PYTHON_WITH_VISION
+
 }  // namespace
 
 void bind_services(py::module_& m) {
   bind_bank(m);
+#if defined(GVLA_PYTHON_WITH_HTTP)
+  bind_chat(m);
+#endif
+#if defined(GVLA_PYTHON_WITH_VISION)
+  bind_vision(m);
+#endif
 }
 
 }  // namespace gvla::python

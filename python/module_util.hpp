@@ -174,6 +174,15 @@ image_view<T> image_arg(const py::array& a, const char* name) {
                                       stride));
 }
 
+/// @brief An (H, W, 3) uint8 C-contiguous colour image, read in place.
+inline image_view<rgb8> rgb_arg(const py::handle& o, const char* name) {
+  const py::array a = as_array(o, name);
+  const std::uint8_t* p = c_contiguous<std::uint8_t>(a, name, {-1, -1, 3}, "uint8", "(H, W, 3)");
+  if (a.shape(0) > max_image_side || a.shape(1) > max_image_side)
+    throw raised_error{error{make_error_code(core_errc::too_large), std::string(name) + " is larger than 32768 pixels"}};
+  return {reinterpret_cast<const rgb8*>(p), static_cast<int>(a.shape(1)), static_cast<int>(a.shape(0))};
+}
+
 inline Eigen::Matrix4d matrix4_arg(const py::handle& o, const char* name) {
   const py::array a = as_array(o, name);
   const double* p = c_contiguous<double>(a, name, {4, 4}, "float64", "(4, 4)");
@@ -332,6 +341,36 @@ inline py::list messages_out(const std::vector<chat_message>& msgs) {
     d["role"] = std::string(to_string(m.role));
     d["content"] = m.content;
     out.append(d);
+  }
+  return out;
+}
+
+/// @brief Chat messages from a list of `{'role': 'system'|'user'|'assistant', 'content': str}`
+/// dicts (the `messages_out` shape); another role, a missing or unknown key is a `ValueError`.
+inline std::vector<chat_message> messages_arg(const py::handle& o) {
+  if (!py::isinstance<py::list>(o) && !py::isinstance<py::tuple>(o))
+    throw py::type_error("messages must be a list of {'role', 'content'} dicts, got " + type_name(o));
+  std::vector<chat_message> out;
+  for (const py::handle& h : o) {
+    if (!py::isinstance<py::dict>(h)) throw py::type_error("a message is a {'role', 'content'} dict, got " + type_name(h));
+    const py::dict d = py::reinterpret_borrow<py::dict>(h);
+    for (const auto& kv : d) {
+      const std::string k = py::cast<std::string>(kv.first);
+      if (k != "role" && k != "content") throw py::value_error("unknown message key '" + k + "'");
+    }
+    if (!d.contains("role") || !d.contains("content")) throw py::value_error("a message needs 'role' and 'content'");
+    const std::string role = py::cast<std::string>(d["role"]);
+    chat_message m;
+    if (role == "system")
+      m.role = chat_role::system;
+    else if (role == "user")
+      m.role = chat_role::user;
+    else if (role == "assistant")
+      m.role = chat_role::assistant;
+    else
+      throw py::value_error("role must be 'system', 'user' or 'assistant', got '" + role + "'");
+    m.content = py::cast<std::string>(d["content"]);
+    out.push_back(std::move(m));
   }
   return out;
 }
