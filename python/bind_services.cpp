@@ -318,7 +318,12 @@ void bind_bank(py::module_& m) {
                       "JSONL file). Its retrieve(query, k) and add(item) are the Python retriever protocol, so a bank "
                       "can be a pipeline's retriever. Thread-safe: retrieve and add may run on several threads at once "
                       "(the GIL is released inside).")
-      .def(py::init([](std::optional<std::string> path, const py::kwargs& kw) { return new py_bank(std::move(path), kw); }),
+      .def(py::init([](const py::object& path, const py::kwargs& kw) {
+             // A str or an os.PathLike (pathlib.Path); os.fspath raises TypeError for anything else.
+             std::optional<std::string> p;
+             if (!path.is_none()) p = py::cast<std::string>(py::module_::import("os").attr("fspath")(path));
+             return new py_bank(std::move(p), kw);
+           }),
            "path"_a = py::none(),
            "KnowledgeBank(path=None, **settings): in memory, or loading `path` (created when missing; a torn last "
            "line left by a crash is repaired, corrupt lines are skipped and listed in load_report unless strict=True) "

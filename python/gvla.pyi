@@ -7,7 +7,8 @@ Units and frames follow the C++ headers: metres, pixel-centre pixel coordinates 
 have the stated dtype (native byte order) and a positive-stride layout (see the README's
 Python section); results are new arrays that own their memory.
 """
-from typing import Any, Dict, List, Optional, Tuple
+import os
+from typing import Any, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -194,7 +195,7 @@ def asm_json_schema(*, max_objects: int = 64, min_points: int = 3, max_points: i
 
 class KnowledgeBank:
     """The bank's retrieve(query, k) and add(item) are the Python retriever protocol."""
-    def __init__(self, path: Optional[str] = None, *, embed: str = "source_task", dedup: str = "off",
+    def __init__(self, path: Optional[Union[str, "os.PathLike[str]"]] = None, *, embed: str = "source_task", dedup: str = "off",
                  dedup_threshold: float = 0.95, dimension: int = 384, unigram_weight: float = 1.0,
                  bigram_weight: float = 0.7, char_ngram: int = 3, char_weight: float = 0.35, seed: int = 0,
                  max_title_bytes: int = 512, max_description_bytes: int = 4096, max_content_bytes: int = 16384,

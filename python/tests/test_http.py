@@ -94,7 +94,7 @@ def server():
 
 
 def client(lb, **kw):
-    args = dict(model="test-model", api_key_env=NO_KEY, read_timeout_s=2.0, call_timeout_s=5.0, backoff_initial_s=0.01)
+    args = dict(model="test-model", api_key_env=NO_KEY, read_timeout_s=2.0, call_timeout_s=2.0, backoff_initial_s=0.01)
     args.update(kw)
     return gvla.OpenAIChat(lb.url, **args)
 
@@ -315,7 +315,7 @@ def frame(seed=3, h=12, w=20):
 
 
 def vision(lb, **kw):
-    args = dict(model="vlm", api_key_env=NO_KEY, read_timeout_s=2.0, call_timeout_s=5.0, backoff_initial_s=0.01)
+    args = dict(model="vlm", api_key_env=NO_KEY, read_timeout_s=2.0, call_timeout_s=2.0, backoff_initial_s=0.01)
     args.update(kw)
     return gvla.OpenAIVisionLocator(lb.url, **args)
 

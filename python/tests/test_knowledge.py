@@ -149,7 +149,9 @@ def test_the_file_survives_close_and_reopen(tmp_path):
     assert again.load_report == dict(lines=5, torn_tail=False, issues=[])
     again.add(item("sixth"))
     again.close()
-    assert len(gvla.KnowledgeBank(path)) == 6
+    assert len(gvla.KnowledgeBank(tmp_path / "bank.jsonl")) == 6             # a pathlib.Path too
+    with pytest.raises(TypeError):
+        gvla.KnowledgeBank(42)
     assert gvla.KnowledgeBank(path, store_embeddings=False).stats()["items"] == 6
 
 
