@@ -419,4 +419,5 @@ def test_run_pipeline_with_an_openai_chat_llm(server):
     r = gvla.run_pipeline(SCENE["rgb"], SCENE["depth"], SCENE["camera"], "lift the green block",
                           llm=client(server, max_attempts=1))
     assert not r["ok"] and r["failed_stage"] == "plan" and r["failure"]["category"] == "gvla.backend"
-    assert r["failure"]["code_name"] == "internal" and "server error: HTTP 500" in r["failure"]["message"]
+    # The client's gvla.BackendError keeps its code through the Python LLM protocol.
+    assert r["failure"]["code_name"] == "server_error" and "HTTP 500" in r["failure"]["message"]
