@@ -95,12 +95,17 @@ class FilterResult:
     reasons: List[str]
     accepted: U32
     counts: Dict[str, int]
+    occlusion: npt.NDArray[np.uint64]  # (N, 4): samples, occluded, unobserved, outside
+    occluded_fraction: F64
     non_finite_scene_points: int
     non_finite_object_points: int
 
 def filter_grasps(candidates: GraspCandidates, scene: F32, object: F32, *, min_points: int = 1,
                   min_object_points: int = 1, on_invalid: str = "fail", cell_m: float = 0.0,
-                  gripper: Optional[Dict[str, float]] = None) -> FilterResult: ...
+                  gripper: Optional[Dict[str, float]] = None, depth: Optional[np.ndarray] = None,
+                  camera: Optional[Camera] = None, depth_scale: Optional[float] = None, occlusion: str = "off",
+                  occlusion_margin_m: float = 0.01, occlusion_max_fraction: float = 0.05,
+                  occlusion_spacing_m: float = 0.005) -> FilterResult: ...
 def panda_gripper() -> Dict[str, float]: ...
 def object_centre(points: F64) -> Tuple[float, float, float]: ...
 def select_nearest_centre(candidates: GraspCandidates, filtered: FilterResult, centre: np.ndarray, *,
@@ -111,14 +116,24 @@ def synthetic_scene(kind: str = "tabletop", *, width: int = 640, height: int = 4
                     seed: int = 42) -> Dict[str, Any]: ...
 
 def run_pipeline(rgb: npt.NDArray[np.uint8], depth: np.ndarray, camera: Camera, instruction: str, *,
-                 segmenter: Any = None, llm: Any = None, proposer: Any = None, depth_scale: Optional[float] = None,
-                 workspace_lo: Optional[np.ndarray] = None,
+                 segmenter: Any = None, llm: Any = None, proposer: Any = None, retriever: Any = None,
+                 refiner: Any = None, locator: Any = None, predictor: Any = None,
+                 depth_scale: Optional[float] = None, workspace_lo: Optional[np.ndarray] = None,
                  workspace_hi: Optional[np.ndarray] = None, concurrent_branches: bool = False,
-                 gripper: Optional[Dict[str, float]] = None) -> Dict[str, Any]:
-    """segmenter.segment(rgb, query) -> masks (None: gvla's colour segmenter);
-    llm.complete(messages, options) -> str (None: gvla's template LLM);
-    proposer.propose(query) -> (poses (N, 4, 4) canonical world, widths, scores) or None for
-    gvla's antipodal proposer. A backend's exception is the report's failure."""
+                 gripper: Optional[Dict[str, float]] = None, knowledge_k: Optional[int] = None,
+                 learn: bool = False, refine_iterations: Optional[int] = None, zoom: bool = False,
+                 multimask: bool = False, occlusion: Optional[str] = None) -> Dict[str, Any]:
+    """The whole pipeline with Python backends (None = gvla's embedded default):
+    segmenter.segment(rgb, query) -> segments [, .resegment(rgb, query, clicks, previous_mask)];
+    or locator.locate_objects(rgb, instruction) -> ASM text | [dict(label, points_n, ...)] with
+    predictor.predict(frame, prompt) -> (masks, scores) (SAM's names; None: region growing);
+    refiner.refine(rgb, query, segment, history) -> dict(clicks, done) | clicks | None;
+    llm.complete(messages, options) -> str | dict(text, reasoning);
+    retriever.retrieve(query, k) -> [item dict + score], retriever.add(item) -> dict(id, action);
+    proposer.propose(query) -> (poses (N, 4, 4), widths, scores) | rows (N, 17), in
+    proposer.convention ('canonical' | 'graspnet' | 'contact_graspnet') and proposer.frame
+    ('world' | 'camera'). A backend's exception is the report's failure (a gvla.Error keeps
+    its code). occlusion: 'reject_above_fraction' (default) | 'count_only' | 'off'."""
     ...
 
 class ParseWarning:
