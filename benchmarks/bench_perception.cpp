@@ -3,10 +3,19 @@
 // 3-8 points each, 40 % with a reasoning preamble of ~0.5-1.5 kB full of numbers and
 // brackets), against a std::regex parser of the same canonical syntax, in the same run.
 // The regex reference and gvla must agree exactly on every answer (checked at set-up).
+//
+// The embedded mask predictor (region growing) on the synthetic 1280x720 tabletop: one click
+// per object at its most interior pixel, the call a host writes (`predict(frame, prompt)`),
+// against one owning back-projection of the same frame in the same run (the least a
+// depth-based predictor reads); the IoU against the label mask is a counter.
+#include "gvla/backends/region_predictor.hpp"
+#include "gvla/geometry/backproject.hpp"
 #include "gvla/perception/asm_parser.hpp"
+#include "gvla/sim/synthetic_scene.hpp"
 
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <random>
@@ -174,6 +183,105 @@ void BM_asm_parse_ratio(benchmark::State& state) {
       static_cast<double>(total_bytes()) * static_cast<double>(state.iterations()) / t_gvla / 1e6;
 }
 BENCHMARK(BM_asm_parse_ratio)->Unit(benchmark::kMillisecond)->Iterations(5);
+
+// ----- The region-growing mask predictor ------------------------------------------------
+
+struct region_case {
+  gvla::sim::scene scene;
+  std::vector<gvla::click> clicks;  ///< one per object: its most interior pixel
+};
+
+const region_case& region_scene() {
+  static const region_case c = [] {
+    region_case r;
+    r.scene = gvla::sim::render(gvla::sim::scene_config::tabletop(1280, 720));
+    const auto& L = r.scene.labels;
+    for (std::size_t i = 0; i < r.scene.config.objects.size(); ++i) {
+      const auto label = static_cast<std::uint8_t>(i + 1);
+      int x0 = L.width(), y0 = L.height(), x1 = -1, y1 = -1;
+      for (int y = 0; y < L.height(); ++y)
+        for (int x = 0; x < L.width(); ++x)
+          if (L(x, y) == label) x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y);
+      if (x1 < 0) throw std::runtime_error("an object of the benchmark scene is not visible");
+      // Brute force over the bounding box grown by one: the pixel farthest from any other label.
+      std::vector<std::pair<int, int>> border;
+      for (int y = std::max(y0 - 1, 0); y <= std::min(y1 + 1, L.height() - 1); ++y)
+        for (int x = std::max(x0 - 1, 0); x <= std::min(x1 + 1, L.width() - 1); ++x)
+          if (L(x, y) != label) border.emplace_back(x, y);
+      long best = -1;
+      Eigen::Vector2d px(0, 0);
+      for (int y = y0; y <= y1; ++y)
+        for (int x = x0; x <= x1; ++x) {
+          if (L(x, y) != label) continue;
+          long d = std::numeric_limits<long>::max();
+          for (const auto& [bx, by] : border) d = std::min(d, static_cast<long>(bx - x) * (bx - x) + static_cast<long>(by - y) * (by - y));
+          if (d > best) best = d, px = Eigen::Vector2d(x, y);
+        }
+      r.clicks.push_back(gvla::click{px, true});
+    }
+    return r;
+  }();
+  return c;
+}
+
+void BM_region_grow_predict(benchmark::State& state) {
+  const region_case& c = region_scene();
+  gvla::mask_frame f;
+  f.rgb = c.scene.rgb.view();
+  f.depth_m = c.scene.depth.view();
+  f.cam = c.scene.cam;
+  const gvla::region_grow_predictor p;
+  std::vector<double> iou(c.clicks.size(), 0.0);
+  bool first = true;
+  for (auto _ : state) {
+    for (std::size_t i = 0; i < c.clicks.size(); ++i) {
+      gvla::mask_prompt q;
+      q.clicks = std::span<const gvla::click>(&c.clicks[i], 1);
+      auto m = p.predict(f, q);
+      if (!m || m->empty()) {
+        state.SkipWithError("the region grower failed on the benchmark scene");
+        return;
+      }
+      benchmark::DoNotOptimize(m);
+      if (first) {
+        std::size_t inter = 0, uni = 0;
+        const auto& mask = m->front().mask;
+        const auto& L = c.scene.labels;
+        for (int y = 0; y < L.height(); ++y)
+          for (int x = 0; x < L.width(); ++x) {
+            const bool a = mask(x, y) != 0, b = L(x, y) == i + 1;
+            inter += a && b;
+            uni += a || b;
+          }
+        iou[i] = uni ? static_cast<double>(inter) / static_cast<double>(uni) : 0.0;
+      }
+    }
+    first = false;
+  }
+  std::sort(iou.begin(), iou.end());
+  state.counters["objects"] = static_cast<double>(c.clicks.size());
+  state.counters["min_iou"] = iou.front();
+  state.counters["median_iou"] = iou[iou.size() / 2];
+  state.counters["ms_per_object"] = benchmark::Counter(static_cast<double>(c.clicks.size()) * 1e-3,
+                                                      benchmark::Counter::kIsIterationInvariantRate |
+                                                          benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_region_grow_predict)->Unit(benchmark::kMillisecond);
+
+/// The reference: one owning back-projection of the same frame (camera frame).
+void BM_region_grow_reference(benchmark::State& state) {
+  const region_case& c = region_scene();
+  auto dv = gvla::depth_view<float>::create(c.scene.depth.view(), 1.0f);
+  if (!dv) {
+    state.SkipWithError("depth view");
+    return;
+  }
+  for (auto _ : state) {
+    auto pc = gvla::backproject(*dv, c.scene.cam);
+    benchmark::DoNotOptimize(pc);
+  }
+}
+BENCHMARK(BM_region_grow_reference)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

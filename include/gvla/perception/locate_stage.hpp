@@ -243,6 +243,10 @@ template <class L, class P, class R, class DepthT>
             if (t->stop_error) rep.warnings.push_back("zoom on '" + o.label + "' stopped early: " + t->stop_error->what());
             px = t->px;
             lp.zoom.push_back(std::move(*t));
+          } else {
+            // Not reached with validated options and a finite start; kept so that a zoom
+            // error is never dropped silently.
+            rep.warnings.push_back("zoom on '" + o.label + "' failed, the first estimate is kept: " + t.error().what());
           }
         }
       }
