@@ -29,6 +29,11 @@ set_target_properties(gvla_python PROPERTIES OUTPUT_NAME gvla
                                              UNITY_BUILD OFF)
 target_link_libraries(gvla_python PRIVATE gvla_core gvla_warnings)
 target_compile_options(gvla_python PRIVATE ${GVLA_PYTHON_OPT})
+# The frame and PNG readers need gvla::io (stb); without it the module has no load_frame.
+if(TARGET gvla_io)
+  target_link_libraries(gvla_python PRIVATE gvla_io)
+  target_compile_definitions(gvla_python PRIVATE GVLA_PYTHON_WITH_IO=1)
+endif()
 
 # Installed into <prefix>/lib/python3.X/site-packages (the posix_prefix layout, which is
 # also a virtualenv's and ~/.local's); override with -DGVLA_PYTHON_INSTALL_DIR=<relative dir>
