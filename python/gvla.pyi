@@ -185,3 +185,101 @@ def path_json_schema(*, max_points: int = 20, max_action_run: int = 3) -> str: .
 def asm_gbnf(*, max_objects: int = 64, min_points: int = 3, max_points: int = 63, reasoning: bool = False) -> str: ...
 def asm_json_gbnf(*, max_objects: int = 64, min_points: int = 3, max_points: int = 63) -> str: ...
 def asm_json_schema(*, max_objects: int = 64, min_points: int = 3, max_points: int = 63) -> str: ...
+
+# ----- Frames, files, trajectory assembly, demonstrations, tapes (python/bind_io.cpp) -----
+# Paths are str or os.PathLike. Every gvla error raises its category's subclass with the C++
+# code; a dict argument with an unknown key is a ValueError, a value of the wrong type a TypeError.
+
+U8 = npt.NDArray[np.uint8]
+PathLike = Any  # str | os.PathLike[str]
+
+def load_frame(camera_json: PathLike, *, depth: Optional[PathLike] = None, rgb: Optional[PathLike] = None,
+               labels: Optional[PathLike] = None, occlusion_margin_m: float = 0.01) -> Dict[str, Any]:
+    """The frame a camera JSON names (io/frame.hpp keys depth_npy / depth_bin / depth_png / depth,
+    color, seg; depth / rgb / labels replace them), colour registered onto the depth grid:
+    dict(camera: Camera, depth_scale: float | None, has_T_world_camera: bool, depth (H, W) float32
+    metres (0 = invalid), rgb (H, W, 3) uint8, rgb_valid (H, W) uint8, labels (H, W) uint8 | None,
+    registration 'none' | 'same_grid' | 'scaled' | 'registered', colour_intrinsics dict | None,
+    T_colour_depth (4, 4), colour_unseen: int, notes: [str], files: [str]).
+    CoreError io_error / bad_format / shape_mismatch / invalid_argument / too_large / invalid_settings."""
+def read_camera_json(path: PathLike) -> Dict[str, Any]:
+    """dict(camera: Camera, depth_scale: float | None, has_T_world_camera: bool)."""
+def read_depth(path: PathLike, *, depth_scale: Optional[float] = None, width: Optional[int] = None,
+               height: Optional[int] = None) -> F32:
+    """(H, W) float32 metres from .npy ('<f4' metres, '<u2' units / depth_scale), .png (16-bit
+    units / depth_scale) or .bin / .raw (float32, width and height required). Values as stored."""
+def read_graspnet_file(path: PathLike) -> F64:
+    """GraspNet rows, (N, 17) float64 (.npy by the extension, else CSV with an optional header);
+    for candidates_from_graspnet. GraspError bad_row (index = row), CoreError bad_format."""
+
+def assemble_trajectory(path: List[Dict[str, Any]], T_world_grasp: Optional[F64], width_m: float = 0.0, *,
+                        pre_grasp_backoff_m: float = 0.10, orientation: str = "hold",
+                        start_orientation: Tuple[float, float, float, float] = (0.0, 1.0, 0.0, 0.0),
+                        carry_offset: bool = True, start_open: bool = True) -> List[Dict[str, Any]]:
+    """The report's 'path' shape in (kind 'point' with p_world, or 'action' with action
+    'Open Gripper' | 'Close Gripper' | 'Grasp'), the canonical grasp (None: a path without Grasp);
+    waypoints out as the report's 'trajectory': dict(kind 'path' | 'pre_grasp' | 'grasp' | 'close'
+    | 'open', p_world (x, y, z), q_world_tcp (w, x, y, z), gripper_closed). start_orientation is
+    (w, x, y, z), top-down by default. TrajectoryError empty_path / bad_path (index = step) /
+    bad_grasp / invalid_settings."""
+def validate_trajectory(waypoints: List[Dict[str, Any]], start_open: bool = True) -> None:
+    """TrajectoryError invalid_trajectory (index = waypoint) for a NaN, a non-unit quaternion or a
+    gripper change at a waypoint that does not ask for it."""
+def describe_trajectory(waypoints: List[Dict[str, Any]]) -> str: ...
+
+# A demonstration dict: id: str, instruction: str (required), camera: Camera (required),
+# objects: [dict(label, role, points_px (K, 2) float64, points_world (K, 3) float64)],
+# waypoints: [waypoint dicts as above], outcome 'success' | 'failure' | 'unknown',
+# outcome_reason: str, seed: int | None.
+def save_demonstration(path: PathLike, demonstration: Dict[str, Any]) -> None: ...
+def load_demonstration(path: PathLike) -> Dict[str, Any]:
+    """CoreError io_error / too_large / bad_format (offset, or index = waypoint / object)."""
+def load_dataset(dir: PathLike) -> List[Dict[str, Any]]: ...
+
+class DatasetWriter:
+    """index.json + episode_NNNNNN.json, safe across threads and processes; each add is
+    complete (fsynced, indexed) when it returns, so there is nothing to close."""
+    def __init__(self, dir: PathLike) -> None: ...
+    def add(self, demonstration: Dict[str, Any]) -> str: ...   # the episode's file name
+    def __len__(self) -> int: ...
+
+class Tape:
+    """A record/replay tape (JSON Lines), shared by the backends made from it."""
+    path: str
+    @staticmethod
+    def load(path: PathLike) -> Tape: ...   # CoreError io_error / bad_format (index = line)
+    @staticmethod
+    def record(path: PathLike) -> Tape: ...
+    @staticmethod
+    def in_memory() -> Tape: ...
+    def __len__(self) -> int: ...
+
+def read_tape(path: PathLike) -> List[Dict[str, Any]]:
+    """The records: dict(v, kind, key, request, response | error, line)."""
+
+# Backends for run_pipeline over a tape (a Tape, or for the replaying ones a path). A request that
+# was not recorded (or asked more often than recorded) is BackendError not_recorded; a recorded
+# error replays as that error.
+class ReplayingLLM:
+    def __init__(self, tape: Any) -> None: ...
+    def complete(self, messages: List[Dict[str, str]], options: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+        """options: temperature, max_tokens, stop, seed, constraint ('none', or
+        {'kind': 'gbnf' | 'json_schema', 'text': ...}); dict(text, reasoning, finish,
+        prompt_tokens, completion_tokens)."""
+class ReplayingSegmenter:
+    def __init__(self, tape: Any) -> None: ...
+    def segment(self, rgb: U8, query: str) -> List[Dict[str, Any]]:
+        """[dict(label, mask (H, W) uint8 0 / 255, role, score)]"""
+class ReplayingProposer:
+    def __init__(self, tape: Any) -> None: ...
+    def propose(self, query: Dict[str, Any]) -> Tuple[F64, F64, F64]:
+        """run_pipeline's query dict -> (poses (N, 4, 4) canonical world, widths, scores)."""
+class ReplayingLocator:
+    def __init__(self, tape: Any) -> None: ...
+    def locate_objects(self, rgb: U8, instruction: str) -> Dict[str, Any]:
+        """dict(objects [dict(label, role, points_n (K, 2), negatives_n (J, 2))], warnings, texts)."""
+# gvla's built-in template LLM, colour segmenter and antipodal proposer, recording every call
+# to a recording Tape (Tape.record / Tape.in_memory).
+class RecordingLLM(ReplayingLLM): ...
+class RecordingSegmenter(ReplayingSegmenter): ...
+class RecordingProposer(ReplayingProposer): ...
