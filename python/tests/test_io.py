@@ -54,6 +54,9 @@ def write_json(path, doc):
     return path
 
 
+# A module built without gvla::io (GVLA_WITH_IO=OFF) has no load_frame and no PNG reader.
+needs_io = pytest.mark.skipif(not hasattr(gvla, "load_frame"), reason="the module is built without gvla::io")
+
 RNG = np.random.default_rng(7)
 DEPTH_MM = RNG.integers(300, 2000, size=(H, W)).astype(np.uint16)
 DEPTH_MM[RNG.random((H, W)) < 0.1] = 0
@@ -82,6 +85,7 @@ def expect_error(cls, code, fn, *args, **kw):
 # ---------------------------------------------------------------------------------------
 
 
+@needs_io
 def test_load_frame_png_depth_colour_and_labels(frame_dir):
     f = gvla.load_frame(frame_dir / "frame.json")
     assert f["depth"].dtype == np.float32 and f["depth"].shape == (H, W)
@@ -103,6 +107,7 @@ def test_load_frame_png_depth_colour_and_labels(frame_dir):
     assert len(pts) == np.count_nonzero(DEPTH_MM)
 
 
+@needs_io
 def test_load_frame_npy_and_raw_depth_and_overrides(tmp_path):
     metres = DEPTH_MM.astype(np.float32) / np.float32(1000.0)
     np.save(tmp_path / "d.npy", metres)
@@ -125,6 +130,7 @@ def test_load_frame_npy_and_raw_depth_and_overrides(tmp_path):
     np.testing.assert_array_equal(f["rgb"], RGB)
 
 
+@needs_io
 def test_load_frame_scaled_colour_is_registered(tmp_path):
     np.save(tmp_path / "d.npy", np.full((H, W), 0.8, np.float32))
     big = np.repeat(np.repeat(RGB, 2, axis=0), 2, axis=1)  # 2x, each depth pixel a 2x2 block
@@ -138,6 +144,7 @@ def test_load_frame_scaled_colour_is_registered(tmp_path):
     np.testing.assert_array_equal(f["rgb"], RGB)
 
 
+@needs_io
 def test_load_frame_errors(tmp_path, frame_dir):
     expect_error(gvla.CoreError, "io_error", gvla.load_frame, tmp_path / "missing.json")
     e = expect_error(gvla.CoreError, "bad_format", gvla.load_frame, write_json(tmp_path / "x.json", camera_doc()))
@@ -166,6 +173,14 @@ def test_load_frame_errors(tmp_path, frame_dir):
     expect_error(gvla.CoreError, "bad_format", gvla.load_frame, write_json(tmp_path / "n.json", camera_doc(depth_npy="cut.npy")))
     np.save(tmp_path / "f64.npy", np.ones((H, W), np.float64))
     expect_error(gvla.CoreError, "bad_format", gvla.load_frame, write_json(tmp_path / "d.json", camera_doc(depth_npy="f64.npy")))
+    # Labels of neither the depth's nor the colour's size; a label PNG that is 16-bit.
+    write_png(tmp_path / "l.png", np.zeros((H, W + 1), np.uint8))
+    expect_error(gvla.CoreError, "shape_mismatch", gvla.load_frame,
+                 write_json(tmp_path / "l.json", camera_doc(depth_png=str(frame_dir / "depth.png"), seg="l.png")))
+    write_png(tmp_path / "l16.png", np.zeros((H, W), np.uint16))
+    expect_error(gvla.CoreError, "bad_format", gvla.load_frame,
+                 write_json(tmp_path / "l16.json", camera_doc(depth_png=str(frame_dir / "depth.png"), seg="l16.png")))
+    expect_error(gvla.CoreError, "io_error", gvla.load_frame, frame_dir / "frame.json", rgb=tmp_path / "none.png")
     expect_error(gvla.CoreError, "invalid_settings", gvla.load_frame, frame_dir / "frame.json", occlusion_margin_m=2.0)
     with pytest.raises(TypeError):
         gvla.load_frame(42)
@@ -178,6 +193,7 @@ def cli():
     return p if p.exists() else None
 
 
+@needs_io
 @pytest.mark.skipif(cli() is None, reason="the gvla CLI is not built next to the module (target gvla_cli)")
 def test_load_frame_reads_what_the_cli_writes(tmp_path):
     subprocess.run([str(cli()), "eval", "--write-synthetic", str(tmp_path), "--width", "96", "--height", "72"],
@@ -218,6 +234,7 @@ def test_read_camera_json(tmp_path):
     expect_error(gvla.CoreError, "bad_format", gvla.read_camera_json, write_json(tmp_path / "l.json", [1, 2]))
 
 
+@needs_io
 def test_read_depth(tmp_path):
     metres = DEPTH_MM.astype(np.float32) / np.float32(1000.0)
     np.save(tmp_path / "d.npy", metres)
@@ -412,3 +429,22 @@ def test_bad_demonstration_dicts(tmp_path, change, err, match):
         gvla.DatasetWriter(tmp_path / "ds").add(d)
     with pytest.raises(TypeError):
         gvla.save_demonstration(tmp_path / "e.json", [])
+
+
+@needs_io
+def test_load_frame_with_a_colour_camera_of_its_own(tmp_path):
+    """A flat depth at 0.8 m and a colour camera 2 px to the right (baseline fx b / z = 2 px):
+    each depth pixel u sees colour pixel u - 2; the two first columns are outside the colour image."""
+    z = 0.8
+    np.save(tmp_path / "d.npy", np.full((H, W), z, np.float32))
+    write_png(tmp_path / "rgb.png", RGB)
+    T = np.eye(4)
+    T[0, 3] = 2.0 * z / FX
+    colour = dict(width=W, height=H, fx=FX, fy=FY, cx=CX, cy=CY, T_depth_colour=T.tolist())
+    write_json(tmp_path / "f.json", camera_doc(depth_npy="d.npy", color="rgb.png", color_camera=colour))
+    f = gvla.load_frame(tmp_path / "f.json")
+    assert f["registration"] == "registered" and f["colour_intrinsics"]["fx"] == FX
+    np.testing.assert_allclose(f["T_colour_depth"], np.linalg.inv(T), atol=1e-15)
+    np.testing.assert_array_equal(f["rgb"][:, 2:], RGB[:, :-2])
+    assert not f["rgb"][:, :2].any() and not f["rgb_valid"][:, :2].any() and f["rgb_valid"][:, 2:].all()
+    assert f["colour_unseen"] == 2 * H and any("not seen by the colour camera" in n for n in f["notes"])
