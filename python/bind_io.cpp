@@ -16,6 +16,7 @@
 #include "gvla/io/camera_json.hpp"
 #include "gvla/io/depth_file.hpp"
 #include "gvla/io/grasp_files.hpp"
+#include "gvla/io/ply.hpp"
 #if defined(GVLA_PYTHON_WITH_IO)
 #include "gvla/io/frame.hpp"
 #include "gvla/io/png.hpp"
@@ -265,6 +266,82 @@ py::array_t<double> read_graspnet_py(const fs::path& path) {
   const auto n = static_cast<py::ssize_t>(rows.rows());
   const double* d = rows.values.empty() ? nullptr : rows.values.data();
   return owned<double>(std::move(rows.values), d, {n, static_cast<py::ssize_t>(graspnet_row_size)});
+}
+
+/// @brief Candidates as (poses (N, 4, 4), widths (N,), scores (N,)) float64 arrays.
+py::tuple candidates_out(const std::vector<grasp_candidate>& cs) {
+  const auto n = static_cast<py::ssize_t>(cs.size());
+  py::array_t<double> poses({n, py::ssize_t{4}, py::ssize_t{4}}), widths(n), scores(n);
+  auto p = poses.mutable_unchecked<3>();
+  auto w = widths.mutable_unchecked<1>();
+  auto s = scores.mutable_unchecked<1>();
+  for (py::ssize_t i = 0; i < n; ++i) {
+    const grasp_candidate& c = cs[static_cast<std::size_t>(i)];
+    for (int r = 0; r < 4; ++r)
+      for (int k = 0; k < 4; ++k) p(i, r, k) = c.T_world_grasp.matrix()(r, k);
+    w(i) = c.width_m;
+    s(i) = c.score;
+  }
+  return py::make_tuple(poses, widths, scores);
+}
+
+/// @brief A candidates JSON (io/grasp_files.hpp), poses as written: dict(poses, widths,
+/// scores, depths, convention, frame).
+py::dict read_candidates_py(const fs::path& path) {
+  result<io::candidates_file> r = make_error(core_errc::io_error, "unreachable");
+  {
+    py::gil_scoped_release nogil;
+    r = io::read_candidates_json(path);
+  }
+  const io::candidates_file f = unwrap(std::move(r));
+  const py::tuple pws = candidates_out(f.candidates);
+  py::dict d;
+  d["poses"] = pws[0];
+  d["widths"] = pws[1];
+  d["scores"] = pws[2];
+  std::vector<double> depths;
+  for (const grasp_candidate& c : f.candidates) depths.push_back(c.depth_m);
+  d["depths"] = vector_out(std::move(depths));
+  d["convention"] = f.convention ? py::object(py::str(std::string(to_string(*f.convention)))) : py::object(py::none());
+  d["frame"] = f.frame ? py::object(py::str(*f.frame == io::grasp_pose_frame::camera ? "camera" : "world"))
+                       : py::object(py::none());
+  return d;
+}
+
+/// @brief A PLY cloud: (points (N, 3) float32, colours (N, 3) uint8 or None).
+py::tuple read_ply_py(const fs::path& path) {
+  result<point_cloud> r = make_error(core_errc::io_error, "unreachable");
+  {
+    py::gil_scoped_release nogil;
+    r = io::read_ply(path);
+  }
+  point_cloud c = unwrap(std::move(r));
+  py::object rgb = py::none();
+  if (c.has_rgb()) {
+    const auto n = static_cast<py::ssize_t>(c.rgb.size());
+    const auto* d = reinterpret_cast<const std::uint8_t*>(c.rgb.data());
+    rgb = owned<std::uint8_t>(std::move(c.rgb), d, {n, 3});
+  }
+  return py::make_tuple(points_out(std::move(c.xyz)), rgb);
+}
+
+void write_ply_py(const fs::path& path, const py::object& points, const py::object& rgb, bool binary) {
+  const std::span<const Eigen::Vector3f> xyz = points_arg(points, "points");
+  std::span<const rgb8> colours;
+  if (!rgb.is_none()) {
+    const py::array a = as_array(rgb, "rgb");
+    const auto n = static_cast<py::ssize_t>(xyz.size());
+    const std::uint8_t* p = c_contiguous<std::uint8_t>(a, "rgb", {n, 3}, "uint8", "(N, 3) with N = len(points)");
+    colours = {reinterpret_cast<const rgb8*>(p), xyz.size()};
+  }
+  result<void> r;
+  {
+    py::gil_scoped_release nogil;
+    r = io::write_file_bytes(path, io::encode_ply(std::vector<Eigen::Vector3f>(xyz.begin(), xyz.end()),
+                                                  binary ? io::ply_format::binary_little_endian : io::ply_format::ascii,
+                                                  colours));
+  }
+  unwrap(r);
 }
 
 // ---------------------------------------------------------------------------------------
@@ -572,22 +649,6 @@ grasp_query query_arg(const py::object& o, std::vector<Eigen::Vector3d>& keep) {
   return q;
 }
 
-py::tuple candidates_out(const std::vector<grasp_candidate>& cs) {
-  const auto n = static_cast<py::ssize_t>(cs.size());
-  py::array_t<double> poses({n, py::ssize_t{4}, py::ssize_t{4}}), widths(n), scores(n);
-  auto p = poses.mutable_unchecked<3>();
-  auto w = widths.mutable_unchecked<1>();
-  auto s = scores.mutable_unchecked<1>();
-  for (py::ssize_t i = 0; i < n; ++i) {
-    const grasp_candidate& c = cs[static_cast<std::size_t>(i)];
-    for (int r = 0; r < 4; ++r)
-      for (int k = 0; k < 4; ++k) p(i, r, k) = c.T_world_grasp.matrix()(r, k);
-    w(i) = c.width_m;
-    s(i) = c.score;
-  }
-  return py::make_tuple(poses, widths, scores);
-}
-
 py::dict location_out(const location_answer& a) {
   py::dict d;
   py::list objects;
@@ -721,6 +782,14 @@ void bind_io(py::module_& m) {
   m.def("read_graspnet_file", &read_graspnet_py, "path"_a,
         "Reads GraspNet rows (io/grasp_files.hpp: .npy by the extension, else CSV) as an (N, 17) float64 array, "
         "for gvla.candidates_from_graspnet.");
+  m.def("read_ply", &read_ply_py, "path"_a,
+        "Reads a PLY point cloud (ASCII or binary little-endian): (points (N, 3) float32, rgb (N, 3) uint8 or None).");
+  m.def("write_ply", &write_ply_py, "path"_a, "points"_a, "rgb"_a = py::none(), py::kw_only(), "binary"_a = true,
+        "Writes points (N, 3) float32 (and rgb (N, 3) uint8) as PLY, binary little-endian or ASCII.");
+  m.def("read_candidates_json", &read_candidates_py, "path"_a,
+        "Reads a candidates JSON (io/grasp_files.hpp; poses as written, in the file's convention and frame): "
+        "dict(poses (N, 4, 4) float64, widths, scores, depths (N,), convention str or None, frame 'camera' | "
+        "'world' or None).");
 
   // ----- Trajectory ----------------------------------------------------------------------
   const trajectory_settings ts{};

@@ -211,6 +211,13 @@ def read_depth(path: PathLike, *, depth_scale: Optional[float] = None, width: Op
 def read_graspnet_file(path: PathLike) -> F64:
     """GraspNet rows, (N, 17) float64 (.npy by the extension, else CSV with an optional header);
     for candidates_from_graspnet. GraspError bad_row (index = row), CoreError bad_format."""
+def read_ply(path: PathLike) -> Tuple[F32, Optional[U8]]:
+    """A PLY cloud (ASCII or binary little-endian): (points (N, 3) float32, rgb (N, 3) uint8 | None)."""
+def write_ply(path: PathLike, points: F32, rgb: Optional[U8] = None, *, binary: bool = True) -> None: ...
+def read_candidates_json(path: PathLike) -> Dict[str, Any]:
+    """A candidates JSON, poses as written: dict(poses (N, 4, 4) float64, widths, scores, depths
+    (N,) float64, convention 'graspnet' | 'contact_graspnet' | 'canonical' | None, frame 'camera' |
+    'world' | None); for candidates_from_poses. CoreError bad_format (index = candidate) / too_large."""
 
 def assemble_trajectory(path: List[Dict[str, Any]], T_world_grasp: Optional[F64], width_m: float = 0.0, *,
                         pre_grasp_backoff_m: float = 0.10, orientation: str = "hold",

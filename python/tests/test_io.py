@@ -305,6 +305,63 @@ def test_read_graspnet_file(tmp_path):
     expect_error(gvla.CoreError, "io_error", gvla.read_graspnet_file, tmp_path / "missing.csv")
 
 
+def test_read_candidates_json(tmp_path):
+    T = np.eye(4)
+    T[:3, 3] = (0.1, 0.2, 0.3)
+    doc = dict(convention="contact-graspnet", frame="camera",
+               candidates=[dict(T=T.tolist(), width=0.04, score=0.9, depth=0.01), dict(T=np.eye(4).tolist(), width=0.05)])
+    c = gvla.read_candidates_json(write_json(tmp_path / "c.json", doc))
+    assert c["poses"].shape == (2, 4, 4) and c["poses"].dtype == np.float64
+    np.testing.assert_array_equal(c["poses"][0], T)
+    np.testing.assert_array_equal(c["widths"], [0.04, 0.05])
+    np.testing.assert_array_equal(c["scores"], [0.9, 0.0])
+    np.testing.assert_array_equal(c["depths"], [0.01, 0.0])
+    assert (c["convention"], c["frame"]) == ("contact_graspnet", "camera")
+    bare = gvla.read_candidates_json(write_json(tmp_path / "b.json", doc["candidates"]))
+    assert (bare["convention"], bare["frame"]) == (None, None) and len(bare["widths"]) == 2
+    cands = gvla.candidates_from_poses(c["poses"], c["widths"], c["scores"], convention="contact_graspnet")
+    assert len(cands) == 2
+    expect_error(gvla.CoreError, "io_error", gvla.read_candidates_json, tmp_path / "missing.json")
+    e = expect_error(gvla.CoreError, "bad_format", gvla.read_candidates_json,
+                     write_json(tmp_path / "w.json", [dict(T=T.tolist())]))
+    assert e.index == 0
+    expect_error(gvla.CoreError, "bad_format", gvla.read_candidates_json,
+                 write_json(tmp_path / "v.json", dict(convention="mine", candidates=[])))
+    (tmp_path / "cut.json").write_text(json.dumps(doc)[:40])
+    assert expect_error(gvla.CoreError, "bad_format", gvla.read_candidates_json, tmp_path / "cut.json").offset is not None
+
+
+def test_ply_round_trip(tmp_path):
+    rng = np.random.default_rng(5)
+    xyz = rng.standard_normal((50, 3)).astype(np.float32)
+    rgb = rng.integers(0, 256, size=(50, 3)).astype(np.uint8)
+    gvla.write_ply(tmp_path / "b.ply", xyz, rgb)
+    got, got_rgb = gvla.read_ply(tmp_path / "b.ply")
+    np.testing.assert_array_equal(got, xyz)
+    np.testing.assert_array_equal(got_rgb, rgb)
+    assert (tmp_path / "b.ply").read_bytes().startswith(b"ply\nformat binary_little_endian 1.0")
+    gvla.write_ply(tmp_path / "a.ply", xyz, binary=False)
+    assert (tmp_path / "a.ply").read_text().startswith("ply\nformat ascii 1.0")
+    got, got_rgb = gvla.read_ply(tmp_path / "a.ply")
+    np.testing.assert_allclose(got, xyz, rtol=1e-6)
+    assert got_rgb is None
+    gvla.write_ply(tmp_path / "e.ply", np.zeros((0, 3), np.float32))
+    assert gvla.read_ply(tmp_path / "e.ply")[0].shape == (0, 3)
+    data = (tmp_path / "b.ply").read_bytes()
+    (tmp_path / "cut.ply").write_bytes(data[:-7])
+    expect_error(gvla.CoreError, "bad_format", gvla.read_ply, tmp_path / "cut.ply")
+    (tmp_path / "junk.ply").write_text("not a ply\n")
+    expect_error(gvla.CoreError, "bad_format", gvla.read_ply, tmp_path / "junk.ply")
+    expect_error(gvla.CoreError, "io_error", gvla.read_ply, tmp_path / "missing.ply")
+    expect_error(gvla.CoreError, "io_error", gvla.write_ply, tmp_path / "no" / "dir.ply", xyz)
+    with pytest.raises(TypeError):
+        gvla.write_ply(tmp_path / "x.ply", xyz.astype(np.float64))
+    with pytest.raises(ValueError):
+        gvla.write_ply(tmp_path / "x.ply", xyz, rgb[:10])
+    with pytest.raises(TypeError):
+        gvla.write_ply(tmp_path / "x.ply", xyz, rgb.astype(np.int32))
+
+
 # ---------------------------------------------------------------------------------------
 # Demonstrations and datasets
 # ---------------------------------------------------------------------------------------

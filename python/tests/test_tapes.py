@@ -68,6 +68,10 @@ def test_a_recorded_run_replays_to_the_same_report(recorded):
     assert len(t) == 3
     replayed = run(segmenter=gvla.ReplayingSegmenter(t), llm=gvla.ReplayingLLM(t), proposer=gvla.ReplayingProposer(t))
     same(replayed, r)
+    # ... with the grasp branch on a second thread (the tape locks) ...
+    replayed = run(segmenter=gvla.ReplayingSegmenter(path), llm=gvla.ReplayingLLM(path), proposer=gvla.ReplayingProposer(path),
+                   concurrent_branches=True)
+    same(replayed, r)
     # ... or each from the path.
     replayed = run(segmenter=gvla.ReplayingSegmenter(path), llm=gvla.ReplayingLLM(str(path)),
                    proposer=gvla.ReplayingProposer(path))
