@@ -155,7 +155,9 @@ std::vector<V> rows_arg(const py::handle& o, const char* name, const char* shape
   return out;
 }
 
-py::object json_out(const nlohmann::json& j) { return py::module_::import("json").attr("loads")(j.dump()); }
+py::object json_out(const nlohmann::json& j) {
+  return py::module_::import("json").attr("loads")(j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
+}
 
 // ---------------------------------------------------------------------------------------
 // Frames and files
@@ -194,12 +196,12 @@ py::dict frame_out(io::loaded_frame&& f) {
 }
 
 py::dict load_frame_py(const fs::path& camera_json, const std::optional<fs::path>& depth, const std::optional<fs::path>& rgb,
-                       const std::optional<fs::path>& labels, double occlusion_margin_m) {
+                       const std::optional<fs::path>& labels, std::optional<double> occlusion_margin_m) {
   io::frame_load_options o;
   if (depth) o.paths.depth = *depth;
   if (rgb) o.paths.colour = *rgb;
   if (labels) o.paths.labels = *labels;
-  o.align.occlusion_margin_m = static_cast<float>(occlusion_margin_m);
+  if (occlusion_margin_m) o.align.occlusion_margin_m = static_cast<float>(*occlusion_margin_m);
   result<io::loaded_frame> f = make_error(core_errc::io_error, "unreachable");
   {
     py::gil_scoped_release nogil;
@@ -755,12 +757,12 @@ void bind_io(py::module_& m) {
   // ----- Frames and files ----------------------------------------------------------------
 #if defined(GVLA_PYTHON_WITH_IO)
   m.def("load_frame", &load_frame_py, "camera_json"_a, py::kw_only(), "depth"_a = py::none(), "rgb"_a = py::none(),
-        "labels"_a = py::none(), "occlusion_margin_m"_a = static_cast<double>(align_options{}.occlusion_margin_m),
+        "labels"_a = py::none(), "occlusion_margin_m"_a = py::none(),
         "Loads the RGB-D frame a camera JSON describes (io/frame.hpp: depth_npy / depth_bin / depth_png / depth, "
         "color, seg keys; depth, rgb, labels replace them), the colour registered onto the depth grid. Returns "
         "dict(camera, depth_scale, has_T_world_camera, depth (H, W) float32 metres, rgb (H, W, 3) uint8, rgb_valid "
         "(H, W) uint8, labels (H, W) uint8 or None, registration, colour_intrinsics, T_colour_depth, colour_unseen, "
-        "notes, files).");
+        "notes, files). occlusion_margin_m: align_options' (None: its default, 0.01 m).");
 #endif
   m.def(
       "read_camera_json",

@@ -194,7 +194,7 @@ U8 = npt.NDArray[np.uint8]
 PathLike = Any  # str | os.PathLike[str]
 
 def load_frame(camera_json: PathLike, *, depth: Optional[PathLike] = None, rgb: Optional[PathLike] = None,
-               labels: Optional[PathLike] = None, occlusion_margin_m: float = 0.01) -> Dict[str, Any]:
+               labels: Optional[PathLike] = None, occlusion_margin_m: Optional[float] = None) -> Dict[str, Any]:
     """The frame a camera JSON names (io/frame.hpp keys depth_npy / depth_bin / depth_png / depth,
     color, seg; depth / rgb / labels replace them), colour registered onto the depth grid:
     dict(camera: Camera, depth_scale: float | None, has_T_world_camera: bool, depth (H, W) float32

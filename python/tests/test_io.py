@@ -182,6 +182,8 @@ def test_load_frame_errors(tmp_path, frame_dir):
                  write_json(tmp_path / "l16.json", camera_doc(depth_png=str(frame_dir / "depth.png"), seg="l16.png")))
     expect_error(gvla.CoreError, "io_error", gvla.load_frame, frame_dir / "frame.json", rgb=tmp_path / "none.png")
     expect_error(gvla.CoreError, "invalid_settings", gvla.load_frame, frame_dir / "frame.json", occlusion_margin_m=2.0)
+    e = expect_error(gvla.CoreError, "invalid_settings", gvla.load_frame, frame_dir / "frame.json", occlusion_margin_m=math.nan)
+    assert "occlusion_margin_m" in e.message
     with pytest.raises(TypeError):
         gvla.load_frame(42)
     with pytest.raises(TypeError):
