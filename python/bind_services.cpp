@@ -461,50 +461,6 @@ const std::vector<setting<http_client_settings>>& chat_table() {
   return t;
 }
 
-/// @brief The options dict of the Python LLM protocol (what `py_llm` passes): temperature,
-/// max_tokens, stop, seed, constraint 'none' | 'gbnf' | 'json_schema', constraint_text (the
-/// grammar or the schema), constraint_gbnf (a schema's GBNF twin); None = unset.
-completion_options options_arg(const py::handle& o) {
-  completion_options opt;
-  if (o.is_none()) return opt;
-  if (!py::isinstance<py::dict>(o)) throw py::type_error("options must be a dict, got " + type_name(o));
-  const py::dict d = py::reinterpret_borrow<py::dict>(o);
-  for (const auto& kv : d) {
-    const std::string k = py::cast<std::string>(kv.first);
-    if (k != "temperature" && k != "max_tokens" && k != "stop" && k != "seed" && k != "constraint" &&
-        k != "constraint_text" && k != "constraint_gbnf")
-      throw py::value_error("unknown completion option '" + k + "'");
-  }
-  const auto get = [&d](const char* k) { return d.contains(k) ? py::object(d[k]) : py::object(py::none()); };
-  if (const auto v = get("temperature"); !v.is_none()) opt.temperature = py::cast<double>(v);
-  if (const auto v = get("max_tokens"); !v.is_none()) opt.max_tokens = py::cast<int>(v);
-  if (const auto v = get("stop"); !v.is_none()) opt.stop = py::cast<std::vector<std::string>>(v);
-  if (const auto v = get("seed"); !v.is_none()) opt.seed = py::cast<std::uint64_t>(v);
-  if (const auto v = get("constraint"); !v.is_none()) {
-    const std::string c = py::cast<std::string>(v);
-    if (c == "none")
-      opt.constraint.type = output_constraint::kind::none;
-    else if (c == "gbnf")
-      opt.constraint.type = output_constraint::kind::gbnf;
-    else if (c == "json_schema")
-      opt.constraint.type = output_constraint::kind::json_schema;
-    else
-      throw py::value_error("constraint must be 'none', 'gbnf' or 'json_schema', got '" + c + "'");
-  }
-  if (const auto v = get("constraint_text"); !v.is_none()) opt.constraint.text = py::cast<std::string>(v);
-  if (const auto v = get("constraint_gbnf"); !v.is_none()) opt.constraint.gbnf = py::cast<std::string>(v);
-  return opt;
-}
-
-py::dict completion_out(const completion& c) {
-  py::dict d;
-  d["text"] = c.text;
-  d["reasoning"] = c.reasoning;
-  d["finish"] = std::string(to_string(c.finish));
-  d["usage"] = py::dict("prompt_tokens"_a = c.usage.prompt_tokens, "completion_tokens"_a = c.usage.completion_tokens);
-  return d;
-}
-
 using py_chat = py_client<openai_chat_client>;
 using py_embedder = py_client<openai_embedder>;
 
@@ -614,32 +570,6 @@ const std::vector<setting<vision_locator_settings>>& vision_table() {
   return t;
 }
 
-py::array_t<double> points2_out(const std::vector<Eigen::Vector2d>& pts) {
-  std::vector<double> flat;
-  flat.reserve(pts.size() * 2);
-  for (const auto& p : pts) flat.insert(flat.end(), {p.x(), p.y()});
-  const auto n = static_cast<py::ssize_t>(pts.size());
-  const double* d = flat.empty() ? nullptr : flat.data();
-  return owned<double>(std::move(flat), d, {n, 2});
-}
-
-py::dict location_out(const location_answer& a) {
-  py::list objects;
-  for (const located_object& o : a.objects) {
-    py::dict d;
-    d["label"] = o.label;
-    d["role"] = std::string(to_string(o.role));
-    d["points_n"] = points2_out(o.points_n);
-    d["negatives_n"] = points2_out(o.negatives_n);
-    objects.append(d);
-  }
-  py::dict d;
-  d["objects"] = objects;
-  d["warnings"] = a.warnings;
-  d["texts"] = a.texts;
-  return d;
-}
-
 using py_vision = py_client<openai_vision_locator>;
 
 void bind_vision(py::module_& m) {
@@ -682,7 +612,7 @@ void bind_vision(py::module_& m) {
               py::gil_scoped_release nogil;
               r = v.client.locate(img, query);
             }
-            return points2_out(unwrap(std::move(r)));
+            return rows_out(unwrap(std::move(r)));
           },
           "rgb"_a, "query"_a,
           "Points on the one object `query` names (the zoom-in prompt): (K, 2) float64 normalised, origin "

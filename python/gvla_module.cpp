@@ -548,12 +548,15 @@ inline py::array_t<std::uint8_t> rgb_out(image_view<rgb8> rgb) {
   return img;
 }
 
-/// @brief A copy of a mask view as a new (H, W) uint8 array (non-zero = set).
+/// @brief A copy of a mask view as a new (H, W) uint8 array, 0 or 255 (gvla's masks are
+/// "non-zero = set"; Python gets one value for set).
 inline py::array_t<std::uint8_t> mask_out(image_view<std::uint8_t> m) {
   py::array_t<std::uint8_t> a({static_cast<py::ssize_t>(m.height()), static_cast<py::ssize_t>(m.width())});
   auto* dst = a.mutable_data();
-  const auto row = static_cast<std::size_t>(m.width());
-  for (int y = 0; y < m.height(); ++y) std::memcpy(dst + static_cast<std::size_t>(y) * row, m.row(y), row);
+  for (int y = 0; y < m.height(); ++y) {
+    const std::uint8_t* src = m.row(y);
+    for (int x = 0; x < m.width(); ++x) *dst++ = src[x] != 0 ? 255 : 0;
+  }
   return a;
 }
 
@@ -1074,10 +1077,7 @@ inline py::dict report_out(const pipeline_report& r) {
     od["label"] = o.label;
     od["role"] = std::string(to_string(o.role));
     od["score"] = o.score;
-    std::vector<double> v;
-    for (const auto& p : o.points_world) v.insert(v.end(), {p.x(), p.y(), p.z()});
-    const double* vd = v.empty() ? nullptr : v.data();
-    od["points_world"] = owned<double>(std::move(v), vd, {static_cast<py::ssize_t>(o.points_world.size()), 3});
+    od["points_world"] = rows_out(o.points_world);
     objects.append(od);
   }
   d["objects"] = objects;
@@ -1112,16 +1112,7 @@ inline py::dict report_out(const pipeline_report& r) {
   }
   d["grasp"] = g;
   if (r.trajectory_world) {
-    py::list wps;
-    for (const ee_waypoint& w : r.trajectory_world->waypoints) {
-      py::dict wd;
-      wd["kind"] = std::string(to_string(w.kind));
-      wd["p_world"] = py::make_tuple(w.p_world.x(), w.p_world.y(), w.p_world.z());
-      wd["q_world_tcp"] = py::make_tuple(w.q_world_tcp.w(), w.q_world_tcp.x(), w.q_world_tcp.y(), w.q_world_tcp.z());
-      wd["gripper_closed"] = w.gripper_closed;
-      wps.append(wd);
-    }
-    d["trajectory"] = wps;
+    d["trajectory"] = waypoints_out(r.trajectory_world->waypoints);
   } else {
     d["trajectory"] = py::none();
   }
@@ -1134,10 +1125,7 @@ inline py::dict report_out(const pipeline_report& r) {
     py::dict ld;
     ld["label"] = l.label;
     ld["role"] = std::string(to_string(l.role));
-    std::vector<double> v;
-    for (const auto& p : l.points_px) v.insert(v.end(), {p.x(), p.y()});
-    const double* vd = v.empty() ? nullptr : v.data();
-    ld["points_px"] = owned<double>(std::move(v), vd, {static_cast<py::ssize_t>(l.points_px.size()), 2});
+    ld["points_px"] = rows_out(l.points_px);
     located.append(ld);
   }
   per["located"] = located;

@@ -12,6 +12,8 @@
 #include "gvla/core/scene.hpp"
 #include "gvla/knowledge/item.hpp"
 #include "gvla/llm/concepts.hpp"
+#include "gvla/perception/mask_predictor.hpp"
+#include "gvla/trajectory/trajectory.hpp"
 
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
@@ -409,6 +411,104 @@ inline py::dict error_dict(const error& e) {
   d["what"] = e.what();
   return d;
 }
+
+/// @brief The options dict of the Python LLM protocol (what `py_llm` passes): temperature,
+/// max_tokens, stop, seed, constraint 'none' | 'gbnf' | 'json_schema', constraint_text (the
+/// grammar or the schema), constraint_gbnf (a schema's GBNF twin); None = unset.
+inline completion_options options_arg(const py::handle& o) {
+  completion_options opt;
+  if (o.is_none()) return opt;
+  if (!py::isinstance<py::dict>(o)) throw py::type_error("options must be a dict, got " + type_name(o));
+  const py::dict d = py::reinterpret_borrow<py::dict>(o);
+  for (const auto& kv : d) {
+    const std::string k = py::cast<std::string>(kv.first);
+    if (k != "temperature" && k != "max_tokens" && k != "stop" && k != "seed" && k != "constraint" &&
+        k != "constraint_text" && k != "constraint_gbnf")
+      throw py::value_error("unknown completion option '" + k + "'");
+  }
+  const auto get = [&d](const char* k) { return d.contains(k) ? py::object(d[k]) : py::object(py::none()); };
+  if (const auto v = get("temperature"); !v.is_none()) opt.temperature = py::cast<double>(v);
+  if (const auto v = get("max_tokens"); !v.is_none()) opt.max_tokens = py::cast<int>(v);
+  if (const auto v = get("stop"); !v.is_none()) opt.stop = py::cast<std::vector<std::string>>(v);
+  if (const auto v = get("seed"); !v.is_none()) opt.seed = py::cast<std::uint64_t>(v);
+  if (const auto v = get("constraint"); !v.is_none()) {
+    const std::string c = py::cast<std::string>(v);
+    if (c == "none")
+      opt.constraint.type = output_constraint::kind::none;
+    else if (c == "gbnf")
+      opt.constraint.type = output_constraint::kind::gbnf;
+    else if (c == "json_schema")
+      opt.constraint.type = output_constraint::kind::json_schema;
+    else
+      throw py::value_error("constraint must be 'none', 'gbnf' or 'json_schema', got '" + c + "'");
+  }
+  if (const auto v = get("constraint_text"); !v.is_none()) opt.constraint.text = py::cast<std::string>(v);
+  if (const auto v = get("constraint_gbnf"); !v.is_none()) opt.constraint.gbnf = py::cast<std::string>(v);
+  return opt;
+}
+
+/// @brief A completion as the Python LLM protocol answers it: dict(text, reasoning, finish, usage).
+inline py::dict completion_out(const completion& c) {
+  py::dict d;
+  d["text"] = c.text;
+  d["reasoning"] = c.reasoning;
+  d["finish"] = std::string(to_string(c.finish));
+  py::dict usage;
+  usage["prompt_tokens"] = c.usage.prompt_tokens;
+  usage["completion_tokens"] = c.usage.completion_tokens;
+  d["usage"] = usage;
+  return d;
+}
+
+// ---------------------------------------------------------------------------------------
+// Results shared by the module's parts
+// ---------------------------------------------------------------------------------------
+
+/// @brief (K, C) float64 rows from a vector of fixed-size vectors.
+template <class V>
+py::array_t<double> rows_out(const std::vector<V>& v) {
+  constexpr auto C = static_cast<py::ssize_t>(V::RowsAtCompileTime);
+  std::vector<double> flat;
+  flat.reserve(v.size() * static_cast<std::size_t>(C));
+  for (const V& x : v) flat.insert(flat.end(), x.data(), x.data() + C);
+  const double* d = flat.empty() ? nullptr : flat.data();
+  return owned<double>(std::move(flat), d, {static_cast<py::ssize_t>(v.size()), C});
+}
+
+/// @brief A waypoint as dict(kind, p_world, q_world_tcp (w, x, y, z), gripper_closed).
+inline py::dict waypoint_out(const ee_waypoint& w) {
+  py::dict d;
+  d["kind"] = std::string(to_string(w.kind));
+  d["p_world"] = py::make_tuple(w.p_world.x(), w.p_world.y(), w.p_world.z());
+  d["q_world_tcp"] = py::make_tuple(w.q_world_tcp.w(), w.q_world_tcp.x(), w.q_world_tcp.y(), w.q_world_tcp.z());
+  d["gripper_closed"] = w.gripper_closed;
+  return d;
+}
+
+inline py::list waypoints_out(const std::vector<ee_waypoint>& ws) {
+  py::list out;
+  for (const ee_waypoint& w : ws) out.append(waypoint_out(w));
+  return out;
+}
+
+/// @brief A locator's answer as dict(objects [dict(label, role, points_n (K, 2), negatives_n)], warnings, texts).
+inline py::dict location_out(const location_answer& a) {
+  py::dict d;
+  py::list objects;
+  for (const located_object& o : a.objects) {
+    py::dict od;
+    od["label"] = o.label;
+    od["role"] = std::string(to_string(o.role));
+    od["points_n"] = rows_out(o.points_n);
+    od["negatives_n"] = rows_out(o.negatives_n);
+    objects.append(od);
+  }
+  d["objects"] = objects;
+  d["warnings"] = a.warnings;
+  d["texts"] = a.texts;
+  return d;
+}
+
 
 // ---------------------------------------------------------------------------------------
 // Knowledge items
