@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: Apache-2.0
 """Binding overhead: gvla.backproject from Python against the same C++ call (bench_binding.cpp,
 built as target gvla_python_bench), on the same synthetic frames (checked against the NumPy
-formula first).
+formula first), and next to that NumPy formula (the vectorised code a Python user would write
+instead: a pixel grid, a validity mask, the pinhole products).
 
     cmake --build build --target gvla_python gvla_python_bench
     PYTHONPATH=build/python /usr/bin/python3 python/benchmarks/bench_binding.py build/python/gvla_python_bench
@@ -53,7 +54,10 @@ def cases():
         for dtype, d, kw in [("float32", d32, {}), ("uint16", d16, {"depth_scale": 1000.0})]:
             ref = numpy_backproject(d.astype(np.float32) / (1000.0 if kw else 1.0), 525.0, 525.0, (w - 1) / 2, (h - 1) / 2)
             np.testing.assert_allclose(gvla.backproject(d, cam, **kw), ref, rtol=1e-5, atol=1e-6)
-            out.append(((f"{w}x{h}", dtype), lambda d=d, cam=cam, kw=kw: gvla.backproject(d, cam, **kw)))
+            scale = 1000.0 if kw else 1.0
+            out.append(((f"{w}x{h}", dtype), lambda d=d, cam=cam, kw=kw: gvla.backproject(d, cam, **kw),
+                        lambda d=d, w=w, h=h, scale=scale: numpy_backproject(d.astype(np.float32) / np.float32(scale), 525.0,
+                                                                              525.0, (w - 1) / 2, (h - 1) / 2)))
     return out
 
 
@@ -62,19 +66,21 @@ def main():
     # C++ program interleaved with the Python ones.
     cpp = {}
     py = {}
+    npy = {}
     for _ in range(ROUNDS):
         if len(sys.argv) > 1:
             for line in subprocess.run([sys.argv[1]], check=True, capture_output=True, text=True).stdout.splitlines():
                 size, dtype, ns, _ = line.split()
                 cpp[(size, dtype)] = min(float(ns), cpp.get((size, dtype), float("inf")))
-        for key, f in cases():
+        for key, f, g in cases():
             py[key] = min(median_ns(f, 300), py.get(key, float("inf")))
-    print("| frame | dtype | C++ `backproject` | `gvla.backproject` | ratio |")
-    print("|---|---|---|---|---|")
-    for (size, dtype), _ in cases():
-        p, c = py[(size, dtype)], cpp.get((size, dtype))
+            npy[key] = min(median_ns(g, 30), npy.get(key, float("inf")))
+    print("| frame | dtype | C++ `backproject` | `gvla.backproject` | ratio | NumPy formula | NumPy / gvla |")
+    print("|---|---|---|---|---|---|---|")
+    for (size, dtype), _, _ in cases():
+        p, c, n = py[(size, dtype)], cpp.get((size, dtype)), npy[(size, dtype)]
         cs, ratio = (f"{c / 1e3:.0f} µs", f"{p / c:.2f}×") if c else ("-", "-")
-        print(f"| {size.replace('x', '×')} | {dtype} | {cs} | {p / 1e3:.0f} µs | {ratio} |")
+        print(f"| {size.replace('x', '×')} | {dtype} | {cs} | {p / 1e3:.0f} µs | {ratio} | {n / 1e3:.0f} µs | {n / p:.1f}× |")
 
 
 if __name__ == "__main__":
