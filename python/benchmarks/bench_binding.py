@@ -16,6 +16,11 @@ import numpy as np
 
 import gvla
 
+try:  # Debian's python3-open3d, where installed
+    import open3d as o3d
+except ImportError:
+    o3d = None
+
 
 def synthetic_depth(w, h):
     ys, xs = np.mgrid[0:h, 0:w]
@@ -30,6 +35,17 @@ def numpy_backproject(depth, fx, fy, cx, cy):
     ok = depth > 0
     z = depth[ok]
     return np.stack([(xs[ok] - cx) * (1 / fx) * z, (ys[ok] - cy) * (1 / fy) * z, z], axis=1).astype(np.float32)
+
+
+def open3d_call(depth, w, h, scale):
+    """Open3D's back-projection as a user writes it: an Image, the intrinsics, the cloud, its points."""
+    intr = o3d.camera.PinholeCameraIntrinsic(w, h, 525.0, 525.0, (w - 1) / 2, (h - 1) / 2)
+    img = o3d.geometry.Image(depth)
+
+    def call():
+        pcd = o3d.geometry.PointCloud.create_from_depth_image(img, intr, depth_scale=scale, depth_trunc=1e9)
+        return np.asarray(pcd.points)
+    return call
 
 
 def median_ns(f, reps):
@@ -55,9 +71,13 @@ def cases():
             ref = numpy_backproject(d.astype(np.float32) / (1000.0 if kw else 1.0), 525.0, 525.0, (w - 1) / 2, (h - 1) / 2)
             np.testing.assert_allclose(gvla.backproject(d, cam, **kw), ref, rtol=1e-5, atol=1e-6)
             scale = 1000.0 if kw else 1.0
+            o3 = None
+            if o3d is not None:
+                o3 = open3d_call(d, w, h, scale)
+                np.testing.assert_allclose(o3(), ref, rtol=1e-5, atol=1e-6)
             out.append(((f"{w}x{h}", dtype), lambda d=d, cam=cam, kw=kw: gvla.backproject(d, cam, **kw),
                         lambda d=d, w=w, h=h, scale=scale: numpy_backproject(d.astype(np.float32) / np.float32(scale), 525.0,
-                                                                              525.0, (w - 1) / 2, (h - 1) / 2)))
+                                                                              525.0, (w - 1) / 2, (h - 1) / 2), o3))
     return out
 
 
@@ -67,20 +87,26 @@ def main():
     cpp = {}
     py = {}
     npy = {}
+    o3 = {}
     for _ in range(ROUNDS):
         if len(sys.argv) > 1:
             for line in subprocess.run([sys.argv[1]], check=True, capture_output=True, text=True).stdout.splitlines():
                 size, dtype, ns, _ = line.split()
                 cpp[(size, dtype)] = min(float(ns), cpp.get((size, dtype), float("inf")))
-        for key, f, g in cases():
+        for key, f, g, h in cases():
             py[key] = min(median_ns(f, 300), py.get(key, float("inf")))
             npy[key] = min(median_ns(g, 30), npy.get(key, float("inf")))
-    print("| frame | dtype | C++ `backproject` | `gvla.backproject` | ratio | NumPy formula | NumPy / gvla |")
-    print("|---|---|---|---|---|---|---|")
-    for (size, dtype), _, _ in cases():
-        p, c, n = py[(size, dtype)], cpp.get((size, dtype)), npy[(size, dtype)]
+            if h is not None:
+                o3[key] = min(median_ns(h, 30), o3.get(key, float("inf")))
+    print("| frame | dtype | C++ `backproject` | `gvla.backproject` | ratio | NumPy formula | NumPy / gvla "
+          "| Open3D `create_from_depth_image` | Open3D / gvla |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for (size, dtype), _, _, _ in cases():
+        p, c, n, o = py[(size, dtype)], cpp.get((size, dtype)), npy[(size, dtype)], o3.get((size, dtype))
         cs, ratio = (f"{c / 1e3:.0f} µs", f"{p / c:.2f}×") if c else ("-", "-")
-        print(f"| {size.replace('x', '×')} | {dtype} | {cs} | {p / 1e3:.0f} µs | {ratio} | {n / 1e3:.0f} µs | {n / p:.1f}× |")
+        os_, oratio = (f"{o / 1e3:,.0f} µs", f"{o / p:.1f}×") if o else ("-", "-")
+        print(f"| {size.replace('x', '×')} | {dtype} | {cs} | {p / 1e3:.0f} µs | {ratio} | {n / 1e3:,.0f} µs | {n / p:.1f}× "
+              f"| {os_} | {oratio} |")
 
 
 if __name__ == "__main__":
