@@ -106,7 +106,6 @@ Eigen::Matrix<double, N, 1> numbers_arg(const py::handle& o, const char* name) {
   return v;
 }
 
-py::tuple tuple3(const Eigen::Vector3d& v) { return py::make_tuple(v.x(), v.y(), v.z()); }
 
 /// @brief An (H, W) image as a new array owning the pixels.
 template <class T>
