@@ -29,6 +29,10 @@ set_target_properties(gvla_python PROPERTIES OUTPUT_NAME gvla
                                              UNITY_BUILD OFF)
 target_link_libraries(gvla_python PRIVATE gvla_core gvla_warnings)
 target_compile_options(gvla_python PRIVATE ${GVLA_PYTHON_OPT})
+# The readers, tapes, bank and HTTP clients spend their time in I/O, the kernels live in
+# gvla_module.cpp: the other two parts are compiled at -O1 (a third less compile time).
+set(GVLA_PYTHON_IO_OPT "-O1" CACHE STRING "Optimisation of the Python module's io and service parts")
+set_source_files_properties(bind_io.cpp bind_services.cpp PROPERTIES COMPILE_OPTIONS "${GVLA_PYTHON_IO_OPT}")
 # The HTTP clients (gvla.OpenAIChat, gvla.OpenAIEmbedder; gvla.OpenAIVisionLocator also
 # needs gvla::io) when gvla::http is built; without it the module has the knowledge bank only.
 if(TARGET gvla_http)
