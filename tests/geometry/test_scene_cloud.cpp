@@ -5,7 +5,10 @@
 
 #include <doctest/doctest.h>
 
+#include <cstdint>
 #include <limits>
+#include <random>
+#include <vector>
 
 using namespace gvla;
 
@@ -48,6 +51,44 @@ TEST_CASE("scene_cloud: points under a mask equal the masked back-projection exa
     CHECK(got->xyz == ref->xyz);
     CHECK(got->pixel_index == ref->pixel_index);
   }
+}
+
+namespace {
+/// A mask known only through operator() (the pixel-by-pixel path of `under`).
+struct scene_cloud_any_mask {
+  gvla::image_view<std::uint8_t> px;
+  [[nodiscard]] bool operator()(int x, int y) const noexcept { return px(x, y) != 0; }
+  [[nodiscard]] int width() const noexcept { return px.width(); }
+  [[nodiscard]] int height() const noexcept { return px.height(); }
+};
+}  // namespace
+
+TEST_CASE("scene_cloud: a binary mask (runs, padded rows) gives the points of the pixel-by-pixel path") {
+  const auto s = sim::render(sim::scene_config::tabletop(203, 151, 4));
+  auto scene = scene_cloud::create(s.depth_view_m(), s.cam);
+  REQUIRE(scene.has_value());
+  // A mask with padded rows (stride 211 bytes): random runs and single pixels, a full
+  // row, an empty row and set pixels at both ends of rows.
+  const int W = 203, H = 151, stride = 211;
+  std::vector<std::uint8_t> buf(static_cast<std::size_t>(stride) * H, 0xAB);  // padding is garbage
+  std::mt19937 rng{5};
+  std::uniform_int_distribution<int> coin(0, 9);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      std::uint8_t v = coin(rng) < 3 ? std::uint8_t{255} : std::uint8_t{0};
+      if (y == 10) v = 1;
+      if (y == 11) v = 0;
+      if (x == 0 || x == W - 1) v = y % 2 == 0 ? 7 : 0;
+      buf[static_cast<std::size_t>(y) * stride + static_cast<std::size_t>(x)] = v;
+    }
+  const image_view<std::uint8_t> view(buf.data(), W, H, stride);
+  const auto got = scene->under(binary_mask{view});
+  const auto ref = scene->under(scene_cloud_any_mask{view});
+  REQUIRE(got.has_value());
+  REQUIRE(ref.has_value());
+  CHECK(got->size() > 0);
+  CHECK(got->xyz == ref->xyz);
+  CHECK(got->pixel_index == ref->pixel_index);
 }
 
 TEST_CASE("scene_cloud: bad input") {

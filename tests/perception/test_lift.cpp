@@ -181,6 +181,18 @@ TEST_CASE("lift_segments: bad masks are errors with the segment's index") {
   }
 }
 
+TEST_CASE("any_set agrees with count_set for a single set pixel anywhere, and for an empty mask") {
+  // 67 x 5: not a multiple of the 64-byte step, so the tail loop is exercised too.
+  gvla::image<std::uint8_t> m(67, 5, 0);
+  CHECK_FALSE(gvla::any_set(m));
+  CHECK_FALSE(gvla::any_set(gvla::image<std::uint8_t>(0, 0, 0)));
+  for (int i = 0; i < 67 * 5; ++i) {
+    m.storage()[static_cast<std::size_t>(i)] = 1;
+    CHECK(gvla::any_set(m) == (gvla::count_set(m) != 0));
+    m.storage()[static_cast<std::size_t>(i)] = 0;
+  }
+}
+
 TEST_CASE("lift_segments on the synthetic tabletop: points lie on the labelled object") {
   const gvla::sim::scene s = gvla::sim::render(gvla::sim::scene_config::tabletop(160, 120));
   REQUIRE(!s.config.objects.empty());

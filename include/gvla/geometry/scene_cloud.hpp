@@ -24,6 +24,7 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <limits>
@@ -113,6 +114,31 @@ class scene_cloud {
                                                        std::to_string(width_) + "x" + std::to_string(height_));
     point_cloud out;
     const auto w = static_cast<std::uint32_t>(width_);
+    if constexpr (detail::is_byte_mask_v<M>) {
+      // Byte masks: the mask's rows are scanned a word at a time for runs of set pixels, and
+      // only the points of each run are read (found by binary search: a row's points are in
+      // pixel order). Same points, same order as the pixel-by-pixel loop below.
+      const std::uint64_t pattern = detail::byte_mask_pattern(mask);
+      const auto* pix = points_.pixel_index.data();
+      for (int y = 0; y < height_; ++y) {
+        const std::size_t rb = row_begin_[static_cast<std::size_t>(y)], re = row_begin_[static_cast<std::size_t>(y) + 1];
+        if (rb == re) continue;
+        const std::uint8_t* mrow = mask.pixels.row(y);
+        const std::uint32_t row = static_cast<std::uint32_t>(y) * w;
+        int x = detail::next_state<M>(mrow, 0, width_, true, pattern);
+        std::size_t k = rb;
+        while (x < width_ && k < re) {
+          const int e = detail::next_state<M>(mrow, x, width_, false, pattern);
+          k = static_cast<std::size_t>(std::lower_bound(pix + k, pix + re, row + static_cast<std::uint32_t>(x)) - pix);
+          for (; k < re && pix[k] < row + static_cast<std::uint32_t>(e); ++k) {
+            out.xyz.push_back(points_.xyz[k]);
+            out.pixel_index.push_back(pix[k]);
+          }
+          x = e < width_ ? detail::next_state<M>(mrow, e, width_, true, pattern) : width_;
+        }
+      }
+      return out;
+    }
     for (int y = 0; y < height_; ++y) {
       const std::uint32_t row = static_cast<std::uint32_t>(y) * w;
       for (std::size_t k = row_begin_[static_cast<std::size_t>(y)]; k < row_begin_[static_cast<std::size_t>(y) + 1]; ++k) {

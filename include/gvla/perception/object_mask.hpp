@@ -18,6 +18,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -111,6 +112,23 @@ struct feedback {
   return n;
 }
 
+/// @brief Whether any pixel of a mask is set: stops at the first set byte, scanning 64 bytes
+/// per step (the same answer as `count_set(mask) != 0`).
+[[nodiscard]] inline bool any_set(const image<std::uint8_t>& mask) noexcept {
+  const std::vector<std::uint8_t>& px = mask.storage();
+  const std::uint8_t* p = px.data();
+  const std::size_t n = px.size();
+  std::size_t i = 0;
+  for (; i + 64 <= n; i += 64) {
+    std::uint64_t w[8];
+    std::memcpy(w, p + i, 64);
+    if ((w[0] | w[1] | w[2] | w[3] | w[4] | w[5] | w[6] | w[7]) != 0) return true;
+  }
+  for (; i < n; ++i)
+    if (p[i] != 0) return true;
+  return false;
+}
+
 /// @brief `core_errc::shape_mismatch` unless the segment's mask has the image's size,
 /// `perception_errc::empty_mask` when no pixel is set.
 template <class T>
@@ -120,7 +138,7 @@ template <class T>
                       "mask of '" + s.label + "' is " + std::to_string(s.mask.width()) + "x" +
                           std::to_string(s.mask.height()) + " but the image is " + std::to_string(img.width()) +
                           "x" + std::to_string(img.height()));
-  if (count_set(s.mask) == 0) return make_error(perception_errc::empty_mask, "mask of '" + s.label + "' is empty");
+  if (!any_set(s.mask)) return make_error(perception_errc::empty_mask, "mask of '" + s.label + "' is empty");
   return {};
 }
 
