@@ -74,11 +74,19 @@ class scene_cloud {
     s.points_ = std::move(*pc);
     s.width_ = depth.width();
     s.height_ = depth.height();
-    // row_begin_[y]: the first point of row y (points are row-major).
-    s.row_begin_.assign(static_cast<std::size_t>(s.height_) + 1, 0);
-    const auto w = static_cast<std::uint32_t>(s.width_);
-    for (const std::uint32_t p : s.points_.pixel_index) ++s.row_begin_[p / w + 1];
-    for (std::size_t y = 1; y < s.row_begin_.size(); ++y) s.row_begin_[y] += s.row_begin_[y - 1];
+    // row_begin_[y]: the first point of row y. The points are row-major (pixel indices
+    // ascending), so one walk finds every row's first point without a division per point.
+    const auto h = static_cast<std::size_t>(s.height_);
+    const auto w = static_cast<std::uint64_t>(s.width_);
+    s.row_begin_.assign(h + 1, 0);
+    const std::vector<std::uint32_t>& pix = s.points_.pixel_index;
+    std::size_t k = 0;
+    for (std::size_t y = 0; y < h; ++y) {
+      s.row_begin_[y] = k;
+      const std::uint64_t next_row = (y + 1) * w;
+      while (k < pix.size() && pix[k] < next_row) ++k;
+    }
+    s.row_begin_[h] = k;
     return s;
   }
 
@@ -95,11 +103,29 @@ class scene_cloud {
     if (stride <= 1) return points_.xyz;
     const auto s = static_cast<std::uint32_t>(stride), w = static_cast<std::uint32_t>(width_);
     std::vector<Eigen::Vector3f> out;
-    out.reserve(points_.size() / (static_cast<std::size_t>(s) * s) + 1);
+    // A power-of-two stride tests the column with a mask instead of a division per point.
+    const bool pow2 = (s & (s - 1)) == 0;
+    // At most ceil(width / s) points per kept row (the capacity the compaction below needs).
+    const std::size_t per_row = (static_cast<std::size_t>(w) + s - 1) / s;
+    const std::size_t rows = (static_cast<std::size_t>(height_) + s - 1) / s;
+    out.reserve(pow2 ? rows * per_row + 1 : points_.size() / (static_cast<std::size_t>(s) * s) + 1);
     for (std::uint32_t y = 0; y < static_cast<std::uint32_t>(height_); y += s) {
       const std::uint32_t row = y * w;
-      for (std::size_t k = row_begin_[y]; k < row_begin_[y + 1]; ++k)
-        if ((points_.pixel_index[k] - row) % s == 0) out.push_back(points_.xyz[k]);
+      if (pow2) {
+        // Branch-free compaction into the reserved space: each point is written, the count
+        // advances only for kept ones (at most per_row of them, so per_row + 1 slots suffice).
+        const std::size_t b = row_begin_[y], e = row_begin_[y + 1], n0 = out.size();
+        out.resize(n0 + std::min(e - b, per_row + 1));
+        std::size_t n = n0;
+        for (std::size_t k = b; k < e; ++k) {
+          out[n] = points_.xyz[k];
+          n += ((points_.pixel_index[k] - row) & (s - 1)) == 0 ? 1u : 0u;
+        }
+        out.resize(n);
+      } else {
+        for (std::size_t k = row_begin_[y]; k < row_begin_[y + 1]; ++k)
+          if ((points_.pixel_index[k] - row) % s == 0) out.push_back(points_.xyz[k]);
+      }
     }
     return out;
   }

@@ -108,7 +108,15 @@ template <class DepthT, mask_like M>
   const auto w = static_cast<std::uint32_t>(scene.width());
   std::vector<float> z;
   z.reserve(c->size());
-  for (const std::uint32_t p : c->pixel_index) z.push_back(depth.metres(static_cast<int>(p % w), static_cast<int>(p / w)));
+  // The pixel indices ascend (row-major), so the row is tracked instead of divided out.
+  std::uint32_t y = 0, row = 0;
+  for (const std::uint32_t p : c->pixel_index) {
+    while (p - row >= w) {
+      ++y;
+      row += w;
+    }
+    z.push_back(depth.metres(static_cast<int>(p - row), static_cast<int>(y)));
+  }
   banded_cloud out;
   out.band = robust_depth_band(z, opt);
   out.cloud_world.xyz.reserve(c->size());
