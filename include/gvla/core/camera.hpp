@@ -118,7 +118,7 @@ struct pixel {
 /// containing pixel of `u` is `round_half_up(u)`.
 [[nodiscard]] inline double round_half_up(double u) noexcept {
   const double f = std::floor(u);
-  return u - f >= 0.5 ? f + 1.0 : f;  // u - f is exact
+  return f + static_cast<double>(u - f >= 0.5);  // u - f is exact; no branch (hot in the occlusion test)
 }
 
 /// @brief The integer pixel that contains continuous `(u, v)`, or `core_errc::out_of_range`
