@@ -47,6 +47,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -262,6 +263,12 @@ inline std::size_t eat_commas(text_scanner& sc) {
   return path_step::act(*a, tag);
 }
 
+/// @brief Whether `lit` is at `s + p` within `[p, e)` (for literals of constant size the
+/// compare is inlined).
+[[gnu::always_inline]] inline bool at_literal(const char* s, std::size_t p, std::size_t e, std::string_view lit) noexcept {
+  return e >= p && e - p >= lit.size() && std::memcmp(s + p, lit.data(), lit.size()) == 0;
+}
+
 /// @brief The canonical-form fast path over the body: ASCII punctuation and spaces,
 /// numbers `-?[0-9]+.[0-9]+`, exactly named `<action>` tags. Returns false (and leaves
 /// `steps` unspecified) on anything else, so the tolerant path re-parses from the start;
@@ -327,20 +334,29 @@ inline std::size_t eat_commas(text_scanner& sc) {
       ++p;
       steps.push_back(path_step::point({v[0], v[1], v[2]}, open));
     } else if (s[p] == '<') {
+      // "<action>" NAME "</action>" with fixed-size compares (the sizes are constants, so
+      // no library call); the names differ in their first byte.
       const std::size_t tag = p;
-      const std::string_view rest = text.substr(p, e - p);
-      if (rest.substr(0, vocabulary::action_open.size()) != vocabulary::action_open) return false;
-      const std::string_view after = rest.substr(vocabulary::action_open.size());
+      constexpr std::string_view open_tag = vocabulary::action_open, close_tag = vocabulary::action_close;
+      if (!at_literal(s, p, e, open_tag)) return false;
+      const std::size_t q = p + open_tag.size();
+      if (q >= e) return false;
+      static_assert(vocabulary::action_names.size() == 3 && vocabulary::action_names[0][0] != vocabulary::action_names[1][0] &&
+                    vocabulary::action_names[0][0] != vocabulary::action_names[2][0] &&
+                    vocabulary::action_names[1][0] != vocabulary::action_names[2][0]);
+      std::size_t a = 0;
+      while (a < vocabulary::action_names.size() && vocabulary::action_names[a][0] != s[q]) ++a;
+      if (a == vocabulary::action_names.size()) return false;
+      const std::string_view n = vocabulary::action_names[a];
       bool hit = false;
-      for (std::size_t a = 0; a < vocabulary::action_names.size() && !hit; ++a) {
-        const std::string_view n = vocabulary::action_names[a];
-        if (after.substr(0, n.size()) == n && after.substr(n.size(), vocabulary::action_close.size()) == vocabulary::action_close) {
-          steps.push_back(path_step::act(static_cast<gripper_action>(a), tag));
-          p += vocabulary::action_open.size() + n.size() + vocabulary::action_close.size();
-          hit = true;
-        }
+      switch (a) {  // one constant-size compare per name
+        case 0: hit = at_literal(s, q, e, vocabulary::action_names[0]); break;
+        case 1: hit = at_literal(s, q, e, vocabulary::action_names[1]); break;
+        default: hit = at_literal(s, q, e, vocabulary::action_names[2]); break;
       }
-      if (!hit) return false;
+      if (!hit || !at_literal(s, q + n.size(), e, close_tag)) return false;
+      steps.push_back(path_step::act(static_cast<gripper_action>(a), tag));
+      p = q + n.size() + close_tag.size();
     } else {
       return false;
     }
