@@ -5,6 +5,9 @@
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <optional>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -182,6 +185,58 @@ TEST_CASE("locate_answer: errors with codes and offsets") {
     auto r2 = gvla::locate_answer("<ans>x\xE2\x9F", w);
     REQUIRE_FALSE(r2);
     CHECK(r2.error().code == parse_errc::unclosed_block);
+  }
+}
+
+namespace {
+/// The tag searches of locate_answer as separate find_tag / rfind_tag calls (the code
+/// before the one-pass scan): the oracle of scan_answer_tags.
+gvla::text::answer_tags answer_tags_by_searches(std::string_view text) {
+  using namespace gvla::text;
+  answer_tags out;
+  std::size_t from = 0;
+  out.last_think_close = rfind_tag(text, 0, text.size(), "think", true);
+  if (out.last_think_close) {
+    from = out.last_think_close->pos + out.last_think_close->len;
+    out.first_think_open = find_tag(text, 0, out.last_think_close->pos, "think", false);
+  }
+  out.think_open = find_tag(text, from, text.size(), "think", false);
+  out.last_ans_open = rfind_tag(text, from, text.size(), "ans", false);
+  if (!out.last_ans_open) return out;
+  out.ans_opens = find_tag(text, from, out.last_ans_open->pos, "ans", false) ? 2 : 1;
+  out.close_after_last =
+      find_tag(text, out.last_ans_open->pos + out.last_ans_open->len, text.size(), "ans", true);
+  return out;
+}
+
+bool same_tag(const std::optional<gvla::text::tag_match>& a, const std::optional<gvla::text::tag_match>& b) {
+  if (a.has_value() != b.has_value()) return false;
+  return !a || (a->pos == b->pos && a->len == b->len && a->angle == b->angle && a->exact == b->exact);
+}
+}  // namespace
+
+TEST_CASE("scan_answer_tags finds the tags of the separate searches (random tag soup)") {
+  static const char* pieces[] = {"<ans>", "</ans>", "<ANS>", "</Ans>", "\xE2\x9F\xA8" "ans\xE2\x9F\xA9",
+                                 "\xE2\x9F\xA8/ans>", "<ans\xE2\x9F\xA9", "<think>", "</think>", "<Think>",
+                                 "\xE2\x9F\xA8/think\xE2\x9F\xA9", "</THINK>", "<", "</", "<a", "<an", "<t", "\xE2",
+                                 "\xE2\x9F", "\xE2\x9F\xA8", "x", " [1] ", "<action>", ">", "/", "ans", "think"};
+  std::mt19937 rng{16};
+  for (int trial = 0; trial < 4000; ++trial) {
+    std::string text;
+    const int n = static_cast<int>(rng() % 12);
+    for (int k = 0; k < n; ++k) text += pieces[rng() % (sizeof pieces / sizeof pieces[0])];
+    CAPTURE(text);
+    const auto got = gvla::text::scan_answer_tags(text);
+    const auto want = answer_tags_by_searches(text);
+    CHECK(same_tag(got.last_think_close, want.last_think_close));
+    if (want.last_think_close) {  // the first <think> matters only before the last </think>
+      const bool before = got.first_think_open && got.first_think_open->pos < want.last_think_close->pos;
+      CHECK(same_tag(before ? got.first_think_open : std::nullopt, want.first_think_open));
+    }
+    CHECK(same_tag(got.think_open, want.think_open));
+    CHECK(same_tag(got.last_ans_open, want.last_ans_open));
+    CHECK(std::min<std::size_t>(got.ans_opens, 2) == want.ans_opens);
+    CHECK(same_tag(got.close_after_last, want.close_after_last));
   }
 }
 

@@ -433,6 +433,63 @@ inline void push_warning(std::vector<parse_warning>& w, std::size_t cap, warning
   return start;
 }
 
+/// @brief The tags `locate_answer` needs, found in one forward pass over the text: the
+/// last `</think>` and the first `<think>` (the reasoning rule of `skip_reasoning`), and
+/// after that `</think>` (or from the start): the first `<think>` (an unclosed block), the
+/// number of `<ans>` tags, the last one and the first `</ans>` after it. The same tags as
+/// the separate `find_tag` / `rfind_tag` searches: tags never overlap (each starts with
+/// `<` or U+27E8 and holds neither inside), so "before a tag" and "ends before it" agree.
+struct answer_tags {
+  std::optional<tag_match> last_think_close;
+  std::optional<tag_match> first_think_open;  ///< anywhere in the text
+  std::optional<tag_match> think_open;        ///< the first after `last_think_close`
+  std::size_t ans_opens{0};                   ///< after `last_think_close`
+  std::optional<tag_match> last_ans_open;     ///< after `last_think_close`
+  std::optional<tag_match> close_after_last;  ///< the first `</ans>` after `last_ans_open`
+};
+
+[[nodiscard]] inline answer_tags scan_answer_tags(std::string_view text) noexcept {
+  answer_tags out;
+  const std::size_t to = text.size();
+  for (std::size_t p = next_tag_byte(text.data(), 0, to); p < to; p = next_tag_byte(text.data(), p + 1, to)) {
+    std::size_t q = p + (text[p] == '<' ? 1 : lang_open.size());
+    if (q >= to) continue;
+    const bool closing = text[q] == '/';
+    q += closing ? 1 : 0;
+    if (q >= to) continue;
+    const char c = ascii_lower(text[q]);
+    std::optional<tag_match> t;
+    if (c == 't') {
+      t = tag_at(text, p, "think", closing);
+      if (!t) continue;
+      if (closing) {  // everything so far is reasoning
+        out.last_think_close = t;
+        out.think_open.reset();
+        out.ans_opens = 0;
+        out.last_ans_open.reset();
+        out.close_after_last.reset();
+      } else {
+        if (!out.first_think_open) out.first_think_open = t;
+        if (!out.think_open) out.think_open = t;
+      }
+    } else if (c == 'a') {
+      t = tag_at(text, p, "ans", closing);
+      if (!t) continue;
+      if (!closing) {
+        ++out.ans_opens;
+        out.last_ans_open = t;
+        out.close_after_last.reset();
+      } else if (out.last_ans_open && !out.close_after_last) {
+        out.close_after_last = t;
+      }
+    } else {
+      continue;
+    }
+    p = t->pos + t->len - 1;  // a tag's bytes hold no other tag start
+  }
+  return out;
+}
+
 /// @brief One line of a text: `[begin, end)` without the newline (and a final `\r`).
 struct line_span {
   std::size_t begin;
@@ -526,20 +583,30 @@ struct line_span {
                       "input is " + std::to_string(text.size()) + " bytes, the limit is " +
                           std::to_string(limits.max_input_bytes),
                       std::size_t{0});
-  auto skipped = text::skip_reasoning(text, warnings, limits);
-  if (!skipped) {  // an unclosed <think>: no answer block can follow
-    if (skipped.error().code == parse_errc::unclosed_block) skipped.error().code = make_error_code(parse_errc::no_answer_block);
-    return forward_error(std::move(skipped.error()));
+  // skip_reasoning's rules and the answer tags, from one pass over the text.
+  const text::answer_tags tags = text::scan_answer_tags(text);
+  std::size_t start = 0;
+  if (const auto& close = tags.last_think_close) {
+    start = close->pos + close->len;
+    const auto& open = tags.first_think_open;
+    if (open && open->pos < close->pos)
+      text::push_warning(warnings, cap, warning_kind::reasoning_block, open->pos,
+                         "dropped a reasoning block of " + std::to_string(start - open->pos) + " bytes");
+    else
+      text::push_warning(warnings, cap, warning_kind::unopened_think, close->pos,
+                         "dropped " + std::to_string(close->pos) + " bytes before a </think> without <think>");
   }
-  const std::size_t start = *skipped;
+  if (tags.think_open)  // an unclosed <think>: no answer block can follow
+    return make_error(parse_errc::no_answer_block, "a <think> block is never closed (truncated output?)",
+                      tags.think_open->pos);
 
-  const auto open = text::rfind_tag(text, start, text.size(), "ans", false);
+  const auto open = tags.last_ans_open;
   if (!open) return make_error(parse_errc::no_answer_block, "no <ans> tag in the answer", start);
-  if (text::find_tag(text, start, open->pos, "ans", false))
+  if (tags.ans_opens > 1)
     text::push_warning(warnings, cap, warning_kind::several_answer_blocks, open->pos,
                          "several <ans> blocks; the last one is used");
   const std::size_t body_begin = open->pos + open->len;
-  const auto close = text::find_tag(text, body_begin, text.size(), "ans", true);
+  const auto close = tags.close_after_last;
   if (!close) return make_error(parse_errc::unclosed_block, "<ans> is never closed", open->pos);
   if (open->angle || close->angle)
     text::push_warning(warnings, cap, warning_kind::angle_bracket_tags, open->angle ? open->pos : close->pos,
