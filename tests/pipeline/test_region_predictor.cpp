@@ -360,6 +360,27 @@ TEST_CASE("region predictor: 8-neighbour growing gives the same object") {
   CHECK(region_iou(masks->front().mask, s.labels, 1) > 0.8);
 }
 
+TEST_CASE("region predictor: the pixel grower (surface_patches off) and any patch size give the same objects") {
+  const sim::scene s = rp_render({
+      {"box", sim::shape_kind::box, {0.10, 0.08, 0.09}, {-0.06, 0.0}, 0.2, {40, 170, 60}},
+      {"can", sim::shape_kind::cylinder, {0.07, 0.07, 0.12}, {0.07, 0.02}, 0.0, {200, 60, 40}},
+  });
+  for (const int mode : {0, 1, 2, 3}) {
+    CAPTURE(mode);
+    region_grow_predictor p;
+    if (mode == 0) p.options.surface_patches = false;
+    if (mode == 2) p.options.patch_px = 6;
+    if (mode == 3) p.options.smooth_deg = 0.0;  // each patch's own plane
+    for (std::uint8_t label = 1; label <= 2; ++label) {
+      CAPTURE(int(label));
+      const auto masks = rp_predict(p, s, {click{interior_click(s.labels, label), true}});
+      REQUIRE(masks.has_value());
+      CHECK(region_iou(masks->front().mask, s.labels, label) > 0.8);
+      CHECK(share_of(masks->front().mask, s.labels, 0) < 0.02);
+    }
+  }
+}
+
 TEST_CASE("region_grow_options::validate names the field") {
   CHECK(region_grow_options{}.validate().has_value());
   const auto bad = [](auto&& set, std::string_view field) {
@@ -390,6 +411,14 @@ TEST_CASE("region_grow_options::validate names the field") {
   bad([](region_grow_options& o) { o.plane_min_fraction = 0.0; }, "region_grow_options::plane_min_fraction");
   bad([](region_grow_options& o) { o.plane_iterations = 0; }, "region_grow_options::plane_iterations");
   bad([](region_grow_options& o) { o.plane_sample_stride_px = 0; }, "region_grow_options::plane_sample_stride_px");
+  bad([](region_grow_options& o) { o.patch_px = 1; }, "region_grow_options::patch_px");
+  bad([](region_grow_options& o) { o.patch_px = 65; }, "region_grow_options::patch_px");
+  bad([](region_grow_options& o) { o.patch_min_points = 2; }, "region_grow_options::patch_min_points");
+  bad([](region_grow_options& o) { o.patch_fold_deg = 181.0; }, "region_grow_options::patch_fold_deg");
+  bad([&](region_grow_options& o) { o.patch_fold_deg = nan; }, "region_grow_options::patch_fold_deg");
+  bad([](region_grow_options& o) { o.patch_colour_step = 0.0; }, "region_grow_options::patch_colour_step");
+  bad([](region_grow_options& o) { o.smooth_deg = 91.0; }, "region_grow_options::smooth_deg");
+  bad([&](region_grow_options& o) { o.smooth_deg = nan; }, "region_grow_options::smooth_deg");
   bad([](region_grow_options& o) { o.roi_margin_px = -1; }, "region_grow_options::roi_margin_px");
   bad([](region_grow_options& o) { o.max_clicks = 0; }, "region_grow_options::max_clicks");
   bad([](region_grow_options& o) { o.max_pixels = 0; }, "region_grow_options::max_pixels");

@@ -11,7 +11,7 @@
 ///     camera (optical frame). Normals come from the organised cloud: the horizontal and
 ///     vertical 3D differences of neighbouring pixels (differences across a depth jump are
 ///     left out) are summed over a `(2 normal_radius_px + 1)^2` window and crossed, then
-///     turned to face the camera.
+///     turned to face the camera (for step 3' only).
 ///  2. **The supporting plane.** RANSAC over a grid of the whole frame's valid pixels (every
 ///     `plane_sample_stride_px`-th pixel, `std::mt19937` seeded with `plane_seed`; a sample
 ///     counts when it is within `plane_band_m` of the hypothesis and its normal — the cross
@@ -23,7 +23,28 @@
 ///     **A click on the plane** (its seed pixel is a plane pixel) grows *over* the plane: that
 ///     seed's region is the plane's part connected to the click, bounded like any other
 ///     region (objects standing on it are left out by their depth jumps and concave folds).
-///  3. **Growing.** One region per click, all grown at the same time, breadth first
+///  3. **Growing over surface patches** (`surface_patches`, the default, on frames with depth
+///     when no click lies on the plane). The window's valid pixels off the plane are cut into
+///     patches: the parts of `patch_px`-square cells (on the frame's pixel grid) connected by
+///     steps that pass the depth test below, with colours within `patch_colour_step` of the
+///     part's first pixel (a cell across a colour edge is split there). Each patch with at
+///     least `patch_min_points` points gets the least-squares plane of its points, then a
+///     smoothed normal: the plane fitted to it and to its neighbours (patches
+///     holding a depth-connected 4-neighbour pixel pair) whose own normals are within
+///     `smooth_deg`, so that a normal rests on some hundred points rather than a window of
+///     noisy differences. One region per click grows breadth first over the patch graph (the
+///     click's patch first; first claim wins, ties: the click given first); a region takes a
+///     neighbouring patch when their mean colours differ by at most `patch_colour_step` and
+///     their normals by at most `patch_fold_deg`, or the bend between them is convex
+///     (`(n_a - n_b) . (c_a - c_b) > 0`, LCCP's criterion) and within `convex_deg`. A patch
+///     too small for a normal is taken but not grown from, so fragments along an object's
+///     outline do not bridge it to its neighbour. The pixels of the claimed patches then go to
+///     the click nearest along the surface (breadth first over them from all clicks at once),
+///     so that a negative click's region and a positive one part between the clicks, not at a
+///     cell's edge. The colour is a loose cue here (prints of moderate contrast stay in);
+///     touching objects part at the concave fold between them.
+///     With `surface_patches` off, or when a click lies on the plane, step 3' grows over pixels.
+///  3'. **Growing over pixels.** One region per click, all grown at the same time, breadth first
 ///     (4- or 8-neighbours, `connectivity`); a pixel belongs to the first region that reaches
 ///     it (ties: the click given first). A step from pixel p to its neighbour q is taken when
 ///     q has valid depth, is not a plane pixel (see 2), lies in the box (when given), and
@@ -65,7 +86,8 @@
 ///
 /// Score: the share of the mask's boundary (4-neighbour pairs of a mask pixel and a pixel
 /// outside it, the image border excluded) that a geometric cue closes — a depth jump, a
-/// concave fold, the plane, another click's region — rather than colour, missing depth or
+/// concave fold (over patches: the fold test between the two pixels' patches), the plane,
+/// another click's region — rather than colour, missing depth or
 /// the box. 1.0 for a mask closed by geometry alone; low for a region that leaked or was cut
 /// by colour only.
 ///
@@ -135,6 +157,12 @@ struct region_grow_options {
   int plane_iterations{200};        ///< RANSAC hypotheses, in [1, 100000]
   int plane_sample_stride_px{6};    ///< RANSAC sample grid, pixels, in [1, 64]
   std::uint32_t plane_seed{42};     ///< RANSAC's `std::mt19937` seed
+  bool surface_patches{true};       ///< grow over surface patches cut at concave folds (else over pixels)
+  int patch_px{12};                 ///< side of the patches' cells, pixels, in [2, 64]
+  double patch_colour_step{100.0};   ///< largest distance of two neighbouring patches' mean colours (8-bit RGB), in (0, 442]
+  double patch_fold_deg{20.0};      ///< largest change of neighbouring patches' normals at a concave fold, degrees, in [0, 180]
+  double smooth_deg{30.0};          ///< a patch's normal is fitted over it and its neighbours whose own normals are within this angle, degrees, in [0, 90]
+  int patch_min_points{16};         ///< a patch with fewer points has no normal and is not grown from, in [3, 4096]
   bool colour_fallback{true};       ///< frames without depth: grow by colour (else `no_valid_depth`)
   int roi_margin_px{128};           ///< first window: the clicks' bounding box and this margin (0: the whole box / image), in [0, 32768]
   std::size_t max_clicks{256};      ///< more clicks are `core_errc::too_large`, in [1, 65535]
@@ -177,6 +205,16 @@ struct region_grow_options {
     if (plane_sample_stride_px < 1 || plane_sample_stride_px > 64)
       return setting_error(code, "region_grow_options::plane_sample_stride_px", "must be in [1, 64]",
                            plane_sample_stride_px);
+    if (patch_px < 2 || patch_px > 64)
+      return setting_error(code, "region_grow_options::patch_px", "must be in [2, 64]", patch_px);
+    if (!(patch_colour_step > 0.0 && patch_colour_step <= 442.0))
+      return setting_error(code, "region_grow_options::patch_colour_step", "must be in (0, 442]", patch_colour_step);
+    if (!(patch_fold_deg >= 0.0 && patch_fold_deg <= 180.0))
+      return setting_error(code, "region_grow_options::patch_fold_deg", "must be in [0, 180]", patch_fold_deg);
+    if (!(smooth_deg >= 0.0 && smooth_deg <= 90.0))
+      return setting_error(code, "region_grow_options::smooth_deg", "must be in [0, 90]", smooth_deg);
+    if (patch_min_points < 3 || patch_min_points > 4096)
+      return setting_error(code, "region_grow_options::patch_min_points", "must be in [3, 4096]", patch_min_points);
     if (roi_margin_px < 0 || roi_margin_px > 32768)
       return setting_error(code, "region_grow_options::roi_margin_px", "must be in [0, 32768]", roi_margin_px);
     if (max_clicks < 1 || max_clicks > 65535)
@@ -400,10 +438,21 @@ class region_grow_predictor {
     Eigen::Vector3f colour{0, 0, 0};
   };
 
+  /// One surface patch (see the file doc, step 3 with `surface_patches`).
+  struct patch {
+    Eigen::Vector3f c{0, 0, 0};  // centroid
+    Eigen::Vector3f n{0, 0, 0};  // unit normal facing the camera (zero: too few points)
+    Eigen::Vector3f colour{0, 0, 0};  // mean colour
+    std::int32_t count{0};
+    Eigen::Vector3d s1{Eigen::Vector3d::Zero()};  // sum of the points
+    Eigen::Matrix3d s2{Eigen::Matrix3d::Zero()};  // sum of their outer products
+  };
+
   struct work {
     int ox{0}, oy{0};  // the window's origin in the frame
     int W{0}, H{0};    // the window's size
     bool geometric{false};
+    bool patch_mode{false};  // grown over surface patches (step 3), not pixels (3')
     pixel_box box{};
     std::vector<Eigen::Vector3f> col;  // box-filtered colour
     std::vector<Eigen::Vector3f> P;    // camera-frame points (z = 0: invalid)
@@ -414,7 +463,10 @@ class region_grow_predictor {
     std::vector<std::uint8_t> hops;     // steps taken through pixels without depth
     std::vector<std::int32_t> anchors;  // for those: the last pixel with depth before them
     std::vector<std::int32_t> queue;
-    float cos_fold{1.0f}, cos_convex{1.0f}, colour_step2{0.0f}, colour_click2{0.0f};
+    std::vector<std::int32_t> pid;  // patch of each pixel (-1: none)
+    std::vector<patch> patches;  // surface patches (step 3)
+    std::vector<std::int32_t> adj_start, adj;  // patch adjacency (CSR)
+    float patch_colour2{0.0f}, cos_patch_fold{1.0f}, cos_fold{1.0f}, cos_convex{1.0f}, colour_step2{0.0f}, colour_click2{0.0f};
   };
 
   [[nodiscard]] static std::int32_t idx(const work& w, int x, int y) noexcept { return y * w.W + x; }
@@ -437,12 +489,13 @@ class region_grow_predictor {
     w.cos_fold = static_cast<float>(std::cos(options.fold_deg * std::numbers::pi / 180.0));
     w.cos_convex = static_cast<float>(std::cos(options.convex_deg * std::numbers::pi / 180.0));
     w.colour_step2 = static_cast<float>(options.colour_step * options.colour_step);
+    w.cos_patch_fold = static_cast<float>(std::cos(options.patch_fold_deg * std::numbers::pi / 180.0));
+    w.patch_colour2 = static_cast<float>(options.patch_colour_step * options.patch_colour_step);
     const double from_click = w.geometric ? options.colour_from_click : options.colour_only_from_click;
     w.colour_click2 = static_cast<float>(from_click * from_click);
     prepare_colour(f.rgb.sub(w.ox, w.oy, w.W, w.H), w);
     if (w.geometric) {
       prepare_points(f, w);
-      prepare_normals(w);
       if (res.plane) classify_plane(w, *res.plane);
     }
     std::vector<seed> seeds;
@@ -469,7 +522,14 @@ class region_grow_predictor {
     res.cuts.fill(0);
     res.plane_pixels = 0;
     for (const std::uint8_t v : w.plane) res.plane_pixels += v;
-    grow(w, seeds, res.cuts);
+    const bool on_plane = std::any_of(seeds.begin(), seeds.end(), [](const seed& s) { return s.on_plane; });
+    w.patch_mode = w.geometric && options.surface_patches && !on_plane;
+    if (w.patch_mode) {
+      grow_patches(w, seeds, res.cuts);
+    } else {
+      if (w.geometric) prepare_normals(w);
+      grow(w, seeds, res.cuts);
+    }
     image<std::uint8_t> local(w.W, w.H, 0);
     for (std::size_t i = 0; i < local.storage().size(); ++i) {
       const std::uint16_t o = w.owner[i];
@@ -788,6 +848,220 @@ class region_grow_predictor {
     }
   }
 
+  /// Cuts the window's valid, non-plane pixels into patches: the depth-connected parts of
+  /// `patch_px`-square cells, each with its centroid and least-squares plane normal.
+  void build_patches(work& w) const {
+    const int W = w.W, H = w.H, S = options.patch_px;
+    const std::size_t n = static_cast<std::size_t>(W) * H;
+    w.pid.assign(n, -1);
+    w.patches.clear();
+    std::vector<std::int32_t>& stack = w.queue;
+    // A cell across a colour edge (a pixel `patch_colour_step` from the patch's first pixel) is
+    // split there, so that a patch's mean is not a blend of two objects' colours.
+    const float split2 = w.patch_colour2;
+    // Cells on the frame's grid (not the window's), so that a wider window cuts the same patches.
+    for (int gy = -(w.oy % S); gy < H; gy += S)
+      for (int gx = -(w.ox % S); gx < W; gx += S) {
+        const int bx = std::max(gx, 0), by = std::max(gy, 0);
+        const int ex = std::min(gx + S, W), ey = std::min(gy + S, H);
+        for (int y0 = by; y0 < ey; ++y0)
+          for (int x0 = bx; x0 < ex; ++x0) {
+            const std::size_t i0 = static_cast<std::size_t>(y0) * W + x0;
+            if (w.pid[i0] >= 0 || !(w.P[i0].z() > 0.0f) || (!w.plane.empty() && w.plane[i0])) continue;
+            const auto id = static_cast<std::int32_t>(w.patches.size());
+            Eigen::Vector3d s1 = Eigen::Vector3d::Zero();
+            Eigen::Matrix3d s2 = Eigen::Matrix3d::Zero();
+            Eigen::Vector3f sc = Eigen::Vector3f::Zero();
+            std::int32_t count = 0;
+            stack.assign(1, static_cast<std::int32_t>(i0));
+            w.pid[i0] = id;
+            while (!stack.empty()) {
+              const std::int32_t p = stack.back();
+              stack.pop_back();
+              const Eigen::Vector3d v = w.P[static_cast<std::size_t>(p)].cast<double>();
+              s1 += v;
+              s2 += v * v.transpose();
+              sc += w.col[static_cast<std::size_t>(p)];
+              ++count;
+              const int px = p % W, py = p / W;
+              const float lim = jump(static_cast<float>(v.z()), false);
+              static constexpr std::array<int, 4> ddx{-1, 1, 0, 0}, ddy{0, 0, -1, 1};
+              for (std::size_t k = 0; k < 4; ++k) {
+                const int qx = px + ddx[k], qy = py + ddy[k];
+                if (qx < bx || qy < by || qx >= ex || qy >= ey) continue;
+                const std::size_t qi = static_cast<std::size_t>(qy) * W + qx;
+                if (w.pid[qi] >= 0 || !(w.P[qi].z() > 0.0f) || (!w.plane.empty() && w.plane[qi])) continue;
+                if ((w.P[qi] - w.P[static_cast<std::size_t>(p)]).norm() > lim) continue;
+                if ((w.col[qi] - w.col[i0]).squaredNorm() > split2) continue;
+                w.pid[qi] = id;
+                stack.push_back(static_cast<std::int32_t>(qi));
+              }
+            }
+            patch pt;
+            pt.count = count;
+            pt.s1 = s1;
+            pt.colour = sc / static_cast<float>(count);
+            pt.s2 = s2;
+            const Eigen::Vector3d mean = s1 / static_cast<double>(count);
+            pt.c = mean.cast<float>();
+            if (count >= options.patch_min_points) {
+              const Eigen::Matrix3d C = s2 / static_cast<double>(count) - mean * mean.transpose();
+              Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+              es.computeDirect(C);
+              Eigen::Vector3d nd = es.eigenvectors().col(0);
+              if (nd.allFinite() && es.eigenvalues()(1) > 0.0) {
+                if (nd.dot(mean) > 0.0) nd = -nd;
+                pt.n = nd.normalized().cast<float>();
+              }
+            }
+            w.patches.push_back(pt);
+          }
+      }
+    // Adjacency: patches holding a 4-neighbour pixel pair that passes the depth test.
+    std::vector<std::pair<std::int32_t, std::int32_t>> edges;
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        const std::size_t i = static_cast<std::size_t>(y) * W + x;
+        const std::int32_t a = w.pid[i];
+        if (a < 0) continue;
+        const float lim = jump(w.P[i].z(), false);
+        const auto link = [&](std::size_t j) {
+          const std::int32_t b = w.pid[j];
+          if (b < 0 || b == a || (w.P[j] - w.P[i]).norm() > lim) return;
+          edges.emplace_back(std::min(a, b), std::max(a, b));
+        };
+        if (x + 1 < W) link(i + 1);
+        if (y + 1 < H) link(i + static_cast<std::size_t>(W));
+      }
+    std::sort(edges.begin(), edges.end());
+    edges.erase(std::unique(edges.begin(), edges.end()), edges.end());
+    const std::size_t np = w.patches.size();
+    w.adj_start.assign(np + 1, 0);
+    for (const auto& e : edges) {
+      ++w.adj_start[static_cast<std::size_t>(e.first) + 1];
+      ++w.adj_start[static_cast<std::size_t>(e.second) + 1];
+    }
+    for (std::size_t k = 0; k < np; ++k) w.adj_start[k + 1] += w.adj_start[k];
+    w.adj.assign(w.adj_start[np], 0);
+    std::vector<std::int32_t> fill(w.adj_start.begin(), w.adj_start.end() - 1);
+    for (const auto& e : edges) {
+      w.adj[static_cast<std::size_t>(fill[static_cast<std::size_t>(e.first)]++)] = e.second;
+      w.adj[static_cast<std::size_t>(fill[static_cast<std::size_t>(e.second)]++)] = e.first;
+    }
+    // Smoothed normals: the plane of the patch and its neighbours that lie on the same surface
+    // (own normals within smooth_deg), so that a normal rests on some hundred points.
+    if (options.smooth_deg > 0.0) {
+      const float cos_s = static_cast<float>(std::cos(options.smooth_deg * std::numbers::pi / 180.0));
+      std::vector<Eigen::Vector3f> sm(np, Eigen::Vector3f::Zero());
+      for (std::size_t k = 0; k < np; ++k) {
+        const patch& A = w.patches[k];
+        if (A.n.squaredNorm() == 0.0f) continue;
+        Eigen::Vector3d s1 = A.s1;
+        Eigen::Matrix3d s2 = A.s2;
+        double count = A.count;
+        for (std::int32_t e = w.adj_start[k]; e < w.adj_start[k + 1]; ++e) {
+          const patch& B = w.patches[static_cast<std::size_t>(w.adj[static_cast<std::size_t>(e)])];
+          if (B.n.squaredNorm() == 0.0f || A.n.dot(B.n) < cos_s) continue;
+          s1 += B.s1;
+          s2 += B.s2;
+          count += B.count;
+        }
+        const Eigen::Vector3d mean = s1 / count;
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+        es.computeDirect(s2 / count - mean * mean.transpose());
+        Eigen::Vector3d nd = es.eigenvectors().col(0);
+        if (!nd.allFinite() || !(es.eigenvalues()(1) > 0.0)) continue;
+        if (nd.dot(mean) > 0.0) nd = -nd;
+        sm[k] = nd.normalized().cast<float>();
+      }
+      for (std::size_t k = 0; k < np; ++k)
+        if (sm[k].squaredNorm() > 0.0f) w.patches[k].n = sm[k];
+    }
+  }
+
+  /// Whether the surface continues from patch a to its neighbour b: their (smoothed) normals
+  /// within `fold_deg`, or a convex bend within `convex_deg` (LCCP's criterion).
+  [[nodiscard]] grow_cut patch_step(const work& w, std::int32_t a, std::int32_t b) const noexcept {
+    const patch& A = w.patches[static_cast<std::size_t>(a)];
+    const patch& B = w.patches[static_cast<std::size_t>(b)];
+    if ((A.colour - B.colour).squaredNorm() > w.patch_colour2) return grow_cut::colour;
+    if (A.n.squaredNorm() == 0.0f || B.n.squaredNorm() == 0.0f) return grow_cut::none;
+    const float c = std::clamp(A.n.dot(B.n), -1.0f, 1.0f);
+    if (c >= w.cos_patch_fold) return grow_cut::none;
+    const bool convex = (A.n - B.n).dot(A.c - B.c) > 0.0f;
+    if (convex && c >= w.cos_convex) return grow_cut::none;
+    return grow_cut::fold;
+  }
+
+  /// `grow` over the patch graph: every click claims its pixel's patch, regions take
+  /// neighbouring patches breadth first; a patch too small for a normal is taken but not
+  /// grown from (unless it holds a click), so boundary fragments do not bridge two surfaces.
+  void grow_patches(work& w, const std::vector<seed>& seeds, std::array<std::size_t, grow_cut_count>& cuts) const {
+    build_patches(w);
+    const std::size_t n = static_cast<std::size_t>(w.W) * w.H;
+    std::vector<std::uint16_t> powner(w.patches.size(), 0);
+    std::vector<std::int32_t> queue;
+    std::vector<std::uint8_t> start(w.patches.size(), 0);
+    for (std::size_t k = 0; k < seeds.size(); ++k) {
+      const std::int32_t p = w.pid[static_cast<std::size_t>(seeds[k].pixel)];
+      if (p < 0 || powner[static_cast<std::size_t>(p)] != 0) continue;
+      powner[static_cast<std::size_t>(p)] = static_cast<std::uint16_t>(k + 1);
+      start[static_cast<std::size_t>(p)] = 1;
+      queue.push_back(p);
+    }
+    for (std::size_t head = 0; head < queue.size(); ++head) {
+      const std::int32_t a = queue[head];
+      const patch& A = w.patches[static_cast<std::size_t>(a)];
+      if (A.n.squaredNorm() == 0.0f && !start[static_cast<std::size_t>(a)]) continue;
+      const std::uint16_t o = powner[static_cast<std::size_t>(a)];
+      const bool positive = seeds[o - 1u].positive;
+      for (std::int32_t k = w.adj_start[static_cast<std::size_t>(a)]; k < w.adj_start[static_cast<std::size_t>(a) + 1]; ++k) {
+        const std::int32_t b = w.adj[static_cast<std::size_t>(k)];
+        if (powner[static_cast<std::size_t>(b)] != 0) {
+          if (positive && powner[static_cast<std::size_t>(b)] != o && !seeds[powner[static_cast<std::size_t>(b)] - 1u].positive)
+            ++cuts[static_cast<std::size_t>(grow_cut::claimed)];
+          continue;
+        }
+        if (const auto c = patch_step(w, a, b); c != grow_cut::none) {
+          if (positive) ++cuts[static_cast<std::size_t>(c)];
+          continue;
+        }
+        powner[static_cast<std::size_t>(b)] = o;
+        queue.push_back(b);
+      }
+    }
+    // The pixels of the claimed patches go to the click they are nearest to along the surface
+    // (breadth first over them, from all clicks at once), so that two regions that claimed
+    // touching patches part between their clicks, not at a cell's edge.
+    w.owner.assign(n, 0);
+    std::vector<std::int32_t>& pq = w.queue;
+    pq.clear();
+    for (std::size_t k = 0; k < seeds.size(); ++k) {
+      const auto at = static_cast<std::size_t>(seeds[k].pixel);
+      if (w.owner[at] != 0) continue;
+      w.owner[at] = static_cast<std::uint16_t>(k + 1);
+      pq.push_back(seeds[k].pixel);
+    }
+    static constexpr std::array<int, 4> ddx{-1, 1, 0, 0}, ddy{0, 0, -1, 1};
+    for (std::size_t head = 0; head < pq.size(); ++head) {
+      const std::int32_t p = pq[head];
+      const auto pi = static_cast<std::size_t>(p);
+      const int px = p % w.W, py = p / w.W;
+      for (std::size_t k = 0; k < 4; ++k) {
+        const int qx = px + ddx[k], qy = py + ddy[k];
+        if (qx < 0 || qy < 0 || qx >= w.W || qy >= w.H) continue;
+        const std::int32_t q = idx(w, qx, qy);
+        const auto qi = static_cast<std::size_t>(q);
+        if (w.owner[qi] != 0 || w.pid[qi] < 0 || powner[static_cast<std::size_t>(w.pid[qi])] == 0) continue;
+        if (!(w.P[pi].z() > 0.0f) || (w.P[qi] - w.P[pi]).norm() > jump(w.P[pi].z(), false)) continue;
+        w.owner[qi] = w.owner[pi];
+        pq.push_back(q);
+      }
+    }
+    for (std::size_t i = 0; i < n; ++i)  // claimed, but not reached over the surface
+      if (w.owner[i] == 0 && w.pid[i] >= 0) w.owner[i] = powner[static_cast<std::size_t>(w.pid[i])];
+  }
+
   void fill_holes(const work& w, const std::vector<seed>& seeds, image<std::uint8_t>& mask) const {
     const int W = w.W, H = w.H;
     int x0 = W, y0 = H, x1 = -1, y1 = -1;
@@ -861,6 +1135,15 @@ class region_grow_predictor {
           const std::uint16_t o = w.owner[static_cast<std::size_t>(q)];
           if (o != 0 && !seeds[o - 1u].positive) {
             ++strong;
+            continue;
+          }
+          if (w.patch_mode) {
+            // The step's depth and plane tests, and the fold between the two pixels' patches.
+            const auto pi = static_cast<std::size_t>(p), qi = static_cast<std::size_t>(q);
+            if (!valid(w, p) || !valid(w, q)) continue;
+            if ((!w.plane.empty() && w.plane[qi]) || (w.P[qi] - w.P[pi]).norm() > jump(w.P[pi].z(), false) ||
+                (w.pid[pi] >= 0 && w.pid[qi] >= 0 && patch_step(w, w.pid[pi], w.pid[qi]) == grow_cut::fold))
+              ++strong;
             continue;
           }
           const auto cut = step(w, any, p, q, qx - x, qy - y, valid(w, p) ? p : q, 0);
