@@ -848,6 +848,18 @@ class region_grow_predictor {
     }
   }
 
+  /// The unit normal (facing the camera) of the least-squares plane of `count` points with sum
+  /// `s1` and sum of outer products `s2`; zero when the points do not span a plane.
+  [[nodiscard]] static Eigen::Vector3f fitted_normal(const Eigen::Vector3d& s1, const Eigen::Matrix3d& s2, double count) {
+    const Eigen::Vector3d mean = s1 / count;
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+    es.computeDirect(s2 / count - mean * mean.transpose());
+    Eigen::Vector3d nd = es.eigenvectors().col(0);
+    if (!nd.allFinite() || !(es.eigenvalues()(1) > 0.0)) return Eigen::Vector3f::Zero();
+    if (nd.dot(mean) > 0.0) nd = -nd;
+    return nd.normalized().cast<float>();
+  }
+
   /// Cuts the window's valid, non-plane pixels into patches: the depth-connected parts of
   /// `patch_px`-square cells, each with its centroid and least-squares plane normal.
   void build_patches(work& w) const {
@@ -904,16 +916,7 @@ class region_grow_predictor {
             pt.s2 = s2;
             const Eigen::Vector3d mean = s1 / static_cast<double>(count);
             pt.c = mean.cast<float>();
-            if (count >= options.patch_min_points) {
-              const Eigen::Matrix3d C = s2 / static_cast<double>(count) - mean * mean.transpose();
-              Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
-              es.computeDirect(C);
-              Eigen::Vector3d nd = es.eigenvectors().col(0);
-              if (nd.allFinite() && es.eigenvalues()(1) > 0.0) {
-                if (nd.dot(mean) > 0.0) nd = -nd;
-                pt.n = nd.normalized().cast<float>();
-              }
-            }
+            if (count >= options.patch_min_points) pt.n = fitted_normal(s1, s2, static_cast<double>(count));
             w.patches.push_back(pt);
           }
       }
@@ -966,13 +969,7 @@ class region_grow_predictor {
           s2 += B.s2;
           count += B.count;
         }
-        const Eigen::Vector3d mean = s1 / count;
-        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
-        es.computeDirect(s2 / count - mean * mean.transpose());
-        Eigen::Vector3d nd = es.eigenvectors().col(0);
-        if (!nd.allFinite() || !(es.eigenvalues()(1) > 0.0)) continue;
-        if (nd.dot(mean) > 0.0) nd = -nd;
-        sm[k] = nd.normalized().cast<float>();
+        sm[k] = fitted_normal(s1, s2, count);
       }
       for (std::size_t k = 0; k < np; ++k)
         if (sm[k].squaredNorm() > 0.0f) w.patches[k].n = sm[k];
