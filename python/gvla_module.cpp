@@ -324,8 +324,8 @@ inline py_candidates candidates_from_graspnet(const py::object& rows, const py::
   return out;
 }
 
-inline py_candidates candidates_from_poses(const py::object& poses, const py::object& widths, const py::object& scores,
-                                           const std::string& convention, double tcp_offset_m) {
+/// @brief (N, 4, 4) poses, widths and scores as raw candidates (no conversion yet).
+inline std::vector<grasp_candidate> raw_poses(const py::handle& poses, const py::handle& widths, const py::handle& scores) {
   const py::array pa = as_array(poses, "poses");
   const double* p = c_contiguous<double>(pa, "poses", {-1, 4, 4}, "float64", "(N, 4, 4)");
   const auto n = pa.shape(0);
@@ -336,31 +336,32 @@ inline py_candidates candidates_from_poses(const py::object& poses, const py::ob
     const py::array sa = as_array(scores, "scores");
     s = c_contiguous<double>(sa, "scores", {n}, "float64", "(N,) with N = len(poses)");
   }
+  std::vector<grasp_candidate> out(static_cast<std::size_t>(n));
+  for (py::ssize_t i = 0; i < n; ++i) {
+    grasp_candidate& c = out[static_cast<std::size_t>(i)];
+    for (int r = 0; r < 4; ++r)
+      for (int k = 0; k < 4; ++k) c.T_world_grasp.matrix()(r, k) = p[i * 16 + r * 4 + k];
+    c.width_m = w[i];
+    c.score = s ? s[i] : 0.0;
+  }
+  return out;
+}
+
+inline py_candidates candidates_from_poses(const py::object& poses, const py::object& widths, const py::object& scores,
+                                           const std::string& convention, double tcp_offset_m) {
   if (convention != "contact_graspnet" && convention != "canonical")
     throw py::value_error("convention must be 'contact_graspnet' or 'canonical', got '" + convention + "'");
+  const grasp_convention from = convention == "contact_graspnet" ? grasp_convention::contact_graspnet : grasp_convention::canonical;
   py_candidates out;
-  out.items.reserve(static_cast<std::size_t>(n));
-  for (py::ssize_t i = 0; i < n; ++i) {
-    Eigen::Matrix4d T;
-    for (int r = 0; r < 4; ++r)
-      for (int c = 0; c < 4; ++c) T(r, c) = p[i * 16 + r * 4 + c];
-    const double score = s ? s[i] : 0.0;
-    result<grasp_candidate> c = make_error(grasp_errc::bad_row, "unreachable");
-    if (convention == "contact_graspnet") {
-      c = from_contact_graspnet(T, w[i], score, std::nullopt, tcp_offset_m);
-    } else {
-      grasp_candidate g;
-      g.T_world_grasp.matrix() = T;
-      g.width_m = w[i];
-      g.score = score;
-      c = to_canonical(g, grasp_convention::canonical);
-    }
+  out.items = raw_poses(poses, widths, scores);
+  for (std::size_t i = 0; i < out.items.size(); ++i) {
+    result<grasp_candidate> c = to_canonical(out.items[i], from, tcp_offset_m);
     if (!c) {
       error e = c.error();
-      e.index = static_cast<std::size_t>(i);
+      e.index = i;
       throw raised_error{std::move(e)};
     }
-    out.items.push_back(*c);
+    out.items[i] = *c;
   }
   return out;
 }
@@ -999,29 +1000,6 @@ struct py_proposer {
     };
     if (has_dtype<float>(a)) return read(c_contiguous<float>(a, "rows", {-1, 17}, "float64 or float32", "(N, 17)"));
     return read(c_contiguous<double>(a, "rows", {-1, 17}, "float64 or float32", "(N, 17)"));
-  }
-
-  /// @brief (N, 4, 4) poses, widths and scores as raw candidates (no conversion yet).
-  static std::vector<grasp_candidate> raw_poses(const py::handle& poses, const py::handle& widths, const py::handle& scores) {
-    const py::array pa = as_array(poses, "poses");
-    const double* p = c_contiguous<double>(pa, "poses", {-1, 4, 4}, "float64", "(N, 4, 4)");
-    const auto n = pa.shape(0);
-    const py::array wa = as_array(widths, "widths");
-    const double* w = c_contiguous<double>(wa, "widths", {n}, "float64", "(N,) with N = len(poses)");
-    const double* s = nullptr;
-    if (!scores.is_none()) {
-      const py::array sa = as_array(scores, "scores");
-      s = c_contiguous<double>(sa, "scores", {n}, "float64", "(N,) with N = len(poses)");
-    }
-    std::vector<grasp_candidate> out(static_cast<std::size_t>(n));
-    for (py::ssize_t i = 0; i < n; ++i) {
-      grasp_candidate& c = out[static_cast<std::size_t>(i)];
-      for (int r = 0; r < 4; ++r)
-        for (int k = 0; k < 4; ++k) c.T_world_grasp.matrix()(r, k) = p[i * 16 + r * 4 + k];
-      c.width_m = w[i];
-      c.score = s ? s[i] : 0.0;
-    }
-    return out;
   }
 };
 
