@@ -162,18 +162,18 @@ def test_zoom_calls_the_locators_locate_on_crops():
     assert loc.crops and all(h < H and w < W for h, w, _ in loc.crops)
 
 
-@pytest.mark.parametrize("answer, code", [
-    ("no points at all", "parse_error"),
-    ([], "no_points"),
-    ([dict(label="green block", points_n=[(1.5, 0.5)])], "bad_feedback"),
+@pytest.mark.parametrize("answer, category, code", [
+    ("no points at all", "gvla.parse", "no_answer_block"),
+    ([], "gvla.perception", "no_points"),
+    ([dict(label="green block", points_n=[(1.5, 0.5)])], "gvla.perception", "bad_feedback"),
 ])
-def test_bad_locator_answers_are_the_perceive_failure(answer, code):
+def test_bad_locator_answers_are_the_perceive_failure(answer, category, code):
     class L:
         def locate_objects(self, rgb, instruction):
             return answer
     r = run(locator=L())
     assert not r["ok"] and r["failed_stage"] == "perceive"
-    assert r["failure"]["code_name"] == code or r["failure"]["category"] == "gvla.parse", r["failure"]
+    assert (r["failure"]["category"], r["failure"]["code_name"]) == (category, code), r["failure"]
 
 
 @pytest.mark.parametrize("answer, text", [
@@ -448,24 +448,26 @@ def test_filter_grasps_occlusion_counts_and_rejects():
     above[:3, 3] = centre + [0, 0, 0.3]   # in free space above the block
     below[:3, 3] = centre - [0, 0, 0.15]  # under the table, behind the observed surface
     cands = gvla.candidates_from_poses(np.stack([above, below]), np.array([0.05, 0.05]), convention="canonical")
-    off = gvla.filter_grasps(cands, scene, obj, on_invalid="reject")
-    assert off.occlusion.shape == (0, 4)
-    counted = gvla.filter_grasps(cands, scene, obj, on_invalid="reject", depth=depth, camera=cam, occlusion="count_only")
-    assert counted.reasons == off.reasons
+    # min_object_points=0: neither pose closes on the block, and the empty-grasp rule would
+    # reject both before the occlusion test runs.
+    kw = dict(on_invalid="reject", min_object_points=0)
+    off = gvla.filter_grasps(cands, scene, obj, **kw)
+    assert off.reasons == ["none", "none"] and off.occlusion.shape == (0, 4)
+    counted = gvla.filter_grasps(cands, scene, obj, depth=depth, camera=cam, occlusion="count_only", **kw)
+    assert counted.reasons == ["none", "none"]
     occ = counted.occlusion
     assert occ.dtype == np.uint64 and occ.shape == (2, 4)
+    assert occ[0, 0] == occ[1, 0] > 0 and (occ[:, 1:].sum(axis=1) <= occ[:, 0]).all()
+    np.testing.assert_allclose(counted.occluded_fraction, occ[:, 1] / occ[:, 0])
     frac = counted.occluded_fraction
-    if off.reasons[0] == "none":
-        assert frac[0] == 0.0
-    if off.reasons[1] == "none":
-        assert frac[1] > 0.5
-    # A brute-force look at the samples' verdict is the C++ tests' job; here: rejecting above a
-    # fraction follows the counts.
-    rej = gvla.filter_grasps(cands, scene, obj, on_invalid="reject", depth=depth, camera=cam,
-                             occlusion="reject_above_fraction", occlusion_max_fraction=0.05)
-    for i in range(2):
-        if off.reasons[i] == "none":
-            assert (rej.reasons[i] == "occluded") == (frac[i] > 0.05)
+    assert frac[0] == 0.0 and frac[1] > 0.5  # free space above the block / behind the table's surface
+    rej = gvla.filter_grasps(cands, scene, obj, depth=depth, camera=cam, occlusion="reject_above_fraction",
+                             occlusion_max_fraction=0.05, **kw)
+    assert rej.reasons == ["none", "occluded"]
+    # uint16 depth with its scale gives the same counts.
+    mm = gvla.filter_grasps(cands, scene, obj, depth=SCENE["depth_mm"], camera=cam, depth_scale=1000.0,
+                            occlusion="count_only", **kw)
+    assert mm.reasons == ["none", "none"] and mm.occluded_fraction[0] == 0.0 and mm.occluded_fraction[1] > 0.5
 
 
 def test_filter_grasps_occlusion_argument_errors():
