@@ -13,7 +13,7 @@ option(GVLA_BUILD_BENCHMARKS "Build the Google Benchmark programs" ${PROJECT_IS_
 option(GVLA_BUILD_FUZZERS "Build the libFuzzer targets (clang only)" OFF)
 option(GVLA_WITH_FCL "Provide gvla::collision (links FCL + libccd)" ON)
 option(GVLA_WITH_IO "Provide gvla::io (PNG via Debian's compiled stb)" ON)
-option(GVLA_WITH_HTTP "Provide gvla::http (OpenAI-compatible client via cpp-httplib)" ON)
+option(GVLA_WITH_HTTP "Provide gvla::http (OpenAI-compatible clients; needs OpenSSL)" ON)
 option(GVLA_WERROR "Treat warnings as errors in gvla's own tests and examples" OFF)
 option(GVLA_SANITIZE "Build gvla's tests, CLI and examples with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(GVLA_UNITY_BUILD "Compile each test area, and the CLI, as one translation unit (about 2x faster to build)" ON)
@@ -73,16 +73,14 @@ if(GVLA_WITH_IO)
   list(APPEND GVLA_EXPORTED_TARGETS gvla_io)
 endif()
 
-# gvla::http — the OpenAI-compatible chat/embeddings client (cpp-httplib is compiled on Debian).
+# gvla::http — the OpenAI-compatible chat/embeddings/vision clients (their own bounded
+# HTTP/1.1 transport; OpenSSL for https://).
 if(GVLA_WITH_HTTP)
-  if(NOT PKG_CONFIG_FOUND)
-    message(FATAL_ERROR "gvla::http needs pkg-config to find cpp-httplib")
-  endif()
-  pkg_check_modules(gvla_httplib REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
+  find_package(OpenSSL 1.1.1 REQUIRED)
   add_library(gvla_http INTERFACE)
   add_library(gvla::http ALIAS gvla_http)
   set_target_properties(gvla_http PROPERTIES EXPORT_NAME http)
-  target_link_libraries(gvla_http INTERFACE gvla_core PkgConfig::gvla_httplib)
+  target_link_libraries(gvla_http INTERFACE gvla_core OpenSSL::SSL OpenSSL::Crypto)
   # backends/http_vision.hpp sends the frame as a PNG (gvla::io's encoder).
   if(TARGET gvla_io)
     target_link_libraries(gvla_http INTERFACE gvla_io)

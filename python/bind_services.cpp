@@ -403,6 +403,8 @@ std::vector<setting<S>> http_table(At at) {
       field<S>("max_response_header_bytes", f([](H& h) -> auto& { return h.max_response_header_bytes; })),
       field<S>("max_response_body_bytes", f([](H& h) -> auto& { return h.max_response_body_bytes; })),
       field<S>("extra_headers", f([](H& h) -> auto& { return h.extra_headers; })),
+      field<S>("tls_verify_peer", f([](H& h) -> auto& { return h.tls_verify_peer; })),
+      field<S>("tls_ca_file", f([](H& h) -> auto& { return h.tls_ca_file; })),
   };
 }
 
@@ -477,7 +479,8 @@ void bind_chat(py::module_& m) {
            "OpenAIChat(base_url, *, api_key=None, **settings): settings are http_client_settings' fields with its "
            "defaults (model, chat_path, embeddings_path, api_key_env, dialect 'llama_cpp' | 'vllm' | 'openai', "
            "connect_timeout_s, read_timeout_s, write_timeout_s, max_attempts, backoff_initial_s, backoff_max_s, "
-           "retry_after_max_s, call_timeout_s, max_response_header_bytes, max_response_body_bytes, extra_headers). "
+           "retry_after_max_s, call_timeout_s, max_response_header_bytes, max_response_body_bytes, extra_headers, "
+           "tls_verify_peer, tls_ca_file). "
            "api_key is sent as 'Authorization: Bearer' (else the key is read from the environment variable "
            "api_key_env at each call). Raises BackendError invalid_settings naming the field.")
       .def(

@@ -244,7 +244,8 @@ class KnowledgeBank:
 # embeddings_path="/v1/embeddings", api_key_env="OPENAI_API_KEY", dialect="llama_cpp" | "vllm" |
 # "openai", connect_timeout_s=5.0, read_timeout_s=300.0, write_timeout_s=30.0, max_attempts=4,
 # backoff_initial_s=0.5, backoff_max_s=8.0, retry_after_max_s=30.0, call_timeout_s=600.0,
-# max_response_header_bytes=100 KiB, max_response_body_bytes=16 MiB, extra_headers={}.
+# max_response_header_bytes=100 KiB, max_response_body_bytes=16 MiB, extra_headers={},
+# tls_verify_peer=True, tls_ca_file="" (https://: the system's trust store, or this PEM file).
 
 class OpenAIChat:
     """complete(messages, options) is the Python LLM protocol (run_pipeline's llm=)."""

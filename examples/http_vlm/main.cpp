@@ -19,7 +19,7 @@
 // --dialect llama_cpp|vllm|openai, --constraint gbnf|json,
 // --grid-1000 (a model answering on a 0..1000 grid), --max-side N (longest side sent, 0 =
 // as is), --answers N (asks while the answer does not parse), --http-attempts N, --timeout S
-// (the whole call). A failure prints {"error": {"category", "code", "name", "message"}} on
+// (the whole call), --ca-file PEM (an https:// server's CA, else the system's trust store). A failure prints {"error": {"category", "code", "name", "message"}} on
 // stderr and exits 1; a usage error exits 2. The API key, when the server needs one, is read
 // from $OPENAI_API_KEY at each request.
 #include "gvla/backends/http_vision.hpp"
@@ -99,7 +99,7 @@ int usage(const char* argv0, const std::string& why) {
   nlohmann::json j{{"error", {{"category", "gvla.example"}, {"code", 2}, {"name", "usage"}, {"message", why}}}};
   std::fprintf(stderr, "%s\nusage: %s --url URL [--model M] --instruction TEXT [--frame rgb.png|camera.json]\n"
                "       [--locate-only] [--llm-url URL] [--llm-model M] [--dialect llama_cpp|vllm|openai] [--constraint gbnf|json] [--grid-1000] [--max-side N]\n"
-               "       [--answers N] [--http-attempts N] [--timeout S]\n",
+               "       [--answers N] [--http-attempts N] [--timeout S] [--ca-file PEM]\n",
                j.dump(-1, ' ', false, replace_invalid).c_str(), argv0);
   return 2;
 }
@@ -124,7 +124,7 @@ int main(int argc, char** argv) {
     const std::string a = argv[i];
     static constexpr std::string_view takes_value[] = {"--url",    "--model",     "--instruction", "--frame",
                                                        "--dialect", "--constraint", "--max-side",   "--answers",
-                                                       "--http-attempts", "--timeout", "--llm-url", "--llm-model"};
+                                                       "--http-attempts", "--timeout", "--llm-url", "--llm-model", "--ca-file"};
     const bool flag = a == "--grid-1000" || a == "--locate-only";
     if (std::find(std::begin(takes_value), std::end(takes_value), a) == std::end(takes_value) && !flag)
       return usage(argv[0], "unknown argument " + a);
@@ -161,6 +161,8 @@ int main(int argc, char** argv) {
       const auto n = number<int>(argv[++i]);
       if (!n) return usage(argv[0], a + " takes a whole number");
       (a == "--max-side" ? s.max_image_side : a == "--answers" ? s.max_answer_attempts : s.http.max_attempts) = *n;
+    } else if (a == "--ca-file") {
+      s.http.tls_ca_file = argv[++i];
     } else if (a == "--timeout") {
       const auto t = number<double>(argv[++i]);
       if (!t) return usage(argv[0], "--timeout takes seconds");

@@ -6,8 +6,11 @@ during a request, and the pipeline with an OpenAIChat as its LLM."""
 import base64
 import json
 import re
+import shutil
 import socket
+import ssl
 import struct
+import subprocess
 import threading
 import time
 import zlib
@@ -155,7 +158,8 @@ def test_bad_options_and_messages(server):
 def test_bad_settings_name_their_field():
     for kw, field in [(dict(), "base_url"), (dict(max_attempts=0), "max_attempts"),
                       (dict(read_timeout_s=0.0), "read_timeout_s"), (dict(backoff_max_s=0.1, backoff_initial_s=1.0), "backoff_max_s"),
-                      (dict(chat_path="v1"), "chat_path"), (dict(extra_headers={"X": "a\nb"}), "extra_headers")]:
+                      (dict(chat_path="v1"), "chat_path"), (dict(extra_headers={"X": "a\nb"}), "extra_headers"),
+                      (dict(tls_ca_file="/nonexistent/ca.pem"), "tls_ca_file")]:
         url = "ftp://host" if not kw else "http://127.0.0.1:1"
         with pytest.raises(gvla.BackendError) as e:
             gvla.OpenAIChat(url, **kw)
@@ -169,6 +173,7 @@ def test_bad_settings_name_their_field():
     s = gvla.OpenAIChat("http://127.0.0.1:1").settings()
     assert s["max_attempts"] == 4 and s["read_timeout_s"] == 300.0 and s["dialect"] == "llama_cpp"
     assert s["call_timeout_s"] == 600.0 and s["api_key_env"] == "OPENAI_API_KEY" and s["api_key"] is None
+    assert s["tls_verify_peer"] is True and s["tls_ca_file"] == ""
 
 
 def test_a_malformed_body_is_bad_response_and_not_retried(server):
@@ -232,6 +237,51 @@ def test_a_refused_connection_is_unavailable():
     with pytest.raises(gvla.BackendError) as e:
         c.complete(MESSAGES)
     assert e.value.code_name == "unavailable" and e.value.category == "gvla.backend"
+
+
+@pytest.fixture
+def tls_server(tmp_path):
+    """The loopback server behind TLS, with a self-signed certificate for IP 127.0.0.1 made
+    by the openssl command (skipped where it is not installed)."""
+    if shutil.which("openssl") is None:
+        pytest.skip("the openssl command is not installed")
+    cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:P-256", "-nodes",
+                    "-keyout", str(key), "-out", str(cert), "-days", "1", "-subj", "/CN=gvla loopback",
+                    "-addext", "subjectAltName=IP:127.0.0.1"], check=True, capture_output=True)
+    lb = Loopback()
+    httpd = ThreadingHTTPServer(("127.0.0.1", 0), handler_for(lb))
+    ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
+    ctx.load_cert_chain(str(cert), str(key))
+    httpd.socket = ctx.wrap_socket(httpd.socket, server_side=True, do_handshake_on_connect=False)
+    httpd.daemon_threads = True
+    t = threading.Thread(target=httpd.serve_forever, kwargs=dict(poll_interval=0.02), daemon=True)
+    t.start()
+    lb.url = "https://127.0.0.1:%d" % httpd.server_address[1]
+    lb.ca_file = str(cert)
+    yield lb
+    lb.stop.set()
+    httpd.shutdown()
+    httpd.server_close()
+
+
+def test_https_verifies_the_server_certificate(tls_server):
+    tls_server.answers = [(200, chat_body("over TLS"), {}, 0)] * 3
+    assert client(tls_server, tls_ca_file=tls_server.ca_file).complete(MESSAGES)["text"] == "over TLS"
+    assert tls_server.requests[-1]["body"]["messages"][1]["content"] == "lift the cube"
+    with pytest.raises(gvla.BackendError) as e:                 # the system's store does not know it
+        client(tls_server, max_attempts=3).complete(MESSAGES)
+    assert e.value.code_name == "unavailable" and "certificate verification failed" in e.value.message
+    assert client(tls_server, tls_verify_peer=False).complete(MESSAGES)["text"] == "over TLS"
+
+
+def test_https_to_a_plain_http_server_is_a_tls_error(server):
+    server.answers = [(200, chat_body("plain"), {}, 0)]
+    c = gvla.OpenAIChat(server.url.replace("http://", "https://"), api_key_env=NO_KEY, read_timeout_s=2.0,
+                        call_timeout_s=5.0, max_attempts=3)
+    with pytest.raises(gvla.BackendError) as e:
+        c.complete(MESSAGES)
+    assert e.value.code_name == "unavailable" and "TLS handshake" in e.value.message
 
 
 def test_the_gil_is_released_during_the_request(server):

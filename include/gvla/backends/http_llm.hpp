@@ -5,8 +5,8 @@
 /// @brief An OpenAI-compatible chat client (llama.cpp server, vLLM, Ollama, DeepSeek, ...)
 /// that models `gvla::llm_backend`, and an `/v1/embeddings` client.
 ///
-/// Target `gvla::http` (links Debian's compiled cpp-httplib; HTTPS works when that build
-/// has OpenSSL, which Debian's does).
+/// Target `gvla::http` (links OpenSSL for `https://`; the transport is the bounded client
+/// of `backends/http_wire.hpp`).
 ///
 /// Behaviour:
 ///  - POST `{base_url}{chat_path}` with `model`, `messages`, and the options that are set
@@ -31,9 +31,13 @@
 ///  - Bounds (`http_client_settings`): the whole call, retries and waits included, ends
 ///    within `call_timeout_s` (600 s); each wait for progress within `read_timeout_s`;
 ///    response headers at most `max_response_header_bytes` (100 KiB), bodies at most
-///    `max_response_body_bytes` (16 MiB), checked while reading (plain `http://`, through
-///    http_wire.hpp); the body JSON through the bounded reader (depth 64). A reset or
-///    closed connection is `unavailable` (retried), not `timeout`.
+///    `max_response_body_bytes` (16 MiB), checked while reading, over `http://` and
+///    `https://` alike (http_wire.hpp); the body JSON through the bounded reader (depth
+///    64). A reset or closed connection is `unavailable` (retried), not `timeout`.
+///  - `https://`: TLS 1.2+, the server's certificate verified against the system's trust
+///    store, or the PEM file `tls_ca_file` (a private CA, a self-signed local server), and
+///    matched to the host; `tls_verify_peer = false` encrypts without verifying (a test
+///    server). A failed handshake or verification is `unavailable` and not retried.
 ///  - The answer: `choices[0].message.content`; the reasoning from `reasoning_content` or
 ///    `reasoning`, else from an inline `<think>...</think>` at the start of the content
 ///    (also an unopened one: everything before a lone `</think>`), which is then removed
@@ -52,13 +56,13 @@
 #include "gvla/llm/concepts.hpp"
 #include "gvla/text/json_reader.hpp"
 
-#include <httplib.h>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <functional>
 #include <map>
@@ -87,7 +91,7 @@ struct http_client_settings {
   constraint_dialect dialect{constraint_dialect::llama_cpp};  ///< `llama_cpp`, `vllm` or `openai`
   double connect_timeout_s{5.0};                  ///< seconds, finite and > 0
   double read_timeout_s{300.0};                   ///< seconds, finite and > 0 (reasoning models think for minutes)
-  double write_timeout_s{30.0};                   ///< seconds, finite and > 0
+  double write_timeout_s{30.0};                   ///< each wait while sending the request, seconds, finite and > 0
   int max_attempts{4};                            ///< total tries, >= 1
   double backoff_initial_s{0.5};                  ///< seconds before the 2nd try, finite and >= 0
   double backoff_max_s{8.0};                      ///< cap of the doubling backoff, seconds, finite and >= backoff_initial_s
@@ -98,6 +102,12 @@ struct http_client_settings {
   double call_timeout_s{600.0};
   std::size_t max_response_header_bytes{100u << 10};  ///< status line + headers, bytes (as curl)
   std::size_t max_response_body_bytes{16u << 20};     ///< a larger answer is `bad_response`, not retried
+  /// `https://`: verify the server's certificate and host name (false: encrypt only, for a
+  /// test server; never across a network you do not control).
+  bool tls_verify_peer{true};
+  /// `https://`: PEM file of the trusted certificates; empty = the system's trust store.
+  /// Must be a readable file when set (checked by `validate()`).
+  std::string tls_ca_file{};
   /// Sent with every request: names non-empty, names and values without CR, LF or NUL.
   std::map<std::string, std::string> extra_headers{};
   /// How to wait between tries (tests replace it). Default: `std::this_thread::sleep_for`.
@@ -109,7 +119,7 @@ struct http_client_settings {
     constexpr auto code = backend_errc::invalid_settings;
     const std::string_view url(base_url);
     if (!(url.starts_with("http://") || url.starts_with("https://")) || url.ends_with('/') ||
-        url.find_first_of(" \r\n\t") != std::string_view::npos)
+        url.find_first_of(" \r\n\t") != std::string_view::npos || !detail::wire::parse_http_url(url))
       return setting_error(code, "http_client_settings::base_url",
                            "must be http:// or https:// + host[:port] with no trailing slash", base_url);
     if (!chat_path.starts_with('/'))
@@ -132,6 +142,12 @@ struct http_client_settings {
                            backoff_max_s);
     if (!(std::isfinite(retry_after_max_s) && retry_after_max_s >= 0.0))
       return setting_error(code, "http_client_settings::retry_after_max_s", "must be finite and >= 0", retry_after_max_s);
+    if (!tls_ca_file.empty()) {
+      std::FILE* f = tls_ca_file.find('\0') == std::string::npos ? std::fopen(tls_ca_file.c_str(), "rb") : nullptr;
+      if (f == nullptr)
+        return setting_error(code, "http_client_settings::tls_ca_file", "must be a readable PEM file", tls_ca_file);
+      std::fclose(f);
+    }
     for (const auto& [name, value] : extra_headers) {
       const auto bad = [](std::string_view t) { return t.find_first_of(std::string_view("\r\n\0", 3)) != std::string_view::npos; };
       if (name.empty() || bad(name))
@@ -191,10 +207,8 @@ inline finish_reason parse_finish(const nlohmann::json& j) {
   return finish_reason::other;
 }
 
-/// @brief One POST with bounded retries within `call_timeout_s`; returns the 2xx body or an error.
-/// `http://` goes through the bounded wire client (http_wire.hpp); `https://` through
-/// cpp-httplib, whose timeouts are clamped to what is left of the call and whose body is
-/// refused past `max_response_body_bytes` (its header size is not bounded).
+/// @brief One POST with bounded retries within `call_timeout_s`; returns the 2xx body or an
+/// error. Every attempt goes through the bounded wire client (http_wire.hpp), TLS included.
 inline result<std::string> post_with_retries(const http_client_settings& s, const std::string& path,
                                              const std::string& body) {
   if (auto ok = s.validate(); !ok) return forward_error(ok.error());
@@ -220,13 +234,8 @@ inline result<std::string> post_with_retries(const http_client_settings& s, cons
       std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
     }
   };
-  auto to_timeval = [](double seconds, auto setter) {
-    const double clamped = std::clamp(seconds, 0.0, 1e6);
-    const auto sec = static_cast<time_t>(clamped);
-    const auto usec = static_cast<time_t>((clamped - static_cast<double>(sec)) * 1e6);
-    setter(sec, usec);
-  };
-  const auto plain = wire::parse_http_url(s.base_url);
+  const auto url = wire::parse_http_url(s.base_url);
+  if (!url) return make_error(backend_errc::invalid_settings, "http_client_settings::base_url '" + s.base_url + "' is not a URL");
   double backoff = s.backoff_initial_s;
   error last{make_error_code(backend_errc::unavailable), "no attempt made"};
   for (int attempt = 1; attempt <= s.max_attempts; ++attempt) {
@@ -239,44 +248,24 @@ inline result<std::string> post_with_retries(const http_client_settings& s, cons
     int status = 0;
     std::string res_body;
     std::optional<std::string> retry_after;
-    if (plain) {
+    {
       const auto deadline = clock::now() + std::chrono::microseconds(static_cast<long long>(std::min(left, 1e9) * 1e6));
-      wire::wire_limits lim{s.max_response_header_bytes, s.max_response_body_bytes};
-      auto r = wire::post(*plain, path, header_list, body, "application/json", deadline, s.connect_timeout_s,
-                          s.read_timeout_s, lim);
+      const wire::wire_limits lim{s.max_response_header_bytes, s.max_response_body_bytes};
+      const wire::tls_options tls{s.tls_verify_peer, s.tls_ca_file};
+      auto r = wire::post(*url, path, header_list, body, "application/json", deadline, s.connect_timeout_s,
+                          s.read_timeout_s, lim, tls, s.write_timeout_s);
       if (!r) {
         const auto k = r.error().kind;
         const std::string what = "HTTP request to " + where + " failed: " + r.error().message + tries;
         if (k == wire::wire_failure::too_large || k == wire::wire_failure::bad_response)
           return make_error(backend_errc::bad_response, what);  // the server's answer is wrong: not retried
         if (k == wire::wire_failure::bad_request) return make_error(backend_errc::bad_request, what);
+        if (k == wire::wire_failure::tls) return make_error(backend_errc::unavailable, what);  // the same certificate next time
         last = error{make_error_code(k == wire::wire_failure::timeout ? backend_errc::timeout : backend_errc::unavailable), what};
       } else {
         status = r->status;
         res_body = std::move(r->body);
         retry_after = r->header("retry-after");
-      }
-    } else {
-      httplib::Client client(s.base_url);
-      if (!client.is_valid())
-        return make_error(backend_errc::bad_request, "invalid base_url '" + s.base_url + "'");
-      to_timeval(std::min(s.connect_timeout_s, left), [&](time_t a, time_t b) { client.set_connection_timeout(a, b); });
-      to_timeval(std::min(s.read_timeout_s, left), [&](time_t a, time_t b) { client.set_read_timeout(a, b); });
-      to_timeval(std::min(s.write_timeout_s, left), [&](time_t a, time_t b) { client.set_write_timeout(a, b); });
-      httplib::Headers headers(header_list.begin(), header_list.end());
-      auto res = client.Post(path, headers, body, "application/json");
-      if (!res) {
-        const auto e = res.error();
-        const bool timed_out = e == httplib::Error::ConnectionTimeout || e == httplib::Error::Read;
-        last = error{make_error_code(timed_out ? backend_errc::timeout : backend_errc::unavailable),
-                     "HTTP request to " + where + " failed: " + httplib::to_string(e) + tries};
-      } else {
-        status = res->status;
-        if (res->body.size() > s.max_response_body_bytes)
-          return make_error(backend_errc::bad_response, "HTTP response body from " + where + " larger than " +
-                                                            std::to_string(s.max_response_body_bytes) + " bytes");
-        res_body = std::move(res->body);
-        if (res->has_header("Retry-After")) retry_after = res->get_header_value("Retry-After");
       }
     }
     double delay = backoff;

@@ -7,7 +7,7 @@
 /// server and parses the labelled points it answers. Models `object_locator` (the
 /// instruction's objects) and `point_locator` (one object on a zoom-in crop).
 ///
-/// Targets `gvla::http` and `gvla::io` (cpp-httplib for the transport, stb for the PNG).
+/// Targets `gvla::http` and `gvla::io` (http_wire.hpp for the transport, stb for the PNG).
 ///
 /// **The request** (POST `{base_url}{chat_path}`, through `detail::post_with_retries`, so
 /// with the chat client's retries, backoff, Retry-After, deadline and size caps; see
@@ -69,10 +69,6 @@
 ///
 /// Thread-safety: `locate_objects`, `locate` and `ask` are const and thread-safe (each
 /// request uses its own connection; `settings` must not change meanwhile).
-
-// Eigen (through the perception headers) before cpp-httplib: httplib.h includes <resolv.h>,
-// whose `_res` macro breaks Eigen's product kernels when they are parsed after it.
-#include <Eigen/Core>
 
 #include "gvla/backends/fixed_locator.hpp"
 #include "gvla/core/image.hpp"

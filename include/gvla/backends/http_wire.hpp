@@ -2,18 +2,19 @@
 #pragma once
 
 /// @file
-/// @brief A small, bounded HTTP/1.1 client for plain `http://` model servers: one POST
-/// per connection (`Connection: close`), every wait bounded by a deadline, every byte
-/// count bounded by a limit. `backends/http_llm.hpp` uses it for `http://` URLs (the
-/// usual local llama.cpp / vLLM / Ollama server) and cpp-httplib for `https://`.
+/// @brief A small, bounded HTTP/1.1 client for model servers over `http://` and
+/// `https://`: one POST per connection (`Connection: close`), every wait bounded by a
+/// deadline, every byte count bounded by a limit. `backends/http_llm.hpp` sends every
+/// request through it.
 ///
-/// Why not cpp-httplib for plain HTTP: Debian's compiled build reads headers without a size
-/// limit, has no overall deadline (a 1 byte/s drip resets its read timeout at every byte)
-/// and reports a reset connection as a read timeout.
+/// Why not cpp-httplib: Debian's compiled build reads headers without a size limit, has no
+/// overall deadline (a 1 byte/s drip resets its read timeout at every byte), reads a
+/// whole body before a size check can refuse it, and reports a reset connection as a
+/// read timeout.
 ///
 /// What it guarantees (each a `wire_failure` kind, for the caller to map to its codes):
-///  - the whole exchange (connect, send, status line, headers, body) ends by `deadline`;
-///    no single wait is longer than `idle_timeout` either (`timeout`);
+///  - the whole exchange (connect, TLS handshake, send, status line, headers, body) ends
+///    by `deadline`; no single wait is longer than `idle_timeout` either (`timeout`);
 ///  - the status line and headers together are at most `max_header_bytes` and the body at
 ///    most `max_body_bytes`, raw or chunked; a larger `Content-Length` is refused before
 ///    any byte of the body is read (`too_large`), so memory stays within the two limits;
@@ -23,6 +24,15 @@
 ///    or a bad Content-Length is `bad_response`. `1xx` interim answers are skipped.
 ///    Redirects are not followed (the caller sees the 3xx status).
 ///  - Header values given by the caller must not contain CR or LF (`bad_request`).
+///
+/// TLS (`https://`, OpenSSL): TLS 1.2 or later, SNI with the host name, and by default the
+/// server's certificate verified against the system's trust store (or `tls_options::ca_file`)
+/// and matched to the host (a DNS name, or an IP address against the certificate's IP
+/// entries), as curl does. A failed handshake or verification is `tls` (not retried by
+/// the caller: the server's certificate does not change between tries). OpenSSL only
+/// transforms bytes here (memory BIOs): every socket read and write goes through the same
+/// deadline and limits as plain HTTP. A server that closes without TLS's close_notify is
+/// taken as an end of stream, as plain TCP (the body's framing is still checked).
 ///
 /// POSIX sockets (poll, non-blocking connect). Thread-safe: no shared state.
 
@@ -42,6 +52,7 @@
 #include <utility>
 #include <vector>
 
+#include <arpa/inet.h>
 #include <fcntl.h>
 #include <netdb.h>
 #include <poll.h>
@@ -49,12 +60,18 @@
 #include <sys/types.h>
 #include <unistd.h>
 
+#include <openssl/err.h>
+#include <openssl/ssl.h>
+#include <openssl/x509v3.h>
+
+#include <memory>
+
 namespace gvla::detail::wire {
 
 using clock = std::chrono::steady_clock;
 
 /// @brief Why an exchange failed.
-enum class wire_failure : unsigned char { connect, timeout, reset, closed, too_large, bad_response, bad_request };
+enum class wire_failure : unsigned char { connect, timeout, reset, closed, too_large, bad_response, bad_request, tls };
 
 struct wire_error {
   wire_failure kind;
@@ -79,19 +96,32 @@ struct wire_limits {
   std::size_t max_body_bytes{16u << 20};     ///< decoded body, bytes
 };
 
-/// @brief `http://host[:port][/prefix]` split up.
+/// @brief How an `https://` server is trusted.
+struct tls_options {
+  bool verify_peer{true};  ///< verify the certificate chain and the host name (false: encrypt only)
+  std::string ca_file{};   ///< PEM file of trusted certificates; empty = the system's trust store
+};
+
+/// @brief `http[s]://host[:port][/prefix]` split up.
 struct http_url {
   std::string host;
   std::string port{"80"};
   std::string prefix;  ///< path prefix without a trailing '/', may be empty
+  bool tls{false};     ///< `https://` (default port 443)
 };
 
-/// @return the parts, or `std::nullopt` when `base` is not a plain `http://` URL.
+/// @return the parts, or `std::nullopt` when `base` is not an `http://` or `https://` URL
+/// with a host, an optional numeric port and no user information.
 [[nodiscard]] inline std::optional<http_url> parse_http_url(std::string_view base) {
-  constexpr std::string_view scheme = "http://";
+  http_url u;
+  std::string_view scheme = "http://";
+  if (base.starts_with("https://")) {
+    scheme = "https://";
+    u.tls = true;
+    u.port = "443";
+  }
   if (base.size() <= scheme.size() || base.substr(0, scheme.size()) != scheme) return std::nullopt;
   std::string_view rest = base.substr(scheme.size());
-  http_url u;
   const auto slash = rest.find('/');
   std::string_view authority = rest.substr(0, slash);
   if (slash != std::string_view::npos) u.prefix = std::string(rest.substr(slash));
@@ -227,36 +257,196 @@ inline tl::expected<void, wire_error> send_all(int fd, std::string_view data, cl
   return {};
 }
 
-/// Buffered reads with the deadline, the idle timeout and a byte budget.
-class reader {
- public:
-  reader(int fd, clock::time_point deadline, double idle_s) : fd_(fd), deadline_(deadline), idle_s_(idle_s) {}
+/// Appends what the socket has (at most 64 KiB, waiting for it within the deadline and the
+/// idle timeout) to `out`; false at the end of the stream.
+inline tl::expected<bool, wire_error> recv_some(int fd, std::string& out, clock::time_point deadline, double idle_s,
+                                                const char* what) {
+  char chunk[1 << 16];
+  for (;;) {
+    const ssize_t n = ::recv(fd, chunk, sizeof chunk, 0);
+    if (n > 0) {
+      out.append(chunk, static_cast<std::size_t>(n));
+      return true;
+    }
+    if (n == 0) return false;
+    if (errno == EINTR) continue;
+    if (errno == EAGAIN || errno == EWOULDBLOCK) {
+      if (auto w = wait_for(fd, POLLIN, deadline, idle_s, what); !w) return tl::unexpected<wire_error>(w.error());
+      continue;
+    }
+    if (errno == ECONNRESET) return fail(wire_failure::reset, std::string("connection reset ") + what);
+    return fail(wire_failure::reset, std::string("recv failed ") + what + ": " + std::strerror(errno));
+  }
+}
 
-  /// Reads more bytes into the buffer (at most 64 KiB); `closed` at EOF when `eof_ok` is false.
-  tl::expected<bool, wire_error> fill(const char* what) {
-    char chunk[1 << 16];
+struct openssl_free {
+  void operator()(SSL_CTX* p) const noexcept { SSL_CTX_free(p); }
+  void operator()(SSL* p) const noexcept { SSL_free(p); }
+};
+
+/// OpenSSL's queued errors of this thread as one line (and the queue emptied).
+inline std::string openssl_errors() {
+  std::string m;
+  while (const unsigned long e = ERR_get_error()) {
+    char line[256];
+    ERR_error_string_n(e, line, sizeof line);
+    if (!m.empty()) m += "; ";
+    m += line;
+  }
+  return m.empty() ? std::string("no detail from OpenSSL") : m;
+}
+
+/// One connection: the socket, with a TLS session over memory BIOs for `https://`. Every
+/// byte on the wire goes through `send_all` / `recv_some`, so TLS has the same deadline,
+/// idle timeouts and limits as plain HTTP.
+class channel {
+ public:
+  channel(socket_fd s, clock::time_point deadline, double read_idle_s, double send_idle_s)
+      : s_(std::move(s)), deadline_(deadline), read_idle_s_(read_idle_s), send_idle_s_(send_idle_s) {}
+
+  /// The TLS handshake (SNI, and verification unless `t.verify_peer` is false).
+  tl::expected<void, wire_error> start_tls(const std::string& host, const tls_options& t) {
+    ERR_clear_error();
+    ctx_.reset(SSL_CTX_new(TLS_client_method()));
+    if (!ctx_) return fail(wire_failure::tls, "cannot create a TLS context: " + openssl_errors());
+    SSL_CTX_set_min_proto_version(ctx_.get(), TLS1_2_VERSION);
+    if (t.verify_peer) {
+      const int loaded = t.ca_file.empty() ? SSL_CTX_set_default_verify_paths(ctx_.get())
+                                           : SSL_CTX_load_verify_locations(ctx_.get(), t.ca_file.c_str(), nullptr);
+      if (loaded != 1)
+        return fail(wire_failure::tls, "cannot load the trusted certificates from " +
+                                           (t.ca_file.empty() ? std::string("the system's store") : "'" + t.ca_file + "'") +
+                                           ": " + openssl_errors());
+      SSL_CTX_set_verify(ctx_.get(), SSL_VERIFY_PEER, nullptr);
+    }
+    ssl_.reset(SSL_new(ctx_.get()));
+    BIO* rbio = BIO_new(BIO_s_mem());
+    BIO* wbio = BIO_new(BIO_s_mem());
+    if (!ssl_ || !rbio || !wbio) {
+      BIO_free(rbio);
+      BIO_free(wbio);
+      return fail(wire_failure::tls, "cannot create a TLS session: " + openssl_errors());
+    }
+    SSL_set_bio(ssl_.get(), rbio, wbio);  // the session owns both
+    rbio_ = rbio;
+    wbio_ = wbio;
+    SSL_set_options(ssl_.get(), SSL_OP_IGNORE_UNEXPECTED_EOF);  // no close_notify = end of stream, as TCP
+    unsigned char addr[16];
+    const bool is_ip = ::inet_pton(AF_INET, host.c_str(), addr) == 1 || ::inet_pton(AF_INET6, host.c_str(), addr) == 1;
+    if (!is_ip && SSL_set_tlsext_host_name(ssl_.get(), host.c_str()) != 1)
+      return fail(wire_failure::tls, "cannot send the host name '" + host + "' (SNI): " + openssl_errors());
+    if (t.verify_peer) {
+      const int set = is_ip ? X509_VERIFY_PARAM_set1_ip_asc(SSL_get0_param(ssl_.get()), host.c_str())
+                            : SSL_set1_host(ssl_.get(), host.c_str());
+      if (set != 1) return fail(wire_failure::tls, "cannot check the certificate against '" + host + "': " + openssl_errors());
+    }
+    SSL_set_connect_state(ssl_.get());
     for (;;) {
-      const ssize_t n = ::recv(fd_, chunk, sizeof chunk, 0);
-      if (n > 0) {
-        buf_.append(chunk, static_cast<std::size_t>(n));
-        return true;
-      }
-      if (n == 0) return false;
-      if (errno == EINTR) continue;
-      if (errno == EAGAIN || errno == EWOULDBLOCK) {
-        if (auto w = wait_for(fd_, POLLIN, deadline_, idle_s_, what); !w) return tl::unexpected<wire_error>(w.error());
+      ERR_clear_error();
+      const int r = SSL_do_handshake(ssl_.get());
+      if (auto f = flush_tls(); !f) return f;
+      if (r == 1) return {};
+      const int e = SSL_get_error(ssl_.get(), r);
+      if (e == SSL_ERROR_WANT_READ) {
+        auto more = pull("during the TLS handshake");
+        if (!more) return tl::unexpected<wire_error>(more.error());
+        if (!*more) return fail(wire_failure::closed, "the server closed the connection during the TLS handshake");
         continue;
       }
-      if (errno == ECONNRESET) return fail(wire_failure::reset, std::string("connection reset ") + what);
-      return fail(wire_failure::reset, std::string("recv failed ") + what + ": " + std::strerror(errno));
+      std::string why = openssl_errors();
+      if (const long v = SSL_get_verify_result(ssl_.get()); v != X509_V_OK)
+        why = std::string("certificate verification failed: ") + X509_verify_cert_error_string(v) + " (" + why + ")";
+      return fail(wire_failure::tls, "TLS handshake with " + host + " failed: " + why);
     }
   }
+
+  /// Sends all of `data` (encrypted for TLS), in pieces of at most 64 KiB.
+  tl::expected<void, wire_error> send(std::string_view data) {
+    if (!ssl_) return send_all(s_.get(), data, deadline_, send_idle_s_);
+    while (!data.empty()) {
+      const int piece = static_cast<int>(std::min<std::size_t>(data.size(), 1u << 16));
+      ERR_clear_error();
+      const int n = SSL_write(ssl_.get(), data.data(), piece);
+      if (n <= 0) return fail(wire_failure::tls, "TLS write failed: " + openssl_errors());
+      data.remove_prefix(static_cast<std::size_t>(n));
+      if (auto f = flush_tls(); !f) return f;
+    }
+    return {};
+  }
+
+  /// Appends received (decrypted) bytes to `out`, at most 64 KiB; false at the end of the stream.
+  tl::expected<bool, wire_error> recv(std::string& out, const char* what) {
+    if (!ssl_) return recv_some(s_.get(), out, deadline_, read_idle_s_, what);
+    for (;;) {
+      char chunk[1 << 16];
+      ERR_clear_error();
+      const int n = SSL_read(ssl_.get(), chunk, sizeof chunk);
+      if (n > 0) {
+        out.append(chunk, static_cast<std::size_t>(n));
+        return true;
+      }
+      const int e = SSL_get_error(ssl_.get(), n);
+      if (e == SSL_ERROR_ZERO_RETURN) return false;
+      if (e == SSL_ERROR_WANT_READ && !eof_) {
+        if (auto f = flush_tls(); !f) return tl::unexpected<wire_error>(f.error());  // e.g. a key update's answer
+        auto more = pull(what);
+        if (!more) return tl::unexpected<wire_error>(more.error());
+        continue;
+      }
+      if (eof_ && (e == SSL_ERROR_WANT_READ || e == SSL_ERROR_SYSCALL)) return false;
+      return fail(wire_failure::tls, std::string("TLS read failed ") + what + ": " + openssl_errors());
+    }
+  }
+
+ private:
+  // Moves what the session wrote into its output BIO to the socket.
+  tl::expected<void, wire_error> flush_tls() {
+    char out[1 << 14];
+    for (;;) {
+      const int n = BIO_read(wbio_, out, sizeof out);
+      if (n <= 0) return {};
+      if (auto w = send_all(s_.get(), std::string_view(out, static_cast<std::size_t>(n)), deadline_, send_idle_s_); !w)
+        return w;
+    }
+  }
+  // Reads from the socket into the session's input BIO; false (and the BIO marked at its
+  // end) at the end of the stream.
+  tl::expected<bool, wire_error> pull(const char* what) {
+    raw_.clear();
+    auto more = recv_some(s_.get(), raw_, deadline_, read_idle_s_, what);
+    if (!more) return more;
+    if (!*more) {
+      eof_ = true;
+      BIO_set_mem_eof_return(rbio_, 0);
+      return false;
+    }
+    if (BIO_write(rbio_, raw_.data(), static_cast<int>(raw_.size())) != static_cast<int>(raw_.size()))
+      return fail(wire_failure::tls, "cannot buffer received TLS bytes: " + openssl_errors());
+    return true;
+  }
+
+  socket_fd s_;
+  clock::time_point deadline_;
+  double read_idle_s_, send_idle_s_;
+  std::unique_ptr<SSL_CTX, openssl_free> ctx_;
+  std::unique_ptr<SSL, openssl_free> ssl_;
+  BIO* rbio_{nullptr};  // owned by ssl_
+  BIO* wbio_{nullptr};  // owned by ssl_
+  std::string raw_;
+  bool eof_{false};
+};
+
+/// Buffered reads from a channel.
+class reader {
+ public:
+  explicit reader(channel& c) : c_(c) {}
+
+  /// Reads more bytes into the buffer (at most 64 KiB); false at the end of the stream.
+  tl::expected<bool, wire_error> fill(const char* what) { return c_.recv(buf_, what); }
   std::string& buffer() noexcept { return buf_; }
 
  private:
-  int fd_;
-  clock::time_point deadline_;
-  double idle_s_;
+  channel& c_;
   std::string buf_;
 };
 
@@ -305,12 +495,15 @@ inline tl::expected<wire_response, wire_error> parse_head(std::string_view head)
 /// @param[in] u the server; `path` is appended to `u.prefix`.
 /// @param[in] headers extra request headers (no CR/LF in names or values).
 /// @param[in] deadline the whole exchange ends by then.
-/// @param[in] connect_s, idle_s the longest connect, and the longest wait for any progress.
+/// @param[in] connect_s, idle_s the longest connect, and the longest wait for any progress
+/// while reading (`send_idle_s` while sending; default `idle_s`).
+/// @param[in] tls how an `https://` server is trusted (ignored for `http://`).
 [[nodiscard]] inline tl::expected<wire_response, wire_error> post(const http_url& u, const std::string& path,
                                                                   const std::vector<std::pair<std::string, std::string>>& headers,
                                                                   std::string_view body, const std::string& content_type,
                                                                   clock::time_point deadline, double connect_s, double idle_s,
-                                                                  const wire_limits& limits = {}) {
+                                                                  const wire_limits& limits = {}, const tls_options& tls = {},
+                                                                  std::optional<double> send_idle_s = std::nullopt) {
   using impl::fail;
   const auto clean = [](std::string_view s) { return s.find_first_of("\r\n") == std::string_view::npos; };
   std::string req = "POST " + u.prefix + path + " HTTP/1.1\r\nHost: " +
@@ -327,11 +520,13 @@ inline tl::expected<wire_response, wire_error> parse_head(std::string_view head)
   req += "\r\n";
   auto s = impl::connect_to(u, deadline, connect_s);
   if (!s) return tl::unexpected<wire_error>(s.error());
-  const int fd = s->get();
-  if (auto w = impl::send_all(fd, req, deadline, idle_s); !w) return tl::unexpected<wire_error>(w.error());
-  if (auto w = impl::send_all(fd, body, deadline, idle_s); !w) return tl::unexpected<wire_error>(w.error());
+  impl::channel ch(std::move(*s), deadline, idle_s, send_idle_s.value_or(idle_s));
+  if (u.tls)
+    if (auto t = ch.start_tls(u.host, tls); !t) return tl::unexpected<wire_error>(t.error());
+  if (auto w = ch.send(req); !w) return tl::unexpected<wire_error>(w.error());
+  if (auto w = ch.send(body); !w) return tl::unexpected<wire_error>(w.error());
 
-  impl::reader in(fd, deadline, idle_s);
+  impl::reader in(ch);
   std::string& buf = in.buffer();
   wire_response resp;
   std::size_t head_total = 0;
