@@ -113,31 +113,32 @@ template <class DepthT>
     const Eigen::Vector3d lo = b.centre_grasp - b.half_extents_m;
     const Eigen::Vector3d step(2.0 * b.half_extents_m.x() / cells[0], 2.0 * b.half_extents_m.y() / cells[1],
                                2.0 * b.half_extents_m.z() / cells[2]);
+    const double width = static_cast<double>(depth.width()), height = static_cast<double>(depth.height());
+    n.samples += static_cast<std::size_t>(cells[0]) * static_cast<std::size_t>(cells[1]) * static_cast<std::size_t>(cells[2]);
+    // Branch-free counts (the classes of the file doc): a sample's pixel is read only when
+    // it is in front of the camera and on the image.
+    std::size_t outside = 0, unobserved = 0, occluded = 0;
     for (int i = 0; i < cells[0]; ++i)
       for (int j = 0; j < cells[1]; ++j)
         for (int k = 0; k < cells[2]; ++k) {
           const Eigen::Vector3d q = lo + Eigen::Vector3d((i + 0.5) * step.x(), (j + 0.5) * step.y(), (k + 0.5) * step.z());
           const Eigen::Vector3d p = R * q + t;
-          ++n.samples;
-          if (!(p.z() > 0.0)) {
-            ++n.outside;
-            continue;
-          }
+          const bool front = p.z() > 0.0;
+          const double z = front ? p.z() : 1.0;  // no division by zero or by a negative depth
           // The containing pixel (camera.hpp's convention), without allocating on misses.
-          const double u = round_half_up(K.fx * p.x() / p.z() + K.cx);
-          const double v = round_half_up(K.fy * p.y() / p.z() + K.cy);
-          if (!(u >= 0.0 && v >= 0.0 && u < static_cast<double>(depth.width()) &&
-                v < static_cast<double>(depth.height()))) {
-            ++n.outside;
-            continue;
-          }
-          const float d = depth.metres(static_cast<int>(u), static_cast<int>(v));
-          if (!(d > 0.0f)) {
-            ++n.unobserved;
-            continue;
-          }
-          if (p.z() > static_cast<double>(d) + s.margin_m) ++n.occluded;
+          const double u = round_half_up(K.fx * p.x() / z + K.cx);
+          const double v = round_half_up(K.fy * p.y() / z + K.cy);
+          const bool on_image = front & (u >= 0.0) & (v >= 0.0) & (u < width) & (v < height);
+          float d = 0.0f;
+          if (on_image) d = depth.metres(static_cast<int>(u), static_cast<int>(v));
+          const bool observed = d > 0.0f;
+          outside += !on_image;
+          unobserved += on_image & !observed;
+          occluded += on_image & observed & (p.z() > static_cast<double>(d) + s.margin_m);
         }
+    n.outside += outside;
+    n.unobserved += unobserved;
+    n.occluded += occluded;
   }
   return n;
 }
