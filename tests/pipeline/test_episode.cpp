@@ -231,3 +231,16 @@ TEST_CASE("dataset: hostile index and episode files are coded errors, not crashe
   CHECK(load_demonstration(dir).error().code == core_errc::io_error);  // a directory is not an episode
   std::filesystem::remove_all(dir);
 }
+
+TEST_CASE("dataset index: a format field that is not a string is bad_format, not an exception") {
+  for (const char* text : {R"({"format":1,"episodes":[]})", R"({"format":["gvla.dataset"],"episodes":[]})",
+                           R"({"format":null,"episodes":[{"outcome":"success","waypoints":2}]})", R"([1,2])", R"("x")"}) {
+    INFO(text);
+    auto e = detail::index_entries(text, "index");
+    REQUIRE_FALSE(e.has_value());
+    CHECK(e.error().code == core_errc::bad_format);
+  }
+  auto ok = detail::index_entries(R"({"format":"gvla.dataset","episodes":[]})", "index");
+  REQUIRE(ok.has_value());
+  CHECK(ok->is_array());
+}

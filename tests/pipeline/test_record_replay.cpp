@@ -229,3 +229,50 @@ TEST_CASE("replay: locator and predictor records that do not decode are bad_resp
   }
   std::remove(path.c_str());
 }
+
+TEST_CASE("replay: mistyped fields in LLM, segmenter and proposer records and in recorded errors are bad_response") {
+  std::vector<rgb8> px(4 * 3);
+  const image_view<rgb8> rgb(px.data(), 4, 3);
+  const std::vector<chat_message> msgs{{chat_role::user, "plan"}};
+  detail::fnv1a h;
+  h.text(detail::llm_request(msgs, {}).dump());
+  const std::string llm_key = h.hex(), seg_key = detail::image_key(rgb, "cup");
+  const grasp_query q{};
+  const std::string prop_key = detail::query_key(q);
+  const std::string path = temp_path("mistyped.jsonl");
+  const auto write = [&](const std::string& kind, const std::string& key, const std::string& rest) {
+    std::ofstream f(path, std::ios::binary | std::ios::trunc);
+    f << R"({"v":1,"kind":")" << kind << R"(","key":")" << key << R"(",)" << rest << "}\n";
+  };
+  const auto check = [&](const std::string& kind, const std::string& key, const std::string& rest) {
+    INFO(kind << " " << rest);
+    write(kind, key, rest);
+    auto t = tape::load(path);
+    REQUIRE(t.has_value());
+    error e;
+    if (kind == "llm") e = replaying_llm(*t).complete(msgs, {}).error();
+    else if (kind == "segmenter") e = replaying_segmenter(*t).segment(rgb, "cup").error();
+    else e = replaying_proposer<>(*t).propose(q).error();
+    CHECK(e.code == backend_errc::bad_response);
+    CHECK_FALSE(e.message.empty());
+  };
+  // Fields of the wrong type inside a response (nlohmann's value() / get() would throw).
+  check("llm", llm_key, R"("response":{"text":"t","reasoning":7})");
+  check("llm", llm_key, R"("response":{"text":"t","finish":["stop"]})");
+  check("llm", llm_key, R"("response":{"text":"t","prompt_tokens":"many"})");
+  check("segmenter", seg_key, R"("response":[{"label":3,"mask":[4,3,0,12]}])");
+  check("segmenter", seg_key, R"("response":[{"label":"cup","score":"high","mask":[4,3,0,12]}])");
+  check("proposer", prop_key, R"("response":[{"T_world_grasp":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,"one"]}])");
+  check("proposer", prop_key, R"("response":[{"T_world_grasp":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1],"width_m":"wide"}])");
+  // Recorded errors that are not {category, value, message}.
+  for (const std::string err : {R"("error":"boom")", R"("error":{"category":5,"value":1})",
+                                R"("error":{"category":"gvla.backend","value":"1"})",
+                                R"("error":{"category":"gvla.backend","value":1,"message":[1]})"})
+    check("llm", llm_key, err);
+  // A recorded error with a value outside the enum, or 0, is internal (not a success).
+  write("llm", llm_key, R"("error":{"category":"gvla.backend","value":0,"message":"m"})");
+  auto t = tape::load(path);
+  REQUIRE(t.has_value());
+  CHECK(replaying_llm(*t).complete(msgs, {}).error().code == backend_errc::internal);
+  std::remove(path.c_str());
+}

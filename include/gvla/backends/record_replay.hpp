@@ -44,6 +44,7 @@
 
 #include <cstdint>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <memory>
@@ -85,6 +86,9 @@ struct fnv1a {
 
 }  // namespace detail
 
+/// @brief The largest tape `tape::load` reads, bytes (1 GiB).
+inline constexpr std::uint64_t max_tape_bytes = std::uint64_t{1} << 30;
+
 /// @brief A record/replay tape (see the file doc). Create with `tape::record_to` or
 /// `tape::load`; share with `std::shared_ptr`.
 class tape {
@@ -101,19 +105,40 @@ class tape {
   /// @brief A tape in memory only (recording without a file; replay from the same object).
   [[nodiscard]] static std::shared_ptr<tape> in_memory() { return std::shared_ptr<tape>(new tape()); }
 
-  /// @brief Loads a recorded tape for replay.
-  /// @return `core_errc::io_error` (cannot open), `core_errc::bad_format` with the line number
-  /// in `index` (a line that is not a tape record; a torn last line is skipped, not an error).
+  /// @brief Loads a recorded tape for replay (at most `max_tape_bytes`, checked before reading).
+  /// @return `core_errc::io_error` (cannot open or read, not a regular file), `too_large`,
+  /// or `from_text`'s errors.
   [[nodiscard]] static result<std::shared_ptr<tape>> load(const std::string& path) {
+    std::error_code ec;
+    const auto status = std::filesystem::status(path, ec);
+    if (ec || !std::filesystem::is_regular_file(status)) return make_error(core_errc::io_error, "cannot open tape '" + path + "'");
+    const auto size = std::filesystem::file_size(path, ec);
+    if (ec) return make_error(core_errc::io_error, "cannot read the size of tape '" + path + "'");
+    if (size > max_tape_bytes)
+      return make_error(core_errc::too_large, "tape '" + path + "' is larger than " + std::to_string(max_tape_bytes) + " bytes");
     std::ifstream in(path, std::ios::binary);
     if (!in) return make_error(core_errc::io_error, "cannot open tape '" + path + "'");
+    std::string text(static_cast<std::size_t>(size), '\0');
+    in.read(text.data(), static_cast<std::streamsize>(text.size()));
+    text.resize(static_cast<std::size_t>(in.gcount()));  // a file that shrank: what is there is read
+    return from_text(text);
+  }
+
+  /// @brief A tape from its text (JSON Lines). Each line is read with the bounded JSON
+  /// reader and must be a record (`kind` and `key` strings, a `response` or an `error`);
+  /// a torn last line (a crash mid-write) is skipped.
+  /// @return `core_errc::bad_format` with the line number in `index` (a line that is not a
+  /// record, or a newer format version).
+  [[nodiscard]] static result<std::shared_ptr<tape>> from_text(std::string_view text) {
     auto t = std::shared_ptr<tape>(new tape());
-    std::string line;
     std::size_t n = 0;
-    while (std::getline(in, line)) {
+    while (!text.empty()) {
+      const auto eol = text.find('\n');
+      const std::string_view line = text.substr(0, eol);
+      text.remove_prefix(eol == std::string_view::npos ? text.size() : eol + 1);
       ++n;
       if (line.empty()) continue;
-      const bool last = in.peek() == std::char_traits<char>::eof();
+      const bool last = text.find_first_not_of('\n') == std::string_view::npos;
       auto parsed = text::read_json(line, {}, "tape line");  // bounded: depth, size, values
       nlohmann::json j = parsed ? std::move(*parsed) : nlohmann::json(nlohmann::json::value_t::discarded);
       if (!parsed || !j.is_object() || !j.contains("kind") || !j.contains("key") || !j["kind"].is_string() ||
@@ -127,6 +152,14 @@ class tape {
       t->records_[{j["kind"].get<std::string>(), j["key"].get<std::string>()}].push_back(std::move(j));
     }
     return t;
+  }
+
+  /// @brief Every recorded (kind, key) with its number of records, in order (for tools).
+  [[nodiscard]] std::vector<std::pair<std::pair<std::string, std::string>, std::size_t>> keys() const {
+    std::scoped_lock lock(mutex_);
+    std::vector<std::pair<std::pair<std::string, std::string>, std::size_t>> out;
+    for (const auto& [k, v] : records_) out.emplace_back(k, v.size());
+    return out;
   }
 
   /// @brief Appends a record (recording tapes) and keeps it for replay from this object.
@@ -158,13 +191,20 @@ class tape {
                         std::string(kind) + " request " + key + (it == records_.end() ? " was never recorded" : " was asked more often than recorded"));
     const nlohmann::json& j = it->second[used++];
     if (j.contains("response")) return j["response"];
-    const auto& e = j["error"];
-    const std::string cat = e.value("category", "");
-    const int value = e.value("value", 0);
-    const std::string msg = e.value("message", "");
-    if (const std::error_category* c = detail::known_category(cat))
+    const auto e = j.find("error");  // `load` checked that a record has one of the two
+    if (e == j.end() || !e->is_object() || !e->contains("category") || !(*e)["category"].is_string() ||
+        !e->contains("value") || !(*e)["value"].is_number_integer() ||
+        (e->contains("message") && !(*e)["message"].is_string()))
+      return make_error(backend_errc::bad_response, std::string(kind) + " record " + key +
+                                                        ": its error is not {category, value, message}");
+    const std::string cat = (*e)["category"].get<std::string>();
+    const std::int64_t v = (*e)["value"].get<std::int64_t>();
+    const int value = v < 0 || v > 255 ? 0 : static_cast<int>(v);
+    std::string msg = e->contains("message") ? (*e)["message"].get<std::string>() : std::string();
+    if (msg.empty()) msg = "recorded " + cat + " error " + std::to_string(v) + " (no message)";
+    if (const std::error_category* c = detail::known_category(cat); c != nullptr && value != 0)
       return tl::unexpected<error>(error{std::error_code(value, *c), msg});
-    return make_error(backend_errc::internal, "recorded " + cat + " error " + std::to_string(value) + ": " + msg);
+    return make_error(backend_errc::internal, "recorded " + cat + " error " + std::to_string(v) + ": " + msg);
   }
 
   /// @brief Number of records (all kinds).
@@ -188,6 +228,17 @@ class tape {
 // ---------------------------------------------------------------------------------
 namespace detail {
 
+/// Runs a decoder of a recorded response; a field of the wrong type (nlohmann's `value` or
+/// `get` throwing) is `backend_errc::bad_response`, not an exception out of a replay.
+template <class F>
+[[nodiscard]] auto guarded_decode(const char* what, F&& decode) -> decltype(decode()) {
+  try {
+    return decode();
+  } catch (const nlohmann::json::exception& e) {
+    return make_error(backend_errc::bad_response, std::string("recorded ") + what + " has a field of the wrong type: " + e.what());
+  }
+}
+
 [[nodiscard]] inline nlohmann::json to_json(const completion& c) {
   return {{"text", c.text},
           {"reasoning", c.reasoning},
@@ -197,16 +248,18 @@ namespace detail {
 }
 
 [[nodiscard]] inline result<completion> completion_from_json(const nlohmann::json& j) {
-  if (!j.is_object() || !j.contains("text") || !j["text"].is_string())
-    return make_error(backend_errc::bad_response, "recorded completion has no text");
-  completion c;
-  c.text = j["text"].get<std::string>();
-  c.reasoning = j.value("reasoning", "");
-  const std::string f = j.value("finish", "stop");
-  c.finish = f == "length" ? finish_reason::length : f == "filter" ? finish_reason::filter : f == "other" ? finish_reason::other : finish_reason::stop;
-  c.usage.prompt_tokens = j.value("prompt_tokens", std::int64_t{0});
-  c.usage.completion_tokens = j.value("completion_tokens", std::int64_t{0});
-  return c;
+  return guarded_decode("completion", [&]() -> result<completion> {
+    if (!j.is_object() || !j.contains("text") || !j["text"].is_string())
+      return make_error(backend_errc::bad_response, "recorded completion has no text");
+    completion c;
+    c.text = j["text"].get<std::string>();
+    c.reasoning = j.value("reasoning", "");
+    const std::string f = j.value("finish", "stop");
+    c.finish = f == "length" ? finish_reason::length : f == "filter" ? finish_reason::filter : f == "other" ? finish_reason::other : finish_reason::stop;
+    c.usage.prompt_tokens = j.value("prompt_tokens", std::int64_t{0});
+    c.usage.completion_tokens = j.value("completion_tokens", std::int64_t{0});
+    return c;
+  });
 }
 
 [[nodiscard]] inline nlohmann::json llm_request(std::span<const chat_message> msgs, const completion_options& opt) {
@@ -281,20 +334,22 @@ namespace detail {
 }
 
 [[nodiscard]] inline result<std::vector<object_mask>> segments_from_json(const nlohmann::json& j) {
-  if (!j.is_array()) return make_error(backend_errc::bad_response, "recorded segments are not an array");
-  std::vector<object_mask> out;
-  for (const auto& x : j) {
-    if (!x.is_object()) return make_error(backend_errc::bad_response, "recorded segment is not an object");
-    object_mask s;
-    s.label = x.value("label", "");
-    s.role = role_from_string(x.value("role", "other"));
-    s.score = x.value("score", 1.0);
-    auto m = decode_mask(x.contains("mask") ? x["mask"] : nlohmann::json());
-    if (!m) return forward_error(std::move(m.error()));
-    s.mask = std::move(*m);
-    out.push_back(std::move(s));
-  }
-  return out;
+  return guarded_decode("segments", [&]() -> result<std::vector<object_mask>> {
+    if (!j.is_array()) return make_error(backend_errc::bad_response, "recorded segments are not an array");
+    std::vector<object_mask> out;
+    for (const auto& x : j) {
+      if (!x.is_object()) return make_error(backend_errc::bad_response, "recorded segment is not an object");
+      object_mask s;
+      s.label = x.value("label", "");
+      s.role = role_from_string(x.value("role", "other"));
+      s.score = x.value("score", 1.0);
+      auto m = decode_mask(x.contains("mask") ? x["mask"] : nlohmann::json());
+      if (!m) return forward_error(std::move(m.error()));
+      s.mask = std::move(*m);
+      out.push_back(std::move(s));
+    }
+    return out;
+  });
 }
 
 [[nodiscard]] inline nlohmann::json to_json(const std::vector<grasp_candidate>& cs) {
@@ -311,23 +366,25 @@ namespace detail {
 }
 
 [[nodiscard]] inline result<std::vector<grasp_candidate>> candidates_from_json(const nlohmann::json& j) {
-  if (!j.is_array()) return make_error(backend_errc::bad_response, "recorded candidates are not an array");
-  std::vector<grasp_candidate> out;
-  for (const auto& x : j) {
-    if (!x.is_object() || !x.contains("T_world_grasp") || !x["T_world_grasp"].is_array() || x["T_world_grasp"].size() != 16)
-      return make_error(backend_errc::bad_response, "recorded candidate has no 4x4 pose");
-    grasp_candidate c;
-    for (int r = 0; r < 4; ++r)
-      for (int k = 0; k < 4; ++k) c.T_world_grasp.matrix()(r, k) = x["T_world_grasp"][static_cast<std::size_t>(r * 4 + k)].get<double>();
-    c.width_m = x.value("width_m", 0.0);
-    c.score = x.value("score", 0.0);
-    c.depth_m = x.value("depth_m", 0.0);
-    if (x.contains("contact_world") && x["contact_world"].is_array() && x["contact_world"].size() == 3)
-      c.contact_world = Eigen::Vector3d(x["contact_world"][0].get<double>(), x["contact_world"][1].get<double>(),
-                                        x["contact_world"][2].get<double>());
-    out.push_back(c);
-  }
-  return out;
+  return guarded_decode("candidates", [&]() -> result<std::vector<grasp_candidate>> {
+    if (!j.is_array()) return make_error(backend_errc::bad_response, "recorded candidates are not an array");
+    std::vector<grasp_candidate> out;
+    for (const auto& x : j) {
+      if (!x.is_object() || !x.contains("T_world_grasp") || !x["T_world_grasp"].is_array() || x["T_world_grasp"].size() != 16)
+        return make_error(backend_errc::bad_response, "recorded candidate has no 4x4 pose");
+      grasp_candidate c;
+      for (int r = 0; r < 4; ++r)
+        for (int k = 0; k < 4; ++k) c.T_world_grasp.matrix()(r, k) = x["T_world_grasp"][static_cast<std::size_t>(r * 4 + k)].get<double>();
+      c.width_m = x.value("width_m", 0.0);
+      c.score = x.value("score", 0.0);
+      c.depth_m = x.value("depth_m", 0.0);
+      if (x.contains("contact_world") && x["contact_world"].is_array() && x["contact_world"].size() == 3)
+        c.contact_world = Eigen::Vector3d(x["contact_world"][0].get<double>(), x["contact_world"][1].get<double>(),
+                                          x["contact_world"][2].get<double>());
+      out.push_back(c);
+    }
+    return out;
+  });
 }
 
 [[nodiscard]] inline std::string image_key(image_view<rgb8> rgb, std::string_view query) {

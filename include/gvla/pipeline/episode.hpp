@@ -322,7 +322,8 @@ inline text::json_limits episode_json_limits() {
   lim.max_depth = 8;
   auto j = text::read_json(text, lim, where);
   if (!j) return forward_error(std::move(j.error()));
-  if (!j->is_object() || j->value("format", "") != "gvla.dataset")
+  const auto format = j->is_object() ? j->find("format") : j->end();
+  if (format == j->end() || !format->is_string() || format->get_ref<const std::string&>() != "gvla.dataset")
     return make_error(core_errc::bad_format, where + " is not a gvla dataset index");
   auto it = j->find("episodes");
   if (it == j->end() || !it->is_array()) return make_error(core_errc::bad_format, where + " is not a gvla dataset index");
