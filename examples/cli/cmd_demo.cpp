@@ -703,6 +703,11 @@ int run_demo(const args& a, std::ostream& out, std::ostream& err) {
     auto f = gvla::cli::load_frame(a);
     if (!f) return gvla::cli::report(err, f.error());
     json header{{"frame", {{"source", "user frame"}, {"depth", gvla::cli::depth_json(*f)}}}};
+    // Without the camera's pose, "up" is unknown: the camera is taken to look down on the
+    // table, and the world is the camera frame turned over (x right, y up the image, z toward
+    // the camera), so grasps approach along the view and the path lifts toward the camera.
+    const bool assumed_pose = gvla::cli::assume_looking_down(f->camera);
+    if (assumed_pose) header["frame"]["world"] = gvla::cli::looking_down_note;
     return gvla::cli::with_depth(*f, [&](const auto& depth) {
       using D = typename std::decay_t<decltype(depth)>::value_type;
       const gvla::rgbd_view<D> frame{f->rgb->view(), depth, f->camera.cam};

@@ -74,6 +74,8 @@ const char* kUsage =
     "  --labels L,L,...  the labels to evaluate (default: every non-zero label of the mask)\n"
     "  --label-offset K  object_id = label - K for the rows (default 1, GraspNet's label.png)\n"
     "  --proposer P      antipodal (default) | grasps: the ground-truth rows as the proposer\n"
+    "  A camera JSON without T_world_camera: the camera is taken to look down on the table (world\n"
+    "  = the camera frame turned over, z toward the camera), so grasps approach along the view.\n"
     "  --seed N          antipodal proposer seed (default 42)\n"
     "  --overlay DIR     write an overlay PNG per object (frame<i>_label<L>.png)\n"
     "  --json            JSON on stdout instead of the table\n"
@@ -272,8 +274,10 @@ std::string cell(const json& j, const char* f, double scale = 1.0) {
 }
 
 void print_table(std::ostream& out, const json& frame) {
-  out << "frame " << frame["index"].get<std::size_t>() << ": " << frame["mask"].get<std::string>() << " ("
+  const std::string source = frame.contains("mask") ? frame["mask"].get<std::string>() : frame.value("frame", std::string());
+  out << "frame " << frame["index"].get<std::size_t>() << ": " << source << " ("
       << frame["proposer"].get<std::string>() << " proposer)\n";
+  if (frame.contains("world")) out << "  " << frame["world"].get<std::string>() << "\n";
   char line[256];
   std::snprintf(line, sizeof line, "%6s %7s %7s %13s %10s %9s %7s %7s %9s %7s %7s  %s\n", "label", "pixels", "valid",
                 "centre_err_mm", "pts_err_mm", "grasp_mm", "hidden", "inside", "acc/cand", "gt_mm", "gt_deg", "note");
@@ -438,6 +442,7 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
     if (!fa) return gvla::cli::usage_error(err, perr);
     auto f = gvla::cli::load_frame(*fa, true);
     if (!f) return gvla::cli::report(err, f.error());
+    const bool assumed_pose = gvla::cli::assume_looking_down(f->camera);  // before the rows go to the world
     std::optional<frame_truth> truth;
     if (!grasps.empty() && grasps[i] != "-") {
       auto rows = gvla::io::read_graspnet_file(grasps[i]);
@@ -490,6 +495,7 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
     j["proposer"] = proposer;
     if (truth) j["grasps"] = grasps[i];
     if (!rgb_note.is_null()) j["rgb"] = rgb_note;
+    if (assumed_pose) j["world"] = gvla::cli::looking_down_note;
     frames.push_back(j);
   }
   if (a.has("json")) {

@@ -63,6 +63,23 @@ struct loaded_frame {
   std::optional<std::uint16_t> label;
 };
 
+/// What `demo` and `eval` say when they assume the pose (`assume_looking_down`).
+inline constexpr const char* looking_down_note =
+    "assumed: the camera JSON has no T_world_camera, so the camera is taken to look down on the table "
+    "(world = the camera frame turned over: x right, y up the image, z toward the camera)";
+
+/// Without a pose in the camera JSON, "up" is unknown; `demo` and `eval` then take the
+/// camera to look down on the scene: `T_world_camera` = the rotation by 180 degrees about the
+/// camera's x axis (world z toward the camera), so grasps approach along the view and paths
+/// lift toward the camera. Returns true when it set the pose (a file's pose is kept).
+inline bool assume_looking_down(io::camera_file& c) {
+  if (c.has_T_world_camera) return false;
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::Vector3d(1.0, -1.0, -1.0).asDiagonal();
+  c.cam.T_world_camera = T;
+  return true;
+}
+
 /// A usage problem found while reading the options (exit code 2), or a data error (exit 1).
 struct load_failure {
   bool usage{false};

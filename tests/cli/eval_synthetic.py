@@ -81,8 +81,33 @@ def main():
     assert close(whole["frames"][0]["objects"], base["frames"][0]["objects"]), "--frame differs"
     run(gvla, "eval", "--frame", os.path.join(scene, "frame.json"), "--camera", os.path.join(scene, "camera.json"),
         expect=2)
+    # A camera JSON without its pose: the camera is taken to look down (world = camera turned
+    # over), said in the report; grasps are still found, on the objects, in the camera frame.
+    cam = json.load(open(os.path.join(scene, "camera.json")))
+    T = cam.pop("T_world_camera")
+    unposed = os.path.join(scene, "camera_unposed.json")
+    json.dump(cam, open(unposed, "w"))
+    report = json.loads(run(gvla, "eval", "--camera", unposed, *frame[2:6], "--json"))
+    assert "look down" in report["frames"][0]["world"], report["frames"][0]
+    def to_camera(p_world, R, t):  # p_camera = R^T (p_world - t)
+        d = [p_world[i] - t[i] for i in range(3)]
+        return [sum(R[r][c] * d[r] for r in range(3)) for c in range(3)]
+    R_true, t_true = [row[:3] for row in T[:3]], [row[3] for row in T[:3]]
+    grasped = 0
+    for o in report["frames"][0]["objects"]:
+        if "chosen" not in o:
+            continue
+        grasped += 1
+        c = o["chosen"]
+        assert c["visible_points_inside"] == 0 and c["hidden_fraction"] <= 0.05, o
+        tcp_camera = [c["tcp_world"][0], -c["tcp_world"][1], -c["tcp_world"][2]]  # the assumed pose undone
+        centre_camera = to_camera(by_label[o["label"]]["true_centre_world"], R_true, t_true)
+        assert math.dist(tcp_camera, centre_camera) < 0.05, (o["label"], tcp_camera, centre_camera)
+    assert grasped > 0, "no object grasped without the camera pose"
     table = run(gvla, "eval", *frame)
     assert "centre_err_mm" in table and "gt_deg" in table, table
+    table = run(gvla, "eval", "--frame", os.path.join(scene, "frame.json"))  # the table names the frame file
+    assert "frame.json" in table and "centre_err_mm" in table, table
     run(gvla, "eval", "--camera", os.path.join(scene, "camera.json"), expect=2)
     run(gvla, "eval", *frame, "--proposer", "nothing", expect=2)
     print(f"gvla eval: {len(by_label)} objects checked")
