@@ -161,7 +161,7 @@ template <class DepthT, mask_like M>
   const std::size_t N = static_cast<std::size_t>(W) * static_cast<std::size_t>(H);
   std::vector<std::uint8_t> m8(N, 0);
   std::size_t mask_count = 0, valid_count = 0;
-  double sx = 0.0, sy = 0.0;
+  std::int64_t sx = 0, sy = 0;  // exact (at most 2^30 pixels of coordinates below 2^15), no loop-carried double add
   std::vector<float> z(N, 0.0f);
   const float inv_scale = 1.0f / depth.depth_scale();
   for (int y = 0; y < H; ++y) {
@@ -199,7 +199,8 @@ template <class DepthT, mask_like M>
       if (z[i] > 0.0f) cand.push_back(static_cast<std::uint32_t>(i));
   }
   // Start: nearest to the mask centroid in pixel space, ties -> lowest index.
-  const double cxm = sx / static_cast<double>(mask_count), cym = sy / static_cast<double>(mask_count);
+  const double cxm = static_cast<double>(sx) / static_cast<double>(mask_count),
+               cym = static_cast<double>(sy) / static_cast<double>(mask_count);
   std::size_t start = 0;
   double best = std::numeric_limits<double>::infinity();
   const auto Wu = static_cast<std::uint32_t>(W);
