@@ -29,6 +29,7 @@
 #include <optional>
 #include <random>
 #include <string>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -161,12 +162,17 @@ const p1_case& case_for(int objects, std::size_t candidates) {
   return cache.emplace(std::make_pair(objects, candidates), std::move(c)).first->second;
 }
 
-// Args: objects, candidates.
-void P1_pipeline(benchmark::State& state) {
+// Args: objects, candidates. DepthT: float metres (the scene's), or uint16 millimetres as
+// real frames come (a 16-bit PNG; the same depths rounded to 1 mm).
+template <class DepthT>
+void P1_run(benchmark::State& state) {
   const int objects = static_cast<int>(state.range(0));
   const auto ncand = static_cast<std::size_t>(state.range(1));
   const p1_case& c = case_for(objects, ncand);
-  const gvla::rgbd_view<float> frame{c.scene.rgb.view(), c.scene.depth_view_m(), c.scene.cam};
+  const gvla::rgbd_view<DepthT> frame = [&] {
+    if constexpr (std::is_same_v<DepthT, float>) return gvla::rgbd_view<float>{c.scene.rgb.view(), c.scene.depth_view_m(), c.scene.cam};
+    else return gvla::rgbd_view<std::uint16_t>{c.scene.rgb.view(), c.scene.depth_view_mm(), c.scene.cam};
+  }();
   const std::string task = "pick up the object 0";
   p1_pipeline p;
   p.segmenter.segments = c.segments;
@@ -236,11 +242,16 @@ void P1_pipeline(benchmark::State& state) {
   state.counters["scene_points"] = static_cast<double>(scene_points);
 }
 
+void P1_pipeline(benchmark::State& state) { P1_run<float>(state); }
+void P1_pipeline_u16(benchmark::State& state) { P1_run<std::uint16_t>(state); }
+
 }  // namespace
 
 BENCHMARK(P1_pipeline)
     ->ArgsProduct({{1, 10, 50}, {100, 1000, 10000}})
     ->ArgNames({"objects", "candidates"})
     ->Unit(benchmark::kMillisecond);
+// The same pipeline on uint16 millimetre depth, the type real frames come in.
+BENCHMARK(P1_pipeline_u16)->Args({10, 1000})->ArgNames({"objects", "candidates"})->Unit(benchmark::kMillisecond);
 
 BENCHMARK_MAIN();
