@@ -35,7 +35,7 @@
 ///    `https://` alike (http_wire.hpp); the body JSON through the bounded reader (depth
 ///    64). A reset or closed connection is `unavailable` (retried), not `timeout`.
 ///  - `https://`: TLS 1.2+, the server's certificate verified against the system's trust
-///    store, or the PEM file `tls_ca_file` (a private CA, a self-signed local server), and
+///    store (OpenSSL's default paths; Debian: the `ca-certificates` package), or the PEM file `tls_ca_file` (a private CA, a self-signed local server), and
 ///    matched to the host; `tls_verify_peer = false` encrypts without verifying (a test
 ///    server). A failed handshake or verification is `unavailable` and not retried.
 ///  - The answer: `choices[0].message.content`; the reasoning from `reasoning_content` or
