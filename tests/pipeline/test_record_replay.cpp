@@ -260,6 +260,7 @@ TEST_CASE("replay: mistyped fields in LLM, segmenter and proposer records and in
   check("llm", llm_key, R"("response":{"text":"t","reasoning":7})");
   check("llm", llm_key, R"("response":{"text":"t","finish":["stop"]})");
   check("llm", llm_key, R"("response":{"text":"t","prompt_tokens":"many"})");
+  check("llm", llm_key, R"("response":{"text":"t","completion_tokens":8.1e23})");  // a float too large for int64
   check("segmenter", seg_key, R"("response":[{"label":3,"mask":[4,3,0,12]}])");
   check("segmenter", seg_key, R"("response":[{"label":"cup","score":"high","mask":[4,3,0,12]}])");
   check("proposer", prop_key, R"("response":[{"T_world_grasp":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,"one"]}])");

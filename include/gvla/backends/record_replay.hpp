@@ -256,8 +256,15 @@ template <class F>
     c.reasoning = j.value("reasoning", "");
     const std::string f = j.value("finish", "stop");
     c.finish = f == "length" ? finish_reason::length : f == "filter" ? finish_reason::filter : f == "other" ? finish_reason::other : finish_reason::stop;
-    c.usage.prompt_tokens = j.value("prompt_tokens", std::int64_t{0});
-    c.usage.completion_tokens = j.value("completion_tokens", std::int64_t{0});
+    // Integers only: value() would convert a float such as 1e30 to int64 (undefined).
+    for (const auto& [name, to] : {std::pair{"prompt_tokens", &c.usage.prompt_tokens},
+                                   std::pair{"completion_tokens", &c.usage.completion_tokens}}) {
+      const auto it = j.find(name);
+      if (it == j.end()) continue;
+      if (!it->is_number_integer())
+        return make_error(backend_errc::bad_response, std::string("recorded completion: ") + name + " is not an integer");
+      *to = it->get<std::int64_t>();
+    }
     return c;
   });
 }
