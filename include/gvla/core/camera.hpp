@@ -19,6 +19,7 @@
 /// top-right pixel, and the centre of pixel `(i, j)` is
 /// `((i + 0.5) / width, 1 - (j + 0.5) / height)`.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/result.hpp"
 
 #include <Eigen/Core>
@@ -123,18 +124,25 @@ struct pixel {
 
 /// @brief The integer pixel that contains continuous `(u, v)`, or `core_errc::out_of_range`
 /// when it is off the image (or not finite).
-[[nodiscard]] inline result<pixel> containing_pixel(const Eigen::Vector2d& uv, int width, int height) {
+[[nodiscard]] GVLA_INLINE result<pixel> containing_pixel(const Eigen::Vector2d& uv, int width, int height)
+#if GVLA_HEADER_BODIES
+{
   if (!uv.allFinite()) return make_error(core_errc::out_of_range, "pixel coordinates are not finite");
   const double fx = round_half_up(uv.x()), fy = round_half_up(uv.y());
   if (fx < 0 || fy < 0 || fx >= width || fy >= height)
     return make_error(core_errc::out_of_range, "pixel coordinates outside the image");
   return pixel{static_cast<int>(fx), static_cast<int>(fy)};
 }
+#else
+;
+#endif
 
 /// @brief The integer pixel for normalised bottom-left coordinates. A coordinate of exactly 1
 /// maps to the last pixel (the closed upper edge belongs to the image); values outside [0, 1]
 /// or non-finite are `core_errc::out_of_range`.
-[[nodiscard]] inline result<pixel> normalized_to_pixel_index(const Eigen::Vector2d& xy_n, int width, int height) {
+[[nodiscard]] GVLA_INLINE result<pixel> normalized_to_pixel_index(const Eigen::Vector2d& xy_n, int width, int height)
+#if GVLA_HEADER_BODIES
+{
   if (!xy_n.allFinite() || xy_n.x() < 0.0 || xy_n.x() > 1.0 || xy_n.y() < 0.0 || xy_n.y() > 1.0)
     return make_error(core_errc::out_of_range, "normalised coordinates outside [0, 1]");
   int x = static_cast<int>(std::floor(xy_n.x() * width));
@@ -143,6 +151,9 @@ struct pixel {
   if (y >= height) y = height - 1;
   return pixel{x, y};
 }
+#else
+;
+#endif
 
 /// @brief A calibrated camera: intrinsics and its pose. `T_world_camera` maps
 /// camera-frame points to the world: `p_world = T_world_camera * p_camera`.
@@ -153,7 +164,9 @@ struct camera {
 
 /// @brief `core_errc::invalid_argument` unless `T` is finite with an orthonormal,
 /// right-handed rotation (to `tol`), a translation within 1e6 m and a last row (0, 0, 0, 1).
-[[nodiscard]] inline result<Eigen::Isometry3d> make_isometry(const Eigen::Matrix4d& T, double tol = 1e-3) {
+[[nodiscard]] GVLA_INLINE result<Eigen::Isometry3d> make_isometry(const Eigen::Matrix4d& T, double tol = 1e-3)
+#if GVLA_HEADER_BODIES
+{
   if (!T.allFinite()) return make_error(core_errc::invalid_argument, "transform has a non-finite entry");
   // 1e6 m: far beyond any scene, near enough that transformed points stay finite.
   if (T.topRightCorner<3, 1>().cwiseAbs().maxCoeff() > 1e6)
@@ -167,5 +180,8 @@ struct camera {
   iso.matrix() = T;
   return iso;
 }
+#else
+;
+#endif
 
 }  // namespace gvla

@@ -4,6 +4,7 @@
 /// @file
 /// @brief Scene objects: what perception hands to planning and grasping.
 
+#include "gvla/core/config.hpp"
 #include <Eigen/Core>
 
 #include <cstdio>
@@ -60,7 +61,9 @@ struct scene_object {
 
 /// @brief The objects as text, one a line: "- label (role) at (x, y, z) m" (the centre;
 /// no position for an object without points). What the judge and the extractor read.
-[[nodiscard]] inline std::string describe_objects(std::span<const scene_object> objects) {
+[[nodiscard]] GVLA_INLINE std::string describe_objects(std::span<const scene_object> objects)
+#if GVLA_HEADER_BODIES
+{
   std::string s;
   for (const auto& o : objects) {
     s += "- " + o.label + " (" + std::string(to_string(o.role)) + ")";
@@ -74,5 +77,8 @@ struct scene_object {
   }
   return s;
 }
+#else
+;
+#endif
 
 }  // namespace gvla

@@ -25,6 +25,7 @@
 ///   gvla::point_cloud object = gvla::crop(scene_cloud_world, *range);
 /// @endcode
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/cloud.hpp"
 #include "gvla/core/cpu_features.hpp"
 #include "gvla/core/result.hpp"
@@ -102,9 +103,11 @@ void range_for_each_point(const P& p, F&& f) {
 }
 
 /// @brief Branch-free closed-box crop over packed xyz (portable path).
-[[nodiscard]] inline std::size_t crop_packed_scalar(const float* xyz, std::size_t begin, std::size_t end,
+[[nodiscard]] GVLA_INLINE std::size_t crop_packed_scalar(const float* xyz, std::size_t begin, std::size_t end,
                                                     const float* lo, const float* hi, std::uint32_t* out,
-                                                    std::size_t n) noexcept {
+                                                    std::size_t n) noexcept
+#if GVLA_HEADER_BODIES
+{
   for (std::size_t i = begin; i < end; ++i) {
     const float* p = xyz + 3 * i;
     out[n] = static_cast<std::uint32_t>(i);
@@ -112,12 +115,17 @@ void range_for_each_point(const P& p, F&& f) {
   }
   return n;
 }
+#else
+;
+#endif
 
 #if defined(__SSE2__)
 /// @brief SSE2 closed-box crop (the x86-64 baseline): 4 points (12 floats, three registers)
 /// per step, one bit per point from the comparison masks, branch-free scalar emission.
-[[nodiscard]] inline std::size_t crop_packed_sse2(const float* xyz, std::size_t end, const float* lo,
-                                                  const float* hi, std::uint32_t* out) noexcept {
+[[nodiscard]] GVLA_INLINE std::size_t crop_packed_sse2(const float* xyz, std::size_t end, const float* lo,
+                                                  const float* hi, std::uint32_t* out) noexcept
+#if GVLA_HEADER_BODIES
+{
   const __m128 lo0 = _mm_setr_ps(lo[0], lo[1], lo[2], lo[0]), hi0 = _mm_setr_ps(hi[0], hi[1], hi[2], hi[0]);
   const __m128 lo1 = _mm_setr_ps(lo[1], lo[2], lo[0], lo[1]), hi1 = _mm_setr_ps(hi[1], hi[2], hi[0], hi[1]);
   const __m128 lo2 = _mm_setr_ps(lo[2], lo[0], lo[1], lo[2]), hi2 = _mm_setr_ps(hi[2], hi[0], hi[1], hi[2]);
@@ -142,6 +150,9 @@ void range_for_each_point(const P& p, F&& f) {
   }
   return crop_packed_scalar(xyz, i, end, lo, hi, out, n);
 }
+#else
+;
+#endif
 #endif
 
 #ifdef GVLA_CROP_HAS_AVX2_PATH
@@ -221,8 +232,10 @@ __attribute__((target("avx2,bmi2,popcnt"))) std::size_t crop_packed_avx2(const f
 
 /// @brief Crop over packed xyz; picks the widest path the CPU runs well (AVX2 chosen at run
 /// time, else SSE2 on x86, else the portable loop).
-[[nodiscard]] inline std::size_t crop_packed(const float* xyz, std::size_t n, const float* lo, const float* hi,
-                                             std::uint32_t* out) noexcept {
+[[nodiscard]] GVLA_INLINE std::size_t crop_packed(const float* xyz, std::size_t n, const float* lo, const float* hi,
+                                             std::uint32_t* out) noexcept
+#if GVLA_HEADER_BODIES
+{
 #ifdef GVLA_CROP_HAS_AVX2_PATH
   switch (crop_cpu_path()) {
     case 2: return crop_packed_avx2<true>(xyz, n, lo, hi, out);
@@ -236,6 +249,9 @@ __attribute__((target("avx2,bmi2,popcnt"))) std::size_t crop_packed_avx2(const f
   return crop_packed_scalar(xyz, 0, n, lo, hi, out, 0);
 #endif
 }
+#else
+;
+#endif
 
 }  // namespace detail
 
@@ -268,8 +284,10 @@ namespace detail {
 
 /// @brief The tightest box along the orthonormal columns of `R` around `pts`, grown by
 /// `margin` (plus a float-rounding pad, see below).
-[[nodiscard]] inline oriented_box range_fit_box_along(const std::vector<Eigen::Vector3d>& pts, const Eigen::Matrix3d& R,
-                                                float margin) {
+[[nodiscard]] GVLA_INLINE oriented_box range_fit_box_along(const std::vector<Eigen::Vector3d>& pts, const Eigen::Matrix3d& R,
+                                                float margin)
+#if GVLA_HEADER_BODIES
+{
   Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
   Eigen::Vector3d hi = -lo;
   for (const Eigen::Vector3d& q : pts) {
@@ -289,10 +307,15 @@ namespace detail {
   for (int d = 0; d < 3; ++d) b.half_extents[d] = static_cast<float>(h[d] + pad) + margin;
   return b;
 }
+#else
+;
+#endif
 
 /// @brief Gives a rotation deterministic signs: the largest-magnitude entry of columns 0
 /// and 1 positive, column 2 = column 0 x column 1 (right-handed).
-inline void range_canonical_signs(Eigen::Matrix3d& R) {
+GVLA_INLINE void range_canonical_signs(Eigen::Matrix3d& R)
+#if GVLA_HEADER_BODIES
+{
   for (int c = 0; c < 2; ++c) {
     Eigen::Index r = 0;
     R.col(c).cwiseAbs().maxCoeff(&r);
@@ -300,6 +323,9 @@ inline void range_canonical_signs(Eigen::Matrix3d& R) {
   }
   R.col(2) = R.col(0).cross(R.col(1)).normalized();
 }
+#else
+;
+#endif
 
 template <class Points>
 [[nodiscard]] result<std::vector<Eigen::Vector3d>> range_finite_points_d(const Points& p) {
@@ -313,7 +339,9 @@ template <class Points>
 }
 
 /// @brief 2-D convex hull (Andrew's monotone chain), counter-clockwise, no collinear points.
-[[nodiscard]] inline std::vector<Eigen::Vector2d> range_convex_hull_2d(std::vector<Eigen::Vector2d> p) {
+[[nodiscard]] GVLA_INLINE std::vector<Eigen::Vector2d> range_convex_hull_2d(std::vector<Eigen::Vector2d> p)
+#if GVLA_HEADER_BODIES
+{
   std::sort(p.begin(), p.end(), [](const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
     return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
   });
@@ -335,11 +363,16 @@ template <class Points>
   h.resize(k - 1);
   return h;
 }
+#else
+;
+#endif
 
 /// @brief Direction (unit, 2-D) of the minimum-area enclosing rectangle of a CCW convex
 /// polygon, by rotating calipers (O(h)). One of the rectangle's sides is collinear with a
 /// hull edge.
-[[nodiscard]] inline Eigen::Vector2d range_min_area_direction(const std::vector<Eigen::Vector2d>& h) {
+[[nodiscard]] GVLA_INLINE Eigen::Vector2d range_min_area_direction(const std::vector<Eigen::Vector2d>& h)
+#if GVLA_HEADER_BODIES
+{
   const std::size_t n = h.size();
   if (n < 2) return Eigen::Vector2d::UnitX();
   if (n == 2) {
@@ -374,6 +407,9 @@ template <class Points>
   }
   return best_dir;
 }
+#else
+;
+#endif
 
 }  // namespace detail
 
@@ -559,7 +595,9 @@ template <point_cloud_like C>
 /// the `rgb` and `pixel_index` channels. @pre `cloud.consistent()` (else `std::invalid_argument`).
 /// One pass over the cloud: the kept points are appended block by block (no index list, no
 /// `size(cloud)` scratch).
-[[nodiscard]] inline point_cloud crop(const point_cloud& cloud, const Eigen::AlignedBox3f& box) {
+[[nodiscard]] GVLA_INLINE point_cloud crop(const point_cloud& cloud, const Eigen::AlignedBox3f& box)
+#if GVLA_HEADER_BODIES
+{
   if (!cloud.consistent()) throw std::invalid_argument("gvla::crop: cloud channels differ in size");
   point_cloud out;
   const bool rgb = cloud.has_rgb(), pix = cloud.has_pixel_index();
@@ -578,6 +616,9 @@ template <point_cloud_like C>
   });
   return out;
 }
+#else
+;
+#endif
 
 /// @brief As above, for an oriented box.
 [[nodiscard]] inline point_cloud crop(const point_cloud& cloud, const oriented_box& box) {

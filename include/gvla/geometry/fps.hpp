@@ -8,6 +8,7 @@
 /// distance to the nearest already-picked point is largest; ties go to the **lowest
 /// index**. Deterministic; a pure function (thread-safe on shared inputs).
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/cloud.hpp"
 #include "gvla/core/cpu_features.hpp"
 #include "gvla/core/result.hpp"
@@ -33,7 +34,9 @@ struct fps_state {
 /// @brief One pick: squared distances from every point to point `q`, min-merged into
 /// `dist` (picked points hold -1 and keep it); returns the first index of the largest
 /// merged value. `d = (dx*dx + dy*dy) + dz*dz` in float, the same in every build.
-[[nodiscard]] inline std::size_t fps_pass_default(fps_state& s, std::size_t q) noexcept {
+[[nodiscard]] GVLA_INLINE std::size_t fps_pass_default(fps_state& s, std::size_t q) noexcept
+#if GVLA_HEADER_BODIES
+{
   const std::size_t n = s.x.size();
   const float qx = s.x[q], qy = s.y[q], qz = s.z[q];
   const float *x = s.x.data(), *y = s.y.data(), *z = s.z.data();
@@ -52,6 +55,9 @@ struct fps_state {
   }
   return arg;
 }
+#else
+;
+#endif
 
 #if GVLA_DETAIL_X86_DISPATCH
 [[nodiscard, gnu::target("avx2")]] inline std::size_t fps_pass_avx2(fps_state& s, std::size_t q) noexcept {
@@ -127,8 +133,10 @@ struct fps_first_outcome {
 /// @brief The copy into `s` (x, y, z, dist sized n), the finiteness check and the first pick
 /// in one pass over packed xyz: afterwards `s` is exactly what the copy, `dist = inf`,
 /// `dist[q] = -1` and `fps_pass(s, q)` give, and `arg` is that pass's result.
-[[nodiscard]] inline fps_first_outcome fps_first_pass_default(const float* xyz, std::size_t n, std::size_t q,
-                                                              fps_state& s) noexcept {
+[[nodiscard]] GVLA_INLINE fps_first_outcome fps_first_pass_default(const float* xyz, std::size_t n, std::size_t q,
+                                                              fps_state& s) noexcept
+#if GVLA_HEADER_BODIES
+{
   const float qx = xyz[3 * q], qy = xyz[3 * q + 1], qz = xyz[3 * q + 2];
   float *x = s.x.data(), *y = s.y.data(), *z = s.z.data(), *dist = s.dist.data();
   float best = -1.0f;
@@ -152,6 +160,9 @@ struct fps_first_outcome {
   dist[q] = -1.0f;
   return {fps_first_fixup(best, arg, q), n};
 }
+#else
+;
+#endif
 
 #if GVLA_DETAIL_X86_DISPATCH
 /// @brief `fps_first_pass_default` with 8 points per step (same result).

@@ -20,6 +20,7 @@
 ///
 /// Threading: a pure function; concurrent calls are safe.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/camera.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/core/result.hpp"
@@ -71,8 +72,10 @@ struct mask_sampling_options {
 namespace detail {
 
 /// @brief Interior flags: out[i] = 1 when the (2m+1)^2 square around pixel i is all set in `m8`.
-[[nodiscard]] inline std::vector<std::uint8_t> erode_square(const std::vector<std::uint8_t>& m8, int W, int H,
-                                                            int m) {
+[[nodiscard]] GVLA_INLINE std::vector<std::uint8_t> erode_square(const std::vector<std::uint8_t>& m8, int W, int H,
+                                                            int m)
+#if GVLA_HEADER_BODIES
+{
   const std::size_t N = static_cast<std::size_t>(W) * static_cast<std::size_t>(H);
   if (m == 0) return m8;
   const int span = 2 * m + 1;
@@ -96,6 +99,9 @@ namespace detail {
   }
   return out;
 }
+#else
+;
+#endif
 
 /// @brief The bounding rectangle of the set pixels of `mask` (a `W x H` mask), or nothing
 /// when none is set. Byte masks are scanned a word at a time; other masks pixel by pixel.

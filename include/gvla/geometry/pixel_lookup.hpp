@@ -16,6 +16,7 @@
 ///
 /// Threading: pure functions; concurrent calls are safe (outputs must not be shared).
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/camera.hpp"
 #include "gvla/core/cpu_features.hpp"
 #include "gvla/core/image.hpp"
@@ -50,7 +51,9 @@ struct lookup_options {
 /// @brief Largest accepted `lookup_options::radius`.
 inline constexpr int max_lookup_radius = 32;
 
-inline result<void> lookup_options::validate() const {
+#if GVLA_HEADER_BODIES
+GVLA_INLINE result<void> lookup_options::validate() const
+{
   constexpr auto code = core_errc::invalid_settings;
   if (radius < 0 || radius > max_lookup_radius)
     return setting_error(code, "lookup_options::radius", "must be in [0, " + std::to_string(max_lookup_radius) + "]",
@@ -64,6 +67,7 @@ inline result<void> lookup_options::validate() const {
     return setting_error(code, "lookup_options::max_depth", "must be >= min_depth and not NaN", max_depth);
   return {};
 }
+#endif
 
 namespace detail {
 
@@ -86,7 +90,9 @@ template <class DepthT>
 
 /// @brief Median of `v[0..n)` (reorders `v`): middle value, or the mean of the two middle
 /// values for an even count. @pre n >= 1.
-[[nodiscard]] inline double median_inplace(float* v, std::size_t n) noexcept {
+[[nodiscard]] GVLA_INLINE double median_inplace(float* v, std::size_t n) noexcept
+#if GVLA_HEADER_BODIES
+{
   const std::size_t h = n / 2;
   std::nth_element(v, v + h, v + n);
   const float hi = v[h];
@@ -94,6 +100,9 @@ template <class DepthT>
   const float lo = *std::max_element(v, v + h);
   return 0.5 * (static_cast<double>(lo) + static_cast<double>(hi));
 }
+#else
+;
+#endif
 
 /// @brief One query: the median depth, or an error (out_of_range / no_valid_depth).
 /// `scratch` must hold (2r+1)^2 floats.

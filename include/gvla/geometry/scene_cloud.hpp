@@ -16,6 +16,7 @@
 /// 14.7 MB for a fully valid 1280 x 720 frame. Thread-safety: immutable after
 /// construction; concurrent reads are safe.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/camera.hpp"
 #include "gvla/core/cloud.hpp"
 #include "gvla/core/image.hpp"
@@ -184,5 +185,13 @@ class scene_cloud {
   int width_{0};
   int height_{0};
 };
+
+#if GVLA_INSTANTIATE
+// gvla::compiled carries these two (gvla/core/config.hpp).
+GVLA_EXTERN_TEMPLATE result<scene_cloud> scene_cloud::create<float>(const depth_view<float>&, const camera&,
+                                                                    const scene_depth_range&);
+GVLA_EXTERN_TEMPLATE result<scene_cloud> scene_cloud::create<std::uint16_t>(const depth_view<std::uint16_t>&, const camera&,
+                                                                            const scene_depth_range&);
+#endif
 
 }  // namespace gvla

@@ -43,6 +43,7 @@
 /// safe. Deterministic: the same query and settings give the same candidates.
 
 #include "gvla/core/cloud.hpp"
+#include "gvla/core/config.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/geometry/kdtree.hpp"
 #include "gvla/grasp/concepts.hpp"
@@ -137,136 +138,7 @@ struct antipodal_proposer {
   /// @return candidates best first (possibly empty: no antipodal pair was found), or
   ///   `grasp_errc::invalid_settings` / `invalid_gripper`, `grasp_errc::empty_object` (fewer than
   ///   3 finite object points), `core_errc::invalid_argument` (a non-finite camera pose).
-  [[nodiscard]] result<std::vector<grasp_candidate>> propose(const grasp_query& q) const {
-    if (auto ok = validate(); !ok) return forward_error(ok.error());
-    const Eigen::Isometry3d& T_wc = q.cam.T_world_camera;
-    if (!T_wc.matrix().allFinite()) return make_error(core_errc::invalid_argument, "camera pose is not finite");
-    std::vector<Eigen::Vector3f> obj;
-    obj.reserve(q.object_cloud_world.size());
-    for (const auto& p : q.object_cloud_world)
-      if (p.allFinite()) obj.push_back(p);
-    if (obj.size() < 3) return make_error(grasp_errc::empty_object, "the object cloud has fewer than 3 finite points");
-
-    auto normals = estimate_normals(obj, T_wc.translation(), normal_settings{settings.normal_k, 0.0});
-    if (!normals) return forward_error(normals.error());
-
-    const Eigen::Vector3d a = settings.up_world ? Eigen::Vector3d(-settings.up_world->normalized())
-                                                : Eigen::Vector3d(T_wc.linear().col(2).normalized());
-    const double cone = std::atan(settings.friction_coefficient);
-    const double sin_cone = std::sin(cone), cos_cone = std::cos(cone);
-
-    // Heights along -a (up positive) and the object's lowest point.
-    double h_min = std::numeric_limits<double>::infinity();
-    Eigen::Vector3d centre = Eigen::Vector3d::Zero();
-    for (const auto& p : obj) {
-      h_min = std::min(h_min, -a.dot(p.cast<double>()));
-      centre += p.cast<double>();
-    }
-    centre /= static_cast<double>(obj.size());
-    if (q.object_centre_world.allFinite() && q.object_centre_world != Eigen::Vector3d::Zero())
-      centre = q.object_centre_world;
-
-    // Seed contacts: side points with a low surface variation, drawn deterministically.
-    std::vector<std::uint32_t> seeds;
-    for (std::size_t i = 0; i < obj.size(); ++i) {
-      if (!normals->valid(i) || normals->variation[i] > settings.max_surface_variation) continue;
-      if (std::abs(normals->normal[i].cast<double>().dot(a)) <= sin_cone) seeds.push_back(static_cast<std::uint32_t>(i));
-    }
-    std::mt19937 rng(settings.seed);
-    for (std::size_t i = seeds.size(); i > 1; --i) std::swap(seeds[i - 1], seeds[rng() % i]);  // portable shuffle
-    if (seeds.size() > settings.seed_count) seeds.resize(settings.seed_count);
-
-    // Scene structure for the self-check.
-    std::span<const Eigen::Vector3f> scene = q.scene_cloud_world.empty() ? std::span<const Eigen::Vector3f>(obj)
-                                                                         : q.scene_cloud_world;
-    const kdtree<std::span<const Eigen::Vector3f>> scene_tree(scene);
-    std::vector<neighbor> near;
-
-    struct scored {
-      grasp_candidate c;
-      double tilt{0};
-      std::size_t order{0};
-    };
-    std::vector<scored> out;
-    const double max_contact = gripper.max_opening_m;
-    const double band = 0.5 * gripper.finger_height_m;
-    const double tilts[3] = {0.0, settings.approach_tilt_rad, -settings.approach_tilt_rad};
-    const int n_tilts = settings.approach_tilt_rad > 0.0 ? 3 : 1;
-
-    for (const std::uint32_t si : seeds) {
-      const Eigen::Vector3d p = obj[si].cast<double>();
-      const Eigen::Vector3d n_p = normals->normal[si].cast<double>();
-      Eigen::Vector3d m = n_p - n_p.dot(a) * a;
-      if (!(m.norm() > 1e-6)) continue;
-      const Eigen::Vector3d x = -m.normalized();
-      const Eigen::Vector3d y_band = a.cross(x);  // perpendicular to the closing line, in the plane
-      const double h_p = -a.dot(p);
-      const double h_tcp = std::max(h_p - settings.fingertip_below_contact_m, h_min + settings.floor_clearance_m);
-      if (h_tcp > h_p) continue;  // the contact would be below the fingertips
-      // Opposite contact: the farthest band point along x above the fingertips.
-      double s_max = 0.0;
-      std::uint32_t q_idx = si;
-      bool too_wide = false;
-      for (std::size_t j = 0; j < obj.size(); ++j) {
-        const Eigen::Vector3d d = obj[j].cast<double>() - p;
-        if (std::abs(d.dot(y_band)) > band) continue;
-        if (-a.dot(obj[j].cast<double>()) < h_tcp) continue;
-        const double s = d.dot(x);
-        if (s > max_contact) {
-          too_wide = true;
-          break;
-        }
-        if (s > s_max) {
-          s_max = s;
-          q_idx = static_cast<std::uint32_t>(j);
-        }
-      }
-      if (too_wide || s_max < settings.min_contact_width_m) continue;
-      bool observed = false;
-      if (normals->valid(q_idx)) {
-        const Eigen::Vector3d n_q = normals->normal[q_idx].cast<double>();
-        if (std::abs(n_q.dot(a)) <= sin_cone) {  // an observed side point: must oppose p
-          if (n_q.dot(x) < cos_cone) continue;
-          observed = true;
-        }
-      }
-      double width = s_max + 2.0 * settings.finger_clearance_m;
-      if (width > gripper.max_opening_m) {
-        if (s_max + 0.004 > gripper.max_opening_m) continue;  // less than 2 mm per side
-        width = gripper.max_opening_m;
-      }
-      const Eigen::Vector3d tcp = p + 0.5 * s_max * x + (h_p - h_tcp) * a;
-      const Eigen::Vector3d off = (tcp - centre) - (tcp - centre).dot(a) * a;
-      for (int t = 0; t < n_tilts; ++t) {
-        const Eigen::Vector3d z = Eigen::AngleAxisd(tilts[t], x) * a;
-        grasp_candidate c;
-        c.T_world_grasp.linear().col(0) = x;
-        c.T_world_grasp.linear().col(1) = z.cross(x).normalized();
-        c.T_world_grasp.linear().col(2) = z;
-        c.T_world_grasp.translation() = tcp;
-        c.width_m = width;
-        c.contact_world = p;
-        if (collides(c, scene, scene_tree, near)) continue;
-        const double tilt_term = settings.approach_tilt_rad > 0.0 ? 1.0 - std::abs(tilts[t]) / settings.approach_tilt_rad : 1.0;
-        c.score = 0.5 * std::exp(-off.norm() / 0.05) + (observed ? 0.3 : 0.0) + 0.2 * tilt_term;
-        out.push_back(scored{c, tilts[t], out.size()});
-      }
-    }
-    std::stable_sort(out.begin(), out.end(), [](const scored& l, const scored& r) { return l.c.score > r.c.score; });
-    std::vector<grasp_candidate> result_list;
-    std::vector<double> kept_tilts;
-    for (const scored& s : out) {
-      if (result_list.size() >= settings.max_candidates) break;
-      bool dup = false;
-      for (std::size_t k = 0; k < result_list.size() && !dup; ++k)
-        dup = kept_tilts[k] == s.tilt && (result_list[k].tcp_world() - s.c.tcp_world()).norm() < 0.005 &&
-              result_list[k].closing_world().dot(s.c.closing_world()) > std::cos(0.1745);
-      if (dup) continue;
-      result_list.push_back(s.c);
-      kept_tilts.push_back(s.tilt);
-    }
-    return result_list;
-  }
+  [[nodiscard]] result<std::vector<grasp_candidate>> propose(const grasp_query& q) const;
 
  private:
   /// True when a scene point lies in the gripper's fingers, palm or corridor (exact model test).
@@ -286,6 +158,139 @@ struct antipodal_proposer {
     return false;
   }
 };
+
+#if GVLA_HEADER_BODIES
+[[nodiscard]] GVLA_INLINE result<std::vector<grasp_candidate>> antipodal_proposer::propose(const grasp_query& q) const {
+  if (auto ok = validate(); !ok) return forward_error(ok.error());
+  const Eigen::Isometry3d& T_wc = q.cam.T_world_camera;
+  if (!T_wc.matrix().allFinite()) return make_error(core_errc::invalid_argument, "camera pose is not finite");
+  std::vector<Eigen::Vector3f> obj;
+  obj.reserve(q.object_cloud_world.size());
+  for (const auto& p : q.object_cloud_world)
+    if (p.allFinite()) obj.push_back(p);
+  if (obj.size() < 3) return make_error(grasp_errc::empty_object, "the object cloud has fewer than 3 finite points");
+
+  auto normals = estimate_normals(obj, T_wc.translation(), normal_settings{settings.normal_k, 0.0});
+  if (!normals) return forward_error(normals.error());
+
+  const Eigen::Vector3d a = settings.up_world ? Eigen::Vector3d(-settings.up_world->normalized())
+                                              : Eigen::Vector3d(T_wc.linear().col(2).normalized());
+  const double cone = std::atan(settings.friction_coefficient);
+  const double sin_cone = std::sin(cone), cos_cone = std::cos(cone);
+
+  // Heights along -a (up positive) and the object's lowest point.
+  double h_min = std::numeric_limits<double>::infinity();
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  for (const auto& p : obj) {
+    h_min = std::min(h_min, -a.dot(p.cast<double>()));
+    centre += p.cast<double>();
+  }
+  centre /= static_cast<double>(obj.size());
+  if (q.object_centre_world.allFinite() && q.object_centre_world != Eigen::Vector3d::Zero())
+    centre = q.object_centre_world;
+
+  // Seed contacts: side points with a low surface variation, drawn deterministically.
+  std::vector<std::uint32_t> seeds;
+  for (std::size_t i = 0; i < obj.size(); ++i) {
+    if (!normals->valid(i) || normals->variation[i] > settings.max_surface_variation) continue;
+    if (std::abs(normals->normal[i].cast<double>().dot(a)) <= sin_cone) seeds.push_back(static_cast<std::uint32_t>(i));
+  }
+  std::mt19937 rng(settings.seed);
+  for (std::size_t i = seeds.size(); i > 1; --i) std::swap(seeds[i - 1], seeds[rng() % i]);  // portable shuffle
+  if (seeds.size() > settings.seed_count) seeds.resize(settings.seed_count);
+
+  // Scene structure for the self-check.
+  std::span<const Eigen::Vector3f> scene = q.scene_cloud_world.empty() ? std::span<const Eigen::Vector3f>(obj)
+                                                                       : q.scene_cloud_world;
+  const kdtree<std::span<const Eigen::Vector3f>> scene_tree(scene);
+  std::vector<neighbor> near;
+
+  struct scored {
+    grasp_candidate c;
+    double tilt{0};
+    std::size_t order{0};
+  };
+  std::vector<scored> out;
+  const double max_contact = gripper.max_opening_m;
+  const double band = 0.5 * gripper.finger_height_m;
+  const double tilts[3] = {0.0, settings.approach_tilt_rad, -settings.approach_tilt_rad};
+  const int n_tilts = settings.approach_tilt_rad > 0.0 ? 3 : 1;
+
+  for (const std::uint32_t si : seeds) {
+    const Eigen::Vector3d p = obj[si].cast<double>();
+    const Eigen::Vector3d n_p = normals->normal[si].cast<double>();
+    Eigen::Vector3d m = n_p - n_p.dot(a) * a;
+    if (!(m.norm() > 1e-6)) continue;
+    const Eigen::Vector3d x = -m.normalized();
+    const Eigen::Vector3d y_band = a.cross(x);  // perpendicular to the closing line, in the plane
+    const double h_p = -a.dot(p);
+    const double h_tcp = std::max(h_p - settings.fingertip_below_contact_m, h_min + settings.floor_clearance_m);
+    if (h_tcp > h_p) continue;  // the contact would be below the fingertips
+    // Opposite contact: the farthest band point along x above the fingertips.
+    double s_max = 0.0;
+    std::uint32_t q_idx = si;
+    bool too_wide = false;
+    for (std::size_t j = 0; j < obj.size(); ++j) {
+      const Eigen::Vector3d d = obj[j].cast<double>() - p;
+      if (std::abs(d.dot(y_band)) > band) continue;
+      if (-a.dot(obj[j].cast<double>()) < h_tcp) continue;
+      const double s = d.dot(x);
+      if (s > max_contact) {
+        too_wide = true;
+        break;
+      }
+      if (s > s_max) {
+        s_max = s;
+        q_idx = static_cast<std::uint32_t>(j);
+      }
+    }
+    if (too_wide || s_max < settings.min_contact_width_m) continue;
+    bool observed = false;
+    if (normals->valid(q_idx)) {
+      const Eigen::Vector3d n_q = normals->normal[q_idx].cast<double>();
+      if (std::abs(n_q.dot(a)) <= sin_cone) {  // an observed side point: must oppose p
+        if (n_q.dot(x) < cos_cone) continue;
+        observed = true;
+      }
+    }
+    double width = s_max + 2.0 * settings.finger_clearance_m;
+    if (width > gripper.max_opening_m) {
+      if (s_max + 0.004 > gripper.max_opening_m) continue;  // less than 2 mm per side
+      width = gripper.max_opening_m;
+    }
+    const Eigen::Vector3d tcp = p + 0.5 * s_max * x + (h_p - h_tcp) * a;
+    const Eigen::Vector3d off = (tcp - centre) - (tcp - centre).dot(a) * a;
+    for (int t = 0; t < n_tilts; ++t) {
+      const Eigen::Vector3d z = Eigen::AngleAxisd(tilts[t], x) * a;
+      grasp_candidate c;
+      c.T_world_grasp.linear().col(0) = x;
+      c.T_world_grasp.linear().col(1) = z.cross(x).normalized();
+      c.T_world_grasp.linear().col(2) = z;
+      c.T_world_grasp.translation() = tcp;
+      c.width_m = width;
+      c.contact_world = p;
+      if (collides(c, scene, scene_tree, near)) continue;
+      const double tilt_term = settings.approach_tilt_rad > 0.0 ? 1.0 - std::abs(tilts[t]) / settings.approach_tilt_rad : 1.0;
+      c.score = 0.5 * std::exp(-off.norm() / 0.05) + (observed ? 0.3 : 0.0) + 0.2 * tilt_term;
+      out.push_back(scored{c, tilts[t], out.size()});
+    }
+  }
+  std::stable_sort(out.begin(), out.end(), [](const scored& l, const scored& r) { return l.c.score > r.c.score; });
+  std::vector<grasp_candidate> result_list;
+  std::vector<double> kept_tilts;
+  for (const scored& s : out) {
+    if (result_list.size() >= settings.max_candidates) break;
+    bool dup = false;
+    for (std::size_t k = 0; k < result_list.size() && !dup; ++k)
+      dup = kept_tilts[k] == s.tilt && (result_list[k].tcp_world() - s.c.tcp_world()).norm() < 0.005 &&
+            result_list[k].closing_world().dot(s.c.closing_world()) > std::cos(0.1745);
+    if (dup) continue;
+    result_list.push_back(s.c);
+    kept_tilts.push_back(s.tilt);
+  }
+  return result_list;
+}
+#endif
 
 static_assert(grasp_proposer<antipodal_proposer>, "antipodal_proposer must model gvla::grasp_proposer");
 

@@ -22,6 +22,7 @@
 /// All conversions are exact inverses of each other up to floating-point rounding.
 /// Thread-safe (pure functions).
 
+#include "gvla/core/config.hpp"
 #include "gvla/grasp/grasp.hpp"
 
 #include <Eigen/Core>
@@ -199,8 +200,10 @@ template <class D>
 /// `depth_m = 0`. Width, score and contact are kept.
 /// @return the errors of `from_graspnet` / `from_contact_graspnet`; the canonical
 ///   convention is validated the same way (pose, rotation, width sign, score).
-[[nodiscard]] inline result<grasp_candidate> to_canonical(const grasp_candidate& c, grasp_convention convention,
-                                                          double tcp_offset_m = contact_graspnet_tcp_offset_m) {
+[[nodiscard]] GVLA_INLINE result<grasp_candidate> to_canonical(const grasp_candidate& c, grasp_convention convention,
+                                                          double tcp_offset_m = contact_graspnet_tcp_offset_m)
+#if GVLA_HEADER_BODIES
+{
   switch (convention) {
     case grasp_convention::graspnet: {
       if (c.T_world_grasp.matrix().row(3) != Eigen::RowVector4d(0, 0, 0, 1) || !c.T_world_grasp.matrix().allFinite())
@@ -223,12 +226,17 @@ template <class D>
   }
   return make_error(grasp_errc::invalid_settings, "unknown grasp convention");
 }
+#else
+;
+#endif
 
 /// @brief `to_canonical` over a list; the first bad candidate is an error whose `index` is its position.
-[[nodiscard]] inline result<std::vector<grasp_candidate>> to_canonical(std::span<const grasp_candidate> cs,
+[[nodiscard]] GVLA_INLINE result<std::vector<grasp_candidate>> to_canonical(std::span<const grasp_candidate> cs,
                                                                        grasp_convention convention,
                                                                        double tcp_offset_m =
-                                                                           contact_graspnet_tcp_offset_m) {
+                                                                           contact_graspnet_tcp_offset_m)
+#if GVLA_HEADER_BODIES
+{
   std::vector<grasp_candidate> out;
   out.reserve(cs.size());
   for (std::size_t i = 0; i < cs.size(); ++i) {
@@ -242,5 +250,8 @@ template <class D>
   }
   return out;
 }
+#else
+;
+#endif
 
 }  // namespace gvla

@@ -23,6 +23,7 @@
 /// The adapters from the common proposer conventions (GraspNet, Contact-GraspNet /
 /// M2T2) are in `gvla/grasp/conventions.hpp`.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/result.hpp"
 
 #include <Eigen/Core>
@@ -168,8 +169,10 @@ template <class D>
 /// @return in this order: `non_finite_pose` (NaN / inf in the pose or the last row not
 ///   (0,0,0,1)), `not_orthonormal`, `negative_width` (negative or NaN), `width_too_large`
 ///   (width > max_opening_m), `non_finite_score`; or success.
-[[nodiscard]] inline result<void> validate_candidate(const grasp_candidate& c, double max_opening_m,
-                                                     double tol = rotation_tolerance) {
+[[nodiscard]] GVLA_INLINE result<void> validate_candidate(const grasp_candidate& c, double max_opening_m,
+                                                     double tol = rotation_tolerance)
+#if GVLA_HEADER_BODIES
+{
   const Eigen::Matrix4d& T = c.T_world_grasp.matrix();
   if (!T.allFinite()) return make_error(grasp_errc::non_finite_pose, "grasp pose has a non-finite entry");
   if (T(3, 0) != 0.0 || T(3, 1) != 0.0 || T(3, 2) != 0.0 || T(3, 3) != 1.0)
@@ -187,6 +190,9 @@ template <class D>
     return make_error(grasp_errc::non_finite_pose, "grasp contact point is not finite");
   return {};
 }
+#else
+;
+#endif
 
 /// @brief The two fingertip centres (world frame, metres) of a canonical candidate:
 /// `TCP -+ (width / 2) * closing`. `first` is on the -x side, `second` on the +x side.

@@ -28,6 +28,7 @@
 /// The report keeps everything computed before the failing step (candidates and their
 /// rejection reasons when no grasp is feasible). Thread-safety: as the proposer's `propose`.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/camera.hpp"
 #include "gvla/core/cloud.hpp"
 #include "gvla/core/image.hpp"
@@ -120,9 +121,11 @@ struct grasp_object {
 /// @brief The `object` step (see the file doc).
 /// @return the object, or `grasp_errc::empty_object` (no finite point in its range or
 ///   cloud), `core_errc::invalid_argument` (a bad margin).
-[[nodiscard]] inline result<grasp_object> grasp_object_of(std::span<const Eigen::Vector3f> scene_world,
+[[nodiscard]] GVLA_INLINE result<grasp_object> grasp_object_of(std::span<const Eigen::Vector3f> scene_world,
                                                           const grasp_target& target,
-                                                          const grasp_stage_settings& settings) {
+                                                          const grasp_stage_settings& settings)
+#if GVLA_HEADER_BODIES
+{
   grasp_object out;
   std::vector<Eigen::Vector3f> range_points;
   range_points.reserve(target.points_world.size() + target.cloud_world.size());
@@ -158,6 +161,9 @@ struct grasp_object {
   out.centre_world = c / static_cast<double>(n);
   return out;
 }
+#else
+;
+#endif
 
 /// @brief Candidates in the canonical frame (the `convert` step).
 struct canonical_candidates {
@@ -169,9 +175,11 @@ struct canonical_candidates {
 
 /// @brief The `convert` step (see the file doc): never fails; the caller decides what an
 /// unconvertible candidate means.
-[[nodiscard]] inline canonical_candidates canonicalise_candidates(std::span<const grasp_candidate> raw,
+[[nodiscard]] GVLA_INLINE canonical_candidates canonicalise_candidates(std::span<const grasp_candidate> raw,
                                                                   grasp_convention convention,
-                                                                  double reorthonormalise_max = 1e-3) {
+                                                                  double reorthonormalise_max = 1e-3)
+#if GVLA_HEADER_BODIES
+{
   canonical_candidates out;
   out.candidates.reserve(raw.size());
   out.source_index.reserve(raw.size());
@@ -197,14 +205,19 @@ struct canonical_candidates {
   }
   return out;
 }
+#else
+;
+#endif
 
 /// @brief `grasp_errc::convention_mismatch` when every candidate declared in the GraspNet
 /// convention has depth 0. GraspNet rows carry the approach depth (0.01 - 0.04 m in the
 /// dataset); candidates that all have depth 0 are almost surely canonical poses (e.g. from
 /// io::graspnet_rows_to_candidates) declared as GraspNet, which a second conversion would
 /// move by the depth and rotate by 90 degrees.
-[[nodiscard]] inline std::optional<error> graspnet_depth_mismatch(std::span<const grasp_candidate> raw,
-                                                                  grasp_convention convention) {
+[[nodiscard]] GVLA_INLINE std::optional<error> graspnet_depth_mismatch(std::span<const grasp_candidate> raw,
+                                                                  grasp_convention convention)
+#if GVLA_HEADER_BODIES
+{
   if (convention != grasp_convention::graspnet || raw.empty()) return std::nullopt;
   for (const auto& c : raw)
     if (c.depth_m != 0.0) return std::nullopt;
@@ -213,6 +226,9 @@ struct canonical_candidates {
                     "io::graspnet_rows_to_candidates) declared as GraspNet? declare grasp_convention::canonical")
       .value();
 }
+#else
+;
+#endif
 
 /// @brief What the `grasp` stage produced.
 struct grasp_report {

@@ -14,6 +14,7 @@
 /// axis (0, 0, -1), half angle pi/6; the angle test is `approach . axis >= cos(half_angle)`).
 /// Thread-safe (pure functions).
 
+#include "gvla/core/config.hpp"
 #include "gvla/grasp/collision_filter.hpp"
 #include "gvla/grasp/grasp.hpp"
 
@@ -30,7 +31,9 @@ namespace gvla {
 
 /// @brief The object centre: the centroid of the finite points (non-finite ones are skipped).
 /// @return `grasp_errc::empty_object` when no point is finite.
-[[nodiscard]] inline result<Eigen::Vector3d> object_centre(std::span<const Eigen::Vector3d> points_world) {
+[[nodiscard]] GVLA_INLINE result<Eigen::Vector3d> object_centre(std::span<const Eigen::Vector3d> points_world)
+#if GVLA_HEADER_BODIES
+{
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   std::size_t n = 0;
   for (const Eigen::Vector3d& p : points_world)
@@ -41,6 +44,9 @@ namespace gvla {
   if (n == 0) return make_error(grasp_errc::empty_object, "the object has no finite 3D point");
   return Eigen::Vector3d(sum / static_cast<double>(n));
 }
+#else
+;
+#endif
 
 /// @brief Approach directions allowed by the selection: within `half_angle_rad` of `axis_world`.
 struct approach_cone {
@@ -91,10 +97,12 @@ struct grasp_selection {
 ///   `no_feasible_grasp` (nothing accepted or nothing in the cone; the message holds the
 ///   counts per reason and the cone count).
 /// Example: `auto pick = gvla::select_nearest_centre(cands, *filtered, *gvla::object_centre(pts));`
-[[nodiscard]] inline result<grasp_selection> select_nearest_centre(std::span<const grasp_candidate> candidates,
+[[nodiscard]] GVLA_INLINE result<grasp_selection> select_nearest_centre(std::span<const grasp_candidate> candidates,
                                                                    const filter_result& filtered,
                                                                    const Eigen::Vector3d& centre_world,
-                                                                   const selection_settings& s = {}) {
+                                                                   const selection_settings& s = {})
+#if GVLA_HEADER_BODIES
+{
   if (candidates.empty()) return make_error(grasp_errc::no_candidates, "no grasp candidates to select from");
   if (filtered.reasons.size() != candidates.size())
     return make_error(grasp_errc::size_mismatch, "the filter result has " + std::to_string(filtered.reasons.size()) +
@@ -135,5 +143,8 @@ struct grasp_selection {
                           filtered.counts.summary() + ", outside cone " + std::to_string(best.outside_cone) + ")");
   return best;
 }
+#else
+;
+#endif
 
 }  // namespace gvla

@@ -6,6 +6,7 @@
 /// few knowledge items (strategies from a success; what went wrong and how to prevent it
 /// from a failure), and the tolerant parser of the fixed Markdown answer.
 
+#include "gvla/core/config.hpp"
 #include "gvla/knowledge/judge.hpp"
 
 #include <cstddef>
@@ -43,8 +44,10 @@ struct extraction_parse {
 /// ## Content <1-3 sentences>
 /// ```
 /// @param max_items at most this many items are asked for (the paper: several; default 3).
-[[nodiscard]] inline std::vector<chat_message> extraction_messages(const episode_summary& ep, const judge_verdict& verdict,
-                                                                   std::size_t max_items = 3) {
+[[nodiscard]] GVLA_INLINE std::vector<chat_message> extraction_messages(const episode_summary& ep, const judge_verdict& verdict,
+                                                                   std::size_t max_items = 3)
+#if GVLA_HEADER_BODIES
+{
   const std::string n = std::to_string(max_items);
   std::string sys =
       "You are an expert in robot manipulation. You will be given a task instruction, a summary of the scene, "
@@ -77,6 +80,9 @@ struct extraction_parse {
   m.push_back(chat_message{chat_role::user, std::move(user)});
   return m;
 }
+#else
+;
+#endif
 
 /// @brief Parses the extractor's Markdown answer.
 ///
@@ -97,8 +103,10 @@ struct extraction_parse {
 ///  - `parse_errc::missing_field` when an item lacks a field (offset at its heading);
 ///  - `parse_errc::bad_value` when an item gives a field twice;
 ///  - `parse_errc::too_many_items` for more than `max_items` items (offset at the first extra).
-[[nodiscard]] inline result<extraction_parse> parse_extraction(std::string_view text, std::size_t max_items = 3,
-                                                               const parse_limits& limits = {}) {
+[[nodiscard]] GVLA_INLINE result<extraction_parse> parse_extraction(std::string_view text, std::size_t max_items = 3,
+                                                               const parse_limits& limits = {})
+#if GVLA_HEADER_BODIES
+{
   extraction_parse out;
   auto& w = out.warnings;
   const std::size_t cap = limits.max_warnings;
@@ -249,5 +257,8 @@ struct extraction_parse {
   if (auto r = finish(); !r) return forward_error(std::move(r.error()));
   return out;
 }
+#else
+;
+#endif
 
 }  // namespace gvla

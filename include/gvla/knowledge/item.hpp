@@ -5,6 +5,7 @@
 /// @brief Knowledge items (the units of the knowledge bank), their error codes, and the
 /// block of text the planner's system instruction receives.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/knowledge/detail/hash.hpp"
 
@@ -177,7 +178,9 @@ inline void hex64(std::string& out, std::uint64_t v) {
 /// @brief The stable id of an item: 16 hex digits of a fixed hash of its outcome, source
 /// task, title, description, content and creation time (not of tags or embedding).
 /// @return the same string on every machine and run for the same fields.
-[[nodiscard]] inline std::string make_item_id(const knowledge_item& item) {
+[[nodiscard]] GVLA_INLINE std::string make_item_id(const knowledge_item& item)
+#if GVLA_HEADER_BODIES
+{
   std::uint64_t h = 0xcbf29ce484222325ull;
   const auto field = [&h](std::string_view s) {
     h = detail::fnv1a64(s, h);
@@ -194,6 +197,9 @@ inline void hex64(std::string& out, std::uint64_t v) {
   detail::hex64(id, detail::mix64(h));
   return id;
 }
+#else
+;
+#endif
 
 /// @brief Limits on item fields, checked by `validate_item` (bytes).
 struct item_limits {
@@ -221,7 +227,9 @@ struct item_limits {
 /// @brief Checks an item for storage: non-empty title and content; every text field
 /// valid UTF-8 and within `limits`; finite embedding values.
 /// @return nothing, or `knowledge_errc::bad_item` / `bad_embedding` naming the field.
-[[nodiscard]] inline result<void> validate_item(const knowledge_item& item, const item_limits& limits = {}) {
+[[nodiscard]] GVLA_INLINE result<void> validate_item(const knowledge_item& item, const item_limits& limits = {})
+#if GVLA_HEADER_BODIES
+{
   const auto text = [](std::string_view name, std::string_view v, std::size_t max) -> result<void> {
     if (v.size() > max)
       return make_error(knowledge_errc::bad_item,
@@ -254,6 +262,9 @@ struct item_limits {
   }
   return {};
 }
+#else
+;
+#endif
 
 /// @brief Settings of `render_knowledge`.
 struct render_options {
@@ -292,7 +303,9 @@ struct render_options {
 /// least the header and the first item are always rendered).
 /// @return the block, or an empty string when `items` is empty (so "no knowledge" adds
 /// nothing to the prompt).
-[[nodiscard]] inline std::string render_knowledge(std::span<const scored_item> items, const render_options& opt = {}) {
+[[nodiscard]] GVLA_INLINE std::string render_knowledge(std::span<const scored_item> items, const render_options& opt = {})
+#if GVLA_HEADER_BODIES
+{
   if (items.empty()) return {};
   std::string out = opt.header;
   out += "\n";
@@ -321,6 +334,9 @@ struct render_options {
   }
   return out;
 }
+#else
+;
+#endif
 
 /// @brief Overload for a vector.
 [[nodiscard]] inline std::string render_knowledge(const std::vector<scored_item>& items, const render_options& opt = {}) {

@@ -5,11 +5,14 @@
 /// @brief LLM-as-a-judge: the prompt that asks whether a finished episode achieved its
 /// task (no ground truth), and the tolerant parser of its answer.
 
+#include "gvla/core/config.hpp"
 #include "gvla/knowledge/item.hpp"
 #include "gvla/llm/concepts.hpp"
 #include "gvla/text/answer.hpp"
 
+#if GVLA_HEADER_BODIES
 #include <nlohmann/json.hpp>
+#endif
 
 #include <cstddef>
 #include <optional>
@@ -43,7 +46,9 @@ struct judge_parse {
 /// @brief The judge's chat: a system message with the rules and a user message with the
 /// episode. The model is asked for two lines, `Thoughts: ...` and `Status: success` (or
 /// `failure`), or the JSON twin `{"thoughts": "...", "status": "success"}`.
-[[nodiscard]] inline std::vector<chat_message> judge_messages(const episode_summary& ep) {
+[[nodiscard]] GVLA_INLINE std::vector<chat_message> judge_messages(const episode_summary& ep)
+#if GVLA_HEADER_BODIES
+{
   std::vector<chat_message> m;
   m.push_back(chat_message{
       chat_role::system,
@@ -63,11 +68,16 @@ struct judge_parse {
   m.push_back(chat_message{chat_role::user, std::move(user)});
   return m;
 }
+#else
+;
+#endif
 
 namespace detail {
 
 /// @brief Normalises a verdict word: success / failure, or nullopt.
-[[nodiscard]] inline std::optional<outcome> verdict_word(std::string_view v, bool& exact) {
+[[nodiscard]] GVLA_INLINE std::optional<outcome> verdict_word(std::string_view v, bool& exact)
+#if GVLA_HEADER_BODIES
+{
   std::string low;
   for (char c : v) low.push_back(text::ascii_lower(c));
   exact = (low == v) && (v == "success" || v == "failure");
@@ -85,6 +95,9 @@ namespace detail {
     if (low == w) return outcome::failure;
   return std::nullopt;
 }
+#else
+;
+#endif
 
 }  // namespace detail
 
@@ -107,7 +120,9 @@ namespace detail {
 ///  - `parse_errc::empty_answer` when nothing is left after the reasoning;
 ///  - `parse_errc::missing_field` when there is no status or no reason;
 ///  - `parse_errc::bad_value` when the status is neither success nor failure.
-[[nodiscard]] inline result<judge_parse> parse_judge(std::string_view text, const parse_limits& limits = {}) {
+[[nodiscard]] GVLA_INLINE result<judge_parse> parse_judge(std::string_view text, const parse_limits& limits = {})
+#if GVLA_HEADER_BODIES
+{
   judge_parse out;
   auto& w = out.warnings;
   const std::size_t cap = limits.max_warnings;
@@ -244,5 +259,8 @@ namespace detail {
   out.verdict = judge_verdict{*v, std::move(reason)};
   return out;
 }
+#else
+;
+#endif
 
 }  // namespace gvla

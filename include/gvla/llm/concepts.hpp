@@ -5,6 +5,7 @@
 /// @brief The `llm_backend` concept and the chat types: the chat model behind the planner (3DAgent), the
 /// judge and the knowledge extractor.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/result.hpp"
 
 #include <cmath>
@@ -141,7 +142,9 @@ struct std::is_error_code_enum<gvla::backend_errc> : std::true_type {};
 
 namespace gvla {
 
-inline result<void> completion_options::validate() const {
+#if GVLA_HEADER_BODIES
+GVLA_INLINE result<void> completion_options::validate() const
+{
   if (temperature && !(std::isfinite(*temperature) && *temperature >= 0.0))
     return setting_error(backend_errc::invalid_settings, "completion_options::temperature", "must be finite and >= 0",
                          *temperature);
@@ -165,6 +168,7 @@ inline result<void> completion_options::validate() const {
   }
   return {};
 }
+#endif
 
 /// @brief A chat model.
 ///

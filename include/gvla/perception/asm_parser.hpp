@@ -68,6 +68,7 @@
 ///
 /// Thread-safety: `parse_asm_answer` is a pure function.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/camera.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/perception/object_mask.hpp"
@@ -140,7 +141,9 @@ namespace detail {
 using text::is_ascii_space;
 
 /// @brief True when `c` at `p` ends a bare label (ASCII or full-width punctuation, quotes).
-[[nodiscard]] inline bool ends_bare_label(text_scanner& sc, std::size_t p) {
+[[nodiscard]] GVLA_INLINE bool ends_bare_label(text_scanner& sc, std::size_t p)
+#if GVLA_HEADER_BODIES
+{
   const char c = sc.text()[p];
   switch (c) {
     case ',': case '(': case ')': case '[': case ']': case '"': case '\'': return true;
@@ -149,10 +152,15 @@ using text::is_ascii_space;
   if (auto f = sc.fullwidth_at(p)) return *f == ',' || *f == '(' || *f == ')' || *f == '[' || *f == ']';
   return false;
 }
+#else
+;
+#endif
 
 /// @brief Consumes a separator: one or more commas. Warns double_comma for runs.
 /// Returns false when no comma is next.
-inline bool consume_sep(text_scanner& sc) {
+GVLA_INLINE bool consume_sep(text_scanner& sc)
+#if GVLA_HEADER_BODIES
+{
   const std::size_t at = sc.offset();
   if (!sc.consume(',')) return false;
   bool doubled = false;
@@ -160,6 +168,9 @@ inline bool consume_sep(text_scanner& sc) {
   if (doubled) sc.warn(warning_kind::double_comma, at, "several commas in a row");
   return true;
 }
+#else
+;
+#endif
 
 [[nodiscard]] inline tl::unexpected<error> end_or_unexpected(text_scanner& sc, std::string_view what,
                                                              std::optional<std::size_t> index) {
@@ -363,7 +374,9 @@ class asm_body_parser {
 }
 
 /// @brief The strict check: is the whole `text` in the canonical form `form`? Returns the first deviation.
-[[nodiscard]] inline std::optional<canonical::mismatch> match_canonical_asm(std::string_view text, const asm_form& form) {
+[[nodiscard]] GVLA_INLINE std::optional<canonical::mismatch> match_canonical_asm(std::string_view text, const asm_form& form)
+#if GVLA_HEADER_BODIES
+{
   using canonical::mismatch;
   std::size_t p = 0;
   if (form.reasoning)
@@ -415,6 +428,9 @@ class asm_body_parser {
   if (p != text.size()) return mismatch{parse_errc::unexpected_character, p, "strict: text after </ans>"};
   return std::nullopt;
 }
+#else
+;
+#endif
 
 }  // namespace detail
 
@@ -429,7 +445,9 @@ class asm_body_parser {
 /// auto a = gvla::parse_asm_answer("<ans>[[cube,(0.25, 0.21),(0.22, 0.23),(0.23, 0.24)]]</ans>");
 /// // a->objects[0].label == "cube", a->objects[0].points_n.size() == 3, a->warnings.empty()
 /// ```
-[[nodiscard]] inline result<asm_answer> parse_asm_answer(std::string_view text, const asm_parse_options& options = {}) {
+[[nodiscard]] GVLA_INLINE result<asm_answer> parse_asm_answer(std::string_view text, const asm_parse_options& options = {})
+#if GVLA_HEADER_BODIES
+{
   if (auto ok = options.validate(); !ok) return forward_error(ok.error());
   asm_answer out;
   auto block = locate_answer(text, out.warnings, options.limits);
@@ -447,6 +465,9 @@ class asm_body_parser {
   }
   return out;
 }
+#else
+;
+#endif
 
 /// @brief The object's points in continuous pixel coordinates of a `width x height`
 /// image (`normalized_to_pixel`: bottom-left normalised to top-left pixel centres).

@@ -21,6 +21,7 @@
 /// (the mask against the scene cloud), `"target"` (`perception_errc::no_target`: no
 /// object has the `target` role). Thread-safety: a pure function.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/camera.hpp"
 #include "gvla/core/cloud.hpp"
 #include "gvla/core/image.hpp"
@@ -73,7 +74,9 @@ struct depth_band {
 
 /// @brief The robust band of `depths_m` (finite, > 0), see `depth_band_options`; the whole
 /// range when the band is off or there is no depth.
-[[nodiscard]] inline depth_band robust_depth_band(std::vector<float> depths_m, const depth_band_options& opt) {
+[[nodiscard]] GVLA_INLINE depth_band robust_depth_band(std::vector<float> depths_m, const depth_band_options& opt)
+#if GVLA_HEADER_BODIES
+{
   if (!opt.enabled || depths_m.empty()) return {};
   const auto mid = depths_m.begin() + static_cast<std::ptrdiff_t>(depths_m.size() / 2);
   std::nth_element(depths_m.begin(), mid, depths_m.end());
@@ -85,6 +88,9 @@ struct depth_band {
       std::clamp(opt.mad_scale * 1.4826 * mad, static_cast<double>(opt.min_half_width_m), static_cast<double>(opt.max_half_width_m)));
   return {median - half, median + half};
 }
+#else
+;
+#endif
 
 /// @brief An object's mask cloud within its depth band.
 struct banded_cloud {
@@ -205,5 +211,15 @@ template <class DepthT>
     }
   return std::move(out.fail("target", make_error(perception_errc::no_target, "no segmented object has the target role")));
 }
+
+#if GVLA_INSTANTIATE
+// gvla::compiled carries these two (gvla/core/config.hpp).
+GVLA_EXTERN_TEMPLATE stage_result<lift_report> lift_stage<float>(const depth_view<float>&, const camera&, const scene_cloud&,
+                                                                 std::span<const object_mask>, const lift_options&,
+                                                                 const depth_band_options&);
+GVLA_EXTERN_TEMPLATE stage_result<lift_report> lift_stage<std::uint16_t>(const depth_view<std::uint16_t>&, const camera&,
+                                                                         const scene_cloud&, std::span<const object_mask>,
+                                                                         const lift_options&, const depth_band_options&);
+#endif
 
 }  // namespace gvla

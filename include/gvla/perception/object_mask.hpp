@@ -9,6 +9,7 @@
 /// Pixel coordinates follow core/camera.hpp: continuous, origin top-left, the centre
 /// of pixel (i, j) at (i, j).
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/camera.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/core/result.hpp"
@@ -114,7 +115,9 @@ struct feedback {
 
 /// @brief Whether any pixel of a mask is set: stops at the first set byte, scanning 64 bytes
 /// per step (the same answer as `count_set(mask) != 0`).
-[[nodiscard]] inline bool any_set(const image<std::uint8_t>& mask) noexcept {
+[[nodiscard]] GVLA_INLINE bool any_set(const image<std::uint8_t>& mask) noexcept
+#if GVLA_HEADER_BODIES
+{
   const std::vector<std::uint8_t>& px = mask.storage();
   const std::uint8_t* p = px.data();
   const std::size_t n = px.size();
@@ -128,6 +131,9 @@ struct feedback {
     if (p[i] != 0) return true;
   return false;
 }
+#else
+;
+#endif
 
 /// @brief `core_errc::shape_mismatch` unless the segment's mask has the image's size,
 /// `perception_errc::empty_mask` when no pixel is set.
@@ -144,7 +150,9 @@ template <class T>
 
 /// @brief `perception_errc::bad_feedback` unless every click is finite and on a
 /// `width x height` image (see `pinhole::in_image` for the extent).
-[[nodiscard]] inline result<void> check_clicks(const std::vector<click>& clicks, int width, int height) {
+[[nodiscard]] GVLA_INLINE result<void> check_clicks(const std::vector<click>& clicks, int width, int height)
+#if GVLA_HEADER_BODIES
+{
   for (std::size_t i = 0; i < clicks.size(); ++i) {
     const Eigen::Vector2d& p = clicks[i].px;
     if (!p.allFinite() || p.x() < -0.5 || p.y() < -0.5 || p.x() >= width - 0.5 || p.y() >= height - 0.5)
@@ -152,5 +160,8 @@ template <class T>
   }
   return {};
 }
+#else
+;
+#endif
 
 }  // namespace gvla

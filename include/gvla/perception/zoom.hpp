@@ -25,6 +25,7 @@
 /// point outside [0, 1] stops the zoom for that point and keeps the previous estimate
 /// (the error is reported in `zoom_trace::stop_error`).
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/camera.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/core/result.hpp"
@@ -78,7 +79,9 @@ struct zoom_trace {
 
 /// @brief The crop centred on `uv` (see file doc for the exact arithmetic).
 /// @pre `width, height >= 1`, `uv` finite, `0 < side_fraction <= 1` (throws std::invalid_argument otherwise).
-[[nodiscard]] inline crop_rect zoom_crop(const Eigen::Vector2d& uv, int width, int height, double side_fraction = 0.5) {
+[[nodiscard]] GVLA_INLINE crop_rect zoom_crop(const Eigen::Vector2d& uv, int width, int height, double side_fraction = 0.5)
+#if GVLA_HEADER_BODIES
+{
   if (width < 1 || height < 1) throw std::invalid_argument("zoom_crop: empty image");
   if (!(side_fraction > 0.0 && side_fraction <= 1.0)) throw std::invalid_argument("zoom_crop: side_fraction not in (0, 1]");
   if (!uv.allFinite()) throw std::invalid_argument("zoom_crop: point not finite");
@@ -91,6 +94,9 @@ struct zoom_trace {
   const int y0 = std::clamp(cy - ch / 2, 0, height - ch);
   return crop_rect{x0, y0, cw, ch};
 }
+#else
+;
+#endif
 
 /// @brief A normalised point on a crop (origin bottom-left of the crop) to full-image pixels.
 [[nodiscard]] inline Eigen::Vector2d crop_to_image(const Eigen::Vector2d& p_n, const crop_rect& crop) noexcept {
@@ -104,7 +110,9 @@ struct zoom_trace {
 
 namespace detail {
 
-[[nodiscard]] inline result<void> check_normalised(const std::vector<Eigen::Vector2d>& pts) {
+[[nodiscard]] GVLA_INLINE result<void> check_normalised(const std::vector<Eigen::Vector2d>& pts)
+#if GVLA_HEADER_BODIES
+{
   for (std::size_t i = 0; i < pts.size(); ++i) {
     const auto& p = pts[i];
     if (!p.allFinite() || p.x() < 0.0 || p.x() > 1.0 || p.y() < 0.0 || p.y() > 1.0)
@@ -112,6 +120,9 @@ namespace detail {
   }
   return {};
 }
+#else
+;
+#endif
 
 }  // namespace detail
 

@@ -38,6 +38,7 @@
 /// are). `run_and_learn` and `learn` add to the knowledge bank and are not const.
 /// The observer is called from one thread at a time (the pipeline serialises the calls).
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/rgbd_view.hpp"
 #include "gvla/core/stage.hpp"
 #include "gvla/geometry/scene_cloud.hpp"
@@ -352,5 +353,16 @@ class pipeline {
     return r;
   }
 };
+
+#if GVLA_INSTANTIATE
+// The grasp stage with the default proposer and obstacle check: gvla::compiled carries these
+// two (gvla/core/config.hpp).
+GVLA_EXTERN_TEMPLATE stage_result<grasp_report> grasp_stage<antipodal_proposer, no_obstacle_check, float>(
+    const antipodal_proposer&, const no_obstacle_check&, const scene_cloud&, const grasp_target&, const depth_view<float>&,
+    const camera&, const grasp_stage_settings&);
+GVLA_EXTERN_TEMPLATE stage_result<grasp_report> grasp_stage<antipodal_proposer, no_obstacle_check, std::uint16_t>(
+    const antipodal_proposer&, const no_obstacle_check&, const scene_cloud&, const grasp_target&,
+    const depth_view<std::uint16_t>&, const camera&, const grasp_stage_settings&);
+#endif
 
 }  // namespace gvla

@@ -45,16 +45,22 @@
 /// number bound) and `1.0...`, at most 20 points, `" "?` between tokens.
 /// `path_constraint(kind::json_schema)` carries both (`output_constraint::gbnf`).
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/llm/concepts.hpp"
 #include "gvla/planning/path.hpp"
 #include "gvla/planning/path_parser.hpp"
 #include "gvla/planning/prompt.hpp"
 #include "gvla/text/answer.hpp"
-#include "gvla/text/json_answer.hpp"
 #include "gvla/text/number.hpp"
 
+#if GVLA_HEADER_BODIES
+#include "gvla/text/json_answer.hpp"
+
 #include <nlohmann/json.hpp>
+#else
+#include <nlohmann/json_fwd.hpp>  // the schema functions return nlohmann::json: include <nlohmann/json.hpp> to use it
+#endif
 
 #include <algorithm>
 #include <cmath>
@@ -68,8 +74,10 @@ namespace gvla {
 namespace detail {
 
 /// @brief The `root`, `lead`, `trail` rules over items named `point` / `action`.
-[[nodiscard]] inline std::string path_steps_gbnf(const path_form& form, std::string_view open, std::string_view close,
-                                                 bool reasoning) {
+[[nodiscard]] GVLA_INLINE std::string path_steps_gbnf(const path_form& form, std::string_view open, std::string_view close,
+                                                 bool reasoning)
+#if GVLA_HEADER_BODIES
+{
   using canonical::gbnf_literal;
   const bool acts = form.max_action_run > 0;
   const std::string run = std::to_string(form.max_action_run);
@@ -85,12 +93,17 @@ namespace detail {
   }
   return g;
 }
+#else
+;
+#endif
 
 }  // namespace detail
 
 /// @brief The llama.cpp GBNF grammar of the canonical path answer (see the file doc).
 /// @pre `form.max_points >= 1`.
-[[nodiscard]] inline std::string path_gbnf(const path_form& form = {}) {
+[[nodiscard]] GVLA_INLINE std::string path_gbnf(const path_form& form = {})
+#if GVLA_HEADER_BODIES
+{
   using namespace vocabulary;
   using canonical::gbnf_literal;
   std::string actions;
@@ -106,6 +119,9 @@ namespace detail {
   g += canonical::gbnf_common_rules(form.reasoning ? std::optional<std::size_t>(form.max_reasoning_chars) : std::nullopt);
   return g;
 }
+#else
+;
+#endif
 
 /// @brief Most steps of a JSON path answer: every point with a full action run before it, and one after.
 [[nodiscard]] constexpr std::size_t max_json_steps(const path_form& form) noexcept {
@@ -115,7 +131,9 @@ namespace detail {
 /// @brief A GBNF of the JSON path answer for llama.cpp (see the file doc): every document
 /// it admits is valid against `path_json_schema(form)` and parses strictly with
 /// `parse_path_json`; its point and action-run bounds are those of `form`.
-[[nodiscard]] inline std::string path_json_gbnf(const path_form& form = {}) {
+[[nodiscard]] GVLA_INLINE std::string path_json_gbnf(const path_form& form = {})
+#if GVLA_HEADER_BODIES
+{
   using canonical::gbnf_literal;
   std::string actions;
   for (std::size_t i = 0; i < vocabulary::action_names.size(); ++i) {
@@ -133,11 +151,16 @@ namespace detail {
   g += "jnum ::= \"0\" (\".\" [0-9]{1,16})? | \"1\" (\".\" \"0\"{1,16})?\n";
   return g;
 }
+#else
+;
+#endif
 
 /// @brief The JSON schema of the JSON path answer (draft 2020-12 subset that vLLM /
 /// OpenAI-style structured outputs accept); `parse_path_json` in strict mode accepts
 /// exactly the documents valid against it.
-[[nodiscard]] inline nlohmann::json path_json_schema(const path_form& form = {}) {
+[[nodiscard]] GVLA_INLINE nlohmann::json path_json_schema(const path_form& form = {})
+#if GVLA_HEADER_BODIES
+{
   nlohmann::json names = nlohmann::json::array();
   for (auto n : vocabulary::action_names) names.push_back(std::string(n));
   const nlohmann::json coord = {{"type", "number"}, {"minimum", 0}, {"maximum", 1}};
@@ -158,18 +181,28 @@ namespace detail {
           {"required", {"steps"}},
           {"additionalProperties", false}};
 }
+#else
+;
+#endif
 
 /// @brief The output constraint for a backend: the path grammar (`gbnf`), or the schema
 /// (`json_schema`) with its GBNF twin `path_json_gbnf` for llama.cpp.
-[[nodiscard]] inline output_constraint path_constraint(output_constraint::kind k, const path_form& form = {}) {
+[[nodiscard]] GVLA_INLINE output_constraint path_constraint(output_constraint::kind k, const path_form& form = {})
+#if GVLA_HEADER_BODIES
+{
   if (k == output_constraint::kind::gbnf) return {k, path_gbnf(form), {}};
   if (k == output_constraint::kind::json_schema) return {k, path_json_schema(form).dump(), path_json_gbnf(form)};
   return {};
 }
+#else
+;
+#endif
 
 /// @brief The canonical text answer of a path (what the grammar emits): 3 decimals,
 /// coordinates clamped into the grammar's range [0, 1].
-[[nodiscard]] inline std::string to_answer_text(const unit_path& path) {
+[[nodiscard]] GVLA_INLINE std::string to_answer_text(const unit_path& path)
+#if GVLA_HEADER_BODIES
+{
   std::string s(vocabulary::answer_open);
   s += '[';
   for (std::size_t i = 0; i < path.size(); ++i) {
@@ -192,9 +225,14 @@ namespace detail {
   s += vocabulary::answer_close;
   return s;
 }
+#else
+;
+#endif
 
 /// @brief The JSON answer of a path (the schema's format).
-[[nodiscard]] inline nlohmann::json to_answer_json(const unit_path& path) {
+[[nodiscard]] GVLA_INLINE nlohmann::json to_answer_json(const unit_path& path)
+#if GVLA_HEADER_BODIES
+{
   nlohmann::json steps = nlohmann::json::array();
   for (const auto& s : path) {
     if (s.is_point()) steps.push_back({{"point", {s.p_unit.x(), s.p_unit.y(), s.p_unit.z()}}});
@@ -202,6 +240,9 @@ namespace detail {
   }
   return {{"steps", steps}};
 }
+#else
+;
+#endif
 
 /// @brief Parses the JSON path answer (see the file doc); tolerant of a reasoning block
 /// and code fences (warned) unless strict.
@@ -219,7 +260,9 @@ namespace detail {
 /// reasoning, fences or prose); additionally `value_out_of_range` (a coordinate outside
 /// [0, 1]), `too_many_items` (more than `max_json_steps(form)` steps) and
 /// `unexpected_character` (a key the schema does not name).
-[[nodiscard]] inline result<parsed_path> parse_path_json(std::string_view text, const path_parse_settings& settings = {}) {
+[[nodiscard]] GVLA_INLINE result<parsed_path> parse_path_json(std::string_view text, const path_parse_settings& settings = {})
+#if GVLA_HEADER_BODIES
+{
   if (auto ok = settings.validate(); !ok) return forward_error(ok.error());
   parsed_path out;
   std::size_t base = 0;
@@ -282,5 +325,8 @@ namespace detail {
   }
   return out;
 }
+#else
+;
+#endif
 
 }  // namespace gvla

@@ -7,6 +7,7 @@
 /// the answer vocabulary shared by the prompt, the parser and the grammars, and the
 /// planning area's error codes.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/core/workspace.hpp"
 
@@ -93,13 +94,18 @@ struct world_step {
 }
 
 /// @brief The path in world coordinates: `p_world = ws.from_unit(p_unit)`; actions kept in order.
-[[nodiscard]] inline std::vector<world_step> to_world(const unit_path& path, const workspace& ws) {
+[[nodiscard]] GVLA_INLINE std::vector<world_step> to_world(const unit_path& path, const workspace& ws)
+#if GVLA_HEADER_BODIES
+{
   std::vector<world_step> out;
   out.reserve(path.size());
   for (const auto& s : path)
     out.push_back(world_step{s.type, s.is_point() ? ws.from_unit(s.p_unit) : Eigen::Vector3d::Zero(), s.action});
   return out;
 }
+#else
+;
+#endif
 
 /// @brief Codes of the planning area (prompt, validator, planner). Parser codes are
 /// `gvla::parse_errc` (text/answer.hpp).

@@ -37,6 +37,7 @@
 ///
 /// Thread-safety: pure functions.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/llm/concepts.hpp"
 #include "gvla/planning/path.hpp"
@@ -108,7 +109,9 @@ using text::match_icase;
 
 /// @brief The action named by `raw` (the text between the action tags), tolerant of
 /// case and spacing; warns through `sc` at `at`.
-[[nodiscard]] inline std::optional<gripper_action> match_action(std::string_view raw, std::size_t at, text_scanner& sc) {
+[[nodiscard]] GVLA_INLINE std::optional<gripper_action> match_action(std::string_view raw, std::size_t at, text_scanner& sc)
+#if GVLA_HEADER_BODIES
+{
   // Words split on ASCII whitespace, '_' and '-'.
   std::array<std::string_view, 4> words{};
   std::size_t nw = 0;
@@ -173,9 +176,14 @@ using text::match_icase;
   }
   return std::nullopt;
 }
+#else
+;
+#endif
 
 /// @brief Consumes a run of commas; returns how many. Warns `double_comma` for two or more.
-inline std::size_t eat_commas(text_scanner& sc) {
+GVLA_INLINE std::size_t eat_commas(text_scanner& sc)
+#if GVLA_HEADER_BODIES
+{
   std::size_t n = 0;
   std::size_t first = 0;
   while (true) {
@@ -188,8 +196,13 @@ inline std::size_t eat_commas(text_scanner& sc) {
   if (n > 1) sc.warn(warning_kind::double_comma, first, "repeated commas");
   return n;
 }
+#else
+;
+#endif
 
-[[nodiscard]] inline result<path_step> parse_tuple(text_scanner& sc) {
+[[nodiscard]] GVLA_INLINE result<path_step> parse_tuple(text_scanner& sc)
+#if GVLA_HEADER_BODIES
+{
   sc.skip_space();
   const std::size_t open = sc.offset();
   char closer = ')';
@@ -238,8 +251,13 @@ inline std::size_t eat_commas(text_scanner& sc) {
                       "a point has 3 numbers (x, y, z), this tuple has " + std::to_string(n), open);
   return path_step::point({v[0], v[1], v[2]}, open);
 }
+#else
+;
+#endif
 
-[[nodiscard]] inline result<path_step> parse_action(text_scanner& sc, std::string_view text, std::size_t body_end) {
+[[nodiscard]] GVLA_INLINE result<path_step> parse_action(text_scanner& sc, std::string_view text, std::size_t body_end)
+#if GVLA_HEADER_BODIES
+{
   sc.skip_space();
   const std::size_t tag = sc.offset();
   sc.consume_tag("action", false);
@@ -262,6 +280,9 @@ inline std::size_t eat_commas(text_scanner& sc) {
   sc.consume_tag("action", true);
   return path_step::act(*a, tag);
 }
+#else
+;
+#endif
 
 /// @brief Whether `lit` is at `s + p` within `[p, e)` (for literals of constant size the
 /// compare is inlined).
@@ -274,8 +295,10 @@ inline std::size_t eat_commas(text_scanner& sc) {
 /// `steps` unspecified) on anything else, so the tolerant path re-parses from the start;
 /// on success the result is exactly what the tolerant path gives (same `from_chars`,
 /// no warnings).
-[[nodiscard]] inline bool parse_canonical_body(std::string_view text, std::size_t b, std::size_t e, unit_path& steps,
-                                               std::size_t max_items) {
+[[nodiscard]] GVLA_INLINE bool parse_canonical_body(std::string_view text, std::size_t b, std::size_t e, unit_path& steps,
+                                               std::size_t max_items)
+#if GVLA_HEADER_BODIES
+{
   const char* s = text.data();
   std::size_t p = b;
   auto skip = [&] {
@@ -374,10 +397,15 @@ inline std::size_t eat_commas(text_scanner& sc) {
     return p == e;
   }
 }
+#else
+;
+#endif
 
 /// @brief The strict check: is the whole `text` in the canonical form `form` (see
 /// `path_parse_settings::strict`)? Returns the first deviation.
-[[nodiscard]] inline std::optional<canonical::mismatch> match_canonical_path(std::string_view text, const path_form& form) {
+[[nodiscard]] GVLA_INLINE std::optional<canonical::mismatch> match_canonical_path(std::string_view text, const path_form& form)
+#if GVLA_HEADER_BODIES
+{
   using canonical::mismatch;
   std::size_t p = 0;
   if (form.reasoning)
@@ -432,6 +460,9 @@ inline std::size_t eat_commas(text_scanner& sc) {
   if (p != text.size()) return mismatch{parse_errc::unexpected_character, p, "strict: text after </ans>"};
   return std::nullopt;
 }
+#else
+;
+#endif
 
 }  // namespace detail
 
@@ -441,7 +472,9 @@ inline std::size_t eat_commas(text_scanner& sc) {
 /// @return the steps and warnings, or the first error with its byte offset into `text`;
 /// `planning_errc::invalid_settings` for settings that fail `settings.validate()`.
 /// Example: `auto p = gvla::parse_path("<ans>[(0.1, 0.2, 0.3), <action>Grasp</action>]</ans>");`
-[[nodiscard]] inline result<parsed_path> parse_path(std::string_view text, const path_parse_settings& settings = {}) {
+[[nodiscard]] GVLA_INLINE result<parsed_path> parse_path(std::string_view text, const path_parse_settings& settings = {})
+#if GVLA_HEADER_BODIES
+{
   if (auto ok = settings.validate(); !ok) return forward_error(ok.error());
   parsed_path out;
   auto block = locate_answer(text, out.warnings, settings.limits);
@@ -511,6 +544,9 @@ inline std::size_t eat_commas(text_scanner& sc) {
   if (auto e = strict_check()) return forward_error(std::move(*e));
   return out;
 }
+#else
+;
+#endif
 
 /// @brief Parses a completion's answer. When the backend returned the reasoning apart
 /// (`c.reasoning`), only `c.text` is read, so the reasoning can never leak into the

@@ -12,6 +12,7 @@
 /// `plan_report::outside_workspace`, never sent silently.
 /// Thread-safety: as the LLM backend's `complete`.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/core/scene.hpp"
 #include "gvla/core/stage.hpp"
@@ -54,8 +55,10 @@ struct plan_stage_settings {
 };
 
 /// @brief The workspace the plan stage uses for `objects` (see `plan_stage_settings`).
-[[nodiscard]] inline result<workspace> plan_workspace(std::span<const scene_object> objects,
-                                                      const plan_stage_settings& settings) {
+[[nodiscard]] GVLA_INLINE result<workspace> plan_workspace(std::span<const scene_object> objects,
+                                                      const plan_stage_settings& settings)
+#if GVLA_HEADER_BODIES
+{
   if (settings.workspace_world) return *settings.workspace_world;
   std::vector<Eigen::Vector3d> pts;
   for (const auto& o : objects) pts.insert(pts.end(), o.points_world.begin(), o.points_world.end());
@@ -66,6 +69,9 @@ struct plan_stage_settings {
   hi.z() += settings.auto_workspace_height_m;
   return workspace::create(ws->min(), hi);
 }
+#else
+;
+#endif
 
 /// @brief Stage `plan` (see the file doc).
 /// @param llm an `llm_backend`

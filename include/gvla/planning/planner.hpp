@@ -30,6 +30,7 @@
 ///
 /// Thread-safety: `plan` is const and thread-safe when the backend's `complete` is.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/core/scene.hpp"
 #include "gvla/core/stage.hpp"
@@ -43,6 +44,7 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <functional>
 #include <optional>
 #include <span>
 #include <string>
@@ -109,7 +111,9 @@ struct plan_report {
 namespace detail {
 
 /// @brief Up to 30 bytes of `text` from `offset`, quoted, for the retry message.
-[[nodiscard]] inline std::string excerpt_at(std::string_view text, std::size_t offset) {
+[[nodiscard]] GVLA_INLINE std::string excerpt_at(std::string_view text, std::size_t offset)
+#if GVLA_HEADER_BODIES
+{
   if (offset >= text.size()) return "the end of the answer";
   std::size_t b = offset;
   std::size_t e = std::min(text.size(), offset + 30);
@@ -121,10 +125,121 @@ namespace detail {
     if (c == '\n' || c == '\r' || c == '\t') c = ' ';
   return "\"" + s + "\"";
 }
+#else
+;
+#endif
 
 inline constexpr std::string_view retry_tail =
     "Answer again with the whole path as a list of (x, y, z) tuples and <action>...</action> tags "
     "enclosed by <ans> and </ans>.";
+
+}  // namespace detail
+
+namespace detail {
+
+/// @brief The backend call the planner makes (the only part of `planner::plan` that
+/// depends on the backend's type).
+using complete_fn = std::function<result<completion>(std::span<const chat_message>, const completion_options&)>;
+
+/// @brief `planner::plan` with the backend behind `complete`: prompt, attempts, parse,
+/// validation and feedback (see `planner::plan`).
+[[nodiscard]] GVLA_INLINE stage_result<plan_report> plan_attempts(const complete_fn& complete,
+                                                                  const planner_settings& settings,
+                                                                  std::span<const scene_object> objects,
+                                                                  const workspace& ws, std::string_view task,
+                                                                  std::string_view knowledge)
+#if GVLA_HEADER_BODIES
+{
+  stage_result<plan_report> out;
+  plan_report& report = out.report;
+  if (auto ok = settings.validate(); !ok) return std::move(out.fail("settings", std::move(ok.error())));
+  auto prompt = build_agent_prompt(objects, ws, task, knowledge, settings.prompt);
+  if (!prompt) return std::move(out.fail("prompt", std::move(prompt.error())));
+  std::vector<chat_message> msgs = std::move(*prompt);
+  const std::vector<Eigen::Vector3f> obstacles = obstacle_points(objects);
+  const path_validator<std::vector<Eigen::Vector3f>> validator(ws, obstacles, settings.validation);
+
+  error last{};
+  for (std::size_t attempt = 1; attempt <= settings.max_attempts; ++attempt) {
+    plan_attempt rec;
+    rec.prompt = msgs;
+    auto c = complete(std::span<const chat_message>(msgs), settings.options);
+    if (!c) {
+      rec.errors.push_back(c.error());
+      report.attempts.push_back(std::move(rec));
+      return std::move(out.fail("complete", c.error()));
+    }
+    rec.answer = *c;
+    if (const auto& oc = settings.options.constraint; oc.type != output_constraint::kind::none && c->finish != finish_reason::length) {
+      path_parse_settings exact = settings.parse;
+      exact.strict = true;
+      exact.form.reasoning = true;
+      const bool json = oc.type == output_constraint::kind::json_schema;
+      if (auto s = json ? parse_path_json(c->text, exact) : parse_path(std::string_view(c->text), exact); !s)
+        rec.constraint_note = std::string("the answer is not in the language of the ") +
+                              (json ? "JSON schema" : "GBNF grammar") + " sent (" + s.error().what() +
+                              "): the server may have ignored the grammar (llama.cpp answers unconstrained when it "
+                              "cannot parse one; see its log, and that the dialect puts the grammar in the right field)";
+    }
+    std::string feedback;
+    if (c->finish == finish_reason::length) {
+      last = error{make_error_code(planning_errc::truncated_answer),
+                   "attempt " + std::to_string(attempt) + ": the answer was cut at the token limit"};
+      rec.errors.push_back(last);
+      feedback = "Your previous answer was cut off before it ended (it hit the length limit), so it cannot be used. "
+                 "Think less and keep the answer short. " + std::string(detail::retry_tail);
+    } else if (auto parsed = settings.options.constraint.type == output_constraint::kind::json_schema
+                                   ? parse_path_json(c->text, settings.parse)
+                                   : parse_path(*c, settings.parse);
+               !parsed) {
+      const error& pe = parsed.error();
+      rec.errors.push_back(pe);
+      last = error{make_error_code(planning_errc::invalid_answer),
+                   "attempt " + std::to_string(attempt) + ": " + pe.what(), pe.offset};
+      feedback = "Your answer could not be read: " + std::string(pe.code.message()) + ": " + pe.message;
+      if (pe.offset) feedback += ", at " + detail::excerpt_at(c->text, *pe.offset);
+      feedback += ". " + std::string(detail::retry_tail);
+    } else {
+      rec.warnings = parsed->warnings;
+      path_validation v = validator.validate(parsed->steps);
+      if (v.ok()) {
+        planned_path planned;
+        planned.path_world = to_world(v.path, ws);
+        planned.path_unit = std::move(v.path);
+        planned.warnings = std::move(parsed->warnings);
+        planned.notes = std::move(v.notes);
+        planned.attempts = attempt;
+        report.attempts.push_back(std::move(rec));
+        report.path = std::move(planned);
+        return out;
+      }
+      feedback = "Your path has " + std::to_string(v.findings.size()) +
+                 (v.findings.size() == 1 ? " problem:\n" : " problems:\n");
+      for (const auto& f : v.findings) {
+        rec.errors.push_back(error{make_error_code(f.code), f.message, std::nullopt, f.step});
+        feedback += "- " + f.message + "\n";
+      }
+      feedback += "Steps are counted from 0 in the order of your answer. Fix every problem. " +
+                  std::string(detail::retry_tail);
+      last = error{make_error_code(planning_errc::invalid_path),
+                   "attempt " + std::to_string(attempt) + ": " + v.findings.front().message +
+                       (v.findings.size() > 1 ? " (and " + std::to_string(v.findings.size() - 1) + " more)" : ""),
+                   std::nullopt, v.findings.front().step};
+    }
+    if (attempt < settings.max_attempts) {
+      msgs.push_back({chat_role::assistant, c->text});
+      msgs.push_back({chat_role::user, feedback});
+      rec.feedback = std::move(feedback);
+    }
+    report.attempts.push_back(std::move(rec));
+  }
+  last.message = "no valid path after " + std::to_string(settings.max_attempts) + " attempt" +
+                 (settings.max_attempts == 1 ? "" : "s") + "; last: " + last.message;
+  return std::move(out.fail("attempts", std::move(last)));
+}
+#else
+;
+#endif
 
 }  // namespace detail
 
@@ -152,92 +267,9 @@ class planner {
   ///   Settings that fail `settings.validate()` fail at step `"settings"`, with no attempt made.
   [[nodiscard]] stage_result<plan_report> plan(std::span<const scene_object> objects, const workspace& ws,
                                                std::string_view task, std::string_view knowledge = {}) const {
-    stage_result<plan_report> out;
-    plan_report& report = out.report;
-    if (auto ok = settings.validate(); !ok) return std::move(out.fail("settings", std::move(ok.error())));
-    auto prompt = build_agent_prompt(objects, ws, task, knowledge, settings.prompt);
-    if (!prompt) return std::move(out.fail("prompt", std::move(prompt.error())));
-    std::vector<chat_message> msgs = std::move(*prompt);
-    const std::vector<Eigen::Vector3f> obstacles = obstacle_points(objects);
-    const path_validator<std::vector<Eigen::Vector3f>> validator(ws, obstacles, settings.validation);
-
-    error last{};
-    for (std::size_t attempt = 1; attempt <= settings.max_attempts; ++attempt) {
-      plan_attempt rec;
-      rec.prompt = msgs;
-      auto c = llm.complete(std::span<const chat_message>(msgs), settings.options);
-      if (!c) {
-        rec.errors.push_back(c.error());
-        report.attempts.push_back(std::move(rec));
-        return std::move(out.fail("complete", c.error()));
-      }
-      rec.answer = *c;
-      if (const auto& oc = settings.options.constraint; oc.type != output_constraint::kind::none && c->finish != finish_reason::length) {
-        path_parse_settings exact = settings.parse;
-        exact.strict = true;
-        exact.form.reasoning = true;
-        const bool json = oc.type == output_constraint::kind::json_schema;
-        if (auto s = json ? parse_path_json(c->text, exact) : parse_path(std::string_view(c->text), exact); !s)
-          rec.constraint_note = std::string("the answer is not in the language of the ") +
-                                (json ? "JSON schema" : "GBNF grammar") + " sent (" + s.error().what() +
-                                "): the server may have ignored the grammar (llama.cpp answers unconstrained when it "
-                                "cannot parse one; see its log, and that the dialect puts the grammar in the right field)";
-      }
-      std::string feedback;
-      if (c->finish == finish_reason::length) {
-        last = error{make_error_code(planning_errc::truncated_answer),
-                     "attempt " + std::to_string(attempt) + ": the answer was cut at the token limit"};
-        rec.errors.push_back(last);
-        feedback = "Your previous answer was cut off before it ended (it hit the length limit), so it cannot be used. "
-                   "Think less and keep the answer short. " + std::string(detail::retry_tail);
-      } else if (auto parsed = settings.options.constraint.type == output_constraint::kind::json_schema
-                                     ? parse_path_json(c->text, settings.parse)
-                                     : parse_path(*c, settings.parse);
-                 !parsed) {
-        const error& pe = parsed.error();
-        rec.errors.push_back(pe);
-        last = error{make_error_code(planning_errc::invalid_answer),
-                     "attempt " + std::to_string(attempt) + ": " + pe.what(), pe.offset};
-        feedback = "Your answer could not be read: " + std::string(pe.code.message()) + ": " + pe.message;
-        if (pe.offset) feedback += ", at " + detail::excerpt_at(c->text, *pe.offset);
-        feedback += ". " + std::string(detail::retry_tail);
-      } else {
-        rec.warnings = parsed->warnings;
-        path_validation v = validator.validate(parsed->steps);
-        if (v.ok()) {
-          planned_path planned;
-          planned.path_world = to_world(v.path, ws);
-          planned.path_unit = std::move(v.path);
-          planned.warnings = std::move(parsed->warnings);
-          planned.notes = std::move(v.notes);
-          planned.attempts = attempt;
-          report.attempts.push_back(std::move(rec));
-          report.path = std::move(planned);
-          return out;
-        }
-        feedback = "Your path has " + std::to_string(v.findings.size()) +
-                   (v.findings.size() == 1 ? " problem:\n" : " problems:\n");
-        for (const auto& f : v.findings) {
-          rec.errors.push_back(error{make_error_code(f.code), f.message, std::nullopt, f.step});
-          feedback += "- " + f.message + "\n";
-        }
-        feedback += "Steps are counted from 0 in the order of your answer. Fix every problem. " +
-                    std::string(detail::retry_tail);
-        last = error{make_error_code(planning_errc::invalid_path),
-                     "attempt " + std::to_string(attempt) + ": " + v.findings.front().message +
-                         (v.findings.size() > 1 ? " (and " + std::to_string(v.findings.size() - 1) + " more)" : ""),
-                     std::nullopt, v.findings.front().step};
-      }
-      if (attempt < settings.max_attempts) {
-        msgs.push_back({chat_role::assistant, c->text});
-        msgs.push_back({chat_role::user, feedback});
-        rec.feedback = std::move(feedback);
-      }
-      report.attempts.push_back(std::move(rec));
-    }
-    last.message = "no valid path after " + std::to_string(settings.max_attempts) + " attempt" +
-                   (settings.max_attempts == 1 ? "" : "s") + "; last: " + last.message;
-    return std::move(out.fail("attempts", std::move(last)));
+    return detail::plan_attempts(
+        [this](std::span<const chat_message> msgs, const completion_options& opt) { return llm.complete(msgs, opt); },
+        settings, objects, ws, task, knowledge);
   }
 };
 

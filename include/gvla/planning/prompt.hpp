@@ -13,6 +13,7 @@
 /// inputs (fixed decimals, `std::to_chars`, no locale), so the same input always gives
 /// the same prompt.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/core/scene.hpp"
 #include "gvla/core/workspace.hpp"
@@ -113,7 +114,9 @@ inline void append_fixed(std::string& out, double v, std::size_t decimals) {
 
 /// @brief A label safe inside the scene block: brackets, parentheses, angle brackets and
 /// control characters become spaces, runs of spaces collapse, ends trimmed; empty -> "object".
-[[nodiscard]] inline std::string prompt_label(std::string_view label) {
+[[nodiscard]] GVLA_INLINE std::string prompt_label(std::string_view label)
+#if GVLA_HEADER_BODIES
+{
   std::string out;
   bool space = false;
   for (char c : label) {
@@ -130,9 +133,14 @@ inline void append_fixed(std::string& out, double v, std::size_t decimals) {
   }
   return out.empty() ? std::string("object") : out;
 }
+#else
+;
+#endif
 
 /// @brief Replaces `{name}` placeholders in one left-to-right pass (inserted text is not rescanned).
-[[nodiscard]] inline std::string fill_template(std::string_view tpl, std::span<const std::pair<std::string_view, std::string_view>> vars) {
+[[nodiscard]] GVLA_INLINE std::string fill_template(std::string_view tpl, std::span<const std::pair<std::string_view, std::string_view>> vars)
+#if GVLA_HEADER_BODIES
+{
   std::string out;
   out.reserve(tpl.size() + 256);
   std::size_t i = 0;
@@ -153,6 +161,9 @@ inline void append_fixed(std::string& out, double v, std::size_t decimals) {
   }
   return out;
 }
+#else
+;
+#endif
 
 }  // namespace detail
 
@@ -163,8 +174,10 @@ inline void append_fixed(std::string& out, double v, std::size_t decimals) {
 /// @param settings decimals and per-object point limits.
 /// @return the text, or `too_few_object_points` / `non_finite_input` with the object index,
 /// or `invalid_settings` (`settings.validate()`).
-[[nodiscard]] inline result<std::string> render_scene_objects(std::span<const scene_object> objects, const workspace& ws,
-                                                              const agent_prompt_settings& settings = {}) {
+[[nodiscard]] GVLA_INLINE result<std::string> render_scene_objects(std::span<const scene_object> objects, const workspace& ws,
+                                                              const agent_prompt_settings& settings = {})
+#if GVLA_HEADER_BODIES
+{
   if (auto ok = settings.validate(); !ok) return forward_error(ok.error());
   std::string out;
   for (std::size_t oi = 0; oi < objects.size(); ++oi) {
@@ -200,6 +213,9 @@ inline void append_fixed(std::string& out, double v, std::size_t decimals) {
   }
   return out;
 }
+#else
+;
+#endif
 
 /// @brief Builds the 3DAgent chat messages.
 /// @param objects the task-related objects with world points (targets, obstacles, others).
@@ -211,10 +227,12 @@ inline void append_fixed(std::string& out, double v, std::size_t decimals) {
 /// `invalid_settings` (`settings.validate()`), `empty_task`, `too_few_object_points`,
 /// `non_finite_input` (index = object).
 /// Example: `auto msgs = gvla::build_agent_prompt(scene.objects, ws, "put the cube in the bowl", "");`
-[[nodiscard]] inline result<std::vector<chat_message>> build_agent_prompt(std::span<const scene_object> objects,
+[[nodiscard]] GVLA_INLINE result<std::vector<chat_message>> build_agent_prompt(std::span<const scene_object> objects,
                                                                         const workspace& ws, std::string_view task,
                                                                         std::string_view knowledge,
-                                                                        const agent_prompt_settings& settings = {}) {
+                                                                        const agent_prompt_settings& settings = {})
+#if GVLA_HEADER_BODIES
+{
   if (auto ok = settings.validate(); !ok) return forward_error(ok.error());
   if (task.find_first_not_of(" \t\r\n") == std::string_view::npos)
     return make_error(planning_errc::empty_task, "the task text is empty");
@@ -241,5 +259,8 @@ inline void append_fixed(std::string& out, double v, std::size_t decimals) {
   }
   return msgs;
 }
+#else
+;
+#endif
 
 }  // namespace gvla

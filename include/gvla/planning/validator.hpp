@@ -23,6 +23,7 @@
 ///     end step.
 /// Checks 5 and 6 use the clamped points; segments with a non-finite end are skipped.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/cloud.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/core/scene.hpp"
@@ -99,7 +100,9 @@ namespace detail {
 /// @brief `v` with 3 decimals; any double (1e308, denormals, NaN, inf) gives printable ASCII.
 inline void append_num(std::string& out, double v) { text::append_fixed(out, v, 3); }
 
-[[nodiscard]] inline std::string format_point(const Eigen::Vector3d& p) {
+[[nodiscard]] GVLA_INLINE std::string format_point(const Eigen::Vector3d& p)
+#if GVLA_HEADER_BODIES
+{
   std::string s = "(";
   for (int a = 0; a < 3; ++a) {
     if (a) s += ", ";
@@ -108,18 +111,26 @@ inline void append_num(std::string& out, double v) { text::append_fixed(out, v, 
   }
   return s + ")";
 }
+#else
+;
+#endif
 
 [[nodiscard]] inline std::string step_prefix(std::size_t i) { return "step " + std::to_string(i) + ": "; }
 
 /// @brief Exact distance from `q` to segment [a, b] (a == b allowed).
-[[nodiscard]] inline float point_segment_distance(const Eigen::Vector3f& q, const Eigen::Vector3f& a,
-                                                  const Eigen::Vector3f& b) noexcept {
+[[nodiscard]] GVLA_INLINE float point_segment_distance(const Eigen::Vector3f& q, const Eigen::Vector3f& a,
+                                                  const Eigen::Vector3f& b) noexcept
+#if GVLA_HEADER_BODIES
+{
   const Eigen::Vector3f ab = b - a;
   const float l2 = ab.squaredNorm();
   float t = l2 > 0.0f ? (q - a).dot(ab) / l2 : 0.0f;
   t = std::clamp(t, 0.0f, 1.0f);
   return (q - (a + t * ab)).norm();
 }
+#else
+;
+#endif
 
 /// @brief Checks 1-5 (everything but clearance); the segments for check 6 are returned
 /// as (end step, start world, end world).
@@ -130,8 +141,10 @@ struct segment_world {
   Eigen::Vector3d b_world;
 };
 
-inline void validate_steps(const unit_path& in, const workspace& ws, const path_validation_settings& st,
-                           path_validation& out, std::vector<segment_world>& segments) {
+GVLA_INLINE void validate_steps(const unit_path& in, const workspace& ws, const path_validation_settings& st,
+                           path_validation& out, std::vector<segment_world>& segments)
+#if GVLA_HEADER_BODIES
+{
   out.path = in;
   if (auto ok = st.validate(); !ok) {
     out.findings.push_back({planning_errc::invalid_settings, in.size(), ok.error().message});
@@ -215,6 +228,9 @@ inline void validate_steps(const unit_path& in, const workspace& ws, const path_
   if (points == 0)
     out.findings.push_back({planning_errc::no_points, out.path.size(), "the path has no point; give at least one (x, y, z)"});
 }
+#else
+;
+#endif
 
 template <class Tree, class C>
 void check_clearance(const Tree& tree, const C& cloud, const std::vector<segment_world>& segments, double clearance_m,
@@ -327,7 +343,9 @@ class path_validator {
 };
 
 /// @brief The world points of the scene's obstacles (`object_role::obstacle`), in object order.
-[[nodiscard]] inline std::vector<Eigen::Vector3f> obstacle_points(std::span<const scene_object> objects) {
+[[nodiscard]] GVLA_INLINE std::vector<Eigen::Vector3f> obstacle_points(std::span<const scene_object> objects)
+#if GVLA_HEADER_BODIES
+{
   std::vector<Eigen::Vector3f> out;
   for (const auto& o : objects)
     if (o.role == object_role::obstacle)
@@ -335,10 +353,15 @@ class path_validator {
         if (p.allFinite()) out.push_back(p.cast<float>());
   return out;
 }
+#else
+;
+#endif
 
 /// @brief Validates `path` without obstacles (checks 1-5).
-[[nodiscard]] inline path_validation validate_path(const unit_path& path, const workspace& ws,
-                                                   const path_validation_settings& settings = {}) {
+[[nodiscard]] GVLA_INLINE path_validation validate_path(const unit_path& path, const workspace& ws,
+                                                   const path_validation_settings& settings = {})
+#if GVLA_HEADER_BODIES
+{
   path_validation out;
   std::vector<detail::segment_world> segments;
   detail::validate_steps(path, ws, settings, out, segments);
@@ -346,6 +369,9 @@ class path_validator {
                    [](const path_finding& x, const path_finding& y) { return x.step < y.step; });
   return out;
 }
+#else
+;
+#endif
 
 /// @brief Validates `path` with obstacle points (builds a kd-tree for this call; use a
 /// `path_validator` to reuse it).
@@ -358,12 +384,17 @@ template <point_cloud_like C>
 
 /// @brief The world path of a clean validation, else `invalid_path` with the first
 /// finding's message and step index.
-[[nodiscard]] inline result<std::vector<world_step>> to_world(const path_validation& v, const workspace& ws) {
+[[nodiscard]] GVLA_INLINE result<std::vector<world_step>> to_world(const path_validation& v, const workspace& ws)
+#if GVLA_HEADER_BODIES
+{
   if (!v.ok())
     return make_error(planning_errc::invalid_path,
                       v.findings.front().message + (v.findings.size() > 1 ? " (and " + std::to_string(v.findings.size() - 1) + " more)" : ""),
                       std::nullopt, v.findings.front().step);
   return to_world(v.path, ws);
 }
+#else
+;
+#endif
 
 }  // namespace gvla

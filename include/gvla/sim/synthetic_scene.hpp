@@ -21,6 +21,7 @@
 /// (`std::mt19937` seeded with `seed`; `std::normal_distribution` is not used, so the
 /// output is the same on every standard library).
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/camera.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/core/workspace.hpp"
@@ -184,8 +185,10 @@ inline int uniform_int(std::mt19937& rng, int lo, int hi) {  // inclusive
 
 /// @brief Ray (origin o, direction d, local frame) against an axis-aligned box centred at
 /// the origin with half extents h. Returns the entry t and the local normal.
-inline bool ray_box(const Eigen::Vector3d& o, const Eigen::Vector3d& d, const Eigen::Vector3d& h, double& t_hit,
-                    Eigen::Vector3d& n_hit) {
+GVLA_INLINE bool ray_box(const Eigen::Vector3d& o, const Eigen::Vector3d& d, const Eigen::Vector3d& h, double& t_hit,
+                    Eigen::Vector3d& n_hit)
+#if GVLA_HEADER_BODIES
+{
   double t0 = -std::numeric_limits<double>::infinity(), t1 = std::numeric_limits<double>::infinity();
   int axis = -1;
   double sign = 1.0;
@@ -214,10 +217,15 @@ inline bool ray_box(const Eigen::Vector3d& o, const Eigen::Vector3d& d, const Ei
   n_hit[axis] = sign;
   return true;
 }
+#else
+;
+#endif
 
 /// @brief Ray against an upright cylinder centred at the origin (radius r, half height hz).
-inline bool ray_cylinder(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double r, double hz, double& t_hit,
-                         Eigen::Vector3d& n_hit) {
+GVLA_INLINE bool ray_cylinder(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double r, double hz, double& t_hit,
+                         Eigen::Vector3d& n_hit)
+#if GVLA_HEADER_BODIES
+{
   double best = std::numeric_limits<double>::infinity();
   Eigen::Vector3d n = Eigen::Vector3d::Zero();
   const double a = d.x() * d.x() + d.y() * d.y();
@@ -251,12 +259,17 @@ inline bool ray_cylinder(const Eigen::Vector3d& o, const Eigen::Vector3d& d, dou
   n_hit = n;
   return true;
 }
+#else
+;
+#endif
 
 }  // namespace detail
 
 /// @brief The camera pose for a config: looking at the world origin from `distance`,
 /// its optical axis at `tilt_deg` to the table normal, image "up" pointing away (+y world).
-[[nodiscard]] inline Eigen::Isometry3d camera_pose(const scene_config& c) {
+[[nodiscard]] GVLA_INLINE Eigen::Isometry3d camera_pose(const scene_config& c)
+#if GVLA_HEADER_BODIES
+{
   const double tilt = c.tilt_deg * std::numbers::pi / 180.0;
   // Optical axis (camera z) in the world: pointing down at the table, tilted towards +y.
   const Eigen::Vector3d z_c(0.0, std::sin(tilt), -std::cos(tilt));
@@ -269,10 +282,15 @@ inline bool ray_cylinder(const Eigen::Vector3d& o, const Eigen::Vector3d& d, dou
   T.translation() = -z_c * c.distance;
   return T;
 }
+#else
+;
+#endif
 
 /// @brief Renders the scene. Deterministic for a given config.
 /// @pre `config.width, config.height` in [1, 8192] and `invalid_fraction` in [0, 1].
-[[nodiscard]] inline scene render(const scene_config& config) {
+[[nodiscard]] GVLA_INLINE scene render(const scene_config& config)
+#if GVLA_HEADER_BODIES
+{
   scene s;
   s.config = config;
   const int W = config.width, H = config.height;
@@ -390,5 +408,8 @@ inline bool ray_cylinder(const Eigen::Vector3d& o, const Eigen::Vector3d& d, dou
   s.invalid_count = count;
   return s;
 }
+#else
+;
+#endif
 
 }  // namespace gvla::sim

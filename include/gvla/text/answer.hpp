@@ -23,6 +23,7 @@
 /// Thread-safety: everything here is a pure function of its arguments, or (the
 /// scanner) an object that one thread uses at a time. No global mutable state.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/result.hpp"
 
 #include <algorithm>
@@ -253,7 +254,9 @@ struct tag_match {
 
 /// @brief First byte in [at, to) that can start a tag ('<', or 0xE2, the lead byte of
 /// U+27E8), or `to`. Both bytes are looked for in one pass (16 bytes a step with SSE2).
-[[nodiscard]] inline std::size_t next_tag_byte(const char* s, std::size_t at, std::size_t to) noexcept {
+[[nodiscard]] GVLA_INLINE std::size_t next_tag_byte(const char* s, std::size_t at, std::size_t to) noexcept
+#if GVLA_HEADER_BODIES
+{
 #if defined(__SSE2__)
   const __m128i lt = _mm_set1_epi8('<'), e2 = _mm_set1_epi8(static_cast<char>(0xE2));
   for (; at + 16 <= to; at += 16) {
@@ -266,9 +269,14 @@ struct tag_match {
     if (s[at] == '<' || s[at] == '\xE2') return at;
   return to;
 }
+#else
+;
+#endif
 
 /// @brief Last byte in [from, below) that can start a tag, or `std::string_view::npos`.
-[[nodiscard]] inline std::size_t prev_tag_byte(const char* s, std::size_t from, std::size_t below) noexcept {
+[[nodiscard]] GVLA_INLINE std::size_t prev_tag_byte(const char* s, std::size_t from, std::size_t below) noexcept
+#if GVLA_HEADER_BODIES
+{
   std::size_t end = below;  // candidates are in [from, end)
 #if defined(__SSE2__)
   const __m128i lt = _mm_set1_epi8('<'), e2 = _mm_set1_epi8(static_cast<char>(0xE2));
@@ -284,6 +292,9 @@ struct tag_match {
   }
   return std::string_view::npos;
 }
+#else
+;
+#endif
 
 /// @brief First tag `name` at or after `from` and before `to`.
 [[nodiscard]] constexpr std::optional<tag_match> find_tag(std::string_view text, std::size_t from, std::size_t to,
@@ -411,8 +422,10 @@ inline void push_warning(std::vector<parse_warning>& w, std::size_t cap, warning
 /// `unopened_think` when no `<think>` precedes it); `parse_errc::unclosed_block` (offset
 /// at the tag) when a `<think>` after it never closes; `too_large` (offset 0) beyond
 /// `limits.max_input_bytes`. The one reasoning rule of every parser of model answers.
-[[nodiscard]] inline result<std::size_t> skip_reasoning(std::string_view text, std::vector<parse_warning>& w,
-                                                        const parse_limits& limits) {
+[[nodiscard]] GVLA_INLINE result<std::size_t> skip_reasoning(std::string_view text, std::vector<parse_warning>& w,
+                                                        const parse_limits& limits)
+#if GVLA_HEADER_BODIES
+{
   if (text.size() > limits.max_input_bytes)
     return make_error(parse_errc::too_large,
                       "input is " + std::to_string(text.size()) + " bytes, the limit is " +
@@ -432,6 +445,9 @@ inline void push_warning(std::vector<parse_warning>& w, std::size_t cap, warning
     return make_error(parse_errc::unclosed_block, "a <think> block is never closed (truncated output?)", open->pos);
   return start;
 }
+#else
+;
+#endif
 
 /// @brief The tags `locate_answer` needs, found in one forward pass over the text: the
 /// last `</think>` and the first `<think>` (the reasoning rule of `skip_reasoning`), and
@@ -448,7 +464,9 @@ struct answer_tags {
   std::optional<tag_match> close_after_last;  ///< the first `</ans>` after `last_ans_open`
 };
 
-[[nodiscard]] inline answer_tags scan_answer_tags(std::string_view text) noexcept {
+[[nodiscard]] GVLA_INLINE answer_tags scan_answer_tags(std::string_view text) noexcept
+#if GVLA_HEADER_BODIES
+{
   answer_tags out;
   const std::size_t to = text.size();
   for (std::size_t p = next_tag_byte(text.data(), 0, to); p < to; p = next_tag_byte(text.data(), p + 1, to)) {
@@ -489,6 +507,9 @@ struct answer_tags {
   }
   return out;
 }
+#else
+;
+#endif
 
 /// @brief One line of a text: `[begin, end)` without the newline (and a final `\r`).
 struct line_span {
@@ -497,7 +518,9 @@ struct line_span {
 };
 
 /// @brief The lines of `[from, to)` (`\n` or `\r\n` separated).
-[[nodiscard]] inline std::vector<line_span> split_lines(std::string_view text, std::size_t from, std::size_t to) {
+[[nodiscard]] GVLA_INLINE std::vector<line_span> split_lines(std::string_view text, std::size_t from, std::size_t to)
+#if GVLA_HEADER_BODIES
+{
   std::vector<line_span> lines;
   std::size_t p = from;
   while (p < to) {
@@ -510,9 +533,14 @@ struct line_span {
   }
   return lines;
 }
+#else
+;
+#endif
 
 /// @brief Skips ASCII whitespace and U+00A0 / U+3000 in `[p, to)`.
-[[nodiscard]] inline std::size_t skip_space(std::string_view t, std::size_t p, std::size_t to) noexcept {
+[[nodiscard]] GVLA_INLINE std::size_t skip_space(std::string_view t, std::size_t p, std::size_t to) noexcept
+#if GVLA_HEADER_BODIES
+{
   while (p < to) {
     if (is_ascii_space(t[p])) ++p;
     else if (to - p >= 2 && t.substr(p, 2) == "\xC2\xA0") p += 2;
@@ -521,9 +549,14 @@ struct line_span {
   }
   return p;
 }
+#else
+;
+#endif
 
 /// @brief Trims whitespace and markdown emphasis (`*`, `_`, backticks) at both ends of `[b, e)`.
-[[nodiscard]] inline std::pair<std::size_t, std::size_t> trim_decor(std::string_view t, std::size_t b, std::size_t e) noexcept {
+[[nodiscard]] GVLA_INLINE std::pair<std::size_t, std::size_t> trim_decor(std::string_view t, std::size_t b, std::size_t e) noexcept
+#if GVLA_HEADER_BODIES
+{
   for (;;) {
     b = skip_space(t, b, e);
     if (b < e && (t[b] == '*' || t[b] == '_' || t[b] == '`')) {
@@ -535,11 +568,16 @@ struct line_span {
   while (e > b && (is_ascii_space(t[e - 1]) || t[e - 1] == '*' || t[e - 1] == '_' || t[e - 1] == '`')) --e;
   return {b, e};
 }
+#else
+;
+#endif
 
 /// @brief Matches `label` (ASCII case-insensitive) at `p`, then optional emphasis, then `:`
 /// or U+FF1A; returns the position after the colon. `exact` is false on a case difference.
-[[nodiscard]] inline std::optional<std::size_t> match_label(std::string_view t, std::size_t p, std::size_t to,
-                                                            std::string_view label, bool& exact) noexcept {
+[[nodiscard]] GVLA_INLINE std::optional<std::size_t> match_label(std::string_view t, std::size_t p, std::size_t to,
+                                                            std::string_view label, bool& exact) noexcept
+#if GVLA_HEADER_BODIES
+{
   if (!match_icase(t.substr(0, to), p, label, exact)) return std::nullopt;
   std::size_t q = p + label.size();
   while (q < to && (t[q] == '*' || t[q] == '_' || t[q] == ' ')) ++q;
@@ -547,6 +585,9 @@ struct line_span {
   if (to - q >= 3 && t.substr(q, 3) == "\xEF\xBC\x9A") return q + 3;
   return std::nullopt;
 }
+#else
+;
+#endif
 
 /// @brief The matching `}` of the `{` at `p` (outside JSON strings), or npos.
 [[nodiscard]] constexpr std::size_t match_brace(std::string_view t, std::size_t p, std::size_t to,
@@ -575,8 +616,10 @@ struct line_span {
 ///
 /// Example: `locate_answer("<think>hm</think> Sure: <ans>[1]</ans>", w)` gives the range of `[1]`,
 /// with warnings `reasoning_block` and `prose_around_answer`.
-[[nodiscard]] inline result<answer_block> locate_answer(std::string_view text, std::vector<parse_warning>& warnings,
-                                                        const parse_limits& limits = {}) {
+[[nodiscard]] GVLA_INLINE result<answer_block> locate_answer(std::string_view text, std::vector<parse_warning>& warnings,
+                                                        const parse_limits& limits = {})
+#if GVLA_HEADER_BODIES
+{
   const std::size_t cap = limits.max_warnings;
   if (text.size() > limits.max_input_bytes)
     return make_error(parse_errc::too_large,
@@ -646,6 +689,9 @@ struct line_span {
   if (fence_at) text::push_warning(warnings, cap, warning_kind::code_fence, *fence_at, "markdown code fence dropped");
   return answer_block{b, e};
 }
+#else
+;
+#endif
 
 /// @brief A tolerant scanner over `[begin, end)` of `text` (the answer body).
 ///
@@ -987,7 +1033,9 @@ inline constexpr std::size_t max_decimals = 3;
 inline constexpr std::size_t default_max_reasoning_chars = 8192;
 
 /// @brief `s` as a GBNF string literal (`"`, `\` escaped; the vocabulary has no control characters).
-[[nodiscard]] inline std::string gbnf_literal(std::string_view s) {
+[[nodiscard]] GVLA_INLINE std::string gbnf_literal(std::string_view s)
+#if GVLA_HEADER_BODIES
+{
   std::string out = "\"";
   for (char c : s) {
     if (c == '"' || c == '\\') out += '\\';
@@ -995,9 +1043,14 @@ inline constexpr std::size_t default_max_reasoning_chars = 8192;
   }
   return out + "\"";
 }
+#else
+;
+#endif
 
 /// @brief The GBNF rules `num`, `sep` (and, with `max_reasoning_chars`, `think`), one per line.
-[[nodiscard]] inline std::string gbnf_common_rules(std::optional<std::size_t> max_reasoning_chars) {
+[[nodiscard]] GVLA_INLINE std::string gbnf_common_rules(std::optional<std::size_t> max_reasoning_chars)
+#if GVLA_HEADER_BODIES
+{
   std::string g;
   g += "num ::= \"0.\" [0-9]{1," + std::to_string(max_decimals) + "} | \"1.\" \"0\"{1," + std::to_string(max_decimals) + "}\n";
   g += "sep ::= \",\" \" \"?\n";
@@ -1005,6 +1058,9 @@ inline constexpr std::size_t default_max_reasoning_chars = 8192;
     g += "think ::= \"<think>\"? [^<]{0," + std::to_string(*max_reasoning_chars) + "} \"</think>\" \"\\n\"{0,2}\n";
   return g;
 }
+#else
+;
+#endif
 
 /// @brief What a strict matcher found wrong, at a byte offset.
 struct mismatch {
@@ -1014,7 +1070,9 @@ struct mismatch {
 };
 
 /// @brief Matches a canonical decimal at `p`; on success moves `p` past it and stores the value.
-[[nodiscard]] inline std::optional<mismatch> match_decimal(std::string_view t, std::size_t& p, double& value) {
+[[nodiscard]] GVLA_INLINE std::optional<mismatch> match_decimal(std::string_view t, std::size_t& p, double& value)
+#if GVLA_HEADER_BODIES
+{
   const std::size_t b = p;
   auto digit = [&](std::size_t q) { return q < t.size() && t[q] >= '0' && t[q] <= '9'; };
   if (!digit(p) && !(p < t.size() && (t[p] == '-' || t[p] == '+' || t[p] == '.')))
@@ -1050,6 +1108,9 @@ struct mismatch {
   p = q;
   return std::nullopt;
 }
+#else
+;
+#endif
 
 /// @brief Matches `sep` at `p` (moves past it); false when no comma is there.
 [[nodiscard]] constexpr bool match_sep(std::string_view t, std::size_t& p) noexcept {
@@ -1060,7 +1121,9 @@ struct mismatch {
 }
 
 /// @brief Matches the literal `lit` at `p` (moves past it), or a mismatch at the first differing byte.
-[[nodiscard]] inline std::optional<mismatch> match_literal(std::string_view t, std::size_t& p, std::string_view lit) {
+[[nodiscard]] GVLA_INLINE std::optional<mismatch> match_literal(std::string_view t, std::size_t& p, std::string_view lit)
+#if GVLA_HEADER_BODIES
+{
   for (std::size_t k = 0; k < lit.size(); ++k) {
     if (p + k >= t.size())
       return mismatch{parse_errc::unexpected_end, t.size(), "strict: the answer ends; expected \"" + std::string(lit) + "\""};
@@ -1070,10 +1133,15 @@ struct mismatch {
   p += lit.size();
   return std::nullopt;
 }
+#else
+;
+#endif
 
 /// @brief Matches the reasoning preamble at `p` when the text has one (a `</think>`
 /// anywhere); moves `p` past it. No `</think>`: nothing to match, `p` unchanged.
-[[nodiscard]] inline std::optional<mismatch> match_preamble(std::string_view t, std::size_t& p, std::size_t max_chars) {
+[[nodiscard]] GVLA_INLINE std::optional<mismatch> match_preamble(std::string_view t, std::size_t& p, std::size_t max_chars)
+#if GVLA_HEADER_BODIES
+{
   constexpr std::string_view open = "<think>", close = "</think>";
   std::size_t q = p;
   if (t.substr(q, open.size()) == open) q += open.size();
@@ -1104,6 +1172,9 @@ struct mismatch {
   p = q;
   return std::nullopt;
 }
+#else
+;
+#endif
 
 }  // namespace canonical
 

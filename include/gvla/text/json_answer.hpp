@@ -9,6 +9,7 @@
 ///
 /// Thread-safety: pure functions.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/text/answer.hpp"
 
@@ -52,7 +53,9 @@ inline void skip_string(std::string_view t, std::size_t& p) noexcept {
 }
 
 /// @brief Moves `p` past the value starting at `p` (the document is well-formed JSON).
-inline void skip_value(std::string_view t, std::size_t& p) noexcept {
+GVLA_INLINE void skip_value(std::string_view t, std::size_t& p) noexcept
+#if GVLA_HEADER_BODIES
+{
   if (p >= t.size()) return;
   if (t[p] == '"') {
     skip_string(t, p);
@@ -77,6 +80,9 @@ inline void skip_value(std::string_view t, std::size_t& p) noexcept {
   }
   while (p < t.size() && !json_space(t[p]) && t[p] != ',' && t[p] != ']' && t[p] != '}') ++p;
 }
+#else
+;
+#endif
 
 /// @brief True when the raw key string at `p` (a '"') equals `name` (keys with escapes never match).
 [[nodiscard]] inline bool key_is(std::string_view t, std::size_t p, std::string_view name) noexcept {
@@ -87,7 +93,9 @@ inline void skip_value(std::string_view t, std::size_t& p) noexcept {
 
 /// @brief Byte offset of the value at `path` in the well-formed JSON document starting at
 /// `begin` of `text`; the deepest value found when the path goes further than the document.
-[[nodiscard]] inline std::size_t offset_of(std::string_view text, std::size_t begin, std::initializer_list<key> path) {
+[[nodiscard]] GVLA_INLINE std::size_t offset_of(std::string_view text, std::size_t begin, std::initializer_list<key> path)
+#if GVLA_HEADER_BODIES
+{
   std::size_t p = begin;
   detail::skip_space(text, p);
   for (const key& k : path) {
@@ -122,11 +130,16 @@ inline void skip_value(std::string_view t, std::size_t& p) noexcept {
   }
   return p;
 }
+#else
+;
+#endif
 
 /// @brief Offset of the first number literal in `[begin, end)` too large for a double
 /// (what nlohmann::json throws `out_of_range` 406 for), if any.
-[[nodiscard]] inline std::optional<std::size_t> first_overflowing_number(std::string_view t, std::size_t begin,
-                                                                         std::size_t end) {
+[[nodiscard]] GVLA_INLINE std::optional<std::size_t> first_overflowing_number(std::string_view t, std::size_t begin,
+                                                                         std::size_t end)
+#if GVLA_HEADER_BODIES
+{
   for (std::size_t p = begin; p < end && p < t.size();) {
     const char c = t[p];
     if (c == '"') {
@@ -164,6 +177,9 @@ inline void skip_value(std::string_view t, std::size_t& p) noexcept {
   }
   return std::nullopt;
 }
+#else
+;
+#endif
 
 /// @brief The first key of object `j` not in `allowed`, if any.
 [[nodiscard]] inline std::optional<std::string> first_extra_key(const nlohmann::json& j,
@@ -184,8 +200,10 @@ inline void skip_value(std::string_view t, std::size_t& p) noexcept {
 /// @return the document, or `too_large` (offset 0), `empty_answer`, `too_deep` (at the
 /// bracket past `limits.max_depth`), `unexpected_character` (at the byte where the text
 /// stops being JSON), `bad_number` (at a number literal too large for a double).
-[[nodiscard]] inline result<nlohmann::json> locate(std::string_view text, const parse_limits& limits,
-                                                   std::vector<parse_warning>& warnings, std::size_t& base, bool strict) {
+[[nodiscard]] GVLA_INLINE result<nlohmann::json> locate(std::string_view text, const parse_limits& limits,
+                                                   std::vector<parse_warning>& warnings, std::size_t& base, bool strict)
+#if GVLA_HEADER_BODIES
+{
   if (text.size() > limits.max_input_bytes)
     return make_error(parse_errc::too_large, "input larger than " + std::to_string(limits.max_input_bytes) + " bytes",
                       std::size_t{0});
@@ -231,5 +249,8 @@ inline void skip_value(std::string_view t, std::size_t& p) noexcept {
   }
   return j;
 }
+#else
+;
+#endif
 
 }  // namespace gvla::json_answer

@@ -15,6 +15,7 @@
 ///
 /// Thread-safety: pure functions.
 
+#include "gvla/core/config.hpp"
 #include <algorithm>
 #include <charconv>
 #include <cmath>
@@ -32,7 +33,9 @@ inline constexpr int max_fixed_decimals = 17;
 /// @param[in] v any double.
 /// @param[in] decimals digits after the point, clamped to [0, `max_fixed_decimals`].
 /// Example: `std::string s; gvla::text::append_fixed(s, 1e308, 3);` appends 309 digits and ".000".
-inline void append_fixed(std::string& out, double v, int decimals) {
+GVLA_INLINE void append_fixed(std::string& out, double v, int decimals)
+#if GVLA_HEADER_BODIES
+{
   if (std::isnan(v)) {
     out += "nan";
     return;
@@ -52,10 +55,15 @@ inline void append_fixed(std::string& out, double v, int decimals) {
   }
   out.append(buf, r.ptr);
 }
+#else
+;
+#endif
 
 /// @brief Appends `v` in the shortest form that reads back exactly (`1e+308`, `5e-324`);
 /// `nan`, `inf`, `-inf` for non-finite values.
-inline void append_shortest(std::string& out, double v) {
+GVLA_INLINE void append_shortest(std::string& out, double v)
+#if GVLA_HEADER_BODIES
+{
   if (std::isnan(v)) {
     out += "nan";
     return;
@@ -72,6 +80,9 @@ inline void append_shortest(std::string& out, double v) {
   }
   out.append(buf, r.ptr);
 }
+#else
+;
+#endif
 
 /// @brief Appends the decimal form of an integer (checked like the others).
 template <class I>

@@ -8,6 +8,7 @@
 /// Steps (`stage_failure::step`): `"assemble"`, `"validate"` (`trajectory_errc`).
 /// Thread-safety: a pure function.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/stage.hpp"
 #include "gvla/grasp/grasp.hpp"
 #include "gvla/planning/path.hpp"
@@ -21,9 +22,11 @@ namespace gvla {
 
 /// @brief Stage `assemble` (see the file doc). The report is the trajectory (empty on failure).
 /// Example: `auto t = gvla::assemble_stage(planned.report.path->path_world, grasped.report.chosen());`
-[[nodiscard]] inline stage_result<trajectory> assemble_stage(std::span<const world_step> path,
+[[nodiscard]] GVLA_INLINE stage_result<trajectory> assemble_stage(std::span<const world_step> path,
                                                              const std::optional<grasp_candidate>& chosen,
-                                                             const trajectory_settings& settings = {}) {
+                                                             const trajectory_settings& settings = {})
+#if GVLA_HEADER_BODIES
+{
   stage_result<trajectory> out;
   auto t = assemble_trajectory(path, chosen, settings);
   if (!t) return std::move(out.fail("assemble", std::move(t.error())));
@@ -31,5 +34,8 @@ namespace gvla {
   out.report = std::move(*t);
   return out;
 }
+#else
+;
+#endif
 
 }  // namespace gvla

@@ -30,6 +30,7 @@
 /// `validate_trajectory` checks the result: finite positions, unit quaternions, and that
 /// the gripper state changes only at `close` / `open` waypoints.
 
+#include "gvla/core/config.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/grasp/grasp.hpp"
 #include "gvla/planning/path.hpp"
@@ -142,7 +143,9 @@ struct trajectory_settings {
 
 /// @brief The trajectory as text, one waypoint a line ("pre_grasp at (x, y, z)", "close at
 /// (...) Grasp / Close Gripper", ...), metres: what the judge and the extractor read.
-[[nodiscard]] inline std::string describe_trajectory(const trajectory& t) {
+[[nodiscard]] GVLA_INLINE std::string describe_trajectory(const trajectory& t)
+#if GVLA_HEADER_BODIES
+{
   std::string s;
   for (std::size_t i = 0; i < t.waypoints.size(); ++i) {
     const ee_waypoint& w = t.waypoints[i];
@@ -158,15 +161,20 @@ struct trajectory_settings {
   }
   return s;
 }
+#else
+;
+#endif
 
 /// @brief Assembles path + grasp (see the file doc).
 /// @param path the validated path in the world frame (planning/path.hpp `to_world`)
 /// @param grasp the chosen grasp, canonical convention; may be empty for paths without `Grasp`
 /// @return the trajectory, or `empty_path`, `bad_path` (index = step), `bad_grasp`
 ///   (a `Grasp` in the path but no grasp given, or a bad pose), `invalid_settings` (`s.validate()`).
-[[nodiscard]] inline result<trajectory> assemble_trajectory(std::span<const world_step> path,
+[[nodiscard]] GVLA_INLINE result<trajectory> assemble_trajectory(std::span<const world_step> path,
                                                             const std::optional<grasp_candidate>& grasp,
-                                                            const trajectory_settings& s = {}) {
+                                                            const trajectory_settings& s = {})
+#if GVLA_HEADER_BODIES
+{
   if (auto ok = s.validate(); !ok) return forward_error(ok.error());
   std::size_t points = 0, grasp_steps = 0;
   for (std::size_t i = 0; i < path.size(); ++i) {
@@ -274,11 +282,16 @@ struct trajectory_settings {
   }
   return out;
 }
+#else
+;
+#endif
 
 /// @brief Checks an assembled trajectory: finite positions, unit quaternions (to 1e-9),
 /// gripper state changes only at `close` (to closed) and `open` (to open) waypoints.
 /// @return `trajectory_errc::invalid_trajectory` with the waypoint index.
-[[nodiscard]] inline result<void> validate_trajectory(const trajectory& t, bool start_open = true) {
+[[nodiscard]] GVLA_INLINE result<void> validate_trajectory(const trajectory& t, bool start_open = true)
+#if GVLA_HEADER_BODIES
+{
   bool closed = !start_open;
   for (std::size_t i = 0; i < t.waypoints.size(); ++i) {
     const ee_waypoint& w = t.waypoints[i];
@@ -295,5 +308,8 @@ struct trajectory_settings {
   }
   return {};
 }
+#else
+;
+#endif
 
 }  // namespace gvla
