@@ -17,6 +17,7 @@ option(GVLA_WITH_HTTP "Provide gvla::http (OpenAI-compatible clients; needs Open
 option(GVLA_WERROR "Treat warnings as errors in gvla's own tests and examples" OFF)
 option(GVLA_SANITIZE "Build gvla's tests, CLI and examples with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(GVLA_UNITY_BUILD "Compile each test area, and the CLI, as one translation unit (about 2x faster to build)" ON)
+option(GVLA_BUILD_COMPILED "Build gvla::compiled, gvla's non-template code as a static library for fast host builds" ON)
 option(GVLA_INSTALL "Generate the install target" ${PROJECT_IS_TOP_LEVEL})
 # AUTO: build the Python module when gvla is the top-level project and Python 3 (with its
 # development files and NumPy) and pybind11 are found; ON: require them; OFF: never.
@@ -88,12 +89,31 @@ if(GVLA_WITH_HTTP)
   list(APPEND GVLA_EXPORTED_TARGETS gvla_http)
 endif()
 
-# gvla::gvla — everything this build provides.
+# gvla::gvla — everything this build provides (header-only; gvla::compiled below is separate).
 add_library(gvla_all INTERFACE)
 add_library(gvla::gvla ALIAS gvla_all)
 set_target_properties(gvla_all PROPERTIES EXPORT_NAME gvla)
 target_link_libraries(gvla_all INTERFACE ${GVLA_EXPORTED_TARGETS})
 list(APPEND GVLA_EXPORTED_TARGETS gvla_all)
+
+# gvla::compiled — the same headers with gvla's non-template functions, and the stage
+# templates for the default backends and both depth types, compiled once into a static
+# library (src/gvla_compiled.cpp; see gvla/core/config.hpp). A host that links it instead
+# of gvla::core compiles only its own code: ~3x less CPU and memory per translation unit
+# (README, "Compile time"). Same results as header-only.
+if(GVLA_BUILD_COMPILED)
+  # In a consumer's add_subdirectory(gvla) it is built only when something links it.
+  if(PROJECT_IS_TOP_LEVEL)
+    add_library(gvla_compiled STATIC src/gvla_compiled.cpp)
+  else()
+    add_library(gvla_compiled STATIC EXCLUDE_FROM_ALL src/gvla_compiled.cpp)
+  endif()
+  add_library(gvla::compiled ALIAS gvla_compiled)
+  set_target_properties(gvla_compiled PROPERTIES EXPORT_NAME compiled POSITION_INDEPENDENT_CODE ON)
+  target_compile_definitions(gvla_compiled PUBLIC GVLA_SEPARATE_COMPILATION)
+  target_link_libraries(gvla_compiled PUBLIC gvla_core)
+  list(APPEND GVLA_EXPORTED_TARGETS gvla_compiled)
+endif()
 
 # Warnings for gvla's own programs (never propagated to consumers).
 add_library(gvla_warnings INTERFACE)
@@ -124,6 +144,9 @@ if(GVLA_SANITIZE)
   target_compile_options(gvla_sanitize INTERFACE -fsanitize=address,undefined -fno-sanitize=alignment,null
                                                  -fno-sanitize-recover=all -fno-omit-frame-pointer ${GVLA_SANITIZE_OPT})
   target_link_options(gvla_sanitize INTERFACE -fsanitize=address,undefined)
+endif()
+if(TARGET gvla_compiled)
+  target_link_libraries(gvla_compiled PRIVATE $<BUILD_INTERFACE:gvla_warnings> $<BUILD_INTERFACE:gvla_sanitize>)
 endif()
 
 # ---------------------------------------------------------------------------

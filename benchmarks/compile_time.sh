@@ -5,6 +5,9 @@
 #   (a) a file that includes only <gvla/gvla.hpp>            (benchmarks/compile/umbrella.cpp)
 #   (b) examples/custom_backend/main.cpp                    (a host plugging two backends into the pipeline)
 #   (c) a file that includes only the geometry headers      (benchmarks/compile/geometry.cpp)
+#   (b') examples/custom_backend/main.cpp against gvla::compiled (-DGVLA_SEPARATE_COMPILATION:
+#        the headers without the compiled functions' bodies)
+#   and, once per run, the library itself (src/gvla_compiled.cpp, what gvla::compiled builds)
 # against the reference, a file that includes <Eigen/Geometry>, compiled in the same run
 # (benchmarks/compile/eigen_reference.cpp). Each is compiled --runs times (default 3) in
 # turn; the medians and their ratios to the reference are printed.
@@ -25,13 +28,15 @@ done
 eigen_inc=$(pkg-config --cflags-only-I eigen3 2>/dev/null || echo -I/usr/include/eigen3)
 flags=(-std=c++20 -O2 -Iinclude $eigen_inc -c -o /dev/null)
 declare -A files=([reference]=benchmarks/compile/eigen_reference.cpp [umbrella]=benchmarks/compile/umbrella.cpp
-                  [custom_backend]=examples/custom_backend/main.cpp [geometry]=benchmarks/compile/geometry.cpp)
-order=(reference umbrella custom_backend geometry)
+                  [custom_backend]=examples/custom_backend/main.cpp [geometry]=benchmarks/compile/geometry.cpp
+                  [custom_compiled]=examples/custom_backend/main.cpp [library]=src/gvla_compiled.cpp)
+declare -A extra=([custom_compiled]=-DGVLA_SEPARATE_COMPILATION [library]=-DGVLA_SEPARATE_COMPILATION)
+order=(reference umbrella custom_backend geometry custom_compiled library)
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 for ((r = 0; r < runs; ++r)); do
   for name in "${order[@]}"; do
-    /usr/bin/time -f "%U %S %M" -o "$tmp/t" "$cxx" "${flags[@]}" "${files[$name]}"
+    /usr/bin/time -f "%U %S %M" -o "$tmp/t" "$cxx" "${flags[@]}" ${extra[$name]:-} "${files[$name]}"
     read -r u s m <"$tmp/t"
     echo "$u $s $m" >>"$tmp/$name"
   done

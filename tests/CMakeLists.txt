@@ -65,6 +65,22 @@ foreach(t gvla_io gvla_collision gvla_http)
 endforeach()
 gvla_add_test_area(pipeline LIBS ${pipeline_libs})
 
+# The pipeline, the path parser and the JSON answers again, against gvla::compiled (the
+# headers without the compiled functions' bodies, the library's definitions): the same
+# tests pass in both builds. Its own executable: no unity build, no shared precompiled
+# header (that one is header-only).
+if(TARGET gvla_compiled)
+  set(gvla_compiled_test_sources pipeline/test_pipeline.cpp planning/test_path_parser.cpp planning/test_grammar.cpp)
+  list(TRANSFORM gvla_compiled_test_sources PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
+  add_executable(test_compiled ${gvla_compiled_test_sources} doctest_main.cpp)
+  target_link_libraries(test_compiled PRIVATE doctest::doctest gvla_compiled gvla_warnings gvla_sanitize ${pipeline_libs})
+  target_include_directories(test_compiled PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(test_compiled PRIVATE GVLA_TEST_BINARY_DIR="${CMAKE_CURRENT_BINARY_DIR}"
+                                                   GVLA_TEST_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+  add_test(NAME compiled COMMAND test_compiled)
+  set_tests_properties(compiled PROPERTIES TIMEOUT 900)
+endif()
+
 # The suites that run threads, as one program for ThreadSanitizer (.ci/run): the knowledge
 # bank (threads adding and retrieving, processes appending), the episode writer, and the
 # pipeline (concurrent branches, parallel episodes). Built only when asked for.
@@ -190,6 +206,12 @@ endif()
 if(GVLA_BUILD_EXAMPLES)
   add_test(NAME example.custom_backend COMMAND $<TARGET_FILE:gvla_example_custom_backend>)
   set_tests_properties(example.custom_backend PROPERTIES PASS_REGULAR_EXPRESSION "grasp .*closed")
+  if(TARGET gvla_compiled)
+    # Header-only and compiled: the same trajectory, to the printed digit.
+    add_test(NAME example.custom_backend.compiled
+             COMMAND ${CMAKE_COMMAND} -DA=$<TARGET_FILE:gvla_example_custom_backend>
+                     -DB=$<TARGET_FILE:gvla_example_custom_backend_compiled> -P ${CMAKE_CURRENT_SOURCE_DIR}/same_output.cmake)
+  endif()
   add_test(NAME example.geometry COMMAND $<TARGET_FILE:gvla_example_geometry>)
   set_tests_properties(example.geometry PROPERTIES PASS_REGULAR_EXPRESSION "kd-tree over [0-9]+ points")
   if(TARGET gvla_http)

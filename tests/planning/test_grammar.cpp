@@ -4,6 +4,7 @@
 #include "planning/gbnf_recogniser.hpp"
 
 #include <doctest/doctest.h>
+#include <nlohmann/json.hpp>
 
 #include <random>
 #include <stdexcept>
