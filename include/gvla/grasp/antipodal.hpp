@@ -45,11 +45,13 @@
 #include "gvla/core/cloud.hpp"
 #include "gvla/core/config.hpp"
 #include "gvla/core/result.hpp"
-#include "gvla/geometry/kdtree.hpp"
 #include "gvla/grasp/concepts.hpp"
 #include "gvla/grasp/grasp.hpp"
 #include "gvla/grasp/gripper.hpp"
+#if GVLA_HEADER_BODIES  // propose() only
+#include "gvla/geometry/kdtree.hpp"
 #include "gvla/grasp/normals.hpp"
+#endif
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
@@ -61,7 +63,9 @@
 #include <limits>
 #include <numeric>
 #include <optional>
-#include <random>
+#if GVLA_HEADER_BODIES
+#include <random>  // propose() only
+#endif
 #include <span>
 #include <utility>
 #include <vector>
@@ -140,26 +144,32 @@ struct antipodal_proposer {
   ///   3 finite object points), `core_errc::invalid_argument` (a non-finite camera pose).
   [[nodiscard]] result<std::vector<grasp_candidate>> propose(const grasp_query& q) const;
 
- private:
-  /// True when a scene point lies in the gripper's fingers, palm or corridor (exact model test).
-  [[nodiscard]] bool collides(const grasp_candidate& c, std::span<const Eigen::Vector3f> scene,
-                              const kdtree<std::span<const Eigen::Vector3f>>& tree, std::vector<neighbor>& near) const {
-    const double hw = 0.5 * c.width_m + gripper.finger_width_m;
-    const double hy = 0.5 * std::max({gripper.finger_height_m, gripper.palm_height_m,
-                                      gripper.has_corridor() ? gripper.corridor_height_m : 0.0});
-    const double r = std::sqrt(hw * hw + hy * hy + gripper.depth_extent_m() * gripper.depth_extent_m()) + 1e-4;
-    const Eigen::Isometry3d T_grasp_world = c.T_world_grasp.inverse();
-    const auto lim = gripper.limits(c.width_m);
-    tree.radius(c.tcp_world().cast<float>(), static_cast<float>(r), near, false);
-    for (const neighbor& nb : near) {
-      const Eigen::Vector3d g = T_grasp_world * scene[nb.index].cast<double>();
-      if (lim.classify(g.x(), g.y(), g.z()) != gripper_part::none) return true;
-    }
-    return false;
-  }
 };
 
 #if GVLA_HEADER_BODIES
+namespace detail {
+
+/// True when a scene point lies in the gripper's fingers, palm or corridor (exact model test).
+[[nodiscard]] inline bool antipodal_collides(const parallel_jaw_gripper& gripper, const grasp_candidate& c,
+                                             std::span<const Eigen::Vector3f> scene,
+                                             const kdtree<std::span<const Eigen::Vector3f>>& tree,
+                                             std::vector<neighbor>& near) {
+  const double hw = 0.5 * c.width_m + gripper.finger_width_m;
+  const double hy = 0.5 * std::max({gripper.finger_height_m, gripper.palm_height_m,
+                                    gripper.has_corridor() ? gripper.corridor_height_m : 0.0});
+  const double r = std::sqrt(hw * hw + hy * hy + gripper.depth_extent_m() * gripper.depth_extent_m()) + 1e-4;
+  const Eigen::Isometry3d T_grasp_world = c.T_world_grasp.inverse();
+  const auto lim = gripper.limits(c.width_m);
+  tree.radius(c.tcp_world().cast<float>(), static_cast<float>(r), near, false);
+  for (const neighbor& nb : near) {
+    const Eigen::Vector3d g = T_grasp_world * scene[nb.index].cast<double>();
+    if (lim.classify(g.x(), g.y(), g.z()) != gripper_part::none) return true;
+  }
+  return false;
+}
+
+}  // namespace detail
+
 [[nodiscard]] GVLA_INLINE result<std::vector<grasp_candidate>> antipodal_proposer::propose(const grasp_query& q) const {
   if (auto ok = validate(); !ok) return forward_error(ok.error());
   const Eigen::Isometry3d& T_wc = q.cam.T_world_camera;
@@ -269,7 +279,7 @@ struct antipodal_proposer {
       c.T_world_grasp.translation() = tcp;
       c.width_m = width;
       c.contact_world = p;
-      if (collides(c, scene, scene_tree, near)) continue;
+      if (detail::antipodal_collides(gripper, c, scene, scene_tree, near)) continue;
       const double tilt_term = settings.approach_tilt_rad > 0.0 ? 1.0 - std::abs(tilts[t]) / settings.approach_tilt_rad : 1.0;
       c.score = 0.5 * std::exp(-off.norm() / 0.05) + (observed ? 0.3 : 0.0) + 0.2 * tilt_term;
       out.push_back(scored{c, tilts[t], out.size()});

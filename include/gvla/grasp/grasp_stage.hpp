@@ -43,7 +43,9 @@
 #include "gvla/grasp/selection.hpp"
 
 #include <Eigen/Core>
-#include <Eigen/SVD>
+#if GVLA_HEADER_BODIES
+#include <Eigen/SVD>  // canonicalise_candidates() only
+#endif
 
 #include <cmath>
 #include <cstddef>

@@ -60,7 +60,10 @@
 
 #include <chrono>
 #include <cstdio>
+#include <functional>
+#if GVLA_HEADER_BODIES
 #include <future>
+#endif
 #include <mutex>
 #include <optional>
 #include <span>
@@ -97,6 +100,98 @@ class stage_clock {
   std::vector<stage_timing>& timings_;
   std::mutex mutex_;
 };
+
+/// @brief Runs `other` on a new thread and `here` on this one, and returns when both have
+/// finished (an exception of `other` is rethrown here, after `here` finished).
+GVLA_INLINE void run_concurrently(const std::function<void()>& other, const std::function<void()>& here)
+#if GVLA_HEADER_BODIES
+{
+  auto fut = std::async(std::launch::async, other);
+  here();
+  fut.get();
+}
+#else
+;
+#endif
+
+/// @brief The world point of `path` just before its first `Grasp` action (where the
+/// assembled trajectory puts the grasp pose), or nothing when the path does not grasp.
+[[nodiscard]] GVLA_INLINE std::optional<Eigen::Vector3d> path_grasp_point(std::span<const world_step> path)
+#if GVLA_HEADER_BODIES
+{
+  std::optional<Eigen::Vector3d> last;
+  for (const auto& s : path) {
+    if (s.is_point()) last = s.p_world;
+    else if (s.action == gripper_action::grasp) return last;
+  }
+  return std::nullopt;
+}
+#else
+;
+#endif
+
+/// @brief The text of a plan-grasp mismatch: both points (world, metres), the distance and the limit.
+[[nodiscard]] GVLA_INLINE std::string describe_mismatch(const plan_grasp_check& c, const plan_grasp_settings& s)
+#if GVLA_HEADER_BODIES
+{
+  char buf[256];
+  const int n = std::snprintf(buf, sizeof buf,
+                              "plan-grasp mismatch (plan %zu): the path grasps at (%.3f, %.3f, %.3f), %.3f m from the "
+                              "chosen grasp's TCP at (%.3f, %.3f, %.3f) (limit %.3f m)",
+                              c.plan_attempt, c.path_grasp_world.x(), c.path_grasp_world.y(), c.path_grasp_world.z(),
+                              c.distance_m, c.grasp_tcp_world.x(), c.grasp_tcp_world.y(), c.grasp_tcp_world.z(),
+                              s.max_distance_m);
+  return n > 0 && static_cast<std::size_t>(n) < sizeof buf ? std::string(buf) : std::string("plan-grasp mismatch");
+}
+#else
+;
+#endif
+
+/// @brief The task text of a replan: the instruction, then where the gripper will grasp
+/// (the chosen grasp's TCP in the planner's normalised coordinates) and where the first
+/// path grasped, asking for the `Grasp` point at the former.
+[[nodiscard]] GVLA_INLINE std::string replan_instruction(std::string_view instruction, const plan_grasp_check& c,
+                                                    std::span<const scene_object> objects,
+                                                    const plan_stage_settings& plan)
+#if GVLA_HEADER_BODIES
+{
+  std::string out(instruction);
+  auto ws = plan_workspace(objects, plan);
+  if (!ws) return out;  // not reached: the first plan had this workspace
+  const Eigen::Vector3d g = ws->to_unit(c.grasp_tcp_world);
+  const Eigen::Vector3d p = ws->to_unit(c.path_grasp_world);
+  char buf[320];
+  const int n = std::snprintf(buf, sizeof buf,
+                              " The gripper will grasp the target at (%.3f, %.3f, %.3f); a previous path grasped at "
+                              "(%.3f, %.3f, %.3f), which is not on the target. Put the point just before "
+                              "<action>Grasp</action> at (%.3f, %.3f, %.3f).",
+                              g.x(), g.y(), g.z(), p.x(), p.y(), p.z(), g.x(), g.y(), g.z());
+  if (n > 0 && static_cast<std::size_t>(n) < sizeof buf) out += buf;
+  return out;
+}
+#else
+;
+#endif
+
+/// @brief The episode the judge and the extractor read for a report: the instruction, the
+/// objects (`describe_objects`) and the trajectory (`describe_trajectory`) or the failure.
+[[nodiscard]] GVLA_INLINE episode_summary episode_of(const pipeline_report& r, std::string_view observed = {})
+#if GVLA_HEADER_BODIES
+{
+  episode_summary ep;
+  ep.task = r.instruction;
+  ep.scene_summary = describe_objects(r.lifted.objects);
+  if (r.trajectory_world)
+    ep.trajectory = describe_trajectory(*r.trajectory_world);
+  else if (r.failure)
+    ep.trajectory = "The pipeline failed at stage " + std::string(to_string(*r.failed_stage)) + ": " +
+                    r.failure->error.what() + "\n";
+  if (!observed.empty()) ep.trajectory += "Observed: " + std::string(observed) + "\n";
+  return ep;
+}
+#else
+;
+#endif
 
 }  // namespace detail
 
@@ -204,9 +299,7 @@ class pipeline {
     stage_result<plan_report> planned;
     stage_result<grasp_report> grasped;
     if (settings.concurrent_branches) {
-      auto fut = std::async(std::launch::async, grasp_branch);
-      planned = plan_branch();
-      grasped = fut.get();
+      detail::run_concurrently([&] { grasped = grasp_branch(); }, [&] { planned = plan_branch(); });
     } else {
       planned = plan_branch();
       grasped = grasp_branch();
@@ -268,24 +361,12 @@ class pipeline {
   /// @brief The world point of `path` just before its first `Grasp` action (where the
   /// assembled trajectory puts the grasp pose), or nothing when the path does not grasp.
   [[nodiscard]] static std::optional<Eigen::Vector3d> path_grasp_point(std::span<const world_step> path) {
-    std::optional<Eigen::Vector3d> last;
-    for (const auto& s : path) {
-      if (s.is_point()) last = s.p_world;
-      else if (s.action == gripper_action::grasp) return last;
-    }
-    return std::nullopt;
+    return detail::path_grasp_point(path);
   }
 
   /// @brief The text of a plan-grasp mismatch: both points (world, metres), the distance and the limit.
   [[nodiscard]] static std::string describe_mismatch(const plan_grasp_check& c, const plan_grasp_settings& s) {
-    char buf[256];
-    const int n = std::snprintf(buf, sizeof buf,
-                                "plan-grasp mismatch (plan %zu): the path grasps at (%.3f, %.3f, %.3f), %.3f m from the "
-                                "chosen grasp's TCP at (%.3f, %.3f, %.3f) (limit %.3f m)",
-                                c.plan_attempt, c.path_grasp_world.x(), c.path_grasp_world.y(), c.path_grasp_world.z(),
-                                c.distance_m, c.grasp_tcp_world.x(), c.grasp_tcp_world.y(), c.grasp_tcp_world.z(),
-                                s.max_distance_m);
-    return n > 0 && static_cast<std::size_t>(n) < sizeof buf ? std::string(buf) : std::string("plan-grasp mismatch");
+    return detail::describe_mismatch(c, s);
   }
 
   /// @brief The task text of a replan: the instruction, then where the gripper will grasp
@@ -294,19 +375,7 @@ class pipeline {
   [[nodiscard]] static std::string replan_instruction(std::string_view instruction, const plan_grasp_check& c,
                                                       std::span<const scene_object> objects,
                                                       const plan_stage_settings& plan) {
-    std::string out(instruction);
-    auto ws = plan_workspace(objects, plan);
-    if (!ws) return out;  // not reached: the first plan had this workspace
-    const Eigen::Vector3d g = ws->to_unit(c.grasp_tcp_world);
-    const Eigen::Vector3d p = ws->to_unit(c.path_grasp_world);
-    char buf[320];
-    const int n = std::snprintf(buf, sizeof buf,
-                                " The gripper will grasp the target at (%.3f, %.3f, %.3f); a previous path grasped at "
-                                "(%.3f, %.3f, %.3f), which is not on the target. Put the point just before "
-                                "<action>Grasp</action> at (%.3f, %.3f, %.3f).",
-                                g.x(), g.y(), g.z(), p.x(), p.y(), p.z(), g.x(), g.y(), g.z());
-    if (n > 0 && static_cast<std::size_t>(n) < sizeof buf) out += buf;
-    return out;
+    return detail::replan_instruction(instruction, c, objects, plan);
   }
 
   /// @brief Stage `learn`: judge the finished run, extract items, add them to the bank.
@@ -335,16 +404,7 @@ class pipeline {
   /// @brief The episode the judge and the extractor read for a report: the instruction, the
   /// objects (`describe_objects`) and the trajectory (`describe_trajectory`) or the failure.
   [[nodiscard]] static episode_summary episode_of(const pipeline_report& r, std::string_view observed = {}) {
-    episode_summary ep;
-    ep.task = r.instruction;
-    ep.scene_summary = describe_objects(r.lifted.objects);
-    if (r.trajectory_world)
-      ep.trajectory = describe_trajectory(*r.trajectory_world);
-    else if (r.failure)
-      ep.trajectory = "The pipeline failed at stage " + std::string(to_string(*r.failed_stage)) + ": " +
-                      r.failure->error.what() + "\n";
-    if (!observed.empty()) ep.trajectory += "Observed: " + std::string(observed) + "\n";
-    return ep;
+    return detail::episode_of(r, observed);
   }
 
  private:

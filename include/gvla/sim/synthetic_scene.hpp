@@ -34,7 +34,9 @@
 #include <cstdint>
 #include <limits>
 #include <numbers>
-#include <random>
+#if GVLA_HEADER_BODIES
+#include <random>  // the bodies only (the generator)
+#endif
 #include <string>
 #include <vector>
 
@@ -165,6 +167,7 @@ struct scene {
 
 namespace detail {
 
+#if GVLA_HEADER_BODIES
 /// @brief Uniform double in [0, 1) from 53 random bits (portable across libraries).
 inline double uniform01(std::mt19937& rng) {
   const std::uint64_t a = rng() >> 5, b = rng() >> 6;
@@ -182,6 +185,7 @@ inline double gaussian(std::mt19937& rng) {
 inline int uniform_int(std::mt19937& rng, int lo, int hi) {  // inclusive
   return lo + static_cast<int>(uniform01(rng) * static_cast<double>(hi - lo + 1));
 }
+#endif
 
 /// @brief Ray (origin o, direction d, local frame) against an axis-aligned box centred at
 /// the origin with half extents h. Returns the entry t and the local normal.
