@@ -5,7 +5,10 @@
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <cstdint>
 #include <limits>
+#include <optional>
 #include <random>
 #include <set>
 #include <vector>
@@ -260,5 +263,90 @@ TEST_CASE("mask_sampling_options::validate: every field, and sample_mask_points 
     const image<std::uint8_t> m(10, 8, 1);
     const pinhole K = pinhole::create(10, 10, 5, 4, 10, 8).value();
     check_setting_error(sample_mask_points(depth_view<float>(d.view()), binary_mask{m.view()}, K, o), bad, field);
+  }
+}
+
+namespace {
+/// The bounding box of the set pixels, pixel by pixel.
+template <class M>
+std::optional<pixel_roi> bounds_by_pixel(const M& m) {
+  int x0 = m.width(), x1 = -1, y0 = m.height(), y1 = -1;
+  for (int y = 0; y < m.height(); ++y)
+    for (int x = 0; x < m.width(); ++x)
+      if (m(x, y)) {
+        x0 = std::min(x0, x);
+        x1 = std::max(x1, x);
+        y0 = std::min(y0, y);
+        y1 = std::max(y1, y);
+      }
+  if (x1 < 0) return std::nullopt;
+  return pixel_roi{x0, y0, x1 - x0 + 1, y1 - y0 + 1};
+}
+}  // namespace
+
+TEST_CASE("mask_bounds: the word-at-a-time search equals the pixel-by-pixel box (binary and label masks, padded rows)") {
+  std::mt19937 rng{17};
+  for (const int W : {1, 7, 8, 9, 63, 64, 65, 127, 128, 131, 200}) {
+    for (int trial = 0; trial < 12; ++trial) {
+      CAPTURE(W);
+      CAPTURE(trial);
+      const int H = 1 + static_cast<int>(rng() % 40), stride = W + static_cast<int>(rng() % 9);
+      std::vector<std::uint8_t> buf(static_cast<std::size_t>(stride) * static_cast<std::size_t>(H), 0xCD);  // padding
+      // Sparse set pixels (label 3, sometimes other labels), none in some trials.
+      const int n = trial == 0 ? 0 : 1 + static_cast<int>(rng() % 6);
+      for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) buf[static_cast<std::size_t>(y) * stride + x] = 0;
+      for (int i = 0; i < n; ++i) {
+        const int x = static_cast<int>(rng() % static_cast<unsigned>(W)), y = static_cast<int>(rng() % static_cast<unsigned>(H));
+        buf[static_cast<std::size_t>(y) * stride + x] = i % 3 == 2 ? std::uint8_t{5} : std::uint8_t{3};
+      }
+      if (trial == 1) buf[0] = 3;                                                          // first pixel
+      if (trial == 2) buf[static_cast<std::size_t>(H - 1) * stride + (W - 1)] = 3;        // last pixel
+      const image_view<std::uint8_t> v(buf.data(), W, H, stride);
+      const binary_mask b{v};
+      const label_mask<std::uint8_t> l{v, 3};
+      CHECK(detail::mask_bounds(b, W, H) == bounds_by_pixel(b));
+      CHECK(detail::mask_bounds(l, W, H) == bounds_by_pixel(l));
+    }
+  }
+}
+
+TEST_CASE("mask sampling: with the mask's bounds, or any box inside the image that holds them, the same picks") {
+  const sim::scene s = sim::render(sim::scene_config::tabletop(128, 96));
+  for (std::uint8_t label = 1; label <= 4; ++label) {
+    CAPTURE(int(label));
+    const label_mask<std::uint8_t> m{s.labels.view(), label};
+    const auto box = detail::mask_bounds(m, 128, 96);
+    REQUIRE(box);
+    for (const auto spread : {mask_sampling_options::space::pixel, mask_sampling_options::space::camera}) {
+      const mask_sampling_options opt{.k = 4, .spread = spread};
+      const auto ref = sample_mask_points(s.depth_view_m(), m, s.cam.intrinsics, opt);
+      REQUIRE(ref);
+      const pixel_roi loose{std::max(0, box->x - 3), std::max(0, box->y - 2), 0, 0};
+      const pixel_roi grown{loose.x, loose.y, std::min(128 - loose.x, box->x + box->width + 5 - loose.x),
+                            std::min(96 - loose.y, box->y + box->height + 4 - loose.y)};
+      for (const pixel_roi& b : {*box, grown, pixel_roi{0, 0, 128, 96}}) {
+        const auto got = sample_mask_points(s.depth_view_m(), m, s.cam.intrinsics, opt, b);
+        REQUIRE(got);
+        CHECK(*got == *ref);
+        const auto got16 = sample_mask_points(s.depth_view_mm(), m, s.cam.intrinsics, opt, b);
+        const auto ref16 = sample_mask_points(s.depth_view_mm(), m, s.cam.intrinsics, opt);
+        REQUIRE(got16);
+        REQUIRE(ref16);
+        CHECK(*got16 == *ref16);
+      }
+    }
+  }
+  SUBCASE("a box not inside the image, and an empty box") {
+    const label_mask<std::uint8_t> m{s.labels.view(), 1};
+    for (const pixel_roi& b : {pixel_roi{-1, 0, 10, 10}, pixel_roi{120, 0, 9, 10}, pixel_roi{0, 90, 10, 7},
+                               pixel_roi{0, 0, -1, 5}}) {
+      const auto r = sample_mask_points(s.depth_view_m(), m, s.cam.intrinsics, {}, b);
+      REQUIRE_FALSE(r);
+      CHECK(r.error().code == core_errc::out_of_range);
+    }
+    const auto r = sample_mask_points(s.depth_view_m(), m, s.cam.intrinsics, {}, pixel_roi{3, 3, 0, 0});
+    REQUIRE_FALSE(r);
+    CHECK(r.error().code == core_errc::empty_input);
   }
 }

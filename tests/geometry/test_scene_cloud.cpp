@@ -5,6 +5,7 @@
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <limits>
 #include <random>
@@ -125,5 +126,54 @@ TEST_CASE("scene_cloud: bad input") {
     CHECK(r->strided(2).empty());
     const image<std::uint8_t> m(64, 48, 1);
     CHECK(r->under(binary_mask{m.view()})->empty());
+  }
+}
+
+TEST_CASE("scene_cloud: points under a mask within bounds that hold it equal those of the whole mask") {
+  const auto s = sim::render(sim::scene_config::tabletop(203, 151, 6));
+  auto scene = scene_cloud::create(s.depth_view_m(), s.cam);
+  REQUIRE(scene.has_value());
+  for (std::uint8_t label = 1; label <= 6; ++label) {
+    CAPTURE(int(label));
+    const label_mask<std::uint8_t> m{s.labels.view(), label};
+    const scene_cloud_any_mask any{s.labels.view()};
+    int x0 = 203, x1 = -1, y0 = 151, y1 = -1;
+    for (int y = 0; y < 151; ++y)
+      for (int x = 0; x < 203; ++x)
+        if (m(x, y)) {
+          x0 = std::min(x0, x);
+          x1 = std::max(x1, x);
+          y0 = std::min(y0, y);
+          y1 = std::max(y1, y);
+        }
+    if (x1 < 0) continue;
+    const auto ref = scene->under(m);
+    REQUIRE(ref.has_value());
+    const pixel_roi tight{x0, y0, x1 - x0 + 1, y1 - y0 + 1};
+    const pixel_roi loose{std::max(0, x0 - 4), std::max(0, y0 - 3), std::min(203, x1 + 6) - std::max(0, x0 - 4),
+                          std::min(151, y1 + 2) - std::max(0, y0 - 3)};
+    for (const pixel_roi& b : {tight, loose, pixel_roi{0, 0, 203, 151}}) {
+      const auto got = scene->under(m, b);
+      REQUIRE(got.has_value());
+      CHECK(got->xyz == ref->xyz);
+      CHECK(got->pixel_index == ref->pixel_index);
+    }
+    // The pixel-by-pixel path: every labelled pixel inside the bounds, the same as without them.
+    const auto all = scene->under(any);
+    const auto all_in = scene->under(any, pixel_roi{0, 0, 203, 151});
+    REQUIRE(all.has_value());
+    REQUIRE(all_in.has_value());
+    CHECK(all->pixel_index == all_in->pixel_index);
+  }
+  SUBCASE("bounds not inside the frame; empty bounds") {
+    const label_mask<std::uint8_t> m{s.labels.view(), 1};
+    for (const pixel_roi& b : {pixel_roi{-1, 0, 5, 5}, pixel_roi{200, 0, 4, 5}, pixel_roi{0, 150, 5, 2}}) {
+      const auto r = scene->under(m, b);
+      REQUIRE_FALSE(r.has_value());
+      CHECK(r.error().code == core_errc::out_of_range);
+    }
+    const auto e = scene->under(m, pixel_roi{10, 10, 0, 0});
+    REQUIRE(e.has_value());
+    CHECK(e->empty());
   }
 }

@@ -52,6 +52,20 @@ struct pixel_roi {
   friend constexpr bool operator==(const pixel_roi&, const pixel_roi&) = default;
 };
 
+namespace detail {
+
+/// @brief Nothing, or `core_errc::out_of_range` unless the rectangle `b` (width and height
+/// >= 0; an empty one is allowed) lies inside a `W x H` image; the message names `what`.
+[[nodiscard]] inline result<void> check_bounds_inside(const pixel_roi& b, int W, int H, const char* what) {
+  if (b.x >= 0 && b.y >= 0 && b.width >= 0 && b.height >= 0 && b.x <= W - b.width && b.y <= H - b.height) return {};
+  return make_error(core_errc::out_of_range, std::string(what) + " (" + std::to_string(b.x) + ", " +
+                                                 std::to_string(b.y) + ", " + std::to_string(b.width) + "x" +
+                                                 std::to_string(b.height) + ") are not inside the " +
+                                                 std::to_string(W) + "x" + std::to_string(H) + " image");
+}
+
+}  // namespace detail
+
 /// @brief The frame back-projected points are expressed in.
 enum class cloud_frame : unsigned char {
   camera,  ///< the optical frame of the camera (x right, y down, z forward)

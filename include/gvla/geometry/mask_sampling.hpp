@@ -30,12 +30,16 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 namespace gvla {
@@ -97,8 +101,88 @@ namespace detail {
   return out;
 }
 
+/// @brief Per byte of an 8-byte word of a byte-mask row: the high bit set where the pixel
+/// is set (binary masks: non-zero; label masks: equal to the label, `pattern` being the
+/// label in every byte).
+template <mask_like M>
+[[nodiscard]] inline std::uint64_t set_byte_flags(std::uint64_t w, std::uint64_t pattern) noexcept {
+  constexpr std::uint64_t lo7 = 0x7F7F7F7F7F7F7F7Full;
+  if constexpr (std::is_same_v<M, binary_mask>) {
+    (void)pattern;
+    return (((w & lo7) + lo7) | w) & ~lo7;
+  } else {
+    w ^= pattern;  // set bytes are now zero
+    return ~((((w & lo7) + lo7) | w) | lo7);
+  }
+}
+
+/// @brief Whether one byte of a byte mask is set.
+template <mask_like M>
+[[nodiscard]] inline bool is_set_byte(std::uint8_t b, std::uint64_t pattern) noexcept {
+  if constexpr (std::is_same_v<M, binary_mask>) {
+    (void)pattern;
+    return b != 0;
+  } else {
+    return b == static_cast<std::uint8_t>(pattern & 0xFFu);
+  }
+}
+
+/// @brief The first set pixel of a byte-mask row of `W` pixels, or -1. Whole 64-byte
+/// blocks without a set pixel are skipped with one test.
+template <mask_like M>
+[[nodiscard]] inline int first_set_in_row(const std::uint8_t* row, int W, std::uint64_t pattern) noexcept {
+  auto byte_of = [](std::uint64_t f) noexcept {
+    if constexpr (std::endian::native == std::endian::little) return std::countr_zero(f) >> 3;
+    else return std::countl_zero(f) >> 3;
+  };
+  int x = 0;
+  for (; x + 64 <= W; x += 64) {
+    std::uint64_t w[8], any = 0;
+    std::memcpy(w, row + x, 64);
+    for (int k = 0; k < 8; ++k) any |= set_byte_flags<M>(w[k], pattern);
+    if (any == 0) continue;
+    for (int k = 0; k < 8; ++k)
+      if (const std::uint64_t f = set_byte_flags<M>(w[k], pattern); f != 0) return x + 8 * k + byte_of(f);
+  }
+  for (; x + 8 <= W; x += 8) {
+    std::uint64_t w;
+    std::memcpy(&w, row + x, 8);
+    if (const std::uint64_t f = set_byte_flags<M>(w, pattern); f != 0) return x + byte_of(f);
+  }
+  for (; x < W; ++x)
+    if (is_set_byte<M>(row[x], pattern)) return x;
+  return -1;
+}
+
+/// @brief The last set pixel of a byte-mask row of `W` pixels that has one at or after
+/// `from` (>= 0), scanning from the right end.
+template <mask_like M>
+[[nodiscard]] inline int last_set_in_row(const std::uint8_t* row, int W, int from, std::uint64_t pattern) noexcept {
+  auto set = [&](int x) noexcept { return is_set_byte<M>(row[x], pattern); };
+  int x = W;
+  while (x > from && (x & 7) != 0) {
+    --x;
+    if (set(x)) return x;
+  }
+  for (; x - 8 >= from; x -= 8) {
+    std::uint64_t w;
+    std::memcpy(&w, row + x - 8, 8);
+    if (const std::uint64_t f = set_byte_flags<M>(w, pattern); f != 0) {
+      if constexpr (std::endian::native == std::endian::little) return x - 8 + ((63 - std::countl_zero(f)) >> 3);
+      else return x - 1 - (std::countr_zero(f) >> 3);
+    }
+  }
+  while (x > from) {
+    --x;
+    if (set(x)) return x;
+  }
+  return from;  // not reached when row[from] is set
+}
+
 /// @brief The bounding rectangle of the set pixels of `mask` (a `W x H` mask), or nothing
-/// when none is set. Byte masks are scanned a word at a time; other masks pixel by pixel.
+/// when none is set. Byte masks: each row is searched for its first set pixel (64 bytes
+/// per step) and, when it has one, for its last from the right end, so the inside of the
+/// rectangle is not read; other masks pixel by pixel.
 template <mask_like M>
 [[nodiscard]] inline std::optional<pixel_roi> mask_bounds(const M& mask, int W, int H) {
   int x0 = W, x1 = -1, y0 = H, y1 = -1;
@@ -107,13 +191,8 @@ template <mask_like M>
     if constexpr (is_byte_mask_v<M>) {
       const std::uint8_t* row = mask.pixels.row(y);
       const std::uint64_t pattern = byte_mask_pattern(mask);
-      int x = next_state<M>(row, 0, W, true, pattern);
-      if (x < W) first = x;
-      while (x < W) {
-        const int e = next_state<M>(row, x, W, false, pattern);
-        last = e - 1;
-        x = next_state<M>(row, e, W, true, pattern);
-      }
+      first = first_set_in_row<M>(row, W, pattern);
+      if (first >= 0) last = last_set_in_row<M>(row, W, first, pattern);
     } else {
       for (int x = 0; x < W; ++x)
         if (static_cast<bool>(mask(x, y))) {
@@ -131,33 +210,17 @@ template <mask_like M>
   return pixel_roi{x0, y0, x1 - x0 + 1, y1 - y0 + 1};
 }
 
-}  // namespace detail
 
-/// @brief Picks `opt.k` well-spread mask pixels with valid depth (see file doc).
-///
-/// @param[in] depth depth image (size of `K`).
-/// @param[in] mask any `mask_like` of the depth's size.
-/// @param[in] K intrinsics (for the 3D spread).
-/// @param[in] opt k, interior preference, depth range, spread space.
-/// @return exactly `k` distinct pixels in pick order, or `core_errc::shape_mismatch`
-///         (mask / depth / intrinsics sizes), `invalid_settings` (`opt.validate()`: k = 0,
-///         bad margin or depth range), `empty_input` (no mask pixel), `too_few_points` (fewer valid
-///         mask pixels than k; the message gives the counts).
-/// Example: `auto px = gvla::sample_mask_points(depth, gvla::binary_mask{m}, K, {.k = 5});`
+/// @brief `sample_mask_points` once the inputs are checked, given a rectangle `box` inside
+/// the image that holds every set pixel of `mask` (e.g. its `mask_bounds`, computed once by
+/// a caller that needs them for more than the sampling). Everything works on the box:
+/// pixels outside it are unset, so the erosion, the candidate order and the picks are those
+/// of the whole image, for any such box.
 template <class DepthT, mask_like M>
-[[nodiscard]] result<std::vector<pixel>> sample_mask_points(const depth_view<DepthT>& depth, const M& mask,
-                                                            const pinhole& K, const mask_sampling_options& opt = {}) {
-  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
-  if (auto ok = detail::check_depth_and_intrinsics(depth, K); !ok) return forward_error(ok.error());
-  if (auto ok = check_same_shape(mask, depth, "mask and depth"); !ok) return forward_error(ok.error());
-  auto range = detail::depth_range::create(opt.min_depth, opt.max_depth);
-  if (!range) return forward_error(range.error());
-
-  // Everything below works on the mask's bounding box (pixels outside it are unset, so the
-  // erosion, the candidate order and the picks are those of the whole image).
-  const auto box = detail::mask_bounds(mask, depth.width(), depth.height());
-  if (!box) return make_error(core_errc::empty_input, "the mask has no pixel set");
-  const int W = box->width, H = box->height, X0 = box->x, Y0 = box->y;
+[[nodiscard]] result<std::vector<pixel>> sample_mask_points_in(const depth_view<DepthT>& depth, const M& mask,
+                                                               const pinhole& K, const mask_sampling_options& opt,
+                                                               const depth_range& range, const pixel_roi& box) {
+  const int W = box.width, H = box.height, X0 = box.x, Y0 = box.y;
   const std::size_t N = static_cast<std::size_t>(W) * static_cast<std::size_t>(H);
   std::vector<std::uint8_t> m8(N, 0);
   std::size_t mask_count = 0, valid_count = 0;
@@ -174,7 +237,7 @@ template <class DepthT, mask_like M>
       sx += X0 + x;
       sy += Y0 + y;
       const float d = static_cast<float>(row[X0 + x]) * inv_scale;
-      if ((*range)(d)) {
+      if (range(d)) {
         z[i] = d;
         ++valid_count;
       }
@@ -229,6 +292,52 @@ template <class DepthT, mask_like M>
   for (const std::uint32_t c : *idx)
     out.push_back(pixel{X0 + static_cast<int>(cand[c] % Wu), Y0 + static_cast<int>(cand[c] / Wu)});
   return out;
+}
+
+}  // namespace detail
+
+/// @brief Picks `opt.k` well-spread mask pixels with valid depth (see file doc).
+///
+/// @param[in] depth depth image (size of `K`).
+/// @param[in] mask any `mask_like` of the depth's size.
+/// @param[in] K intrinsics (for the 3D spread).
+/// @param[in] opt k, interior preference, depth range, spread space.
+/// @return exactly `k` distinct pixels in pick order, or `core_errc::shape_mismatch`
+///         (mask / depth / intrinsics sizes), `invalid_settings` (`opt.validate()`: k = 0,
+///         bad margin or depth range), `empty_input` (no mask pixel), `too_few_points` (fewer valid
+///         mask pixels than k; the message gives the counts).
+/// Example: `auto px = gvla::sample_mask_points(depth, gvla::binary_mask{m}, K, {.k = 5});`
+template <class DepthT, mask_like M>
+[[nodiscard]] result<std::vector<pixel>> sample_mask_points(const depth_view<DepthT>& depth, const M& mask,
+                                                            const pinhole& K, const mask_sampling_options& opt = {}) {
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
+  if (auto ok = detail::check_depth_and_intrinsics(depth, K); !ok) return forward_error(ok.error());
+  if (auto ok = check_same_shape(mask, depth, "mask and depth"); !ok) return forward_error(ok.error());
+  auto range = detail::depth_range::create(opt.min_depth, opt.max_depth);
+  if (!range) return forward_error(range.error());
+
+  const auto box = detail::mask_bounds(mask, depth.width(), depth.height());
+  if (!box) return make_error(core_errc::empty_input, "the mask has no pixel set");
+  return detail::sample_mask_points_in(depth, mask, K, opt, *range, *box);
+}
+
+/// @brief As above, with the mask's bounding box when the caller has it: `bounds` is any
+/// rectangle inside the image holding every set pixel of `mask`; only it is read, and the
+/// picks are the same.
+/// @return also `core_errc::out_of_range` for a rectangle not inside the image.
+/// Example: `auto px = gvla::sample_mask_points(depth, gvla::binary_mask{m}, K, {.k = 5}, gvla::pixel_roi{x, y, w, h});`
+template <class DepthT, mask_like M>
+[[nodiscard]] result<std::vector<pixel>> sample_mask_points(const depth_view<DepthT>& depth, const M& mask,
+                                                            const pinhole& K, const mask_sampling_options& opt,
+                                                            const pixel_roi& bounds) {
+  if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
+  if (auto ok = detail::check_depth_and_intrinsics(depth, K); !ok) return forward_error(ok.error());
+  if (auto ok = check_same_shape(mask, depth, "mask and depth"); !ok) return forward_error(ok.error());
+  auto range = detail::depth_range::create(opt.min_depth, opt.max_depth);
+  if (!range) return forward_error(range.error());
+  if (auto ok = detail::check_bounds_inside(bounds, depth.width(), depth.height(), "bounds"); !ok)
+    return forward_error(ok.error());
+  return detail::sample_mask_points_in(depth, mask, K, opt, *range, bounds);
 }
 
 }  // namespace gvla

@@ -134,42 +134,70 @@ class scene_cloud {
   /// @return the points, or `core_errc::shape_mismatch` for a mask of another size.
   template <mask_like M>
   [[nodiscard]] result<point_cloud> under(const M& mask) const {
+    if (auto ok = check_mask(mask); !ok) return forward_error(std::move(ok.error()));
+    return under_in(mask, pixel_roi{0, 0, width_, height_});
+  }
+
+  /// @brief As above, reading only the rectangle `bounds`, which must hold every set pixel
+  /// of `mask` (e.g. its bounding box, when the caller has it): the same points.
+  /// @return also `core_errc::out_of_range` for a rectangle not inside the frame (an empty
+  ///   rectangle gives no point).
+  /// Example: `auto c = scene.under(gvla::binary_mask{m.view()}, gvla::pixel_roi{x, y, w, h});`
+  template <mask_like M>
+  [[nodiscard]] result<point_cloud> under(const M& mask, const pixel_roi& bounds) const {
+    if (auto ok = check_mask(mask); !ok) return forward_error(std::move(ok.error()));
+    if (auto ok = detail::check_bounds_inside(bounds, width_, height_, "bounds"); !ok)
+      return forward_error(std::move(ok.error()));
+    return under_in(mask, bounds);
+  }
+
+ private:
+  template <mask_like M>
+  [[nodiscard]] result<void> check_mask(const M& mask) const {
     if (mask.width() != width_ || mask.height() != height_)
       return make_error(core_errc::shape_mismatch, "mask is " + std::to_string(mask.width()) + "x" +
                                                        std::to_string(mask.height()) + ", the scene " +
                                                        std::to_string(width_) + "x" + std::to_string(height_));
+    return {};
+  }
+
+  /// The points under `mask` in the rectangle `b` (inside the frame).
+  template <mask_like M>
+  [[nodiscard]] point_cloud under_in(const M& mask, const pixel_roi& b) const {
     point_cloud out;
     const auto w = static_cast<std::uint32_t>(width_);
+    const int x_end = b.x + b.width, y_end = b.y + b.height;
+    const auto* pix = points_.pixel_index.data();
     if constexpr (detail::is_byte_mask_v<M>) {
       // Byte masks: the mask's rows are scanned a word at a time for runs of set pixels, and
       // only the points of each run are read (found by binary search: a row's points are in
       // pixel order). Same points, same order as the pixel-by-pixel loop below.
       const std::uint64_t pattern = detail::byte_mask_pattern(mask);
-      const auto* pix = points_.pixel_index.data();
-      for (int y = 0; y < height_; ++y) {
+      for (int y = b.y; y < y_end; ++y) {
         const std::size_t rb = row_begin_[static_cast<std::size_t>(y)], re = row_begin_[static_cast<std::size_t>(y) + 1];
         if (rb == re) continue;
         const std::uint8_t* mrow = mask.pixels.row(y);
         const std::uint32_t row = static_cast<std::uint32_t>(y) * w;
-        int x = detail::next_state<M>(mrow, 0, width_, true, pattern);
+        int x = detail::next_state<M>(mrow, b.x, x_end, true, pattern);
         std::size_t k = rb;
-        while (x < width_ && k < re) {
-          const int e = detail::next_state<M>(mrow, x, width_, false, pattern);
+        while (x < x_end && k < re) {
+          const int e = detail::next_state<M>(mrow, x, x_end, false, pattern);
           k = static_cast<std::size_t>(std::lower_bound(pix + k, pix + re, row + static_cast<std::uint32_t>(x)) - pix);
           for (; k < re && pix[k] < row + static_cast<std::uint32_t>(e); ++k) {
             out.xyz.push_back(points_.xyz[k]);
             out.pixel_index.push_back(pix[k]);
           }
-          x = e < width_ ? detail::next_state<M>(mrow, e, width_, true, pattern) : width_;
+          x = e < x_end ? detail::next_state<M>(mrow, e, x_end, true, pattern) : x_end;
         }
       }
       return out;
     }
-    for (int y = 0; y < height_; ++y) {
+    for (int y = b.y; y < y_end; ++y) {
       const std::uint32_t row = static_cast<std::uint32_t>(y) * w;
       for (std::size_t k = row_begin_[static_cast<std::size_t>(y)]; k < row_begin_[static_cast<std::size_t>(y) + 1]; ++k) {
-        const std::uint32_t p = points_.pixel_index[k];
-        if (static_cast<bool>(mask(static_cast<int>(p - row), y))) {
+        const std::uint32_t p = pix[k];
+        const int x = static_cast<int>(p - row);
+        if (x >= b.x && x < x_end && static_cast<bool>(mask(x, y))) {
           out.xyz.push_back(points_.xyz[k]);
           out.pixel_index.push_back(p);
         }
@@ -178,7 +206,6 @@ class scene_cloud {
     return out;
   }
 
- private:
   point_cloud points_;
   std::vector<std::size_t> row_begin_;  ///< height + 1 offsets into points_
   int width_{0};

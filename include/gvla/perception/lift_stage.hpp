@@ -25,6 +25,7 @@
 #include "gvla/core/cloud.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/core/stage.hpp"
+#include "gvla/geometry/mask_sampling.hpp"
 #include "gvla/geometry/scene_cloud.hpp"
 #include "gvla/perception/lift.hpp"
 #include "gvla/perception/object_mask.hpp"
@@ -100,10 +101,20 @@ struct banded_cloud {
 template <class DepthT, mask_like M>
 [[nodiscard]] result<banded_cloud> banded_mask_cloud(const scene_cloud& scene, const depth_view<DepthT>& depth,
                                                      const M& mask, const depth_band_options& opt = {}) {
+  return banded_mask_cloud(scene, depth, mask, std::nullopt, opt);
+}
+
+/// @brief As above, with the mask's bounding box when the caller has it (any rectangle
+/// inside the frame holding every set pixel; only it is read): the same cloud.
+/// @return also `core_errc::out_of_range` for a rectangle not inside the frame.
+template <class DepthT, mask_like M>
+[[nodiscard]] result<banded_cloud> banded_mask_cloud(const scene_cloud& scene, const depth_view<DepthT>& depth,
+                                                     const M& mask, const std::optional<pixel_roi>& bounds,
+                                                     const depth_band_options& opt = {}) {
   if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   if (depth.width() != scene.width() || depth.height() != scene.height())
     return make_error(core_errc::shape_mismatch, "the depth image is not the scene cloud's");
-  auto c = scene.under(mask);
+  auto c = bounds ? scene.under(mask, *bounds) : scene.under(mask);
   if (!c) return forward_error(std::move(c.error()));
   const auto w = static_cast<std::uint32_t>(scene.width());
   std::vector<float> z;
@@ -160,12 +171,18 @@ template <class DepthT>
   r.bands.reserve(segments.size());
   for (std::size_t i = 0; i < segments.size(); ++i) {
     const object_mask& s = segments[i];
-    if (auto ok = check_segment(s, depth.pixels()); !ok) {
-      error e = ok.error();
+    // The mask's bounding box, found once (one pass over the mask) and shared by its cloud
+    // and its sampling; none when the mask has another size or no pixel set.
+    std::optional<pixel_roi> box;
+    if (s.mask.width() == depth.width() && s.mask.height() == depth.height())
+      box = detail::mask_bounds(s.mask_view(), depth.width(), depth.height());
+    if (!box) {
+      auto ok = check_segment(s, depth.pixels());  // fails: the mask's size, or no pixel set
+      error e = ok ? make_error(perception_errc::empty_mask, "mask of '" + s.label + "' is empty").value() : ok.error();
       e.index = i;
       return std::move(out.fail("lift", std::move(e)));
     }
-    auto bc = banded_mask_cloud(scene, depth, s.mask_view(), band);
+    auto bc = banded_mask_cloud(scene, depth, s.mask_view(), box, band);
     if (!bc) {
       bc.error().index = i;
       return std::move(out.fail("cloud", std::move(bc.error())));
@@ -177,7 +194,7 @@ template <class DepthT>
     o.sampling.max_depth = std::min(o.sampling.max_depth, b.hi);
     o.lookup.min_depth = std::max(o.lookup.min_depth, b.lo);
     o.lookup.max_depth = std::min(o.lookup.max_depth, b.hi);
-    auto px = sample_mask_points(depth, s.mask_view(), cam.intrinsics, o.sampling);
+    auto px = sample_mask_points(depth, s.mask_view(), cam.intrinsics, o.sampling, *box);
     if (!px) {
       error e = px.error();
       e.index = i;
