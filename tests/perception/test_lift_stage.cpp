@@ -8,6 +8,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
+#include <random>
 #include <vector>
 
 namespace {
@@ -76,6 +78,7 @@ TEST_CASE("lift_stage: failures name their step") {
     const auto l = gvla::lift_stage(s.depth_view_m(), s.cam, scene, segs);
     REQUIRE_FALSE(l.ok());
     CHECK(l.failure->step == "lift");
+    CHECK(l.failure->error.code == gvla::perception_errc::empty_mask);
     CHECK(l.failure->error.index == 0u);
   }
   SUBCASE("a mask of another size") {
@@ -148,4 +151,54 @@ TEST_CASE("depth_band_options: every field is validated") {
                                   gvla::depth_band_options{true, -1.0});
   REQUIRE_FALSE(l.ok());
   CHECK(l.failure->step == "settings");
+}
+
+TEST_CASE("robust_depth_band: the median and MAD of nth_element, for continuous, quantised and odd values") {
+  std::mt19937 rng{23};
+  auto reference = [](std::vector<float> v, const gvla::depth_band_options& opt) {
+    const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+    std::nth_element(v.begin(), mid, v.end());
+    const float median = *mid;
+    for (float& d : v) d = std::abs(d - median);
+    std::nth_element(v.begin(), mid, v.end());
+    const double mad = *mid;
+    const float half = static_cast<float>(std::clamp(opt.mad_scale * 1.4826 * mad, static_cast<double>(opt.min_half_width_m),
+                                                     static_cast<double>(opt.max_half_width_m)));
+    return gvla::depth_band{median - half, median + half};
+  };
+  const gvla::depth_band_options opt{.min_half_width_m = 1e-6f, .max_half_width_m = 10.0f};
+  for (int trial = 0; trial < 300; ++trial) {
+    CAPTURE(trial);
+    const std::size_t n = 1 + rng() % 5000;
+    std::vector<float> v(n);
+    std::uniform_real_distribution<float> d(0.3f, 2.5f);
+    for (float& x : v) {
+      switch (trial % 4) {
+        case 0: x = d(rng); break;                                                      // continuous
+        case 1: x = static_cast<float>(static_cast<int>(d(rng) * 1000.0f)) / 1000.0f; break;  // millimetres
+        case 2: x = trial % 8 == 2 ? 0.75f : (rng() % 2 ? 0.75f : 0.751f); break;         // two values (or one)
+        default: x = rng() % 3 ? d(rng) * 1e-30f : d(rng) * 1e30f; break;                // a wide range
+      }
+    }
+    std::vector<float> k = v;
+    const auto mid = k.begin() + static_cast<std::ptrdiff_t>(n / 2);
+    std::vector<float> s = v;
+    std::nth_element(s.begin(), s.begin() + static_cast<std::ptrdiff_t>(n / 2), s.end());
+    CHECK(gvla::detail::kth_smallest(k, n / 2) == s[n / 2]);
+    CHECK(std::is_permutation(k.begin(), k.end(), v.begin()));
+    (void)mid;
+    const gvla::depth_band got = gvla::robust_depth_band(v, opt), ref = reference(v, opt);
+    CHECK(got.lo == ref.lo);
+    CHECK(got.hi == ref.hi);
+  }
+  // Values outside the fast path (a negative zero, an infinity): nth_element's answer too.
+  for (const std::vector<float>& v : {std::vector<float>{0.5f, -0.0f, 0.25f, 0.0f, 1.0f},
+                                      std::vector<float>{std::numeric_limits<float>::infinity(), 0.5f, 0.7f},
+                                      std::vector<float>{2.0f}}) {
+    std::vector<float> k = v, s = v;
+    for (std::size_t i = 0; i < v.size(); ++i) {
+      std::nth_element(s.begin(), s.begin() + static_cast<std::ptrdiff_t>(i), s.end());
+      CHECK(gvla::detail::kth_smallest(k, i) == s[i]);
+    }
+  }
 }

@@ -31,6 +31,7 @@
 #include "gvla/perception/object_mask.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -72,16 +73,54 @@ struct depth_band {
   [[nodiscard]] bool contains(float z) const noexcept { return z >= lo && z <= hi; }
 };
 
+namespace detail {
+
+/// @brief The `k`-th smallest value of `v` (0-based, `k < v.size()`), the value
+/// `std::nth_element` puts at `k`. When every value is finite and not
+/// negative (no -0 either), their bit patterns sort as the values do: one pass finds the
+/// smallest and largest pattern, a second counts the values per bucket of at most 4096
+/// buckets between them, and only the values of the bucket holding the `k`-th are
+/// selected among (exactly). Other values: `std::nth_element` on all of them (the only
+/// case that reorders `v`).
+[[nodiscard]] inline float kth_smallest(std::vector<float>& v, std::size_t k) {
+  std::uint32_t lo = std::numeric_limits<std::uint32_t>::max(), hi = 0;
+  for (const float f : v) {
+    const auto b = std::bit_cast<std::uint32_t>(f);
+    lo = std::min(lo, b);
+    hi = std::max(hi, b);
+  }
+  if (hi >= 0x7F800000u) {  // +inf, NaN or a set sign bit
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+    return v[k];
+  }
+  const std::uint32_t range = hi - lo;
+  if (range == 0) return v[k];
+  const int shift = std::max(0, static_cast<int>(std::bit_width(range)) - 12);
+  std::uint32_t count[4096] = {};
+  for (const float f : v) ++count[(std::bit_cast<std::uint32_t>(f) - lo) >> shift];
+  std::uint32_t bucket = 0;
+  std::size_t below = 0;
+  while (below + count[bucket] <= k) below += count[bucket++];
+  if (shift == 0) return std::bit_cast<float>(lo + bucket);
+  std::vector<float> in_bucket;
+  in_bucket.reserve(count[bucket]);
+  for (const float f : v)
+    if (((std::bit_cast<std::uint32_t>(f) - lo) >> shift) == bucket) in_bucket.push_back(f);
+  const auto at = in_bucket.begin() + static_cast<std::ptrdiff_t>(k - below);
+  std::nth_element(in_bucket.begin(), at, in_bucket.end());
+  return *at;
+}
+
+}  // namespace detail
+
 /// @brief The robust band of `depths_m` (finite, > 0), see `depth_band_options`; the whole
 /// range when the band is off or there is no depth.
 [[nodiscard]] inline depth_band robust_depth_band(std::vector<float> depths_m, const depth_band_options& opt) {
   if (!opt.enabled || depths_m.empty()) return {};
-  const auto mid = depths_m.begin() + static_cast<std::ptrdiff_t>(depths_m.size() / 2);
-  std::nth_element(depths_m.begin(), mid, depths_m.end());
-  const float median = *mid;
+  const std::size_t mid = depths_m.size() / 2;
+  const float median = detail::kth_smallest(depths_m, mid);
   for (float& d : depths_m) d = std::abs(d - median);
-  std::nth_element(depths_m.begin(), mid, depths_m.end());
-  const double mad = *mid;
+  const double mad = detail::kth_smallest(depths_m, mid);
   const float half = static_cast<float>(
       std::clamp(opt.mad_scale * 1.4826 * mad, static_cast<double>(opt.min_half_width_m), static_cast<double>(opt.max_half_width_m)));
   return {median - half, median + half};
