@@ -248,28 +248,44 @@ template <class DepthT, mask_like M>
     return make_error(core_errc::too_few_points, "the mask has " + std::to_string(mask_count) + " pixels, " +
                                                      std::to_string(valid_count) + " with valid depth; " +
                                                      std::to_string(opt.k) + " needed");
-  // Candidate set: interior pixels with valid depth when there are enough of them.
-  std::vector<std::uint32_t> cand;
+  // Candidate set: interior pixels with valid depth when there are enough of them, in
+  // row-major order, each with its image pixel and depth (no division per candidate).
+  std::vector<pixel> cand;
+  std::vector<float> cand_z;
+  auto collect = [&](const std::uint8_t* keep) {
+    cand.clear();
+    cand_z.clear();
+    for (int y = 0; y < H; ++y) {
+      const std::size_t r = static_cast<std::size_t>(y) * static_cast<std::size_t>(W);
+      for (int x = 0; x < W; ++x) {
+        const std::size_t i = r + static_cast<std::size_t>(x);
+        if ((keep == nullptr || keep[i]) && z[i] > 0.0f) {
+          cand.push_back(pixel{X0 + x, Y0 + y});
+          cand_z.push_back(z[i]);
+        }
+      }
+    }
+  };
   if (opt.prefer_interior && opt.interior_margin > 0) {
     const std::vector<std::uint8_t> inner = detail::erode_square(m8, W, H, opt.interior_margin);
-    for (std::size_t i = 0; i < N; ++i)
-      if (inner[i] && z[i] > 0.0f) cand.push_back(static_cast<std::uint32_t>(i));
+    cand.reserve(valid_count);
+    cand_z.reserve(valid_count);
+    collect(inner.data());
     if (cand.size() < opt.k) cand.clear();
   }
   if (cand.empty()) {
     cand.reserve(valid_count);
-    for (std::size_t i = 0; i < N; ++i)
-      if (z[i] > 0.0f) cand.push_back(static_cast<std::uint32_t>(i));
+    cand_z.reserve(valid_count);
+    collect(nullptr);
   }
   // Start: nearest to the mask centroid in pixel space, ties -> lowest index.
   const double cxm = static_cast<double>(sx) / static_cast<double>(mask_count),
                cym = static_cast<double>(sy) / static_cast<double>(mask_count);
   std::size_t start = 0;
   double best = std::numeric_limits<double>::infinity();
-  const auto Wu = static_cast<std::uint32_t>(W);
   for (std::size_t c = 0; c < cand.size(); ++c) {
-    const double dx = static_cast<double>(X0 + static_cast<int>(cand[c] % Wu)) - cxm;
-    const double dy = static_cast<double>(Y0 + static_cast<int>(cand[c] / Wu)) - cym;
+    const double dx = static_cast<double>(cand[c].x) - cxm;
+    const double dy = static_cast<double>(cand[c].y) - cym;
     const double d = dx * dx + dy * dy;
     if (d < best) {
       best = d;
@@ -278,19 +294,18 @@ template <class DepthT, mask_like M>
   }
   std::vector<Eigen::Vector3f> pts(cand.size());
   for (std::size_t c = 0; c < cand.size(); ++c) {
-    const int x = X0 + static_cast<int>(cand[c] % Wu), y = Y0 + static_cast<int>(cand[c] / Wu);
+    const int x = cand[c].x, y = cand[c].y;
     if (opt.spread == mask_sampling_options::space::pixel) {
       pts[c] = Eigen::Vector3f(static_cast<float>(x), static_cast<float>(y), 0.0f);
     } else {
-      pts[c] = K.unproject(Eigen::Vector2d(x, y), static_cast<double>(z[cand[c]])).template cast<float>();
+      pts[c] = K.unproject(Eigen::Vector2d(x, y), static_cast<double>(cand_z[c])).template cast<float>();
     }
   }
   auto idx = farthest_point_sampling(pts, opt.k, start);
   if (!idx) return forward_error(idx.error());
   std::vector<pixel> out;
   out.reserve(idx->size());
-  for (const std::uint32_t c : *idx)
-    out.push_back(pixel{X0 + static_cast<int>(cand[c] % Wu), Y0 + static_cast<int>(cand[c] / Wu)});
+  for (const std::uint32_t c : *idx) out.push_back(cand[c]);
   return out;
 }
 
