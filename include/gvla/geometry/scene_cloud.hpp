@@ -166,7 +166,7 @@ class scene_cloud {
   template <mask_like M>
   [[nodiscard]] result<point_cloud> under(const M& mask) const {
     if (auto ok = check_mask(mask); !ok) return forward_error(std::move(ok.error()));
-    return under_in(mask, pixel_roi{0, 0, width_, height_});
+    return under_in(mask, pixel_roi{0, 0, width_, height_}, 0);
   }
 
   /// @brief As above, reading only the rectangle `bounds`, which must hold every set pixel
@@ -179,7 +179,17 @@ class scene_cloud {
     if (auto ok = check_mask(mask); !ok) return forward_error(std::move(ok.error()));
     if (auto ok = detail::check_bounds_inside(bounds, width_, height_, "bounds"); !ok)
       return forward_error(std::move(ok.error()));
-    return under_in(mask, bounds);
+    // At most the rectangle's pixels, and at most the points of its rows (storage cut to
+    // fit when much of it stays unused, as in `backproject`).
+    const std::size_t at_most =
+        std::min(static_cast<std::size_t>(bounds.width) * static_cast<std::size_t>(bounds.height),
+                 row_begin_[static_cast<std::size_t>(bounds.y + bounds.height)] - row_begin_[static_cast<std::size_t>(bounds.y)]);
+    point_cloud out = under_in(mask, bounds, at_most);
+    if (out.size() < out.xyz.capacity() / 2) {
+      out.xyz.shrink_to_fit();
+      out.pixel_index.shrink_to_fit();
+    }
+    return out;
   }
 
  private:
@@ -192,10 +202,12 @@ class scene_cloud {
     return {};
   }
 
-  /// The points under `mask` in the rectangle `b` (inside the frame).
+  /// The points under `mask` in the rectangle `b` (inside the frame), `reserve` points reserved.
   template <mask_like M>
-  [[nodiscard]] point_cloud under_in(const M& mask, const pixel_roi& b) const {
+  [[nodiscard]] point_cloud under_in(const M& mask, const pixel_roi& b, std::size_t reserve) const {
     point_cloud out;
+    out.xyz.reserve(reserve);
+    out.pixel_index.reserve(reserve);
     const auto w = static_cast<std::uint32_t>(width_);
     const int x_end = b.x + b.width, y_end = b.y + b.height;
     const auto* pix = points_.pixel_index.data();
