@@ -191,6 +191,16 @@ TEST_CASE("any_set agrees with count_set for a single set pixel anywhere, and fo
     CHECK(gvla::any_set(m) == (gvla::count_set(m) != 0));
     m.storage()[static_cast<std::size_t>(i)] = 0;
   }
+  // 203 x 41: larger than the first pass's step (one 64-byte block in eight), every position.
+  gvla::image<std::uint8_t> big(203, 41, 0);
+  CHECK_FALSE(gvla::any_set(big));
+  bool all = true;
+  for (std::size_t i = 0; i < big.storage().size(); ++i) {
+    big.storage()[i] = 9;
+    all = all && gvla::any_set(big);
+    big.storage()[i] = 0;
+  }
+  CHECK(all);
 }
 
 TEST_CASE("lift_segments on the synthetic tabletop: points lie on the labelled object") {

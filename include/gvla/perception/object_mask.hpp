@@ -112,18 +112,24 @@ struct feedback {
   return n;
 }
 
-/// @brief Whether any pixel of a mask is set: stops at the first set byte, scanning 64 bytes
-/// per step (the same answer as `count_set(mask) != 0`).
+/// @brief Whether any pixel of a mask is set: stops at the first set byte found, scanning
+/// 64 bytes per step (the same answer as `count_set(mask) != 0`). A first pass reads one
+/// 64-byte block in eight (an object's pixels span many rows, so it usually meets one
+/// early, after an eighth of the reads), the second pass every block.
 [[nodiscard]] inline bool any_set(const image<std::uint8_t>& mask) noexcept {
   const std::vector<std::uint8_t>& px = mask.storage();
   const std::uint8_t* p = px.data();
   const std::size_t n = px.size();
-  std::size_t i = 0;
-  for (; i + 64 <= n; i += 64) {
+  auto block_set = [p](std::size_t i) noexcept {
     std::uint64_t w[8];
     std::memcpy(w, p + i, 64);
-    if ((w[0] | w[1] | w[2] | w[3] | w[4] | w[5] | w[6] | w[7]) != 0) return true;
-  }
+    return (w[0] | w[1] | w[2] | w[3] | w[4] | w[5] | w[6] | w[7]) != 0;
+  };
+  for (std::size_t i = 0; i + 64 <= n; i += 8 * 64)
+    if (block_set(i)) return true;
+  std::size_t i = 0;
+  for (; i + 64 <= n; i += 64)
+    if (block_set(i)) return true;
   for (; i < n; ++i)
     if (p[i] != 0) return true;
   return false;
