@@ -32,21 +32,7 @@ TEST_CASE("scene_cloud: strided views equal the strided back-projection exactly"
       bool same = true;
       for (std::size_t i = 0; i < got.size(); ++i) same = same && got[i] == ref->xyz[i];
       CHECK(same);
-      // Kept at creation: the same points, as a view and as a copy; another stride is not kept.
-      auto kept = u16 ? scene_cloud::create(s.depth_view_mm(), s.cam, {}, stride)
-                      : scene_cloud::create(s.depth_view_m(), s.cam, {}, stride);
-      REQUIRE(kept.has_value());
-      const auto view = kept->kept_stride(stride);
-      REQUIRE(view.has_value());
-      CHECK(std::equal(view->begin(), view->end(), ref->xyz.begin(), ref->xyz.end()));
-      CHECK(kept->strided(stride) == ref->xyz);
-      CHECK(kept->points().xyz == scene->points().xyz);
-      CHECK(kept->points().pixel_index == scene->points().pixel_index);
-      CHECK(kept->kept_stride(stride + 1).has_value() == false);
-      CHECK(kept->strided(stride + 1) == scene->strided(stride + 1));
     }
-    CHECK(scene->kept_stride(1).has_value());
-    CHECK_FALSE(scene->kept_stride(2).has_value());
   }
 }
 
@@ -124,11 +110,6 @@ TEST_CASE("scene_cloud: bad input") {
       REQUIRE_FALSE(r.has_value());
       CHECK(r.error().message.find("scene_depth_range::") != std::string::npos);
     }
-  }
-  SUBCASE("a stride to keep below 1") {
-    const auto r = scene_cloud::create(s.depth_view_m(), s.cam, {}, 0);
-    REQUIRE_FALSE(r.has_value());
-    CHECK(r.error().code == core_errc::invalid_argument);
   }
   SUBCASE("depth and intrinsics disagree") {
     camera cam = s.cam;

@@ -165,15 +165,6 @@ TEST_CASE("grasp_stage: proposes, filters, selects; failures name their step") {
     CHECK(g.report.object_points == f.mask_cloud.size());
     CHECK(p.seen_label == "green block");  // the target reaches the proposer
     CHECK(p.seen_pixels == f.mask_cloud.size());
-    // A scene that kept its stride-2 view at creation (as the pipeline makes it): the same report.
-    const scene_cloud kept = scene_cloud::create(f.s.depth_view_m(), f.s.cam, {}, 2).value();
-    const auto k = grasp_stage(p, no_obstacle_check{}, kept, f.target(), f.s.depth_view_m(), f.s.cam, st);
-    REQUIRE(k.ok());
-    CHECK(k.report.scene_points == g.report.scene_points);
-    CHECK(k.report.filter.reasons == g.report.filter.reasons);
-    CHECK(k.report.filter.counts == g.report.filter.counts);
-    CHECK(k.report.selection->index == g.report.selection->index);
-    CHECK(k.report.object_centre_world == g.report.object_centre_world);
   }
   SUBCASE("canonical poses declared as GraspNet are refused, not converted twice") {
     fixed_proposer<grasp_convention::graspnet> p;

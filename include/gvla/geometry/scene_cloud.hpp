@@ -13,8 +13,7 @@
 /// `backproject` at stride 1.
 ///
 /// Memory: 16 bytes per valid pixel (12 for the point, 4 for its pixel index), e.g.
-/// 14.7 MB for a fully valid 1280 x 720 frame, and 12 bytes per kept subsample point
-/// (`create`'s `keep_stride`). Thread-safety: immutable after
+/// 14.7 MB for a fully valid 1280 x 720 frame. Thread-safety: immutable after
 /// construction; concurrent reads are safe.
 
 #include "gvla/core/camera.hpp"
@@ -29,8 +28,6 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
-#include <optional>
-#include <span>
 #include <string>
 #include <vector>
 
@@ -60,21 +57,13 @@ class scene_cloud {
   scene_cloud() = default;
 
   /// @brief Back-projects every valid pixel of `depth` into the world frame.
-  /// @param keep_stride when >= 2, the stride-`keep_stride` subsample is also back-projected
-  ///   (straight from the depth: a quarter of the pixels at stride 2) and kept, so
-  ///   `kept_stride(keep_stride)` is a view of it instead of a copy (the pipeline keeps
-  ///   the grasp stage's filter scene this way); 1 keeps nothing more.
   /// @return the scene, or the back-projection's errors (`core_errc::shape_mismatch`,
-  ///   `invalid_argument`, `too_large`, `empty_input`), `core_errc::invalid_argument` for
-  ///   `keep_stride < 1`.
+  ///   `invalid_argument`, `too_large`, `empty_input`).
   /// Example: `auto scene = gvla::scene_cloud::create(frame.depth, frame.cam);`
   template <class DepthT>
   [[nodiscard]] static result<scene_cloud> create(const depth_view<DepthT>& depth, const camera& cam,
-                                                  const scene_depth_range& range = {}, int keep_stride = 1) {
+                                                  const scene_depth_range& range = {}) {
     if (auto ok = range.validate(); !ok) return forward_error(ok.error());
-    if (keep_stride < 1)
-      return make_error(core_errc::invalid_argument,
-                        "scene_cloud::create: keep_stride must be >= 1, got " + std::to_string(keep_stride));
     backproject_options o;
     o.min_depth = range.min_depth;
     o.max_depth = range.max_depth;
@@ -85,29 +74,19 @@ class scene_cloud {
     s.points_ = std::move(*pc);
     s.width_ = depth.width();
     s.height_ = depth.height();
-    if (keep_stride >= 2) {
-      // The same points as strided(keep_stride) (the kernels compute each pixel alone).
-      // Points only (no pixel indices), into storage sized for every sampled pixel.
-      o.stride = keep_stride;
-      const auto per_axis = [&](int n) { return static_cast<std::size_t>((n - 1) / keep_stride + 1); };
-      s.kept_.resize(per_axis(depth.width()) * per_axis(depth.height()));  // Eigen leaves the floats unwritten
-      auto n = backproject_into(depth, cam, o, std::span<Eigen::Vector3f>(s.kept_));
-      if (!n) return forward_error(std::move(n.error()));
-      s.kept_.resize(*n);
-      s.kept_stride_ = keep_stride;
-    }
     // row_begin_[y]: the first point of row y. The points are row-major (pixel indices
-    // ascending): a binary search per row.
+    // ascending), so one walk finds every row's first point without a division per point.
     const auto h = static_cast<std::size_t>(s.height_);
     const auto w = static_cast<std::uint64_t>(s.width_);
     s.row_begin_.assign(h + 1, 0);
     const std::vector<std::uint32_t>& pix = s.points_.pixel_index;
-    auto k = pix.begin();
+    std::size_t k = 0;
     for (std::size_t y = 0; y < h; ++y) {
-      k = std::lower_bound(k, pix.end(), y * w, [](std::uint32_t a, std::uint64_t b) { return a < b; });
-      s.row_begin_[y] = static_cast<std::size_t>(k - pix.begin());
+      s.row_begin_[y] = k;
+      const std::uint64_t next_row = (y + 1) * w;
+      while (k < pix.size() && pix[k] < next_row) ++k;
     }
-    s.row_begin_[h] = pix.size();
+    s.row_begin_[h] = k;
     return s;
   }
 
@@ -118,20 +97,10 @@ class scene_cloud {
   [[nodiscard]] int width() const noexcept { return width_; }
   [[nodiscard]] int height() const noexcept { return height_; }
 
-  /// @brief The stride-`stride` points (those of `strided(stride)`) without a copy: every
-  /// point for `stride <= 1`, the kept subsample for `create(..., keep_stride = stride)`;
-  /// nothing for another stride.
-  [[nodiscard]] std::optional<std::span<const Eigen::Vector3f>> kept_stride(int stride) const noexcept {
-    if (stride <= 1) return std::span<const Eigen::Vector3f>(points_.xyz);
-    if (stride == kept_stride_) return std::span<const Eigen::Vector3f>(kept_);
-    return std::nullopt;
-  }
-
   /// @brief The points whose pixel (x, y) has `x % stride == 0` and `y % stride == 0`
   /// (the stride-`stride` back-projection). `stride <= 1` gives every point.
   [[nodiscard]] std::vector<Eigen::Vector3f> strided(int stride) const {
     if (stride <= 1) return points_.xyz;
-    if (stride == kept_stride_) return kept_;
     const auto s = static_cast<std::uint32_t>(stride), w = static_cast<std::uint32_t>(width_);
     std::vector<Eigen::Vector3f> out;
     // A power-of-two stride tests the column with a mask instead of a division per point.
@@ -251,8 +220,6 @@ class scene_cloud {
 
   point_cloud points_;
   std::vector<std::size_t> row_begin_;  ///< height + 1 offsets into points_
-  std::vector<Eigen::Vector3f> kept_;   ///< the stride-kept_stride_ points (kept_stride_ >= 2)
-  int kept_stride_{0};
   int width_{0};
   int height_{0};
 };

@@ -301,15 +301,7 @@ template <class Proposer, class Obstacle, class DepthT>
   stage_result<grasp_report> out;
   grasp_report& r = out.report;
   if (auto ok = settings.validate(); !ok) return std::move(out.fail("settings", std::move(ok.error())));
-  // The scene cloud's stride-`scene_stride` view (kept at creation, else subsampled here).
-  std::vector<Eigen::Vector3f> strided;
-  std::span<const Eigen::Vector3f> filter_scene;
-  if (auto kept = scene.kept_stride(settings.scene_stride)) {
-    filter_scene = *kept;
-  } else {
-    strided = scene.strided(settings.scene_stride);
-    filter_scene = strided;
-  }
+  const std::vector<Eigen::Vector3f> filter_scene = scene.strided(settings.scene_stride);
   r.scene_points = filter_scene.size();
   if (filter_scene.empty())
     return std::move(out.fail("object", make_error(grasp_errc::empty_scene, "the frame has no valid depth in the scene range")));

@@ -173,8 +173,7 @@ class pipeline {
 
     std::optional<scene_cloud> scene;
     auto lifted = clock.time(stage::lift, [&] {
-      // The grasp stage's filter scene (its stride) is back-projected with it, not copied out of it.
-      auto s = scene_cloud::create(frame.depth, frame.cam, settings.scene, settings.grasp.scene_stride);
+      auto s = scene_cloud::create(frame.depth, frame.cam, settings.scene);
       if (!s) return std::move(stage_result<lift_report>{}.fail("scene", std::move(s.error())));
       scene = std::move(*s);
       return lift_stage(frame.depth, frame.cam, *scene, r.perception.segments, settings.lift, settings.depth_band);
