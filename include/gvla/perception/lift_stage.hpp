@@ -26,11 +26,13 @@
 #include "gvla/core/cloud.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/core/stage.hpp"
+#include "gvla/geometry/mask_sampling.hpp"
 #include "gvla/geometry/scene_cloud.hpp"
 #include "gvla/perception/lift.hpp"
 #include "gvla/perception/object_mask.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -72,18 +74,61 @@ struct depth_band {
   [[nodiscard]] bool contains(float z) const noexcept { return z >= lo && z <= hi; }
 };
 
+namespace detail {
+
+/// @brief The `k`-th smallest value of `v` (0-based, `k < v.size()`), the value
+/// `std::nth_element` puts at `k`. When every value is finite and not
+/// negative (no -0 either), their bit patterns sort as the values do: one pass finds the
+/// smallest and largest pattern, a second counts the values per bucket of at most 4096
+/// buckets between them, and only the values of the bucket holding the `k`-th are
+/// selected among (exactly). Other values: `std::nth_element` on all of them (the only
+/// case that reorders `v`).
+[[nodiscard]] GVLA_INLINE float kth_smallest(std::vector<float>& v, std::size_t k)
+#if GVLA_HEADER_BODIES
+{
+  std::uint32_t lo = std::numeric_limits<std::uint32_t>::max(), hi = 0;
+  for (const float f : v) {
+    const auto b = std::bit_cast<std::uint32_t>(f);
+    lo = std::min(lo, b);
+    hi = std::max(hi, b);
+  }
+  if (hi >= 0x7F800000u) {  // +inf, NaN or a set sign bit
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+    return v[k];
+  }
+  const std::uint32_t range = hi - lo;
+  if (range == 0) return v[k];
+  const int shift = std::max(0, static_cast<int>(std::bit_width(range)) - 12);
+  std::uint32_t count[4096] = {};
+  for (const float f : v) ++count[(std::bit_cast<std::uint32_t>(f) - lo) >> shift];
+  std::uint32_t bucket = 0;
+  std::size_t below = 0;
+  while (below + count[bucket] <= k) below += count[bucket++];
+  if (shift == 0) return std::bit_cast<float>(lo + bucket);
+  std::vector<float> in_bucket;
+  in_bucket.reserve(count[bucket]);
+  for (const float f : v)
+    if (((std::bit_cast<std::uint32_t>(f) - lo) >> shift) == bucket) in_bucket.push_back(f);
+  const auto at = in_bucket.begin() + static_cast<std::ptrdiff_t>(k - below);
+  std::nth_element(in_bucket.begin(), at, in_bucket.end());
+  return *at;
+}
+#else
+;
+#endif
+
+}  // namespace detail
+
 /// @brief The robust band of `depths_m` (finite, > 0), see `depth_band_options`; the whole
 /// range when the band is off or there is no depth.
 [[nodiscard]] GVLA_INLINE depth_band robust_depth_band(std::vector<float> depths_m, const depth_band_options& opt)
 #if GVLA_HEADER_BODIES
 {
   if (!opt.enabled || depths_m.empty()) return {};
-  const auto mid = depths_m.begin() + static_cast<std::ptrdiff_t>(depths_m.size() / 2);
-  std::nth_element(depths_m.begin(), mid, depths_m.end());
-  const float median = *mid;
+  const std::size_t mid = depths_m.size() / 2;
+  const float median = detail::kth_smallest(depths_m, mid);
   for (float& d : depths_m) d = std::abs(d - median);
-  std::nth_element(depths_m.begin(), mid, depths_m.end());
-  const double mad = *mid;
+  const double mad = detail::kth_smallest(depths_m, mid);
   const float half = static_cast<float>(
       std::clamp(opt.mad_scale * 1.4826 * mad, static_cast<double>(opt.min_half_width_m), static_cast<double>(opt.max_half_width_m)));
   return {median - half, median + half};
@@ -106,10 +151,20 @@ struct banded_cloud {
 template <class DepthT, mask_like M>
 [[nodiscard]] result<banded_cloud> banded_mask_cloud(const scene_cloud& scene, const depth_view<DepthT>& depth,
                                                      const M& mask, const depth_band_options& opt = {}) {
+  return banded_mask_cloud(scene, depth, mask, std::nullopt, opt);
+}
+
+/// @brief As above, with the mask's bounding box when the caller has it (any rectangle
+/// inside the frame holding every set pixel; only it is read): the same cloud.
+/// @return also `core_errc::out_of_range` for a rectangle not inside the frame.
+template <class DepthT, mask_like M>
+[[nodiscard]] result<banded_cloud> banded_mask_cloud(const scene_cloud& scene, const depth_view<DepthT>& depth,
+                                                     const M& mask, const std::optional<pixel_roi>& bounds,
+                                                     const depth_band_options& opt = {}) {
   if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   if (depth.width() != scene.width() || depth.height() != scene.height())
     return make_error(core_errc::shape_mismatch, "the depth image is not the scene cloud's");
-  auto c = scene.under(mask);
+  auto c = bounds ? scene.under(mask, *bounds) : scene.under(mask);
   if (!c) return forward_error(std::move(c.error()));
   const auto w = static_cast<std::uint32_t>(scene.width());
   std::vector<float> z;
@@ -166,12 +221,18 @@ template <class DepthT>
   r.bands.reserve(segments.size());
   for (std::size_t i = 0; i < segments.size(); ++i) {
     const object_mask& s = segments[i];
-    if (auto ok = check_segment(s, depth.pixels()); !ok) {
-      error e = ok.error();
+    // The mask's bounding box, found once (one pass over the mask) and shared by its cloud
+    // and its sampling; none when the mask has another size or no pixel set.
+    std::optional<pixel_roi> box;
+    if (s.mask.width() == depth.width() && s.mask.height() == depth.height())
+      box = detail::mask_bounds(s.mask_view(), depth.width(), depth.height());
+    if (!box) {
+      auto ok = check_segment(s, depth.pixels());  // fails: the mask's size, or no pixel set
+      error e = ok ? make_error(perception_errc::empty_mask, "mask of '" + s.label + "' is empty").value() : ok.error();
       e.index = i;
       return std::move(out.fail("lift", std::move(e)));
     }
-    auto bc = banded_mask_cloud(scene, depth, s.mask_view(), band);
+    auto bc = banded_mask_cloud(scene, depth, s.mask_view(), box, band);
     if (!bc) {
       bc.error().index = i;
       return std::move(out.fail("cloud", std::move(bc.error())));
@@ -183,7 +244,7 @@ template <class DepthT>
     o.sampling.max_depth = std::min(o.sampling.max_depth, b.hi);
     o.lookup.min_depth = std::max(o.lookup.min_depth, b.lo);
     o.lookup.max_depth = std::min(o.lookup.max_depth, b.hi);
-    auto px = sample_mask_points(depth, s.mask_view(), cam.intrinsics, o.sampling);
+    auto px = sample_mask_points(depth, s.mask_view(), cam.intrinsics, o.sampling, *box);
     if (!px) {
       error e = px.error();
       e.index = i;
