@@ -437,6 +437,13 @@ TEST_CASE("crop kernels: the portable and the vectorised paths agree") {
     c.resize(detail::crop_packed_avx2<true>(pts.front().data(), pts.size(), lo, hi, c.data()));
     CHECK(c == a);
   }
+#if GVLA_DETAIL_AVX512
+  if (detail::crop_cpu_path() == 3) {
+    std::vector<std::uint32_t> c(pts.size());
+    c.resize(detail::crop_packed_avx512(pts.front().data(), pts.size(), lo, hi, c.data()));
+    CHECK(c == a);
+  }
+#endif
 #endif
 }
 

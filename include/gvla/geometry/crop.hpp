@@ -221,12 +221,62 @@ __attribute__((target("avx2,bmi2,popcnt"))) std::size_t crop_packed_avx2(const f
   return crop_packed_scalar(xyz, i, end, lo, hi, out, n);
 }
 
+#if GVLA_DETAIL_AVX512
+/// @brief AVX-512 closed-box crop: 16 points (48 floats, three registers) per step. The 48
+/// comparison bits (each upper-bound test masked by its lower-bound test) are reduced to one
+/// bit per point with one 64-bit `pext`, and the inside lanes are left-packed with one
+/// `vpcompressd` and written with one unaligned 16-lane store (branch-free).
+/// @pre `out` holds `end` entries (the store writes 16 lanes at `out + n`, `n <= i`).
+[[nodiscard]] __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx2,bmi2,popcnt"))) GVLA_INLINE std::size_t
+crop_packed_avx512(const float* xyz, std::size_t end, const float* lo, const float* hi, std::uint32_t* out) noexcept
+#if GVLA_HEADER_BODIES
+{
+  // Lane j of register r holds float 16 r + j, coordinate (16 r + j) mod 3 = (j + r) mod 3:
+  // each bound register is the xyz triple repeated from coordinate r (one permute each).
+  // The maskz forms: GCC 12's plain forms trip -Wuninitialized on their undefined source.
+  const __m512 lo3 = _mm512_maskz_loadu_ps(0x7, lo), hi3 = _mm512_maskz_loadu_ps(0x7, hi);
+  const __m512i r0 = _mm512_setr_epi32(0, 1, 2, 0, 1, 2, 0, 1, 2, 0, 1, 2, 0, 1, 2, 0);
+  const __m512i r1 = _mm512_setr_epi32(1, 2, 0, 1, 2, 0, 1, 2, 0, 1, 2, 0, 1, 2, 0, 1);
+  const __m512i r2 = _mm512_setr_epi32(2, 0, 1, 2, 0, 1, 2, 0, 1, 2, 0, 1, 2, 0, 1, 2);
+  const __m512 lov[3] = {_mm512_maskz_permutexvar_ps(0xFFFF, r0, lo3), _mm512_maskz_permutexvar_ps(0xFFFF, r1, lo3),
+                         _mm512_maskz_permutexvar_ps(0xFFFF, r2, lo3)};
+  const __m512 hiv[3] = {_mm512_maskz_permutexvar_ps(0xFFFF, r0, hi3), _mm512_maskz_permutexvar_ps(0xFFFF, r1, hi3),
+                         _mm512_maskz_permutexvar_ps(0xFFFF, r2, hi3)};
+  const __m512i sixteen = _mm512_set1_epi32(16);
+  __m512i base = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  std::size_t n = 0, i = 0;
+  for (; i + 16 <= end; i += 16) {
+    const float* p = xyz + 3 * i;
+    const __m512 a = _mm512_loadu_ps(p), b = _mm512_loadu_ps(p + 16), c = _mm512_loadu_ps(p + 32);
+    // GE/LE ordered: false for NaN, so NaN coordinates are outside.
+    const __mmask16 ka = _mm512_mask_cmp_ps_mask(_mm512_cmp_ps_mask(a, lov[0], _CMP_GE_OQ), a, hiv[0], _CMP_LE_OQ);
+    const __mmask16 kb = _mm512_mask_cmp_ps_mask(_mm512_cmp_ps_mask(b, lov[1], _CMP_GE_OQ), b, hiv[1], _CMP_LE_OQ);
+    const __mmask16 kc = _mm512_mask_cmp_ps_mask(_mm512_cmp_ps_mask(c, lov[2], _CMP_GE_OQ), c, hiv[2], _CMP_LE_OQ);
+    const std::uint64_t m = std::uint64_t{ka} | (std::uint64_t{kb} << 16) | (std::uint64_t{kc} << 32);
+    const std::uint64_t all3 = m & (m >> 1) & (m >> 2);  // bit 3j: point j inside on x, y and z
+    const std::uint64_t k = _pext_u64(all3, 0x249249249249ull);
+    _mm512_storeu_si512(out + n, _mm512_maskz_compress_epi32(static_cast<__mmask16>(k), base));
+    n += static_cast<std::size_t>(_mm_popcnt_u64(k));
+    base = _mm512_add_epi32(base, sixteen);
+  }
+  return crop_packed_scalar(xyz, i, end, lo, hi, out, n);
+}
+#else
+;
+#endif
+#endif
+
 /// @brief 0: portable path, 1: AVX2 with shift compaction, 2: AVX2 with BMI2 `pext`
-/// (not on AMD family 17h, Zen 1/2, whose `pext` is microcoded and slow).
+/// (not on AMD family 17h, Zen 1/2, whose `pext` is microcoded and slow), 3: AVX-512 with
+/// `pext` (GCC builds on x86-64; Zen 1/2 have no AVX-512).
 [[nodiscard]] inline int crop_cpu_path() noexcept {
   // Both AVX2 variants are compiled for avx2 + bmi2 + popcnt, so all three are required.
   if (!cpu_has_avx2_bmi2()) return 0;
-  return cpu_is_amd_family_17h() ? 1 : 2;
+  if (cpu_is_amd_family_17h()) return 1;
+#if GVLA_DETAIL_AVX512
+  if (cpu_has_avx512()) return 3;
+#endif
+  return 2;
 }
 #endif
 
@@ -238,6 +288,9 @@ __attribute__((target("avx2,bmi2,popcnt"))) std::size_t crop_packed_avx2(const f
 {
 #ifdef GVLA_CROP_HAS_AVX2_PATH
   switch (crop_cpu_path()) {
+#if GVLA_DETAIL_AVX512
+    case 3: return crop_packed_avx512(xyz, n, lo, hi, out);
+#endif
     case 2: return crop_packed_avx2<true>(xyz, n, lo, hi, out);
     case 1: return crop_packed_avx2<false>(xyz, n, lo, hi, out);
     default: break;
