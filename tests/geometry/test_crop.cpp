@@ -447,6 +447,26 @@ TEST_CASE("crop kernels: the portable and the vectorised paths agree") {
 #endif
 }
 
+TEST_CASE("crop kernels: NaN, infinite and on-the-bound coordinates, every path") {
+  std::mt19937 rng{9};
+  auto pts = random_cloud(1000, rng);
+  const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+  const float lo[3] = {-0.5f, -0.6f, -0.7f}, hi[3] = {0.5f, 0.4f, 0.3f};
+  for (std::size_t i = 0; i < pts.size(); i += 7) pts[i][static_cast<Eigen::Index>(i % 3)] = (i % 2) ? nan : inf;
+  for (std::size_t i = 3; i < pts.size(); i += 11) pts[i] = Eigen::Vector3f(lo[0], hi[1], lo[2]);  // closed box: inside
+  std::vector<std::uint32_t> a(pts.size()), b(pts.size());
+  a.resize(detail::crop_packed_scalar(pts.front().data(), 0, pts.size(), lo, hi, a.data(), 0));
+  b.resize(detail::crop_packed(pts.front().data(), pts.size(), lo, hi, b.data()));
+  CHECK(b == a);
+  const Eigen::AlignedBox3f box(Eigen::Vector3f(lo[0], lo[1], lo[2]), Eigen::Vector3f(hi[0], hi[1], hi[2]));
+  CHECK(a == brute_crop(pts, box));
+  point_cloud pc;
+  pc.xyz = pts;
+  const point_cloud out = crop(pc, box);  // xyz only
+  REQUIRE(out.size() == a.size());
+  for (std::size_t j = 0; j < a.size(); ++j) CHECK(out.xyz[j] == pts[a[j]]);
+}
+
 TEST_CASE("crop / crop_indices (AABB): the block-by-block owning calls equal brute force at block edges") {
   std::mt19937 rng{5};
   for (const std::size_t n : {std::size_t{0}, std::size_t{1}, std::size_t{2047}, std::size_t{2048}, std::size_t{2049},
@@ -468,5 +488,11 @@ TEST_CASE("crop / crop_indices (AABB): the block-by-block owning calls equal bru
       CHECK(out.xyz[j] == pc.xyz[want[j]]);
       CHECK(out.pixel_index[j] == 7 * want[j]);
     }
+    point_cloud bare;  // xyz only
+    bare.xyz = pc.xyz;
+    const point_cloud out_bare = crop(bare, box);
+    REQUIRE(out_bare.size() == want.size());
+    CHECK_FALSE(out_bare.has_pixel_index());
+    for (std::size_t j = 0; j < want.size(); ++j) CHECK(out_bare.xyz[j] == pc.xyz[want[j]]);
   }
 }

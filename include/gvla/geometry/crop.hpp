@@ -41,6 +41,7 @@
 #include <concepts>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <iterator>
 #include <limits>
 #include <ranges>
@@ -646,27 +647,33 @@ template <point_cloud_like C>
 
 /// @brief A new cloud with the points inside the closed box, in original order, keeping
 /// the `rgb` and `pixel_index` channels. @pre `cloud.consistent()` (else `std::invalid_argument`).
-/// One pass over the cloud: the kept points are appended block by block (no index list, no
-/// `size(cloud)` scratch).
+/// The kept indices first (block by block, no `size(cloud)` scratch), then each channel
+/// allocated once at its exact size and gathered (no growth, no reallocation copies).
 [[nodiscard]] GVLA_INLINE point_cloud crop(const point_cloud& cloud, const Eigen::AlignedBox3f& box)
 #if GVLA_HEADER_BODIES
 {
   if (!cloud.consistent()) throw std::invalid_argument("gvla::crop: cloud channels differ in size");
+  const std::vector<std::uint32_t> idx = crop_indices(cloud, box);
+  const std::size_t k = idx.size();
   point_cloud out;
-  const bool rgb = cloud.has_rgb(), pix = cloud.has_pixel_index();
-  detail::crop_blocks(cloud, box, [&](std::uint32_t first, const std::uint32_t* idx, std::size_t k) {
-    const std::size_t at = out.xyz.size();
-    out.xyz.resize(at + k);  // Eigen::Vector3f's default constructor writes nothing
-    for (std::size_t j = 0; j < k; ++j) out.xyz[at + j] = cloud.xyz[first + idx[j]];
-    if (rgb) {
-      out.rgb.resize(at + k);
-      for (std::size_t j = 0; j < k; ++j) out.rgb[at + j] = cloud.rgb[first + idx[j]];
-    }
-    if (pix) {
-      out.pixel_index.resize(at + k);
-      for (std::size_t j = 0; j < k; ++j) out.pixel_index[at + j] = cloud.pixel_index[first + idx[j]];
-    }
-  });
+  out.xyz.resize(k);  // Eigen::Vector3f's default constructor writes nothing
+  if (k != 0) {
+    // 16-byte copies (one load, one store per point): the 4 bytes past point idx[j] are
+    // in the cloud (idx[j] < idx[k - 1]), the 4 written past point j are point j + 1's
+    // first coordinate, rewritten next; the last point is copied alone.
+    const float* src = cloud.xyz.front().data();
+    float* dst = out.xyz.front().data();
+    for (std::size_t j = 0; j + 1 < k; ++j) std::memcpy(dst + 3 * j, src + 3 * std::size_t{idx[j]}, 16);
+    out.xyz[k - 1] = cloud.xyz[idx[k - 1]];
+  }
+  if (cloud.has_rgb()) {
+    out.rgb.resize(k);
+    for (std::size_t j = 0; j < k; ++j) out.rgb[j] = cloud.rgb[idx[j]];
+  }
+  if (cloud.has_pixel_index()) {
+    out.pixel_index.resize(k);
+    for (std::size_t j = 0; j < k; ++j) out.pixel_index[j] = cloud.pixel_index[idx[j]];
+  }
   return out;
 }
 #else
