@@ -139,7 +139,10 @@ TEST_CASE("depth_band_options: every field is validated") {
   CHECK(gvla::depth_band_options{}.validate().has_value());
   for (const auto& bad : {gvla::depth_band_options{true, 0.0}, gvla::depth_band_options{true, 4.0, 0.0f},
                           gvla::depth_band_options{true, 4.0, 0.05f, 0.01f},
-                          gvla::depth_band_options{true, std::nan(""), 0.02f, 0.25f}}) {
+                          gvla::depth_band_options{true, std::nan(""), 0.02f, 0.25f},
+                          gvla::depth_band_options{true, 6.0, 0.02f, 0.25f, 0.0f},
+                          gvla::depth_band_options{true, 6.0, 0.02f, 0.25f, -0.01f},
+                          gvla::depth_band_options{true, 6.0, 0.02f, 0.25f, std::nanf("")}}) {
     const auto r = bad.validate();
     REQUIRE_FALSE(r.has_value());
     CHECK(r.error().code == gvla::perception_errc::invalid_settings);
@@ -166,7 +169,8 @@ TEST_CASE("robust_depth_band: the median and MAD of nth_element, for continuous,
                                                      static_cast<double>(opt.max_half_width_m)));
     return gvla::depth_band{median - half, median + half};
   };
-  const gvla::depth_band_options opt{.min_half_width_m = 1e-6f, .max_half_width_m = 10.0f};
+  const gvla::depth_band_options opt{
+      .min_half_width_m = 1e-6f, .max_half_width_m = 10.0f, .max_gap_m = std::numeric_limits<float>::infinity()};
   for (int trial = 0; trial < 300; ++trial) {
     CAPTURE(trial);
     const std::size_t n = 1 + rng() % 5000;
@@ -200,5 +204,105 @@ TEST_CASE("robust_depth_band: the median and MAD of nth_element, for continuous,
       std::nth_element(s.begin(), s.begin() + static_cast<std::ptrdiff_t>(i), s.end());
       CHECK(gvla::detail::kth_smallest(k, i) == s[i]);
     }
+  }
+}
+
+TEST_CASE("robust_depth_band: the gap cut keeps the depth-connected run about the median (sorted oracle)") {
+  // The oracle: the MAD band by nth_element, then the sorted depths inside it walked from
+  // the median until two consecutive ones are more than max_gap_m apart.
+  auto reference = [](std::vector<float> v, const gvla::depth_band_options& opt) {
+    std::vector<float> s = v;
+    std::nth_element(s.begin(), s.begin() + static_cast<std::ptrdiff_t>(s.size() / 2), s.end());
+    const float median = s[s.size() / 2];
+    for (float& d : s) d = std::abs(d - median);
+    std::nth_element(s.begin(), s.begin() + static_cast<std::ptrdiff_t>(s.size() / 2), s.end());
+    const double mad = s[s.size() / 2];
+    const float half = static_cast<float>(std::clamp(opt.mad_scale * 1.4826 * mad, static_cast<double>(opt.min_half_width_m),
+                                                     static_cast<double>(opt.max_half_width_m)));
+    std::vector<float> z;
+    for (const float d : v)
+      if (d >= median - half && d <= median + half) z.push_back(d);
+    std::sort(z.begin(), z.end());
+    std::size_t a = static_cast<std::size_t>(std::find(z.begin(), z.end(), median) - z.begin()), b = a;
+    const float gap = opt.max_gap_m + gvla::detail::gap_slack_m;
+    while (b + 1 < z.size() && z[b + 1] - z[b] <= gap) ++b;
+    while (a > 0 && z[a] - z[a - 1] <= gap) --a;
+    return gvla::depth_band{z[a], z[b]};
+  };
+  std::mt19937 rng{29};
+  for (int trial = 0; trial < 400; ++trial) {
+    CAPTURE(trial);
+    gvla::depth_band_options opt;
+    if (trial % 5 == 1) opt.max_gap_m = 0.004f;
+    if (trial % 5 == 2) opt.max_gap_m = 1e-6f;  // more than 1 << 16 bins: the sorting path
+    if (trial % 5 == 3) opt.max_half_width_m = 10.0f;
+    // An object (one or two depth slabs), background clusters behind and in front, a few
+    // flying pixels between them; millimetre quantisation on every other trial.
+    const std::size_t n = 1 + rng() % 4000;
+    std::vector<float> v(n);
+    std::uniform_real_distribution<float> u(0.0f, 1.0f);
+    const float z0 = 0.4f + u(rng), depth = 0.01f + 0.1f * u(rng), back = 0.01f + 0.1f * u(rng);
+    for (float& x : v) {
+      const float r = u(rng);
+      if (r < 0.8f) x = z0 + depth * u(rng);
+      else if (r < 0.93f) x = z0 + depth + back + 0.03f * u(rng);
+      else if (r < 0.97f) x = z0 - back - 0.02f * u(rng);
+      else x = z0 - 0.1f + 0.4f * u(rng);
+      if (trial % 2) x = std::round(x * 1000.0f) / 1000.0f;
+    }
+    const gvla::depth_band got = gvla::robust_depth_band(v, opt), ref = reference(v, opt);
+    CHECK(got.lo == ref.lo);
+    CHECK(got.hi == ref.hi);
+  }
+}
+
+TEST_CASE("robust_depth_band: a background behind a gap is cut inside the MAD band, a continuous surface is kept whole") {
+  // 1,000 depths over 0.58-0.62 m (the object's front), 100 continuous over 0.62-0.66 m (its
+  // side, seen at a grazing angle), 60 at 0.69-0.70 m (the table through the mask's edge).
+  std::vector<float> v;
+  for (int i = 0; i < 1000; ++i) v.push_back(0.58f + 0.04f * static_cast<float>(i) / 1000.0f);
+  for (int i = 0; i < 100; ++i) v.push_back(0.62f + 0.04f * static_cast<float>(i) / 100.0f);
+  for (int i = 0; i < 60; ++i) v.push_back(0.69f + 0.01f * static_cast<float>(i) / 60.0f);
+  const gvla::depth_band b = gvla::robust_depth_band(v, {});
+  CHECK(b.lo == doctest::Approx(0.58f));
+  CHECK(b.hi == doctest::Approx(0.6596f).epsilon(1e-4));
+  for (const float z : v) CHECK(b.contains(z) == (z < 0.665f));
+  // The MAD cut alone keeps the table (6 x 1.4826 x 1.1 cm reaches past 0.70 m).
+  const gvla::depth_band wide = gvla::robust_depth_band(v, {.max_gap_m = std::numeric_limits<float>::infinity()});
+  CHECK(wide.contains(0.695f));
+  // Millimetre depths 2 cm apart, converted to metres two ways (the float products differ in
+  // the last bit): the same band, the gap of exactly 2 cm kept either way.
+  std::vector<float> mul, div;
+  for (int mm : {600, 600, 601, 602, 603, 603, 604, 624, 625, 650}) {
+    mul.push_back(static_cast<float>(mm) * (1.0f / 1000.0f));
+    div.push_back(static_cast<float>(mm) / 1000.0f);
+  }
+  const gvla::depth_band ba = gvla::robust_depth_band(mul, {}), bb = gvla::robust_depth_band(div, {});
+  CHECK(ba.hi == doctest::Approx(0.625f));
+  CHECK(bb.hi == doctest::Approx(0.625f));
+}
+
+TEST_CASE("lift_stage: millimetre depth gives the same objects whether read as uint16 or converted to metres") {
+  // The band's ends are depths of the mask; the sampler and the lookup must read those depths
+  // the same way (`value * (1 / scale)`), or the pixels at the band's ends drop out on one
+  // side only.
+  const auto s = gvla::sim::render(gvla::sim::scene_config::tabletop(320, 240, 4));
+  const auto mm = s.depth_view_mm();
+  gvla::image<float> div(mm.width(), mm.height(), 0.0f);
+  for (int y = 0; y < mm.height(); ++y)
+    for (int x = 0; x < mm.width(); ++x) div(x, y) = static_cast<float>(mm.pixels()(x, y)) / 1000.0f;
+  const gvla::depth_view<float> dv(div.view());
+  const auto segs = label_segments(s, {gvla::object_role::target, gvla::object_role::other, gvla::object_role::other});
+  const auto scene_mm = gvla::scene_cloud::create(mm, s.cam).value();
+  const auto scene_m = gvla::scene_cloud::create(dv, s.cam).value();
+  const auto a = gvla::lift_stage(mm, s.cam, scene_mm, segs), b = gvla::lift_stage(dv, s.cam, scene_m, segs);
+  REQUIRE(a.ok());
+  REQUIRE(b.ok());
+  for (std::size_t i = 0; i < segs.size(); ++i) {
+    CAPTURE(i);
+    CHECK(a.report.clouds_world[i].size() == b.report.clouds_world[i].size());
+    REQUIRE(a.report.objects[i].points_world.size() == b.report.objects[i].points_world.size());
+    for (std::size_t k = 0; k < a.report.objects[i].points_world.size(); ++k)
+      CHECK((a.report.objects[i].points_world[k] - b.report.objects[i].points_world[k]).norm() < 1e-5);
   }
 }

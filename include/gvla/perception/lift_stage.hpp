@@ -26,6 +26,7 @@
 #include "gvla/core/cloud.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/core/stage.hpp"
+#include "gvla/geometry/detail/depth_validity.hpp"
 #include "gvla/geometry/mask_sampling.hpp"
 #include "gvla/geometry/scene_cloud.hpp"
 #include "gvla/perception/lift.hpp"
@@ -44,16 +45,29 @@
 
 namespace gvla {
 
-/// @brief The robust depth band of an object: its mask's valid depths within
-/// `median ± half_width`, where `half_width = clamp(mad_scale * 1.4826 * MAD, min, max)`
-/// (MAD = median absolute deviation from the median). Depth outliers at mask edges (the
-/// table or a farther object seen through the mask's border, flying pixels) fall outside
-/// it, so the object's points lie on its visible surface.
+/// @brief The robust depth band of an object, in two cuts of its mask's valid depths:
+/// 1. `median ± half_width`, where `half_width = clamp(mad_scale * 1.4826 * MAD, min, max)`
+///    (MAD = median absolute deviation from the median);
+/// 2. within that, the depth-connected run about the median: sorted, the depths on each
+///    side of the median are kept up to the first gap wider than `max_gap_m` between two
+///    consecutive ones (compared with 1 µm of slack, `detail::gap_slack_m`: depths quantised
+///    to a step that divides the gap, millimetres against 2 cm, then give the same band
+///    whichever way they were converted to metres).
+/// Depth outliers at mask edges (the table or a farther object seen through the mask's
+/// border, flying pixels) fall outside it, so the object's points lie on its visible
+/// surface, while the surface itself is continuous in depth and stays whole (a tall object
+/// seen from the side, a toy's legs): the MAD cut alone would have to be narrow enough to
+/// drop a background 6 cm behind and would then cut such objects short.
+///
+/// Defaults measured on real label masks (GraspNet-1Billion, M2T2): the centre of the band's
+/// points is within 5 mm of the centroid of all the mask's valid points for 20 of 21 masks
+/// (`mad_scale = 4` without the gap cut: 16), and no point below the table is kept.
 struct depth_band_options {
   bool enabled{true};
-  double mad_scale{4.0};             ///< > 0
+  double mad_scale{6.0};             ///< > 0
   float min_half_width_m{0.02f};     ///< metres, > 0
   float max_half_width_m{0.25f};     ///< metres, >= min_half_width_m
+  float max_gap_m{0.02f};            ///< metres, > 0; infinity turns the gap cut off
 
   [[nodiscard]] result<void> validate() const {
     if (!(std::isfinite(mad_scale) && mad_scale > 0.0))
@@ -63,6 +77,8 @@ struct depth_band_options {
     if (!(std::isfinite(max_half_width_m) && max_half_width_m >= min_half_width_m))
       return make_error(perception_errc::invalid_settings,
                         "depth_band_options::max_half_width_m must be finite and >= min_half_width_m");
+    if (!(max_gap_m > 0.0f))  // NaN fails too
+      return make_error(perception_errc::invalid_settings, "depth_band_options::max_gap_m must be > 0 (infinity: no gap cut)");
     return {};
   }
 };
@@ -119,19 +135,82 @@ namespace detail {
 
 }  // namespace detail
 
+namespace detail {
+
+/// @brief Slack of the gap cut, metres (see `depth_band_options`).
+inline constexpr float gap_slack_m = 1e-6f;
+
+/// @brief The depth-connected run of `depths_m` about `median` inside `[lo, hi]`
+/// (`depth_band_options::max_gap_m`): the smallest and largest depth reached from the median
+/// through consecutive (sorted) depths at most `gap + gap_slack_m` apart. Exact without sorting: the
+/// depths fall into bins of `gap / 2` (so no gap inside a bin is wider than `gap`), each bin
+/// keeps its smallest and largest depth, and the gaps between consecutive non-empty bins
+/// are the only candidates. Bins are capped at 1 << 16; past that, a sort.
+[[nodiscard]] GVLA_INLINE depth_band connected_run(std::span<const float> depths_m, float median, float lo, float hi, float gap)
+#if GVLA_HEADER_BODIES
+{
+  const double w = 0.5 * static_cast<double>(gap);
+  gap += gap_slack_m;
+  const double span = static_cast<double>(hi) - static_cast<double>(lo);
+  if (span / w > static_cast<double>(1 << 16)) {
+    std::vector<float> z;
+    for (const float d : depths_m)
+      if (d >= lo && d <= hi) z.push_back(d);
+    std::sort(z.begin(), z.end());
+    const auto m = static_cast<std::size_t>(std::lower_bound(z.begin(), z.end(), median) - z.begin());
+    std::size_t a = m, b = m;
+    while (b + 1 < z.size() && z[b + 1] - z[b] <= gap) ++b;
+    while (a > 0 && z[a] - z[a - 1] <= gap) --a;
+    return {z[a], z[b]};
+  }
+  const auto nb = static_cast<std::size_t>(span / w) + 1;
+  std::vector<float> bmin(nb, std::numeric_limits<float>::infinity()), bmax(nb, -std::numeric_limits<float>::infinity());
+  auto bin = [&](float d) {
+    return std::min(nb - 1, static_cast<std::size_t>((static_cast<double>(d) - static_cast<double>(lo)) / w));
+  };
+  for (const float d : depths_m) {
+    if (!(d >= lo && d <= hi)) continue;
+    const std::size_t b = bin(d);
+    bmin[b] = std::min(bmin[b], d);
+    bmax[b] = std::max(bmax[b], d);
+  }
+  const std::size_t m = bin(median);
+  float top = bmax[m], bottom = bmin[m];
+  for (std::size_t b = m + 1; b < nb; ++b) {
+    if (bmin[b] > bmax[b]) continue;  // empty
+    if (bmin[b] - top > gap) break;
+    top = bmax[b];
+  }
+  for (std::size_t b = m; b-- > 0;) {
+    if (bmin[b] > bmax[b]) continue;
+    if (bottom - bmax[b] > gap) break;
+    bottom = bmin[b];
+  }
+  return {bottom, top};
+}
+#else
+;
+#endif
+
+}  // namespace detail
+
 /// @brief The robust band of `depths_m` (finite, > 0), see `depth_band_options`; the whole
-/// range when the band is off or there is no depth.
+/// range when the band is off or there is no depth. With the gap cut on, `lo` and `hi` are
+/// the smallest and largest depth kept.
 [[nodiscard]] GVLA_INLINE depth_band robust_depth_band(std::vector<float> depths_m, const depth_band_options& opt)
 #if GVLA_HEADER_BODIES
 {
   if (!opt.enabled || depths_m.empty()) return {};
   const std::size_t mid = depths_m.size() / 2;
-  const float median = detail::kth_smallest(depths_m, mid);
-  for (float& d : depths_m) d = std::abs(d - median);
-  const double mad = detail::kth_smallest(depths_m, mid);
+  std::vector<float> dev = depths_m;
+  const float median = detail::kth_smallest(dev, mid);
+  for (float& d : dev) d = std::abs(d - median);
+  const double mad = detail::kth_smallest(dev, mid);
   const float half = static_cast<float>(
       std::clamp(opt.mad_scale * 1.4826 * mad, static_cast<double>(opt.min_half_width_m), static_cast<double>(opt.max_half_width_m)));
-  return {median - half, median + half};
+  const float lo = median - half, hi = median + half;
+  if (!std::isfinite(opt.max_gap_m)) return {lo, hi};
+  return detail::connected_run(depths_m, median, lo, hi, opt.max_gap_m);
 }
 #else
 ;
@@ -170,13 +249,16 @@ template <class DepthT, mask_like M>
   std::vector<float> z;
   z.reserve(c->size());
   // The pixel indices ascend (row-major), so the row is tracked instead of divided out.
+  // Metres as the lift kernels and the sampler compute them (`value * (1 / scale)`), so the
+  // band's ends, which are depths of the mask, compare equal to the sampler's depths.
+  const float inv_scale = 1.0f / depth.depth_scale();
   std::uint32_t y = 0, row = 0;
   for (const std::uint32_t p : c->pixel_index) {
     while (p - row >= w) {
       ++y;
       row += w;
     }
-    z.push_back(depth.metres(static_cast<int>(p - row), static_cast<int>(y)));
+    z.push_back(detail::to_metres(depth.pixels()(static_cast<int>(p - row), static_cast<int>(y)), inv_scale));
   }
   banded_cloud out;
   out.band = robust_depth_band(z, opt);
