@@ -31,7 +31,9 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <string_view>
+#include <type_traits>
 
 namespace gvla {
 
@@ -104,6 +106,21 @@ template <class DepthT>
   const Eigen::Vector3d t = T_camera_grasp.translation();
   const pinhole& K = cam.intrinsics;
   const double cap = static_cast<double>(s.max_samples_per_axis);
+  const double width = static_cast<double>(depth.width()), height = static_cast<double>(depth.height());
+  // The observed depth in metres as `depth.metres` gives it (0 where it has none); the
+  // image is read row by row through its stride.
+  const image_view<DepthT>& img = depth.pixels();
+  const float scale = depth.depth_scale();
+  const bool unit_scale = scale == 1.0f;  // float metres: v / 1 is v, without the division
+  auto observed_at = [&](int x, int y) -> float {
+    const DepthT v = img(x, y);
+    if constexpr (std::is_same_v<DepthT, float>) {
+      const float m = unit_scale ? v : v / scale;
+      return (m > 0.0f && m < std::numeric_limits<float>::infinity()) ? m : 0.0f;
+    } else {
+      return v == 0 ? 0.0f : static_cast<float>(v) / scale;
+    }
+  };
   for (const gripper_box& b : gripper.boxes(c.width_m)) {
     int cells[3];
     for (int a = 0; a < 3; ++a) {
@@ -113,29 +130,33 @@ template <class DepthT>
     const Eigen::Vector3d lo = b.centre_grasp - b.half_extents_m;
     const Eigen::Vector3d step(2.0 * b.half_extents_m.x() / cells[0], 2.0 * b.half_extents_m.y() / cells[1],
                                2.0 * b.half_extents_m.z() / cells[2]);
-    const double width = static_cast<double>(depth.width()), height = static_cast<double>(depth.height());
     n.samples += static_cast<std::size_t>(cells[0]) * static_cast<std::size_t>(cells[1]) * static_cast<std::size_t>(cells[2]);
+    // Sample (i, j, k) at the cell centre q = lo + ((i, j, k) + 0.5) * step, in the camera
+    // frame p = R q + t = p0 + i dI + j dJ + k dK: a row of samples costs additions only.
+    const Eigen::Vector3d p0 = R * (lo + 0.5 * step) + t;
+    const Eigen::Vector3d dI = R.col(0) * step.x(), dJ = R.col(1) * step.y(), dK = R.col(2) * step.z();
     // Branch-free counts (the classes of the file doc): a sample's pixel is read only when
     // it is in front of the camera and on the image.
     std::size_t outside = 0, unobserved = 0, occluded = 0;
     for (int i = 0; i < cells[0]; ++i)
-      for (int j = 0; j < cells[1]; ++j)
+      for (int j = 0; j < cells[1]; ++j) {
+        const Eigen::Vector3d pij = p0 + static_cast<double>(i) * dI + static_cast<double>(j) * dJ;
         for (int k = 0; k < cells[2]; ++k) {
-          const Eigen::Vector3d q = lo + Eigen::Vector3d((i + 0.5) * step.x(), (j + 0.5) * step.y(), (k + 0.5) * step.z());
-          const Eigen::Vector3d p = R * q + t;
+          const Eigen::Vector3d p = pij + static_cast<double>(k) * dK;
           const bool front = p.z() > 0.0;
-          const double z = front ? p.z() : 1.0;  // no division by zero or by a negative depth
+          const double inv_z = 1.0 / (front ? p.z() : 1.0);  // no division by zero or by a negative depth
           // The containing pixel (camera.hpp's convention), without allocating on misses.
-          const double u = round_half_up(K.fx * p.x() / z + K.cx);
-          const double v = round_half_up(K.fy * p.y() / z + K.cy);
+          const double u = round_half_up(K.fx * p.x() * inv_z + K.cx);
+          const double v = round_half_up(K.fy * p.y() * inv_z + K.cy);
           const bool on_image = front & (u >= 0.0) & (v >= 0.0) & (u < width) & (v < height);
           float d = 0.0f;
-          if (on_image) d = depth.metres(static_cast<int>(u), static_cast<int>(v));
+          if (on_image) d = observed_at(static_cast<int>(u), static_cast<int>(v));
           const bool observed = d > 0.0f;
           outside += !on_image;
           unobserved += on_image & !observed;
           occluded += on_image & observed & (p.z() > static_cast<double>(d) + s.margin_m);
         }
+      }
     n.outside += outside;
     n.unobserved += unobserved;
     n.occluded += occluded;
