@@ -6,7 +6,8 @@
 /// scene cloud under its mask, a robust centre, and the target found.
 ///
 /// Per segment: the scene points under the mask; their robust depth band
-/// (`robust_depth_band`, median ± a MAD-scaled half width); the mask cloud restricted to
+/// (`robust_depth_band`: median ± a MAD-scaled half width, cut at the first depth gap of more
+/// than 2 cm on either side of the median); the mask cloud restricted to
 /// the band (`clouds_world`) and its centroid (`scene_object::cloud_centre_world`, the
 /// object's centre); `lift_options::sampling.k` well-spread mask pixels inside the band
 /// (`sample_mask_points`) lifted with the robust lookup inside the band (`points_world`,
