@@ -43,11 +43,10 @@ def main():
             # The reference centroid: the noisy depth's mask points against the exact surface.
             d = math.dist(o["mask_centroid_world"], t["visible_centroid_world"])
             assert d < 0.002, f"{where}: mask centroid {d * 1000:.2f} mm from the exact one"
-            # Boxes within the 5 mm. The cylinder (the yellow can) measures 6.5-6.9 mm
-            # (320x240 / 640x480): its visible side curves away in depth and part of it falls
-            # outside the robust depth band; checked here at its measured bound, not hidden.
-            limit = 8.0 if t["name"] == "yellow can" else 5.0
-            assert o["centre_error_mm"] < limit, f"{where}: lifted centre error {o['centre_error_mm']:.2f} mm"
+            # Every object within 5 mm, the cylinder too (the yellow can: 0.2 / 0.3 mm at 320x240 /
+            # 640x480), whose visible side curves away in depth: the depth band keeps a surface
+            # that is continuous in depth (it measured 6.5-6.9 mm under the 4-MAD band alone).
+            assert o["centre_error_mm"] < 5.0, f"{where}: lifted centre error {o['centre_error_mm']:.2f} mm"
             if "chosen" not in o:
                 continue
             grasped += 1
