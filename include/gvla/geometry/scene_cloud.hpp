@@ -76,18 +76,19 @@ class scene_cloud {
     s.width_ = depth.width();
     s.height_ = depth.height();
     // row_begin_[y]: the first point of row y. The points are row-major (pixel indices
-    // ascending), so one walk finds every row's first point without a division per point.
+    // ascending), so it is the first point whose index is at least y * width: a binary
+    // search per row (the height's worth of them, not a walk over every point).
     const auto h = static_cast<std::size_t>(s.height_);
     const auto w = static_cast<std::uint64_t>(s.width_);
     s.row_begin_.assign(h + 1, 0);
     const std::vector<std::uint32_t>& pix = s.points_.pixel_index;
-    std::size_t k = 0;
-    for (std::size_t y = 0; y < h; ++y) {
-      s.row_begin_[y] = k;
-      const std::uint64_t next_row = (y + 1) * w;
-      while (k < pix.size() && pix[k] < next_row) ++k;
+    auto from = pix.begin();
+    for (std::size_t y = 0; y <= h; ++y) {
+      const std::uint64_t first = y * w;
+      from = std::lower_bound(from, pix.end(), first,
+                              [](std::uint32_t p, std::uint64_t v) { return static_cast<std::uint64_t>(p) < v; });
+      s.row_begin_[y] = static_cast<std::size_t>(from - pix.begin());
     }
-    s.row_begin_[h] = k;
     return s;
   }
 

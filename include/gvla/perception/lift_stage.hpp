@@ -263,15 +263,20 @@ template <class DepthT, mask_like M>
   }
   banded_cloud out;
   out.band = robust_depth_band(z, opt);
-  out.cloud_world.xyz.reserve(c->size());
-  out.cloud_world.pixel_index.reserve(c->size());
-  for (std::size_t k = 0; k < c->size(); ++k)
+  // The points inside the band, compacted in place (order kept) and moved out.
+  point_cloud& pc = *c;
+  pc.rgb.clear();  // the scene cloud has no colour
+  std::size_t n = 0;
+  for (std::size_t k = 0; k < pc.size(); ++k)
     if (out.band.contains(z[k])) {
-      out.cloud_world.xyz.push_back(c->xyz[k]);
-      out.cloud_world.pixel_index.push_back(c->pixel_index[k]);
-    } else {
-      ++out.outliers;
+      pc.xyz[n] = pc.xyz[k];
+      pc.pixel_index[n] = pc.pixel_index[k];
+      ++n;
     }
+  out.outliers = pc.size() - n;
+  pc.xyz.resize(n);
+  pc.pixel_index.resize(n);
+  out.cloud_world = std::move(pc);
   return out;
 }
 
