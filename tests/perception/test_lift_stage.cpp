@@ -6,6 +6,7 @@
 #include <doctest/doctest.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -305,4 +306,22 @@ TEST_CASE("lift_stage: millimetre depth gives the same objects whether read as u
     for (std::size_t k = 0; k < a.report.objects[i].points_world.size(); ++k)
       CHECK((a.report.objects[i].points_world[k] - b.report.objects[i].points_world[k]).norm() < 1e-5);
   }
+}
+
+TEST_CASE("robust_depth_band: depths outside the contract (NaN, infinity) give the MAD cut's band, no crash") {
+  // The lift stage passes only valid depths; a caller of the free function may not. A NaN
+  // or infinite median has no band to bin: the answer is the MAD cut's band, as with the gap
+  // cut off.
+  const float inf = std::numeric_limits<float>::infinity(), nan = std::numeric_limits<float>::quiet_NaN();
+  const gvla::depth_band_options no_gap{.max_gap_m = inf};
+  for (const std::vector<float>& v : {std::vector<float>{nan, nan, nan}, std::vector<float>{inf, inf, 0.5f},
+                                      std::vector<float>{inf, inf, inf, 0.5f, 0.6f}, std::vector<float>{nan, 0.5f, 0.6f, nan, nan}}) {
+    const gvla::depth_band got = gvla::robust_depth_band(v, {}), ref = gvla::robust_depth_band(v, no_gap);
+    CHECK(std::bit_cast<std::uint32_t>(got.lo) == std::bit_cast<std::uint32_t>(ref.lo));
+    CHECK(std::bit_cast<std::uint32_t>(got.hi) == std::bit_cast<std::uint32_t>(ref.hi));
+  }
+  // A finite median with an infinity among the depths: the infinity is outside the band.
+  const gvla::depth_band b = gvla::robust_depth_band({0.50f, 0.51f, 0.52f, inf, 0.53f}, {});
+  CHECK(b.lo == 0.50f);
+  CHECK(b.hi == 0.53f);
 }

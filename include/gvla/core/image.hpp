@@ -163,7 +163,7 @@ class depth_view {
   [[nodiscard]] float metres(int x, int y) const noexcept {
     const T v = pixels_(x, y);
     if constexpr (std::is_same_v<T, float>) {
-      const float m = v / scale_;
+      const float m = scale_ == 1.0f ? v : v / scale_;  // metres stored: v / 1 is v, without the division
       return (m > 0.0f && m < std::numeric_limits<float>::infinity()) ? m
                                                                        : std::numeric_limits<float>::quiet_NaN();
     } else {

@@ -31,9 +31,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
-#include <limits>
 #include <string_view>
-#include <type_traits>
 
 namespace gvla {
 
@@ -107,20 +105,6 @@ template <class DepthT>
   const pinhole& K = cam.intrinsics;
   const double cap = static_cast<double>(s.max_samples_per_axis);
   const double width = static_cast<double>(depth.width()), height = static_cast<double>(depth.height());
-  // The observed depth in metres as `depth.metres` gives it (0 where it has none); the
-  // image is read row by row through its stride.
-  const image_view<DepthT>& img = depth.pixels();
-  const float scale = depth.depth_scale();
-  const bool unit_scale = scale == 1.0f;  // float metres: v / 1 is v, without the division
-  auto observed_at = [&](int x, int y) -> float {
-    const DepthT v = img(x, y);
-    if constexpr (std::is_same_v<DepthT, float>) {
-      const float m = unit_scale ? v : v / scale;
-      return (m > 0.0f && m < std::numeric_limits<float>::infinity()) ? m : 0.0f;
-    } else {
-      return v == 0 ? 0.0f : static_cast<float>(v) / scale;
-    }
-  };
   for (const gripper_box& b : gripper.boxes(c.width_m)) {
     int cells[3];
     for (int a = 0; a < 3; ++a) {
@@ -150,7 +134,7 @@ template <class DepthT>
           const double v = round_half_up(K.fy * p.y() * inv_z + K.cy);
           const bool on_image = front & (u >= 0.0) & (v >= 0.0) & (u < width) & (v < height);
           float d = 0.0f;
-          if (on_image) d = observed_at(static_cast<int>(u), static_cast<int>(v));
+          if (on_image) d = depth.metres(static_cast<int>(u), static_cast<int>(v));
           const bool observed = d > 0.0f;
           outside += !on_image;
           unobserved += on_image & !observed;

@@ -153,6 +153,8 @@ inline constexpr float gap_slack_m = 1e-6f;
   const double w = 0.5 * static_cast<double>(gap);
   gap += gap_slack_m;
   const double span = static_cast<double>(hi) - static_cast<double>(lo);
+  if (!(std::isfinite(median) && median >= lo && median <= hi && span >= 0.0 && std::isfinite(span)))
+    return {lo, hi};  // not a band about a depth (the caller's contract): nothing to bin
   if (span / w > static_cast<double>(1 << 16)) {
     std::vector<float> z;
     for (const float d : depths_m)
@@ -210,7 +212,8 @@ inline constexpr float gap_slack_m = 1e-6f;
   const float half = static_cast<float>(
       std::clamp(opt.mad_scale * 1.4826 * mad, static_cast<double>(opt.min_half_width_m), static_cast<double>(opt.max_half_width_m)));
   const float lo = median - half, hi = median + half;
-  if (!std::isfinite(opt.max_gap_m)) return {lo, hi};
+  // Outside the contract (a NaN or infinite median): the MAD cut's band, no bins.
+  if (!std::isfinite(opt.max_gap_m) || !std::isfinite(lo) || !std::isfinite(hi)) return {lo, hi};
   return detail::connected_run(depths_m, median, lo, hi, opt.max_gap_m);
 }
 #else
