@@ -28,6 +28,7 @@
 #include <map>
 #include <optional>
 #include <random>
+#include <span>
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -211,13 +212,18 @@ void P1_run(benchmark::State& state) {
     const double b1 = cpu_now();
     // The grasp stage's kernels alone, on the same inputs.
     const double s0 = cpu_now();
-    auto scene = gvla::scene_cloud::create(frame.depth, frame.cam, p.settings.scene);
+    auto scene = gvla::scene_cloud::create(frame.depth, frame.cam, p.settings.scene, p.settings.grasp.scene_stride);
     const double s1 = cpu_now();
-    auto object = scene->under(c.segments[0].mask_view());
-    const auto filter_scene = scene->strided(p.settings.grasp.scene_stride);
+    const gvla::backproject_options mo{.min_depth = p.settings.scene.min_depth,
+                                       .max_depth = p.settings.scene.max_depth,
+                                       .stride = 1,
+                                       .roi = {},
+                                       .frame = gvla::cloud_frame::world};
+    auto object = gvla::backproject(frame.depth, c.segments[0].mask_view(), frame.cam, mo);
     const double s2 = cpu_now();
     gvla::grasp_filter<> f{p.settings.grasp.gripper, p.settings.grasp.filter, {}};
-    auto filtered = f.filter(r.grasp.candidates, filter_scene, object->xyz, frame.depth, frame.cam);
+    auto filtered = f.filter(r.grasp.candidates, std::span<const Eigen::Vector3f>(scene->points().xyz), object->xyz,
+                             frame.depth, frame.cam);
     const double s3 = cpu_now();
     benchmark::DoNotOptimize(filtered);
     run_s += t1 - t0;
@@ -236,7 +242,7 @@ void P1_run(benchmark::State& state) {
   state.counters["overhead_ms"] = (run_s - backend_s) * per;
   for (const auto& [s, sec] : stage_s) state.counters[std::string(gvla::to_string(s)) + "_ms"] = sec * per;
   state.counters["k_scene_backproject_ms"] = k_scene * per;
-  state.counters["k_mask_and_stride_views_ms"] = k_mask * per;
+  state.counters["k_mask_backproject_ms"] = k_mask * per;
   state.counters["k_filter_ms"] = k_filter * per;
   state.counters["accepted"] = static_cast<double>(accepted);
   state.counters["scene_points"] = static_cast<double>(scene_points);

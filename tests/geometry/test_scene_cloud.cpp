@@ -177,3 +177,83 @@ TEST_CASE("scene_cloud: points under a mask within bounds that hold it equal tho
     CHECK(e->empty());
   }
 }
+
+TEST_CASE("scene_cloud: a scene built at a stride holds the strided back-projection, and its views follow it") {
+  const auto s = sim::render(sim::scene_config::tabletop(203, 151, 7));
+  const backproject_options base{.min_depth = 0.05f, .max_depth = 5.0f, .stride = 1, .roi = {}, .frame = cloud_frame::world};
+  auto bp = [&](int stride) {
+    backproject_options o = base;
+    o.stride = stride;
+    return backproject(s.depth_view_mm(), s.cam, o).value();
+  };
+  for (int k : {1, 2, 3}) {
+    CAPTURE(k);
+    const auto scene = scene_cloud::create(s.depth_view_mm(), s.cam, {}, k);
+    REQUIRE(scene.has_value());
+    CHECK(scene->stride() == k);
+    CHECK(scene->range().min_depth == 0.05f);
+    CHECK(scene->cam().intrinsics.width == 203);
+    const auto ref = bp(k);
+    CHECK(scene->points().xyz == ref.xyz);
+    CHECK(scene->points().pixel_index == ref.pixel_index);
+    CHECK(scene->strided(k) == ref.xyz);
+    CHECK(scene->strided(1) == ref.xyz);
+    // A multiple of the stride: that stride's back-projection.
+    CHECK(scene->strided(2 * k) == bp(2 * k).xyz);
+  }
+  // Another stride: the stored points at multiples of it (both strides' multiples).
+  const auto two = scene_cloud::create(s.depth_view_mm(), s.cam, {}, 2).value();
+  CHECK(two.strided(3) == bp(6).xyz);
+  // Under a mask: the stored points under it.
+  const label_mask<std::uint8_t> m{s.labels.view(), 1};
+  const auto under = two.under(m).value();
+  const auto all = scene_cloud::create(s.depth_view_mm(), s.cam).value().under(m).value();
+  std::vector<std::uint32_t> even;
+  for (const std::uint32_t p : all.pixel_index)
+    if ((p % 203) % 2 == 0 && (p / 203) % 2 == 0) even.push_back(p);
+  CHECK(under.pixel_index == even);
+  for (int bad : {0, -1, 65}) {
+    CAPTURE(bad);
+    const auto r = scene_cloud::create(s.depth_view_mm(), s.cam, {}, bad);
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == core_errc::invalid_argument);
+  }
+}
+
+TEST_CASE("scene_cloud: rows_seeing holds every stored point inside the box (brute-force oracle)") {
+  const auto s = sim::render(sim::scene_config::tabletop(240, 180, 8));
+  for (int k : {1, 2}) {
+    CAPTURE(k);
+    const auto scene = scene_cloud::create(s.depth_view_m(), s.cam, {}, k).value();
+    const auto& xyz = scene.points().xyz;
+    std::mt19937 rng{11};
+    std::uniform_int_distribution<std::size_t> pick(0, xyz.size() - 1);
+    std::uniform_real_distribution<double> half(0.0, 0.15);
+    std::size_t narrowed = 0;
+    for (int t = 0; t < 300; ++t) {
+      // Boxes about scene points (some touching a point exactly at a face), and some random.
+      const Eigen::Vector3d c = xyz[pick(rng)].cast<double>();
+      Eigen::Vector3d h(half(rng), half(rng), half(rng));
+      if (t % 10 == 0) h.setZero();
+      const Eigen::AlignedBox3d box(c - h, c + h);
+      const auto seen = scene.rows_seeing(box);
+      REQUIRE(seen.data() >= xyz.data());
+      REQUIRE(seen.data() + seen.size() <= xyz.data() + xyz.size());
+      const std::size_t b = static_cast<std::size_t>(seen.data() - xyz.data()), e = b + seen.size();
+      bool all_in = true;
+      for (std::size_t i = 0; i < xyz.size(); ++i)
+        if (box.contains(xyz[i].cast<double>()) && (i < b || i >= e)) all_in = false;
+      CHECK(all_in);
+      narrowed += seen.size() < xyz.size() ? 1 : 0;
+    }
+    CHECK(narrowed > 200);  // the rows do narrow the scene
+    CHECK(scene.rows_seeing(Eigen::AlignedBox3d{}).empty());  // an empty box
+    // A box reaching behind the camera, or not finite: every row.
+    const Eigen::Vector3d eye = s.cam.T_world_camera.translation();
+    CHECK(scene.rows_seeing(Eigen::AlignedBox3d(eye - Eigen::Vector3d::Constant(0.1), eye + Eigen::Vector3d::Constant(0.1)))
+              .size() == xyz.size());
+    const double inf = std::numeric_limits<double>::infinity();
+    CHECK(scene.rows_seeing(Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-inf), Eigen::Vector3d::Constant(inf))).size() ==
+          xyz.size());
+  }
+}

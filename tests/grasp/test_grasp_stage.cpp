@@ -276,3 +276,52 @@ TEST_CASE("grasp_stage: the occluded-space test is on by default and rejects a f
   const auto h = grasp_stage(p, no_obstacle_check{}, f.scene, f.target(), f.s.depth_view_m(), f.s.cam, off);
   CHECK(h.report.filter.occlusion.empty());
 }
+
+TEST_CASE("grasp_stage: a scene built at the filter's stride gives the report of the stride-1 scene") {
+  // The pipeline's scene is built at `scene_stride` (2): the filter reads its points as they
+  // are and only the rows where the candidates can be; the answer must be the one of the
+  // stride-1 scene's copied subsample, candidate for candidate.
+  target_fixture f;
+  const scene_cloud two = scene_cloud::create(f.s.depth_view_m(), f.s.cam, {}, 2).value();
+  grasp_stage_settings st;  // the defaults: occlusion test on, invalid candidates rejected
+  fixed_proposer<grasp_convention::canonical> fixed;
+  fixed.out = test::candidates_around_target(f.s, 400, 17);
+  for (int i = 0; i < 20; ++i) fixed.out[static_cast<std::size_t>(i)].width_m = 0.5;  // invalid: wider than the gripper
+  auto same = [](const stage_result<grasp_report>& a, const stage_result<grasp_report>& b) {
+    REQUIRE(a.ok() == b.ok());
+    CHECK(a.report.scene_points == b.report.scene_points);
+    CHECK(a.report.filter.reasons == b.report.filter.reasons);
+    CHECK(a.report.filter.counts == b.report.filter.counts);
+    REQUIRE(a.report.filter.occlusion.size() == b.report.filter.occlusion.size());
+    for (std::size_t i = 0; i < a.report.filter.occlusion.size(); ++i) {
+      CHECK(a.report.filter.occlusion[i].occluded == b.report.filter.occlusion[i].occluded);
+      CHECK(a.report.filter.occlusion[i].samples == b.report.filter.occlusion[i].samples);
+    }
+    REQUIRE(a.report.selection.has_value() == b.report.selection.has_value());
+    if (a.report.selection) CHECK(a.report.selection->index == b.report.selection->index);
+  };
+  const auto one = grasp_stage(fixed, no_obstacle_check{}, f.scene, f.target(), f.s.depth_view_m(), f.s.cam, st);
+  const auto got = grasp_stage(fixed, no_obstacle_check{}, two, f.target(), f.s.depth_view_m(), f.s.cam, st);
+  same(got, one);
+  // Every rule fires at least once, so the comparison covers them.
+  CHECK(one.report.filter.counts.accepted > 0);
+  CHECK(one.report.filter.counts.finger > 0);
+  CHECK(one.report.filter.counts.invalid == 20);
+  CHECK(one.report.filter.counts.empty > 0);
+  const antipodal_proposer ap;
+  same(grasp_stage(ap, no_obstacle_check{}, two, f.target(), f.s.depth_view_m(), f.s.cam, st),
+       grasp_stage(ap, no_obstacle_check{}, f.scene, f.target(), f.s.depth_view_m(), f.s.cam, st));
+  SUBCASE("a filter stride that is not a multiple of the scene's fails at settings") {
+    st.scene_stride = 3;
+    const auto g = grasp_stage(fixed, no_obstacle_check{}, two, f.target(), f.s.depth_view_m(), f.s.cam, st);
+    REQUIRE_FALSE(g.ok());
+    CHECK(g.failure->step == "settings");
+    CHECK(g.failure->error.code == grasp_errc::invalid_settings);
+    CHECK(g.failure->error.message.find("scene_stride") != std::string::npos);
+  }
+  SUBCASE("a multiple of the scene's stride: its subsample") {
+    st.scene_stride = 4;
+    same(grasp_stage(fixed, no_obstacle_check{}, two, f.target(), f.s.depth_view_m(), f.s.cam, st),
+         grasp_stage(fixed, no_obstacle_check{}, f.scene, f.target(), f.s.depth_view_m(), f.s.cam, st));
+  }
+}

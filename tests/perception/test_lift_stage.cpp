@@ -325,3 +325,61 @@ TEST_CASE("robust_depth_band: depths outside the contract (NaN, infinity) give t
   CHECK(b.lo == 0.50f);
   CHECK(b.hi == 0.53f);
 }
+
+TEST_CASE("lift_stage: the scene's stride does not change the objects (the mask clouds are every pixel under the mask)") {
+  const auto s = gvla::sim::render(gvla::sim::scene_config::tabletop(320, 240, 5));
+  const auto segs = label_segments(s, {gvla::object_role::target, gvla::object_role::other, gvla::object_role::other});
+  for (const bool u16 : {false, true}) {
+    CAPTURE(u16);
+    auto run = [&](int stride) {
+      if (u16) {
+        const auto scene = gvla::scene_cloud::create(s.depth_view_mm(), s.cam, {}, stride).value();
+        return gvla::lift_stage(s.depth_view_mm(), s.cam, scene, segs);
+      }
+      const auto scene = gvla::scene_cloud::create(s.depth_view_m(), s.cam, {}, stride).value();
+      return gvla::lift_stage(s.depth_view_m(), s.cam, scene, segs);
+    };
+    const auto a = run(1), b = run(2), c = run(5);
+    REQUIRE(a.ok());
+    REQUIRE(b.ok());
+    REQUIRE(c.ok());
+    for (const auto* other : {&b, &c})
+      for (std::size_t i = 0; i < segs.size(); ++i) {
+        CAPTURE(i);
+        CHECK(a.report.clouds_world[i].xyz == other->report.clouds_world[i].xyz);
+        CHECK(a.report.clouds_world[i].pixel_index == other->report.clouds_world[i].pixel_index);
+        CHECK(a.report.bands[i].lo == other->report.bands[i].lo);
+        CHECK(a.report.bands[i].hi == other->report.bands[i].hi);
+        CHECK(a.report.objects[i].points_world == other->report.objects[i].points_world);
+        CHECK(a.report.objects[i].cloud_centre_world == other->report.objects[i].cloud_centre_world);
+      }
+  }
+}
+
+TEST_CASE("banded_mask_cloud: the cloud is the scene's points under the mask, whatever the scene's stride; bad bounds") {
+  const auto s = gvla::sim::render(gvla::sim::scene_config::tabletop(200, 150, 3));
+  const auto one = gvla::scene_cloud::create(s.depth_view_m(), s.cam).value();
+  const auto two = gvla::scene_cloud::create(s.depth_view_m(), s.cam, {}, 2).value();
+  const gvla::label_mask<std::uint8_t> m{s.labels.view(), 1};
+  const auto ref = one.under(m).value();
+  const auto a = gvla::banded_mask_cloud(one, s.depth_view_m(), m, gvla::depth_band_options{.enabled = false});
+  const auto b = gvla::banded_mask_cloud(two, s.depth_view_m(), m, gvla::depth_band_options{.enabled = false});
+  REQUIRE(a.has_value());
+  REQUIRE(b.has_value());
+  CHECK(a->cloud_world.xyz == ref.xyz);
+  CHECK(a->cloud_world.pixel_index == ref.pixel_index);
+  CHECK(b->cloud_world.xyz == ref.xyz);
+  CHECK(b->cloud_world.pixel_index == ref.pixel_index);
+  // Bounds: outside the frame is out_of_range; an empty rectangle holds no point.
+  const auto out = gvla::banded_mask_cloud(two, s.depth_view_m(), m, gvla::pixel_roi{190, 0, 20, 10});
+  REQUIRE_FALSE(out.has_value());
+  CHECK(out.error().code == gvla::core_errc::out_of_range);
+  const auto none = gvla::banded_mask_cloud(two, s.depth_view_m(), m, gvla::pixel_roi{10, 10, 0, 5});
+  REQUIRE(none.has_value());
+  CHECK(none->cloud_world.empty());
+  // A mask of another size.
+  const gvla::image<std::uint8_t> small(100, 150, 1);
+  const auto bad = gvla::banded_mask_cloud(two, s.depth_view_m(), gvla::binary_mask{small.view()});
+  REQUIRE_FALSE(bad.has_value());
+  CHECK(bad.error().code == gvla::core_errc::shape_mismatch);
+}

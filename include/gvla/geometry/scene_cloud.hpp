@@ -3,18 +3,23 @@
 
 /// @file
 /// @brief `scene_cloud`: a frame's depth back-projected **once** (world frame, every valid
-/// pixel, row-major, with pixel indices), and the views the stages take of it without
-/// back-projecting again: the stride-`s` subsample the collision filter uses, and the
-/// points under an object's mask.
+/// pixel of its stride, row-major, with pixel indices), and the views the stages take of it
+/// without back-projecting again: the stride-`s` subsample the collision filter uses, and
+/// the points under an object's mask.
 ///
-/// `scene.strided(s)` holds exactly the points `backproject(depth, cam, {stride = s,
-/// frame = world})` gives (same pixels, same order, same float values: the kernels
-/// compute each pixel alone), and `scene.under(mask)` exactly those of the masked
-/// `backproject` at stride 1.
+/// A scene of stride `k` (`create(..., k)`, default 1) holds the valid pixels whose column
+/// and row are multiples of `k`: exactly the points `backproject(depth, cam, {stride = k,
+/// frame = world})` gives (same pixels, same order, same float values: the kernels compute
+/// each pixel alone). `scene.strided(s)` keeps the stored points whose column and row are
+/// multiples of `s` (for `s` a multiple of `k`, the stride-`s` back-projection), and
+/// `scene.under(mask)` the stored points under the mask (at stride 1, those of the masked
+/// `backproject`). The pipeline builds its scene at the grasp filter's stride (2): the
+/// filter then reads the scene's own points, and the lift stage back-projects each mask's
+/// pixels itself (`banded_mask_cloud`), so nothing needs every pixel of the frame.
 ///
-/// Memory: 16 bytes per valid pixel (12 for the point, 4 for its pixel index), e.g.
-/// 14.7 MB for a fully valid 1280 x 720 frame. Thread-safety: immutable after
-/// construction; concurrent reads are safe.
+/// Memory: 16 bytes per stored point (12 for the point, 4 for its pixel index), e.g.
+/// 14.7 MB for a fully valid 1280 x 720 frame at stride 1, 3.7 MB at stride 2.
+/// Thread-safety: immutable after construction; concurrent reads are safe.
 
 #include "gvla/core/config.hpp"
 #include "gvla/core/camera.hpp"
@@ -24,11 +29,14 @@
 #include "gvla/geometry/backproject.hpp"
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 
 #include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -57,17 +65,22 @@ class scene_cloud {
  public:
   scene_cloud() = default;
 
-  /// @brief Back-projects every valid pixel of `depth` into the world frame.
-  /// @return the scene, or the back-projection's errors (`core_errc::shape_mismatch`,
+  /// @brief Back-projects every valid pixel of `depth` whose column and row are multiples
+  /// of `stride` (in [1, 64]; 1: every valid pixel) into the world frame.
+  /// @return the scene, or `core_errc::invalid_argument` (a stride outside [1, 64], a bad
+  ///   range), or the back-projection's errors (`core_errc::shape_mismatch`,
   ///   `invalid_argument`, `too_large`, `empty_input`).
   /// Example: `auto scene = gvla::scene_cloud::create(frame.depth, frame.cam);`
   template <class DepthT>
   [[nodiscard]] static result<scene_cloud> create(const depth_view<DepthT>& depth, const camera& cam,
-                                                  const scene_depth_range& range = {}) {
+                                                  const scene_depth_range& range = {}, int stride = 1) {
     if (auto ok = range.validate(); !ok) return forward_error(ok.error());
+    if (stride < 1 || stride > 64)
+      return make_error(core_errc::invalid_argument, "scene_cloud stride must be in [1, 64], got " + std::to_string(stride));
     backproject_options o;
     o.min_depth = range.min_depth;
     o.max_depth = range.max_depth;
+    o.stride = stride;
     o.frame = cloud_frame::world;
     auto pc = backproject(depth, cam, o);
     if (!pc) return forward_error(std::move(pc.error()));
@@ -75,6 +88,9 @@ class scene_cloud {
     s.points_ = std::move(*pc);
     s.width_ = depth.width();
     s.height_ = depth.height();
+    s.stride_ = stride;
+    s.range_ = range;
+    s.cam_ = cam;
     // row_begin_[y]: the first point of row y. The points are row-major (pixel indices
     // ascending), so it is the first point whose index is at least y * width: a binary
     // search per row (the height's worth of them, not a walk over every point).
@@ -92,17 +108,25 @@ class scene_cloud {
     return s;
   }
 
-  /// @brief Every valid pixel's world point, row-major, with `pixel_index` (y * width + x).
+  /// @brief Every stored point (the valid pixels of the stride), world frame, row-major,
+  /// with `pixel_index` (y * width + x).
   [[nodiscard]] const point_cloud& points() const noexcept { return points_; }
+  /// @brief The stride the scene was back-projected at (1: every valid pixel).
+  [[nodiscard]] int stride() const noexcept { return stride_; }
+  /// @brief The depth range the scene was back-projected with.
+  [[nodiscard]] const scene_depth_range& range() const noexcept { return range_; }
+  /// @brief The camera the scene was back-projected with.
+  [[nodiscard]] const camera& cam() const noexcept { return cam_; }
   [[nodiscard]] std::size_t size() const noexcept { return points_.size(); }
   [[nodiscard]] bool empty() const noexcept { return points_.empty(); }
   [[nodiscard]] int width() const noexcept { return width_; }
   [[nodiscard]] int height() const noexcept { return height_; }
 
-  /// @brief The points whose pixel (x, y) has `x % stride == 0` and `y % stride == 0`
-  /// (the stride-`stride` back-projection). `stride <= 1` gives every point.
+  /// @brief The stored points whose pixel (x, y) has `x % stride == 0` and `y % stride == 0`
+  /// (the stride-`stride` back-projection when `stride` is a multiple of `this->stride()`).
+  /// `stride <= 1`, or the scene's own stride, gives every stored point.
   [[nodiscard]] std::vector<Eigen::Vector3f> strided(int stride) const {
-    if (stride <= 1) return points_.xyz;
+    if (stride <= 1 || stride == stride_) return points_.xyz;
     const auto s = static_cast<std::uint32_t>(stride), w = static_cast<std::uint32_t>(width_);
     std::vector<Eigen::Vector3f> out;
     // A power-of-two stride tests the column with a mask instead of a division per point.
@@ -132,7 +156,34 @@ class scene_cloud {
     return out;
   }
 
-  /// @brief The points under `mask` (a `mask_like` of the frame's size), with their pixel indices.
+  /// @brief The stored points of the rows where the world box `box_world` can be seen: a
+  /// contiguous part of `points().xyz` holding every stored point inside the box (and
+  /// others). The rows are those of the box's eight corners projected with the scene's
+  /// camera, widened by two rows for rounding; every row when a corner is not in front of
+  /// the camera or the box is not finite, none when it is empty.
+  [[nodiscard]] std::span<const Eigen::Vector3f> rows_seeing(const Eigen::AlignedBox3d& box_world) const {
+    const std::span<const Eigen::Vector3f> all(points_.xyz);
+    if (box_world.isEmpty()) return all.subspan(0, 0);
+    if (!box_world.min().allFinite() || !box_world.max().allFinite() || height_ == 0) return all;
+    const Eigen::Isometry3d T_camera_world = cam_.T_world_camera.inverse();
+    double v_lo = std::numeric_limits<double>::infinity(), v_hi = -v_lo;
+    for (int k = 0; k < 8; ++k) {
+      const Eigen::Vector3d p =
+          T_camera_world * box_world.corner(static_cast<Eigen::AlignedBox3d::CornerType>(k));
+      if (!(p.z() > 1e-9)) return all;
+      const double v = cam_.intrinsics.fy * (p.y() / p.z()) + cam_.intrinsics.cy;
+      v_lo = std::min(v_lo, v);
+      v_hi = std::max(v_hi, v);
+    }
+    if (!std::isfinite(v_lo) || !std::isfinite(v_hi)) return all;
+    const double h = static_cast<double>(height_);
+    const double y0 = std::clamp(std::floor(v_lo) - 2.0, 0.0, h), y1 = std::clamp(std::ceil(v_hi) + 3.0, 0.0, h);
+    const std::size_t b = row_begin_[static_cast<std::size_t>(y0)], e = row_begin_[static_cast<std::size_t>(y1)];
+    return all.subspan(b, e - b);
+  }
+
+  /// @brief The stored points under `mask` (a `mask_like` of the frame's size), with their
+  /// pixel indices.
   /// @return the points, or `core_errc::shape_mismatch` for a mask of another size.
   template <mask_like M>
   [[nodiscard]] result<point_cloud> under(const M& mask) const {
@@ -224,14 +275,17 @@ class scene_cloud {
   std::vector<std::size_t> row_begin_;  ///< height + 1 offsets into points_
   int width_{0};
   int height_{0};
+  int stride_{1};
+  scene_depth_range range_{};
+  camera cam_{};
 };
 
 #if GVLA_INSTANTIATE
 // gvla::compiled carries these two (gvla/core/config.hpp).
 GVLA_EXTERN_TEMPLATE result<scene_cloud> scene_cloud::create<float>(const depth_view<float>&, const camera&,
-                                                                    const scene_depth_range&);
+                                                                    const scene_depth_range&, int);
 GVLA_EXTERN_TEMPLATE result<scene_cloud> scene_cloud::create<std::uint16_t>(const depth_view<std::uint16_t>&, const camera&,
-                                                                            const scene_depth_range&);
+                                                                            const scene_depth_range&, int);
 #endif
 
 }  // namespace gvla

@@ -246,6 +246,34 @@ template <point_cloud_like S, point_cloud_like O>
   return rejection_reason::none;
 }
 
+/// @brief Where the filter looks: the union of every valid candidate's gripper boxes
+/// (`scene`) and of their closing regions (`object`), world frame, each box grown by 1 mm.
+/// Only scene points inside `scene` can be inside a candidate's gripper, so a scene cut to
+/// any superset of it gives the filter the same answer.
+struct candidate_reach {
+  Eigen::AlignedBox3d scene;   ///< empty when no candidate is valid
+  Eigen::AlignedBox3d object;
+};
+
+/// @brief The reach of `candidates` (canonical) with `gripper` (see `candidate_reach`).
+[[nodiscard]] inline candidate_reach reach_of(std::span<const grasp_candidate> candidates,
+                                              const parallel_jaw_gripper& gripper) {
+  candidate_reach r;
+  for (const grasp_candidate& c : candidates) {
+    if (!validate_candidate(c, gripper.max_opening_m)) continue;
+    const Eigen::Matrix3d A = c.T_world_grasp.linear().cwiseAbs();
+    auto grow = [&](Eigen::AlignedBox3d& box, const gripper_box& b) {
+      const Eigen::Vector3d centre = c.T_world_grasp * b.centre_grasp;
+      const Eigen::Vector3d ext = A * b.half_extents_m + Eigen::Vector3d::Constant(1e-3);
+      box.extend(centre - ext);
+      box.extend(centre + ext);
+    };
+    for (const gripper_box& b : gripper.boxes(c.width_m)) grow(r.scene, b);
+    grow(r.object, gripper.closing_region(c.width_m));
+  }
+  return r;
+}
+
 /// @brief The collision filter: gripper model, settings and the extra obstacle check as
 /// public members, configured by assignment.
 ///
@@ -299,29 +327,15 @@ struct grasp_filter {
     if (candidates.size() > std::numeric_limits<std::uint32_t>::max())
       return make_error(grasp_errc::invalid_settings, "too many candidates");
     const double cell = settings.cell_m > 0.0 ? settings.cell_m : std::max(0.02, gripper.finger_width_m);
-    // Only points inside the union of every valid candidate's boxes can be inside one, so the
-    // grids hold just those (the union is grown by 1 mm; membership is decided exactly later).
-    Eigen::AlignedBox3d reach, reach_object;
-    for (const grasp_candidate& c : candidates) {
-      if (!validate_candidate(c, gripper.max_opening_m)) continue;
-      const Eigen::Matrix3d A = c.T_world_grasp.linear().cwiseAbs();
-      auto grow = [&](Eigen::AlignedBox3d& box, const gripper_box& b) {
-        const Eigen::Vector3d centre = c.T_world_grasp * b.centre_grasp;
-        const Eigen::Vector3d ext = A * b.half_extents_m + Eigen::Vector3d::Constant(1e-3);
-        box.extend(centre - ext);
-        box.extend(centre + ext);
-      };
-      for (const gripper_box& b : gripper.boxes(c.width_m)) grow(reach, b);
-      grow(reach_object, gripper.closing_region(c.width_m));
-    }
-    const point_grid scene = point_grid::build(scene_world, cell, reach);
+    const candidate_reach reach = reach_of(candidates, gripper);
+    const point_grid scene = point_grid::build(scene_world, cell, reach.scene);
     if (scene.skipped() == traits::size(scene_world))
       return make_error(grasp_errc::empty_scene, "the scene cloud has no finite point");
     const bool check_empty = settings.min_object_points > 0;
     point_grid object;
     std::size_t object_skipped = 0;
     if (check_empty) {
-      object = point_grid::build(object_world, cell, reach_object);
+      object = point_grid::build(object_world, cell, reach.object);
       object_skipped = object.skipped();
       if (object_skipped == traits::size(object_world))
         return make_error(grasp_errc::empty_object, "the object cloud has no finite point");

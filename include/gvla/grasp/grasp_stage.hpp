@@ -20,8 +20,9 @@
 ///    (SVD) and counted; one that still fails is *unconvertible*: rejected as `invalid`
 ///    (counted, with its error) or, with `filter.on_invalid = fail`, the stage's error.
 ///  - **filter** (`grasp_filter`): the scene is the scene cloud's stride-`scene_stride`
-///    subsample; the occluded-space test runs whenever a depth image is given and its
-///    policy is not `off`.
+///    subsample (the scene's own points, not copied, when it was built at that stride;
+///    `scene_stride` must be a multiple of the scene's stride); the occluded-space test runs
+///    whenever a depth image is given and its policy is not `off`.
 ///  - **select** (`select_nearest_centre`).
 ///
 /// Steps (`stage_failure::step`): `"settings"`, `"object"`, `"propose"`, `"convert"`, `"filter"`, `"select"`.
@@ -254,6 +255,9 @@ struct grasp_report {
 /// @param depth, cam the depth image for the occluded-space test (nullptr: no test; a
 ///   policy other than `off` then fails at `"filter"` with `invalid_settings`)
 /// @param report filled with the object, candidates, reasons and the selection
+/// @param rows when `scene_world` is all of this scene cloud's points: the filter reads only
+///   the rows where the candidates' reach can be seen (`scene_cloud::rows_seeing`), the same
+///   answer for less reading
 /// @return the failure, if any
 template <grasp_obstacle_check Obstacle, class DepthT>
 [[nodiscard]] std::optional<stage_failure> filter_and_select(std::span<const grasp_candidate> raw,
@@ -263,7 +267,8 @@ template <grasp_obstacle_check Obstacle, class DepthT>
                                                              const depth_view<DepthT>* depth, const camera& cam,
                                                              const Obstacle& obstacle,
                                                              const grasp_stage_settings& settings,
-                                                             std::size_t target_index, grasp_report& report) {
+                                                             std::size_t target_index, grasp_report& report,
+                                                             const scene_cloud* rows = nullptr) {
   if (auto e = graspnet_depth_mismatch(raw, convention)) return stage_failure{"convert", std::move(*e)};
   auto conv = canonicalise_candidates(raw, convention, settings.reorthonormalise_max);
   report.candidates = std::move(conv.candidates);
@@ -280,6 +285,10 @@ template <grasp_obstacle_check Obstacle, class DepthT>
                                        .value()};
   }
   grasp_filter<Obstacle> f{settings.gripper, settings.filter, obstacle};
+  if (rows != nullptr && rows->points().xyz.data() == scene_world.data() && rows->size() == scene_world.size()) {
+    const auto seen = rows->rows_seeing(reach_of(report.candidates, settings.gripper).scene);
+    if (!seen.empty()) scene_world = seen;  // else every candidate is invalid or sees nothing: the whole scene
+  }
   auto filtered = depth ? f.filter(std::span<const grasp_candidate>(report.candidates), scene_world, object.cloud_world,
                                    *depth, cam)
                         : f.filter(std::span<const grasp_candidate>(report.candidates), scene_world, object.cloud_world);
@@ -319,7 +328,18 @@ template <class Proposer, class Obstacle, class DepthT>
   stage_result<grasp_report> out;
   grasp_report& r = out.report;
   if (auto ok = settings.validate(); !ok) return std::move(out.fail("settings", std::move(ok.error())));
-  const std::vector<Eigen::Vector3f> filter_scene = scene.strided(settings.scene_stride);
+  // The filter's scene: the scene cloud's own points when it was built at the filter's
+  // stride (the pipeline's case: no copy), else its stride-`scene_stride` subsample.
+  if (settings.scene_stride % scene.stride() != 0)
+    return std::move(out.fail("settings", make_error(grasp_errc::invalid_settings,
+                                                     "grasp_stage_settings::scene_stride (" +
+                                                         std::to_string(settings.scene_stride) +
+                                                         ") is not a multiple of the scene cloud's stride (" +
+                                                         std::to_string(scene.stride()) + ")")));
+  std::vector<Eigen::Vector3f> subsample;
+  if (settings.scene_stride != scene.stride()) subsample = scene.strided(settings.scene_stride);
+  const std::span<const Eigen::Vector3f> filter_scene =
+      settings.scene_stride == scene.stride() ? std::span<const Eigen::Vector3f>(scene.points().xyz) : subsample;
   r.scene_points = filter_scene.size();
   if (filter_scene.empty())
     return std::move(out.fail("object", make_error(grasp_errc::empty_scene, "the frame has no valid depth in the scene range")));
@@ -342,7 +362,7 @@ template <class Proposer, class Obstacle, class DepthT>
   auto proposed = proposer.propose(q);
   if (!proposed) return std::move(out.fail("propose", std::move(proposed.error())));
   if (auto failed = filter_and_select(std::span<const grasp_candidate>(*proposed), Proposer::convention, filter_scene,
-                                      *object, &depth, cam, obstacle, settings, target.object_index, r))
+                                      *object, &depth, cam, obstacle, settings, target.object_index, r, &scene))
     out.failure = std::move(failed);
   return out;
 }

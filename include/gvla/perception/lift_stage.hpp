@@ -2,10 +2,11 @@
 #pragma once
 
 /// @file
-/// @brief Stage `lift`: segments to 3D scene objects, each with the points of the frame's
-/// scene cloud under its mask, a robust centre, and the target found.
+/// @brief Stage `lift`: segments to 3D scene objects, each with the points of the frame
+/// under its mask, a robust centre, and the target found.
 ///
-/// Per segment: the scene points under the mask; their robust depth band
+/// Per segment: the mask's points (every valid pixel under it, back-projected with the
+/// scene cloud's camera and depth range, whatever the scene's stride); their robust depth band
 /// (`robust_depth_band`: median ± a MAD-scaled half width, cut at the first depth gap of more
 /// than 2 cm on either side of the median); the mask cloud restricted to
 /// the band (`clouds_world`) and its centroid (`scene_object::cloud_centre_world`, the
@@ -27,6 +28,7 @@
 #include "gvla/core/cloud.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/core/stage.hpp"
+#include "gvla/geometry/backproject.hpp"
 #include "gvla/geometry/detail/depth_validity.hpp"
 #include "gvla/geometry/mask_sampling.hpp"
 #include "gvla/geometry/scene_cloud.hpp"
@@ -41,6 +43,7 @@
 #include <limits>
 #include <optional>
 #include <span>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -228,7 +231,9 @@ struct banded_cloud {
 };
 
 /// @brief The scene points under `mask`, restricted to their robust depth band (the rule of
-/// the lift stage, also used by `gvla filter-grasps --mask`).
+/// the lift stage, also used by `gvla filter-grasps --mask`). The points are every valid
+/// pixel under the mask, whatever the scene's stride: they are back-projected from `depth`
+/// with the scene's camera and depth range (the values of a stride-1 scene's `under(mask)`).
 /// @return the cloud and band, or `core_errc::shape_mismatch` (mask vs scene / depth),
 ///   `perception_errc::invalid_settings` (bad band options).
 template <class DepthT, mask_like M>
@@ -247,7 +252,25 @@ template <class DepthT, mask_like M>
   if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
   if (depth.width() != scene.width() || depth.height() != scene.height())
     return make_error(core_errc::shape_mismatch, "the depth image is not the scene cloud's");
-  auto c = bounds ? scene.under(mask, *bounds) : scene.under(mask);
+  if (mask.width() != scene.width() || mask.height() != scene.height())
+    return make_error(core_errc::shape_mismatch, "mask is " + std::to_string(mask.width()) + "x" +
+                                                     std::to_string(mask.height()) + ", the scene " +
+                                                     std::to_string(scene.width()) + "x" + std::to_string(scene.height()));
+  backproject_options bo;
+  bo.min_depth = scene.range().min_depth;
+  bo.max_depth = scene.range().max_depth;
+  bo.frame = cloud_frame::world;
+  if (bounds) {
+    if (auto ok = detail::check_bounds_inside(*bounds, scene.width(), scene.height(), "bounds"); !ok)
+      return forward_error(std::move(ok.error()));
+    if (bounds->width == 0 || bounds->height == 0) {  // an empty rectangle holds no point
+      banded_cloud none;
+      none.band = robust_depth_band({}, opt);
+      return none;
+    }
+    bo.roi = *bounds;
+  }
+  auto c = backproject(depth, mask, scene.cam(), bo);
   if (!c) return forward_error(std::move(c.error()));
   const auto w = static_cast<std::uint32_t>(scene.width());
   std::vector<float> z;
@@ -268,7 +291,6 @@ template <class DepthT, mask_like M>
   out.band = robust_depth_band(z, opt);
   // The points inside the band, compacted in place (order kept) and moved out.
   point_cloud& pc = *c;
-  pc.rgb.clear();  // the scene cloud has no colour
   std::size_t n = 0;
   for (std::size_t k = 0; k < pc.size(); ++k)
     if (out.band.contains(z[k])) {

@@ -20,8 +20,10 @@
 /// | `assemble` | plan-grasp check, `assemble_stage` (trajectory/assemble_stage.hpp) | `consistency`, `assemble`, `validate` |
 /// | `learn`    | `learn_stage` (knowledge/learn.hpp), `run_and_learn` only | `judge`, `extract`, `add` |
 ///
-/// The frame's depth is back-projected once per run (`scene_cloud`, world frame); the lift
-/// stage takes each object's mask cloud from it and the grasp stage its filter scene, so
+/// The frame's depth is back-projected once per run at the grasp filter's stride
+/// (`scene_cloud`, world frame, `settings.grasp.scene_stride`): the grasp stage filters
+/// against its points as they are, and the lift stage back-projects each object's mask
+/// pixels with its camera and depth range (`banded_mask_cloud`), so
 /// the plan and grasp branches share only the lifted objects and can run concurrently
 /// (`settings.concurrent_branches`); both are deterministic, so the result is the same.
 ///
@@ -269,7 +271,7 @@ class pipeline {
 
     std::optional<scene_cloud> scene;
     auto lifted = clock.time(stage::lift, [&] {
-      auto s = scene_cloud::create(frame.depth, frame.cam, settings.scene);
+      auto s = scene_cloud::create(frame.depth, frame.cam, settings.scene, settings.grasp.scene_stride);
       if (!s) return std::move(stage_result<lift_report>{}.fail("scene", std::move(s.error())));
       scene = std::move(*s);
       return lift_stage(frame.depth, frame.cam, *scene, r.perception.segments, settings.lift, settings.depth_band);
