@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <span>
 #include <vector>
 
 using namespace gvla;
@@ -57,6 +58,53 @@ TEST_CASE("point_grid: the keep box clips points outside it") {
   CHECK(g.size() == 2);  // the box is closed: (0.125, 0.125, 0.125) stays
   CHECK(g.clipped() == 2);
   CHECK(g.skipped() == 0);
+}
+
+TEST_CASE("point_grid: the keep box keeps exactly the points a double comparison keeps") {
+  // Box faces at doubles between floats, on floats, at +-inf, past the float range and the
+  // empty box; points at every face's float neighbours, infinities and NaN.
+  const double faces[] = {0.1, -0.1, 0.25, 1.0 / 3.0, -2.0 / 3.0, 1e-300, 0.0};
+  std::mt19937 rng{7};
+  std::vector<Eigen::AlignedBox3d> boxes;
+  const double inf = std::numeric_limits<double>::infinity(), dmax = std::numeric_limits<double>::max();
+  for (int t = 0; t < 40; ++t) {
+    Eigen::Vector3d lo, hi;
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = faces[rng() % 7];
+      hi[a] = lo[a] + 0.25 * static_cast<double>(rng() % 3);
+    }
+    boxes.emplace_back(lo, hi);
+  }
+  boxes.emplace_back(Eigen::Vector3d::Constant(-inf), Eigen::Vector3d::Constant(inf));
+  boxes.emplace_back(Eigen::Vector3d::Constant(-dmax), Eigen::Vector3d::Constant(dmax));
+  boxes.emplace_back(Eigen::Vector3d::Constant(1e300), Eigen::Vector3d::Constant(2e300));
+  boxes.emplace_back();  // empty: min > max
+  std::vector<float> values{std::numeric_limits<float>::infinity(), -std::numeric_limits<float>::infinity(),
+                            std::numeric_limits<float>::max(), -std::numeric_limits<float>::max()};
+  for (const double f : faces)
+    for (const double g : {f, f + 0.25, f + 0.5}) {
+      const float c = static_cast<float>(g);
+      values.insert(values.end(), {c, std::nextafter(c, 1.0f), std::nextafter(c, -1.0f)});
+    }
+  cloud pts;
+  for (int i = 0; i < 4000; ++i)
+    pts.emplace_back(values[rng() % values.size()], values[rng() % values.size()], values[rng() % values.size()]);
+  pts.emplace_back(std::numeric_limits<float>::quiet_NaN(), 0.1f, 0.1f);
+  for (const auto& box : boxes) {
+    std::size_t expect = 0, non_finite = 0;
+    for (const auto& p : pts) {
+      if (!p.allFinite()) {
+        ++non_finite;
+        continue;
+      }
+      const Eigen::Vector3d q = p.cast<double>();
+      expect += (q.array() >= box.min().array()).all() && (q.array() <= box.max().array()).all() ? 1 : 0;
+    }
+    const point_grid g = point_grid::build(pts, 0.05, box);
+    CHECK(g.size() == expect);
+    CHECK(g.skipped() == non_finite);
+    CHECK(g.clipped() == pts.size() - non_finite - expect);
+  }
 }
 
 TEST_CASE("point_grid: empty and all-non-finite clouds give an empty grid that visits nothing") {
@@ -120,4 +168,32 @@ TEST_CASE("point_grid: visit_box stops when the callback says so") {
   CHECK(g.visit_box(Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero(), Eigen::Vector3d::Constant(1.0),
                     [&](const Eigen::Vector3f&) { return ++visited == 5; }));
   CHECK(visited == 5);
+}
+
+TEST_CASE("point_grid: visit_box_runs hands over the points of visit_box, in order, as runs") {
+  std::mt19937 rng{9};
+  std::uniform_real_distribution<float> u(-0.2f, 0.2f);
+  cloud pts;
+  for (int i = 0; i < 4000; ++i) pts.emplace_back(u(rng), u(rng), u(rng));
+  const point_grid g = point_grid::build(pts, 0.03);
+  std::uniform_real_distribution<double> c(-0.2, 0.2), h(0.0, 0.08);
+  for (int t = 0; t < 50; ++t) {
+    const Eigen::Matrix3d R = grid_test_rotation(rng);
+    const Eigen::Vector3d centre(c(rng), c(rng), c(rng)), half(h(rng), h(rng), h(rng));
+    cloud one, runs;
+    std::size_t nruns = 0;
+    g.visit_box(R, centre, half, [&](const Eigen::Vector3f& p) { return one.push_back(p), false; });
+    g.visit_box_runs(R, centre, half, [&](std::span<const Eigen::Vector3f> run) {
+      CHECK_FALSE(run.empty());
+      ++nruns;
+      runs.insert(runs.end(), run.begin(), run.end());
+      return false;
+    });
+    CHECK(one == runs);
+    // Stopping in the first run stops the visit.
+    std::size_t calls = 0;
+    const bool stopped = g.visit_box_runs(R, centre, half, [&](std::span<const Eigen::Vector3f>) { return ++calls, true; });
+    CHECK(stopped == (nruns > 0));
+    CHECK(calls == (nruns > 0 ? 1u : 0u));
+  }
 }

@@ -94,6 +94,8 @@ TEST_CASE("filter equals brute force on random clutter (thousands of candidates,
         CAPTURE(m);
         CAPTURE(corridor);
         f.settings.cell_m = cell;
+        f.use_simd = !f.use_simd;  // the portable and the vector kernels take turns
+        CAPTURE(f.use_simd);
         auto r = f.filter(std::span<const grasp_candidate>(cs), scene, object);
         REQUIRE(r);
         check_same(*r, expected);
@@ -118,11 +120,16 @@ TEST_CASE("filter equals brute force on the rendered benchmark scene") {
   REQUIRE(object.size() > 500);
   const auto cs = test::candidates_around_target(s, 2000, 7);
   grasp_filter<> f;
-  auto r = f.filter(std::span<const grasp_candidate>(cs), scene, object);
-  REQUIRE(r);
-  check_same(*r, oracle(cs, scene, object, f.gripper, 1, 1));
-  CHECK(r->counts.finger > 50);
-  CHECK(r->counts.accepted > 20);
+  const auto want = oracle(cs, scene, object, f.gripper, 1, 1);
+  for (const bool simd : {true, false}) {
+    CAPTURE(simd);
+    f.use_simd = simd;
+    auto r = f.filter(std::span<const grasp_candidate>(cs), scene, object);
+    REQUIRE(r);
+    check_same(*r, want);
+    CHECK(r->counts.finger > 50);
+    CHECK(r->counts.accepted > 20);
+  }
 }
 
 TEST_CASE("points exactly on box faces follow the documented convention") {
@@ -133,13 +140,24 @@ TEST_CASE("points exactly on box faces follow the documented convention") {
     const grasp_candidate c = make_candidate(Eigen::Matrix3d::Identity(), t, w);
     const cloud object{(t + Eigen::Vector3d(0, 0, -0.03125)).cast<float>()};
     auto reason_for = [&](double x, double y, double z) {
-      const cloud scene{(t + Eigen::Vector3d(x, y, z)).cast<float>()};
-      grasp_filter<> f;
-      f.gripper = g;
-      auto r = f.filter(std::span<const grasp_candidate>(&c, 1), scene, object);
-      REQUIRE(r);
-      CHECK(r->reasons[0] == brute_force_reason(c, scene, object, g));
-      return r->reasons[0];
+      // The point once, and seven times (a run the vector kernels take four at a time);
+      // the object likewise: the same reason from the portable and the vector kernels.
+      const cloud one{(t + Eigen::Vector3d(x, y, z)).cast<float>()};
+      const cloud seven(7, one[0]), objects(7, object[0]);
+      const auto want = brute_force_reason(c, one, object, g);
+      for (const bool simd : {false, true}) {
+        CAPTURE(simd);
+        grasp_filter<> f;
+        f.gripper = g;
+        f.use_simd = simd;
+        auto r = f.filter(std::span<const grasp_candidate>(&c, 1), one, object);
+        REQUIRE(r);
+        CHECK(r->reasons[0] == want);
+        auto r7 = f.filter(std::span<const grasp_candidate>(&c, 1), seven, objects);
+        REQUIRE(r7);
+        CHECK(r7->reasons[0] == want);
+      }
+      return want;
     };
     CHECK(reason_for(0.0390625, 0.0, -0.03125) == rejection_reason::finger);
     CHECK(reason_for(-0.0390625, 0.0, -0.03125) == rejection_reason::finger);

@@ -9,6 +9,8 @@
 #include <doctest/doctest.h>
 
 #include <cstdint>
+#include <limits>
+#include <random>
 #include <vector>
 
 using namespace gvla;
@@ -183,4 +185,70 @@ TEST_CASE("occlusion_settings::validate: every field names itself") {
   filter_settings f;
   f.occlusion = s;
   check_setting_error(f.validate(), bad, "filter_settings::occlusion: " + field);
+}
+
+TEST_CASE("count_occluded: the vector row kernel gives the portable kernel's counts, sample for sample") {
+  // Random candidates about a random depth image (float metres at scale 1 and at another
+  // scale, uint16 with zeros), samples off the image, behind the camera, on invalid pixels
+  // (0, NaN, infinity, negative) and at exact pixel and margin boundaries.
+  std::mt19937 rng{23};
+  std::uniform_real_distribution<float> dz(0.3f, 1.5f);
+  std::uniform_int_distribution<int> kind(0, 19);
+  const int W = 97, H = 61;
+  camera cam;
+  cam.intrinsics = pinhole::create(80.0, 82.0, 48.0, 30.0, W, H).value();
+  image<float> metres(W, H, 0.0f);
+  image<std::uint16_t> mm(W, H, 0);
+  const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      const int k = kind(rng);
+      const float d = k == 0 ? 0.0f : k == 1 ? nan : k == 2 ? inf : k == 3 ? -0.5f : dz(rng);
+      metres(x, y) = d;
+      mm(x, y) = (d > 0.0f && d < inf) ? static_cast<std::uint16_t>(d * 1000.0f) : std::uint16_t{0};
+    }
+  // A block of whole millimetres: samples 1 cm behind fall on the margin exactly.
+  for (int y = 20; y < 40; ++y)
+    for (int x = 30; x < 60; ++x) {
+      metres(x, y) = 0.5f;
+      mm(x, y) = 500;
+    }
+  const parallel_jaw_gripper g;
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::size_t any_occluded = 0, any_outside = 0, any_unobserved = 0;
+  for (int t = 0; t < 300; ++t) {
+    CAPTURE(t);
+    const Eigen::Vector3d tcp(0.4 * u(rng), 0.3 * u(rng), t % 7 == 0 ? 0.02 * u(rng) : 0.55 + 0.5 * u(rng));
+    const grasp_candidate c = test::make_candidate(test::random_rotation(rng), tcp, 0.04 + 0.03 * u(rng));
+    occlusion_settings s;
+    s.sample_spacing_m = t % 3 == 0 ? 0.004 : 0.005;
+    if (t % 5 == 0) s.margin_m = 0.0;
+    for (int which = 0; which < 3; ++which) {
+      CAPTURE(which);
+      occlusion_count a, b;
+      if (which == 0) {
+        const depth_view<float> d(metres.view());
+        a = detail::count_occluded_with(c, g, d, cam, s, false);
+        b = detail::count_occluded_with(c, g, d, cam, s, true);
+      } else if (which == 1) {
+        const depth_view<float> d(metres.view(), 2.0f);
+        a = detail::count_occluded_with(c, g, d, cam, s, false);
+        b = detail::count_occluded_with(c, g, d, cam, s, true);
+      } else {
+        const depth_view<std::uint16_t> d(mm.view(), 1000.0f);
+        a = detail::count_occluded_with(c, g, d, cam, s, false);
+        b = detail::count_occluded_with(c, g, d, cam, s, true);
+      }
+      CHECK(a.samples == b.samples);
+      CHECK(a.outside == b.outside);
+      CHECK(a.unobserved == b.unobserved);
+      CHECK(a.occluded == b.occluded);
+      any_occluded += a.occluded;
+      any_outside += a.outside;
+      any_unobserved += a.unobserved;
+    }
+  }
+  CHECK(any_occluded > 0);
+  CHECK(any_outside > 0);
+  CHECK(any_unobserved > 0);
 }

@@ -32,6 +32,15 @@
 #define GVLA_DETAIL_AVX512 0
 #endif
 
+/// `GVLA_DETAIL_AVX2_KERNEL`: the attributes of an AVX2 kernel that must round like the
+/// portable code: the AVX2 target and, with GCC, no contraction into fused multiply-adds (a
+/// base target with FMA would allow it; Clang does not contract separate intrinsics).
+#if defined(__clang__)
+#define GVLA_DETAIL_AVX2_KERNEL gnu::target("avx2")
+#else
+#define GVLA_DETAIL_AVX2_KERNEL gnu::target("avx2"), gnu::optimize("fp-contract=off")
+#endif
+
 namespace gvla::detail {
 
 #if GVLA_DETAIL_X86_QUERIES

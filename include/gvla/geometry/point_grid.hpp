@@ -52,31 +52,44 @@ class point_grid {
   [[nodiscard]] static point_grid build(const C& cloud, double cell_m, const Eigen::AlignedBox3d& keep_world) {
     point_grid g;
     const std::size_t n = traits::size(cloud);
-    Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
-    Eigen::Vector3d hi = -lo;
-    std::size_t finite = 0;
-    auto keep = [&](const Eigen::Vector3f& p) {
-      const Eigen::Vector3d q = p.cast<double>();
-      return (q.array() >= keep_world.min().array()).all() && (q.array() <= keep_world.max().array()).all();
-    };
-    // One pass over the input: the kept points are copied once, the later passes read only them.
-    std::vector<Eigen::Vector3f> kept_points;
-    kept_points.reserve(n);
+    // The keep test in float, exactly the double one: double(p) >= m  <=>  p >= the smallest
+    // float >= m, and double(p) <= M  <=>  p <= the largest float <= M.
+    float kmin[3], kmax[3];
+    for (int a = 0; a < 3; ++a) {
+      kmin[a] = float_at_least(keep_world.min()[a]);
+      kmax[a] = float_at_most(keep_world.max()[a]);
+    }
+    constexpr float big = std::numeric_limits<float>::max();
+    float lo_f[3] = {std::numeric_limits<float>::infinity(), std::numeric_limits<float>::infinity(),
+                     std::numeric_limits<float>::infinity()};
+    float hi_f[3] = {-lo_f[0], -lo_f[0], -lo_f[0]};
+    // One branch-free pass over the input: every point is written at the kept count, which
+    // advances only for a finite point inside the box; the later passes read only the kept.
+    std::vector<Eigen::Vector3f> kept_points(n);  // Eigen leaves the floats unwritten
+    std::size_t kept = 0, non_finite = 0;
     for (std::size_t i = 0; i < n; ++i) {
       const Eigen::Vector3f p = traits::point(cloud, i);
-      if (!p.allFinite()) continue;
-      ++finite;
-      if (!keep(p)) continue;
-      kept_points.push_back(p);
-      lo = lo.cwiseMin(p.cast<double>());
-      hi = hi.cwiseMax(p.cast<double>());
+      const float x = p.x(), y = p.y(), z = p.z();
+      const bool finite = (std::abs(x) <= big) & (std::abs(y) <= big) & (std::abs(z) <= big);
+      const bool in = finite & (x >= kmin[0]) & (x <= kmax[0]) & (y >= kmin[1]) & (y <= kmax[1]) & (z >= kmin[2]) &
+                      (z <= kmax[2]);
+      kept_points[kept] = p;
+      kept += in ? 1u : 0u;
+      non_finite += finite ? 0u : 1u;
+      lo_f[0] = std::min(lo_f[0], in ? x : lo_f[0]);
+      lo_f[1] = std::min(lo_f[1], in ? y : lo_f[1]);
+      lo_f[2] = std::min(lo_f[2], in ? z : lo_f[2]);
+      hi_f[0] = std::max(hi_f[0], in ? x : hi_f[0]);
+      hi_f[1] = std::max(hi_f[1], in ? y : hi_f[1]);
+      hi_f[2] = std::max(hi_f[2], in ? z : hi_f[2]);
     }
-    const std::size_t kept = kept_points.size();
-    g.skipped_ = n - finite;
+    kept_points.resize(kept);
+    const std::size_t finite = n - non_finite;
+    g.skipped_ = non_finite;
     g.clipped_ = finite - kept;
     if (kept == 0) return g;
-    finite = kept;
-    const double max_cells = 8.0 * static_cast<double>(finite) + 4096.0;
+    const Eigen::Vector3d lo(lo_f[0], lo_f[1], lo_f[2]), hi(hi_f[0], hi_f[1], hi_f[2]);
+    const double max_cells = 8.0 * static_cast<double>(kept) + 4096.0;
     double s = cell_m;
     const Eigen::Vector3d ext = hi - lo;
     auto cells_for = [&](double c) {
@@ -91,17 +104,17 @@ class point_grid {
     g.nz_ = static_cast<int>(std::floor(ext.z() * g.inv_)) + 1;
     const std::size_t ncell = static_cast<std::size_t>(g.nx_) * static_cast<std::size_t>(g.ny_) *
                               static_cast<std::size_t>(g.nz_);
-    std::vector<std::uint32_t> cell_of(finite);
+    std::vector<std::uint32_t> cell_of(kept);
     g.start_.assign(ncell + 1, 0);
-    for (std::size_t k = 0; k < finite; ++k) {
+    for (std::size_t k = 0; k < kept; ++k) {
       const std::uint32_t c = static_cast<std::uint32_t>(g.cell_index(kept_points[k].cast<double>()));
       cell_of[k] = c;
       ++g.start_[c + 1];
     }
     for (std::size_t c = 0; c < ncell; ++c) g.start_[c + 1] += g.start_[c];
-    g.points_.resize(finite);
+    g.points_.resize(kept);
     std::vector<std::uint32_t> fill(g.start_.begin(), g.start_.end() - 1);
-    for (std::size_t k = 0; k < finite; ++k) g.points_[fill[cell_of[k]]++] = kept_points[k];
+    for (std::size_t k = 0; k < kept; ++k) g.points_[fill[cell_of[k]]++] = kept_points[k];
     return g;
   }
 
@@ -125,6 +138,19 @@ class point_grid {
   template <class F>
   bool visit_box(const Eigen::Matrix3d& R_world_box, const Eigen::Vector3d& centre_world,
                  const Eigen::Vector3d& half_m, F&& fn) const {
+    return visit_box_runs(R_world_box, centre_world, half_m, [&](std::span<const Eigen::Vector3f> run) {
+      for (const Eigen::Vector3f& p : run)
+        if (fn(p)) return true;
+      return false;
+    });
+  }
+
+  /// @brief As `visit_box`, handing the points over as contiguous runs (one per column of
+  /// cells visited): `fn(std::span<const Eigen::Vector3f>)` returns `true` to stop. The same
+  /// points, in the same order, for a caller that tests several at once.
+  template <class F>
+  bool visit_box_runs(const Eigen::Matrix3d& R_world_box, const Eigen::Vector3d& centre_world,
+                      const Eigen::Vector3d& half_m, F&& fn) const {
     if (points_.empty()) return false;
     const double hs = 0.5 * cell_;
     // Slab half widths grown by the cell's support along each box axis, plus a margin that
@@ -179,14 +205,23 @@ class point_grid {
                                   static_cast<std::size_t>(iy)) * static_cast<std::size_t>(nz_);
         const std::uint32_t b = start_[base + static_cast<std::size_t>(z0)];
         const std::uint32_t e = start_[base + static_cast<std::size_t>(z1) + 1];
-        for (std::uint32_t j = b; j < e; ++j)
-          if (fn(points_[j])) return true;
+        if (b < e && fn(std::span<const Eigen::Vector3f>(points_.data() + b, e - b))) return true;
       }
     }
     return false;
   }
 
  private:
+  // The smallest float >= v and the largest float <= v (v not NaN). Values past the float
+  // range are handled before the conversion, which they would make undefined.
+  [[nodiscard]] static float float_at_least(double v) noexcept {
+    constexpr double top = std::numeric_limits<float>::max();
+    if (v > top) return std::numeric_limits<float>::infinity();
+    if (v < -top) return -std::numeric_limits<float>::max();
+    const float f = static_cast<float>(v);
+    return static_cast<double>(f) < v ? std::nextafter(f, std::numeric_limits<float>::infinity()) : f;
+  }
+  [[nodiscard]] static float float_at_most(double v) noexcept { return -float_at_least(-v); }
   // floor / ceil of `f` clamped to [-1, hi] first (a far-away box is no UB), without a
   // libm call: the same integers as std::floor / std::ceil for finite `f`.
   [[nodiscard]] static int floor_index(double f, int hi) noexcept {

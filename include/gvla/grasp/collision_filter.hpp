@@ -38,6 +38,7 @@
 
 #include "gvla/core/camera.hpp"
 #include "gvla/core/cloud.hpp"
+#include "gvla/core/cpu_features.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/geometry/point_grid.hpp"
 #include "gvla/grasp/concepts.hpp"
@@ -209,6 +210,165 @@ struct prepared_grasp {
   }
 };
 
+/// @brief Points of `run` inside the finger on side `side` (`prepared_grasp::in_finger`),
+/// counted until `need` (the count may pass it). Portable kernel.
+[[nodiscard]] inline std::size_t count_finger_scalar(const prepared_grasp& pg, double side,
+                                                     std::span<const Eigen::Vector3f> run, std::size_t need) noexcept {
+  std::size_t n = 0;
+  for (const Eigen::Vector3f& p : run)
+    if (pg.in_finger(p, side) && ++n >= need) break;
+  return n;
+}
+
+/// @brief Points of `run` between the fingers (`prepared_grasp::between`), counted until
+/// `need`. Portable kernel.
+[[nodiscard]] inline std::size_t count_between_scalar(const prepared_grasp& pg, std::span<const Eigen::Vector3f> run,
+                                                      std::size_t need) noexcept {
+  std::size_t n = 0;
+  for (const Eigen::Vector3f& p : run)
+    if (pg.between(p) && ++n >= need) break;
+  return n;
+}
+
+/// @brief Adds the points of `run` in the palm to `np` and in the corridor to `nc`
+/// (`prepared_grasp::palm_or_corridor`), stopping once `np >= m`.
+/// @return `np >= m`. Portable kernel.
+inline bool count_palm_corridor_scalar(const prepared_grasp& pg, std::span<const Eigen::Vector3f> run, std::size_t& np,
+                                       std::size_t& nc, std::size_t m) noexcept {
+  for (const Eigen::Vector3f& p : run) switch (pg.palm_or_corridor(p)) {
+      case gripper_part::palm:
+        if (++np >= m) return true;
+        break;
+      case gripper_part::corridor: ++nc; break;
+      default: break;
+    }
+  return false;
+}
+
+#if GVLA_DETAIL_X86_DISPATCH
+/// @brief The grasp-frame coordinates of four points (AVX2), by `prepared_grasp::coord`'s
+/// formula lane by lane (the same roundings: no fused multiply-add).
+struct grasp_coords4 {
+  __m256d x, y, z;
+};
+[[GVLA_DETAIL_AVX2_KERNEL, gnu::always_inline]] inline grasp_coords4 to_grasp4(const prepared_grasp& pg,
+                                                                             const Eigen::Vector3f* p) noexcept {
+  const __m256d dx = _mm256_sub_pd(_mm256_setr_pd(p[0].x(), p[1].x(), p[2].x(), p[3].x()), _mm256_set1_pd(pg.tcp.x()));
+  const __m256d dy = _mm256_sub_pd(_mm256_setr_pd(p[0].y(), p[1].y(), p[2].y(), p[3].y()), _mm256_set1_pd(pg.tcp.y()));
+  const __m256d dz = _mm256_sub_pd(_mm256_setr_pd(p[0].z(), p[1].z(), p[2].z(), p[3].z()), _mm256_set1_pd(pg.tcp.z()));
+  grasp_coords4 q;
+  __m256d* out[3] = {&q.x, &q.y, &q.z};
+  for (int i = 0; i < 3; ++i)
+    *out[i] = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(_mm256_set1_pd(pg.rt[3 * i]), dx),
+                                          _mm256_mul_pd(_mm256_set1_pd(pg.rt[3 * i + 1]), dy)),
+                            _mm256_mul_pd(_mm256_set1_pd(pg.rt[3 * i + 2]), dz));
+  return q;
+}
+
+[[GVLA_DETAIL_AVX2_KERNEL, gnu::always_inline]] inline __m256d abs4(__m256d v) noexcept {
+  return _mm256_andnot_pd(_mm256_set1_pd(-0.0), v);
+}
+
+[[GVLA_DETAIL_AVX2_KERNEL, gnu::always_inline]] inline std::size_t lanes_set(__m256d m) noexcept {
+  const int b = _mm256_movemask_pd(m);
+  return static_cast<std::size_t>((b & 1) + ((b >> 1) & 1) + ((b >> 2) & 1) + ((b >> 3) & 1));
+}
+
+/// @brief `count_finger_scalar`, four points at a time (the same test on each lane).
+[[nodiscard, GVLA_DETAIL_AVX2_KERNEL]] inline std::size_t count_finger_avx2(const prepared_grasp& pg, double side,
+                                                                          std::span<const Eigen::Vector3f> run,
+                                                                          std::size_t need) noexcept {
+  const __m256d zero = _mm256_setzero_pd(), zf = _mm256_set1_pd(pg.lim.z_finger), sd = _mm256_set1_pd(side);
+  const __m256d hw = _mm256_set1_pd(pg.lim.half_w), outer = _mm256_set1_pd(pg.lim.outer), hf = _mm256_set1_pd(pg.lim.half_hf);
+  std::size_t n = 0, i = 0;
+  for (; i + 4 <= run.size() && n < need; i += 4) {
+    const grasp_coords4 q = to_grasp4(pg, run.data() + i);
+    const __m256d ax = abs4(q.x);
+    const __m256d in = _mm256_and_pd(
+        _mm256_and_pd(_mm256_and_pd(_mm256_cmp_pd(q.z, zero, _CMP_LT_OQ), _mm256_cmp_pd(q.z, zf, _CMP_GT_OQ)),
+                      _mm256_and_pd(_mm256_cmp_pd(_mm256_mul_pd(q.x, sd), zero, _CMP_GT_OQ), _mm256_cmp_pd(ax, hw, _CMP_GT_OQ))),
+        _mm256_and_pd(_mm256_cmp_pd(ax, outer, _CMP_LT_OQ), _mm256_cmp_pd(abs4(q.y), hf, _CMP_LT_OQ)));
+    n += lanes_set(in);
+  }
+  if (n < need) n += count_finger_scalar(pg, side, run.subspan(i), need - n);
+  return n;
+}
+
+/// @brief `count_between_scalar`, four points at a time.
+[[nodiscard, GVLA_DETAIL_AVX2_KERNEL]] inline std::size_t count_between_avx2(const prepared_grasp& pg,
+                                                                           std::span<const Eigen::Vector3f> run,
+                                                                           std::size_t need) noexcept {
+  const __m256d zero = _mm256_setzero_pd(), zf = _mm256_set1_pd(pg.lim.z_finger);
+  const __m256d hw = _mm256_set1_pd(pg.lim.half_w), hf = _mm256_set1_pd(pg.lim.half_hf);
+  std::size_t n = 0, i = 0;
+  for (; i + 4 <= run.size() && n < need; i += 4) {
+    const grasp_coords4 q = to_grasp4(pg, run.data() + i);
+    const __m256d in =
+        _mm256_and_pd(_mm256_and_pd(_mm256_cmp_pd(q.z, zero, _CMP_LT_OQ), _mm256_cmp_pd(q.z, zf, _CMP_GT_OQ)),
+                      _mm256_and_pd(_mm256_cmp_pd(abs4(q.x), hw, _CMP_LT_OQ), _mm256_cmp_pd(abs4(q.y), hf, _CMP_LT_OQ)));
+    n += lanes_set(in);
+  }
+  if (n < need) n += count_between_scalar(pg, run.subspan(i), need - n);
+  return n;
+}
+
+/// @brief `count_palm_corridor_scalar`, four points at a time (it stops after the group of
+/// four where `np` reaches `m`; the answer, `np >= m` or the final counts, is the same).
+[[GVLA_DETAIL_AVX2_KERNEL]] inline bool count_palm_corridor_avx2(const prepared_grasp& pg, std::span<const Eigen::Vector3f> run,
+                                                                 std::size_t& np, std::size_t& nc, std::size_t m) noexcept {
+  const detail::gripper_limits& L = pg.lim;
+  const __m256d zf = _mm256_set1_pd(L.z_finger), zlow = _mm256_set1_pd(L.corridor ? L.z_corridor : L.z_palm);
+  const __m256d zp = _mm256_set1_pd(L.z_palm), outer = _mm256_set1_pd(L.outer);
+  const __m256d hp = _mm256_set1_pd(L.half_hp), hc = _mm256_set1_pd(L.half_hc);
+  std::size_t i = 0;
+  for (; i + 4 <= run.size(); i += 4) {
+    const grasp_coords4 q = to_grasp4(pg, run.data() + i);
+    const __m256d base = _mm256_and_pd(_mm256_and_pd(_mm256_cmp_pd(q.z, zf, _CMP_LE_OQ), _mm256_cmp_pd(q.z, zlow, _CMP_GT_OQ)),
+                                       _mm256_cmp_pd(abs4(q.x), outer, _CMP_LT_OQ));
+    const __m256d upper = _mm256_cmp_pd(q.z, zp, _CMP_GT_OQ), ay = abs4(q.y);
+    np += lanes_set(_mm256_and_pd(_mm256_and_pd(base, upper), _mm256_cmp_pd(ay, hp, _CMP_LT_OQ)));
+    nc += lanes_set(_mm256_and_pd(_mm256_andnot_pd(upper, base), _mm256_cmp_pd(ay, hc, _CMP_LT_OQ)));
+    if (np >= m) return true;
+  }
+  return count_palm_corridor_scalar(pg, run.subspan(i), np, nc, m);
+}
+#endif
+
+/// @brief The kernels above, the vector ones when `simd` and the CPU has AVX2.
+[[nodiscard]] inline std::size_t count_finger(const prepared_grasp& pg, double side, std::span<const Eigen::Vector3f> run,
+                                              std::size_t need, bool simd) noexcept {
+#if GVLA_DETAIL_X86_DISPATCH
+  if (simd) return count_finger_avx2(pg, side, run, need);
+#endif
+  (void)simd;
+  return count_finger_scalar(pg, side, run, need);
+}
+[[nodiscard]] inline std::size_t count_between(const prepared_grasp& pg, std::span<const Eigen::Vector3f> run,
+                                               std::size_t need, bool simd) noexcept {
+#if GVLA_DETAIL_X86_DISPATCH
+  if (simd) return count_between_avx2(pg, run, need);
+#endif
+  (void)simd;
+  return count_between_scalar(pg, run, need);
+}
+inline bool count_palm_corridor(const prepared_grasp& pg, std::span<const Eigen::Vector3f> run, std::size_t& np,
+                                std::size_t& nc, std::size_t m, bool simd) noexcept {
+#if GVLA_DETAIL_X86_DISPATCH
+  if (simd) return count_palm_corridor_avx2(pg, run, np, nc, m);
+#endif
+  (void)simd;
+  return count_palm_corridor_scalar(pg, run, np, nc, m);
+}
+
+/// @brief Whether the vector kernels can run here (AVX2).
+[[nodiscard]] inline bool filter_simd_available() noexcept {
+#if GVLA_DETAIL_X86_DISPATCH
+  return cpu_has_avx2();
+#else
+  return false;
+#endif
+}
+
 }  // namespace detail
 
 /// @brief The exact brute-force reference of rules 2–5 for one valid canonical candidate:
@@ -289,6 +449,9 @@ struct grasp_filter {
   parallel_jaw_gripper gripper{};
   filter_settings settings{};
   Obstacle obstacle{};
+  /// The exact tests and the occluded-space count four at a time (AVX2) when the CPU has it;
+  /// false: the portable kernels. The same answer either way (tested).
+  bool use_simd{true};
 
   /// @brief Filters canonical candidates against a scene cloud (world frame) without the
   /// occluded-space test (its policy must be `off`, else `invalid_settings`).
@@ -351,6 +514,7 @@ struct grasp_filter {
     out.non_finite_scene_points = scene.skipped();
     out.non_finite_object_points = object_skipped;
     const std::size_t m = settings.min_points;
+    const bool simd = use_simd && detail::filter_simd_available();
 
     for (std::size_t ci = 0; ci < candidates.size(); ++ci) {
       const grasp_candidate& c = candidates[ci];
@@ -363,9 +527,9 @@ struct grasp_filter {
         }
         reason = rejection_reason::invalid;
       } else {
-        reason = judge(c, scene, object, check_empty, m);
+        reason = judge(c, scene, object, check_empty, m, simd);
         if (reason == rejection_reason::none && occl) {
-          out.occlusion[ci] = count_occluded(c, gripper, *depth, *cam, settings.occlusion);
+          out.occlusion[ci] = detail::count_occluded_with(c, gripper, *depth, *cam, settings.occlusion, use_simd);
           if (settings.occlusion.policy == occlusion_policy::reject_above_fraction &&
               out.occlusion[ci].fraction() > settings.occlusion.max_fraction)
             reason = rejection_reason::occluded;
@@ -381,7 +545,7 @@ struct grasp_filter {
 
   /// @brief Rules 2–5 for a valid candidate, with the grids.
   [[nodiscard]] rejection_reason judge(const grasp_candidate& c, const point_grid& scene, const point_grid& object,
-                                       bool check_empty, std::size_t m) const {
+                                       bool check_empty, std::size_t m, bool simd) const {
     const detail::prepared_grasp pg(c, gripper);
     const Eigen::Matrix3d R = c.T_world_grasp.linear();
     const gripper_boxes parts = gripper.boxes(c.width_m);
@@ -391,9 +555,11 @@ struct grasp_filter {
     for (std::size_t b = 0; b < 2; ++b) {
       const gripper_box& box = parts[b];
       const double side = box.side;
-      const bool stop = scene.visit_box(R, pg.tcp + R * box.centre_grasp, box.half_extents_m, [&](const Eigen::Vector3f& p) {
-        return pg.in_finger(p, side) && ++nf >= m;
-      });
+      const bool stop = scene.visit_box_runs(R, pg.tcp + R * box.centre_grasp, box.half_extents_m,
+                                             [&](std::span<const Eigen::Vector3f> run) {
+                                               nf += detail::count_finger(pg, side, run, m - nf, simd);
+                                               return nf >= m;
+                                             });
       if (stop) return rejection_reason::finger;
     }
     // Palm and corridor share their x / y extents: one query over their union, counted per part.
@@ -409,12 +575,8 @@ struct grasp_filter {
         half.y() = std::max(palm.half_extents_m.y(), cor.half_extents_m.y());
       }
       std::size_t np = 0, nc = 0;
-      const bool stop = scene.visit_box(R, pg.tcp + R * centre, half, [&](const Eigen::Vector3f& p) {
-        switch (pg.palm_or_corridor(p)) {
-          case gripper_part::palm: return ++np >= m;
-          case gripper_part::corridor: ++nc; return false;
-          default: return false;
-        }
+      const bool stop = scene.visit_box_runs(R, pg.tcp + R * centre, half, [&](std::span<const Eigen::Vector3f> run) {
+        return detail::count_palm_corridor(pg, run, np, nc, m, simd);
       });
       if (stop) return rejection_reason::palm;
       if (nc >= m) return rejection_reason::corridor;
@@ -423,9 +585,11 @@ struct grasp_filter {
       const gripper_box r = gripper.closing_region(c.width_m);
       std::size_t n = 0;
       const std::size_t need = settings.min_object_points;
-      const bool enough = object.visit_box(R, pg.tcp + R * r.centre_grasp, r.half_extents_m, [&](const Eigen::Vector3f& p) {
-        return pg.between(p) && ++n >= need;
-      });
+      const bool enough = object.visit_box_runs(R, pg.tcp + R * r.centre_grasp, r.half_extents_m,
+                                                [&](std::span<const Eigen::Vector3f> run) {
+                                                  n += detail::count_between(pg, run, need - n, simd);
+                                                  return n >= need;
+                                                });
       if (!enough) return rejection_reason::empty;
     }
     return rejection_reason::none;

@@ -21,6 +21,7 @@
 /// sampled at the cell centres. Thread-safe (pure functions).
 
 #include "gvla/core/camera.hpp"
+#include "gvla/core/cpu_features.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/grasp/gripper.hpp"
 
@@ -31,7 +32,9 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <string_view>
+#include <type_traits>
 
 namespace gvla {
 
@@ -83,28 +86,123 @@ struct occlusion_count {
   }
 };
 
-/// @brief Counts the gripper-volume samples of a canonical candidate that lie behind the
-/// observed surface of `depth`.
-///
-/// @param c        canonical candidate (world frame)
-/// @param gripper  the gripper model
-/// @param depth    the depth image the scene came from
-/// @param cam      its intrinsics and `T_world_camera`
-/// @param s        settings (spacing, margin)
-/// @pre `c` valid for `gripper`, `s.validate()` succeeded, `depth` has the size of
-///   `cam.intrinsics` (the filter checks all three).
-/// Example: `auto n = gvla::count_occluded(c, gripper, scene.depth_view_m(), scene.cam, {});`
+namespace detail {
+
+/// @brief What a row of samples needs besides its start and step: the projection, the image
+/// size and the margin.
+struct occlusion_row_consts {
+  double fx, fy, cx, cy, width, height, margin;
+};
+
+/// @brief The counts of one row of `n` samples `p_k = pij + k dK` (k = 0..n-1), added to
+/// `counts` (outside, unobserved, occluded): the classes of the file doc, sample by sample.
 template <class DepthT>
-[[nodiscard]] occlusion_count count_occluded(const grasp_candidate& c, const parallel_jaw_gripper& gripper,
-                                             const depth_view<DepthT>& depth, const camera& cam,
-                                             const occlusion_settings& s) {
+inline void occluded_row_scalar(const Eigen::Vector3d& pij, const Eigen::Vector3d& dK, int n,
+                                const occlusion_row_consts& c, const depth_view<DepthT>& depth,
+                                std::size_t counts[3]) noexcept {
+  std::size_t outside = 0, unobserved = 0, occluded = 0;
+  for (int k = 0; k < n; ++k) {
+    const Eigen::Vector3d p = pij + static_cast<double>(k) * dK;
+    const bool front = p.z() > 0.0;
+    const double inv_z = 1.0 / (front ? p.z() : 1.0);  // no division by zero or by a negative depth
+    // The containing pixel (camera.hpp's convention), without allocating on misses.
+    const double u = round_half_up(c.fx * p.x() * inv_z + c.cx);
+    const double v = round_half_up(c.fy * p.y() * inv_z + c.cy);
+    const bool on_image = front & (u >= 0.0) & (v >= 0.0) & (u < c.width) & (v < c.height);
+    float d = 0.0f;
+    if (on_image) d = depth.metres(static_cast<int>(u), static_cast<int>(v));
+    const bool observed = d > 0.0f;
+    outside += !on_image;
+    unobserved += on_image & !observed;
+    occluded += on_image & observed & (p.z() > static_cast<double>(d) + c.margin);
+  }
+  counts[0] += outside;
+  counts[1] += unobserved;
+  counts[2] += occluded;
+}
+
+#if GVLA_DETAIL_X86_DISPATCH
+/// @brief `round_half_up` of four doubles.
+[[GVLA_DETAIL_AVX2_KERNEL, gnu::always_inline]] inline __m256d round_half_up_avx2(__m256d u, __m256d half, __m256d one) noexcept {
+  const __m256d f = _mm256_floor_pd(u);
+  return _mm256_add_pd(f, _mm256_and_pd(_mm256_cmp_pd(_mm256_sub_pd(u, f), half, _CMP_GE_OQ), one));
+}
+
+/// @brief `occluded_row_scalar` with the projection of four samples at a time (AVX2): the
+/// same operations in the same order on each lane (no fused multiply-add), so the same pixel
+/// and class for every sample; the depth reads and counts stay per sample.
+template <class DepthT>
+[[GVLA_DETAIL_AVX2_KERNEL]] inline void occluded_row_avx2(
+    const Eigen::Vector3d& pij, const Eigen::Vector3d& dK, int n, const occlusion_row_consts& c,
+    const depth_view<DepthT>& depth, std::size_t counts[3]) noexcept {
+  const __m256d px = _mm256_set1_pd(pij.x()), py = _mm256_set1_pd(pij.y()), pz = _mm256_set1_pd(pij.z());
+  const __m256d dx = _mm256_set1_pd(dK.x()), dy = _mm256_set1_pd(dK.y()), dz = _mm256_set1_pd(dK.z());
+  const __m256d zero = _mm256_setzero_pd(), one = _mm256_set1_pd(1.0), half = _mm256_set1_pd(0.5);
+  const __m256d fx = _mm256_set1_pd(c.fx), fy = _mm256_set1_pd(c.fy), cx = _mm256_set1_pd(c.cx), cy = _mm256_set1_pd(c.cy);
+  const __m256d w = _mm256_set1_pd(c.width), h = _mm256_set1_pd(c.height), four = _mm256_set1_pd(4.0);
+  const __m256d margin = _mm256_set1_pd(c.margin);
+  const __m128 scale = _mm_set1_ps(depth.depth_scale()), inf = _mm_set1_ps(std::numeric_limits<float>::infinity());
+  auto bit_count4 = [](int b) noexcept { return (b & 1) + ((b >> 1) & 1) + ((b >> 2) & 1) + ((b >> 3) & 1); };
+  std::size_t outside = 0, unobserved = 0, occluded = 0;
+  __m256d kk = _mm256_setr_pd(0.0, 1.0, 2.0, 3.0);
+  for (int k = 0; k < n; k += 4) {
+    const __m256d x = _mm256_add_pd(px, _mm256_mul_pd(kk, dx));
+    const __m256d y = _mm256_add_pd(py, _mm256_mul_pd(kk, dy));
+    const __m256d z = _mm256_add_pd(pz, _mm256_mul_pd(kk, dz));
+    const __m256d front = _mm256_cmp_pd(z, zero, _CMP_GT_OQ);
+    const __m256d inv_z = _mm256_div_pd(one, _mm256_blendv_pd(one, z, front));
+    const __m256d u = round_half_up_avx2(_mm256_add_pd(_mm256_mul_pd(_mm256_mul_pd(fx, x), inv_z), cx), half, one);
+    const __m256d v = round_half_up_avx2(_mm256_add_pd(_mm256_mul_pd(_mm256_mul_pd(fy, y), inv_z), cy), half, one);
+    const __m256d on = _mm256_and_pd(
+        _mm256_and_pd(front, _mm256_and_pd(_mm256_cmp_pd(u, zero, _CMP_GE_OQ), _mm256_cmp_pd(v, zero, _CMP_GE_OQ))),
+        _mm256_and_pd(_mm256_cmp_pd(u, w, _CMP_LT_OQ), _mm256_cmp_pd(v, h, _CMP_LT_OQ)));
+    // Off-image lanes convert 0 (their coordinates may not fit an int).
+    alignas(16) int ui[4], vi[4];
+    _mm_store_si128(reinterpret_cast<__m128i*>(ui), _mm256_cvttpd_epi32(_mm256_and_pd(u, on)));
+    _mm_store_si128(reinterpret_cast<__m128i*>(vi), _mm256_cvttpd_epi32(_mm256_and_pd(v, on)));
+    const int lanes = std::min(4, n - k);
+    const int on_bits = _mm256_movemask_pd(on) & ((1 << lanes) - 1);
+    // The stored values of the on-image lanes, then their metres as `depth_view::metres`
+    // computes them (v / scale, none at a float scale of 1; observed: > 0 and finite, which
+    // is what its NaN for an invalid value means to the count).
+    alignas(16) float raw[4] = {0.0f, 0.0f, 0.0f, 0.0f};
+    for (int l = 0; l < 4; ++l)
+      if ((on_bits >> l) & 1) raw[l] = static_cast<float>(depth.pixels()(ui[l], vi[l]));
+    __m128 m = _mm_load_ps(raw);
+    if (!(std::is_same_v<DepthT, float> && depth.depth_scale() == 1.0f)) m = _mm_div_ps(m, scale);
+    const int observed_bits =
+        _mm_movemask_ps(_mm_and_ps(_mm_cmpgt_ps(m, _mm_setzero_ps()), _mm_cmplt_ps(m, inf))) & on_bits;
+    const int behind_bits = _mm256_movemask_pd(_mm256_cmp_pd(z, _mm256_add_pd(_mm256_cvtps_pd(m), margin), _CMP_GT_OQ));
+    outside += static_cast<std::size_t>(lanes - bit_count4(on_bits));
+    unobserved += static_cast<std::size_t>(bit_count4(on_bits & ~observed_bits));
+    occluded += static_cast<std::size_t>(bit_count4(observed_bits & behind_bits));
+    kk = _mm256_add_pd(kk, four);
+  }
+  counts[0] += outside;
+  counts[1] += unobserved;
+  counts[2] += occluded;
+}
+#endif
+
+/// @brief `count_occluded` with the row kernel chosen by `simd` (false: the portable one;
+/// true: the fastest the CPU has). The same counts either way (tested).
+template <class DepthT>
+[[nodiscard]] occlusion_count count_occluded_with(const grasp_candidate& c, const parallel_jaw_gripper& gripper,
+                                                  const depth_view<DepthT>& depth, const camera& cam,
+                                                  const occlusion_settings& s, bool simd) {
   occlusion_count n;
   const Eigen::Isometry3d T_camera_grasp = cam.T_world_camera.inverse() * c.T_world_grasp;
   const Eigen::Matrix3d R = T_camera_grasp.linear();
   const Eigen::Vector3d t = T_camera_grasp.translation();
   const pinhole& K = cam.intrinsics;
   const double cap = static_cast<double>(s.max_samples_per_axis);
-  const double width = static_cast<double>(depth.width()), height = static_cast<double>(depth.height());
+  const occlusion_row_consts rc{K.fx, K.fy, K.cx, K.cy, static_cast<double>(depth.width()),
+                                static_cast<double>(depth.height()), s.margin_m};
+#if GVLA_DETAIL_X86_DISPATCH
+  simd = simd && cpu_has_avx2();
+#else
+  simd = false;
+#endif
   for (const gripper_box& b : gripper.boxes(c.width_m)) {
     int cells[3];
     for (int a = 0; a < 3; ++a) {
@@ -121,31 +219,43 @@ template <class DepthT>
     const Eigen::Vector3d dI = R.col(0) * step.x(), dJ = R.col(1) * step.y(), dK = R.col(2) * step.z();
     // Branch-free counts (the classes of the file doc): a sample's pixel is read only when
     // it is in front of the camera and on the image.
-    std::size_t outside = 0, unobserved = 0, occluded = 0;
+    std::size_t counts[3] = {0, 0, 0};
     for (int i = 0; i < cells[0]; ++i)
       for (int j = 0; j < cells[1]; ++j) {
         const Eigen::Vector3d pij = p0 + static_cast<double>(i) * dI + static_cast<double>(j) * dJ;
-        for (int k = 0; k < cells[2]; ++k) {
-          const Eigen::Vector3d p = pij + static_cast<double>(k) * dK;
-          const bool front = p.z() > 0.0;
-          const double inv_z = 1.0 / (front ? p.z() : 1.0);  // no division by zero or by a negative depth
-          // The containing pixel (camera.hpp's convention), without allocating on misses.
-          const double u = round_half_up(K.fx * p.x() * inv_z + K.cx);
-          const double v = round_half_up(K.fy * p.y() * inv_z + K.cy);
-          const bool on_image = front & (u >= 0.0) & (v >= 0.0) & (u < width) & (v < height);
-          float d = 0.0f;
-          if (on_image) d = depth.metres(static_cast<int>(u), static_cast<int>(v));
-          const bool observed = d > 0.0f;
-          outside += !on_image;
-          unobserved += on_image & !observed;
-          occluded += on_image & observed & (p.z() > static_cast<double>(d) + s.margin_m);
+#if GVLA_DETAIL_X86_DISPATCH
+        if (simd) {
+          occluded_row_avx2(pij, dK, cells[2], rc, depth, counts);
+          continue;
         }
+#endif
+        occluded_row_scalar(pij, dK, cells[2], rc, depth, counts);
       }
-    n.outside += outside;
-    n.unobserved += unobserved;
-    n.occluded += occluded;
+    n.outside += counts[0];
+    n.unobserved += counts[1];
+    n.occluded += counts[2];
   }
   return n;
+}
+
+}  // namespace detail
+
+/// @brief Counts the gripper-volume samples of a canonical candidate that lie behind the
+/// observed surface of `depth`.
+///
+/// @param c        canonical candidate (world frame)
+/// @param gripper  the gripper model
+/// @param depth    the depth image the scene came from
+/// @param cam      its intrinsics and `T_world_camera`
+/// @param s        settings (spacing, margin)
+/// @pre `c` valid for `gripper`, `s.validate()` succeeded, `depth` has the size of
+///   `cam.intrinsics` (the filter checks all three).
+/// Example: `auto n = gvla::count_occluded(c, gripper, scene.depth_view_m(), scene.cam, {});`
+template <class DepthT>
+[[nodiscard]] occlusion_count count_occluded(const grasp_candidate& c, const parallel_jaw_gripper& gripper,
+                                             const depth_view<DepthT>& depth, const camera& cam,
+                                             const occlusion_settings& s) {
+  return detail::count_occluded_with(c, gripper, depth, cam, s, true);
 }
 
 }  // namespace gvla
