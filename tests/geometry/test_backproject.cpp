@@ -447,7 +447,10 @@ TEST_CASE("backproject: every bad input is an error with its code") {
 }
 
 TEST_CASE("backproject: the baseline, AVX2 and AVX-512 kernels give identical output") {
-  for (const int W : {5, 8, 23, 31, 64, 129}) {
+  for (const int stride : {1, 2, 3})
+  for (const int W : {5, 8, 23, 31, 33, 34, 35, 64, 129}) {
+    CAPTURE(stride);
+    CAPTURE(W);
     const int H = 9;
     const image<float> d = nasty_depth(W, H, static_cast<std::uint32_t>(100 + W));
     image<std::uint16_t> u(W, H);
@@ -457,7 +460,7 @@ TEST_CASE("backproject: the baseline, AVX2 and AVX-512 kernels give identical ou
     }
     const camera cam = camera_for(W, H);
     for (const cloud_frame f : {cloud_frame::camera, cloud_frame::world}) {
-      const backproject_options opt{.min_depth = 0.3f, .frame = f};
+      const backproject_options opt{.min_depth = 0.3f, .stride = stride, .frame = f};
       auto run = [&](auto depth, int isa) {  // 0 baseline, 1 AVX2, 2 AVX-512 (when the CPU has it)
         auto plan = detail::make_lift_plan(depth, cam, opt).value();
         std::vector<Eigen::Vector3f> xyz(depth.pixels().size());

@@ -310,23 +310,26 @@ inline constexpr aos16_index aos16 = make_aos16_index();
   return v;
 }
 
-/// @brief AVX-512 span kernel for step 1 (same contract and arithmetic as
+/// @brief AVX-512 span kernel for step 1 or 2 (same contract and arithmetic as
 /// `lift_span_body`): 16 pixels per step, valid lanes left-packed with `vcompressps`,
-/// interleaved to AoS with two two-source permutes per output register, three stores.
+/// interleaved to AoS with two two-source permutes per output register, three stores. At
+/// step 2 the even pixels of 32 are picked from two loads (a block runs only when the
+/// pixel after its last is in the span, so nothing past it is read).
 template <class DepthT, bool World, bool WithPixel>
 [[gnu::target(GVLA_DETAIL_AVX512_TARGET), gnu::optimize("fp-contract=off")]] inline std::size_t
-lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, int count, int x_first, std::uint32_t pix_first,
-    float* out, std::uint32_t* pix) noexcept {
+lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, int count, int step, int x_first,
+                 std::uint32_t pix_first, float* out, std::uint32_t* pix) noexcept {
   std::size_t n = 0;
   const __m512 lo = _mm512_set1_ps(p.range.lo), hi = _mm512_set1_ps(p.range.hi);
   const __m512 inv_scale = _mm512_set1_ps(p.inv_scale);
   const __m512 cx = _mm512_set1_ps(p.cx), ifx = _mm512_set1_ps(p.ifx), ry = _mm512_set1_ps(rc.ry);
-  const __m512 sixteen = _mm512_set1_ps(16.0f);
-  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  __m512 xf = _mm512_add_ps(_mm512_set1_ps(static_cast<float>(x_first)),
-                            _mm512_setr_ps(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15));
+  const __m512 sixteen = _mm512_set1_ps(static_cast<float>(16 * step));
+  const __m512i lane = _mm512_mullo_epi32(_mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
+                                          _mm512_set1_epi32(step));
+  __m512 xf = _mm512_add_ps(_mm512_set1_ps(static_cast<float>(x_first)), _mm512_maskz_cvtepi32_ps(0xFFFF, lane));
   __m512i pv = _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(pix_first)), lane);
-  const __m512i sixteen_i = _mm512_set1_epi32(16);
+  const __m512i sixteen_i = _mm512_set1_epi32(16 * step);
+  const __m512i evens = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
   __m512i ixy[3], iz[3];
   for (int c = 0; c < 3; ++c) {
     ixy[c] = _mm512_loadu_si512(aos16.xy[c]);
@@ -343,13 +346,26 @@ lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, in
   }
   const __m512 b0 = _mm512_set1_ps(rc.b[0]), b1 = _mm512_set1_ps(rc.b[1]), b2 = _mm512_set1_ps(rc.b[2]);
   int i = 0;
-  for (; i + 16 <= count; i += 16) {
+  const int block_end = step == 1 ? count : count - 1;  // step 2 reads one pixel past the block
+  for (; i + 16 <= block_end; i += 16) {
     __m512 z;
     if constexpr (std::is_same_v<DepthT, float>) {
-      z = _mm512_loadu_ps(src + i);
+      if (step == 1) {
+        z = _mm512_loadu_ps(src + i);
+      } else {
+        const float* s2 = src + 2 * static_cast<std::ptrdiff_t>(i);
+        z = _mm512_permutex2var_ps(_mm512_loadu_ps(s2), evens, _mm512_loadu_ps(s2 + 16));
+      }
     } else {
       // The maskz forms: GCC 12's plain forms trip -Wuninitialized on their undefined source.
-      const __m256i raw = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(src + i));
+      __m256i raw;
+      if (step == 1) {
+        raw = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(src + i));
+      } else {
+        // 32 values; the low half of each 32-bit pair is the even pixel (little endian).
+        const __m512i both = _mm512_loadu_si512(src + 2 * static_cast<std::ptrdiff_t>(i));
+        raw = _mm512_maskz_cvtepi32_epi16(0xFFFF, both);
+      }
       z = _mm512_maskz_cvtepi32_ps(0xFFFF, _mm512_maskz_cvtepu16_epi32(0xFFFF, raw));
     }
     z = _mm512_mul_ps(z, inv_scale);
@@ -380,6 +396,10 @@ lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, in
   // The rest (fewer than 16) with the AVX2 kernel's arithmetic, which is the same; skipped
   // outright when there is none (its set-up costs as much as a few steps of 16).
   if (i == count) return n;
+  if (step != 1)
+    return n + lift_span_body<DepthT, World, WithPixel>(p, rc, src + static_cast<std::ptrdiff_t>(i) * step, count - i, step,
+                                                        x_first + i * step, pix_first + static_cast<std::uint32_t>(i * step),
+                                                        out + 3 * n, WithPixel ? pix + n : pix);
   return n + lift_span_avx2<DepthT, World, WithPixel>(p, rc, src + i, count - i, x_first + i,
                                                       pix_first + static_cast<std::uint32_t>(i), out + 3 * n,
                                                       WithPixel ? pix + n : pix);
@@ -396,8 +416,8 @@ template <class DepthT, bool World, bool WithPixel, bool Avx2, bool Avx512 = fal
 #if GVLA_DETAIL_X86_DISPATCH
 #if GVLA_DETAIL_AVX512
     if constexpr (Avx512) {
-      if (step == 1) {
-        n += lift_span_avx512<DepthT, World, WithPixel>(p, rc, src, count, x_first, pix_first, out + 3 * n,
+      if (step <= 2) {
+        n += lift_span_avx512<DepthT, World, WithPixel>(p, rc, src, count, step, x_first, pix_first, out + 3 * n,
                                                         WithPixel ? pix + n : pix);
         return true;
       }
