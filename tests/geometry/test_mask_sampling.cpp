@@ -286,7 +286,7 @@ std::optional<pixel_roi> bounds_by_pixel(const M& m) {
 
 TEST_CASE("mask_bounds: the word-at-a-time search equals the pixel-by-pixel box (binary and label masks, padded rows)") {
   std::mt19937 rng{17};
-  for (const int W : {1, 7, 8, 9, 63, 64, 65, 127, 128, 131, 200}) {
+  for (const int W : {1, 7, 8, 9, 31, 32, 33, 63, 64, 65, 127, 128, 131, 200}) {
     for (int trial = 0; trial < 12; ++trial) {
       CAPTURE(W);
       CAPTURE(trial);
@@ -305,8 +305,11 @@ TEST_CASE("mask_bounds: the word-at-a-time search equals the pixel-by-pixel box 
       const image_view<std::uint8_t> v(buf.data(), W, H, stride);
       const binary_mask b{v};
       const label_mask<std::uint8_t> l{v, 3};
-      CHECK(detail::mask_bounds(b, W, H) == bounds_by_pixel(b));
-      CHECK(detail::mask_bounds(l, W, H) == bounds_by_pixel(l));
+      for (const bool simd : {false, true}) {  // the portable search and the AVX2 one
+        CAPTURE(simd);
+        CHECK(detail::mask_bounds(b, W, H, simd) == bounds_by_pixel(b));
+        CHECK(detail::mask_bounds(l, W, H, simd) == bounds_by_pixel(l));
+      }
     }
   }
 }

@@ -185,12 +185,60 @@ template <mask_like M>
   return from;  // not reached when row[from] is set
 }
 
+#if GVLA_DETAIL_X86_DISPATCH
+/// @brief The last set pixel of a byte-mask row at or after `from` (whose pixel is set),
+/// 32 bytes per step from the right end (same result as `last_set_in_row`).
+template <mask_like M>
+[[nodiscard, gnu::target("avx2")]] inline int last_set_in_row_avx2(const std::uint8_t* row, int W, int from,
+                                                                  std::uint64_t pattern) noexcept {
+  constexpr bool binary = std::is_same_v<M, binary_mask>;
+  const __m256i ref = _mm256_set1_epi8(static_cast<char>(binary ? 0 : (pattern & 0xFFu)));
+  int x = W;
+  for (; x - 32 >= from; x -= 32) {
+    const __m256i v = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(row + x - 32));
+    const auto eq = static_cast<std::uint32_t>(_mm256_movemask_epi8(_mm256_cmpeq_epi8(v, ref)));
+    const std::uint32_t set = binary ? ~eq : eq;
+    if (set != 0) return x - 32 + (31 - std::countl_zero(set));
+  }
+  while (x > from) {
+    --x;
+    if (is_set_byte<M>(row[x], pattern)) return x;
+  }
+  return from;
+}
+
+/// @brief `mask_bounds` of a byte mask with 32 bytes per step (same rectangle).
+template <mask_like M>
+[[nodiscard, gnu::target("avx2")]] inline std::optional<pixel_roi> mask_bounds_avx2(const M& mask, int W, int H) {
+  int x0 = W, x1 = -1, y0 = H, y1 = -1;
+  const std::uint64_t pattern = byte_mask_pattern(mask);
+  for (int y = 0; y < H; ++y) {
+    const std::uint8_t* row = mask.pixels.row(y);
+    const int first = next_state_avx2<M>(row, 0, W, true, pattern);
+    if (first >= W) continue;
+    const int last = last_set_in_row_avx2<M>(row, W, first, pattern);
+    x0 = std::min(x0, first);
+    x1 = std::max(x1, last);
+    y0 = std::min(y0, y);
+    y1 = y;
+  }
+  if (x1 < 0) return std::nullopt;
+  return pixel_roi{x0, y0, x1 - x0 + 1, y1 - y0 + 1};
+}
+#endif
+
 /// @brief The bounding rectangle of the set pixels of `mask` (a `W x H` mask), or nothing
 /// when none is set. Byte masks: each row is searched for its first set pixel (64 bytes
-/// per step) and, when it has one, for its last from the right end, so the inside of the
-/// rectangle is not read; other masks pixel by pixel.
+/// per step; 32 with AVX2) and, when it has one, for its last from the right end, so the
+/// inside of the rectangle is not read; other masks pixel by pixel.
 template <mask_like M>
-[[nodiscard]] inline std::optional<pixel_roi> mask_bounds(const M& mask, int W, int H) {
+[[nodiscard]] inline std::optional<pixel_roi> mask_bounds(const M& mask, int W, int H, bool simd = true) {
+#if GVLA_DETAIL_X86_DISPATCH
+  if constexpr (is_byte_mask_v<M>) {
+    if (simd && cpu_has_avx2()) return mask_bounds_avx2(mask, W, H);
+  }
+#endif
+  (void)simd;
   int x0 = W, x1 = -1, y0 = H, y1 = -1;
   for (int y = 0; y < H; ++y) {
     int first = -1, last = -1;
