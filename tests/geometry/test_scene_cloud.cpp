@@ -220,7 +220,7 @@ TEST_CASE("scene_cloud: a scene built at a stride holds the strided back-project
   }
 }
 
-TEST_CASE("scene_cloud: rows_seeing holds every stored point inside the box (brute-force oracle)") {
+TEST_CASE("scene_cloud: points_seeing holds every stored point inside the box, in order (brute-force oracle)") {
   const auto s = sim::render(sim::scene_config::tabletop(240, 180, 8));
   for (int k : {1, 2}) {
     CAPTURE(k);
@@ -231,29 +231,32 @@ TEST_CASE("scene_cloud: rows_seeing holds every stored point inside the box (bru
     std::uniform_real_distribution<double> half(0.0, 0.15);
     std::size_t narrowed = 0;
     for (int t = 0; t < 300; ++t) {
-      // Boxes about scene points (some touching a point exactly at a face), and some random.
+      // Boxes about scene points (a point exactly on a face when the box is a point).
       const Eigen::Vector3d c = xyz[pick(rng)].cast<double>();
       Eigen::Vector3d h(half(rng), half(rng), half(rng));
       if (t % 10 == 0) h.setZero();
       const Eigen::AlignedBox3d box(c - h, c + h);
-      const auto seen = scene.rows_seeing(box);
-      REQUIRE(seen.data() >= xyz.data());
-      REQUIRE(seen.data() + seen.size() <= xyz.data() + xyz.size());
-      const std::size_t b = static_cast<std::size_t>(seen.data() - xyz.data()), e = b + seen.size();
-      bool all_in = true;
-      for (std::size_t i = 0; i < xyz.size(); ++i)
-        if (box.contains(xyz[i].cast<double>()) && (i < b || i >= e)) all_in = false;
-      CHECK(all_in);
-      narrowed += seen.size() < xyz.size() ? 1 : 0;
+      const auto seen = scene.points_seeing(box);
+      // In the scene's order, and a superset of the box's points.
+      std::vector<Eigen::Vector3f> inside;
+      for (const auto& p : xyz)
+        if (box.contains(p.cast<double>())) inside.push_back(p);
+      std::size_t j = 0, k2 = 0;
+      for (std::size_t i = 0; i < xyz.size() && j < seen.size(); ++i)
+        if (xyz[i] == seen[j]) ++j;
+      CHECK(j == seen.size());  // a subsequence of the scene
+      for (std::size_t i = 0; i < seen.size() && k2 < inside.size(); ++i)
+        if (seen[i] == inside[k2]) ++k2;
+      CHECK(k2 == inside.size());  // holds every point inside the box
+      narrowed += seen.size() < xyz.size() / 4 ? 1 : 0;
     }
-    CHECK(narrowed > 200);  // the rows do narrow the scene
-    CHECK(scene.rows_seeing(Eigen::AlignedBox3d{}).empty());  // an empty box
-    // A box reaching behind the camera, or not finite: every row.
+    CHECK(narrowed > 200);  // the window does narrow the scene
+    CHECK(scene.points_seeing(Eigen::AlignedBox3d{}).empty());  // an empty box
+    // A box reaching behind the camera, or not finite: every point.
     const Eigen::Vector3d eye = s.cam.T_world_camera.translation();
-    CHECK(scene.rows_seeing(Eigen::AlignedBox3d(eye - Eigen::Vector3d::Constant(0.1), eye + Eigen::Vector3d::Constant(0.1)))
-              .size() == xyz.size());
+    CHECK(scene.points_seeing(Eigen::AlignedBox3d(eye - Eigen::Vector3d::Constant(0.1), eye + Eigen::Vector3d::Constant(0.1))) ==
+          xyz);
     const double inf = std::numeric_limits<double>::infinity();
-    CHECK(scene.rows_seeing(Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-inf), Eigen::Vector3d::Constant(inf))).size() ==
-          xyz.size());
+    CHECK(scene.points_seeing(Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-inf), Eigen::Vector3d::Constant(inf))) == xyz);
   }
 }

@@ -36,7 +36,6 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
-#include <span>
 #include <string>
 #include <vector>
 
@@ -156,30 +155,43 @@ class scene_cloud {
     return out;
   }
 
-  /// @brief The stored points of the rows where the world box `box_world` can be seen: a
-  /// contiguous part of `points().xyz` holding every stored point inside the box (and
-  /// others). The rows are those of the box's eight corners projected with the scene's
-  /// camera, widened by two rows for rounding; every row when a corner is not in front of
-  /// the camera or the box is not finite, none when it is empty.
-  [[nodiscard]] std::span<const Eigen::Vector3f> rows_seeing(const Eigen::AlignedBox3d& box_world) const {
-    const std::span<const Eigen::Vector3f> all(points_.xyz);
-    if (box_world.isEmpty()) return all.subspan(0, 0);
-    if (!box_world.min().allFinite() || !box_world.max().allFinite() || height_ == 0) return all;
+  /// @brief The stored points whose pixel lies in the image rectangle where the world box
+  /// `box_world` can be seen, in order: every stored point inside the box is among them.
+  /// The rectangle bounds the box's eight corners projected with the scene's camera, widened
+  /// by two pixels for rounding; every stored point when a corner is not in front of the
+  /// camera or the box is not finite, none when the box is empty.
+  [[nodiscard]] std::vector<Eigen::Vector3f> points_seeing(const Eigen::AlignedBox3d& box_world) const {
+    if (box_world.isEmpty()) return {};
+    if (!box_world.min().allFinite() || !box_world.max().allFinite() || height_ == 0) return points_.xyz;
     const Eigen::Isometry3d T_camera_world = cam_.T_world_camera.inverse();
-    double v_lo = std::numeric_limits<double>::infinity(), v_hi = -v_lo;
+    double u_lo = std::numeric_limits<double>::infinity(), u_hi = -u_lo, v_lo = u_lo, v_hi = -u_lo;
     for (int k = 0; k < 8; ++k) {
-      const Eigen::Vector3d p =
-          T_camera_world * box_world.corner(static_cast<Eigen::AlignedBox3d::CornerType>(k));
-      if (!(p.z() > 1e-9)) return all;
+      const Eigen::Vector3d p = T_camera_world * box_world.corner(static_cast<Eigen::AlignedBox3d::CornerType>(k));
+      if (!(p.z() > 1e-9)) return points_.xyz;
+      const double u = cam_.intrinsics.fx * (p.x() / p.z()) + cam_.intrinsics.cx;
       const double v = cam_.intrinsics.fy * (p.y() / p.z()) + cam_.intrinsics.cy;
+      u_lo = std::min(u_lo, u);
+      u_hi = std::max(u_hi, u);
       v_lo = std::min(v_lo, v);
       v_hi = std::max(v_hi, v);
     }
-    if (!std::isfinite(v_lo) || !std::isfinite(v_hi)) return all;
-    const double h = static_cast<double>(height_);
-    const double y0 = std::clamp(std::floor(v_lo) - 2.0, 0.0, h), y1 = std::clamp(std::ceil(v_hi) + 3.0, 0.0, h);
-    const std::size_t b = row_begin_[static_cast<std::size_t>(y0)], e = row_begin_[static_cast<std::size_t>(y1)];
-    return all.subspan(b, e - b);
+    if (!std::isfinite(u_lo) || !std::isfinite(u_hi) || !std::isfinite(v_lo) || !std::isfinite(v_hi)) return points_.xyz;
+    const double w = static_cast<double>(width_), h = static_cast<double>(height_);
+    const auto x0 = static_cast<std::uint32_t>(std::clamp(std::floor(u_lo) - 2.0, 0.0, w));
+    const auto x1 = static_cast<std::uint32_t>(std::clamp(std::ceil(u_hi) + 3.0, 0.0, w));
+    const auto y0 = static_cast<std::size_t>(std::clamp(std::floor(v_lo) - 2.0, 0.0, h));
+    const auto y1 = static_cast<std::size_t>(std::clamp(std::ceil(v_hi) + 3.0, 0.0, h));
+    std::vector<Eigen::Vector3f> out;
+    if (x0 >= x1 || y0 >= y1) return out;
+    const auto* pix = points_.pixel_index.data();
+    const auto W = static_cast<std::uint32_t>(width_);
+    for (std::size_t y = y0; y < y1; ++y) {
+      const std::uint32_t row = static_cast<std::uint32_t>(y) * W;
+      const auto* b = std::lower_bound(pix + row_begin_[y], pix + row_begin_[y + 1], row + x0);
+      const auto* e = std::lower_bound(b, pix + row_begin_[y + 1], row + x1);
+      out.insert(out.end(), points_.xyz.begin() + (b - pix), points_.xyz.begin() + (e - pix));
+    }
+    return out;
   }
 
   /// @brief The stored points under `mask` (a `mask_like` of the frame's size), with their

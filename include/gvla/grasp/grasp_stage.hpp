@@ -255,9 +255,9 @@ struct grasp_report {
 /// @param depth, cam the depth image for the occluded-space test (nullptr: no test; a
 ///   policy other than `off` then fails at `"filter"` with `invalid_settings`)
 /// @param report filled with the object, candidates, reasons and the selection
-/// @param rows when `scene_world` is all of this scene cloud's points: the filter reads only
-///   the rows where the candidates' reach can be seen (`scene_cloud::rows_seeing`), the same
-///   answer for less reading
+/// @param scene when `scene_world` is all of this scene cloud's points: the filter reads only
+///   the points where the candidates' reach can be seen in the image
+///   (`scene_cloud::points_seeing`), the same answer for less reading
 /// @return the failure, if any
 template <grasp_obstacle_check Obstacle, class DepthT>
 [[nodiscard]] std::optional<stage_failure> filter_and_select(std::span<const grasp_candidate> raw,
@@ -268,7 +268,7 @@ template <grasp_obstacle_check Obstacle, class DepthT>
                                                              const Obstacle& obstacle,
                                                              const grasp_stage_settings& settings,
                                                              std::size_t target_index, grasp_report& report,
-                                                             const scene_cloud* rows = nullptr) {
+                                                             const scene_cloud* scene = nullptr) {
   if (auto e = graspnet_depth_mismatch(raw, convention)) return stage_failure{"convert", std::move(*e)};
   auto conv = canonicalise_candidates(raw, convention, settings.reorthonormalise_max);
   report.candidates = std::move(conv.candidates);
@@ -285,8 +285,9 @@ template <grasp_obstacle_check Obstacle, class DepthT>
                                        .value()};
   }
   grasp_filter<Obstacle> f{settings.gripper, settings.filter, obstacle};
-  if (rows != nullptr && rows->points().xyz.data() == scene_world.data() && rows->size() == scene_world.size()) {
-    const auto seen = rows->rows_seeing(reach_of(report.candidates, settings.gripper).scene);
+  std::vector<Eigen::Vector3f> seen;
+  if (scene != nullptr && scene->points().xyz.data() == scene_world.data() && scene->size() == scene_world.size()) {
+    seen = scene->points_seeing(reach_of(report.candidates, settings.gripper).scene);
     if (!seen.empty()) scene_world = seen;  // else every candidate is invalid or sees nothing: the whole scene
   }
   auto filtered = depth ? f.filter(std::span<const grasp_candidate>(report.candidates), scene_world, object.cloud_world,
