@@ -185,6 +185,23 @@ template <mask_like M>
   return from;  // not reached when row[from] is set
 }
 
+/// @brief The bounding rectangle of set pixels, grown row by row.
+struct bounds_accumulator {
+  int x0, x1{-1}, y0, y1{-1};
+  bounds_accumulator(int W, int H) noexcept : x0(W), y0(H) {}
+  /// @brief Row `y` has set pixels from `first` to `last`.
+  void add(int y, int first, int last) noexcept {
+    x0 = std::min(x0, first);
+    x1 = std::max(x1, last);
+    y0 = std::min(y0, y);
+    y1 = y;
+  }
+  [[nodiscard]] std::optional<pixel_roi> rect() const noexcept {
+    if (x1 < 0) return std::nullopt;
+    return pixel_roi{x0, y0, x1 - x0 + 1, y1 - y0 + 1};
+  }
+};
+
 #if GVLA_DETAIL_X86_DISPATCH
 /// @brief The last set pixel of a byte-mask row at or after `from` (whose pixel is set),
 /// 32 bytes per step from the right end (same result as `last_set_in_row`).
@@ -210,20 +227,14 @@ template <mask_like M>
 /// @brief `mask_bounds` of a byte mask with 32 bytes per step (same rectangle).
 template <mask_like M>
 [[nodiscard, gnu::target("avx2")]] inline std::optional<pixel_roi> mask_bounds_avx2(const M& mask, int W, int H) {
-  int x0 = W, x1 = -1, y0 = H, y1 = -1;
+  bounds_accumulator box(W, H);
   const std::uint64_t pattern = byte_mask_pattern(mask);
   for (int y = 0; y < H; ++y) {
     const std::uint8_t* row = mask.pixels.row(y);
     const int first = next_state_avx2<M>(row, 0, W, true, pattern);
-    if (first >= W) continue;
-    const int last = last_set_in_row_avx2<M>(row, W, first, pattern);
-    x0 = std::min(x0, first);
-    x1 = std::max(x1, last);
-    y0 = std::min(y0, y);
-    y1 = y;
+    if (first < W) box.add(y, first, last_set_in_row_avx2<M>(row, W, first, pattern));
   }
-  if (x1 < 0) return std::nullopt;
-  return pixel_roi{x0, y0, x1 - x0 + 1, y1 - y0 + 1};
+  return box.rect();
 }
 #endif
 
@@ -239,7 +250,7 @@ template <mask_like M>
   }
 #endif
   (void)simd;
-  int x0 = W, x1 = -1, y0 = H, y1 = -1;
+  bounds_accumulator box(W, H);
   for (int y = 0; y < H; ++y) {
     int first = -1, last = -1;
     if constexpr (is_byte_mask_v<M>) {
@@ -254,14 +265,9 @@ template <mask_like M>
           last = x;
         }
     }
-    if (first < 0) continue;
-    x0 = std::min(x0, first);
-    x1 = std::max(x1, last);
-    y0 = std::min(y0, y);
-    y1 = y;
+    if (first >= 0) box.add(y, first, last);
   }
-  if (x1 < 0) return std::nullopt;
-  return pixel_roi{x0, y0, x1 - x0 + 1, y1 - y0 + 1};
+  return box.rect();
 }
 
 
