@@ -26,7 +26,9 @@
 ///
 /// **Exactness**: the answer equals a brute-force evaluation over every scene point
 /// (`brute_force_reason`, same arithmetic): a uniform grid only skips points that cannot be
-/// inside (a conservative cell test, with margin, in front of the exact test).
+/// inside (a conservative cell test, with margin, in front of the exact test). On CPUs with
+/// AVX2 the exact tests and the occluded-space count take four points or samples at a time
+/// with the same operations in the same order (`grasp_filter::use_simd`, on by default).
 ///
 /// **Bad data**: non-finite scene or object points are never inside anything; they are
 /// skipped and counted (`non_finite_scene_points`, `non_finite_object_points`). A scene with
