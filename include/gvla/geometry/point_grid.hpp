@@ -70,7 +70,8 @@ class point_grid {
     for (std::size_t i = 0; i < n; ++i) {
       const Eigen::Vector3f p = traits::point(cloud, i);
       const float x = p.x(), y = p.y(), z = p.z();
-      const bool finite = (std::abs(x) <= big) & (std::abs(y) <= big) & (std::abs(z) <= big);
+      const float ax = std::abs(x), ay = std::abs(y), az = std::abs(z);
+      const bool finite = (ax <= big) & (ay <= big) & (az <= big);
       const bool in = finite & (x >= kmin[0]) & (x <= kmax[0]) & (y >= kmin[1]) & (y <= kmax[1]) & (z >= kmin[2]) &
                       (z <= kmax[2]);
       kept_points[kept] = p;
