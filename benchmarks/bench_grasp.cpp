@@ -12,8 +12,12 @@
 // down into the table (the gripper above the scene), a random closing axis about the
 // approach, width U(0.01, 0.08), depth U(0.02, 0.04), height 0.02 (the gripper's finger
 // height); converted with `to_canonical`. About 60 % of them collide.
+//
+// OC: the occluded-space count of the W6c candidates, the vector row kernel next to the
+// portable one in the same run.
 #include "gvla/grasp/collision_filter.hpp"
 #include "gvla/grasp/conventions.hpp"
+#include "gvla/grasp/occlusion.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
 
 #if defined(GVLA_BENCH_HAS_FCL)
@@ -200,6 +204,35 @@ void BM_W6_grid(benchmark::State& state) {
   state.counters["exact"] = 1.0;
   state.counters["colliding"] = static_cast<double>(got->counts.rejected());
 }
+
+// OC: the occluded-space count of the 1000 W6c candidates against the 640x480 depth
+// image they were drawn on, the vector row kernel (`simd` 1) next to the portable one (0),
+// checked to give the same counts.
+void BM_OC_count_occluded(benchmark::State& state) {
+  static const gvla::sim::scene s = gvla::sim::render(gvla::sim::scene_config::benchmark(640, 480, 42));
+  const w6_data& d = data_of(true);
+  const gvla::parallel_jaw_gripper g;
+  const gvla::occlusion_settings os{.policy = gvla::occlusion_policy::count_only};
+  const bool simd = state.range(0) != 0;
+  auto run = [&](bool v) {
+    std::vector<gvla::occlusion_count> out;
+    out.reserve(d.candidates.size());
+    for (const auto& c : d.candidates)
+      if (gvla::validate_candidate(c, g.max_opening_m)) out.push_back(gvla::detail::count_occluded_with(c, g, s.depth_view_m(), s.cam, os, v));
+    return out;
+  };
+  const auto a = run(simd), b = run(!simd);
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (a[i].occluded != b[i].occluded || a[i].outside != b[i].outside || a[i].unobserved != b[i].unobserved) {
+      state.SkipWithError("the two kernels differ");
+      return;
+    }
+  std::size_t samples = 0;
+  for (const auto& n : a) samples += n.samples;
+  for (auto _ : state) benchmark::DoNotOptimize(run(simd).data());
+  state.counters["samples"] = static_cast<double>(samples);
+}
+BENCHMARK(BM_OC_count_occluded)->Arg(1)->Arg(0)->ArgNames({"simd"})->Unit(benchmark::kMicrosecond);
 
 void BM_W6_grid_build(benchmark::State& state) {
   const w6_data& d = data();

@@ -6,6 +6,9 @@
 //  W2  1000 pixel queries, 5x5 median (5 % near holes) vs a copy-sort-median loop.
 //  W3a mask (the target box, ~10 % of 640x480) -> xyz vs a streaming pass over the same bytes.
 //  W3b FPS of 8 among the ~29k W3a points vs one streaming distance pass per pick.
+//  W1s the pipeline's stride-2 scene (`scene_cloud::create`, owning) at 1280x720 vs the
+//      portable stride-2 kernel into a caller buffer; MB a mask's bounding box, AVX2 and
+//      portable searches, vs a streaming read of the mask.
 //  W1o / W3o the owning calls (`backproject(depth, cam)`, `backproject(depth, mask, cam)`:
 //      a point_cloud with xyz and pixel_index, allocation included) vs the same limits.
 //
@@ -13,6 +16,8 @@
 // Compare a kernel's time with the reference of the same size in the same run.
 #include "gvla/geometry/backproject.hpp"
 #include "gvla/geometry/fps.hpp"
+#include "gvla/geometry/mask_sampling.hpp"
+#include "gvla/geometry/scene_cloud.hpp"
 #include "gvla/geometry/pixel_lookup.hpp"
 #include "gvla/sim/synthetic_scene.hpp"
 
@@ -22,6 +27,7 @@
 #include <cstdint>
 #include <cstring>
 #include <map>
+#include <optional>
 #include <random>
 #include <utility>
 #include <vector>
@@ -283,6 +289,82 @@ void W2_copy_sort_median(benchmark::State& state) {
 
 BENCHMARK(W2_copy_sort_median)->Name("W2/copy_sort_median");
 BENCHMARK(W2_lookup)->Name("W2/lookup_points");
+
+// ------------------------------------------------------------------------------------
+// W1s: the pipeline's scene, `scene_cloud::create(depth, cam, {}, 2)` at 1280x720 (the owning
+// call, allocation and row index included), next to the portable kernel at stride 2 into a
+// caller buffer (what the scene cost before the AVX-512 kernel took stride 2) and the
+// stride-1 scene of the same frame.
+// ------------------------------------------------------------------------------------
+
+template <class T>
+void W1s_scene(benchmark::State& state) {
+  const scene& s = scene_for(1280, 720);
+  const auto depth = depth_of<T>(s);
+  const int stride = static_cast<int>(state.range(0));
+  std::size_t n = 0;
+  for (auto _ : state) {
+    const gvla::scene_cloud sc = gvla::scene_cloud::create(depth, s.cam, {}, stride).value();
+    n = sc.size();
+    benchmark::DoNotOptimize(sc.points().xyz.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["points"] = static_cast<double>(n);
+}
+
+template <class T>
+void W1s_portable_kernel(benchmark::State& state) {
+  const scene& s = scene_for(1280, 720);
+  const auto depth = depth_of<T>(s);
+  const gvla::backproject_options o{.min_depth = 0.05f, .max_depth = 5.0f, .stride = 2, .roi = {}, .frame = gvla::cloud_frame::world};
+  const auto plan = gvla::detail::make_lift_plan(depth, s.cam, o).value();
+  std::vector<Eigen::Vector3f> xyz(plan.candidates());
+  std::vector<std::uint32_t> pix(plan.candidates());
+  std::size_t n = 0;
+  for (auto _ : state) {
+    n = gvla::detail::lift_dense_default<T, true, true>(plan, depth.pixels(), xyz.front().data(), pix.data(), xyz.size()).written;
+    benchmark::DoNotOptimize(xyz.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["points"] = static_cast<double>(n);
+}
+
+BENCHMARK(W1s_portable_kernel<float>)->Name("W1s/portable_kernel_stride2/f32");
+BENCHMARK(W1s_scene<float>)->Name("W1s/scene_cloud/f32")->Arg(2)->Arg(1);
+BENCHMARK(W1s_portable_kernel<std::uint16_t>)->Name("W1s/portable_kernel_stride2/u16");
+BENCHMARK(W1s_scene<std::uint16_t>)->Name("W1s/scene_cloud/u16")->Arg(2)->Arg(1);
+
+// ------------------------------------------------------------------------------------
+// MB: an object's bounding box in a 1280x720 mask (the lift stage's first step per object),
+// the AVX2 search and the portable one, next to a streaming read of every mask byte.
+// ------------------------------------------------------------------------------------
+
+BENCH_CLONES __attribute__((noinline)) std::uint32_t stream_bytes(const std::uint8_t* m, std::size_t N) {
+  std::uint32_t acc = 0;
+  for (std::size_t i = 0; i < N; ++i) acc |= m[i];
+  return acc;
+}
+
+void MB_mask_bounds(benchmark::State& state) {
+  const scene& s = scene_for(1280, 720);
+  const gvla::label_mask<std::uint8_t> mask{s.labels.view(), 1};
+  const bool simd = state.range(0) != 0;
+  std::optional<gvla::pixel_roi> box;
+  for (auto _ : state) {
+    box = gvla::detail::mask_bounds(mask, 1280, 720, simd);
+    benchmark::DoNotOptimize(box);
+  }
+  if (box != gvla::detail::mask_bounds(mask, 1280, 720, !simd)) state.SkipWithError("the two searches differ");
+  state.counters["box_px"] = box ? static_cast<double>(box->width) * box->height : 0.0;
+}
+
+void MB_limit(benchmark::State& state) {
+  const scene& s = scene_for(1280, 720);
+  for (auto _ : state) benchmark::DoNotOptimize(stream_bytes(s.labels.data(), s.labels.storage().size()));
+}
+
+BENCHMARK(MB_limit)->Name("MB/limit_stream");
+BENCHMARK(MB_mask_bounds)->Name("MB/mask_bounds")->Arg(1)->Arg(0)->ArgNames({"simd"});
 
 // ------------------------------------------------------------------------------------
 // W3a / W3b: the target box's label mask at 640x480.

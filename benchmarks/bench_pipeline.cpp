@@ -13,8 +13,8 @@
 // library). Per stage (`<stage>_ms`, the report's wall timings; `grasp` still includes the
 // proposer's copy) and per kernel of the grasp stage, timed alone on the same inputs:
 // `k_scene_backproject_ms` (the scene at stride 2, world frame), `k_mask_backproject_ms`
-// (the target's mask at stride 1), `k_filter_ms` (the collision filter, grid build
-// included). Use --benchmark_repetitions and the medians.
+// (the target's mask at stride 1), `k_filter_ms` (the candidates' image window of the scene
+// and the collision filter, grid build included). Use --benchmark_repetitions and the medians.
 #include "gvla/geometry/scene_cloud.hpp"
 #include "gvla/pipeline/pipeline.hpp"
 
@@ -28,7 +28,6 @@
 #include <map>
 #include <optional>
 #include <random>
-#include <span>
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -222,8 +221,9 @@ void P1_run(benchmark::State& state) {
     auto object = gvla::backproject(frame.depth, c.segments[0].mask_view(), frame.cam, mo);
     const double s2 = cpu_now();
     gvla::grasp_filter<> f{p.settings.grasp.gripper, p.settings.grasp.filter, {}};
-    auto filtered = f.filter(r.grasp.candidates, std::span<const Eigen::Vector3f>(scene->points().xyz), object->xyz,
-                             frame.depth, frame.cam);
+    // As the grasp stage: the scene points in the image window of the candidates' reach.
+    const auto window = scene->points_seeing(gvla::reach_of(r.grasp.candidates, f.gripper).scene);
+    auto filtered = f.filter(r.grasp.candidates, window, object->xyz, frame.depth, frame.cam);
     const double s3 = cpu_now();
     benchmark::DoNotOptimize(filtered);
     run_s += t1 - t0;
