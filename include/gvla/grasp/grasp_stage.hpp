@@ -21,8 +21,10 @@
 ///    (counted, with its error) or, with `filter.on_invalid = fail`, the stage's error.
 ///  - **filter** (`grasp_filter`): the scene is the scene cloud's stride-`scene_stride`
 ///    subsample (the scene's own points, not copied, when it was built at that stride;
-///    `scene_stride` must be a multiple of the scene's stride); the occluded-space test runs
-///    whenever a depth image is given and its policy is not `off`.
+///    `scene_stride` must be a multiple of the scene's stride; the proposer and the crop see
+///    all of it). When it is the scene's own points, the filter gets only those in the image
+///    window of the candidates' reach (`scene_cloud::points_seeing`), the same answer. The
+///    occluded-space test runs whenever a depth image is given and its policy is not `off`.
 ///  - **select** (`select_nearest_centre`).
 ///
 /// Steps (`stage_failure::step`): `"settings"`, `"object"`, `"propose"`, `"convert"`, `"filter"`, `"select"`.
