@@ -183,8 +183,10 @@ def test_a_frame_that_does_not_match_the_camera_fails_validation():
 
 def test_other_python_threads_run_during_the_cpp_stages():
     """The GIL is released in the C++ stages: between the segmenter's return and the LLM's call
-    (the lift stage, C++ only) a spinning Python thread keeps counting."""
-    big = gvla.synthetic_scene("tabletop", width=640, height=480)
+    (the lift stage, C++ only) a spinning Python thread keeps counting. The lift stage is given
+    a 1280x720 frame and 12 objects, so it lasts a few milliseconds even on a fast machine:
+    time for the spinner to be scheduled while the test suite runs two tests at once."""
+    big = gvla.synthetic_scene("tabletop", width=1280, height=720)
     ticks = [0]
     stop = threading.Event()
     marks = {}
@@ -196,7 +198,8 @@ def test_other_python_threads_run_during_the_cpp_stages():
     class Seg:
         def segment(self, rgb, query):
             marks["segmented"] = ticks[0]
-            return [("green block", big["labels"] == 1, "target")]
+            block = big["labels"] == 1
+            return [("green block", block, "target")] + [("green block %d" % i, block, "other") for i in range(11)]
 
     class MarkLLM(LLM):
         def complete(self, messages, options):

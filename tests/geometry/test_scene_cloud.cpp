@@ -258,5 +258,7 @@ TEST_CASE("scene_cloud: points_seeing holds every stored point inside the box, i
           xyz);
     const double inf = std::numeric_limits<double>::infinity();
     CHECK(scene.points_seeing(Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-inf), Eigen::Vector3d::Constant(inf))) == xyz);
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    CHECK(scene.points_seeing(Eigen::AlignedBox3d(Eigen::Vector3d(nan, 0.0, 0.0), Eigen::Vector3d(0.1, 0.1, nan))) == xyz);
   }
 }
