@@ -234,8 +234,8 @@ inline py::array_t<float> points_out(std::vector<Eigen::Vector3f>&& xyz) {
   return owned<float>(std::move(xyz), d, {n, 3});
 }
 
-template <class T>
-py::array_t<T> vector_out(std::vector<T>&& v) {
+template <class T, class A>
+py::array_t<T> vector_out(std::vector<T, A>&& v) {
   const auto n = static_cast<py::ssize_t>(v.size());
   const T* d = v.empty() ? nullptr : v.data();
   return owned<T>(std::move(v), d, {n});

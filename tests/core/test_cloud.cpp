@@ -6,6 +6,8 @@
 #include <ostream>
 
 #include <array>
+#include <memory>
+#include <utility>
 #include <span>
 #include <vector>
 
@@ -72,6 +74,33 @@ TEST_CASE("cloud traits: empty clouds give size 0 and a null data pointer") {
   CHECK(traits::data(e.matrix()) == nullptr);
 }
 
+TEST_CASE("index_vector: values given are kept; only value-less growth is left unwritten") {
+  index_vector v{7, 8};
+  v.resize(5, 9u);  // with a value: filled
+  CHECK(v == index_vector{7, 8, 9, 9, 9});
+  v.resize(1);  // shrinking keeps the front
+  CHECK(v == index_vector{7});
+  v.resize(4);  // value-less growth: the old element is kept, the new ones are then written
+  CHECK(v[0] == 7u);
+  for (std::size_t i = 1; i < v.size(); ++i) v[i] = static_cast<std::uint32_t>(10 * i);
+  v.push_back(40);
+  v.insert(v.begin(), 1u);
+  CHECK(v == index_vector{1, 7, 10, 20, 30, 40});
+  // Reads as a span and copies to a std::vector.
+  const std::span<const std::uint32_t> sp = v;
+  CHECK(sp.size() == 6);
+  CHECK(std::vector<std::uint32_t>(v.begin(), v.end()) == std::vector<std::uint32_t>{1, 7, 10, 20, 30, 40});
+  // Copy, move and swap keep the elements (the allocator is stateless).
+  index_vector w = v;
+  index_vector m = std::move(w);
+  CHECK(m == v);
+  index_vector e;
+  e.swap(m);
+  CHECK(e == v);
+  CHECK(m.empty());
+  CHECK(std::allocator_traits<index_vector::allocator_type>::is_always_equal::value);
+}
+
 TEST_CASE("point_cloud: channels, consistency, select, matrix, clear") {
   point_cloud pc;
   pc.xyz = ref;
@@ -96,7 +125,7 @@ TEST_CASE("point_cloud: channels, consistency, select, matrix, clear") {
   CHECK(s.xyz[1] == ref[0]);
   CHECK(s.xyz[2] == ref[2]);
   CHECK(s.rgb == std::vector<rgb8>{{3, 3, 3}, {1, 1, 1}, {3, 3, 3}});
-  CHECK(s.pixel_index == std::vector<std::uint32_t>{30, 10, 30});
+  CHECK(s.pixel_index == index_vector{30, 10, 30});
   CHECK(s.consistent());
   CHECK(pc.select({}).empty());
 

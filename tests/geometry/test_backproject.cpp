@@ -159,7 +159,7 @@ TEST_CASE("backproject: invalid depth values never become points") {
       for (const auto& p : pc->xyz) CHECK(p.allFinite());
       // Also into an exactly sized buffer (the end of the buffer takes the checked path).
       std::vector<Eigen::Vector3f> buf(pc->size());
-      std::vector<std::uint32_t> pix(pc->size());
+      index_vector pix(pc->size());
       auto n = backproject_into(dv, cam, opt, std::span<Eigen::Vector3f>(buf), std::span<std::uint32_t>(pix));
       REQUIRE(n);
       CHECK(*n == pc->size());
@@ -175,10 +175,10 @@ TEST_CASE("backproject: min/max depth bounds are inclusive") {
   const camera cam = camera_for(4, 1);
   auto pc = backproject(depth_view<float>(d.view()), cam, {.min_depth = 1.0f, .max_depth = 1.5f});
   REQUIRE(pc);
-  CHECK(pc->pixel_index == std::vector<std::uint32_t>{1, 2});
+  CHECK(pc->pixel_index == index_vector{1, 2});
   auto one = backproject(depth_view<float>(d.view()), cam, {.min_depth = 2.0f, .max_depth = 2.0f});
   REQUIRE(one);
-  CHECK(one->pixel_index == std::vector<std::uint32_t>{3});
+  CHECK(one->pixel_index == index_vector{3});
   // uint16 with its scale: 1500 units at scale 1000 is 1.5 m.
   image<std::uint16_t> u(3, 1);
   u.storage() = {0, 1500, 65535};
@@ -535,7 +535,7 @@ TEST_CASE("backproject: the baseline masked kernel equals the dispatched one") {
   auto run = [&](const auto& m) {
     using M = std::decay_t<decltype(m)>;
     std::vector<Eigen::Vector3f> xyz(133 * 97);
-    std::vector<std::uint32_t> pix(133 * 97);
+    index_vector pix(133 * 97);
     const auto r = detail::lift_masked_default<float, M, false, true>(plan, s.depth.view(), m, xyz.front().data(), pix.data(), xyz.size());
     pix.resize(r.written);
     xyz.resize(r.written);

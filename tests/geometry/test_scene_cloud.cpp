@@ -208,7 +208,7 @@ TEST_CASE("scene_cloud: a scene built at a stride holds the strided back-project
   const label_mask<std::uint8_t> m{s.labels.view(), 1};
   const auto under = two.under(m).value();
   const auto all = scene_cloud::create(s.depth_view_mm(), s.cam).value().under(m).value();
-  std::vector<std::uint32_t> even;
+  index_vector even;
   for (const std::uint32_t p : all.pixel_index)
     if ((p % 203) % 2 == 0 && (p / 203) % 2 == 0) even.push_back(p);
   CHECK(under.pixel_index == even);

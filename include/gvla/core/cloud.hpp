@@ -17,10 +17,45 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <memory>
+#include <new>
 #include <span>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 namespace gvla {
+
+/// @brief `std::allocator<T>` whose value-less `construct` default-initialises: a
+/// `resize(n)` of a vector of trivial `T` leaves the new elements unwritten instead of
+/// zeroing them (as PCL's point vectors use an allocator of their own). Construction
+/// with a value (`resize(n, v)`, `push_back`, `assign`) is unchanged.
+template <class T>
+struct default_init_allocator : std::allocator<T> {
+  using value_type = T;
+  template <class U>
+  struct rebind {
+    using other = default_init_allocator<U>;
+  };
+  default_init_allocator() noexcept = default;
+  template <class U>
+  default_init_allocator(const default_init_allocator<U>&) noexcept {}  // NOLINT(google-explicit-constructor)
+  template <class U>
+  void construct(U* p) noexcept(std::is_nothrow_default_constructible_v<U>) {
+    ::new (static_cast<void*>(p)) U;
+  }
+  template <class U, class... Args>
+  void construct(U* p, Args&&... args) {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
+};
+
+/// @brief The vector type of `point_cloud::pixel_index`: a `std::vector<std::uint32_t>`
+/// whose `resize` does not zero (see `default_init_allocator`), so the owning calls size
+/// it for every candidate pixel and write each index once. It converts to
+/// `std::span<const std::uint32_t>`; to get a `std::vector<std::uint32_t>`, copy the range
+/// (`std::vector<std::uint32_t>(v.begin(), v.end())`).
+using index_vector = std::vector<std::uint32_t, default_init_allocator<std::uint32_t>>;
 
 /// @brief Sentinel for "no source pixel".
 inline constexpr std::uint32_t no_pixel = 0xFFFFFFFFu;
@@ -32,7 +67,7 @@ inline constexpr std::uint32_t no_pixel = 0xFFFFFFFFu;
 struct point_cloud {
   std::vector<Eigen::Vector3f> xyz;
   std::vector<rgb8> rgb;
-  std::vector<std::uint32_t> pixel_index;
+  index_vector pixel_index;
 
   [[nodiscard]] std::size_t size() const noexcept { return xyz.size(); }
   [[nodiscard]] bool empty() const noexcept { return xyz.empty(); }

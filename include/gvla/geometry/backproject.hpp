@@ -231,8 +231,9 @@ template <class DepthT, mask_like M>
 
 /// @brief Owning back-projection: fills `point_cloud::xyz` and `pixel_index` (row-major).
 ///
-/// One pass: the storage is sized for every sampled pixel (uninitialised xyz), the dense
-/// kernel writes into it, and the vectors are then cut to the valid count (their capacity
+/// One pass: the storage is sized for every sampled pixel (left unwritten: `Eigen::Vector3f`
+/// and `index_vector` do not zero on `resize`), the dense kernel writes into it, and the
+/// vectors are then cut to the valid count (their capacity
 /// may exceed their size by the invalid pixels; when more than half the pixels are
 /// invalid the vectors are shrunk to fit).
 /// @return as `backproject_into` (never `buffer_too_small`).
@@ -245,7 +246,7 @@ template <class DepthT>
   const std::size_t cap = plan->candidates();
   point_cloud pc;
   pc.xyz.resize(cap);  // Eigen::Vector3f's default constructor leaves the floats unwritten
-  pc.pixel_index.resize(cap);
+  pc.pixel_index.resize(cap);  // and index_vector does not zero
   float* out = pc.xyz.front().data();
   std::uint32_t* pix = pc.pixel_index.data();
   const detail::lift_outcome r = plan->world ? detail::lift_dense<DepthT, true, true>(*plan, depth.pixels(), out, pix, cap)

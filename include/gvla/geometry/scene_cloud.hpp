@@ -96,7 +96,7 @@ class scene_cloud {
     const auto h = static_cast<std::size_t>(s.height_);
     const auto w = static_cast<std::uint64_t>(s.width_);
     s.row_begin_.assign(h + 1, 0);
-    const std::vector<std::uint32_t>& pix = s.points_.pixel_index;
+    const index_vector& pix = s.points_.pixel_index;
     auto from = pix.begin();
     for (std::size_t y = 0; y <= h; ++y) {
       const std::uint64_t first = y * w;
