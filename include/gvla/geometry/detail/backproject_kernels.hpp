@@ -313,14 +313,14 @@ inline constexpr aos16_index aos16 = make_aos16_index();
 /// @brief AVX-512 span kernel for step 1 or 2 (same contract and arithmetic as
 /// `lift_span_body`): 16 pixels per step, valid lanes left-packed with `vcompressps` /
 /// `vpcompressd`, interleaved to AoS with two two-source permutes per output register,
-/// three stores. In the camera frame only two vectors are packed, the depths and the
-/// pixels' column offsets; x, the ray, X and Y and the pixel index are computed from the
-/// packed lanes (the same operations on the same values, so the same bits). A compress
-/// costs more than that arithmetic: on Zen 5 the step-1 kernel went from 285 to about 200
-/// ps per pixel. In the world frame the points are computed first and X, Y, Z packed (the
-/// longer arithmetic behind the packing measured no faster there). At step 2 the even
-/// pixels of 32 are picked from two loads (a block runs only when the pixel after its last
-/// is in the span, so nothing past it is read).
+/// three stores. In the camera frame the depths and the rays are packed and X and Y are
+/// computed from the packed lanes (the same products of the same values, so the same
+/// bits), one compress fewer than packing X, Y and Z; on Zen 5 a compress costs more than
+/// the products, and the step-1 kernel went from 285 to about 190 ps per pixel. In the
+/// world frame the points are computed first and X, Y, Z packed (the longer arithmetic
+/// behind the packing measured no faster there). At step 2 the even pixels of 32 are
+/// picked from two loads (a block runs only when the pixel after its last is in the span,
+/// so nothing past it is read).
 template <class DepthT, bool World, bool WithPixel>
 [[gnu::target(GVLA_DETAIL_AVX512_TARGET), gnu::optimize("fp-contract=off")]] inline std::size_t
 lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, int count, int step, int x_first,
@@ -329,15 +329,12 @@ lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, in
   const __m512 lo = _mm512_set1_ps(p.range.lo), hi = _mm512_set1_ps(p.range.hi);
   const __m512 inv_scale = _mm512_set1_ps(p.inv_scale);
   const __m512 cx = _mm512_set1_ps(p.cx), ifx = _mm512_set1_ps(p.ifx), ry = _mm512_set1_ps(rc.ry);
-  // offs: each lane's column offset from x_first (i * step + lane * step)
-  __m512i offs = _mm512_mullo_epi32(_mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
-                                    _mm512_set1_epi32(step));
-  const __m512i block_i = _mm512_set1_epi32(16 * step);
-  const __m512i x0 = _mm512_set1_epi32(x_first);
-  const __m512i pix0 = _mm512_set1_epi32(static_cast<int>(pix_first));
-  // world frame: x as floats, advanced by exact integer steps (the same values as x0 + offs)
-  __m512 xf_acc = _mm512_add_ps(_mm512_set1_ps(static_cast<float>(x_first)), _mm512_maskz_cvtepi32_ps(0xFFFF, offs));
-  const __m512 xf_block = _mm512_set1_ps(static_cast<float>(16 * step));
+  const __m512 sixteen = _mm512_set1_ps(static_cast<float>(16 * step));
+  const __m512i lane = _mm512_mullo_epi32(_mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
+                                          _mm512_set1_epi32(step));
+  __m512 xf = _mm512_add_ps(_mm512_set1_ps(static_cast<float>(x_first)), _mm512_maskz_cvtepi32_ps(0xFFFF, lane));
+  __m512i pv = _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(pix_first)), lane);
+  const __m512i sixteen_i = _mm512_set1_epi32(16 * step);
   const __m512i evens = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
   __m512i ixy[3], iz[3];
   for (int c = 0; c < 3; ++c) {
@@ -379,32 +376,30 @@ lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, in
     }
     z = _mm512_mul_ps(z, inv_scale);
     const __mmask16 k = _mm512_mask_cmp_ps_mask(_mm512_cmp_ps_mask(z, lo, _CMP_GT_OQ), z, hi, _CMP_LT_OQ);
+    const __m512 rx = _mm512_mul_ps(_mm512_sub_ps(xf, cx), ifx);
     __m512 X, Y, Z;
-    __m512i O{};
     if constexpr (World) {
-      const __m512 rx = _mm512_mul_ps(_mm512_sub_ps(xf_acc, cx), ifx);
-      xf_acc = _mm512_add_ps(xf_acc, xf_block);
       X = _mm512_add_ps(no_contract(_mm512_mul_ps(z, _mm512_add_ps(no_contract(_mm512_mul_ps(rx, r0)), b0))), tx);
       Y = _mm512_add_ps(no_contract(_mm512_mul_ps(z, _mm512_add_ps(no_contract(_mm512_mul_ps(rx, r1)), b1))), ty);
       Z = _mm512_add_ps(no_contract(_mm512_mul_ps(z, _mm512_add_ps(no_contract(_mm512_mul_ps(rx, r2)), b2))), tz);
       X = _mm512_maskz_compress_ps(k, X);
       Y = _mm512_maskz_compress_ps(k, Y);
       Z = _mm512_maskz_compress_ps(k, Z);
-      if constexpr (WithPixel) O = _mm512_maskz_compress_epi32(k, offs);
     } else {
       Z = _mm512_maskz_compress_ps(k, z);
-      O = _mm512_maskz_compress_epi32(k, offs);
-      const __m512 xf = _mm512_maskz_cvtepi32_ps(0xFFFF, _mm512_add_epi32(x0, O));
-      const __m512 rx = _mm512_mul_ps(_mm512_sub_ps(xf, cx), ifx);
-      X = _mm512_mul_ps(rx, Z);
+      const __m512 rxc = _mm512_maskz_compress_ps(k, rx);
+      X = _mm512_mul_ps(rxc, Z);
       Y = _mm512_mul_ps(ry, Z);
     }
     float* o = out + 3 * n;
     for (int c = 0; c < 3; ++c)
       _mm512_storeu_ps(o + 16 * c, _mm512_permutex2var_ps(_mm512_permutex2var_ps(X, ixy[c], Y), iz[c], Z));
-    if constexpr (WithPixel) _mm512_storeu_si512(pix + n, _mm512_add_epi32(pix0, O));
+    if constexpr (WithPixel) {
+      _mm512_storeu_si512(pix + n, _mm512_maskz_compress_epi32(k, pv));
+      pv = _mm512_add_epi32(pv, sixteen_i);
+    }
     n += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(k)));
-    offs = _mm512_add_epi32(offs, block_i);
+    xf = _mm512_add_ps(xf, sixteen);
   }
   // The rest (fewer than 16) with the AVX2 kernel's arithmetic, which is the same; skipped
   // outright when there is none (its set-up costs as much as a few steps of 16).
