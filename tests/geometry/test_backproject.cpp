@@ -461,15 +461,16 @@ TEST_CASE("backproject: the baseline, AVX2 and AVX-512 kernels give identical ou
     const camera cam = camera_for(W, H);
     for (const cloud_frame f : {cloud_frame::camera, cloud_frame::world}) {
       const backproject_options opt{.min_depth = 0.3f, .stride = stride, .frame = f};
-      auto run = [&](auto depth, int isa) {  // 0 baseline, 1 AVX2, 2 AVX-512 (when the CPU has it)
+      auto run = [&](auto depth, int isa) {  // 0 baseline, 1 AVX2, 2 / 3 AVX-512 (when the CPU has it)
         auto plan = detail::make_lift_plan(depth, cam, opt).value();
+        plan.compress_store = isa == 3;  // AVX-512 pixel indices: 3 memory-form compress store, 2 register form
         std::vector<Eigen::Vector3f> xyz(depth.pixels().size());
         std::vector<std::uint32_t> pix(depth.pixels().size());
         detail::lift_outcome r;
         using T = typename decltype(depth)::value_type;
 #if GVLA_DETAIL_X86_DISPATCH
 #if GVLA_DETAIL_AVX512
-        if (isa == 2 && detail::cpu_has_avx512()) {
+        if (isa >= 2 && detail::cpu_has_avx512()) {
           r = plan.world ? detail::lift_dense_avx512<T, true, true>(plan, depth.pixels(), xyz.front().data(), pix.data(), xyz.size())
                          : detail::lift_dense_avx512<T, false, true>(plan, depth.pixels(), xyz.front().data(), pix.data(), xyz.size());
         } else
@@ -492,7 +493,7 @@ TEST_CASE("backproject: the baseline, AVX2 and AVX-512 kernels give identical ou
         detail::lift_outcome r2;
 #if GVLA_DETAIL_X86_DISPATCH
 #if GVLA_DETAIL_AVX512
-        if (isa == 2 && detail::cpu_has_avx512()) {
+        if (isa >= 2 && detail::cpu_has_avx512()) {
           r2 = plan.world ? detail::lift_dense_avx512<T, true, false>(plan, depth.pixels(), xyz_only.front().data(), nullptr, xyz_only.size())
                           : detail::lift_dense_avx512<T, false, false>(plan, depth.pixels(), xyz_only.front().data(), nullptr, xyz_only.size());
         } else
@@ -514,7 +515,7 @@ TEST_CASE("backproject: the baseline, AVX2 and AVX-512 kernels give identical ou
       const auto a = run(depth_view<float>(d.view()), 0);
       const auto c = run(depth_view<std::uint16_t>(u.view(), 1000.0f), 0);
       CHECK(c.second.size() > 0);
-      for (const int isa : {1, 2}) {
+      for (const int isa : {1, 2, 3}) {
         const auto b = run(depth_view<float>(d.view()), isa);
         CHECK(a.first == b.first);
         CHECK(a.second == b.second);

@@ -16,6 +16,7 @@
 
 #if (defined(__GNUC__) || defined(__clang__)) && (defined(__x86_64__) || defined(__i386__))
 #define GVLA_DETAIL_X86_QUERIES 1
+#include <cpuid.h>
 #include <immintrin.h>
 #else
 #define GVLA_DETAIL_X86_QUERIES 0
@@ -57,6 +58,23 @@ namespace gvla::detail {
 #endif
 
 #if GVLA_DETAIL_AVX512
+/// @brief True on CPUs where AVX-512's memory-form compress store (`vpcompressd m, k, zmm`)
+/// was measured faster than a register compress and a full store at a running position:
+/// AMD family 1Ah (Zen 5) and later. Zen 4 (family 19h) runs the memory form as a long
+/// microcoded sequence, and it is not used on other CPUs either (not measured). Reads CPUID
+/// leaf 0 and 1 once.
+[[nodiscard]] inline bool cpu_prefers_compress_store() noexcept {
+  static const bool yes = [] {
+    unsigned a = 0, b = 0, c = 0, d = 0;
+    if (!__get_cpuid(0, &a, &b, &c, &d)) return false;
+    const bool amd = b == 0x68747541u && d == 0x69746e65u && c == 0x444d4163u;  // "AuthenticAMD"
+    if (!amd || !__get_cpuid(1, &a, &b, &c, &d)) return false;
+    const unsigned base = (a >> 8) & 0xFu, family = base == 0xFu ? base + ((a >> 20) & 0xFFu) : base;
+    return family >= 0x1Au;
+  }();
+  return yes;
+}
+
 /// @brief True when the running CPU has AVX-512 F, BW, DQ and VL (read-only CPU feature query).
 [[nodiscard]] inline bool cpu_has_avx512() noexcept {
   return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&

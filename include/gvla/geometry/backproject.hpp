@@ -146,6 +146,9 @@ template <class DepthT>
       p.t[c] = static_cast<float>(T(c, 3));
     }
   }
+#if GVLA_DETAIL_AVX512
+  p.compress_store = cpu_prefers_compress_store();
+#endif
   return p;
 }
 

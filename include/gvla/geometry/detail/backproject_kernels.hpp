@@ -46,6 +46,11 @@ struct lift_plan {
   bool world{false};
   float R[9]{1, 0, 0, 0, 1, 0, 0, 0, 1};  ///< column-major rotation (world frame)
   float t[3]{0, 0, 0};
+  /// AVX-512 dense kernel: write the pixel indices with the memory-form compress store
+  /// (`cpu_prefers_compress_store()`, set by `make_lift_plan`); the same output either way
+  /// (it writes exactly the valid indices, the other form a full register at the running
+  /// position). On Zen 5 it took the owning `backproject` at 640x480 from ~95 to ~70 us.
+  bool compress_store{false};
 
   [[nodiscard]] std::size_t candidates() const noexcept {
     return static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny);
@@ -321,7 +326,7 @@ inline constexpr aos16_index aos16 = make_aos16_index();
 /// behind the packing measured no faster there). At step 2 the even pixels of 32 are
 /// picked from two loads (a block runs only when the pixel after its last is in the span,
 /// so nothing past it is read).
-template <class DepthT, bool World, bool WithPixel>
+template <class DepthT, bool World, bool WithPixel, bool CompressStore = false>
 [[gnu::target(GVLA_DETAIL_AVX512_TARGET), gnu::optimize("fp-contract=off")]] inline std::size_t
 lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, int count, int step, int x_first,
                  std::uint32_t pix_first, float* out, std::uint32_t* pix) noexcept {
@@ -395,7 +400,9 @@ lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, in
     for (int c = 0; c < 3; ++c)
       _mm512_storeu_ps(o + 16 * c, _mm512_permutex2var_ps(_mm512_permutex2var_ps(X, ixy[c], Y), iz[c], Z));
     if constexpr (WithPixel) {
-      _mm512_storeu_si512(pix + n, _mm512_maskz_compress_epi32(k, pv));
+      // Exactly the valid indices (Zen 5), or a full register at the running position.
+      if constexpr (CompressStore) _mm512_mask_compressstoreu_epi32(pix + n, k, pv);
+      else _mm512_storeu_si512(pix + n, _mm512_maskz_compress_epi32(k, pv));
       pv = _mm512_add_epi32(pv, sixteen_i);
     }
     n += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(k)));
@@ -415,7 +422,7 @@ lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, in
 #endif
 
 /// @brief Runs one span with the unchecked kernel when it fits, else the checked one.
-template <class DepthT, bool World, bool WithPixel, bool Avx2, bool Avx512 = false>
+template <class DepthT, bool World, bool WithPixel, bool Avx2, bool Avx512 = false, bool CompressStore = false>
 [[gnu::always_inline]] inline bool lift_span_any(const lift_plan& p, const row_consts& rc, const DepthT* src,
                                                  int count, int step, int x_first, std::uint32_t pix_first,
                                                  float* out, std::uint32_t* pix, std::size_t cap,
@@ -425,7 +432,7 @@ template <class DepthT, bool World, bool WithPixel, bool Avx2, bool Avx512 = fal
 #if GVLA_DETAIL_AVX512
     if constexpr (Avx512) {
       if (step <= 2) {
-        n += lift_span_avx512<DepthT, World, WithPixel>(p, rc, src, count, step, x_first, pix_first, out + 3 * n,
+        n += lift_span_avx512<DepthT, World, WithPixel, CompressStore>(p, rc, src, count, step, x_first, pix_first, out + 3 * n,
                                                         WithPixel ? pix + n : pix);
         return true;
       }
@@ -447,7 +454,7 @@ template <class DepthT, bool World, bool WithPixel, bool Avx2, bool Avx512 = fal
 }
 
 /// @brief The whole dense (unmasked) lift.
-template <class DepthT, bool World, bool WithPixel, bool Avx2, bool Avx512 = false>
+template <class DepthT, bool World, bool WithPixel, bool Avx2, bool Avx512 = false, bool CompressStore = false>
 [[gnu::always_inline]] inline lift_outcome lift_dense_body(const lift_plan& p, const image_view<DepthT>& img,
                                                            float* out, std::uint32_t* pix,
                                                            std::size_t cap) noexcept {
@@ -458,7 +465,7 @@ template <class DepthT, bool World, bool WithPixel, bool Avx2, bool Avx512 = fal
     const DepthT* src = img.row(y) + p.x0;
     const std::uint32_t pix0 = static_cast<std::uint32_t>(y) * static_cast<std::uint32_t>(p.width) +
                                static_cast<std::uint32_t>(p.x0);
-    if (!lift_span_any<DepthT, World, WithPixel, Avx2, Avx512>(p, rc, src, p.nx, p.stride, p.x0, pix0, out, pix,
+    if (!lift_span_any<DepthT, World, WithPixel, Avx2, Avx512, CompressStore>(p, rc, src, p.nx, p.stride, p.x0, pix0, out, pix,
                                                                cap, n))
       return {n, true};
   }
@@ -484,6 +491,10 @@ template <class DepthT, bool World, bool WithPixel>
 template <class DepthT, bool World, bool WithPixel>
 [[nodiscard, gnu::target(GVLA_DETAIL_AVX512_TARGET), gnu::optimize("fp-contract=off")]] inline lift_outcome
 lift_dense_avx512(const lift_plan& p, const image_view<DepthT>& img, float* out, std::uint32_t* pix, std::size_t cap) noexcept {
+  // Two versions for the pixel-index store, chosen once per call (a branch inside the
+  // loop measured up to 15 % slower on uint16 depth).
+  if constexpr (WithPixel)
+    if (p.compress_store) return lift_dense_body<DepthT, World, true, true, true, true>(p, img, out, pix, cap);
   return lift_dense_body<DepthT, World, WithPixel, true, true>(p, img, out, pix, cap);
 }
 #endif
