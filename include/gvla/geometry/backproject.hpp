@@ -236,9 +236,9 @@ template <class DepthT, mask_like M>
 ///
 /// One pass: the storage is sized for every sampled pixel (left unwritten: `Eigen::Vector3f`
 /// and `index_vector` do not zero on `resize`), the dense kernel writes into it, and the
-/// vectors are then cut to the valid count (their capacity
-/// may exceed their size by the invalid pixels; when more than half the pixels are
-/// invalid the vectors are shrunk to fit).
+/// vectors are then cut to the valid count (their capacity may exceed their size by the
+/// invalid pixels; when more than half the pixels are invalid the vectors are shrunk to
+/// fit).
 /// @return as `backproject_into` (never `buffer_too_small`).
 /// Example: `auto cloud = gvla::backproject(s.depth_view_m(), s.cam);`
 template <class DepthT>
