@@ -10,7 +10,8 @@
 //      portable stride-2 kernel into a caller buffer; MB a mask's bounding box, AVX2 and
 //      portable searches, vs a streaming read of the mask.
 //  W1o / W3o the owning calls (`backproject(depth, cam)`, `backproject(depth, mask, cam)`:
-//      a point_cloud with xyz and pixel_index, allocation included) vs the same limits.
+//      a point_cloud with xyz and pixel_index, allocation included) vs the same limits;
+//      `W3a/mask_backproject_pix` is the caller-buffer masked call with both outputs.
 //
 // Counters: `points` (output count), `bytes` (bytes the reference streams), `ns_per_px`.
 // Compare a kernel's time with the reference of the same size in the same run.
@@ -415,6 +416,23 @@ void W3o_mask_lift(benchmark::State& state) {
   state.counters["points"] = static_cast<double>(n);
 }
 
+// W3a with pixel indices: the caller-buffer call with the owning call's two outputs.
+void W3a_mask_lift_pix(benchmark::State& state) {
+  const scene& s = scene_for(640, 480);
+  const gvla::label_mask<std::uint8_t> mask{s.labels.view(), 1};
+  std::vector<Eigen::Vector3f> out(s.depth.storage().size());
+  std::vector<std::uint32_t> pix(s.depth.storage().size());
+  std::size_t n = 0;
+  for (auto _ : state) {
+    n = gvla::backproject_into(s.depth_view_m(), mask, s.cam, {}, std::span<Eigen::Vector3f>(out),
+                               std::span<std::uint32_t>(pix))
+            .value();
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["points"] = static_cast<double>(n);
+}
+BENCHMARK(W3a_mask_lift_pix)->Name("W3a/mask_backproject_pix");
 BENCHMARK(W3a_limit)->Name("W3a/limit");
 BENCHMARK(W3a_mask_lift)->Name("W3a/mask_backproject");
 BENCHMARK(W3o_mask_lift)->Name("W3o/mask_backproject_owning");

@@ -548,6 +548,155 @@ TEST_CASE("backproject: the baseline masked kernel equals the dispatched one") {
   for (std::uint8_t l = 0; l <= 4; ++l) run(label_mask<std::uint8_t>{s.labels.view(), l});
 }
 
+TEST_CASE("backproject: the masked scanners and lifts of every instruction set equal brute force") {
+  // Widths around the 32- and 64-byte scan steps; masks of runs of every length (1..80),
+  // far-apart parts on one row, set pixels at both row ends and in the last pixel of the
+  // image, empty rows, and float / uint16 depth with invalid pixels inside the runs.
+  for (const int W : {7, 31, 63, 64, 65, 129, 200}) {
+    CAPTURE(W);
+    const int H = 23;
+    const image<float> d = nasty_depth(W, H, static_cast<std::uint32_t>(7 + W));
+    image<std::uint16_t> u(W, H);
+    for (std::size_t i = 0; i < u.storage().size(); ++i) {
+      const float v = d.storage()[i];
+      u.storage()[i] = (std::isfinite(v) && v > 0.0f) ? static_cast<std::uint16_t>(v * 1000.0f) : std::uint16_t{0};
+    }
+    image<std::uint8_t> labels(W, H, 0);
+    std::mt19937 rng(static_cast<std::uint32_t>(W));
+    for (int y = 0; y < H; ++y) {
+      if (y % 5 == 4) continue;  // empty rows
+      int x = static_cast<int>(rng() % 3);
+      while (x < W) {
+        const int len = 1 + static_cast<int>(rng() % 80);
+        for (int k = x; k < std::min(W, x + len); ++k) labels(k, y) = 2;
+        x += len + 1 + static_cast<int>(rng() % 90);
+      }
+      if (y % 3 == 0) labels(0, y) = 2;
+      if (y % 3 == 1) labels(W - 1, y) = 2;
+    }
+    labels(W - 1, H - 1) = 2;
+    const camera cam = camera_for(W, H);
+    const label_mask<std::uint8_t> lm{labels.view(), 2};
+    const binary_mask bm{labels.view()};
+    for (const cloud_frame f : {cloud_frame::camera, cloud_frame::world}) {
+      const backproject_options opt{.min_depth = 0.3f, .frame = f};
+      auto check_all = [&](auto depth, const auto& m) {
+        using M = std::decay_t<decltype(m)>;
+        using T = typename decltype(depth)::value_type;
+        auto plan = detail::make_lift_plan(depth, cam, opt).value();
+        // The baseline kernel against the oracle; every other version must equal it exactly.
+        point_cloud want;
+        want.xyz.resize(static_cast<std::size_t>(W * H));
+        want.pixel_index.resize(static_cast<std::size_t>(W * H));
+        const auto rb = plan.world ? detail::lift_masked_default<T, M, true, true>(plan, depth.pixels(), m, want.xyz.front().data(), want.pixel_index.data(), want.xyz.size())
+                                   : detail::lift_masked_default<T, M, false, true>(plan, depth.pixels(), m, want.xyz.front().data(), want.pixel_index.data(), want.xyz.size());
+        REQUIRE_FALSE(rb.overflow);
+        want.xyz.resize(rb.written);
+        want.pixel_index.resize(rb.written);
+        check_same(want, brute_force(depth, cam, opt, [&](int x, int y) { return m(x, y); }));
+        CHECK(want.size() > 0);
+        // The row extents: first to last set pixel of every row that has one.
+        std::vector<detail::mask_extent> ext_default, ext;
+        const std::size_t total = detail::collect_extents_default(plan, m, ext_default);
+        std::size_t brute_total = 0;
+        for (int y = 0; y < H; ++y) {
+          int first = -1, last = -1;
+          for (int x = 0; x < W; ++x)
+            if (m(x, y)) {
+              if (first < 0) first = x;
+              last = x;
+            }
+          if (first >= 0) brute_total += static_cast<std::size_t>(last - first + 1);
+        }
+        CHECK(total == brute_total);
+        CHECK(detail::collect_extents(plan, m, ext) == total);
+        REQUIRE(ext.size() == ext_default.size());
+        for (std::size_t i = 0; i < ext.size(); ++i) {
+          CHECK(ext[i].y == ext_default[i].y);
+          CHECK(ext[i].begin == ext_default[i].begin);
+          CHECK(ext[i].end == ext_default[i].end);
+        }
+        for (const bool compress_store : {false, true}) {
+          plan.compress_store = compress_store;
+          std::vector<Eigen::Vector3f> xyz(total);
+          index_vector pix(total);
+          const std::size_t n = plan.world ? detail::lift_extents<T, M, true>(plan, depth.pixels(), m, ext, xyz.front().data(), pix.data())
+                                           : detail::lift_extents<T, M, false>(plan, depth.pixels(), m, ext, xyz.front().data(), pix.data());
+          xyz.resize(n);
+          pix.resize(n);
+          CHECK(xyz == want.xyz);
+          CHECK(pix == want.pixel_index);
+          std::vector<Eigen::Vector3f> xyz2(W * H);
+          index_vector pix2(W * H);
+          const auto r = plan.world ? detail::lift_masked<T, M, true, true>(plan, depth.pixels(), m, xyz2.front().data(), pix2.data(), xyz2.size())
+                                    : detail::lift_masked<T, M, false, true>(plan, depth.pixels(), m, xyz2.front().data(), pix2.data(), xyz2.size());
+          REQUIRE_FALSE(r.overflow);
+          xyz2.resize(r.written);
+          pix2.resize(r.written);
+          CHECK(xyz2 == want.xyz);
+          CHECK(pix2 == want.pixel_index);
+        }
+        // The public calls: owning, and into a buffer of exactly the needed size (the
+        // kernels never write past it) and of one point less (buffer_too_small).
+        const point_cloud owned = backproject(depth, m, cam, opt).value();
+        CHECK(owned.xyz == want.xyz);
+        CHECK(owned.pixel_index == want.pixel_index);
+        std::vector<Eigen::Vector3f> exact(want.size());
+        CHECK(backproject_into(depth, m, cam, opt, std::span<Eigen::Vector3f>(exact)).value() == want.size());
+        CHECK(exact == want.xyz);
+        if (!want.xyz.empty()) {
+          std::vector<Eigen::Vector3f> small(want.size() - 1);
+          const auto r_small = backproject_into(depth, m, cam, opt, std::span<Eigen::Vector3f>(small));
+          REQUIRE_FALSE(r_small);
+          CHECK(r_small.error().code == core_errc::buffer_too_small);
+        }
+      };
+      check_all(depth_view<float>(d.view()), lm);
+      check_all(depth_view<float>(d.view()), bm);
+      check_all(depth_view<std::uint16_t>(u.view(), 1000.0f), lm);
+      check_all(depth_view<std::uint16_t>(u.view(), 1000.0f), bm);
+    }
+  }
+}
+
+TEST_CASE("backproject: the reverse byte-mask search of every instruction set finds the last set pixel") {
+  for (const int W : {1, 5, 31, 32, 33, 63, 64, 65, 100, 130, 257}) {
+    std::vector<std::uint8_t> row(static_cast<std::size_t>(W), 0);
+    std::mt19937 rng(static_cast<std::uint32_t>(W));
+    for (int trial = 0; trial < 40; ++trial) {
+      std::fill(row.begin(), row.end(), std::uint8_t{0});
+      const int from = static_cast<int>(rng() % static_cast<unsigned>(W));
+      row[static_cast<std::size_t>(from)] = 3;
+      const int extra = static_cast<int>(rng() % 3);
+      for (int k = 0; k < extra; ++k) row[from + rng() % static_cast<unsigned>(W - from)] = (k % 2) ? 3 : 1;
+      int want_label = from, want_bin = from;
+      for (int x = from; x < W; ++x) {
+        if (row[static_cast<std::size_t>(x)] == 3) want_label = x;
+        if (row[static_cast<std::size_t>(x)] != 0) want_bin = x;
+      }
+      const std::uint64_t pat = 0x0303030303030303ull;
+      CHECK(detail::last_set_in_row<label_mask<std::uint8_t>>(row.data(), W, from, pat) == want_label);
+      CHECK(detail::last_set_in_row<binary_mask>(row.data(), W, from, 0) == want_bin);
+#if GVLA_DETAIL_X86_DISPATCH
+      if (detail::cpu_has_avx2()) {
+        CHECK(detail::last_set_in_row_avx2<label_mask<std::uint8_t>>(row.data(), W, from, pat) == want_label);
+        CHECK(detail::last_set_in_row_avx2<binary_mask>(row.data(), W, from, 0) == want_bin);
+      }
+#endif
+#if GVLA_DETAIL_AVX512
+      if (detail::cpu_has_avx512()) {
+        CHECK(detail::last_set_in_row_avx512<label_mask<std::uint8_t>>(row.data(), W, from, pat) == want_label);
+        CHECK(detail::last_set_in_row_avx512<binary_mask>(row.data(), W, from, 0) == want_bin);
+        CHECK(detail::next_state_avx512<label_mask<std::uint8_t>>(row.data(), 0, W, true, pat) ==
+              detail::next_state<label_mask<std::uint8_t>>(row.data(), 0, W, true, pat));
+        CHECK(detail::next_state_avx512<binary_mask>(row.data(), from, W, false, 0) ==
+              detail::next_state<binary_mask>(row.data(), from, W, false, 0));
+      }
+#endif
+    }
+  }
+}
+
 TEST_CASE("backproject_options::validate: every field, and every entry point returns the error") {
   using gvla::test::check_setting_error;
   constexpr auto bad = core_errc::invalid_settings;

@@ -265,9 +265,12 @@ template <class DepthT>
 
 /// @brief Owning masked back-projection (see the masked `backproject_into`).
 ///
-/// For `binary_mask` and `label_mask<std::uint8_t>` with stride 1 the mask is scanned once
-/// into runs of set pixels, the storage sized for the pixels of the runs, and depth read
-/// only inside the runs. Other masks: a counting pass, then the lift.
+/// For `binary_mask` and `label_mask<std::uint8_t>` with stride 1: a first pass finds each
+/// row's first and last set pixel (searching from both ends, so it does not read between
+/// them), the storage is sized for those extents (left unwritten), and the lift reads the
+/// mask again only inside them and depth only in its runs of set pixels. When the valid
+/// points fill less than half of it (a mask with holes, or with far-apart parts on the same
+/// rows) the storage is shrunk to fit. Other masks: a counting pass, then the lift.
 template <class DepthT, mask_like M>
 [[nodiscard]] result<point_cloud> backproject(const depth_view<DepthT>& depth, const M& mask, const camera& cam,
                                               const backproject_options& opt = {}) {
@@ -277,16 +280,17 @@ template <class DepthT, mask_like M>
   point_cloud pc;
   if constexpr (detail::is_byte_mask_v<M>) {
     if (plan->stride == 1) {
-      std::vector<detail::mask_run> runs;
-      runs.reserve(static_cast<std::size_t>(plan->ny) * 2);
-      const std::size_t cap = detail::collect_runs(*plan, mask, runs);
+      std::vector<detail::mask_extent> extents;
+      extents.reserve(static_cast<std::size_t>(plan->ny));
+      const std::size_t cap = detail::collect_extents(*plan, mask, extents);
       if (cap == 0) return pc;
       pc.xyz.resize(cap);  // uninitialised floats, as above
       pc.pixel_index.resize(cap);
-      const std::size_t n = plan->world ? detail::lift_runs<DepthT, true>(*plan, depth.pixels(), runs,
-                                                                           pc.xyz.front().data(), pc.pixel_index.data())
-                                        : detail::lift_runs<DepthT, false>(*plan, depth.pixels(), runs,
-                                                                            pc.xyz.front().data(), pc.pixel_index.data());
+      const auto& img = depth.pixels();
+      float* out = pc.xyz.front().data();
+      std::uint32_t* pix = pc.pixel_index.data();
+      const std::size_t n = plan->world ? detail::lift_extents<DepthT, M, true>(*plan, img, mask, extents, out, pix)
+                                        : detail::lift_extents<DepthT, M, false>(*plan, img, mask, extents, out, pix);
       pc.xyz.resize(n);
       pc.pixel_index.resize(n);
       if (n < cap / 2) {

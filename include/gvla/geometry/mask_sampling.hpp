@@ -107,32 +107,6 @@ namespace detail {
 ;
 #endif
 
-/// @brief Per byte of an 8-byte word of a byte-mask row: the high bit set where the pixel
-/// is set (binary masks: non-zero; label masks: equal to the label, `pattern` being the
-/// label in every byte).
-template <mask_like M>
-[[nodiscard]] inline std::uint64_t set_byte_flags(std::uint64_t w, std::uint64_t pattern) noexcept {
-  constexpr std::uint64_t lo7 = 0x7F7F7F7F7F7F7F7Full;
-  if constexpr (std::is_same_v<M, binary_mask>) {
-    (void)pattern;
-    return (((w & lo7) + lo7) | w) & ~lo7;
-  } else {
-    w ^= pattern;  // set bytes are now zero
-    return ~((((w & lo7) + lo7) | w) | lo7);
-  }
-}
-
-/// @brief Whether one byte of a byte mask is set.
-template <mask_like M>
-[[nodiscard]] inline bool is_set_byte(std::uint8_t b, std::uint64_t pattern) noexcept {
-  if constexpr (std::is_same_v<M, binary_mask>) {
-    (void)pattern;
-    return b != 0;
-  } else {
-    return b == static_cast<std::uint8_t>(pattern & 0xFFu);
-  }
-}
-
 /// @brief The first set pixel of a byte-mask row of `W` pixels, or -1. Whole 64-byte
 /// blocks without a set pixel are skipped with one test.
 template <mask_like M>
@@ -160,31 +134,6 @@ template <mask_like M>
   return -1;
 }
 
-/// @brief The last set pixel of a byte-mask row of `W` pixels that has one at or after
-/// `from` (>= 0), scanning from the right end.
-template <mask_like M>
-[[nodiscard]] inline int last_set_in_row(const std::uint8_t* row, int W, int from, std::uint64_t pattern) noexcept {
-  auto set = [&](int x) noexcept { return is_set_byte<M>(row[x], pattern); };
-  int x = W;
-  while (x > from && (x & 7) != 0) {
-    --x;
-    if (set(x)) return x;
-  }
-  for (; x - 8 >= from; x -= 8) {
-    std::uint64_t w;
-    std::memcpy(&w, row + x - 8, 8);
-    if (const std::uint64_t f = set_byte_flags<M>(w, pattern); f != 0) {
-      if constexpr (std::endian::native == std::endian::little) return x - 8 + ((63 - std::countl_zero(f)) >> 3);
-      else return x - 1 - (std::countr_zero(f) >> 3);
-    }
-  }
-  while (x > from) {
-    --x;
-    if (set(x)) return x;
-  }
-  return from;  // not reached when row[from] is set
-}
-
 /// @brief The bounding rectangle of set pixels, grown row by row.
 struct bounds_accumulator {
   int x0, x1{-1}, y0, y1{-1};
@@ -203,27 +152,6 @@ struct bounds_accumulator {
 };
 
 #if GVLA_DETAIL_X86_DISPATCH
-/// @brief The last set pixel of a byte-mask row at or after `from` (whose pixel is set),
-/// 32 bytes per step from the right end (same result as `last_set_in_row`).
-template <mask_like M>
-[[nodiscard, gnu::target("avx2")]] inline int last_set_in_row_avx2(const std::uint8_t* row, int W, int from,
-                                                                  std::uint64_t pattern) noexcept {
-  constexpr bool binary = std::is_same_v<M, binary_mask>;
-  const __m256i ref = _mm256_set1_epi8(static_cast<char>(binary ? 0 : (pattern & 0xFFu)));
-  int x = W;
-  for (; x - 32 >= from; x -= 32) {
-    const __m256i v = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(row + x - 32));
-    const auto eq = static_cast<std::uint32_t>(_mm256_movemask_epi8(_mm256_cmpeq_epi8(v, ref)));
-    const std::uint32_t set = binary ? ~eq : eq;
-    if (set != 0) return x - 32 + (31 - std::countl_zero(set));
-  }
-  while (x > from) {
-    --x;
-    if (is_set_byte<M>(row[x], pattern)) return x;
-  }
-  return from;
-}
-
 /// @brief `mask_bounds` of a byte mask with 32 bytes per step (same rectangle).
 template <mask_like M>
 [[nodiscard, gnu::target("avx2")]] inline std::optional<pixel_roi> mask_bounds_avx2(const M& mask, int W, int H) {

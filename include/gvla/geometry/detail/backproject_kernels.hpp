@@ -315,6 +315,54 @@ inline constexpr aos16_index aos16 = make_aos16_index();
   return v;
 }
 
+/// @brief The last 1..15 pixels of a step-1 span for the AVX-512 kernel: one masked load
+/// (nothing past the span is read), the same arithmetic, and stores of exactly the valid
+/// points. Cheaper than the AVX2 kernel's set-up for a few pixels, which a masked lift
+/// pays once per run of set pixels.
+template <class DepthT, bool World, bool WithPixel>
+[[gnu::target(GVLA_DETAIL_AVX512_TARGET), gnu::optimize("fp-contract=off")]] inline std::size_t
+lift_tail_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, int count, int x_first,
+                 std::uint32_t pix_first, float* out, std::uint32_t* pix) noexcept {
+  const auto lanes = static_cast<__mmask16>((1u << count) - 1u);
+  __m512 z;
+  if constexpr (std::is_same_v<DepthT, float>) {
+    z = _mm512_maskz_loadu_ps(lanes, src);
+  } else {
+    z = _mm512_maskz_cvtepi32_ps(0xFFFF, _mm512_maskz_cvtepu16_epi32(0xFFFF, _mm256_maskz_loadu_epi16(lanes, src)));
+  }
+  z = _mm512_mul_ps(z, _mm512_set1_ps(p.inv_scale));
+  const __mmask16 k = _mm512_mask_cmp_ps_mask(_mm512_mask_cmp_ps_mask(lanes, z, _mm512_set1_ps(p.range.lo), _CMP_GT_OQ),
+                                              z, _mm512_set1_ps(p.range.hi), _CMP_LT_OQ);
+  const __m512 xf = _mm512_add_ps(_mm512_set1_ps(static_cast<float>(x_first)),
+                                  _mm512_setr_ps(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15));
+  const __m512 rx = _mm512_mul_ps(_mm512_sub_ps(xf, _mm512_set1_ps(p.cx)), _mm512_set1_ps(p.ifx));
+  // Per lane: X, Y, Z as `lift_one` computes them (no contraction), then packed.
+  __m512 c[3];
+  if constexpr (World) {
+    for (int r = 0; r < 3; ++r) {
+      const __m512 dir = _mm512_add_ps(no_contract(_mm512_mul_ps(rx, _mm512_set1_ps(p.R[r]))), _mm512_set1_ps(rc.b[r]));
+      c[r] = _mm512_maskz_compress_ps(k, _mm512_add_ps(no_contract(_mm512_mul_ps(z, dir)), _mm512_set1_ps(p.t[r])));
+    }
+  } else {
+    c[2] = _mm512_maskz_compress_ps(k, z);
+    c[0] = _mm512_mul_ps(_mm512_maskz_compress_ps(k, rx), c[2]);
+    c[1] = _mm512_mul_ps(_mm512_set1_ps(rc.ry), c[2]);
+  }
+  const unsigned cnt = static_cast<unsigned>(__builtin_popcount(static_cast<unsigned>(k))), floats = 3 * cnt;
+  for (unsigned j = 0; j < 3; ++j) {
+    const __m512 v = _mm512_permutex2var_ps(_mm512_permutex2var_ps(c[0], _mm512_loadu_si512(aos16.xy[j]), c[1]),
+                                            _mm512_loadu_si512(aos16.z[j]), c[2]);
+    const unsigned have = floats > 16 * j ? std::min(16u, floats - 16 * j) : 0u;
+    _mm512_mask_storeu_ps(out + 16 * j, static_cast<__mmask16>((1u << have) - 1u), v);
+  }
+  if constexpr (WithPixel) {
+    const __m512i pv = _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(pix_first)),
+                                        _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15));
+    _mm512_mask_storeu_epi32(pix, static_cast<__mmask16>((1u << cnt) - 1u), _mm512_maskz_compress_epi32(k, pv));
+  }
+  return cnt;
+}
+
 /// @brief AVX-512 span kernel for step 1 or 2 (same contract and arithmetic as
 /// `lift_span_body`): 16 pixels per step, valid lanes left-packed with `vcompressps` /
 /// `vpcompressd`, interleaved to AoS with two two-source permutes per output register,
@@ -408,16 +456,16 @@ lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, in
     n += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(k)));
     xf = _mm512_add_ps(xf, sixteen);
   }
-  // The rest (fewer than 16) with the AVX2 kernel's arithmetic, which is the same; skipped
-  // outright when there is none (its set-up costs as much as a few steps of 16).
+  // The rest (fewer than 16): at step 2 with the baseline's arithmetic, at step 1 with one
+  // masked block; both the same arithmetic. Skipped outright when there is none.
   if (i == count) return n;
   if (step != 1)
     return n + lift_span_body<DepthT, World, WithPixel>(p, rc, src + static_cast<std::ptrdiff_t>(i) * step, count - i, step,
                                                         x_first + i * step, pix_first + static_cast<std::uint32_t>(i * step),
                                                         out + 3 * n, WithPixel ? pix + n : pix);
-  return n + lift_span_avx2<DepthT, World, WithPixel>(p, rc, src + i, count - i, x_first + i,
-                                                      pix_first + static_cast<std::uint32_t>(i), out + 3 * n,
-                                                      WithPixel ? pix + n : pix);
+  return n + lift_tail_avx512<DepthT, World, WithPixel>(p, rc, src + i, count - i, x_first + i,
+                                                        pix_first + static_cast<std::uint32_t>(i), out + 3 * n,
+                                                        WithPixel ? pix + n : pix);
 }
 #endif
 
@@ -601,44 +649,170 @@ template <class M>
 }
 #endif
 
-template <class DepthT, class M, bool World, bool WithPixel, bool Avx2>
+#if GVLA_DETAIL_AVX512
+/// @brief `next_state` with 64 bytes per step (same result).
+template <class M>
+[[nodiscard, gnu::target(GVLA_DETAIL_AVX512_TARGET)]] inline int next_state_avx512(const std::uint8_t* row, int x, int end,
+                                                                               bool want, std::uint64_t pattern) noexcept {
+  constexpr bool binary = std::is_same_v<M, binary_mask>;
+  const __m512i ref = _mm512_set1_epi8(static_cast<char>(binary ? 0 : (pattern & 0xFFu)));
+  const std::uint64_t flip = (binary == want) ? ~0ull : 0ull;  // hit = (byte == ref) xor flip
+  for (; x + 64 <= end; x += 64) {
+    const __m512i v = _mm512_loadu_si512(row + x);
+    const std::uint64_t hit = static_cast<std::uint64_t>(_mm512_cmpeq_epi8_mask(v, ref)) ^ flip;
+    if (hit != 0) return x + std::countr_zero(hit);
+  }
+  return next_state_avx2<M>(row, x, end, want, pattern);
+}
+#endif
+
+/// @brief Per byte of an 8-byte word of a byte-mask row: the high bit set where the pixel
+/// is set (binary masks: non-zero; label masks: equal to the label, `pattern` being the
+/// label in every byte).
+template <mask_like M>
+[[nodiscard]] inline std::uint64_t set_byte_flags(std::uint64_t w, std::uint64_t pattern) noexcept {
+  constexpr std::uint64_t lo7 = 0x7F7F7F7F7F7F7F7Full;
+  if constexpr (std::is_same_v<M, binary_mask>) {
+    (void)pattern;
+    return (((w & lo7) + lo7) | w) & ~lo7;
+  } else {
+    w ^= pattern;  // set bytes are now zero
+    return ~((((w & lo7) + lo7) | w) | lo7);
+  }
+}
+
+/// @brief Whether one byte of a byte mask is set.
+template <mask_like M>
+[[nodiscard]] inline bool is_set_byte(std::uint8_t b, std::uint64_t pattern) noexcept {
+  if constexpr (std::is_same_v<M, binary_mask>) {
+    (void)pattern;
+    return b != 0;
+  } else {
+    return b == static_cast<std::uint8_t>(pattern & 0xFFu);
+  }
+}
+
+/// @brief The last set pixel of a byte-mask row of `W` pixels that has one at or after
+/// `from` (>= 0), scanning from the right end.
+template <mask_like M>
+[[nodiscard]] inline int last_set_in_row(const std::uint8_t* row, int W, int from, std::uint64_t pattern) noexcept {
+  auto set = [&](int x) noexcept { return is_set_byte<M>(row[x], pattern); };
+  int x = W;
+  while (x > from && (x & 7) != 0) {
+    --x;
+    if (set(x)) return x;
+  }
+  for (; x - 8 >= from; x -= 8) {
+    std::uint64_t w;
+    std::memcpy(&w, row + x - 8, 8);
+    if (const std::uint64_t f = set_byte_flags<M>(w, pattern); f != 0) {
+      if constexpr (std::endian::native == std::endian::little) return x - 8 + ((63 - std::countl_zero(f)) >> 3);
+      else return x - 1 - (std::countr_zero(f) >> 3);
+    }
+  }
+  while (x > from) {
+    --x;
+    if (set(x)) return x;
+  }
+  return from;  // not reached when row[from] is set
+}
+
+#if GVLA_DETAIL_X86_DISPATCH
+/// @brief The last set pixel of a byte-mask row at or after `from` (whose pixel is set),
+/// 32 bytes per step from the right end (same result as `last_set_in_row`).
+template <mask_like M>
+[[nodiscard, gnu::target("avx2")]] inline int last_set_in_row_avx2(const std::uint8_t* row, int W, int from,
+                                                                  std::uint64_t pattern) noexcept {
+  constexpr bool binary = std::is_same_v<M, binary_mask>;
+  const __m256i ref = _mm256_set1_epi8(static_cast<char>(binary ? 0 : (pattern & 0xFFu)));
+  int x = W;
+  for (; x - 32 >= from; x -= 32) {
+    const __m256i v = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(row + x - 32));
+    const auto eq = static_cast<std::uint32_t>(_mm256_movemask_epi8(_mm256_cmpeq_epi8(v, ref)));
+    const std::uint32_t set = binary ? ~eq : eq;
+    if (set != 0) return x - 32 + (31 - std::countl_zero(set));
+  }
+  while (x > from) {
+    --x;
+    if (is_set_byte<M>(row[x], pattern)) return x;
+  }
+  return from;
+}
+#endif
+
+#if GVLA_DETAIL_AVX512
+/// @brief `last_set_in_row` with 64 bytes per step from the right end (same result).
+template <mask_like M>
+[[nodiscard, gnu::target(GVLA_DETAIL_AVX512_TARGET)]] inline int last_set_in_row_avx512(const std::uint8_t* row, int W,
+                                                                                    int from,
+                                                                                    std::uint64_t pattern) noexcept {
+  constexpr bool binary = std::is_same_v<M, binary_mask>;
+  const __m512i ref = _mm512_set1_epi8(static_cast<char>(binary ? 0 : (pattern & 0xFFu)));
+  int x = W;
+  for (; x - 64 >= from; x -= 64) {
+    const auto eq = static_cast<std::uint64_t>(_mm512_cmpeq_epi8_mask(_mm512_loadu_si512(row + x - 64), ref));
+    const std::uint64_t set = binary ? ~eq : eq;
+    if (set != 0) return x - 64 + (63 - std::countl_zero(set));
+  }
+  return last_set_in_row_avx2<M>(row, x, from, pattern);
+}
+#endif
+
+/// @brief The widest `next_state` that `Avx2` / `Avx512` allow (same result).
+template <class M, bool Avx2, bool Avx512>
+[[gnu::always_inline]] inline int next_state_any(const std::uint8_t* row, int x, int end, bool want,
+                                                 std::uint64_t pattern) noexcept {
+#if GVLA_DETAIL_X86_DISPATCH
+#if GVLA_DETAIL_AVX512
+  if constexpr (Avx512) return next_state_avx512<M>(row, x, end, want, pattern);
+#endif
+  if constexpr (Avx2) return next_state_avx2<M>(row, x, end, want, pattern);
+#endif
+  return next_state<M>(row, x, end, want, pattern);
+}
+
+/// @brief Lifts the set pixels of byte-mask row `y` in columns `[x, end)` (stride 1), run by
+/// run; false when `cap` is reached.
+template <class DepthT, class M, bool World, bool WithPixel, bool Avx2, bool Avx512, bool CompressStore>
+[[gnu::always_inline]] inline bool lift_mask_row(const lift_plan& p, const M& mask, const image_view<DepthT>& img, int y,
+                                                 int x, int end, float* out, std::uint32_t* pix, std::size_t cap,
+                                                 std::size_t& n) noexcept {
+  const row_consts rc = make_row_consts(p, y);
+  const DepthT* drow = img.row(y);
+  const std::uint32_t pix_row = static_cast<std::uint32_t>(y) * static_cast<std::uint32_t>(p.width);
+  const std::uint8_t* mrow = mask.pixels.row(y);
+  const std::uint64_t pattern = byte_mask_pattern(mask);
+  while (x < end) {
+    const int b = next_state_any<M, Avx2, Avx512>(mrow, x, end, true, pattern);
+    if (b >= end) break;
+    const int e = next_state_any<M, Avx2, Avx512>(mrow, b, end, false, pattern);
+    if (!lift_span_any<DepthT, World, WithPixel, Avx2, Avx512, CompressStore>(
+            p, rc, drow + b, e - b, 1, b, pix_row + static_cast<std::uint32_t>(b), out, pix, cap, n))
+      return false;
+    x = e;
+  }
+  return true;
+}
+
+template <class DepthT, class M, bool World, bool WithPixel, bool Avx2, bool Avx512 = false, bool CompressStore = false>
 [[gnu::always_inline]] inline lift_outcome lift_masked_body(const lift_plan& p, const image_view<DepthT>& img,
                                                             const M& mask, float* out, std::uint32_t* pix,
                                                             std::size_t cap) noexcept {
   std::size_t n = 0;
+  if constexpr (is_byte_mask_v<M>) {
+    if (p.stride == 1) {
+      for (int y = p.y0; y < p.y0 + p.ny; ++y)
+        if (!lift_mask_row<DepthT, M, World, WithPixel, Avx2, Avx512, CompressStore>(p, mask, img, y, p.x0, p.x0 + p.nx,
+                                                                                    out, pix, cap, n))
+          return {n, true};
+      return {n, false};
+    }
+  }
   for (int j = 0; j < p.ny; ++j) {
     const int y = p.y0 + j * p.stride;
     const row_consts rc = make_row_consts(p, y);
     const DepthT* drow = img.row(y);
     const std::uint32_t pix_row = static_cast<std::uint32_t>(y) * static_cast<std::uint32_t>(p.width);
-    if constexpr (is_byte_mask_v<M>) {
-      if (p.stride == 1) {
-        const std::uint8_t* mrow = mask.pixels.row(y);
-        const std::uint64_t pattern = byte_mask_pattern(mask);
-        const int end = p.x0 + p.nx;
-        int x = p.x0;
-        while (x < end) {
-          int b = 0, e = 0;
-#if GVLA_DETAIL_X86_DISPATCH
-          if constexpr (Avx2) {
-            b = next_state_avx2<M>(mrow, x, end, true, pattern);
-            if (b >= end) break;
-            e = next_state_avx2<M>(mrow, b, end, false, pattern);
-          } else
-#endif
-          {
-            b = next_state<M>(mrow, x, end, true, pattern);
-            if (b >= end) break;
-            e = next_state<M>(mrow, b, end, false, pattern);
-          }
-          if (!lift_span_any<DepthT, World, WithPixel, Avx2>(p, rc, drow + b, e - b, 1, b,
-                                                       pix_row + static_cast<std::uint32_t>(b), out, pix, cap, n))
-            return {n, true};
-          x = e;
-        }
-        continue;
-      }
-    }
     // Generic: ask the predicate per sampled pixel.
     for (int i = 0; i < p.nx; ++i) {
       const int x = p.x0 + i * p.stride;
@@ -671,11 +845,25 @@ template <class DepthT, class M, bool World, bool WithPixel>
 }
 #endif
 
+#if GVLA_DETAIL_AVX512
+template <class DepthT, class M, bool World, bool WithPixel>
+[[nodiscard, gnu::target(GVLA_DETAIL_AVX512_TARGET), gnu::optimize("fp-contract=off")]] inline lift_outcome
+lift_masked_avx512(const lift_plan& p, const image_view<DepthT>& img, const M& mask, float* out, std::uint32_t* pix,
+                   std::size_t cap) noexcept {
+  if constexpr (WithPixel)
+    if (p.compress_store) return lift_masked_body<DepthT, M, World, true, true, true, true>(p, img, mask, out, pix, cap);
+  return lift_masked_body<DepthT, M, World, WithPixel, true, true>(p, img, mask, out, pix, cap);
+}
+#endif
+
 template <class DepthT, class M, bool World, bool WithPixel>
 [[nodiscard]] inline lift_outcome lift_masked(const lift_plan& p, const image_view<DepthT>& img, const M& mask,
                                               float* out, std::uint32_t* pix, std::size_t cap) noexcept {
 #if GVLA_DETAIL_X86_DISPATCH
   if constexpr (is_byte_mask_v<M>) {
+#if GVLA_DETAIL_AVX512
+    if (cpu_has_avx512()) return lift_masked_avx512<DepthT, M, World, WithPixel>(p, img, mask, out, pix, cap);
+#endif
     if (cpu_has_avx2()) return lift_masked_avx2<DepthT, M, World, WithPixel>(p, img, mask, out, pix, cap);
   }
 #endif
@@ -698,113 +886,122 @@ template <class DepthT, class M>
   return n;
 }
 
-/// @brief A run of set mask pixels on one row: columns `[begin, end)` of row `y`.
-struct mask_run {
+/// @brief Where a byte-mask row has set pixels: columns `[begin, end)` of row `y`, from its
+/// first set pixel to its last (pixels between may be unset).
+struct mask_extent {
   int y{0}, begin{0}, end{0};
 };
 
-/// @brief The runs of set pixels of a byte mask over the plan's rows (stride 1), scanned
-/// once; returns the number of pixels in them (an upper bound of the valid points).
-template <class M, bool Avx2>
-[[gnu::always_inline]] inline std::size_t collect_runs_body(const lift_plan& p, const M& mask,
-                                                            std::vector<mask_run>& runs) {
+/// @brief The extent of every row of a byte mask that has set pixels, over the plan's rows
+/// (stride 1): each row is searched for its first set pixel and then for its last from the
+/// right end, so the inside of the extent is not read. Returns the extents' total width
+/// (an upper bound of the valid points).
+template <class M, bool Avx2, bool Avx512 = false>
+[[gnu::always_inline]] inline std::size_t collect_extents_body(const lift_plan& p, const M& mask,
+                                                               std::vector<mask_extent>& extents) {
   std::size_t total = 0;
   const std::uint64_t pattern = byte_mask_pattern(mask);
   const int end = p.x0 + p.nx;
-  for (int j = 0; j < p.ny; ++j) {
-    const int y = p.y0 + j;
+  for (int y = p.y0; y < p.y0 + p.ny; ++y) {
     const std::uint8_t* mrow = mask.pixels.row(y);
-    int x = p.x0;
-    while (x < end) {
-      int b = 0, e = 0;
+    const int b = next_state_any<M, Avx2, Avx512>(mrow, p.x0, end, true, pattern);
+    if (b >= end) continue;
+    int last = 0;
 #if GVLA_DETAIL_X86_DISPATCH
-      if constexpr (Avx2) {
-        b = next_state_avx2<M>(mrow, x, end, true, pattern);
-        if (b >= end) break;
-        e = next_state_avx2<M>(mrow, b, end, false, pattern);
-      } else
+#if GVLA_DETAIL_AVX512
+    if constexpr (Avx512) last = last_set_in_row_avx512<M>(mrow, end, b, pattern);
+    else
 #endif
-      {
-        b = next_state<M>(mrow, x, end, true, pattern);
-        if (b >= end) break;
-        e = next_state<M>(mrow, b, end, false, pattern);
-      }
-      runs.push_back({y, b, e});
-      total += static_cast<std::size_t>(e - b);
-      x = e;
-    }
+    if constexpr (Avx2) last = last_set_in_row_avx2<M>(mrow, end, b, pattern);
+    else
+#endif
+    last = last_set_in_row<M>(mrow, end, b, pattern);
+    extents.push_back({y, b, last + 1});
+    total += static_cast<std::size_t>(last + 1 - b);
   }
   return total;
 }
 
-/// @brief Lifts the pixels of `runs` (each run's depth read once); `out` / `pix` must hold
-/// the runs' total pixel count.
-template <class DepthT, bool World, bool Avx2>
-[[gnu::always_inline]] inline std::size_t lift_runs_body(const lift_plan& p, const image_view<DepthT>& img,
-                                                         std::span<const mask_run> runs, float* out,
-                                                         std::uint32_t* pix) noexcept {
+/// @brief Lifts the set pixels inside `extents` (the mask read again only there, each run's
+/// depth once); `out` / `pix` must hold the extents' total width.
+template <class DepthT, class M, bool World, bool Avx2, bool Avx512 = false, bool CompressStore = false>
+[[gnu::always_inline]] inline std::size_t lift_extents_body(const lift_plan& p, const image_view<DepthT>& img,
+                                                            const M& mask, std::span<const mask_extent> extents,
+                                                            float* out, std::uint32_t* pix) noexcept {
   std::size_t n = 0;
-  int row = -1;
-  row_consts rc{};
-  const DepthT* drow = nullptr;
-  std::uint32_t pix_row = 0;
-  for (const mask_run& r : runs) {
-    if (r.y != row) {
-      row = r.y;
-      rc = make_row_consts(p, row);
-      drow = img.row(row);
-      pix_row = static_cast<std::uint32_t>(row) * static_cast<std::uint32_t>(p.width);
-    }
-    // Unchecked: the buffers hold every run pixel, so the capacity test always passes.
-    (void)lift_span_any<DepthT, World, true, Avx2>(p, rc, drow + r.begin, r.end - r.begin, 1, r.begin,
-                                                   pix_row + static_cast<std::uint32_t>(r.begin), out, pix,
-                                                   std::numeric_limits<std::size_t>::max(), n);
-  }
+  // Unchecked: the buffers hold every pixel of the extents, so the capacity test always passes.
+  for (const mask_extent& e : extents)
+    (void)lift_mask_row<DepthT, M, World, true, Avx2, Avx512, CompressStore>(
+        p, mask, img, e.y, e.begin, e.end, out, pix, std::numeric_limits<std::size_t>::max(), n);
   return n;
 }
 
 template <class M>
-[[nodiscard]] inline std::size_t collect_runs_default(const lift_plan& p, const M& mask, std::vector<mask_run>& runs) {
-  return collect_runs_body<M, false>(p, mask, runs);
+[[nodiscard]] inline std::size_t collect_extents_default(const lift_plan& p, const M& mask,
+                                                         std::vector<mask_extent>& extents) {
+  return collect_extents_body<M, false>(p, mask, extents);
 }
-template <class DepthT, bool World>
-[[nodiscard]] inline std::size_t lift_runs_default(const lift_plan& p, const image_view<DepthT>& img,
-                                                   std::span<const mask_run> runs, float* out,
-                                                   std::uint32_t* pix) noexcept {
-  return lift_runs_body<DepthT, World, false>(p, img, runs, out, pix);
+template <class DepthT, class M, bool World>
+[[nodiscard]] inline std::size_t lift_extents_default(const lift_plan& p, const image_view<DepthT>& img, const M& mask,
+                                                      std::span<const mask_extent> extents, float* out,
+                                                      std::uint32_t* pix) noexcept {
+  return lift_extents_body<DepthT, M, World, false>(p, img, mask, extents, out, pix);
 }
 
 #if GVLA_DETAIL_X86_DISPATCH
 template <class M>
-[[nodiscard, gnu::target("avx2")]] inline std::size_t collect_runs_avx2(const lift_plan& p, const M& mask,
-                                                                       std::vector<mask_run>& runs) {
-  return collect_runs_body<M, true>(p, mask, runs);
+[[nodiscard, gnu::target("avx2")]] inline std::size_t collect_extents_avx2(const lift_plan& p, const M& mask,
+                                                                          std::vector<mask_extent>& extents) {
+  return collect_extents_body<M, true>(p, mask, extents);
 }
-template <class DepthT, bool World>
-[[nodiscard, gnu::target("avx2")]] inline std::size_t lift_runs_avx2(const lift_plan& p, const image_view<DepthT>& img,
-                                                                    std::span<const mask_run> runs, float* out,
-                                                                    std::uint32_t* pix) noexcept {
-  return lift_runs_body<DepthT, World, true>(p, img, runs, out, pix);
+template <class DepthT, class M, bool World>
+[[nodiscard, gnu::target("avx2")]] inline std::size_t lift_extents_avx2(const lift_plan& p,
+                                                                       const image_view<DepthT>& img, const M& mask,
+                                                                       std::span<const mask_extent> extents,
+                                                                       float* out, std::uint32_t* pix) noexcept {
+  return lift_extents_body<DepthT, M, World, true>(p, img, mask, extents, out, pix);
 }
 #endif
 
-/// @brief `collect_runs_body` with the widest scanner the CPU has.
+#if GVLA_DETAIL_AVX512
 template <class M>
-[[nodiscard]] inline std::size_t collect_runs(const lift_plan& p, const M& mask, std::vector<mask_run>& runs) {
-#if GVLA_DETAIL_X86_DISPATCH
-  if (cpu_has_avx2()) return collect_runs_avx2<M>(p, mask, runs);
+[[nodiscard, gnu::target(GVLA_DETAIL_AVX512_TARGET)]] inline std::size_t collect_extents_avx512(
+    const lift_plan& p, const M& mask, std::vector<mask_extent>& extents) {
+  return collect_extents_body<M, true, true>(p, mask, extents);
+}
+template <class DepthT, class M, bool World>
+[[nodiscard, gnu::target(GVLA_DETAIL_AVX512_TARGET), gnu::optimize("fp-contract=off")]] inline std::size_t
+lift_extents_avx512(const lift_plan& p, const image_view<DepthT>& img, const M& mask,
+                    std::span<const mask_extent> extents, float* out, std::uint32_t* pix) noexcept {
+  if (p.compress_store) return lift_extents_body<DepthT, M, World, true, true, true>(p, img, mask, extents, out, pix);
+  return lift_extents_body<DepthT, M, World, true, true>(p, img, mask, extents, out, pix);
+}
 #endif
-  return collect_runs_default<M>(p, mask, runs);
+
+/// @brief `collect_extents_body` with the widest scanner the CPU has.
+template <class M>
+[[nodiscard]] inline std::size_t collect_extents(const lift_plan& p, const M& mask, std::vector<mask_extent>& extents) {
+#if GVLA_DETAIL_X86_DISPATCH
+#if GVLA_DETAIL_AVX512
+  if (cpu_has_avx512()) return collect_extents_avx512<M>(p, mask, extents);
+#endif
+  if (cpu_has_avx2()) return collect_extents_avx2<M>(p, mask, extents);
+#endif
+  return collect_extents_default<M>(p, mask, extents);
 }
 
-/// @brief `lift_runs_body` with the widest kernel the CPU has (with pixel indices).
-template <class DepthT, bool World>
-[[nodiscard]] inline std::size_t lift_runs(const lift_plan& p, const image_view<DepthT>& img,
-                                           std::span<const mask_run> runs, float* out, std::uint32_t* pix) noexcept {
+/// @brief `lift_extents_body` with the widest kernel the CPU has (with pixel indices).
+template <class DepthT, class M, bool World>
+[[nodiscard]] inline std::size_t lift_extents(const lift_plan& p, const image_view<DepthT>& img, const M& mask,
+                                              std::span<const mask_extent> extents, float* out,
+                                              std::uint32_t* pix) noexcept {
 #if GVLA_DETAIL_X86_DISPATCH
-  if (cpu_has_avx2()) return lift_runs_avx2<DepthT, World>(p, img, runs, out, pix);
+#if GVLA_DETAIL_AVX512
+  if (cpu_has_avx512()) return lift_extents_avx512<DepthT, M, World>(p, img, mask, extents, out, pix);
 #endif
-  return lift_runs_default<DepthT, World>(p, img, runs, out, pix);
+  if (cpu_has_avx2()) return lift_extents_avx2<DepthT, M, World>(p, img, mask, extents, out, pix);
+#endif
+  return lift_extents_default<DepthT, M, World>(p, img, mask, extents, out, pix);
 }
 
 [[nodiscard]] inline tl::unexpected<error> too_small_error(std::size_t needed, std::size_t have) {
