@@ -79,6 +79,16 @@ image<float> nasty_depth(int W, int H, std::uint32_t seed) {
   return d;
 }
 
+/// `d` in whole millimetres (0 where it is not a positive finite depth).
+image<std::uint16_t> to_millimetres(const image<float>& d) {
+  image<std::uint16_t> u(d.width(), d.height());
+  for (std::size_t i = 0; i < u.storage().size(); ++i) {
+    const float v = d.storage()[i];
+    u.storage()[i] = (std::isfinite(v) && v > 0.0f) ? static_cast<std::uint16_t>(v * 1000.0f) : std::uint16_t{0};
+  }
+  return u;
+}
+
 camera camera_for(int W, int H) {
   camera cam;
   cam.intrinsics = pinhole::create(0.9 * W + 1.0, 0.9 * W + 3.0, (W - 1) / 2.0 + 0.25, (H - 1) / 2.0 - 0.5, W, H).value();
@@ -453,11 +463,7 @@ TEST_CASE("backproject: the baseline, AVX2 and AVX-512 kernels give identical ou
     CAPTURE(W);
     const int H = 9;
     const image<float> d = nasty_depth(W, H, static_cast<std::uint32_t>(100 + W));
-    image<std::uint16_t> u(W, H);
-    for (std::size_t i = 0; i < u.storage().size(); ++i) {
-      const float v = d.storage()[i];
-      u.storage()[i] = (std::isfinite(v) && v > 0.0f) ? static_cast<std::uint16_t>(v * 1000.0f) : std::uint16_t{0};
-    }
+    const image<std::uint16_t> u = to_millimetres(d);
     const camera cam = camera_for(W, H);
     for (const cloud_frame f : {cloud_frame::camera, cloud_frame::world}) {
       const backproject_options opt{.min_depth = 0.3f, .stride = stride, .frame = f};
@@ -556,11 +562,7 @@ TEST_CASE("backproject: the masked scanners and lifts of every instruction set e
     CAPTURE(W);
     const int H = 23;
     const image<float> d = nasty_depth(W, H, static_cast<std::uint32_t>(7 + W));
-    image<std::uint16_t> u(W, H);
-    for (std::size_t i = 0; i < u.storage().size(); ++i) {
-      const float v = d.storage()[i];
-      u.storage()[i] = (std::isfinite(v) && v > 0.0f) ? static_cast<std::uint16_t>(v * 1000.0f) : std::uint16_t{0};
-    }
+    const image<std::uint16_t> u = to_millimetres(d);
     image<std::uint8_t> labels(W, H, 0);
     std::mt19937 rng(static_cast<std::uint32_t>(W));
     for (int y = 0; y < H; ++y) {
@@ -620,12 +622,23 @@ TEST_CASE("backproject: the masked scanners and lifts of every instruction set e
           plan.compress_store = compress_store;
           std::vector<Eigen::Vector3f> xyz(total);
           index_vector pix(total);
-          const std::size_t n = plan.world ? detail::lift_extents<T, M, true>(plan, depth.pixels(), m, ext, xyz.front().data(), pix.data())
-                                           : detail::lift_extents<T, M, false>(plan, depth.pixels(), m, ext, xyz.front().data(), pix.data());
-          xyz.resize(n);
-          pix.resize(n);
+          const auto re = plan.world ? detail::lift_masked<T, M, true, true>(plan, depth.pixels(), m, xyz.front().data(), pix.data(), total, ext)
+                                     : detail::lift_masked<T, M, false, true>(plan, depth.pixels(), m, xyz.front().data(), pix.data(), total, ext);
+          REQUIRE_FALSE(re.overflow);
+          xyz.resize(re.written);
+          pix.resize(re.written);
           CHECK(xyz == want.xyz);
           CHECK(pix == want.pixel_index);
+          // The baseline kernel inside the extents.
+          std::vector<Eigen::Vector3f> xyz_b(total);
+          index_vector pix_b(total);
+          const auto rd = plan.world ? detail::lift_masked_default<T, M, true, true>(plan, depth.pixels(), m, xyz_b.front().data(), pix_b.data(), total, ext)
+                                     : detail::lift_masked_default<T, M, false, true>(plan, depth.pixels(), m, xyz_b.front().data(), pix_b.data(), total, ext);
+          REQUIRE_FALSE(rd.overflow);
+          xyz_b.resize(rd.written);
+          pix_b.resize(rd.written);
+          CHECK(xyz_b == want.xyz);
+          CHECK(pix_b == want.pixel_index);
           std::vector<Eigen::Vector3f> xyz2(W * H);
           index_vector pix2(W * H);
           const auto r = plan.world ? detail::lift_masked<T, M, true, true>(plan, depth.pixels(), m, xyz2.front().data(), pix2.data(), xyz2.size())

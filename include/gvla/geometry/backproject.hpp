@@ -289,8 +289,11 @@ template <class DepthT, mask_like M>
       const auto& img = depth.pixels();
       float* out = pc.xyz.front().data();
       std::uint32_t* pix = pc.pixel_index.data();
-      const std::size_t n = plan->world ? detail::lift_extents<DepthT, M, true>(*plan, img, mask, extents, out, pix)
-                                        : detail::lift_extents<DepthT, M, false>(*plan, img, mask, extents, out, pix);
+      // The storage holds every pixel of the extents, so the lift cannot run out of room.
+      const std::size_t n =
+          (plan->world ? detail::lift_masked<DepthT, M, true, true>(*plan, img, mask, out, pix, cap, extents)
+                       : detail::lift_masked<DepthT, M, false, true>(*plan, img, mask, out, pix, cap, extents))
+              .written;
       pc.xyz.resize(n);
       pc.pixel_index.resize(n);
       if (n < cap / 2) {

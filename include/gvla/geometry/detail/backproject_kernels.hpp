@@ -46,7 +46,7 @@ struct lift_plan {
   bool world{false};
   float R[9]{1, 0, 0, 0, 1, 0, 0, 0, 1};  ///< column-major rotation (world frame)
   float t[3]{0, 0, 0};
-  /// AVX-512 dense kernel: write the pixel indices with the memory-form compress store
+  /// AVX-512 kernels: write the pixel indices with the memory-form compress store
   /// (`cpu_prefers_compress_store()`, set by `make_lift_plan`); the same output either way
   /// (it writes exactly the valid indices, the other form a full register at the running
   /// position). On Zen 5 it took the owning `backproject` at 640x480 from ~95 to ~70 us.
@@ -771,6 +771,12 @@ template <class M, bool Avx2, bool Avx512>
   return next_state<M>(row, x, end, want, pattern);
 }
 
+/// @brief Where a byte-mask row has set pixels: columns `[begin, end)` of row `y`, from its
+/// first set pixel to its last (pixels between may be unset).
+struct mask_extent {
+  int y{0}, begin{0}, end{0};
+};
+
 /// @brief Lifts the set pixels of byte-mask row `y` in columns `[x, end)` (stride 1), run by
 /// run; false when `cap` is reached.
 template <class DepthT, class M, bool World, bool WithPixel, bool Avx2, bool Avx512, bool CompressStore>
@@ -794,17 +800,27 @@ template <class DepthT, class M, bool World, bool WithPixel, bool Avx2, bool Avx
   return true;
 }
 
+/// @brief The whole masked lift. Byte masks at stride 1 are read run by run, over every row
+/// of the plan or, when `extents` is not empty, only inside those (`collect_extents`).
 template <class DepthT, class M, bool World, bool WithPixel, bool Avx2, bool Avx512 = false, bool CompressStore = false>
 [[gnu::always_inline]] inline lift_outcome lift_masked_body(const lift_plan& p, const image_view<DepthT>& img,
                                                             const M& mask, float* out, std::uint32_t* pix,
-                                                            std::size_t cap) noexcept {
+                                                            std::size_t cap,
+                                                            std::span<const mask_extent> extents) noexcept {
   std::size_t n = 0;
   if constexpr (is_byte_mask_v<M>) {
     if (p.stride == 1) {
-      for (int y = p.y0; y < p.y0 + p.ny; ++y)
-        if (!lift_mask_row<DepthT, M, World, WithPixel, Avx2, Avx512, CompressStore>(p, mask, img, y, p.x0, p.x0 + p.nx,
-                                                                                    out, pix, cap, n))
-          return {n, true};
+      auto row = [&](int y, int x, int end) noexcept {
+        return lift_mask_row<DepthT, M, World, WithPixel, Avx2, Avx512, CompressStore>(p, mask, img, y, x, end, out, pix,
+                                                                                      cap, n);
+      };
+      if (extents.empty()) {
+        for (int y = p.y0; y < p.y0 + p.ny; ++y)
+          if (!row(y, p.x0, p.x0 + p.nx)) return {n, true};
+      } else {
+        for (const mask_extent& e : extents)
+          if (!row(e.y, e.begin, e.end)) return {n, true};
+      }
       return {n, false};
     }
   }
@@ -831,8 +847,9 @@ template <class DepthT, class M, bool World, bool WithPixel, bool Avx2, bool Avx
 template <class DepthT, class M, bool World, bool WithPixel>
 [[nodiscard]] inline lift_outcome lift_masked_default(const lift_plan& p, const image_view<DepthT>& img,
                                                       const M& mask, float* out, std::uint32_t* pix,
-                                                      std::size_t cap) noexcept {
-  return lift_masked_body<DepthT, M, World, WithPixel, false>(p, img, mask, out, pix, cap);
+                                                      std::size_t cap,
+                                                      std::span<const mask_extent> extents = {}) noexcept {
+  return lift_masked_body<DepthT, M, World, WithPixel, false>(p, img, mask, out, pix, cap, extents);
 }
 
 #if GVLA_DETAIL_X86_DISPATCH
@@ -840,8 +857,9 @@ template <class DepthT, class M, bool World, bool WithPixel>
 [[nodiscard, gnu::target("avx2")]] inline lift_outcome lift_masked_avx2(const lift_plan& p,
                                                                        const image_view<DepthT>& img, const M& mask,
                                                                        float* out, std::uint32_t* pix,
-                                                                       std::size_t cap) noexcept {
-  return lift_masked_body<DepthT, M, World, WithPixel, true>(p, img, mask, out, pix, cap);
+                                                                       std::size_t cap,
+                                                                       std::span<const mask_extent> extents = {}) noexcept {
+  return lift_masked_body<DepthT, M, World, WithPixel, true>(p, img, mask, out, pix, cap, extents);
 }
 #endif
 
@@ -849,25 +867,28 @@ template <class DepthT, class M, bool World, bool WithPixel>
 template <class DepthT, class M, bool World, bool WithPixel>
 [[nodiscard, gnu::target(GVLA_DETAIL_AVX512_TARGET), gnu::optimize("fp-contract=off")]] inline lift_outcome
 lift_masked_avx512(const lift_plan& p, const image_view<DepthT>& img, const M& mask, float* out, std::uint32_t* pix,
-                   std::size_t cap) noexcept {
+                   std::size_t cap, std::span<const mask_extent> extents = {}) noexcept {
   if constexpr (WithPixel)
-    if (p.compress_store) return lift_masked_body<DepthT, M, World, true, true, true, true>(p, img, mask, out, pix, cap);
-  return lift_masked_body<DepthT, M, World, WithPixel, true, true>(p, img, mask, out, pix, cap);
+    if (p.compress_store)
+      return lift_masked_body<DepthT, M, World, true, true, true, true>(p, img, mask, out, pix, cap, extents);
+  return lift_masked_body<DepthT, M, World, WithPixel, true, true>(p, img, mask, out, pix, cap, extents);
 }
 #endif
 
+/// @brief `lift_masked_body` with the widest kernel the CPU has.
 template <class DepthT, class M, bool World, bool WithPixel>
 [[nodiscard]] inline lift_outcome lift_masked(const lift_plan& p, const image_view<DepthT>& img, const M& mask,
-                                              float* out, std::uint32_t* pix, std::size_t cap) noexcept {
+                                              float* out, std::uint32_t* pix, std::size_t cap,
+                                              std::span<const mask_extent> extents = {}) noexcept {
 #if GVLA_DETAIL_X86_DISPATCH
   if constexpr (is_byte_mask_v<M>) {
 #if GVLA_DETAIL_AVX512
-    if (cpu_has_avx512()) return lift_masked_avx512<DepthT, M, World, WithPixel>(p, img, mask, out, pix, cap);
+    if (cpu_has_avx512()) return lift_masked_avx512<DepthT, M, World, WithPixel>(p, img, mask, out, pix, cap, extents);
 #endif
-    if (cpu_has_avx2()) return lift_masked_avx2<DepthT, M, World, WithPixel>(p, img, mask, out, pix, cap);
+    if (cpu_has_avx2()) return lift_masked_avx2<DepthT, M, World, WithPixel>(p, img, mask, out, pix, cap, extents);
   }
 #endif
-  return lift_masked_default<DepthT, M, World, WithPixel>(p, img, mask, out, pix, cap);
+  return lift_masked_default<DepthT, M, World, WithPixel>(p, img, mask, out, pix, cap, extents);
 }
 
 template <class DepthT, class M>
@@ -885,12 +906,6 @@ template <class DepthT, class M>
   }
   return n;
 }
-
-/// @brief Where a byte-mask row has set pixels: columns `[begin, end)` of row `y`, from its
-/// first set pixel to its last (pixels between may be unset).
-struct mask_extent {
-  int y{0}, begin{0}, end{0};
-};
 
 /// @brief The extent of every row of a byte mask that has set pixels, over the plan's rows
 /// (stride 1): each row is searched for its first set pixel and then for its last from the
@@ -922,44 +937,16 @@ template <class M, bool Avx2, bool Avx512 = false>
   return total;
 }
 
-/// @brief Lifts the set pixels inside `extents` (the mask read again only there, each run's
-/// depth once); `out` / `pix` must hold the extents' total width.
-template <class DepthT, class M, bool World, bool Avx2, bool Avx512 = false, bool CompressStore = false>
-[[gnu::always_inline]] inline std::size_t lift_extents_body(const lift_plan& p, const image_view<DepthT>& img,
-                                                            const M& mask, std::span<const mask_extent> extents,
-                                                            float* out, std::uint32_t* pix) noexcept {
-  std::size_t n = 0;
-  // Unchecked: the buffers hold every pixel of the extents, so the capacity test always passes.
-  for (const mask_extent& e : extents)
-    (void)lift_mask_row<DepthT, M, World, true, Avx2, Avx512, CompressStore>(
-        p, mask, img, e.y, e.begin, e.end, out, pix, std::numeric_limits<std::size_t>::max(), n);
-  return n;
-}
-
 template <class M>
 [[nodiscard]] inline std::size_t collect_extents_default(const lift_plan& p, const M& mask,
                                                          std::vector<mask_extent>& extents) {
   return collect_extents_body<M, false>(p, mask, extents);
 }
-template <class DepthT, class M, bool World>
-[[nodiscard]] inline std::size_t lift_extents_default(const lift_plan& p, const image_view<DepthT>& img, const M& mask,
-                                                      std::span<const mask_extent> extents, float* out,
-                                                      std::uint32_t* pix) noexcept {
-  return lift_extents_body<DepthT, M, World, false>(p, img, mask, extents, out, pix);
-}
-
 #if GVLA_DETAIL_X86_DISPATCH
 template <class M>
 [[nodiscard, gnu::target("avx2")]] inline std::size_t collect_extents_avx2(const lift_plan& p, const M& mask,
                                                                           std::vector<mask_extent>& extents) {
   return collect_extents_body<M, true>(p, mask, extents);
-}
-template <class DepthT, class M, bool World>
-[[nodiscard, gnu::target("avx2")]] inline std::size_t lift_extents_avx2(const lift_plan& p,
-                                                                       const image_view<DepthT>& img, const M& mask,
-                                                                       std::span<const mask_extent> extents,
-                                                                       float* out, std::uint32_t* pix) noexcept {
-  return lift_extents_body<DepthT, M, World, true>(p, img, mask, extents, out, pix);
 }
 #endif
 
@@ -968,13 +955,6 @@ template <class M>
 [[nodiscard, gnu::target(GVLA_DETAIL_AVX512_TARGET)]] inline std::size_t collect_extents_avx512(
     const lift_plan& p, const M& mask, std::vector<mask_extent>& extents) {
   return collect_extents_body<M, true, true>(p, mask, extents);
-}
-template <class DepthT, class M, bool World>
-[[nodiscard, gnu::target(GVLA_DETAIL_AVX512_TARGET), gnu::optimize("fp-contract=off")]] inline std::size_t
-lift_extents_avx512(const lift_plan& p, const image_view<DepthT>& img, const M& mask,
-                    std::span<const mask_extent> extents, float* out, std::uint32_t* pix) noexcept {
-  if (p.compress_store) return lift_extents_body<DepthT, M, World, true, true, true>(p, img, mask, extents, out, pix);
-  return lift_extents_body<DepthT, M, World, true, true>(p, img, mask, extents, out, pix);
 }
 #endif
 
@@ -988,20 +968,6 @@ template <class M>
   if (cpu_has_avx2()) return collect_extents_avx2<M>(p, mask, extents);
 #endif
   return collect_extents_default<M>(p, mask, extents);
-}
-
-/// @brief `lift_extents_body` with the widest kernel the CPU has (with pixel indices).
-template <class DepthT, class M, bool World>
-[[nodiscard]] inline std::size_t lift_extents(const lift_plan& p, const image_view<DepthT>& img, const M& mask,
-                                              std::span<const mask_extent> extents, float* out,
-                                              std::uint32_t* pix) noexcept {
-#if GVLA_DETAIL_X86_DISPATCH
-#if GVLA_DETAIL_AVX512
-  if (cpu_has_avx512()) return lift_extents_avx512<DepthT, M, World>(p, img, mask, extents, out, pix);
-#endif
-  if (cpu_has_avx2()) return lift_extents_avx2<DepthT, M, World>(p, img, mask, extents, out, pix);
-#endif
-  return lift_extents_default<DepthT, M, World>(p, img, mask, extents, out, pix);
 }
 
 [[nodiscard]] inline tl::unexpected<error> too_small_error(std::size_t needed, std::size_t have) {
