@@ -408,43 +408,85 @@ TEST_CASE("synthetic scene: the target object's crop equals a brute-force crop")
   CHECK(crop_indices(target_world, *ob).size() == target_world.size());
 }
 
+namespace {
+
+// Every crop kernel this CPU runs, each checked against the portable one; returns the
+// portable kernel's indices.
+std::vector<std::uint32_t> crop_every_path(const std::vector<Eigen::Vector3f>& pts, const float* lo, const float* hi) {
+  const float* xyz = pts.empty() ? nullptr : pts.front().data();
+  const std::size_t n = pts.size();
+  std::vector<std::uint32_t> a(n);
+  a.resize(detail::crop_packed_scalar(xyz, 0, n, lo, hi, a.data(), 0));
+  const auto check = [&](const char* path, auto&& kernel) {
+    std::vector<std::uint32_t> c(n);
+    c.resize(kernel(c.data()));
+    INFO(path);
+    CHECK(c == a);
+  };
+  check("dispatched", [&](std::uint32_t* out) { return detail::crop_packed(xyz, n, lo, hi, out); });
+#if defined(__SSE2__)
+  check("sse2", [&](std::uint32_t* out) { return detail::crop_packed_sse2(xyz, n, lo, hi, out); });
+#endif
+#ifdef GVLA_CROP_HAS_AVX2_PATH
+  if (detail::crop_cpu_path() >= 1)
+    check("avx2", [&](std::uint32_t* out) { return detail::crop_packed_avx2<false>(xyz, n, lo, hi, out); });
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("bmi2") && __builtin_cpu_supports("popcnt"))
+    check("avx2 pext", [&](std::uint32_t* out) { return detail::crop_packed_avx2<true>(xyz, n, lo, hi, out); });
+#if GVLA_DETAIL_AVX512
+  if (detail::crop_cpu_path() == 3)
+    check("avx512", [&](std::uint32_t* out) { return detail::crop_packed_avx512(xyz, n, lo, hi, out); });
+#endif
+#endif
+  return a;
+}
+
+}  // namespace
+
 TEST_CASE("crop kernels: the portable and the vectorised paths agree") {
   std::mt19937 rng{42};
   const auto pts = random_cloud(1237, rng);
   const float lo[3] = {-0.5f, -0.6f, -0.7f}, hi[3] = {0.5f, 0.4f, 0.3f};
-  std::vector<std::uint32_t> a(pts.size()), b(pts.size());
-  const std::size_t na = detail::crop_packed_scalar(pts.front().data(), 0, pts.size(), lo, hi, a.data(), 0);
-  const std::size_t nb = detail::crop_packed(pts.front().data(), pts.size(), lo, hi, b.data());
-  REQUIRE(na == nb);
-  a.resize(na);
-  b.resize(nb);
-  CHECK(a == b);
-#if defined(__SSE2__)
-  {
-    std::vector<std::uint32_t> c(pts.size());
-    c.resize(detail::crop_packed_sse2(pts.front().data(), pts.size(), lo, hi, c.data()));
-    CHECK(c == a);
+  const Eigen::AlignedBox3f box(Eigen::Vector3f(lo[0], lo[1], lo[2]), Eigen::Vector3f(hi[0], hi[1], hi[2]));
+  CHECK(crop_every_path(pts, lo, hi) == brute_crop(pts, box));
+}
+
+// A cloud in pixel order keeps runs of points between long stretches with none inside, so
+// most 8- and 16-point steps keep nothing (the kernels store nothing for them) and the
+// others keep a run's start, end or middle, or a single point.
+TEST_CASE("crop kernels: runs of inside points between empty steps, every path") {
+  const float lo[3] = {-0.1f, -0.1f, -0.1f}, hi[3] = {0.1f, 0.1f, 0.1f};
+  const Eigen::AlignedBox3f box(Eigen::Vector3f(lo[0], lo[1], lo[2]), Eigen::Vector3f(hi[0], hi[1], hi[2]));
+  std::mt19937 rng{11};
+  for (const std::size_t n : {std::size_t{1}, std::size_t{15}, std::size_t{16}, std::size_t{17}, std::size_t{64},
+                              std::size_t{1000}, std::size_t{4099}}) {
+    for (const int pattern : {0, 1, 2, 3, 4, 5}) {
+      std::vector<Eigen::Vector3f> pts(n);
+      std::size_t i = 0;
+      // 0: nothing inside, 1: all inside, 2: runs and gaps of 1-40, 3: single points far
+      // apart, 4 / 5: runs and gaps of 1-90 starting outside / inside
+      bool in = pattern == 1 || pattern == 5;
+      while (i < n) {
+        const std::size_t len = pattern <= 1 ? n : pattern == 2 ? 1 + rng() % 40 : pattern == 3 ? 1 : 1 + rng() % 90;
+        for (std::size_t j = 0; j < len && i < n; ++j, ++i) {
+          Eigen::Vector3f p = Eigen::Vector3f::Zero();
+          // outside on one axis only (each in turn), so each bound's test decides
+          if (!in) p[static_cast<Eigen::Index>(i % 3)] = (i % 2) ? 0.5f : -0.5f;
+          pts[i] = p;
+        }
+        if (pattern >= 2) in = pattern == 3 ? (rng() % 37 == 0) : !in;
+      }
+      if (pattern >= 2) pts.back() = Eigen::Vector3f::Zero();  // the cloud's last point inside
+      INFO("n = " << n << ", pattern " << pattern);
+      const auto want = brute_crop(pts, box);
+      CHECK(crop_every_path(pts, lo, hi) == want);
+      CHECK(crop_indices(pts, box) == want);
+      point_cloud pc;
+      pc.xyz = pts;
+      const point_cloud out = crop(pc, box);
+      REQUIRE(out.size() == want.size());
+      for (std::size_t j = 0; j < want.size(); ++j) CHECK(out.xyz[j] == pts[want[j]]);
+    }
   }
-#endif
-#ifdef GVLA_CROP_HAS_AVX2_PATH
-  if (detail::crop_cpu_path() >= 1) {
-    std::vector<std::uint32_t> c(pts.size());
-    c.resize(detail::crop_packed_avx2<false>(pts.front().data(), pts.size(), lo, hi, c.data()));
-    CHECK(c == a);
-  }
-  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("bmi2") && __builtin_cpu_supports("popcnt")) {
-    std::vector<std::uint32_t> c(pts.size());
-    c.resize(detail::crop_packed_avx2<true>(pts.front().data(), pts.size(), lo, hi, c.data()));
-    CHECK(c == a);
-  }
-#if GVLA_DETAIL_AVX512
-  if (detail::crop_cpu_path() == 3) {
-    std::vector<std::uint32_t> c(pts.size());
-    c.resize(detail::crop_packed_avx512(pts.front().data(), pts.size(), lo, hi, c.data()));
-    CHECK(c == a);
-  }
-#endif
-#endif
 }
 
 TEST_CASE("crop kernels: NaN, infinite and on-the-bound coordinates, every path") {
@@ -454,10 +496,7 @@ TEST_CASE("crop kernels: NaN, infinite and on-the-bound coordinates, every path"
   const float lo[3] = {-0.5f, -0.6f, -0.7f}, hi[3] = {0.5f, 0.4f, 0.3f};
   for (std::size_t i = 0; i < pts.size(); i += 7) pts[i][static_cast<Eigen::Index>(i % 3)] = (i % 2) ? nan : inf;
   for (std::size_t i = 3; i < pts.size(); i += 11) pts[i] = Eigen::Vector3f(lo[0], hi[1], lo[2]);  // closed box: inside
-  std::vector<std::uint32_t> a(pts.size()), b(pts.size());
-  a.resize(detail::crop_packed_scalar(pts.front().data(), 0, pts.size(), lo, hi, a.data(), 0));
-  b.resize(detail::crop_packed(pts.front().data(), pts.size(), lo, hi, b.data()));
-  CHECK(b == a);
+  const auto a = crop_every_path(pts, lo, hi);
   const Eigen::AlignedBox3f box(Eigen::Vector3f(lo[0], lo[1], lo[2]), Eigen::Vector3f(hi[0], hi[1], hi[2]));
   CHECK(a == brute_crop(pts, box));
   point_cloud pc;
@@ -467,7 +506,7 @@ TEST_CASE("crop kernels: NaN, infinite and on-the-bound coordinates, every path"
   for (std::size_t j = 0; j < a.size(); ++j) CHECK(out.xyz[j] == pts[a[j]]);
 }
 
-TEST_CASE("crop / crop_indices (AABB): the block-by-block owning calls equal brute force at block edges") {
+TEST_CASE("crop / crop_indices (AABB): the owning calls equal brute force at every size") {
   std::mt19937 rng{5};
   for (const std::size_t n : {std::size_t{0}, std::size_t{1}, std::size_t{2047}, std::size_t{2048}, std::size_t{2049},
                               std::size_t{6000}}) {

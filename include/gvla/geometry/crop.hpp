@@ -18,6 +18,17 @@
 ///
 /// Crops keep the original order of the points and return indices into the cloud.
 ///
+/// Speed: the AVX2 and AVX-512 kernels test 8 or 16 points per step and skip the store of
+/// a step that keeps none. A crop keeps a compact part of the scene, and a back-projected
+/// cloud is in pixel order, so most steps keep nothing and the branch is predictable: on
+/// 292k points keeping 7.6 % (benchmark W4, Zen 5) the AVX-512 kernel went from 1.5x to
+/// 1.05x a streaming read of the cloud. On a shuffled cloud the branch is not predictable,
+/// and in a test program the skip was no slower there (AVX2: 4 % slower keeping 90 %).
+/// The owning axis-aligned calls (`crop_indices`, `crop`) run the same kernel into scratch
+/// of one index per cloud point (4 bytes a point, left unwritten, so only the pages of the
+/// kept indices are touched; freed on return), then copy or gather the result into
+/// storage of its exact size.
+///
 /// Example:
 /// @code
 ///   auto range = gvla::object_range(target_points_world, 0.02f);   // 2 cm margin
@@ -184,7 +195,7 @@ inline constexpr std::array<std::uint64_t, 256> crop_lane_table = make_crop_lane
 /// @brief AVX2 closed-box crop: 8 points (24 floats, three registers) per step. The 24
 /// comparison bits are reduced to one bit per point (BMI2 `pext` when `Pext`, else a
 /// shift-and-mask compaction), and the inside lanes are compacted with one permute and
-/// written with one unaligned 8-lane store (branch-free).
+/// written with one unaligned 8-lane store; a step with no point inside stores nothing.
 /// @pre `out` holds `end` entries (the store writes 8 lanes at `out + n`, `n <= i`).
 template <bool Pext>
 __attribute__((target("avx2,bmi2,popcnt"))) std::size_t crop_packed_avx2(const float* xyz, std::size_t end,
@@ -214,9 +225,11 @@ __attribute__((target("avx2,bmi2,popcnt"))) std::size_t crop_packed_avx2(const f
       k = _pext_u32(all3, 0x249249u);
     else
       k = crop_every_third_bit(all3);
-    const __m256i lanes = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(static_cast<long long>(crop_lane_table[k])));
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + n), _mm256_permutevar8x32_epi32(base, lanes));
-    n += static_cast<std::size_t>(_mm_popcnt_u32(k));
+    if (k != 0) {  // see the file's note on skipping empty steps
+      const __m256i lanes = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(static_cast<long long>(crop_lane_table[k])));
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + n), _mm256_permutevar8x32_epi32(base, lanes));
+      n += static_cast<std::size_t>(_mm_popcnt_u32(k));
+    }
     base = _mm256_add_epi32(base, eight);
   }
   return crop_packed_scalar(xyz, i, end, lo, hi, out, n);
@@ -226,7 +239,8 @@ __attribute__((target("avx2,bmi2,popcnt"))) std::size_t crop_packed_avx2(const f
 /// @brief AVX-512 closed-box crop: 16 points (48 floats, three registers) per step. The 48
 /// comparison bits (each upper-bound test masked by its lower-bound test) are reduced to one
 /// bit per point with one 64-bit `pext`, and the inside lanes are left-packed with one
-/// `vpcompressd` and written with one unaligned 16-lane store (branch-free).
+/// `vpcompressd` and written with one unaligned 16-lane store; a step with no point inside
+/// stores nothing.
 /// @pre `out` holds `end` entries (the store writes 16 lanes at `out + n`, `n <= i`).
 [[nodiscard]] __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx2,bmi2,popcnt"))) GVLA_INLINE std::size_t
 crop_packed_avx512(const float* xyz, std::size_t end, const float* lo, const float* hi, std::uint32_t* out) noexcept
@@ -256,8 +270,10 @@ crop_packed_avx512(const float* xyz, std::size_t end, const float* lo, const flo
     const std::uint64_t m = std::uint64_t{ka} | (std::uint64_t{kb} << 16) | (std::uint64_t{kc} << 32);
     const std::uint64_t all3 = m & (m >> 1) & (m >> 2);  // bit 3j: point j inside on x, y and z
     const std::uint64_t k = _pext_u64(all3, 0x249249249249ull);
-    _mm512_storeu_si512(out + n, _mm512_maskz_compress_epi32(static_cast<__mmask16>(k), base));
-    n += static_cast<std::size_t>(_mm_popcnt_u64(k));
+    if (k != 0) {  // see the file's note on skipping empty steps
+      _mm512_storeu_si512(out + n, _mm512_maskz_compress_epi32(static_cast<__mmask16>(k), base));
+      n += static_cast<std::size_t>(_mm_popcnt_u64(k));
+    }
     base = _mm512_add_epi32(base, sixteen);
   }
   return crop_packed_scalar(xyz, i, end, lo, hi, out, n);
@@ -577,50 +593,17 @@ template <point_cloud_like C>
   return count;
 }
 
-namespace detail {
-
-/// @brief Points per block of the owning crops: the indices of one block go to a stack
-/// buffer, then `sink(first, indices, count)` consumes them (global index = first + index).
-inline constexpr std::size_t crop_block = 2048;
-
-/// @brief The axis-aligned crop block by block (the same kernels as `crop_indices_into`),
-/// so the owning calls need no `size(cloud)` scratch.
-template <point_cloud_like C, class Sink>
-inline void crop_blocks(const C& cloud, const Eigen::AlignedBox3f& box, Sink&& sink) {
-  const std::size_t n = traits::size(cloud);
-  if (n > std::size_t{0xFFFFFFFFu}) throw std::invalid_argument("gvla::crop_indices: more than 2^32 points");
-  const float lo[3] = {box.min().x(), box.min().y(), box.min().z()};
-  const float hi[3] = {box.max().x(), box.max().y(), box.max().z()};
-  std::uint32_t idx[crop_block];
-  for (std::size_t first = 0; first < n; first += crop_block) {
-    const std::size_t len = std::min(crop_block, n - first);
-    std::size_t k = 0;
-    if constexpr (traits::has_packed_xyz<C>) {
-      k = crop_packed(traits::data(cloud) + 3 * first, len, lo, hi, idx);
-    } else {
-      for (std::size_t i = 0; i < len; ++i) {
-        const Eigen::Vector3f p = traits::point(cloud, first + i);
-        idx[k] = static_cast<std::uint32_t>(i);
-        k += crop_inside(p.x(), p.y(), p.z(), lo, hi);
-      }
-    }
-    if (k != 0) sink(static_cast<std::uint32_t>(first), idx, k);
-  }
-}
-
-}  // namespace detail
-
 /// @brief Indices (original order) of the points inside the closed axis-aligned box.
-/// Allocates only the result (no `size(cloud)` scratch).
+/// The kernel of `crop_indices_into` writes into scratch of `size(cloud)` entries (left
+/// unwritten, so only the pages of the kept indices are touched; freed on return), then
+/// the result is copied to a vector of its exact size.
 template <point_cloud_like C>
 [[nodiscard]] std::vector<std::uint32_t> crop_indices(const C& cloud, const Eigen::AlignedBox3f& box) {
-  std::vector<std::uint32_t> out;
-  detail::crop_blocks(cloud, box, [&](std::uint32_t first, const std::uint32_t* idx, std::size_t k) {
-    const std::size_t at = out.size();
-    out.resize(at + k);
-    for (std::size_t j = 0; j < k; ++j) out[at + j] = first + idx[j];
-  });
-  return out;
+  const std::size_t n = traits::size(cloud);
+  if (n > std::size_t{0xFFFFFFFFu}) throw std::invalid_argument("gvla::crop_indices: more than 2^32 points");
+  index_vector scratch(n);  // index_vector does not zero
+  const std::size_t k = crop_indices_into(cloud, box, std::span<std::uint32_t>(scratch));
+  return std::vector<std::uint32_t>(scratch.begin(), scratch.begin() + static_cast<std::ptrdiff_t>(k));
 }
 
 /// @brief Indices (original order) of the points inside the closed oriented box (see file
@@ -647,14 +630,15 @@ template <point_cloud_like C>
 
 /// @brief A new cloud with the points inside the closed box, in original order, keeping
 /// the `rgb` and `pixel_index` channels. @pre `cloud.consistent()` (else `std::invalid_argument`).
-/// The kept indices first (block by block, no `size(cloud)` scratch), then each channel
-/// allocated once at its exact size and gathered (no growth, no reallocation copies).
+/// The kept indices first (the kernel of `crop_indices_into`, into scratch of `size(cloud)`
+/// entries left unwritten and freed on return), then each channel allocated once at its
+/// exact size and gathered (no growth, no reallocation copies).
 [[nodiscard]] GVLA_INLINE point_cloud crop(const point_cloud& cloud, const Eigen::AlignedBox3f& box)
 #if GVLA_HEADER_BODIES
 {
   if (!cloud.consistent()) throw std::invalid_argument("gvla::crop: cloud channels differ in size");
-  const std::vector<std::uint32_t> idx = crop_indices(cloud, box);
-  const std::size_t k = idx.size();
+  index_vector idx(cloud.size());  // index_vector does not zero
+  const std::size_t k = crop_indices_into(cloud, box, std::span<std::uint32_t>(idx));
   point_cloud out;
   out.xyz.resize(k);  // Eigen::Vector3f's default constructor writes nothing
   if (k != 0) {
