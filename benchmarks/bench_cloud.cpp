@@ -88,6 +88,24 @@ void BM_W4_crop_gvla(benchmark::State& state) {
 }
 BENCHMARK(BM_W4_crop_gvla);
 
+// W4 with the points: the caller-buffer crop followed by the caller's own gather into a
+// buffer it keeps (the same work as the owning `crop(point_cloud, box)`, without allocation).
+void BM_W4_crop_gather_into(benchmark::State& state) {
+  const cloud_data& d = data();
+  std::vector<std::uint32_t> idx(d.xyz.size());
+  std::vector<Eigen::Vector3f> pts(d.xyz.size());
+  std::size_t n = 0;
+  for (auto _ : state) {
+    n = gvla::crop_indices_into(d.xyz, d.target_box, std::span<std::uint32_t>(idx));
+    for (std::size_t j = 0; j < n; ++j) pts[j] = d.xyz[idx[j]];
+    benchmark::DoNotOptimize(pts.data());
+    benchmark::ClobberMemory();
+  }
+  if (n != d.kept) state.SkipWithError("wrong crop count");
+  state.counters["kept"] = static_cast<double>(n);
+}
+BENCHMARK(BM_W4_crop_gather_into);
+
 // W4o: the owning calls users write: `crop(point_cloud, box)` (a new cloud of the kept
 // points) and `crop_indices(cloud, box)` (a new index vector), allocation included.
 void BM_W4o_crop_cloud(benchmark::State& state) {
@@ -330,7 +348,8 @@ class ratio_reporter : public benchmark::ConsoleReporter {
   void Finalize() override {
     ConsoleReporter::Finalize();
     const std::pair<const char*, const char*> pairs[] = {
-        {"BM_W4_crop_gvla", "BM_W4_limit_stream"},   {"BM_W4o_crop_cloud", "BM_W4_limit_stream"},
+        {"BM_W4_crop_gvla", "BM_W4_limit_stream"},   {"BM_W4_crop_gather_into", "BM_W4_limit_stream"},
+        {"BM_W4o_crop_cloud", "BM_W4_limit_stream"}, {"BM_W4o_crop_cloud", "BM_W4_crop_gather_into"},
         {"BM_W4o_crop_indices", "BM_W4_limit_stream"}, {"BM_W4_crop_sse2", "BM_W4_limit_stream"},
         {"BM_W4_crop_portable", "BM_W4_limit_stream"},
         {"BM_W4_crop_naive", "BM_W4_limit_stream"},  {"BM_W5_build_gvla", "BM_W5_build_raw"},
