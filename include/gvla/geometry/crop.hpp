@@ -21,8 +21,8 @@
 /// Speed: the AVX2 and AVX-512 kernels test 8 or 16 points per step and skip the store of
 /// a step that keeps none. A crop keeps a compact part of the scene, and a back-projected
 /// cloud is in pixel order, so most steps keep nothing and the branch is predictable: on
-/// 292k points keeping 7.6 % (benchmark W4, Zen 5) the AVX-512 kernel went from 1.5x to
-/// 1.05x a streaming read of the cloud. On a shuffled cloud the branch is not predictable,
+/// 292k points keeping 7.6 % (benchmark W4, Zen 5) the AVX-512 kernel went from 1.3-1.6x
+/// to 1.0-1.05x a streaming read of the cloud. On a shuffled cloud the branch is not predictable,
 /// and in a test program the skip was no slower there (AVX2: 4 % slower keeping 90 %).
 /// The owning axis-aligned calls (`crop_indices`, `crop`) run the same kernel into scratch
 /// of one index per cloud point (4 bytes a point, left unwritten, so only the pages of the
