@@ -61,7 +61,8 @@ constexpr const char* usage =
     "                    click_search_px, remove_plane, roi_margin_px,\n"
     "                    plane_band_m, plane_normal_deg, plane_min_fraction, plane_iterations,\n"
     "                    plane_sample_stride_px, plane_seed, colour_fallback, surface_patches,\n"
-    "                    patch_px, patch_min_points, patch_fold_deg, patch_colour_step, smooth_deg\n"
+    "                    patch_px, patch_min_points, patch_fold_deg, patch_colour_step, smooth_deg,\n"
+    "                    isolated_extent_m\n"
     "\n"
     "evaluation (--eval-labels): every non-zero label of the label image (the frame's 'seg', or\n"
     "--mask) is one object (with --components: every 8-connected component of a label, for a\n"
@@ -143,6 +144,7 @@ std::optional<std::string> apply_sets(const args& a, gvla::region_grow_options& 
     else if (k == "patch_px") as_int(o.patch_px);
     else if (k == "patch_min_points") as_int(o.patch_min_points);
     else if (k == "patch_fold_deg") o.patch_fold_deg = d;
+    else if (k == "isolated_extent_m") o.isolated_extent_m = d;
     else if (k == "patch_colour_step") o.patch_colour_step = d;
     else if (k == "smooth_deg") o.smooth_deg = d;
     else return "--set: unknown field '" + k + "'";

@@ -7,6 +7,7 @@
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -86,8 +87,7 @@ result<std::vector<scored_mask>> rp_predict(const region_grow_predictor& p, cons
 }
 
 /// Objects 1 and 2 of `s`, each clicked once inside: its own label's mask, almost none of the other's.
-void check_two_apart(const sim::scene& s) {
-  const region_grow_predictor p;
+void check_two_apart(const sim::scene& s, const region_grow_predictor& p = {}) {
   for (std::uint8_t label = 1; label <= 2; ++label) {
     CAPTURE(int(label));
     const auto masks = rp_predict(p, s, {click{interior_click(s.labels, label), true}});
@@ -159,34 +159,68 @@ TEST_CASE("region predictor: touching objects are separated by depth and by colo
     check_two_apart(s);
   }
   SUBCASE("two boxes of the same size side by side, red and blue (colour)") {
+    // Standing alone together they are one depth-connected part 20 cm across, which the
+    // isolated-part rule takes whole; without that rule, or with a negative click on the
+    // other box, the colour edge parts them.
     const sim::scene s = rp_render({
         {"red", sim::shape_kind::box, {0.08, 0.08, 0.08}, {-0.04, 0.0}, 0.0, {210, 40, 40}},
         {"blue", sim::shape_kind::box, {0.08, 0.08, 0.08}, {0.04, 0.0}, 0.0, {40, 60, 210}},
     });
-    check_two_apart(s);
+    region_grow_predictor by_colour;
+    by_colour.options.isolated_extent_m = 0.0;
+    check_two_apart(s, by_colour);
+    const region_grow_predictor p;
+    const Eigen::Vector2d red = interior_click(s.labels, 1), blue = interior_click(s.labels, 2);
+    const auto whole = rp_predict(p, s, {click{red, true}});
+    REQUIRE(whole.has_value());
+    CHECK(region_iou(whole->front().mask, s.labels, 1) < 0.6);
+    CHECK(share_of(whole->front().mask, s.labels, 2) > 0.4);
+    const auto parted = rp_predict(p, s, {click{red, true}, click{blue, false}});
+    REQUIRE(parted.has_value());
+    CHECK(region_iou(parted->front().mask, s.labels, 1) > 0.8);
+    CHECK(share_of(parted->front().mask, s.labels, 2) < 0.02);
+    // Below the rule's extent the part is the colour-bounded region again.
+    region_grow_predictor small = p;
+    small.options.isolated_extent_m = 0.15;
+    check_two_apart(s, small);
   }
 }
 
-TEST_CASE("region predictor: a negative click keeps the touching neighbour out") {
-  // Same colour, same height, touching: nothing but the negative click tells them apart.
-  const sim::scene s = rp_render({
-      {"left", sim::shape_kind::box, {0.08, 0.08, 0.08}, {-0.04, 0.0}, 0.0, {200, 180, 40}},
-      {"right", sim::shape_kind::box, {0.08, 0.08, 0.08}, {0.04, 0.0}, 0.0, {200, 180, 40}},
-  });
+TEST_CASE("region predictor: an object standing apart is taken whole across its colour edges") {
+  // A box alone on the table, then the same box with a printed band (a strong colour edge
+  // across its faces): the colour cue alone stops at the band; the box's depth-connected
+  // part is the same with or without the band.
+  const sim::scene plain = rp_render({{"box", sim::shape_kind::box, {0.10, 0.08, 0.12}, {0.0, 0.0}, 0.3, {40, 170, 60}}});
+  sim::scene s = plain;
+  int y0 = s.rgb.height(), y1 = -1;
+  for (int y = 0; y < s.rgb.height(); ++y)
+    for (int x = 0; x < s.rgb.width(); ++x)
+      if (s.labels(x, y) == 1) {
+        y0 = std::min(y0, y);
+        y1 = std::max(y1, y);
+      }
+  REQUIRE(y1 > y0);
+  const int b0 = y0 + (y1 - y0) / 3, b1 = y0 + 2 * (y1 - y0) / 3;  // the middle third of its rows
+  for (int y = b0; y <= b1; ++y)
+    for (int x = 0; x < s.rgb.width(); ++x)
+      if (s.labels(x, y) == 1) s.rgb(x, y) = rgb8{230, 30, 200};
+  const Eigen::Vector2d at = interior_click(s.labels, 1);
+  const bool on_band = static_cast<int>(at.y()) >= b0 && static_cast<int>(at.y()) <= b1;
+  const Eigen::Vector2d click_at(at.x(), on_band ? (y0 + b0) / 2.0 : at.y());  // off the band
   const region_grow_predictor p;
-  const Eigen::Vector2d left = interior_click(s.labels, 1), right = interior_click(s.labels, 2);
-  const auto both = rp_predict(p, s, {click{left, true}});
-  REQUIRE(both.has_value());
-  CHECK(share_of(both->front().mask, s.labels, 2) > 0.3);  // without it, the region takes both
-  const auto one = rp_predict(p, s, {click{left, true}, click{right, false}});
-  REQUIRE(one.has_value());
-  CHECK(share_of(one->front().mask, s.labels, 2) < 0.1);
-  CHECK(region_iou(one->front().mask, s.labels, 1) > 0.75);
-  CHECK(one->front().mask(static_cast<int>(right.x()), static_cast<int>(right.y())) == 0);
-  // Several positive clicks: the union of their regions.
-  const auto union_mask = rp_predict(p, s, {click{left, true}, click{right, true}});
-  REQUIRE(union_mask.has_value());
-  CHECK(region_iou(union_mask->front().mask, s.labels, 1) < 0.6);
+  const auto unpainted = rp_predict(p, plain, {click{click_at, true}});
+  const auto whole = rp_predict(p, s, {click{click_at, true}});
+  REQUIRE(unpainted.has_value());
+  REQUIRE(whole.has_value());
+  const double iou_plain = region_iou(unpainted->front().mask, plain.labels, 1);
+  CHECK(iou_plain > 0.7);
+  CHECK(region_iou(whole->front().mask, s.labels, 1) == doctest::Approx(iou_plain).epsilon(0.02));
+  CHECK(share_of(whole->front().mask, s.labels, 0) < 0.02);
+  region_grow_predictor by_colour = p;
+  by_colour.options.isolated_extent_m = 0.0;
+  const auto part = rp_predict(by_colour, s, {click{click_at, true}});
+  REQUIRE(part.has_value());
+  CHECK(region_iou(part->front().mask, s.labels, 1) < 0.5);  // stopped at the band
 }
 
 TEST_CASE("region predictor: a box bounds the region, the previous mask is ignored, results are deterministic") {
@@ -418,6 +452,9 @@ TEST_CASE("region_grow_options::validate names the field") {
   bad([&](region_grow_options& o) { o.patch_fold_deg = nan; }, "region_grow_options::patch_fold_deg");
   bad([](region_grow_options& o) { o.patch_colour_step = 0.0; }, "region_grow_options::patch_colour_step");
   bad([](region_grow_options& o) { o.smooth_deg = 91.0; }, "region_grow_options::smooth_deg");
+  bad([](region_grow_options& o) { o.isolated_extent_m = -0.1; }, "region_grow_options::isolated_extent_m");
+  bad([](region_grow_options& o) { o.isolated_extent_m = 11.0; }, "region_grow_options::isolated_extent_m");
+  bad([&](region_grow_options& o) { o.isolated_extent_m = nan; }, "region_grow_options::isolated_extent_m");
   bad([&](region_grow_options& o) { o.smooth_deg = nan; }, "region_grow_options::smooth_deg");
   bad([](region_grow_options& o) { o.roi_margin_px = -1; }, "region_grow_options::roi_margin_px");
   bad([](region_grow_options& o) { o.max_clicks = 0; }, "region_grow_options::max_clicks");

@@ -43,6 +43,16 @@
 ///     so that a negative click's region and a positive one part between the clicks, not at a
 ///     cell's edge. The colour is a loose cue here (prints of moderate contrast stay in);
 ///     touching objects part at the concave fold between them.
+///     **An object standing apart** (`isolated_extent_m`, 0.25 m by default; 0 turns it
+///     off): when a positive click's depth-connected part (its patch and every patch joined
+///     to it over depth-continuous pixels, off the plane) holds no other click's region and
+///     its points fit in a box whose diagonal is at most `isolated_extent_m`, the whole part
+///     is the click's region, across its folds and colour edges (a box's print, a bottle's
+///     label). A part that reaches an edge of the window that is not the box's is grown
+///     again in a wider window first. The prior this encodes: a small thing alone on the
+///     table is one object. So two touching objects standing apart together (a red box
+///     against a blue one) are one region unless a negative click on the other parts them,
+///     or the rule is off.
 ///     With `surface_patches` off, or when a click lies on the plane, step 3' grows over pixels.
 ///  3'. **Growing over pixels.** One region per click, all grown at the same time, breadth first
 ///     (4- or 8-neighbours, `connectivity`); a pixel belongs to the first region that reaches
@@ -163,6 +173,7 @@ struct region_grow_options {
   double patch_fold_deg{20.0};      ///< largest change of neighbouring patches' normals at a concave fold, degrees, in [0, 180]
   double smooth_deg{30.0};          ///< a patch's normal is fitted over it and its neighbours whose own normals are within this angle, degrees, in [0, 90]
   int patch_min_points{16};         ///< a patch with fewer points has no normal and is not grown from, in [3, 4096]
+  double isolated_extent_m{0.25};   ///< a positive click's depth-connected part off the plane is its mask when its points' box diagonal is at most this and it holds no other click (0: off), metres, in [0, 10]
   bool colour_fallback{true};       ///< frames without depth: grow by colour (else `no_valid_depth`)
   int roi_margin_px{128};           ///< first window: the clicks' bounding box and this margin (0: the whole box / image), in [0, 32768]
   std::size_t max_clicks{256};      ///< more clicks are `core_errc::too_large`, in [1, 65535]
@@ -215,6 +226,8 @@ struct region_grow_options {
       return setting_error(code, "region_grow_options::smooth_deg", "must be in [0, 90]", smooth_deg);
     if (patch_min_points < 3 || patch_min_points > 4096)
       return setting_error(code, "region_grow_options::patch_min_points", "must be in [3, 4096]", patch_min_points);
+    if (!(isolated_extent_m >= 0.0 && isolated_extent_m <= 10.0))
+      return setting_error(code, "region_grow_options::isolated_extent_m", "must be in [0, 10]", isolated_extent_m);
     if (roi_margin_px < 0 || roi_margin_px > 32768)
       return setting_error(code, "region_grow_options::roi_margin_px", "must be in [0, 32768]", roi_margin_px);
     if (max_clicks < 1 || max_clicks > 65535)
@@ -466,6 +479,7 @@ class region_grow_predictor {
     std::vector<std::int32_t> pid;  // patch of each pixel (-1: none)
     std::vector<patch> patches;  // surface patches (step 3)
     std::vector<std::int32_t> adj_start, adj;  // patch adjacency (CSR)
+    bool isolated_cut{false};  // a click's part may be isolated but reaches an open edge of the window
     float patch_colour2{0.0f}, cos_patch_fold{1.0f}, cos_fold{1.0f}, cos_convex{1.0f}, colour_step2{0.0f}, colour_click2{0.0f};
   };
 
@@ -537,7 +551,7 @@ class region_grow_predictor {
     }
     fill_holes(w, seeds, local);
     res.mask.score = boundary_score(w, seeds, local);
-    bool touches = false;
+    bool touches = w.patch_mode && w.isolated_cut;
     for (int x = 0; x < w.W && !touches; ++x)
       touches = (roi.y0 > B.y0 && local(x, 0)) || (roi.y1 < B.y1 && local(x, w.H - 1));
     for (int y = 0; y < w.H && !touches; ++y)
@@ -1027,6 +1041,8 @@ class region_grow_predictor {
         queue.push_back(b);
       }
     }
+    w.isolated_cut = false;
+    if (options.isolated_extent_m > 0.0) claim_isolated(w, seeds, powner);
     // The pixels of the claimed patches go to the click they are nearest to along the surface
     // (breadth first over them, from all clicks at once), so that two regions that claimed
     // touching patches part between their clicks, not at a cell's edge.
@@ -1057,6 +1073,60 @@ class region_grow_predictor {
     }
     for (std::size_t i = 0; i < n; ++i)  // claimed, but not reached over the surface
       if (w.owner[i] == 0 && w.pid[i] >= 0) w.owner[i] = powner[static_cast<std::size_t>(w.pid[i])];
+  }
+
+  /// A positive click whose depth-connected part (its patch and every patch joined to it
+  /// over depth-continuous pixels, off the plane) holds no other click's region and fits in
+  /// a box of diagonal `isolated_extent_m` is an object standing apart: the whole part is its
+  /// region, whatever its folds and colours (a box's print, a bottle's label). A part that reaches an edge of
+  /// the window that is not the box's may be larger than the window shows: the window is
+  /// widened (`isolated_cut`) and the test made again there.
+  void claim_isolated(work& w, const std::vector<seed>& seeds, std::vector<std::uint16_t>& powner) const {
+    const std::size_t np = w.patches.size(), n = static_cast<std::size_t>(w.W) * w.H;
+    std::vector<std::uint8_t> in(np, 0);
+    std::vector<std::int32_t> part;
+    const float limit2 = static_cast<float>(options.isolated_extent_m * options.isolated_extent_m);
+    for (std::size_t k = 0; k < seeds.size(); ++k) {
+      if (!seeds[k].positive) continue;
+      const std::int32_t p0 = w.pid[static_cast<std::size_t>(seeds[k].pixel)];
+      const auto o = static_cast<std::uint16_t>(k + 1);
+      if (p0 < 0 || powner[static_cast<std::size_t>(p0)] != o) continue;
+      std::fill(in.begin(), in.end(), std::uint8_t{0});
+      part.assign(1, p0);
+      in[static_cast<std::size_t>(p0)] = 1;
+      bool alone = true;
+      for (std::size_t head = 0; head < part.size() && alone; ++head) {
+        const std::int32_t a = part[head];
+        for (std::int32_t e = w.adj_start[static_cast<std::size_t>(a)]; e < w.adj_start[static_cast<std::size_t>(a) + 1]; ++e) {
+          const std::int32_t b = w.adj[static_cast<std::size_t>(e)];
+          if (in[static_cast<std::size_t>(b)]) continue;
+          const std::uint16_t ob = powner[static_cast<std::size_t>(b)];
+          if (ob != 0 && ob != o) {
+            alone = false;  // another click's region: the clicks part this surface
+            break;
+          }
+          in[static_cast<std::size_t>(b)] = 1;
+          part.push_back(b);
+        }
+      }
+      if (!alone) continue;
+      Eigen::AlignedBox3f bb;
+      bool open_edge = false;
+      for (std::size_t i = 0; i < n; ++i) {
+        const std::int32_t q = w.pid[i];
+        if (q < 0 || !in[static_cast<std::size_t>(q)]) continue;
+        bb.extend(w.P[i]);
+        const int x = static_cast<int>(i % static_cast<std::size_t>(w.W)), y = static_cast<int>(i / static_cast<std::size_t>(w.W));
+        open_edge = open_edge || (x == 0 && w.box.x0 < 0) || (y == 0 && w.box.y0 < 0) || (x == w.W - 1 && w.box.x1 > w.W) ||
+                    (y == w.H - 1 && w.box.y1 > w.H);
+      }
+      if (bb.isEmpty() || bb.diagonal().squaredNorm() > limit2) continue;
+      if (open_edge) {
+        w.isolated_cut = true;
+        continue;
+      }
+      for (const std::int32_t q : part) powner[static_cast<std::size_t>(q)] = o;
+    }
   }
 
   void fill_holes(const work& w, const std::vector<seed>& seeds, image<std::uint8_t>& mask) const {
