@@ -216,6 +216,12 @@ TEST_CASE("region predictor: an object standing apart is taken whole across its 
   CHECK(iou_plain > 0.7);
   CHECK(region_iou(whole->front().mask, s.labels, 1) == doctest::Approx(iou_plain).epsilon(0.02));
   CHECK(share_of(whole->front().mask, s.labels, 0) < 0.02);
+  // A second positive click on the other side of the band: the same whole box.
+  const Eigen::Vector2d below(click_at.x(), (b1 + y1) / 2.0);
+  REQUIRE(s.labels(static_cast<int>(below.x()), static_cast<int>(below.y())) == 1);
+  const auto two = rp_predict(p, s, {click{click_at, true}, click{below, true}});
+  REQUIRE(two.has_value());
+  CHECK(region_iou(two->front().mask, whole->front().mask, 1) > 0.98);
   region_grow_predictor by_colour = p;
   by_colour.options.isolated_extent_m = 0.0;
   const auto part = rp_predict(by_colour, s, {click{click_at, true}});

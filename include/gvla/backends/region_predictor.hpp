@@ -45,9 +45,9 @@
 ///     touching objects part at the concave fold between them.
 ///     **An object standing apart** (`isolated_extent_m`, 0.25 m by default; 0 turns it
 ///     off): when a positive click's depth-connected part (its patch and every patch joined
-///     to it over depth-continuous pixels, off the plane) holds no other click's region and
+///     to it over depth-continuous pixels, off the plane) holds no negative click's region and
 ///     its points fit in a box whose diagonal is at most `isolated_extent_m`, the whole part
-///     is the click's region, across its folds and colour edges (a box's print, a bottle's
+///     is in the mask (other positive clicks on it add nothing), across its folds and colour edges (a box's print, a bottle's
 ///     label). A part that reaches an edge of the window that is not the box's is grown
 ///     again in a wider window first. The prior this encodes: a small thing alone on the
 ///     table is one object. So two touching objects standing apart together (a red box
@@ -173,7 +173,7 @@ struct region_grow_options {
   double patch_fold_deg{20.0};      ///< largest change of neighbouring patches' normals at a concave fold, degrees, in [0, 180]
   double smooth_deg{30.0};          ///< a patch's normal is fitted over it and its neighbours whose own normals are within this angle, degrees, in [0, 90]
   int patch_min_points{16};         ///< a patch with fewer points has no normal and is not grown from, in [3, 4096]
-  double isolated_extent_m{0.25};   ///< a positive click's depth-connected part off the plane is its mask when its points' box diagonal is at most this and it holds no other click (0: off), metres, in [0, 10]
+  double isolated_extent_m{0.25};   ///< a positive click's depth-connected part off the plane is in the mask when its points' box diagonal is at most this and it holds no negative click (0: off), metres, in [0, 10]
   bool colour_fallback{true};       ///< frames without depth: grow by colour (else `no_valid_depth`)
   int roi_margin_px{128};           ///< first window: the clicks' bounding box and this margin (0: the whole box / image), in [0, 32768]
   std::size_t max_clicks{256};      ///< more clicks are `core_errc::too_large`, in [1, 65535]
@@ -1076,9 +1076,9 @@ class region_grow_predictor {
   }
 
   /// A positive click whose depth-connected part (its patch and every patch joined to it
-  /// over depth-continuous pixels, off the plane) holds no other click's region and fits in
-  /// a box of diagonal `isolated_extent_m` is an object standing apart: the whole part is its
-  /// region, whatever its folds and colours (a box's print, a bottle's label). A part that reaches an edge of
+  /// over depth-continuous pixels, off the plane) holds no negative click's region and fits
+  /// in a box of diagonal `isolated_extent_m` is an object standing apart: the whole part is
+  /// in the mask, whatever its folds and colours (a box's print, a bottle's label). A part that reaches an edge of
   /// the window that is not the box's may be larger than the window shows: the window is
   /// widened (`isolated_cut`) and the test made again there.
   void claim_isolated(work& w, const std::vector<seed>& seeds, std::vector<std::uint16_t>& powner) const {
@@ -1101,8 +1101,8 @@ class region_grow_predictor {
           const std::int32_t b = w.adj[static_cast<std::size_t>(e)];
           if (in[static_cast<std::size_t>(b)]) continue;
           const std::uint16_t ob = powner[static_cast<std::size_t>(b)];
-          if (ob != 0 && ob != o) {
-            alone = false;  // another click's region: the clicks part this surface
+          if (ob != 0 && !seeds[ob - 1u].positive) {
+            alone = false;  // a negative click's region: the clicks part this surface
             break;
           }
           in[static_cast<std::size_t>(b)] = 1;
@@ -1125,7 +1125,8 @@ class region_grow_predictor {
         w.isolated_cut = true;
         continue;
       }
-      for (const std::int32_t q : part) powner[static_cast<std::size_t>(q)] = o;
+      for (const std::int32_t q : part)  // other positive clicks keep theirs: the mask is the union
+        if (powner[static_cast<std::size_t>(q)] == 0) powner[static_cast<std::size_t>(q)] = o;
     }
   }
 
