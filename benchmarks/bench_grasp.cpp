@@ -13,8 +13,8 @@
 // approach, width U(0.01, 0.08), depth U(0.02, 0.04), height 0.02 (the gripper's finger
 // height); converted with `to_canonical`. About 60 % of them collide.
 //
-// OC: the occluded-space count of the W6c candidates, the vector row kernel next to the
-// portable one in the same run.
+// OC: the occluded-space count of the W6c candidates, per row kernel (the fastest the CPU
+// has, AVX2, portable) in the same run.
 #include "gvla/grasp/collision_filter.hpp"
 #include "gvla/grasp/conventions.hpp"
 #include "gvla/grasp/occlusion.hpp"
@@ -206,33 +206,35 @@ void BM_W6_grid(benchmark::State& state) {
 }
 
 // OC: the occluded-space count of the 1000 W6c candidates against the 640x480 depth
-// image they were drawn on, the vector row kernel (`simd` 1) next to the portable one (0),
-// checked to give the same counts.
+// image they were drawn on, per row kernel (`kernel` 2: the fastest the CPU has, 1: AVX2,
+// 0: portable), each checked to give the portable kernel's counts.
 void BM_OC_count_occluded(benchmark::State& state) {
   static const gvla::sim::scene s = gvla::sim::render(gvla::sim::scene_config::benchmark(640, 480, 42));
   const w6_data& d = data_of(true);
   const gvla::parallel_jaw_gripper g;
   const gvla::occlusion_settings os{.policy = gvla::occlusion_policy::count_only};
-  const bool simd = state.range(0) != 0;
-  auto run = [&](bool v) {
+  using gvla::detail::occlusion_kernel;
+  const auto kernel = static_cast<occlusion_kernel>(state.range(0));
+  auto run = [&](occlusion_kernel k) {
     std::vector<gvla::occlusion_count> out;
     out.reserve(d.candidates.size());
     for (const auto& c : d.candidates)
-      if (gvla::validate_candidate(c, g.max_opening_m)) out.push_back(gvla::detail::count_occluded_with(c, g, s.depth_view_m(), s.cam, os, v));
+      if (gvla::validate_candidate(c, g.max_opening_m))
+        out.push_back(gvla::detail::count_occluded_with(c, g, s.depth_view_m(), s.cam, os, k));
     return out;
   };
-  const auto a = run(simd), b = run(!simd);
+  const auto a = run(kernel), b = run(occlusion_kernel::portable);
   for (std::size_t i = 0; i < a.size(); ++i)
     if (a[i].occluded != b[i].occluded || a[i].outside != b[i].outside || a[i].unobserved != b[i].unobserved) {
-      state.SkipWithError("the two kernels differ");
+      state.SkipWithError("the kernel's counts differ from the portable kernel's");
       return;
     }
   std::size_t samples = 0;
   for (const auto& n : a) samples += n.samples;
-  for (auto _ : state) benchmark::DoNotOptimize(run(simd).data());
+  for (auto _ : state) benchmark::DoNotOptimize(run(kernel).data());
   state.counters["samples"] = static_cast<double>(samples);
 }
-BENCHMARK(BM_OC_count_occluded)->Arg(1)->Arg(0)->ArgNames({"simd"})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_OC_count_occluded)->Arg(2)->Arg(1)->Arg(0)->ArgNames({"kernel"})->Unit(benchmark::kMicrosecond);
 
 void BM_W6_grid_build(benchmark::State& state) {
   const w6_data& d = data();

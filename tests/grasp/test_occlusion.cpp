@@ -187,10 +187,11 @@ TEST_CASE("occlusion_settings::validate: every field names itself") {
   check_setting_error(f.validate(), bad, "filter_settings::occlusion: " + field);
 }
 
-TEST_CASE("count_occluded: the vector row kernel gives the portable kernel's counts, sample for sample") {
+TEST_CASE("count_occluded: every vector row kernel gives the portable kernel's counts, sample for sample") {
   // Random candidates about a random depth image (float metres at scale 1 and at another
-  // scale, uint16 with zeros), samples off the image, behind the camera, on invalid pixels
-  // (0, NaN, infinity, negative) and at exact pixel and margin boundaries.
+  // scale, the same metres in a view with padded rows, uint16 with zeros), samples off the
+  // image, behind the camera, on invalid pixels (0, NaN, infinity, negative) and at exact
+  // pixel and margin boundaries.
   std::mt19937 rng{23};
   std::uniform_real_distribution<float> dz(0.3f, 1.5f);
   std::uniform_int_distribution<int> kind(0, 19);
@@ -213,6 +214,11 @@ TEST_CASE("count_occluded: the vector row kernel gives the portable kernel's cou
       metres(x, y) = 0.5f;
       mm(x, y) = 500;
     }
+  // The same metres in rows of W + 5 pixels; the padding holds a depth a wrong stride would see.
+  image<float> padded(W + 5, H, 0.2f);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) padded(x, y) = metres(x, y);
+  const image_view<float> padded_view(padded.data(), W, H, std::ptrdiff_t{W + 5} * std::ptrdiff_t{sizeof(float)});
   const parallel_jaw_gripper g;
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   std::size_t any_occluded = 0, any_outside = 0, any_unobserved = 0;
@@ -223,29 +229,38 @@ TEST_CASE("count_occluded: the vector row kernel gives the portable kernel's cou
     occlusion_settings s;
     s.sample_spacing_m = t % 3 == 0 ? 0.004 : 0.005;
     if (t % 5 == 0) s.margin_m = 0.0;
-    for (int which = 0; which < 3; ++which) {
+    for (int which = 0; which < 4; ++which) {
       CAPTURE(which);
-      occlusion_count a, b;
-      if (which == 0) {
-        const depth_view<float> d(metres.view());
-        a = detail::count_occluded_with(c, g, d, cam, s, false);
-        b = detail::count_occluded_with(c, g, d, cam, s, true);
-      } else if (which == 1) {
-        const depth_view<float> d(metres.view(), 2.0f);
-        a = detail::count_occluded_with(c, g, d, cam, s, false);
-        b = detail::count_occluded_with(c, g, d, cam, s, true);
-      } else {
-        const depth_view<std::uint16_t> d(mm.view(), 1000.0f);
-        a = detail::count_occluded_with(c, g, d, cam, s, false);
-        b = detail::count_occluded_with(c, g, d, cam, s, true);
+      // Every vector kernel the CPU has (AVX2, and AVX-512 as `best` where present) against
+      // the portable one.
+      for (const auto kernel : {detail::occlusion_kernel::avx2, detail::occlusion_kernel::best}) {
+        CAPTURE(static_cast<int>(kernel));
+        occlusion_count a, b;
+        if (which == 0) {
+          const depth_view<float> d(metres.view());
+          a = detail::count_occluded_with(c, g, d, cam, s, detail::occlusion_kernel::portable);
+          b = detail::count_occluded_with(c, g, d, cam, s, kernel);
+        } else if (which == 1) {
+          const depth_view<float> d(metres.view(), 2.0f);
+          a = detail::count_occluded_with(c, g, d, cam, s, detail::occlusion_kernel::portable);
+          b = detail::count_occluded_with(c, g, d, cam, s, kernel);
+        } else if (which == 2) {
+          const depth_view<float> d(padded_view);
+          a = detail::count_occluded_with(c, g, d, cam, s, detail::occlusion_kernel::portable);
+          b = detail::count_occluded_with(c, g, d, cam, s, kernel);
+        } else {
+          const depth_view<std::uint16_t> d(mm.view(), 1000.0f);
+          a = detail::count_occluded_with(c, g, d, cam, s, detail::occlusion_kernel::portable);
+          b = detail::count_occluded_with(c, g, d, cam, s, kernel);
+        }
+        CHECK(a.samples == b.samples);
+        CHECK(a.outside == b.outside);
+        CHECK(a.unobserved == b.unobserved);
+        CHECK(a.occluded == b.occluded);
+        any_occluded += a.occluded;
+        any_outside += a.outside;
+        any_unobserved += a.unobserved;
       }
-      CHECK(a.samples == b.samples);
-      CHECK(a.outside == b.outside);
-      CHECK(a.unobserved == b.unobserved);
-      CHECK(a.occluded == b.occluded);
-      any_occluded += a.occluded;
-      any_outside += a.outside;
-      any_unobserved += a.unobserved;
     }
   }
   CHECK(any_occluded > 0);

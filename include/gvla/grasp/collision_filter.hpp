@@ -531,7 +531,9 @@ struct grasp_filter {
       } else {
         reason = judge(c, scene, object, check_empty, m, simd);
         if (reason == rejection_reason::none && occl) {
-          out.occlusion[ci] = detail::count_occluded_with(c, gripper, *depth, *cam, settings.occlusion, use_simd);
+          out.occlusion[ci] = detail::count_occluded_with(
+              c, gripper, *depth, *cam, settings.occlusion,
+              use_simd ? detail::occlusion_kernel::best : detail::occlusion_kernel::portable);
           if (settings.occlusion.policy == occlusion_policy::reject_above_fraction &&
               out.occlusion[ci].fraction() > settings.occlusion.max_fraction)
             reason = rejection_reason::occluded;

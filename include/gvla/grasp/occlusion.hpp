@@ -165,10 +165,10 @@ template <class DepthT>
     // The stored values of the on-image lanes, then their metres as `depth_view::metres`
     // computes them (v / scale, none at a float scale of 1; observed: > 0 and finite, which
     // is what its NaN for an invalid value means to the count).
-    alignas(16) float raw[4] = {0.0f, 0.0f, 0.0f, 0.0f};
-    for (int l = 0; l < 4; ++l)
-      if ((on_bits >> l) & 1) raw[l] = static_cast<float>(depth.pixels()(ui[l], vi[l]));
-    __m128 m = _mm_load_ps(raw);
+    auto raw = [&](int l) noexcept {
+      return ((on_bits >> l) & 1) != 0 ? static_cast<float>(depth.pixels()(ui[l], vi[l])) : 0.0f;
+    };
+    __m128 m = _mm_setr_ps(raw(0), raw(1), raw(2), raw(3));
     if (!(std::is_same_v<DepthT, float> && depth.depth_scale() == 1.0f)) m = _mm_div_ps(m, scale);
     const int observed_bits =
         _mm_movemask_ps(_mm_and_ps(_mm_cmpgt_ps(m, _mm_setzero_ps()), _mm_cmplt_ps(m, inf))) & on_bits;
@@ -184,12 +184,105 @@ template <class DepthT>
 }
 #endif
 
-/// @brief `count_occluded` with the row kernel chosen by `simd` (false: the portable one;
-/// true: the fastest the CPU has). The same counts either way (tested).
+#if GVLA_DETAIL_AVX512
+/// @brief `occluded_row_avx2` with eight samples at a time (AVX-512 F/DQ/VL): the same
+/// operations in the same order on each lane, the last step masked to the row. Float depth
+/// is read with a masked gather (off-image and past-the-row lanes read nothing) when every
+/// pixel's element offset fits an `int`; otherwise, and for `uint16` depth, per sample.
+#define GVLA_DETAIL_OCCLUSION_AVX512 "avx512f,avx512bw,avx512dq,avx512vl,popcnt"
+
+/// @brief `v`, opaque to the optimiser: a product passed through this is never contracted
+/// into a fused multiply-add (the AVX-512 target brings FMA; the counts must equal the
+/// portable kernel's).
+[[gnu::always_inline, gnu::target(GVLA_DETAIL_OCCLUSION_AVX512)]] inline __m512d occlusion_nc(__m512d v) noexcept {
+  __asm__("" : "+v"(v));
+  return v;
+}
+
+/// @brief `round_half_up` of eight doubles.
+[[gnu::always_inline, gnu::target(GVLA_DETAIL_OCCLUSION_AVX512)]] inline __m512d round_half_up_avx512(
+    __m512d u, __m512d half, __m512d one) noexcept {
+  const __m512d f = _mm512_roundscale_pd(u, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+  return _mm512_mask_add_pd(f, _mm512_cmp_pd_mask(_mm512_sub_pd(u, f), half, _CMP_GE_OQ), f, one);
+}
+
+template <class DepthT>
+[[gnu::target(GVLA_DETAIL_OCCLUSION_AVX512), gnu::optimize("fp-contract=off")]] inline void
+occluded_row_avx512(const Eigen::Vector3d& pij, const Eigen::Vector3d& dK, int n, const occlusion_row_consts& c,
+                    const depth_view<DepthT>& depth, std::size_t counts[3]) noexcept {
+  const __m512d px = _mm512_set1_pd(pij.x()), py = _mm512_set1_pd(pij.y()), pz = _mm512_set1_pd(pij.z());
+  const __m512d dx = _mm512_set1_pd(dK.x()), dy = _mm512_set1_pd(dK.y()), dz = _mm512_set1_pd(dK.z());
+  const __m512d zero = _mm512_setzero_pd(), one = _mm512_set1_pd(1.0), half = _mm512_set1_pd(0.5);
+  const __m512d fx = _mm512_set1_pd(c.fx), fy = _mm512_set1_pd(c.fy), cx = _mm512_set1_pd(c.cx), cy = _mm512_set1_pd(c.cy);
+  const __m512d w = _mm512_set1_pd(c.width), h = _mm512_set1_pd(c.height), eight = _mm512_set1_pd(8.0);
+  const __m512d margin = _mm512_set1_pd(c.margin);
+  const __m256 scale = _mm256_set1_ps(depth.depth_scale()), inf = _mm256_set1_ps(std::numeric_limits<float>::infinity());
+  const bool divide = !(std::is_same_v<DepthT, float> && depth.depth_scale() == 1.0f);
+  const image_view<DepthT>& img = depth.pixels();
+  const std::ptrdiff_t stride = img.row_stride_bytes() / static_cast<std::ptrdiff_t>(sizeof(DepthT));
+  bool gather = false;
+  if constexpr (std::is_same_v<DepthT, float>)
+    gather = static_cast<double>(stride) * static_cast<double>(img.height()) < 2147483647.0;
+  const __m256i stride8 = _mm256_set1_epi32(static_cast<int>(gather ? stride : 0));
+  std::size_t outside = 0, unobserved = 0, occluded = 0;
+  __m512d kk = _mm512_setr_pd(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
+  for (int k = 0; k < n; k += 8) {
+    const int lanes = std::min(8, n - k);
+    const auto live = static_cast<__mmask8>((1u << lanes) - 1u);
+    const __m512d x = _mm512_add_pd(px, occlusion_nc(_mm512_mul_pd(kk, dx)));
+    const __m512d y = _mm512_add_pd(py, occlusion_nc(_mm512_mul_pd(kk, dy)));
+    const __m512d z = _mm512_add_pd(pz, occlusion_nc(_mm512_mul_pd(kk, dz)));
+    const __mmask8 front = _mm512_cmp_pd_mask(z, zero, _CMP_GT_OQ);
+    const __m512d inv_z = _mm512_div_pd(one, _mm512_mask_blend_pd(front, one, z));
+    const __m512d fx_x = occlusion_nc(_mm512_mul_pd(fx, x)), fy_y = occlusion_nc(_mm512_mul_pd(fy, y));
+    const __m512d u = round_half_up_avx512(_mm512_add_pd(occlusion_nc(_mm512_mul_pd(fx_x, inv_z)), cx), half, one);
+    const __m512d v = round_half_up_avx512(_mm512_add_pd(occlusion_nc(_mm512_mul_pd(fy_y, inv_z)), cy), half, one);
+    const __mmask8 on = static_cast<__mmask8>(
+        live & front & _mm512_cmp_pd_mask(u, zero, _CMP_GE_OQ) & _mm512_cmp_pd_mask(v, zero, _CMP_GE_OQ) &
+        _mm512_cmp_pd_mask(u, w, _CMP_LT_OQ) & _mm512_cmp_pd_mask(v, h, _CMP_LT_OQ));
+    // Off-image lanes convert 0 (their coordinates may not fit an int).
+    const __m256i ui = _mm512_cvttpd_epi32(_mm512_maskz_mov_pd(on, u));
+    const __m256i vi = _mm512_cvttpd_epi32(_mm512_maskz_mov_pd(on, v));
+    __m256 m;
+    if (gather) {
+      const __m256i at = _mm256_add_epi32(_mm256_mullo_epi32(vi, stride8), ui);
+      m = _mm256_mmask_i32gather_ps(_mm256_setzero_ps(), on, at, reinterpret_cast<const float*>(img.data()), 4);
+    } else {
+      alignas(32) int uu[8], vv[8];
+      _mm256_store_si256(reinterpret_cast<__m256i*>(uu), ui);
+      _mm256_store_si256(reinterpret_cast<__m256i*>(vv), vi);
+      auto raw = [&](int l) noexcept { return ((on >> l) & 1) != 0 ? static_cast<float>(img(uu[l], vv[l])) : 0.0f; };
+      m = _mm256_setr_ps(raw(0), raw(1), raw(2), raw(3), raw(4), raw(5), raw(6), raw(7));
+    }
+    // Their metres as `depth_view::metres` computes them; observed: > 0 and finite.
+    if (divide) m = _mm256_div_ps(m, scale);
+    const __mmask8 observed = static_cast<__mmask8>(
+        on & _mm256_cmp_ps_mask(m, _mm256_setzero_ps(), _CMP_GT_OQ) & _mm256_cmp_ps_mask(m, inf, _CMP_LT_OQ));
+    const __mmask8 behind = _mm512_cmp_pd_mask(z, _mm512_add_pd(_mm512_cvtps_pd(m), margin), _CMP_GT_OQ);
+    outside += static_cast<std::size_t>(lanes - __builtin_popcount(on));
+    unobserved += static_cast<std::size_t>(__builtin_popcount(on & ~observed & 0xFFu));
+    occluded += static_cast<std::size_t>(__builtin_popcount(observed & behind));
+    kk = _mm512_add_pd(kk, eight);
+  }
+  counts[0] += outside;
+  counts[1] += unobserved;
+  counts[2] += occluded;
+}
+#endif
+
+/// @brief Which row kernel `count_occluded_with` runs.
+enum class occlusion_kernel : std::uint8_t {
+  portable,  ///< `occluded_row_scalar`
+  avx2,      ///< `occluded_row_avx2` when the CPU has AVX2, else portable
+  best,      ///< the fastest the CPU has (AVX-512, AVX2, portable)
+};
+
+/// @brief `count_occluded` with the row kernel `kernel`. The same counts with every kernel
+/// (tested).
 template <class DepthT>
 [[nodiscard]] occlusion_count count_occluded_with(const grasp_candidate& c, const parallel_jaw_gripper& gripper,
                                                   const depth_view<DepthT>& depth, const camera& cam,
-                                                  const occlusion_settings& s, bool simd) {
+                                                  const occlusion_settings& s, occlusion_kernel kernel) {
   occlusion_count n;
   const Eigen::Isometry3d T_camera_grasp = cam.T_world_camera.inverse() * c.T_world_grasp;
   const Eigen::Matrix3d R = T_camera_grasp.linear();
@@ -198,10 +291,12 @@ template <class DepthT>
   const double cap = static_cast<double>(s.max_samples_per_axis);
   const occlusion_row_consts rc{K.fx, K.fy, K.cx, K.cy, static_cast<double>(depth.width()),
                                 static_cast<double>(depth.height()), s.margin_m};
+  [[maybe_unused]] bool avx2 = false, avx512 = false;
 #if GVLA_DETAIL_X86_DISPATCH
-  simd = simd && cpu_has_avx2();
-#else
-  simd = false;
+  avx2 = kernel != occlusion_kernel::portable && cpu_has_avx2();
+#endif
+#if GVLA_DETAIL_AVX512
+  avx512 = kernel == occlusion_kernel::best && cpu_has_avx512();
 #endif
   for (const gripper_box& b : gripper.boxes(c.width_m)) {
     int cells[3];
@@ -215,21 +310,31 @@ template <class DepthT>
     n.samples += static_cast<std::size_t>(cells[0]) * static_cast<std::size_t>(cells[1]) * static_cast<std::size_t>(cells[2]);
     // Sample (i, j, k) at the cell centre q = lo + ((i, j, k) + 0.5) * step, in the camera
     // frame p = R q + t = p0 + i dI + j dJ + k dK: a row of samples costs additions only.
+    // The rows run along the box axis with the most cells (z on a tie), so the vector
+    // kernel's lanes are full more often (a palm is 20 cells across and 2 deep).
+    const int row = cells[0] > cells[1] && cells[0] > cells[2] ? 0 : cells[1] > cells[2] ? 1 : 2;
+    const int ia = row == 0 ? 1 : 0, ib = row == 2 ? 1 : 2;
     const Eigen::Vector3d p0 = R * (lo + 0.5 * step) + t;
-    const Eigen::Vector3d dI = R.col(0) * step.x(), dJ = R.col(1) * step.y(), dK = R.col(2) * step.z();
+    const Eigen::Vector3d dI = R.col(ia) * step[ia], dJ = R.col(ib) * step[ib], dK = R.col(row) * step[row];
     // Branch-free counts (the classes of the file doc): a sample's pixel is read only when
     // it is in front of the camera and on the image.
     std::size_t counts[3] = {0, 0, 0};
-    for (int i = 0; i < cells[0]; ++i)
-      for (int j = 0; j < cells[1]; ++j) {
+    for (int i = 0; i < cells[ia]; ++i)
+      for (int j = 0; j < cells[ib]; ++j) {
         const Eigen::Vector3d pij = p0 + static_cast<double>(i) * dI + static_cast<double>(j) * dJ;
-#if GVLA_DETAIL_X86_DISPATCH
-        if (simd) {
-          occluded_row_avx2(pij, dK, cells[2], rc, depth, counts);
+#if GVLA_DETAIL_AVX512
+        if (avx512) {
+          occluded_row_avx512(pij, dK, cells[row], rc, depth, counts);
           continue;
         }
 #endif
-        occluded_row_scalar(pij, dK, cells[2], rc, depth, counts);
+#if GVLA_DETAIL_X86_DISPATCH
+        if (avx2) {
+          occluded_row_avx2(pij, dK, cells[row], rc, depth, counts);
+          continue;
+        }
+#endif
+        occluded_row_scalar(pij, dK, cells[row], rc, depth, counts);
       }
     n.outside += counts[0];
     n.unobserved += counts[1];
@@ -255,7 +360,7 @@ template <class DepthT>
 [[nodiscard]] occlusion_count count_occluded(const grasp_candidate& c, const parallel_jaw_gripper& gripper,
                                              const depth_view<DepthT>& depth, const camera& cam,
                                              const occlusion_settings& s) {
-  return detail::count_occluded_with(c, gripper, depth, cam, s, true);
+  return detail::count_occluded_with(c, gripper, depth, cam, s, detail::occlusion_kernel::best);
 }
 
 }  // namespace gvla
