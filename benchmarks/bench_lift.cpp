@@ -11,7 +11,8 @@
 //      portable searches, vs a streaming read of the mask.
 //  W1o / W3o the owning calls (`backproject(depth, cam)`, `backproject(depth, mask, cam)`:
 //      a point_cloud with xyz and pixel_index, allocation included) vs the same limits;
-//      `W3a/mask_backproject_pix` is the caller-buffer masked call with both outputs.
+//      `W1/backproject_pix/*` and `W3a/mask_backproject_pix` are the caller-buffer calls
+//      with both outputs.
 //
 // Counters: `points` (output count), `bytes` (bytes the reference streams), `ns_per_px`.
 // Compare a kernel's time with the reference of the same size in the same run.
@@ -145,6 +146,26 @@ void W1_backproject(benchmark::State& state) {
                                                        benchmark::Counter::kInvert);
 }
 
+// The caller-buffer call with both outputs the owning call fills (xyz and pixel indices).
+template <class T>
+void W1_backproject_pix(benchmark::State& state) {
+  const scene& s = scene_for(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+  const auto depth = depth_of<T>(s);
+  std::vector<Eigen::Vector3f> out(depth.pixels().size());
+  std::vector<std::uint32_t> pix(depth.pixels().size());
+  std::size_t n = 0;
+  for (auto _ : state) {
+    n = gvla::backproject_into(depth, s.cam, {}, std::span<Eigen::Vector3f>(out), std::span<std::uint32_t>(pix)).value();
+    benchmark::DoNotOptimize(out.data());
+    benchmark::DoNotOptimize(pix.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["points"] = static_cast<double>(n);
+  state.counters["ns_per_px"] = benchmark::Counter(static_cast<double>(depth.pixels().size()),
+                                                   benchmark::Counter::kIsIterationInvariantRate |
+                                                       benchmark::Counter::kInvert);
+}
+
 // W1o: the owning call users write (`backproject(depth, cam)`, a point_cloud with xyz and
 // pixel_index), allocation included.
 template <class T>
@@ -209,10 +230,12 @@ void W1_sizes(benchmark::internal::Benchmark* b) {
 BENCHMARK(W1_limit<float>)->Name("W1/limit/f32")->Apply(W1_sizes);
 BENCHMARK(W1_limit_memcpy<float>)->Name("W1/limit_memcpy/f32")->Apply(W1_sizes);
 BENCHMARK(W1_backproject<float>)->Name("W1/backproject/f32")->Apply(W1_sizes);
+BENCHMARK(W1_backproject_pix<float>)->Name("W1/backproject_pix/f32")->Apply(W1_sizes);
 BENCHMARK(W1o_backproject<float>)->Name("W1o/backproject_owning/f32")->Apply(W1_sizes);
 BENCHMARK(W1_limit<std::uint16_t>)->Name("W1/limit/u16")->Apply(W1_sizes);
 BENCHMARK(W1_limit_memcpy<std::uint16_t>)->Name("W1/limit_memcpy/u16")->Apply(W1_sizes);
 BENCHMARK(W1_backproject<std::uint16_t>)->Name("W1/backproject/u16")->Apply(W1_sizes);
+BENCHMARK(W1_backproject_pix<std::uint16_t>)->Name("W1/backproject_pix/u16")->Apply(W1_sizes);
 BENCHMARK(W1o_backproject<std::uint16_t>)->Name("W1o/backproject_owning/u16")->Apply(W1_sizes);
 
 // ------------------------------------------------------------------------------------
