@@ -185,10 +185,7 @@ template <class DepthT>
 #endif
 
 #if GVLA_DETAIL_AVX512
-/// @brief `occluded_row_avx2` with eight samples at a time (AVX-512 F/DQ/VL): the same
-/// operations in the same order on each lane, the last step masked to the row. Float depth
-/// is read with a masked gather (off-image and past-the-row lanes read nothing) when every
-/// pixel's element offset fits an `int`; otherwise, and for `uint16` depth, per sample.
+/// The target of the AVX-512 occlusion kernel and its helpers.
 #define GVLA_DETAIL_OCCLUSION_AVX512 "avx512f,avx512bw,avx512dq,avx512vl,popcnt"
 
 /// @brief `v`, opaque to the optimiser: a product passed through this is never contracted
@@ -206,6 +203,10 @@ template <class DepthT>
   return _mm512_mask_add_pd(f, _mm512_cmp_pd_mask(_mm512_sub_pd(u, f), half, _CMP_GE_OQ), f, one);
 }
 
+/// @brief `occluded_row_avx2` with eight samples at a time (AVX-512 F/DQ/VL): the same
+/// operations in the same order on each lane, the last step masked to the row. Float depth
+/// is read with a masked gather (off-image and past-the-row lanes read nothing) when every
+/// pixel's element offset fits an `int`; otherwise, and for `uint16` depth, per sample.
 template <class DepthT>
 [[gnu::target(GVLA_DETAIL_OCCLUSION_AVX512), gnu::optimize("fp-contract=off")]] inline void
 occluded_row_avx512(const Eigen::Vector3d& pij, const Eigen::Vector3d& dK, int n, const occlusion_row_consts& c,
