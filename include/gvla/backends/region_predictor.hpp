@@ -1086,6 +1086,23 @@ class region_grow_predictor {
     std::vector<std::uint8_t> in(np, 0);
     std::vector<std::int32_t> part;
     const float limit2 = static_cast<float>(options.isolated_extent_m * options.isolated_extent_m);
+    // Each patch's point box and whether it reaches an open window edge, found once (one
+    // pass over the window) when the first part is tested; a part's box is their union.
+    std::vector<Eigen::AlignedBox3f> pbox;
+    std::vector<std::uint8_t> pedge;
+    const auto patch_extents = [&] {
+      pbox.assign(np, Eigen::AlignedBox3f());
+      pedge.assign(np, 0);
+      for (std::size_t i = 0; i < n; ++i) {
+        const std::int32_t q = w.pid[i];
+        if (q < 0) continue;
+        pbox[static_cast<std::size_t>(q)].extend(w.P[i]);
+        const int x = static_cast<int>(i % static_cast<std::size_t>(w.W)), y = static_cast<int>(i / static_cast<std::size_t>(w.W));
+        if ((x == 0 && w.box.x0 < 0) || (y == 0 && w.box.y0 < 0) || (x == w.W - 1 && w.box.x1 > w.W) ||
+            (y == w.H - 1 && w.box.y1 > w.H))
+          pedge[static_cast<std::size_t>(q)] = 1;
+      }
+    };
     for (std::size_t k = 0; k < seeds.size(); ++k) {
       if (!seeds[k].positive) continue;
       const std::int32_t p0 = w.pid[static_cast<std::size_t>(seeds[k].pixel)];
@@ -1110,15 +1127,12 @@ class region_grow_predictor {
         }
       }
       if (!alone) continue;
+      if (pbox.empty()) patch_extents();
       Eigen::AlignedBox3f bb;
       bool open_edge = false;
-      for (std::size_t i = 0; i < n; ++i) {
-        const std::int32_t q = w.pid[i];
-        if (q < 0 || !in[static_cast<std::size_t>(q)]) continue;
-        bb.extend(w.P[i]);
-        const int x = static_cast<int>(i % static_cast<std::size_t>(w.W)), y = static_cast<int>(i / static_cast<std::size_t>(w.W));
-        open_edge = open_edge || (x == 0 && w.box.x0 < 0) || (y == 0 && w.box.y0 < 0) || (x == w.W - 1 && w.box.x1 > w.W) ||
-                    (y == w.H - 1 && w.box.y1 > w.H);
+      for (const std::int32_t q : part) {
+        bb.extend(pbox[static_cast<std::size_t>(q)]);
+        open_edge = open_edge || pedge[static_cast<std::size_t>(q)] != 0;
       }
       if (bb.isEmpty() || bb.diagonal().squaredNorm() > limit2) continue;
       if (open_edge) {
