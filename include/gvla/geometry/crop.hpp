@@ -637,6 +637,7 @@ template <point_cloud_like C>
 #if GVLA_HEADER_BODIES
 {
   if (!cloud.consistent()) throw std::invalid_argument("gvla::crop: cloud channels differ in size");
+  if (cloud.size() > std::size_t{0xFFFFFFFFu}) throw std::invalid_argument("gvla::crop: more than 2^32 points");
   index_vector idx(cloud.size());  // index_vector does not zero
   const std::size_t k = crop_indices_into(cloud, box, std::span<std::uint32_t>(idx));
   point_cloud out;
