@@ -60,6 +60,25 @@ struct fps_state {
 #endif
 
 #if GVLA_DETAIL_X86_DISPATCH
+/// @brief The largest of eight lanes' maxima and its index, the lowest index on a tie (so
+/// the vector passes pick the point the scalar pass picks).
+struct fps_lane_max {
+  float best;
+  std::size_t arg;
+};
+[[nodiscard, gnu::target("avx2")]] inline fps_lane_max fps_lanes_max(__m256 vbest, __m256i vidx) noexcept {
+  alignas(32) float bv[8];
+  alignas(32) std::int32_t bi[8];
+  _mm256_store_ps(bv, vbest);
+  _mm256_store_si256(reinterpret_cast<__m256i*>(bi), vidx);
+  fps_lane_max m{-1.0f, 0};
+  for (int l = 0; l < 8; ++l) {
+    const auto li = static_cast<std::size_t>(bi[l]);
+    if (bv[l] > m.best || (bv[l] == m.best && li < m.arg)) m = {bv[l], li};
+  }
+  return m;
+}
+
 [[nodiscard, gnu::target("avx2")]] inline std::size_t fps_pass_avx2(fps_state& s, std::size_t q) noexcept {
   const std::size_t n = s.x.size();
   const float *x = s.x.data(), *y = s.y.data(), *z = s.z.data();
@@ -81,19 +100,7 @@ struct fps_state {
     vidx = _mm256_blendv_epi8(vidx, idx, _mm256_castps_si256(gt));
     idx = _mm256_add_epi32(idx, eight);
   }
-  alignas(32) float bv[8];
-  alignas(32) std::int32_t bi[8];
-  _mm256_store_ps(bv, vbest);
-  _mm256_store_si256(reinterpret_cast<__m256i*>(bi), vidx);
-  float best = -1.0f;
-  std::size_t arg = 0;
-  for (int l = 0; l < 8; ++l) {
-    const auto li = static_cast<std::size_t>(bi[l]);
-    if (bv[l] > best || (bv[l] == best && li < arg)) {
-      best = bv[l];
-      arg = li;
-    }
-  }
+  auto [best, arg] = fps_lanes_max(vbest, vidx);
   for (; i < n; ++i) {
     const float dx = x[i] - x[q], dy = y[i] - y[q], dz = z[i] - z[q];
     const float d = (dx * dx + dy * dy) + dz * dz;
@@ -201,19 +208,7 @@ struct fps_first_outcome {
     idx = _mm256_add_epi32(idx, eight);
   }
   bool finite = _mm256_testz_si256(_mm256_castps_si256(bad), _mm256_castps_si256(bad)) != 0;
-  alignas(32) float bv[8];
-  alignas(32) std::int32_t bi[8];
-  _mm256_store_ps(bv, vbest);
-  _mm256_store_si256(reinterpret_cast<__m256i*>(bi), vidx);
-  float best = -1.0f;
-  std::size_t arg = 0;
-  for (int l = 0; l < 8; ++l) {
-    const auto li = static_cast<std::size_t>(bi[l]);
-    if (bv[l] > best || (bv[l] == best && li < arg)) {
-      best = bv[l];
-      arg = li;
-    }
-  }
+  auto [best, arg] = fps_lanes_max(vbest, vidx);
   for (; i < n; ++i) {
     const float px = xyz[3 * i], py = xyz[3 * i + 1], pz = xyz[3 * i + 2];
     x[i] = px;
