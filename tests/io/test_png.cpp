@@ -7,7 +7,9 @@
 
 #include <doctest/doctest.h>
 
+#include <filesystem>
 #include <random>
+#include <span>
 
 using namespace gvla;
 using gvla::test::has_code;
@@ -249,6 +251,19 @@ TEST_CASE("png: file and encoder errors") {
   CHECK(has_code(io::encode_png(image_view<rgb8>()), core_errc::empty_input));
   gvla::test::temp_dir dir("png_dir");
   CHECK(has_code(io::read_png_rgb8(dir.path()), core_errc::io_error));  // a directory
+  // A file that is not a whole PNG: the decoder's error, led by the file's name (a frame
+  // reads several PNGs, and the message says which one is bad).
+  const auto bytes = io::encode_png(g.view());
+  REQUIRE(bytes);
+  const std::filesystem::path cut = dir / "cut.png";
+  REQUIRE(io::write_file_bytes(cut, std::span<const std::uint8_t>(bytes->data(), 30)));
+  const auto named = [&](const auto& r) {
+    return !r && r.error().code == core_errc::bad_format && r.error().message.rfind("'" + cut.string() + "': ", 0) == 0;
+  };
+  CHECK(named(io::read_png_gray8(cut)));
+  CHECK(named(io::read_png_gray16(cut)));
+  CHECK(named(io::read_png_rgb8(cut)));
+  CHECK(named(io::read_png_info(cut)));
 }
 
 TEST_CASE("png_rgb_options::validate: every combination of the two flags is valid") {

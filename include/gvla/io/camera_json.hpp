@@ -197,7 +197,7 @@ template <int Rows, int Cols>
 [[nodiscard]] inline result<camera_file> read_camera_json(const std::filesystem::path& path) {
   auto bytes = read_file_bytes(path, max_camera_json_bytes);
   if (!bytes) return forward_error(std::move(bytes.error()));
-  return parse_camera_json(std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()));
+  return in_file(parse_camera_json(std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size())), path);
 }
 
 /// @brief The camera as a JSON object (the keys of the file doc; doubles printed so that they

@@ -262,19 +262,19 @@ template <class T>
 [[nodiscard]] inline result<npy_header> read_npy_header(const std::filesystem::path& path) {
   auto bytes = read_file_bytes(path);
   if (!bytes) return forward_error(std::move(bytes.error()));
-  return parse_npy_header(*bytes);
+  return in_file(parse_npy_header(*bytes), path);
 }
 /// @brief `decode_npy_f32` of the file at `path`.
 [[nodiscard]] inline result<image<float>> read_npy_f32(const std::filesystem::path& path) {
   auto bytes = read_file_bytes(path);
   if (!bytes) return forward_error(std::move(bytes.error()));
-  return decode_npy_f32(*bytes);
+  return in_file(decode_npy_f32(*bytes), path);
 }
 /// @brief `decode_npy_u16` of the file at `path`.
 [[nodiscard]] inline result<image<std::uint16_t>> read_npy_u16(const std::filesystem::path& path) {
   auto bytes = read_file_bytes(path);
   if (!bytes) return forward_error(std::move(bytes.error()));
-  return decode_npy_u16(*bytes);
+  return in_file(decode_npy_u16(*bytes), path);
 }
 
 /// @brief Decodes raw little-endian float32 depth of a known size (see the file doc).
@@ -300,7 +300,7 @@ template <class T>
                                                             int height) {
   auto bytes = read_file_bytes(path);
   if (!bytes) return forward_error(std::move(bytes.error()));
-  return decode_depth_f32_raw(*bytes, width, height);
+  return in_file(decode_depth_f32_raw(*bytes, width, height), path);
 }
 
 /// @brief Encodes a float32 or uint16 image as a `.npy` v1.0 file of shape (H, W), C order,

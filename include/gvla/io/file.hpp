@@ -73,6 +73,15 @@ inline constexpr std::uint64_t max_decoded_bytes = std::uint64_t{1} << 30;
   return bytes;
 }
 
+/// @brief `r`, its error's message led by the file's name (`'path': ...`): the decoders see
+/// bytes only, so each `read_*` entry point names the file it read. The code, offset and
+/// index are kept.
+template <class T>
+[[nodiscard]] result<T> in_file(result<T> r, const std::filesystem::path& path) {
+  if (!r) r.error().message = "'" + path.string() + "': " + r.error().message;
+  return r;
+}
+
 /// @brief Writes `bytes` to `path` (replacing it).
 /// @return `core_errc::io_error` when the file cannot be created or fully written.
 [[nodiscard]] inline result<void> write_file_bytes(const std::filesystem::path& path,

@@ -189,9 +189,9 @@ namespace detail {
   lim.max_bytes = static_cast<std::size_t>(max_camera_json_bytes);
   lim.max_depth = 16;
   lim.max_values = 1u << 16;
-  auto root = text::read_json(*bytes, lim, "camera JSON");
+  auto root = in_file(text::read_json(*bytes, lim, "camera JSON"), camera_json);
   if (!root) return forward_error(std::move(root.error()));
-  auto cam = camera_from_json(*root);
+  auto cam = in_file(camera_from_json(*root), camera_json);
   if (!cam) return forward_error(std::move(cam.error()));
 
   loaded_frame out;

@@ -221,14 +221,14 @@ namespace detail {
 [[nodiscard]] inline result<graspnet_rows> read_graspnet_csv(const std::filesystem::path& path) {
   auto bytes = read_file_bytes(path);
   if (!bytes) return forward_error(std::move(bytes.error()));
-  return parse_graspnet_csv(std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()));
+  return in_file(parse_graspnet_csv(std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size())), path);
 }
 
 /// @brief Reads a GraspNet `.npy` file.
 [[nodiscard]] inline result<graspnet_rows> read_graspnet_npy(const std::filesystem::path& path) {
   auto bytes = read_file_bytes(path);
   if (!bytes) return forward_error(std::move(bytes.error()));
-  return decode_graspnet_npy(*bytes);
+  return in_file(decode_graspnet_npy(*bytes), path);
 }
 
 /// @brief Reads a GraspNet grasp file by its extension: `.npy` as NumPy, anything else as CSV.
@@ -377,7 +377,7 @@ namespace detail {
 [[nodiscard]] inline result<candidates_file> read_candidates_json(const std::filesystem::path& path) {
   auto bytes = read_file_bytes(path, max_candidates_json_bytes);
   if (!bytes) return forward_error(std::move(bytes.error()));
-  return parse_candidates_json(std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()));
+  return in_file(parse_candidates_json(std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size())), path);
 }
 
 }  // namespace gvla::io

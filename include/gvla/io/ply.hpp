@@ -434,7 +434,7 @@ class ply_ascii_cursor {
 [[nodiscard]] inline result<point_cloud> read_ply(const std::filesystem::path& path) {
   auto bytes = read_file_bytes(path);
   if (!bytes) return forward_error(std::move(bytes.error()));
-  return parse_ply(*bytes);
+  return in_file(parse_ply(*bytes), path);
 }
 
 /// @brief Encodes any cloud (see `point_cloud_like`) as PLY, with optional per-point colours.

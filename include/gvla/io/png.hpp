@@ -279,25 +279,25 @@ template <class Sample>
 [[nodiscard]] inline result<image<rgb8>> read_png_rgb8(const std::filesystem::path& path, png_rgb_options opts = {}) {
   auto bytes = read_file_bytes(path);
   if (!bytes) return forward_error(std::move(bytes.error()));
-  return decode_png_rgb8(*bytes, opts);
+  return in_file(decode_png_rgb8(*bytes, opts), path);
 }
 /// @brief `decode_png_gray8` of the file at `path`.
 [[nodiscard]] inline result<image<std::uint8_t>> read_png_gray8(const std::filesystem::path& path) {
   auto bytes = read_file_bytes(path);
   if (!bytes) return forward_error(std::move(bytes.error()));
-  return decode_png_gray8(*bytes);
+  return in_file(decode_png_gray8(*bytes), path);
 }
 /// @brief `decode_png_gray16` of the file at `path`.
 [[nodiscard]] inline result<image<std::uint16_t>> read_png_gray16(const std::filesystem::path& path) {
   auto bytes = read_file_bytes(path);
   if (!bytes) return forward_error(std::move(bytes.error()));
-  return decode_png_gray16(*bytes);
+  return in_file(decode_png_gray16(*bytes), path);
 }
 /// @brief `decode_png_info` of the file at `path`.
 [[nodiscard]] inline result<png_info> read_png_info(const std::filesystem::path& path) {
   auto bytes = read_file_bytes(path);
   if (!bytes) return forward_error(std::move(bytes.error()));
-  return decode_png_info(*bytes);
+  return in_file(decode_png_info(*bytes), path);
 }
 
 namespace detail {
