@@ -307,6 +307,20 @@ TEST_CASE("region predictor: every bad input has its own error") {
   // No positive click.
   CHECK(run({}).error().code == perception_errc::bad_feedback);
   CHECK(run({click{{30, 20}, false}}).error().code == perception_errc::bad_feedback);
+  // A positive and a negative click on the same pixel contradict each other (index = the
+  // later one); on neighbouring pixels, or two clicks of one kind on a pixel, they do not.
+  {
+    const auto r = run({click{{30, 20}, true}, click{{12, 12}, false}, click{{30.4, 19.6}, false}});
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == perception_errc::bad_feedback);
+    CHECK(r.error().index == std::optional<std::size_t>(2));
+    CHECK(r.error().message.find("(30, 20)") != std::string::npos);
+    const auto first_negative = run({click{{30, 20}, false}, click{{29.6, 20.4}, true}});
+    REQUIRE_FALSE(first_negative.has_value());
+    CHECK(first_negative.error().index == std::optional<std::size_t>(1));
+    CHECK(run({click{{30, 20}, true}, click{{30.5, 20}, false}}).has_value());  // 30.5 rounds up to the next pixel
+    CHECK(run({click{{30, 20}, true}, click{{30, 20}, true}, click{{12, 12}, false}, click{{12, 12}, false}}).has_value());
+  }
   // Empty colour image.
   {
     mask_prompt q;

@@ -106,7 +106,8 @@
 /// `max_image_side`, more than `max_pixels` pixels, more than `max_clicks` clicks);
 /// `core_errc::shape_mismatch` (depth, camera or previous mask of another size than the
 /// colour); `core_errc::invalid_argument` (intrinsics not finite, or focal lengths not > 0); `perception_errc::bad_feedback` (a click non-finite or off the image, index =
-/// the click; no positive click; a positive click outside the box);
+/// the click; no positive click; a positive click outside the box; a positive and a
+/// negative click on the same pixel, index = the later one);
 /// `core_errc::out_of_range` (a box that is empty or not inside the image);
 /// `core_errc::no_valid_depth` (a frame with no valid depth pixel; a positive click with no
 /// valid depth within `click_search_px`, index = the click; no depth and no
@@ -142,7 +143,10 @@
 #include <numbers>
 #include <optional>
 #include <random>
+#include <span>
+#include <string>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 namespace gvla {
@@ -308,6 +312,39 @@ void box_sum(const std::vector<T>& src, std::vector<T>& dst, std::vector<T>& tmp
   }
 }
 
+/// `perception_errc::bad_feedback` when a positive and a negative click fall on the same
+/// pixel (`round_half_up` of each coordinate; clicks already checked to be on the image of
+/// width `W`): the prompt says both "this pixel is the object" and "it is not". Index = the
+/// later of the two clicks.
+[[nodiscard]] inline result<void> check_no_contradiction(std::span<const click> clicks, int W) {
+  std::vector<std::pair<std::uint64_t, std::size_t>> keyed;  // (pixel, click)
+  keyed.reserve(clicks.size());
+  for (std::size_t i = 0; i < clicks.size(); ++i) {
+    const auto x = static_cast<std::uint64_t>(round_half_up(clicks[i].px.x()));
+    const auto y = static_cast<std::uint64_t>(round_half_up(clicks[i].px.y()));
+    keyed.emplace_back(y * static_cast<std::uint64_t>(W) + x, i);
+  }
+  std::sort(keyed.begin(), keyed.end());
+  for (std::size_t a = 0; a < keyed.size();) {
+    std::size_t b = a;
+    std::optional<std::size_t> pos, neg;
+    for (; b < keyed.size() && keyed[b].first == keyed[a].first; ++b) {
+      const std::size_t i = keyed[b].second;  // ascending within one pixel
+      (clicks[i].positive ? pos : neg) = i;
+    }
+    if (pos && neg) {
+      const Eigen::Vector2d& p = clicks[*pos].px;
+      return make_error(perception_errc::bad_feedback,
+                        "a positive and a negative click on the same pixel (" +
+                            std::to_string(static_cast<long long>(round_half_up(p.x()))) + ", " +
+                            std::to_string(static_cast<long long>(round_half_up(p.y()))) + ")",
+                        std::nullopt, std::max(*pos, *neg));
+    }
+    a = b;
+  }
+  return {};
+}
+
 }  // namespace detail
 
 /// @brief The embedded weight-free `mask_predictor` (see the file doc). A baseline.
@@ -361,6 +398,7 @@ class region_grow_predictor {
     }
     if (std::none_of(q.clicks.begin(), q.clicks.end(), [](const click& c) { return c.positive; }))
       return make_error(perception_errc::bad_feedback, "the prompt has no positive click");
+    if (auto ok = detail::check_no_contradiction(q.clicks, W); !ok) return forward_error(ok.error());
     if (q.box) {
       const pixel_box& b = *q.box;
       if (b.x0 < 0 || b.y0 < 0 || b.x1 > W || b.y1 > H || b.x0 >= b.x1 || b.y0 >= b.y1)
