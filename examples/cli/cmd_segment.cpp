@@ -49,10 +49,12 @@ constexpr const char* usage =
     "\n"
     "prediction:\n"
     "  --points LIST     positive clicks, 'u,v;u,v;...' in pixels (origin top-left, pixel centres\n"
-    "                    at integers), or normalised with --normalised\n"
-    "  --negative LIST   negative clicks, same format\n"
+    "                    at integers), or normalised with --normalised; repeatable (all are used)\n"
+    "  --negative LIST   negative clicks, same format, repeatable; a negative click on the pixel\n"
+    "                    of a positive one is refused (bad_feedback)\n"
     "  --normalised      the clicks are normalised [0, 1] coordinates, origin bottom-left (the\n"
-    "                    ASM answer's convention)\n"
+    "                    ASM answer's convention); each maps to the pixel that holds it, 1.0 to\n"
+    "                    the last pixel\n"
     "  --box X0,Y0,X1,Y1 pixel box [X0, X1) x [Y0, Y1) that bounds the region\n"
     "  --out FILE        write the mask as an 8-bit PNG (255 = set)\n"
     "  --set NAME=VALUE  override a region_grow_options field (repeatable): connectivity,\n"
@@ -96,9 +98,13 @@ bool parse_clicks(const std::string& text, bool positive, bool normalised, int W
         return false;
       }
       gvla::click c;
-      c.px = normalised ? gvla::normalized_to_pixel(*uv, W, H) : *uv;
-      if (normalised && !(uv->allFinite() && uv->x() >= 0 && uv->x() <= 1 && uv->y() >= 0 && uv->y() <= 1))
-        c.px = Eigen::Vector2d(std::numeric_limits<double>::quiet_NaN(), 0.0);  // refused by the predictor
+      c.px = *uv;
+      if (normalised) {
+        // The library's mapping (`normalized_to_pixel_index`): the closed upper edge, 1.0,
+        // is the last pixel; outside [0, 1] is refused by the predictor (bad_feedback).
+        const auto px = gvla::normalized_to_pixel_index(*uv, W, H);
+        c.px = px ? Eigen::Vector2d(px->x, px->y) : Eigen::Vector2d(std::numeric_limits<double>::quiet_NaN(), 0.0);
+      }
       c.positive = positive;
       out.push_back(c);
     }
@@ -555,10 +561,13 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
   const int W = fd->rgb.width(), H = fd->rgb.height();
   std::vector<gvla::click> clicks;
   std::string perr;
-  if (!parse_clicks(*a.get("points"), true, a.has("normalised"), W, H, clicks, perr))
-    return gvla::cli::usage_error(err, "--points: " + perr);
-  if (a.has("negative") && !parse_clicks(*a.get("negative"), false, a.has("normalised"), W, H, clicks, perr))
-    return gvla::cli::usage_error(err, "--negative: " + perr);
+  // Every --points and --negative given, in order (each may hold several clicks).
+  for (const std::string& list : a.all("points"))
+    if (!parse_clicks(list, true, a.has("normalised"), W, H, clicks, perr)) return gvla::cli::usage_error(err, "--points: " + perr);
+  if (clicks.empty()) return gvla::cli::usage_error(err, "--points: no click given");
+  for (const std::string& list : a.all("negative"))
+    if (!parse_clicks(list, false, a.has("normalised"), W, H, clicks, perr))
+      return gvla::cli::usage_error(err, "--negative: " + perr);
   gvla::mask_prompt q;
   q.clicks = clicks;
   if (a.has("box")) {

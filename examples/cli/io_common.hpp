@@ -26,6 +26,7 @@
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <utility>
 #include <variant>
 #include <vector>
 
@@ -178,6 +179,15 @@ inline bool ends_with(const std::string& s, const std::string& suffix) {
       f.depth_source = "png_u16";
     }
   }
+  // A .npy carries its own shape (a PNG's was checked from its header, a raw file is read
+  // at the camera's size): it must be the camera's.
+  const auto [dw, dh] = std::visit([](const auto& d) { return std::pair{d.width(), d.height()}; }, f.depth);
+  if (dw != W || dh != H)
+    return data(make_error(core_errc::shape_mismatch, "the depth '" + *a.get(a.has("depth") ? "depth" : "depth-f32") +
+                                                          "' is " + std::to_string(dw) + "x" + std::to_string(dh) +
+                                                          " (width x height), the camera is " + std::to_string(W) + "x" +
+                                                          std::to_string(H))
+                    .value());
   if (a.has("rgb")) {
     if (auto h = check_png_header(*a.get("rgb"), W, H, "the RGB PNG"); !h) return data(h.error());
     auto c = io::read_png_rgb8(*a.get("rgb"));
@@ -242,8 +252,12 @@ inline nlohmann::json depth_json(const loaded_frame& f) {
     std::size_t valid = 0;
     for (int y = 0; y < d.height(); ++y)
       for (int x = 0; x < d.width(); ++x) valid += d.metres(x, y) == d.metres(x, y) ? 1 : 0;  // not NaN
-    return nlohmann::json{{"source", f.depth_source}, {"width", d.width()},       {"height", d.height()},
-                          {"depth_scale", f.depth_scale}, {"valid_pixels", valid}};
+    nlohmann::json j{{"source", f.depth_source}, {"width", d.width()},       {"height", d.height()},
+                     {"depth_scale", f.depth_scale}, {"valid_pixels", valid}};
+    // `depth_scale` is of the depth as loaded (1: float metres, as a whole frame is read);
+    // the camera file's own scale, for its integer depth file, is given beside it.
+    if (f.camera.depth_scale) j["camera_depth_scale"] = *f.camera.depth_scale;
+    return j;
   });
 }
 

@@ -18,7 +18,7 @@ import zlib
 
 def run(gvla, *args, expect=0):
     p = subprocess.run([gvla, *args], capture_output=True, text=True, timeout=600)
-    if p.returncode != expect:
+    if expect is not None and p.returncode != expect:
         sys.exit(f"gvla {' '.join(args)} exited {p.returncode} (expected {expect}): {p.stderr}")
     return p
 
@@ -102,11 +102,38 @@ def main():
     un, vn = (u + 0.5) / W, 1.0 - (v + 0.5) / H
     rn = json.loads(run(gvla, "segment", *frame, "--points", f"{un},{vn}", "--normalised").stdout)
     assert rn["masks"][0]["pixels"] == r["masks"][0]["pixels"], (rn, r)
+    # The closed upper edge of the normalised range is the last pixel, as in the library.
+    for pt in ("0.5,0", "1,1", "0,0", "1,0.5"):
+        edge = json.loads(run(gvla, "segment", *frame, "--points", pt, "--normalised", "--set", "remove_plane=0").stdout)
+        assert len(edge["clicks"]) == 1, (pt, edge)
+    # --points given twice: every click is used.
+    two = json.loads(run(gvla, "segment", *frame, "--points", f"{u},{v}", "--points", f"{u + 1},{v}").stdout)
+    assert len(two["clicks"]) == 2, two
+    # A positive and a negative click on one pixel contradict each other.
+    e = error_of(run(gvla, "segment", *frame, "--points", f"{u},{v}", "--negative", f"{u}.2,{v}", expect=1))
+    assert e["category"] == "gvla.perception" and e["name"] == "bad feedback" and e["index"] == 1, e
+    # A .npy depth of another size than the camera's is refused, naming both sizes.
+    npy = os.path.join(out, "small_depth.npy")
+    header = "{'descr': '<f4', 'fortran_order': False, 'shape': (3, 5), }"
+    header += " " * (-(10 + len(header) + 1) % 64) + "\n"  # magic to data: a multiple of 64 bytes
+    with open(npy, "wb") as f:
+        f.write(b"\x93NUMPY\x01\x00" + struct.pack("<H", len(header)) + header.encode() + b"\0" * 60)
+    e = error_of(run(gvla, "segment", "--camera", os.path.join(scene, "camera.json"), "--depth", npy, "--points", "1,1",
+                     expect=1))
+    assert e["category"] == "gvla.core" and e["name"] == "shape mismatch" and "5x3" in e["message"], e
     # A negative click in the mask takes pixels away; a box bounds the mask.
     rneg = json.loads(run(gvla, "segment", *frame, "--points", f"{u},{v}", "--negative", f"{x0},{y0}").stdout)
     assert rneg["masks"][0]["pixels"] <= r["masks"][0]["pixels"], rneg
     rbox = json.loads(run(gvla, "segment", *frame, "--points", f"{u},{v}", "--box", f"{u - 3},{v - 3},{u + 4},{v + 4}").stdout)
     assert 0 < rbox["masks"][0]["pixels"] <= 49, rbox
+
+    # --frame FILE names the frame everywhere; the other "frame" choices have their own names.
+    whole = ["--frame", os.path.join(scene, "frame.json")]
+    bp = json.loads(run(gvla, "backproject", *whole, "--cloud-frame", "camera").stdout)
+    assert bp["cloud"]["frame"] == "camera" and bp["cloud"]["count"] > 0, bp
+    label = best["label"]
+    fg = run(gvla, "filter-grasps", *whole, "--label", str(label), "--occlusion", "off", expect=None)
+    assert fg.returncode in (0, 1) and json.loads(fg.stdout)["object"]["points"] > 0, fg.stdout[:400]
 
     # Bad data: exit 1 with the code.
     e = error_of(run(gvla, "segment", *frame, "--points", f"{W + 5},10", expect=1))
@@ -125,6 +152,7 @@ def main():
     assert e["category"] == "gvla.core" and e["name"] == "bad format", e
     # Bad usage: exit 2.
     for args in (["--out", mask_png], ["--points", "1;2"], ["--points", "a,b"], ["--points", "1,1", "--set", "nothing=1"],
+                 ["--points", ""], ["--points", ";"], ["--points", "1,1", "--bogus"],
                  ["--points", "1,1", "--box", "1,2,3"], ["--points", "1,1", "--compare-colour"],
                  ["--eval-labels", "--points", "1,1"]):
         e = error_of(run(gvla, "segment", *frame, *args, expect=2))
