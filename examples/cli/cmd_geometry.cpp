@@ -19,14 +19,14 @@ std::set<std::string> with_frame(std::set<std::string> extra) {
   return extra;
 }
 
-/// The frame points are reported in: --frame camera|world; default world when the camera
-/// JSON has T_world_camera, else camera.
+/// The frame points are reported in: --cloud-frame camera|world; default world when the
+/// camera JSON has T_world_camera, else camera. (--frame names a frame's camera JSON.)
 std::optional<gvla::cloud_frame> pick_frame(const args& a, const gvla::cli::loaded_frame& f, std::string& err) {
   const std::string def = f.camera.has_T_world_camera ? "world" : "camera";
-  const std::string s = a.get_or("frame", def);
+  const std::string s = a.get_or("cloud-frame", def);
   if (s == "camera") return gvla::cloud_frame::camera;
   if (s == "world") return gvla::cloud_frame::world;
-  err = "--frame must be camera or world";
+  err = "--cloud-frame must be camera or world";
   return std::nullopt;
 }
 
@@ -165,13 +165,13 @@ const gvla::cli::registrar reg_backproject{gvla::cli::command{
                 "the depth source and its valid pixel count, and the cloud's point count, frame, bounds\n"
                 "and per-axis median (metres).\n\noptions:\n") +
         gvla::cli::frame_options_help +
-        "  --frame F         camera or world (default: world when the camera JSON has T_world_camera)\n"
+        "  --cloud-frame F   camera or world (default: world when the camera JSON has T_world_camera)\n"
         "  --min-depth M     metres (default 0)\n"
         "  --max-depth M     metres (default: no limit)\n"
         "  --stride N        every N-th pixel in x and y (default 1)\n"
         "  --ply FILE        also write the cloud (with colour when --rgb is given)\n"
         "  --ply-format F    binary (default) or ascii\n",
-    with_frame({"frame", "min-depth", "max-depth", "stride", "ply", "ply-format"}),
+    with_frame({"cloud-frame", "min-depth", "max-depth", "stride", "ply", "ply-format"}),
     {},
     run_backproject}};
 

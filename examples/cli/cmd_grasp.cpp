@@ -32,8 +32,8 @@ using gvla::cli::args;
 using nlohmann::json;
 
 const char* kUsage =
-    "usage: gvla filter-grasps (--camera FILE --depth FILE | --scene FILE.ply [--camera FILE])\n"
-    "                          (--mask FILE [--label V] | --object FILE.ply)\n"
+    "usage: gvla filter-grasps (--frame FILE | --camera FILE --depth FILE | --scene FILE.ply [--camera FILE])\n"
+    "                          (--mask FILE [--label V] | --frame's labels with --label V | --object FILE.ply)\n"
     "                          [--candidates FILE] [options]\n"
     "\n"
     "Filters 6-DoF grasp candidates against the scene with the parallel-jaw gripper model\n"
@@ -47,8 +47,10 @@ const char* kUsage =
     "  --object FILE.ply the object cloud (world frame), instead of --mask\n"
     "  --max-depth M     ignore depth beyond M metres when back-projecting (default: none)\n"
     "  --no-depth-band   keep every mask point; by default the mask's points outside its robust\n"
-    "                    depth band (median +- 4 x 1.4826 x MAD, clamped to 2..25 cm: flying\n"
-    "                    pixels at the mask's edge) are dropped, as the pipeline's lift stage does;\n"
+    "                    depth band (median +- 6 x 1.4826 x MAD, clamped to 2..25 cm, then cut\n"
+    "                    at the first depth gap of more than 2 cm on each side of the median:\n"
+    "                    flying pixels at the mask's edge, the table or an object behind) are\n"
+    "                    dropped, as the pipeline's lift stage does (gvla::depth_band_options);\n"
     "                    the object centre is the centroid of the object cloud, as in the pipeline\n"
     "Candidates:\n"
     "  --candidates FILE .csv / .npy: GraspNet 17-column rows (graspnetAPI GraspGroup layout);\n"
@@ -86,7 +88,7 @@ const char* kUsage =
     "Frame options:\n";
 
 std::set<std::string> options() {
-  std::set<std::string> o = {"scene",      "object",      "max-depth", "candidates", "convention", "frame",
+  std::set<std::string> o = {"scene",      "object",      "max-depth", "candidates", "convention", "pose-frame",
                              "object-id",  "seed",        "min-points", "max-opening", "obstacles", "list",
                              "occlusion",  "max-hidden"};
   o.insert(gvla::cli::frame_options.begin(), gvla::cli::frame_options.end());
@@ -183,10 +185,10 @@ gvla::result<loaded_candidates> read_candidates(const args& a, std::string& usag
     }
     out.convention = *c;
   }
-  if (a.has("frame")) {
-    const std::string f = *a.get("frame");
+  if (a.has("pose-frame")) {
+    const std::string f = *a.get("pose-frame");
     if (f != "camera" && f != "world") {
-      usage = "--frame must be camera or world";
+      usage = "--pose-frame must be camera or world";
       return out;
     }
     out.frame = f;
@@ -204,13 +206,19 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
   if (bad) return gvla::cli::usage_error(err, "--list, --min-points, --seed need integers; --max-opening, --max-depth numbers");
   if (list_n < 0 || min_points < 1 || seed < 0 || seed > 0xFFFFFFFFL)
     return gvla::cli::usage_error(err, "--list >= 0, --min-points >= 1, --seed in [0, 2^32)");
-  if (a.has("scene") == a.has("depth")) return gvla::cli::usage_error(err, "give exactly one of --depth FILE and --scene FILE.ply");
-  if (a.has("object") == a.has("mask")) return gvla::cli::usage_error(err, "give exactly one of --mask FILE and --object FILE.ply");
+  // Depth from --depth / --depth-f32 or a whole frame (--frame FILE); the object's mask from
+  // --mask or the frame's labels (--frame FILE --label V).
+  const bool has_depth = a.has("depth") || a.has("depth-f32") || a.has("frame");
+  const bool has_mask = a.has("mask") || (a.has("frame") && a.has("label"));
+  if (a.has("scene") == has_depth)
+    return gvla::cli::usage_error(err, "give exactly one of --depth FILE (or --frame FILE) and --scene FILE.ply");
+  if (a.has("object") == has_mask)
+    return gvla::cli::usage_error(err, "give exactly one of --mask FILE (or --frame FILE --label V) and --object FILE.ply");
 
   // Camera (optional with --scene: the viewpoint of the normals and the frame of the rows).
   gvla::camera cam;
   std::optional<gvla::cli::loaded_frame> frame;
-  if (a.has("depth")) {
+  if (has_depth) {
     auto f = gvla::cli::load_frame(a, false);
     if (!f) return gvla::cli::report(err, f.error());
     frame = std::move(*f);
@@ -220,7 +228,7 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
     if (!c) return gvla::cli::fail(err, c.error());
     cam = c->cam;
   }
-  if (a.has("mask") && !frame) return gvla::cli::usage_error(err, "--mask needs --depth and --camera");
+  if (has_mask && !frame) return gvla::cli::usage_error(err, "--mask needs --depth and --camera (or --frame)");
 
   // The scene: the depth back-projected once (gvla::scene_cloud), or a PLY. The object: the
   // mask's scene points within its robust depth band (the lift stage's rule), or a PLY.
@@ -240,7 +248,7 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
     if (!s) return gvla::cli::fail(err, s.error());
     scene = std::move(*s);
   }
-  if (a.has("mask")) {
+  if (has_mask) {
     gvla::depth_band_options band;
     band.enabled = !a.has("no-depth-band");
     auto o = gvla::cli::with_depth(*frame, [&](const auto& d) {
