@@ -156,6 +156,17 @@ json report_json(const gvla::pipeline_report& r) {
     j["plan"]["path_world"] = steps;
   }
   j["grasp"] = grasp_json(r);
+  // The plan-grasp consistency check (settings.plan_grasp): the path's point before Grasp
+  // against the chosen grasp's TCP, per checked plan.
+  json checks = json::array();
+  for (const auto& c : r.plan_grasp.checks)
+    checks.push_back({{"plan_attempt", c.plan_attempt},
+                      {"path_grasp_world", gvla::cli::vec_json(c.path_grasp_world)},
+                      {"grasp_tcp_world", gvla::cli::vec_json(c.grasp_tcp_world)},
+                      {"distance_m", c.distance_m},
+                      {"within", c.within}});
+  j["plan_grasp"] = {{"checks", checks}, {"consistent", r.plan_grasp.consistent()}, {"replanned", r.plan_grasp.replanned}};
+  j["warnings"] = r.warnings;
   j["waypoints"] = trajectory_json(r);
   if (r.learned) j["learned"] = {{"items", r.learned->items.size()}, {"verdict", r.learned->verdict.status == gvla::outcome::success ? "success" : "failure"}, {"thoughts", r.learned->verdict.thoughts}};
   return j;
@@ -189,7 +200,8 @@ void print_report(std::ostream& out, const gvla::pipeline_report& r, double tota
   out << "\ngrasp: " << g.candidates.size() << " candidates from " << g.object_points << " object points, "
       << g.filter.counts.accepted << " collision-free (rejected: finger " << g.filter.counts.finger << ", palm "
       << g.filter.counts.palm << ", corridor " << g.filter.counts.corridor << ", empty " << g.filter.counts.empty
-      << ", invalid " << g.filter.counts.invalid << ")\n";
+      << ", occluded " << g.filter.counts.occluded << ", obstacle " << g.filter.counts.obstacle << ", invalid "
+      << g.filter.counts.invalid << ")\n";
   if (g.selection && g.selection->index < g.candidates.size()) {
     const auto& k = g.candidates[g.selection->index];
     out << "  chosen #" << g.selection->index << ": TCP " << vec_str(k.tcp_world()) << " m, approach "
@@ -209,6 +221,13 @@ void print_report(std::ostream& out, const gvla::pipeline_report& r, double tota
                     vec_str(w.p_world).c_str(), w.gripper_closed ? "closed" : "open");
       out << buf;
     }
+  }
+  for (const auto& c : r.plan_grasp.checks)
+    out << "plan-grasp check (plan " << c.plan_attempt << "): the path's point before Grasp is "
+        << fmt("%.3f", c.distance_m) << " m from the chosen grasp's TCP" << (c.within ? "" : ", over the limit") << "\n";
+  if (!r.warnings.empty()) {
+    out << "\nwarnings:\n";
+    for (const auto& w : r.warnings) out << "  " << w << "\n";
   }
 }
 
@@ -608,7 +627,9 @@ int run_one(const args& a, std::ostream& out, std::ostream& err, Pipeline& p, co
     out << j.dump(2, ' ', false, gvla::cli::replace_invalid) << "\n";
   } else {
     out << "gvla demo: \"" << task << "\" on " << header["frame"]["source"].get<std::string>() << " ("
-        << frame.cam.intrinsics.width << "x" << frame.cam.intrinsics.height << ")\n\n";
+        << frame.cam.intrinsics.width << "x" << frame.cam.intrinsics.height << ")\n";
+    if (header["frame"].contains("world")) out << header["frame"]["world"].get<std::string>() << "\n";
+    out << "\n";
     print_report(out, r, total);
     if (!summary.is_null()) {
       out << "\ntruth check (built-in scene):\n";

@@ -21,6 +21,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
+#include <cctype>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -104,7 +106,10 @@ static_assert(gvla::object_locator<any_locator>);
       gvla::located_object o;
       o.label = eq == std::string::npos ? (ans.objects.empty() ? default_label : "object " + std::to_string(ans.objects.size() + 1))
                                         : spec.substr(0, eq);
-      if (o.label.empty()) return gvla::make_error(gvla::core_errc::invalid_argument, "--points: an empty label");
+      if (std::all_of(o.label.begin(), o.label.end(), [](unsigned char ch) { return std::isspace(ch) != 0; }))
+        return gvla::make_error(gvla::core_errc::invalid_argument, "--points: an empty label");
+      if (std::any_of(o.label.begin(), o.label.end(), [](unsigned char ch) { return ch < 0x20 || ch == 0x7F; }))
+        return gvla::make_error(gvla::core_errc::invalid_argument, "--points: a label with a control character");
       o.role = ans.objects.empty() ? gvla::object_role::target : gvla::object_role::other;
       auto pts = parse_point_list(eq == std::string::npos ? spec : spec.substr(eq + 1), err);
       if (!pts) return gvla::make_error(gvla::core_errc::invalid_argument, "--points: " + err);
@@ -113,6 +118,10 @@ static_assert(gvla::object_locator<any_locator>);
         if (!n) return gvla::forward_error(std::move(n.error()));
         o.points_n.push_back(*n);
       }
+      for (const auto& other : ans.objects)
+        if (other.points_n == o.points_n)
+          return gvla::make_error(gvla::core_errc::invalid_argument,
+                                  "--points: '" + other.label + "' and '" + o.label + "' have the same points");
       ans.objects.push_back(std::move(o));
     }
     if (a.has("negative")) {

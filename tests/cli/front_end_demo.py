@@ -54,6 +54,14 @@ def check_run(out, what):
     if centre and chosen:
         d = sum((a - b) ** 2 for a, b in zip(chosen["tcp_world"], centre)) ** 0.5
         check(d < 0.05, f"{what}: chosen grasp {d:.3f} m from the target's centre")
+    # The plan-grasp consistency check and the warnings are in the report.
+    pg = r.get("plan_grasp", {})
+    check(isinstance(r.get("warnings"), list), f"{what}: no warnings list")
+    check(len(pg.get("checks", [])) >= 1 and pg.get("consistent") in (True, False), f"{what}: plan_grasp {pg}")
+    for c in pg.get("checks", []):
+        check((c["distance_m"] <= 0.05) == c["within"], f"{what}: plan_grasp check {c}")
+        if not c["within"]:
+            check(any("plan-grasp" in w for w in r["warnings"]), f"{what}: a mismatch without a warning")
     return r
 
 
@@ -92,11 +100,12 @@ check(e is None or e["error"]["name"] == "no recorded answer", f"a request the t
 _, e = run(["--width", "400", "--height", "300", "--vlm-tape", tape] + TASK, 1)
 check(e is None or e["error"]["name"] == "no recorded answer", f"a frame the tape never saw: {e}")
 for bad in (["--points", "abc"], ["--points", "1,2", "--vlm-text", VLM], ["--negative", "1,2"], ["--record-vlm", tape + ".x"],
-            ["--episodes", "2", "--points", "1,2"]):
+            ["--episodes", "2", "--points", "1,2"], ["--points", "a=131,115", "--points", "b=131,115"],
+            ["--points", "   =131,115"], ["--points", "a\tb=131,115"]):
     _, e = run(SCENE + bad, 2)
     check(e is None or e["error"]["name"] == "usage", f"{bad}: {e}")
 
 if failures:
     print("\n".join(failures))
     sys.exit(1)
-print("front end demo: record, replay, clicks and 10 error cases ok")
+print("front end demo: record, replay, clicks and 13 error cases ok")
