@@ -41,8 +41,10 @@ namespace gvla::cli {
 /// Parsed command line: `--key value`, `--flag`, and positional arguments.
 class args {
  public:
-  /// `flags` names the options that take no value.
-  static std::optional<args> parse(int argc, char** argv, const std::set<std::string>& flags, std::string& err) {
+  /// `flags` names the options that take no value; `options`, when given, those that take
+  /// one (any other name is then "unknown option", even as the last argument).
+  static std::optional<args> parse(int argc, char** argv, const std::set<std::string>& flags, std::string& err,
+                                   const std::set<std::string>* options = nullptr) {
     args a;
     for (int i = 0; i < argc; ++i) {
       std::string s = argv[i];
@@ -53,6 +55,9 @@ class args {
           key = key.substr(0, eq);
         } else if (flags.count(key) || key == "help") {
           value = "1";
+        } else if (options && !options->count(key)) {
+          err = "unknown option --" + key;
+          return std::nullopt;
         } else if (i + 1 < argc) {
           value = argv[++i];
         } else {

@@ -30,7 +30,7 @@ int main(int argc, char** argv) {
   for (const auto& c : gvla::cli::registry()) {
     if (c.name != name) continue;
     std::string err;
-    auto a = gvla::cli::args::parse(argc - 2, argv + 2, c.flags, err);
+    auto a = gvla::cli::args::parse(argc - 2, argv + 2, c.flags, err, &c.options);
     if (!a) return gvla::cli::usage_error(std::cerr, err);
     if (a->has("help")) {
       std::cout << c.usage;

@@ -235,6 +235,18 @@ run("segment --eval-labels, label PNG bomb", ["segment"] + frame + ["--mask", pa
 run("segment --frame, colour PNG bomb", ["segment", "--frame", path("frame_bomb_colour.json"), "--points", "1,1"],
     expect_code=("gvla.core", "shape mismatch"), max_rss_mb=60)
 
+# 6. A truncated PNG in a frame: the error names the file; an unknown last option is named.
+write("rgb_trunc.png", png(4, 4, rows=zlib.compress(b"\0\x10\x20\x30" * 16))[:40])
+write("frame_trunc_colour.json", '{"width": 4, "height": 4, "fx": 2, "fy": 2, "cx": 2, "cy": 2, '
+                                 '"depth_bin": "%s", "color": "%s"}' % (d, path("rgb_trunc.png")))
+code, _, err, _ = run("segment --frame, truncated colour PNG", ["segment", "--frame", path("frame_trunc_colour.json"),
+                                                                "--points", "1,1"], expect_exit=1)
+if "rgb_trunc.png" not in err.decode("utf-8", "replace"):
+    failures.append("truncated colour PNG: the error does not name the file: " + err.decode("utf-8", "replace"))
+code, _, err, _ = run("segment, unknown last option", ["segment"] + frame + ["--points", "1,1", "--bogus"], expect_exit=2)
+if "unknown option --bogus" not in err.decode("utf-8", "replace"):
+    failures.append("unknown last option: " + err.decode("utf-8", "replace"))
+
 if failures:
     print("\nFAILED:\n" + "\n".join(failures))
     sys.exit(1)
