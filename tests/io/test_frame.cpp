@@ -1,4 +1,5 @@
 // SPDX-License-Identifier: Apache-2.0
+#include "gvla/geometry/backproject.hpp"
 #include "gvla/io/frame.hpp"
 
 #include "gvla/sim/synthetic_scene.hpp"
@@ -77,6 +78,18 @@ TEST_CASE("load_frame: depth PNG, colour and labels of the depth's size, named b
   const auto view = f->view();
   CHECK(view.depth.width() == 96);
   CHECK(view.rgb.width() == 96);
+  // The frame's float metres give the points the uint16 depth gives on its own, bit for bit
+  // (the same product, `value * (1 / depth_scale)`), so both ways of reading a frame agree.
+  const auto from_frame = backproject(depth_view<float>(f->depth.view()), s.cam);
+  const auto from_units = backproject(depth_view<std::uint16_t>(s.depth_mm.view(), 1000.0f), s.cam);
+  REQUIRE(from_frame.has_value());
+  REQUIRE(from_units.has_value());
+  REQUIRE(from_frame->size() == from_units->size());
+  CHECK(from_frame->size() > 1000);
+  std::size_t differ = 0;
+  for (std::size_t i = 0; i < from_frame->size(); ++i)
+    differ += from_frame->xyz[i] == from_units->xyz[i] && from_frame->pixel_index[i] == from_units->pixel_index[i] ? 0 : 1;
+  CHECK(differ == 0);
 }
 
 TEST_CASE("load_frame: a colour image at twice the depth resolution is the depth camera scaled, with a note") {

@@ -10,7 +10,7 @@
 /// ```
 /// "depth_npy": "depth.npy",     // float32 metres or uint16 units ('<f4' / '<u2')
 /// "depth_bin": "depth.bin",     // raw float32 little-endian metres, height x width
-/// "depth_png": "depth.png",     // 16-bit PNG in units: metres = value / depth_scale (required then)
+/// "depth_png": "depth.png",     // 16-bit PNG in units: metres = value * (1 / depth_scale) (required then)
 /// "depth": "file",              // any of the three, by its extension (.npy, .bin, .png)
 /// "color": "rgb.png",           // also "colour" or "rgb": 8-bit RGB (RGBA: alpha dropped, gray: expanded)
 /// "seg": "labels.png",          // also "labels", "label", "mask": 8-bit instance labels
@@ -135,6 +135,15 @@ namespace detail {
 [[nodiscard]] inline result<image<float>> read_depth_any(const std::filesystem::path& p, const camera_file& cam,
                                                          std::string_view kind) {
   const int W = cam.cam.intrinsics.width, H = cam.cam.intrinsics.height;
+  // Units to metres as the uint16 back-projection converts them (`value * (1 / depth_scale)`,
+  // gvla/geometry/backproject.hpp), so this float frame and the same uint16 depth read on its
+  // own give the same points, bit for bit (a division differs in the last bit for some values).
+  const auto to_metres = [&](const image<std::uint16_t>& u) {
+    const float inv_scale = 1.0f / *cam.depth_scale;
+    image<float> m(u.width(), u.height(), 0.0f);
+    for (std::size_t i = 0; i < m.storage().size(); ++i) m.storage()[i] = static_cast<float>(u.storage()[i]) * inv_scale;
+    return m;
+  };
   auto npy_to_metres = [&](const std::filesystem::path& f) -> result<image<float>> {
     auto h = read_npy_header(f);
     if (!h) return forward_error(std::move(h.error()));
@@ -143,10 +152,7 @@ namespace detail {
         return make_error(core_errc::invalid_argument, "a uint16 depth .npy needs the camera JSON's 'depth_scale'");
       auto u = read_npy_u16(f);
       if (!u) return forward_error(std::move(u.error()));
-      image<float> m(u->width(), u->height(), 0.0f);
-      for (std::size_t i = 0; i < m.storage().size(); ++i)
-        m.storage()[i] = static_cast<float>(u->storage()[i]) / *cam.depth_scale;
-      return m;
+      return to_metres(*u);
     }
     return read_npy_f32(f);
   };
@@ -166,10 +172,7 @@ namespace detail {
                                                        std::to_string(W) + "x" + std::to_string(H));
     auto u = read_png_gray16(p);
     if (!u) return forward_error(std::move(u.error()));
-    image<float> m(u->width(), u->height(), 0.0f);
-    for (std::size_t i = 0; i < m.storage().size(); ++i)
-      m.storage()[i] = static_cast<float>(u->storage()[i]) / *cam.depth_scale;
-    return m;
+    return to_metres(*u);
   }
   return make_error(core_errc::bad_format, "depth file '" + p.string() + "': the extension must be .npy, .bin or .png");
 }
