@@ -214,10 +214,7 @@ py::array_t<float> read_depth_py(const fs::path& path, std::optional<double> dep
     if (!u) return forward_error(std::move(u.error()));
     if (!depth_scale)
       return make_error(core_errc::invalid_argument, "'" + path.string() + "' holds uint16 units: give depth_scale (units per metre)");
-    image<float> m(u->width(), u->height(), 0.0f);
-    for (std::size_t i = 0; i < m.storage().size(); ++i)
-      m.storage()[i] = static_cast<float>(u->storage()[i]) / static_cast<float>(*depth_scale);
-    return m;
+    return io::units_to_metres(*u, static_cast<float>(*depth_scale));  // the uint16 back-projection's product
   };
   result<image<float>> r = make_error(core_errc::io_error, "unreachable");
   {

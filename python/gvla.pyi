@@ -296,8 +296,9 @@ def read_camera_json(path: PathLike) -> Dict[str, Any]:
     """dict(camera: Camera, depth_scale: float | None, has_T_world_camera: bool)."""
 def read_depth(path: PathLike, *, depth_scale: Optional[float] = None, width: Optional[int] = None,
                height: Optional[int] = None) -> F32:
-    """(H, W) float32 metres from .npy ('<f4' metres, '<u2' units / depth_scale), .png (16-bit
-    units / depth_scale) or .bin / .raw (float32, width and height required). Values as stored."""
+    """(H, W) float32 metres from .npy ('<f4' metres, '<u2' units * (1 / depth_scale)), .png (16-bit
+    units * (1 / depth_scale), the uint16 back-projection's product) or .bin / .raw (float32, width
+    and height required). Values as stored."""
 def read_graspnet_file(path: PathLike) -> F64:
     """GraspNet rows, (N, 17) float64 (.npy by the extension, else CSV with an optional header);
     for candidates_from_graspnet. GraspError bad_row (index = row), CoreError bad_format."""

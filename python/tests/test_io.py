@@ -89,7 +89,7 @@ def expect_error(cls, code, fn, *args, **kw):
 def test_load_frame_png_depth_colour_and_labels(frame_dir):
     f = gvla.load_frame(frame_dir / "frame.json")
     assert f["depth"].dtype == np.float32 and f["depth"].shape == (H, W)
-    np.testing.assert_array_equal(f["depth"], DEPTH_MM.astype(np.float32) / np.float32(1000.0))
+    np.testing.assert_array_equal(f["depth"], DEPTH_MM.astype(np.float32) * (np.float32(1.0) / np.float32(1000.0)))
     np.testing.assert_array_equal(f["rgb"], RGB)
     assert f["rgb"].shape == (H, W, 3) and f["rgb"].dtype == np.uint8
     np.testing.assert_array_equal(f["labels"], LABELS)
@@ -109,7 +109,7 @@ def test_load_frame_png_depth_colour_and_labels(frame_dir):
 
 @needs_io
 def test_load_frame_npy_and_raw_depth_and_overrides(tmp_path):
-    metres = DEPTH_MM.astype(np.float32) / np.float32(1000.0)
+    metres = DEPTH_MM.astype(np.float32) * (np.float32(1.0) / np.float32(1000.0))
     np.save(tmp_path / "d.npy", metres)
     np.save(tmp_path / "u.npy", DEPTH_MM)
     metres.astype("<f4").tofile(tmp_path / "d.bin")
@@ -204,7 +204,7 @@ def test_load_frame_reads_what_the_cli_writes(tmp_path):
     s = gvla.synthetic_scene("tabletop", width=96, height=72, seed=42)
     np.testing.assert_array_equal(f["rgb"], s["rgb"])
     np.testing.assert_array_equal(f["labels"], s["labels"])
-    np.testing.assert_array_equal(f["depth"], s["depth_mm"].astype(np.float32) / np.float32(1000.0))
+    np.testing.assert_array_equal(f["depth"], s["depth_mm"].astype(np.float32) * (np.float32(1.0) / np.float32(1000.0)))
     np.testing.assert_allclose(f["camera"].T_world_camera, s["camera"].T_world_camera, atol=1e-12)
     rows = gvla.read_graspnet_file(tmp_path / "grasps.csv")
     assert rows.shape[1] == 17 and len(rows) >= 1
@@ -238,7 +238,7 @@ def test_read_camera_json(tmp_path):
 
 @needs_io
 def test_read_depth(tmp_path):
-    metres = DEPTH_MM.astype(np.float32) / np.float32(1000.0)
+    metres = DEPTH_MM.astype(np.float32) * (np.float32(1.0) / np.float32(1000.0))
     np.save(tmp_path / "d.npy", metres)
     np.save(tmp_path / "u.npy", DEPTH_MM)
     write_png(tmp_path / "d.png", DEPTH_MM)

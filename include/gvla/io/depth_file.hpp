@@ -341,4 +341,16 @@ template <class T>
   return write_file_bytes(path, out);
 }
 
+/// @brief Depth in units (`depth_scale` units per metre, 0 = invalid) as float metres,
+/// `value * (1 / depth_scale)`: the product the uint16 back-projection forms
+/// (gvla/geometry/backproject.hpp), so the float image back-projects to the same points,
+/// bit for bit, as the units do (a division differs in the last bit for some values).
+/// @pre `depth_scale` finite and > 0.
+[[nodiscard]] inline image<float> units_to_metres(const image<std::uint16_t>& units, float depth_scale) {
+  const float inv_scale = 1.0f / depth_scale;
+  image<float> m(units.width(), units.height(), 0.0f);
+  for (std::size_t i = 0; i < m.storage().size(); ++i) m.storage()[i] = static_cast<float>(units.storage()[i]) * inv_scale;
+  return m;
+}
+
 }  // namespace gvla::io

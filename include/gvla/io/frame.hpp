@@ -135,15 +135,9 @@ namespace detail {
 [[nodiscard]] inline result<image<float>> read_depth_any(const std::filesystem::path& p, const camera_file& cam,
                                                          std::string_view kind) {
   const int W = cam.cam.intrinsics.width, H = cam.cam.intrinsics.height;
-  // Units to metres as the uint16 back-projection converts them (`value * (1 / depth_scale)`,
-  // gvla/geometry/backproject.hpp), so this float frame and the same uint16 depth read on its
-  // own give the same points, bit for bit (a division differs in the last bit for some values).
-  const auto to_metres = [&](const image<std::uint16_t>& u) {
-    const float inv_scale = 1.0f / *cam.depth_scale;
-    image<float> m(u.width(), u.height(), 0.0f);
-    for (std::size_t i = 0; i < m.storage().size(); ++i) m.storage()[i] = static_cast<float>(u.storage()[i]) * inv_scale;
-    return m;
-  };
+  // Units to metres as the uint16 back-projection converts them (`units_to_metres`), so this
+  // float frame and the same uint16 depth read on its own give the same points, bit for bit.
+  const auto to_metres = [&](const image<std::uint16_t>& u) { return units_to_metres(u, *cam.depth_scale); };
   auto npy_to_metres = [&](const std::filesystem::path& f) -> result<image<float>> {
     auto h = read_npy_header(f);
     if (!h) return forward_error(std::move(h.error()));
