@@ -7,6 +7,7 @@
 #include "gvla/backends/color_segmenter.hpp"
 #include "gvla/backends/region_predictor.hpp"
 #include "gvla/core/camera.hpp"
+#include "gvla/io/depth_file.hpp"
 #include "gvla/io/frame.hpp"
 #include "gvla/io/png.hpp"
 
@@ -188,15 +189,19 @@ tl::expected<frame_data, gvla::cli::load_failure> load(const args& a, bool want_
     if (!f) return tl::unexpected<gvla::cli::load_failure>(f.error());
     fd.cam = f->camera.cam;
     const int W = fd.cam.intrinsics.width, H = fd.cam.intrinsics.height;
-    fd.depth = gvla::image<float>(W, H, 0.0f);
-    gvla::cli::with_depth(*f, [&](const auto& d) {
-      for (int y = 0; y < H; ++y)
-        for (int x = 0; x < W; ++x) {
-          const float m = d.metres(x, y);
-          fd.depth(x, y) = m == m ? m : 0.0f;
-        }
-      return 0;
-    });
+    if (const auto* u = std::get_if<gvla::image<std::uint16_t>>(&f->depth)) {
+      fd.depth = gvla::io::units_to_metres(*u, f->depth_scale);  // as --frame reads it: the same metres
+    } else {
+      fd.depth = gvla::image<float>(W, H, 0.0f);
+      gvla::cli::with_depth(*f, [&](const auto& d) {
+        for (int y = 0; y < H; ++y)
+          for (int x = 0; x < W; ++x) {
+            const float m = d.metres(x, y);
+            fd.depth(x, y) = m == m ? m : 0.0f;
+          }
+        return 0;
+      });
+    }
     fd.rgb = f->rgb ? std::move(*f->rgb) : gvla::image<gvla::rgb8>(W, H, gvla::rgb8{128, 128, 128});
     if (f->mask) {
       if (const auto* m = std::get_if<gvla::image<std::uint8_t>>(&*f->mask)) fd.labels = *m;

@@ -129,6 +129,9 @@ def main():
 
     # --frame FILE names the frame everywhere; the other "frame" choices have their own names.
     whole = ["--frame", os.path.join(scene, "frame.json")]
+    rf = json.loads(run(gvla, "segment", *whole, "--points", f"{u},{v}").stdout)
+    assert [(m["pixels"], m["bbox"], m["score"]) for m in rf["masks"]] == \
+        [(m["pixels"], m["bbox"], m["score"]) for m in r["masks"]], (rf, r)  # the frame read whole or file by file
     bp = json.loads(run(gvla, "backproject", *whole, "--cloud-frame", "camera").stdout)
     assert bp["cloud"]["frame"] == "camera" and bp["cloud"]["count"] > 0, bp
     label = best["label"]
