@@ -68,7 +68,7 @@ int run_backproject(const args& a, std::ostream& out, std::ostream& err) {
   j["depth"] = gvla::cli::depth_json(*f);
   j["cloud"] = gvla::cli::cloud_json(*cloud, *frame == gvla::cloud_frame::world ? "world" : "camera");
   if (f->mask) {
-    j["mask"] = {{"file", *a.get("mask")}};
+    j["mask"] = {{"file", gvla::cli::mask_source(a)}};
     if (f->label) j["mask"]["label"] = *f->label;
   }
   auto ply = gvla::cli::maybe_write_ply(a, *cloud);
@@ -152,7 +152,7 @@ int run_sample(const args& a, std::ostream& out, std::ostream& err) {
     return {};
   });
   if (!r) return gvla::cli::fail(err, r.error());
-  json j{{"k", opt.k}, {"points", pts}, {"mask", {{"file", *a.get("mask")}}}};
+  json j{{"k", opt.k}, {"points", pts}, {"mask", {{"file", gvla::cli::mask_source(a)}}}};
   if (f->label) j["mask"]["label"] = *f->label;
   out << j.dump(2, ' ', false, gvla::cli::replace_invalid) << "\n";
   return 0;

@@ -227,6 +227,10 @@ inline bool ends_with(const std::string& s, const std::string& suffix) {
   return f;
 }
 
+/// Where the frame's mask came from, for the JSON reports: the --mask file, or the frame's
+/// own label image (--frame FILE --label V).
+inline std::string mask_source(const args& a) { return a.has("mask") ? *a.get("mask") : std::string("the frame's labels"); }
+
 /// Calls `fn(depth_view<T>)` with the frame's depth.
 template <class F>
 decltype(auto) with_depth(const loaded_frame& f, F&& fn) {

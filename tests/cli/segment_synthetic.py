@@ -135,6 +135,11 @@ def main():
     bp = json.loads(run(gvla, "backproject", *whole, "--cloud-frame", "camera").stdout)
     assert bp["cloud"]["frame"] == "camera" and bp["cloud"]["count"] > 0, bp
     label = best["label"]
+    # The frame's own labels as the mask (--frame FILE --label V), for every command that takes a mask.
+    bpl = json.loads(run(gvla, "backproject", *whole, "--label", str(label)).stdout)
+    assert bpl["mask"]["file"] == "the frame's labels" and 0 < bpl["cloud"]["count"] < bp["cloud"]["count"], bpl
+    sl = json.loads(run(gvla, "sample", *whole, "--label", str(label)).stdout)
+    assert len(sl["points"]) == 3 and sl["mask"]["label"] == label, sl
     fg = run(gvla, "filter-grasps", *whole, "--label", str(label), "--occlusion", "off", expect=None)
     assert fg.returncode in (0, 1) and json.loads(fg.stdout)["object"]["points"] > 0, fg.stdout[:400]
 
