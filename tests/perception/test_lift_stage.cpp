@@ -82,6 +82,15 @@ TEST_CASE("lift_stage: failures name their step") {
     CHECK(l.failure->error.code == gvla::perception_errc::empty_mask);
     CHECK(l.failure->error.index == 0u);
   }
+  SUBCASE("a score that is not finite") {
+    auto segs = label_segments(s, {gvla::object_role::target});
+    segs[0].score = std::numeric_limits<double>::quiet_NaN();
+    const auto l = gvla::lift_stage(s.depth_view_m(), s.cam, scene, segs);
+    REQUIRE_FALSE(l.ok());
+    CHECK(l.failure->step == "lift");
+    CHECK(l.failure->error.code == gvla::core_errc::invalid_argument);
+    CHECK(l.failure->error.index == 0u);
+  }
   SUBCASE("a mask of another size") {
     auto segs = label_segments(s, {gvla::object_role::target});
     segs[0].mask = gvla::image<std::uint8_t>(64, 96, 255);

@@ -334,6 +334,10 @@ template <class DepthT>
   r.bands.reserve(segments.size());
   for (std::size_t i = 0; i < segments.size(); ++i) {
     const object_mask& s = segments[i];
+    if (auto ok = check_score(s); !ok) {
+      ok.error().index = i;
+      return std::move(out.fail("lift", std::move(ok.error())));
+    }
     // The mask's bounding box, found once (one pass over the mask) and shared by its cloud
     // and its sampling; none when the mask has another size or no pixel set.
     std::optional<pixel_roi> box;

@@ -18,6 +18,7 @@
 #include <Eigen/Core>
 
 #include <cstddef>
+#include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <string>
@@ -78,7 +79,7 @@ namespace gvla {
 struct object_mask {
   std::string label;
   object_role role{object_role::target};
-  double score{1.0};  ///< the model's confidence, [0, 1] by convention (not checked)
+  double score{1.0};  ///< the model's confidence, [0, 1] by convention (must be finite, `check_segment`; the range is not checked)
   image<std::uint8_t> mask;
 
   /// @brief The mask as a `binary_mask` view (valid while `*this` lives and is unchanged).
@@ -141,8 +142,15 @@ struct feedback {
 ;
 #endif
 
+/// @brief `core_errc::invalid_argument` when the segment's score is not finite (a NaN
+/// would order nothing when segments are ranked).
+[[nodiscard]] inline result<void> check_score(const object_mask& s) {
+  if (!std::isfinite(s.score)) return make_error(core_errc::invalid_argument, "score of '" + s.label + "' is not finite");
+  return {};
+}
+
 /// @brief `core_errc::shape_mismatch` unless the segment's mask has the image's size,
-/// `perception_errc::empty_mask` when no pixel is set.
+/// `perception_errc::empty_mask` when no pixel is set, and `check_score`.
 template <class T>
 [[nodiscard]] result<void> check_segment(const object_mask& s, const image_view<T>& img) {
   if (s.mask.width() != img.width() || s.mask.height() != img.height())
@@ -151,7 +159,7 @@ template <class T>
                           std::to_string(s.mask.height()) + " but the image is " + std::to_string(img.width()) +
                           "x" + std::to_string(img.height()));
   if (!any_set(s.mask)) return make_error(perception_errc::empty_mask, "mask of '" + s.label + "' is empty");
-  return {};
+  return check_score(s);
 }
 
 /// @brief `perception_errc::bad_feedback` unless every click is finite and on a
