@@ -47,7 +47,7 @@
 
 #include <Eigen/Core>
 #if GVLA_HEADER_BODIES
-#include <Eigen/SVD>  // canonicalise_candidates() only
+#include <Eigen/SVD>  // nearest_rotation_within()
 #endif
 
 #include <cmath>
@@ -178,6 +178,17 @@ struct canonical_candidates {
   std::size_t reorthonormalised{0};                 ///< rotations projected onto the nearest rotation
 };
 
+/// @brief `R` projected onto the nearest rotation (SVD, `U V^T`) when it is orthonormal to
+/// within `max` (max |R^T R - I|) but not to `rotation_tolerance`, and right-handed: a
+/// rotation written with a few digits (GraspNet's CSV rows). `std::nullopt` otherwise (a
+/// rotation already within `rotation_tolerance`, or one too far off to be only rounding).
+[[nodiscard]] inline std::optional<Eigen::Matrix3d> nearest_rotation_within(const Eigen::Matrix3d& R, double max) {
+  const double ortho = R.allFinite() ? (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() : 1.0;
+  if (!(ortho > rotation_tolerance && ortho <= max && R.determinant() > 0.0)) return std::nullopt;
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  return Eigen::Matrix3d(svd.matrixU() * svd.matrixV().transpose());
+}
+
 /// @brief The `convert` step (see the file doc): never fails; the caller decides what an
 /// unconvertible candidate means.
 [[nodiscard]] GVLA_INLINE canonical_candidates canonicalise_candidates(std::span<const grasp_candidate> raw,
@@ -190,12 +201,8 @@ struct canonical_candidates {
   out.source_index.reserve(raw.size());
   for (std::size_t i = 0; i < raw.size(); ++i) {
     grasp_candidate c = raw[i];
-    const Eigen::Matrix3d R = c.T_world_grasp.linear();
-    const double ortho =
-        R.allFinite() ? (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() : 1.0;
-    if (ortho > rotation_tolerance && ortho <= reorthonormalise_max && R.determinant() > 0.0) {
-      const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
-      c.T_world_grasp.linear() = svd.matrixU() * svd.matrixV().transpose();
+    if (const auto R = nearest_rotation_within(c.T_world_grasp.linear(), reorthonormalise_max)) {
+      c.T_world_grasp.linear() = *R;
       ++out.reorthonormalised;
     }
     auto k = to_canonical(c, convention);
