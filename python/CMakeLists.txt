@@ -29,6 +29,9 @@ set_target_properties(gvla_python PROPERTIES OUTPUT_NAME gvla
                                              UNITY_BUILD OFF)
 target_link_libraries(gvla_python PRIVATE gvla_core gvla_warnings)
 target_compile_options(gvla_python PRIVATE ${GVLA_PYTHON_OPT})
+# A value of the wrong type inside a dict or a backend's answer names the types involved
+# ("Unable to cast Python instance of type <class 'str'> to C++ type 'double'").
+target_compile_definitions(gvla_python PRIVATE PYBIND11_DETAILED_ERROR_MESSAGES)
 # The readers, tapes, bank and HTTP clients spend their time in I/O, the kernels live in
 # gvla_module.cpp: the other two parts are compiled at -O1 (a third less compile time).
 set(GVLA_PYTHON_IO_OPT "-O1" CACHE STRING "Optimisation of the Python module's io and service parts")

@@ -101,6 +101,11 @@ inline std::string type_name(const py::handle& o) { return py::str(py::type::han
 inline py::array as_array(const py::handle& o, const char* name) {
   if (!py::isinstance<py::array>(o))
     throw py::type_error(std::string(name) + " must be a numpy.ndarray, got " + type_name(o));
+  // A masked array's mask would be ignored (its data read as if all were valid): refused.
+  static const py::handle masked = py::object(py::module_::import("numpy.ma").attr("MaskedArray")).release();
+  if (py::isinstance(o, masked))
+    throw py::type_error(std::string(name) + " is a numpy.ma.MaskedArray, whose mask gvla does not read: pass "
+                                             "the data (.filled() or .data) and the mask separately");
   return py::reinterpret_borrow<py::array>(o);
 }
 
@@ -198,6 +203,18 @@ inline Eigen::Matrix4d matrix4_arg(const py::handle& o, const char* name) {
 }
 
 inline Eigen::Vector3d vector3_arg(const py::handle& o, const char* name) {
+  // A tuple or list of three numbers (what object_centre returns) as well as a (3,) array.
+  if ((py::isinstance<py::tuple>(o) || py::isinstance<py::list>(o)) && py::len(o) == 3) {
+    const py::sequence q = py::reinterpret_borrow<py::sequence>(o);
+    Eigen::Vector3d v;
+    for (int i = 0; i < 3; ++i) {
+      const py::handle x = q[static_cast<std::size_t>(i)];
+      if (py::isinstance<py::bool_>(x) || !py::hasattr(x, "__float__"))
+        throw py::type_error(std::string(name) + "[" + std::to_string(i) + "] must be a number, got " + type_name(x));
+      v[i] = py::float_(py::reinterpret_borrow<py::object>(x)).cast<double>();
+    }
+    return v;
+  }
   const py::array a = as_array(o, name);
   if (has_dtype<float>(a)) {
     const float* p = c_contiguous<float>(a, name, {3}, "float64 or float32", "(3,)");

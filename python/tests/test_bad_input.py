@@ -51,6 +51,7 @@ def unaligned_float32(shape):
     (PTS[::2], ValueError),                               # gapped rows
     (np.asfortranarray(PTS), ValueError),                 # column-major
     (unaligned_float32((50, 3)), ValueError),             # misaligned buffer
+    (np.ma.masked_array(PTS, mask=np.zeros(PTS.shape, bool)), TypeError),  # a masked array
 ])
 def test_point_arrays(name, bad, exc):
     with pytest.raises(exc):
@@ -71,6 +72,7 @@ def test_point_arrays(name, bad, exc):
     (np.asfortranarray(make_depth()), ValueError),
     (unaligned_float32((H, W)), ValueError),
     (make_depth()[:, :W - 1].copy(), gvla.CoreError),     # size differs from the camera
+    (np.ma.masked_array(make_depth(), mask=np.ones((H, W), bool)), TypeError),  # its mask would be ignored
 ])
 def test_depth_arrays(name, bad, exc):
     with pytest.raises(exc) as e:
