@@ -384,6 +384,8 @@ py::list assemble_trajectory_py(const py::object& path, const py::object& T_worl
   const std::vector<world_step> steps = path_arg(path);
   std::optional<grasp_candidate> grasp;
   if (!T_world_grasp.is_none()) {
+    if (!(std::isfinite(width_m) && width_m >= 0.0))
+      throw py::value_error("width_m must be finite and >= 0 (metres), got " + std::to_string(width_m));
     grasp_candidate g;
     g.T_world_grasp.matrix() = matrix4_arg(T_world_grasp, "T_world_grasp");
     g.width_m = width_m;

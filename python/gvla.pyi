@@ -8,7 +8,7 @@ have the stated dtype (native byte order) and a positive-stride layout (see the 
 Python section); results are new arrays that own their memory.
 """
 import os
-from typing import Any, Dict, List, Optional, Tuple, Union
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -87,7 +87,8 @@ class GraspCandidates:
     def to_graspnet(self, depth_m: float = 0.02, height_m: float = 0.02) -> F64: ...
     def to_contact_graspnet(self, tcp_offset_m: float = 0.1034) -> F64: ...
 
-def candidates_from_graspnet(rows: np.ndarray, T_world_frame: Optional[F64] = None) -> GraspCandidates: ...
+def candidates_from_graspnet(rows: np.ndarray, T_world_frame: Optional[F64] = None, *,
+                             reorthonormalise_max: float = 1e-3) -> GraspCandidates: ...
 def candidates_from_poses(poses: F64, widths: F64, scores: Optional[F64] = None, *,
                           convention: str = "contact_graspnet", tcp_offset_m: float = 0.1034) -> GraspCandidates: ...
 
@@ -101,14 +102,14 @@ class FilterResult:
     non_finite_object_points: int
 
 def filter_grasps(candidates: GraspCandidates, scene: F32, object: F32, *, min_points: int = 1,
-                  min_object_points: int = 1, on_invalid: str = "fail", cell_m: float = 0.0,
+                  min_object_points: int = 1, on_invalid: str = "reject", cell_m: float = 0.0,
                   gripper: Optional[Dict[str, float]] = None, depth: Optional[np.ndarray] = None,
                   camera: Optional[Camera] = None, depth_scale: Optional[float] = None, occlusion: str = "off",
                   occlusion_margin_m: float = 0.01, occlusion_max_fraction: float = 0.05,
                   occlusion_spacing_m: float = 0.005) -> FilterResult: ...
 def panda_gripper() -> Dict[str, float]: ...
 def object_centre(points: F64) -> Tuple[float, float, float]: ...
-def select_nearest_centre(candidates: GraspCandidates, filtered: FilterResult, centre: np.ndarray, *,
+def select_nearest_centre(candidates: GraspCandidates, filtered: FilterResult, centre: Union[np.ndarray, Sequence[float]], *,
                           score_weight_m: float = 0.0, cone_axis: Optional[np.ndarray] = None,
                           cone_half_angle_rad: float = ...) -> Dict[str, float]: ...
 

@@ -308,18 +308,28 @@ struct py_candidates {
   std::vector<grasp_candidate> items;
 };
 
-inline py_candidates candidates_from_graspnet(const py::object& rows, const py::object& T) {
+inline py_candidates candidates_from_graspnet(const py::object& rows, const py::object& T, double reorthonormalise_max) {
   const py::array a = as_array(rows, "rows");
   Eigen::Isometry3d T_world_frame = Eigen::Isometry3d::Identity();
   if (!T.is_none()) T_world_frame = unwrap(make_isometry(matrix4_arg(T, "T_world_frame")));
-  py_candidates out;
+  if (!(reorthonormalise_max >= 0.0 && reorthonormalise_max <= 0.1))
+    throw py::value_error("reorthonormalise_max must be in [0, 0.1], got " + std::to_string(reorthonormalise_max));
+  // The rows as float64, each rotation (columns 4..12, row-major) within reorthonormalise_max
+  // of one projected onto it, as the grasp stage and `gvla filter-grasps` do.
+  std::vector<double> v;
   if (has_dtype<float>(a)) {
     const float* p = c_contiguous<float>(a, "rows", {-1, 17}, "float64 or float32", "(N, 17)");
-    out.items = unwrap(from_graspnet_array(std::span<const float>(p, static_cast<std::size_t>(a.size()))));
+    v.assign(p, p + a.size());
   } else {
     const double* p = c_contiguous<double>(a, "rows", {-1, 17}, "float64 or float32", "(N, 17)");
-    out.items = unwrap(from_graspnet_array(std::span<const double>(p, static_cast<std::size_t>(a.size()))));
+    v.assign(p, p + a.size());
   }
+  for (std::size_t r = 0; r + graspnet_row_size <= v.size(); r += graspnet_row_size) {
+    Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> R(v.data() + r + 4);
+    if (const auto Rn = nearest_rotation_within(R, reorthonormalise_max)) R = *Rn;
+  }
+  py_candidates out;
+  out.items = unwrap(from_graspnet_array(std::span<const double>(v)));
   for (grasp_candidate& c : out.items) c.T_world_grasp = T_world_frame * c.T_world_grasp;
   return out;
 }
@@ -623,6 +633,16 @@ inline py::dict segment_out(const gvla::object_mask& m) {
   return d;
 }
 
+/// @brief A KeyboardInterrupt or SystemExit raised in a Python backend during `run_pipeline`:
+/// not the backend's failure but the user stopping the program. The backend's call fails (so
+/// the run stops at that stage) and `run_pipeline` raises the exception again when the run
+/// returns. Read and written with the GIL held; never destroyed (no Python object is released
+/// after the interpreter ends).
+inline std::optional<py::error_already_set>& pending_interrupt() {
+  static auto* slot = new std::optional<py::error_already_set>();
+  return *slot;
+}
+
 /// @brief Calls `f()` with the GIL held; a Python exception (or a result that does not convert)
 /// becomes the backend's error, a gvla error raised inside stays itself.
 template <class T, class F>
@@ -632,7 +652,11 @@ result<T> call_python(const char* method, F&& f) {
     return f();
   } catch (const raised_error& e) {
     return forward_error(e.e);
-  } catch (const py::error_already_set& e) {
+  } catch (py::error_already_set& e) {
+    if (e.matches(PyExc_KeyboardInterrupt) || e.matches(PyExc_SystemExit)) {
+      if (!pending_interrupt()) pending_interrupt() = std::move(e);
+      return make_error(backend_errc::internal, std::string("Python ") + method + "() was interrupted");
+    }
     return forward_error(backend_error(method, e));
   } catch (const std::exception& e) {
     return forward_error(python_error(method, e));
@@ -1647,6 +1671,9 @@ PYBIND11_MODULE(gvla, m) {
       .def(
           "to_graspnet",
           [](const py_candidates& c, double depth_m, double height_m) {
+            if (!(std::isfinite(depth_m) && depth_m >= 0.0) || !(std::isfinite(height_m) && height_m >= 0.0))
+              throw py::value_error("depth_m and height_m must be finite and >= 0 (metres), got " + std::to_string(depth_m) +
+                                    ", " + std::to_string(height_m));
             std::vector<double> v;
             v.reserve(c.items.size() * graspnet_row_size);
             for (const auto& g : c.items) {
@@ -1660,6 +1687,7 @@ PYBIND11_MODULE(gvla, m) {
       .def(
           "to_contact_graspnet",
           [](const py_candidates& c, double tcp_offset_m) {
+            if (!std::isfinite(tcp_offset_m)) throw py::value_error("tcp_offset_m must be finite, got " + std::to_string(tcp_offset_m));
             std::vector<double> v;
             v.reserve(c.items.size() * 16);
             for (const auto& g : c.items) {
@@ -1672,8 +1700,11 @@ PYBIND11_MODULE(gvla, m) {
           },
           "tcp_offset_m"_a = contact_graspnet_tcp_offset_m, "(N, 4, 4) float64 Contact-GraspNet / M2T2 hand poses");
   m.def("candidates_from_graspnet", &candidates_from_graspnet, "rows"_a, "T_world_frame"_a = py::none(),
+        py::kw_only(), "reorthonormalise_max"_a = grasp_stage_settings{}.reorthonormalise_max,
         "GraspNet rows (N, 17) float64/float32 (score, width, height, depth, R row-major, t, object_id; frame F) "
-        "to candidates in the world (T_world_frame maps F to the world; identity when None). Raises GraspError "
+        "to candidates in the world (T_world_frame maps F to the world; identity when None). A rotation "
+        "orthonormal to within reorthonormalise_max (max |R^T R - I|, default 1e-3 as the grasp stage; 0 turns it "
+        "off) is first projected onto the nearest rotation (rows written with a few digits). Raises GraspError "
         "(bad_row, not_orthonormal, non_finite_pose, negative_width, non_finite_score) with index = the row.");
   m.def("candidates_from_poses", &candidates_from_poses, "poses"_a, "widths"_a, "scores"_a = py::none(),
         py::kw_only(), "convention"_a = "contact_graspnet", "tcp_offset_m"_a = contact_graspnet_tcp_offset_m,
@@ -1736,13 +1767,15 @@ PYBIND11_MODULE(gvla, m) {
         });
       },
       "candidates"_a, "scene"_a, "object"_a, py::kw_only(), "min_points"_a = 1, "min_object_points"_a = 1,
-      "on_invalid"_a = "fail", "cell_m"_a = 0.0, "gripper"_a = py::none(), "depth"_a = py::none(),
+      "on_invalid"_a = "reject", "cell_m"_a = 0.0, "gripper"_a = py::none(), "depth"_a = py::none(),
       "camera"_a = py::none(), "depth_scale"_a = py::none(), "occlusion"_a = "off",
       "occlusion_margin_m"_a = occlusion_settings{}.margin_m, "occlusion_max_fraction"_a = occlusion_settings{}.max_fraction,
       "occlusion_spacing_m"_a = occlusion_settings{}.sample_spacing_m,
       "The collision filter: scene and object (N, 3) float32, world frame, metres; gripper a dict of "
       "parallel_jaw_gripper fields (metres; unset fields and None = the Franka Panda hand, see panda_gripper()). "
-      "on_invalid='fail' raises GraspError for an invalid candidate (index = it); 'reject' marks it 'invalid'. "
+      "on_invalid='reject' (the default, as the pipeline's grasp stage and gvla filter-grasps) marks an invalid "
+      "candidate (a bad rotation, wider than the gripper opens, NaN) 'invalid'; 'fail' raises GraspError for it "
+      "(index = it). "
       "With depth and camera, the occluded-space test: occlusion 'count_only' counts the gripper-volume samples "
       "more than occlusion_margin_m behind the observed surface (FilterResult.occlusion), "
       "'reject_above_fraction' also rejects ('occluded') a candidate above occlusion_max_fraction of them; "
@@ -1798,12 +1831,19 @@ PYBIND11_MODULE(gvla, m) {
          py::object locator, py::object predictor, std::optional<double> depth_scale, py::object workspace_lo,
          py::object workspace_hi, bool concurrent_branches, py::object gripper, std::optional<std::size_t> knowledge_k,
          bool learn, std::optional<int> refine_iterations, bool zoom, bool multimask, std::optional<std::string> occlusion) {
-        return gp::run_pipeline(rgb, depth, cam, instruction,
+        gp::pending_interrupt().reset();
+        py::dict report = gp::run_pipeline(rgb, depth, cam, instruction,
                                 run_args{std::move(segmenter), std::move(llm), std::move(proposer), std::move(retriever),
                                          std::move(refiner), std::move(locator), std::move(predictor), depth_scale,
                                          std::move(workspace_lo), std::move(workspace_hi), concurrent_branches,
                                          std::move(gripper), knowledge_k, learn, refine_iterations, zoom, multimask,
                                          std::move(occlusion)});
+        if (auto& stop = gp::pending_interrupt()) {  // Ctrl-C (or sys.exit) in a backend: raised here
+          py::error_already_set e = std::move(*stop);
+          stop.reset();
+          throw e;
+        }
+        return report;
       },
       "rgb"_a, "depth"_a, "camera"_a, "instruction"_a, py::kw_only(), "segmenter"_a = py::none(), "llm"_a = py::none(),
       "proposer"_a = py::none(), "retriever"_a = py::none(), "refiner"_a = py::none(), "locator"_a = py::none(),

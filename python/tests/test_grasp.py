@@ -97,6 +97,12 @@ def test_contact_graspnet_poses_round_trip():
     # the hand pose's TCP is 0.1034 m along its approach axis z
     np.testing.assert_allclose(cands.poses[:, :3, 3], poses[:, :3, 3] + 0.1034 * poses[:, :3, 2], atol=1e-12)
     np.testing.assert_allclose(cands.to_contact_graspnet(), poses, atol=1e-12)
+    # Values the readers would refuse are refused on the way out too.
+    for kw in (dict(depth_m=float("nan")), dict(depth_m=-1.0), dict(height_m=float("inf"))):
+        with pytest.raises(ValueError):
+            cands.to_graspnet(**kw)
+    with pytest.raises(ValueError):
+        cands.to_contact_graspnet(tcp_offset_m=float("nan"))
 
 
 def test_invalid_candidates_fail_or_are_rejected():
@@ -104,10 +110,11 @@ def test_invalid_candidates_fail_or_are_rejected():
     cands = gvla.candidates_from_poses(poses, np.array([0.05, 0.2]), convention="canonical")  # 0.2 > max opening
     obj = np.array([[0, 0, 0.48]], np.float32)
     with pytest.raises(gvla.GraspError) as e:
-        gvla.filter_grasps(cands, obj, obj)
+        gvla.filter_grasps(cands, obj, obj, on_invalid="fail")
     assert e.value.code_name == "width_too_large" and e.value.index == 1
     f = gvla.filter_grasps(cands, obj, obj, on_invalid="reject")
     assert f.reasons == ["none", "invalid"]
+    assert gvla.filter_grasps(cands, obj, obj).reasons == f.reasons  # reject is the default, as in the grasp stage
     bad = poses.copy()
     bad[1, 0, 0] = np.nan
     with pytest.raises(gvla.GraspError) as e:
@@ -118,6 +125,24 @@ def test_invalid_candidates_fail_or_are_rejected():
     with pytest.raises(gvla.GraspError) as e:
         gvla.candidates_from_poses(bad, np.full(2, 0.05))
     assert e.value.code_name == "not_orthonormal" and e.value.index == 0
+    # A rotation written with a few digits (GraspNet's CSV rows) is projected onto the nearest
+    # rotation, as the grasp stage does; beyond reorthonormalise_max it is refused.
+    c, sn = np.cos(0.3), np.sin(0.3)
+    R = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
+    rounded = np.zeros((1, 17))
+    rounded[0, 1], rounded[0, 4:13], rounded[0, 13:16] = 0.05, np.round(R, 3).ravel(), (0.0, 0.0, 0.5)
+    projected = gvla.candidates_from_graspnet(rounded)
+    assert np.abs(projected.poses[0, :3, :3].T @ projected.poses[0, :3, :3] - np.eye(3)).max() < 1e-9
+    with pytest.raises(gvla.GraspError) as e:
+        gvla.candidates_from_graspnet(rounded, reorthonormalise_max=0.0)
+    assert e.value.code_name == "not_orthonormal" and e.value.index == 0
+    far = rounded.copy()
+    far[0, 4] *= 1.01
+    with pytest.raises(gvla.GraspError) as e:
+        gvla.candidates_from_graspnet(far)
+    assert e.value.code_name == "not_orthonormal"
+    with pytest.raises(ValueError):
+        gvla.candidates_from_graspnet(rounded, reorthonormalise_max=float("nan"))
     rows = np.zeros((2, 17))
     rows[:, 4:13] = np.eye(3).ravel()
     rows[1, 1] = -1.0
@@ -137,6 +162,12 @@ def test_selection_errors_and_cone():
     assert f.reasons == ["none", "none"]
     centre = np.array([0.01, 0.0, 0.5])
     assert gvla.select_nearest_centre(cands, f, centre)["index"] == 1
+    # The centre as object_centre returns it (a tuple), or a list, as well as an array.
+    assert gvla.select_nearest_centre(cands, f, gvla.object_centre(obj.astype(np.float64)))["index"] in (0, 1)
+    assert gvla.select_nearest_centre(cands, f, [0.01, 0, 0.5])["index"] == 1
+    for bad in ([0.01, "x", 0.5], (True, 0.0, 0.5), [0.0, 0.5]):
+        with pytest.raises(TypeError):
+            gvla.select_nearest_centre(cands, f, bad)
     s = gvla.select_nearest_centre(cands, f, centre, cone_axis=np.array([0.0, 0.0, 1.0]), cone_half_angle_rad=0.1)
     assert s["index"] == 0 and s["outside_cone"] == 1
     with pytest.raises(gvla.GraspError) as e:
@@ -167,7 +198,7 @@ def test_custom_gripper():
     np.testing.assert_array_equal(f.accepted, expect)
     assert 0 < len(expect) < n
     with pytest.raises(gvla.GraspError) as e:
-        gvla.filter_grasps(cands, scene, obj)                     # widths above the Panda's 0.08 m
+        gvla.filter_grasps(cands, scene, obj, on_invalid="fail")  # widths above the Panda's 0.08 m
     assert e.value.code_name == "width_too_large"
     with pytest.raises(gvla.GraspError) as e:
         gvla.filter_grasps(cands, scene, obj, gripper=dict(finger_width_m=-0.01))

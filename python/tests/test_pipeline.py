@@ -272,3 +272,24 @@ def test_pipeline_gripper():
     assert e.value.code_name == "invalid_gripper"
     with pytest.raises(ValueError):
         run(gripper=dict(fingers=2))
+
+
+class Interrupting:
+    def __init__(self, exc):
+        self.exc = exc
+
+    def segment(self, rgb, query):
+        raise self.exc
+
+
+@pytest.mark.parametrize("exc", [KeyboardInterrupt, SystemExit])
+def test_ctrl_c_in_a_backend_stops_the_caller(exc):
+    # Not a backend failure in the report: the exception reaches the caller once the run stops.
+    with pytest.raises(exc):
+        run(segmenter=Interrupting(exc()))
+    assert run()["ok"]  # and the next run is not affected
+
+
+def test_a_segment_score_that_is_not_finite_is_refused():
+    r = run(segmenter=BadSegmenter([dict(label="green block", mask=LABELS == 1, score=float("nan"))]))
+    assert not r["ok"] and r["failure"]["code_name"] == "invalid_argument" and "score" in r["failure"]["message"], r["failure"]

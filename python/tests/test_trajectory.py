@@ -92,6 +92,14 @@ def test_settings():
     assert e.value.code_name == "invalid_trajectory" and e.value.index == 0
 
 
+def test_a_grasp_width_that_is_not_a_width_is_refused():
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    for w in (float("nan"), -0.01, float("inf")):
+        with pytest.raises(ValueError):
+            gvla.assemble_trajectory(PICK, T, w)
+
+
 def test_a_push_without_a_grasp_uses_the_start_orientation():
     path = [point(0.0, 0.0, 0.1), point(0.2, 0.0, 0.1)]
     wps = gvla.assemble_trajectory(path, None)
