@@ -39,14 +39,23 @@ class CollisionError(Error): ...
 class Camera:
     def __init__(self, fx: float, fy: float, cx: float, cy: float, width: int, height: int,
                  T_world_camera: Optional[F64] = None) -> None: ...
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    width: int
-    height: int
-    K: F64               # (3, 3)
-    T_world_camera: F64  # (4, 4)
+    # Read-only: a camera is made whole by its constructor (a new one for other values).
+    @property
+    def fx(self) -> float: ...
+    @property
+    def fy(self) -> float: ...
+    @property
+    def cx(self) -> float: ...
+    @property
+    def cy(self) -> float: ...
+    @property
+    def width(self) -> int: ...
+    @property
+    def height(self) -> int: ...
+    @property
+    def K(self) -> F64: ...  # (3, 3)
+    @property
+    def T_world_camera(self) -> F64: ...  # (4, 4)
 
 def backproject(depth: np.ndarray, camera: Camera, *, depth_scale: Optional[float] = None,
                 mask: Optional[np.ndarray] = None, labels: Optional[np.ndarray] = None,
