@@ -298,7 +298,7 @@ def load_frame(camera_json: PathLike, *, depth: Optional[PathLike] = None, rgb: 
     """The frame a camera JSON names (io/frame.hpp keys depth_npy / depth_bin / depth_png / depth,
     color, seg; depth / rgb / labels replace them), colour registered onto the depth grid:
     dict(camera: Camera, depth_scale: float | None, has_T_world_camera: bool, depth (H, W) float32
-    metres (0 = invalid), rgb (H, W, 3) uint8, rgb_valid (H, W) uint8, labels (H, W) uint8 | None,
+    metres (0 or NaN = invalid: 0 from integer depth, NaN kept as a .npy / raw file holds it), rgb (H, W, 3) uint8, rgb_valid (H, W) uint8, labels (H, W) uint8 | None,
     registration 'none' | 'same_grid' | 'scaled' | 'registered', colour_intrinsics dict | None,
     T_colour_depth (4, 4), colour_unseen: int, notes: [str], files: [str]).
     CoreError io_error / bad_format / shape_mismatch / invalid_argument / too_large / invalid_settings."""

@@ -1272,6 +1272,8 @@ inline py::dict run_pipeline(const py::object& rgb, const py::object& depth, con
   if (a.zoom && (a.locator.is_none() || !py::hasattr(a.locator, "locate")))
     throw py::type_error("zoom=True needs a locator with a locate(rgb, query) method (the zoom-in re-localisation)");
   if (a.learn && a.retriever.is_none()) throw py::value_error("learn=True needs a retriever (the bank the items are added to)");
+  if (a.knowledge_k && *a.knowledge_k > 0 && a.retriever.is_none())
+    throw py::value_error("knowledge_k needs a retriever (the bank the items are retrieved from)");
   const py::array ra = as_array(rgb, "rgb");
   const std::uint8_t* rp = c_contiguous<std::uint8_t>(ra, "rgb", {-1, -1, 3}, "uint8", "(H, W, 3)");
   if (ra.shape(0) > max_image_side || ra.shape(1) > max_image_side)

@@ -173,6 +173,9 @@ def test_bad_arguments():
         run(workspace_lo=np.zeros(3))
     with pytest.raises(gvla.CoreError):
         run(workspace_lo=np.ones(3), workspace_hi=np.zeros(3))
+    with pytest.raises(ValueError, match="knowledge_k needs a retriever"):
+        run(knowledge_k=3)
+    assert run(knowledge_k=0)["ok"]
 
 
 def test_a_frame_that_does_not_match_the_camera_fails_validation():
