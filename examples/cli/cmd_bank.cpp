@@ -53,7 +53,10 @@ gvla::result<gvla::knowledge_item> item_from(const json& j, std::size_t index) {
     }
   }
   if (j.contains("created_unix_ms")) {
-    if (!j["created_unix_ms"].is_number_integer()) return bad("\"created_unix_ms\" must be an integer");
+    const auto& t = j["created_unix_ms"];  // milliseconds since 1970: not before it, not past int64
+    if (!t.is_number_integer() || (t.is_number_unsigned() && t.get<std::uint64_t>() > static_cast<std::uint64_t>(INT64_MAX)) ||
+        (!t.is_number_unsigned() && t.get<std::int64_t>() < 0))
+      return bad("\"created_unix_ms\" must be an integer in [0, 2^63)");
     it.created_unix_ms = j["created_unix_ms"].get<std::int64_t>();
   } else {
     it.created_unix_ms = std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
@@ -90,7 +93,10 @@ int run_bank(const args& a, std::ostream& out, std::ostream& err) {
   gvla::jsonl_options jo;
   jo.strict = a.has("strict");
   gvla::knowledge_bank<> bank(s, gvla::hashing_embedder(gvla::hashing_embedder_settings{.dimension = static_cast<std::size_t>(dim)}));
-  auto loaded = bank.open_file(*file, jo);
+  // search and stats only read: the file is not opened for writing, so it is never created,
+  // repaired or changed by them (a FIFO is read, not opened for appending).
+  const bool read_only = action == "search" || action == "stats";
+  auto loaded = read_only ? bank.read_file(*file, jo) : bank.open_file(*file, jo);
   if (!loaded) return gvla::cli::fail(err, loaded.error());
   json issues = json::array();
   for (const auto& e : loaded->issues) issues.push_back(issue_json(e));

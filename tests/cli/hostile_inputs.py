@@ -118,6 +118,28 @@ run("bank add, id of the wrong type", ["bank", "add", "--bank", path("b.jsonl"),
 run("bank add, batch", ["bank", "add", "--bank", path("b.jsonl"), "--item",
                         '[{"title": "a", "content": "x"}, {"title": "b", "content": "y"}]'], expect_exit=0)
 run("bank stats", ["bank", "stats", "--bank", path("b.jsonl")], expect_exit=0)
+# Reading a bank never changes it: a whole last item without its newline stays (and is read),
+# a FIFO or a device is refused at once, a missing file is not created.
+with open(path("b.jsonl"), "rb") as f:
+    whole = f.read()
+write("nonl.jsonl", whole.rstrip(b"\n"))
+_, out, _, _ = run("bank search, last line without its newline", ["bank", "search", "--bank", path("nonl.jsonl"),
+                                                                   "--query", "t"], expect_exit=0)
+with open(path("nonl.jsonl"), "rb") as f:
+    if f.read() != whole.rstrip(b"\n"):
+        failures.append("bank search changed the bank file")
+if not os.path.exists(path("bank_fifo")):
+    os.mkfifo(path("bank_fifo"))
+run("bank stats, a FIFO", ["bank", "stats", "--bank", path("bank_fifo")], expect_code=("gvla.knowledge", "i/o error"),
+    timeout_s=10)
+run("bank stats, /dev/zero", ["bank", "stats", "--bank", "/dev/zero"], expect_code=("gvla.knowledge", "i/o error"),
+    max_rss_mb=60)
+run("bank stats, a missing file", ["bank", "stats", "--bank", path("no_such_bank.jsonl")], expect_exit=1)
+if os.path.exists(path("no_such_bank.jsonl")):
+    failures.append("bank stats created the missing bank file")
+run("validate-path, a workspace whose extent overflows", ["validate-path", "--path", write("vp.json",
+    '{"steps":[{"point":[0.1,0.2,0.3]}]}'), "--workspace-min", "-1e308,-1e308,-1e308", "--workspace-max",
+    "1e308,1e308,1e308"], expect_code=("gvla.core", "invalid argument"))
 run("bank search, huge --dim", ["bank", "search", "--bank", path("b.jsonl"), "--query", "q", "--dim", "65536"], expect_exit=2)
 cube = "".join(f"{x * 0.005} {y * 0.005} {z * 0.005}\n" for x in range(-3, 4) for y in range(-3, 4) for z in range(0, 7)
                if x in (-3, 3) or y in (-3, 3) or z in (0, 6))

@@ -41,6 +41,7 @@ TEST_CASE("workspace: creation errors") {
   CHECK(workspace::create({0, 0, 0}, {1, -1, 1}).error().code == core_errc::invalid_argument);
   CHECK(workspace::create({nan, 0, 0}, {1, 1, 1}).error().code == core_errc::invalid_argument);
   CHECK(workspace::create({0, 0, 0}, {1, inf, 1}).error().code == core_errc::invalid_argument);
+  CHECK(workspace::create({-1e308, 0, 0}, {1e308, 1, 1}).error().code == core_errc::invalid_argument);  // extent overflows
 }
 
 TEST_CASE("workspace::bounding grows by the margin and skips non-finite points") {

@@ -13,6 +13,8 @@
 #include <fstream>
 #include <random>
 #include <set>
+
+#include <sys/stat.h>
 #include <sstream>
 #include <thread>
 #include <cstring>
@@ -96,6 +98,18 @@ TEST_CASE("bad lines: each gets its code") {
   CHECK(code(R"({"v":1,"id":"a","title":"t","content":"c","outcome":"success","embedding":[1e300]})") == knowledge_errc::corrupt_line);
   CHECK(code(R"({"v":1,"id":"a","title":"t","content":"c","outcome":"success","x":[[[[[[1]]]]]]})") == knowledge_errc::corrupt_line);
   CHECK(code(std::string(100000, '[')) == knowledge_errc::corrupt_line);
+  // created_unix_ms: an int64 of milliseconds since 1970, never wrapped.
+  for (const char* t : {"18446744073709551615", "9223372036854775808", "1.5"})
+    CHECK(code(std::string(R"({"v":1,"id":"a","title":"t","content":"c","outcome":"success","created_unix_ms":)") + t + "}") ==
+          knowledge_errc::corrupt_line);
+  const auto largest = gvla::item_from_json_line(
+      R"({"v":1,"id":"a","title":"t","content":"c","outcome":"success","created_unix_ms":9223372036854775807})");
+  REQUIRE(largest.has_value());
+  CHECK(largest->created_unix_ms == INT64_MAX);
+  const auto negative =
+      gvla::item_from_json_line(R"({"v":1,"id":"a","title":"t","content":"c","outcome":"success","created_unix_ms":-5})");
+  REQUIRE(negative.has_value());
+  CHECK(negative->created_unix_ms == -5);  // as stored: what is written is read back
   gvla::jsonl_options small;
   small.max_line_bytes = 10;
   CHECK(gvla::item_from_json_line(line(make("a")), small).error().code == knowledge_errc::too_large);
@@ -118,10 +132,15 @@ TEST_CASE("parse_jsonl: torn tail, corrupt middle line, strict mode, newer versi
     strict.strict = true;
     CHECK(gvla::parse_jsonl(text, strict).value().items.size() == 2);  // a crash is not a corruption
   }
-  SUBCASE("a complete line without its newline is still torn") {
-    auto r = gvla::parse_jsonl(a + b.substr(0, b.size() - 1)).value();
-    CHECK(r.items.size() == 1);
-    CHECK(r.torn_tail);
+  SUBCASE("a whole, valid last line without its newline is read; a cut one is torn") {
+    auto r = gvla::parse_jsonl(a + b.substr(0, b.size() - 1)).value();  // a file written by hand
+    CHECK(r.items.size() == 2);
+    CHECK_FALSE(r.torn_tail);
+    CHECK(r.issues.empty());
+    CHECK(r.valid_bytes == a.size() + b.size() - 1);
+    auto cut = gvla::parse_jsonl(a + b.substr(0, b.size() - 2)).value();  // the closing brace missing
+    CHECK(cut.items.size() == 1);
+    CHECK(cut.torn_tail);
   }
   SUBCASE("corrupt middle line: reported with its line number, the rest loads") {
     const std::string text = a + "{\"v\":1,garbage\n" + "\n" + b + "\r\n" + c;
@@ -183,6 +202,63 @@ TEST_CASE("jsonl_file: an append never glues onto a torn line") {
   CHECK(r.issues.empty());
   std::remove(p.c_str());
   CHECK(gvla::jsonl_file::open("/nonexistent/dir/x.jsonl").error().code == gvla::knowledge_errc::io_error);
+}
+
+TEST_CASE("a whole last line without its newline is kept: the writer adds the newline, a reader changes nothing") {
+  const auto p = tmp_path("no_newline");
+  const std::string a = line(make("a")), b = line(make("bb"));
+  const std::string hand = a + b.substr(0, b.size() - 1);  // as an editor may save it
+  spit(p, hand);
+  {
+    gvla::knowledge_bank<> reader;
+    const auto r = reader.read_file(p).value();  // search / stats: read only
+    CHECK(r.items.size() == 2);
+    CHECK(reader.size() == 2);
+    CHECK(slurp(p) == hand);  // not repaired, not truncated
+  }
+  {
+    auto f = gvla::jsonl_file::open(p).value();
+    CHECK(f.repaired_bytes() == 0);
+    CHECK(slurp(p) == a + b);  // the newline added, nothing dropped
+    const auto items = std::vector<gvla::knowledge_item>{make("ccc")};
+    REQUIRE(f.append(items).has_value());
+    CHECK(slurp(p) == a + b + line(make("ccc")));
+  }
+  // A torn tail: the reader skips and reports it but leaves the file as it is.
+  const std::string torn = a + b.substr(0, 9);
+  spit(p, torn);
+  {
+    gvla::knowledge_bank<> reader;
+    const auto r = reader.read_file(p).value();
+    CHECK(r.items.size() == 1);
+    CHECK(r.torn_tail);
+    CHECK(slurp(p) == torn);
+  }
+  // More bytes without a newline than a line may hold: not a torn line of this store, so
+  // the writer refuses the file and leaves it whole.
+  gvla::jsonl_options small;
+  small.max_line_bytes = 64;
+  const std::string other = a + std::string(200, 'x');
+  spit(p, other);
+  CHECK(gvla::jsonl_file::open(p, small).error().code == gvla::knowledge_errc::corrupt_line);
+  CHECK(slurp(p) == other);
+  // A file above max_file_bytes is refused by the writer before anything is read or cut.
+  gvla::jsonl_options tiny;
+  tiny.max_file_bytes = 10;
+  CHECK(gvla::jsonl_file::open(p, tiny).error().code == gvla::knowledge_errc::too_large);
+  CHECK(slurp(p) == other);
+  std::remove(p.c_str());
+  gvla::knowledge_bank<> reader;
+  CHECK(reader.read_file(p).error().code == gvla::knowledge_errc::io_error);  // not created
+  CHECK_FALSE(std::ifstream(p).good());
+  // Not a regular file (a FIFO nobody writes to, a directory, a device): io_error at once.
+  const auto fifo = tmp_path("fifo");
+  REQUIRE(::mkfifo(fifo.c_str(), 0600) == 0);
+  CHECK(gvla::load_jsonl(fifo).error().code == gvla::knowledge_errc::io_error);
+  CHECK(gvla::jsonl_file::open(fifo).error().code == gvla::knowledge_errc::io_error);
+  std::remove(fifo.c_str());
+  CHECK(gvla::load_jsonl("/dev/zero").error().code == gvla::knowledge_errc::io_error);
+  CHECK(gvla::load_jsonl("/tmp").error().code == gvla::knowledge_errc::io_error);
 }
 
 TEST_CASE("bank persistence: reopen gives the same bank; options") {

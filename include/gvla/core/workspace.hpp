@@ -25,6 +25,10 @@ class workspace {
       return make_error(core_errc::invalid_argument, "workspace corners must be finite");
     if (!(min_world.array() < max_world.array()).all())
       return make_error(core_errc::invalid_argument, "workspace min must be < max on every axis");
+    // Corners of opposite sign near the double range give an extent that overflows: the
+    // normalised coordinates the planner sees would all be NaN.
+    if (!(max_world - min_world).allFinite())
+      return make_error(core_errc::invalid_argument, "workspace extent (max - min) overflows");
     workspace w;
     w.min_ = min_world;
     w.max_ = max_world;

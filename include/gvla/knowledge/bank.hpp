@@ -204,33 +204,28 @@ class knowledge_bank {
                                    " bytes (a torn line or an unfinished batch) dropped",
                                std::nullopt, std::nullopt});
     }
-    // The embedding matrix is items x dimension floats: refuse it before allocating past 2 GiB.
-    if (dim_ != 0 && rep->items.size() > (std::size_t{1} << 29) / dim_)
-      return make_error(knowledge_errc::too_large, std::to_string(rep->items.size()) + " items of dimension " +
-                                                       std::to_string(dim_) + " need more than 2 GiB of embeddings");
-    std::vector<knowledge_item> items;
-    std::vector<float> matrix;
-    items.reserve(rep->items.size());
-    matrix.reserve(rep->items.size() * dim_);
-    for (std::size_t i = 0; i < rep->items.size(); ++i) {
-      knowledge_item it = rep->items[i];
-      auto v = embedding_of(it);
-      if (!v) {
-        v.error().message = "item " + it.id + ": " + v.error().message;
-        v.error().index = i;
-        return forward_error(std::move(v.error()));
-      }
-      it.embedding.clear();
-      matrix.insert(matrix.end(), v->begin(), v->end());
-      items.push_back(std::move(it));
-    }
+    if (auto ok = adopt(*rep); !ok) return forward_error(std::move(ok.error()));
     std::unique_lock lock(data_mutex_);
-    items_ = std::move(items);
-    matrix_ = std::move(matrix);
-    index_.clear();
-    for (std::size_t i = 0; i < items_.size(); ++i) index_.emplace(items_[i].id, i);
     file_ = std::make_unique<jsonl_file>(std::move(*f));
     store_embeddings_ = opt.store_embeddings;
+    return rep;
+  }
+
+  /// @brief Reads the items of a JSONL file into this (empty) bank without opening it for
+  /// writing: the file is not created, repaired or changed (a torn last line is skipped and
+  /// reported), and later adds stay in memory. For read-only uses (search, statistics).
+  /// Errors as `open_file`.
+  [[nodiscard]] result<load_report> read_file(const std::string& path, const jsonl_options& opt = {}) {
+    if (auto ok = check_settings(); !ok) return forward_error(ok.error());
+    if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
+    std::scoped_lock add_lock(add_mutex_);
+    {
+      std::shared_lock lock(data_mutex_);
+      if (!items_.empty() || file_) throw std::invalid_argument("knowledge_bank::read_file: bank already has items or a file");
+    }
+    auto rep = load_jsonl(path, opt);
+    if (!rep) return rep;
+    if (auto ok = adopt(*rep); !ok) return forward_error(std::move(ok.error()));
     return rep;
   }
 
@@ -442,6 +437,37 @@ class knowledge_bank {
   }
 
  private:
+  // The loaded items as the bank's: embeddings (computed where absent) in the matrix, the
+  // id index. Called with add_mutex_ held.
+  [[nodiscard]] result<void> adopt(const load_report& loaded) {
+    // The embedding matrix is items x dimension floats: refuse it before allocating past 2 GiB.
+    if (dim_ != 0 && loaded.items.size() > (std::size_t{1} << 29) / dim_)
+      return make_error(knowledge_errc::too_large, std::to_string(loaded.items.size()) + " items of dimension " +
+                                                       std::to_string(dim_) + " need more than 2 GiB of embeddings");
+    std::vector<knowledge_item> items;
+    std::vector<float> matrix;
+    items.reserve(loaded.items.size());
+    matrix.reserve(loaded.items.size() * dim_);
+    for (std::size_t i = 0; i < loaded.items.size(); ++i) {
+      knowledge_item it = loaded.items[i];
+      auto v = embedding_of(it);
+      if (!v) {
+        v.error().message = "item " + it.id + ": " + v.error().message;
+        v.error().index = i;
+        return forward_error(std::move(v.error()));
+      }
+      it.embedding.clear();
+      matrix.insert(matrix.end(), v->begin(), v->end());
+      items.push_back(std::move(it));
+    }
+    std::unique_lock lock(data_mutex_);
+    items_ = std::move(items);
+    matrix_ = std::move(matrix);
+    index_.clear();
+    for (std::size_t i = 0; i < items_.size(); ++i) index_.emplace(items_[i].id, i);
+    return {};
+  }
+
   [[nodiscard]] bool file_options_store_embeddings() const noexcept { return store_embeddings_; }
 
   /// The normalised embedding of an item: its own (checked), or computed.

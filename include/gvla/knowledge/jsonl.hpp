@@ -115,6 +115,15 @@ namespace detail {
   return std::string(what) + ": " + std::strerror(err);
 }
 
+/// `io_error` unless `fd` is a regular file: a bank is a file, and a FIFO or a device
+/// (/dev/zero) would block or never end.
+[[nodiscard]] inline result<void> require_regular_file(int fd, const std::string& path) {
+  struct ::stat st {};
+  if (::fstat(fd, &st) != 0) return make_error(knowledge_errc::io_error, errno_text("fstat " + path, errno));
+  if (!S_ISREG(st.st_mode)) return make_error(knowledge_errc::io_error, "'" + path + "' is not a regular file");
+  return {};
+}
+
 }  // namespace detail
 
 /// @brief Serialises one item as one JSON line, with the final `'\n'`.
@@ -205,6 +214,10 @@ namespace detail {
   }
   if (const auto f = j.find("created_unix_ms"); f != j.end()) {
     if (!f->is_number_integer()) return make_error(knowledge_errc::corrupt_line, "created_unix_ms is not an integer");
+    // Milliseconds since 1970 in an int64: a larger value would wrap (a negative one is read
+    // as stored).
+    if (f->is_number_unsigned() && f->get<std::uint64_t>() > static_cast<std::uint64_t>(INT64_MAX))
+      return make_error(knowledge_errc::corrupt_line, "created_unix_ms is above 2^63 - 1");
     it.created_unix_ms = f->get<std::int64_t>();
   }
   if (const auto f = j.find("rev"); f != j.end()) {
@@ -282,7 +295,10 @@ namespace detail {
     const std::size_t nl = text.find('\n', pos);
     ++line_no;
     ++rep.lines;
-    if (nl == std::string_view::npos) {
+    // A last line without its newline is an interrupted write, unless it is a whole, valid
+    // item (a file written by hand or by another tool): that one is read (and a writer that
+    // opens the file adds the newline).
+    if (nl == std::string_view::npos && !item_from_json_line(text.substr(pos), opt)) {
       rep.torn_tail = true;
       rep.issues.push_back(error{make_error_code(knowledge_errc::torn_line),
                                  "the last line has no newline (" + std::to_string(text.size() - pos) +
@@ -290,9 +306,10 @@ namespace detail {
                                  pos, line_no});
       break;
     }
-    std::string_view line = text.substr(pos, nl - pos);
+    const std::size_t line_end = nl == std::string_view::npos ? text.size() : nl;
+    std::string_view line = text.substr(pos, line_end - pos);
     const std::size_t line_begin = pos;
-    pos = nl + 1;
+    pos = nl == std::string_view::npos ? text.size() : nl + 1;
     if (group.empty()) rep.valid_bytes = pos;
     if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
     if (line.find_first_not_of(" \t") == std::string_view::npos) continue;
@@ -392,8 +409,12 @@ namespace detail {
 /// @return the report; `io_error` when the file cannot be read (missing included).
 [[nodiscard]] inline result<load_report> load_jsonl(const std::string& path, const jsonl_options& opt = {}) {
   if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);  // a FIFO does not block the open
   if (fd < 0) return make_error(knowledge_errc::io_error, detail::errno_text("open " + path, errno));
+  if (auto ok = detail::require_regular_file(fd, path); !ok) {
+    ::close(fd);
+    return forward_error(std::move(ok.error()));
+  }
   while (::flock(fd, LOCK_SH) != 0 && errno == EINTR) {
   }
   auto bytes = detail::read_file_bytes(path, opt.max_file_bytes);
@@ -436,8 +457,15 @@ class jsonl_file {
   [[nodiscard]] static result<jsonl_file> open(const std::string& path, const jsonl_options& opt = {}) {
     if (auto ok = opt.validate(); !ok) return forward_error(ok.error());
     jsonl_file f;
-    f.fd_ = ::open(path.c_str(), O_WRONLY | O_APPEND | O_CREAT | O_CLOEXEC, 0644);
+    // O_NONBLOCK: a FIFO without a reader fails at once instead of blocking (no effect on
+    // a regular file); anything but a regular file is refused.
+    f.fd_ = ::open(path.c_str(), O_WRONLY | O_APPEND | O_CREAT | O_CLOEXEC | O_NONBLOCK, 0644);
     if (f.fd_ < 0) return make_error(knowledge_errc::io_error, detail::errno_text("open " + path, errno));
+    if (auto ok = detail::require_regular_file(f.fd_, path); !ok) return forward_error(std::move(ok.error()));
+    struct ::stat st {};
+    if (::fstat(f.fd_, &st) == 0 && static_cast<std::uint64_t>(st.st_size) > opt.max_file_bytes)
+      return make_error(knowledge_errc::too_large, "'" + path + "' is " + std::to_string(st.st_size) +
+                                                       " bytes, more than jsonl_options::max_file_bytes");
     f.path_ = path;
     f.opt_ = opt;
     if (auto r = f.append_bytes({}); !r) return forward_error(std::move(r.error()));
@@ -515,7 +543,8 @@ class jsonl_file {
     off_t keep = 0;
     char buf[4096];
     off_t at = end;
-    while (at > 0 && keep == 0) {
+    // Back to the last newline, but no further than a line may be long.
+    while (at > 0 && keep == 0 && end - at <= static_cast<off_t>(opt_.max_line_bytes)) {
       const off_t from = at > static_cast<off_t>(sizeof buf) ? at - static_cast<off_t>(sizeof buf) : 0;
       const auto len = static_cast<std::size_t>(at - from);
       if (::pread(rfd, buf, len, from) != static_cast<ssize_t>(len)) {
@@ -529,6 +558,24 @@ class jsonl_file {
           break;
         }
       at = from;
+    }
+    // More bytes after the last newline than a line may hold: not a line this store wrote
+    // and a crash cut, but a file of something else. Refused, and left as it is.
+    if ((keep == 0 && at > 0) || end - keep > static_cast<off_t>(opt_.max_line_bytes)) {
+      ::close(rfd);
+      return make_error(knowledge_errc::corrupt_line, "'" + path_ + "' ends in more than jsonl_options::max_line_bytes "
+                                                          "bytes without a newline: not a torn line, not repaired");
+    }
+    // A last line that is a whole, valid item and lacks only its newline (a file written by
+    // hand or by another tool) is kept: the newline is added. Anything else is torn.
+    {
+      std::string tail(static_cast<std::size_t>(end - keep), '\0');
+      const bool read = ::pread(rfd, tail.data(), tail.size(), keep) == static_cast<ssize_t>(tail.size());
+      if (read && item_from_json_line(tail, opt_)) {
+        ::close(rfd);
+        if (::write(fd_, "\n", 1) != 1) return make_error(knowledge_errc::io_error, detail::errno_text("write " + path_, errno));  // O_APPEND: at the end
+        return {};
+      }
     }
     ::close(rfd);
     if (::ftruncate(fd_, keep) != 0) return make_error(knowledge_errc::io_error, detail::errno_text("ftruncate " + path_, errno));
