@@ -65,7 +65,8 @@ constexpr const char* usage =
     "                    plane_band_m, plane_normal_deg, plane_min_fraction, plane_iterations,\n"
     "                    plane_sample_stride_px, plane_seed, colour_fallback, surface_patches,\n"
     "                    patch_px, patch_min_points, patch_fold_deg, patch_colour_step, smooth_deg,\n"
-    "                    isolated_extent_m\n"
+    "                    isolated_extent_m, colour_cut_iterations, colour_cut_margin,\n"
+    "                    colour_cut_core_px, colour_cut_click_px, colour_cut_context, colour_cut_smoothness\n"
     "\n"
     "evaluation (--eval-labels): every non-zero label of the label image (the frame's 'seg', or\n"
     "--mask) is one object (with --components: every 8-connected component of a label, for a\n"
@@ -154,6 +155,12 @@ std::optional<std::string> apply_sets(const args& a, gvla::region_grow_options& 
     else if (k == "isolated_extent_m") o.isolated_extent_m = d;
     else if (k == "patch_colour_step") o.patch_colour_step = d;
     else if (k == "smooth_deg") o.smooth_deg = d;
+    else if (k == "colour_cut_iterations") as_int(o.colour_cut_iterations);
+    else if (k == "colour_cut_margin") o.colour_cut_margin = d;
+    else if (k == "colour_cut_core_px") as_int(o.colour_cut_core_px);
+    else if (k == "colour_cut_click_px") as_int(o.colour_cut_click_px);
+    else if (k == "colour_cut_smoothness") o.colour_cut_smoothness = d;
+    else if (k == "colour_cut_context") o.colour_cut_context = d;
     else return "--set: unknown field '" + k + "'";
   }
   return std::nullopt;

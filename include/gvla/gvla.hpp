@@ -54,6 +54,7 @@
 #include "gvla/perception/asm_grammar.hpp"
 #include "gvla/perception/asm_parser.hpp"
 #include "gvla/perception/asm_prompt.hpp"
+#include "gvla/perception/colour_cut.hpp"
 #include "gvla/perception/concepts.hpp"
 #include "gvla/perception/lift.hpp"
 #include "gvla/perception/lift_stage.hpp"

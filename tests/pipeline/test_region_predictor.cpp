@@ -476,7 +476,48 @@ TEST_CASE("region_grow_options::validate names the field") {
   bad([](region_grow_options& o) { o.isolated_extent_m = 11.0; }, "region_grow_options::isolated_extent_m");
   bad([&](region_grow_options& o) { o.isolated_extent_m = nan; }, "region_grow_options::isolated_extent_m");
   bad([&](region_grow_options& o) { o.smooth_deg = nan; }, "region_grow_options::smooth_deg");
+  bad([](region_grow_options& o) { o.colour_cut_iterations = -1; }, "region_grow_options::colour_cut_iterations");
+  bad([](region_grow_options& o) { o.colour_cut_iterations = 65; }, "region_grow_options::colour_cut_iterations");
+  bad([&](region_grow_options& o) { o.colour_cut_margin = nan; }, "region_grow_options::colour_cut_margin");
+  bad([](region_grow_options& o) { o.colour_cut_margin = 4.5; }, "region_grow_options::colour_cut_margin");
+  bad([](region_grow_options& o) { o.colour_cut_core_px = -1; }, "region_grow_options::colour_cut_core_px");
+  bad([](region_grow_options& o) { o.colour_cut_click_px = 65; }, "region_grow_options::colour_cut_click_px");
+  bad([&](region_grow_options& o) { o.colour_cut_context = nan; }, "region_grow_options::colour_cut_context");
+  bad([](region_grow_options& o) { o.colour_cut_context = -1.0; }, "region_grow_options::colour_cut_context");
+  bad([](region_grow_options& o) { o.colour_cut_smoothness = 0.0; }, "region_grow_options::colour_cut_smoothness");
   bad([](region_grow_options& o) { o.roi_margin_px = -1; }, "region_grow_options::roi_margin_px");
   bad([](region_grow_options& o) { o.max_clicks = 0; }, "region_grow_options::max_clicks");
   bad([](region_grow_options& o) { o.max_pixels = 0; }, "region_grow_options::max_pixels");
+}
+
+TEST_CASE("region predictor: the colour cut takes the part of a box the grown region missed, and keeps out the table") {
+  // A box alone on the table with the isolated-part rule off: the grown region misses some
+  // of the box (1,528 of its 1,613 pixels, along its outline); the colour cut (step 5) takes
+  // the rest, whose colour is the region's, and none of the differently coloured table.
+  const sim::scene s = rp_render({
+      {"box", sim::shape_kind::box, {0.12, 0.10, 0.10}, {0.0, 0.0}, 0.5, {200, 80, 40}},
+  });
+  region_grow_predictor grown;
+  grown.options.isolated_extent_m = 0.0;
+  grown.options.colour_cut_iterations = 0;
+  region_grow_predictor cut = grown;
+  cut.options.colour_cut_iterations = 3;
+  const Eigen::Vector2d at = interior_click(s.labels, 1);
+  const auto a = rp_predict(grown, s, {click{at, true}});
+  const auto b = rp_predict(cut, s, {click{at, true}});
+  REQUIRE(a.has_value());
+  REQUIRE(b.has_value());
+  const double iou_grown = region_iou(a->front().mask, s.labels, 1), iou_cut = region_iou(b->front().mask, s.labels, 1);
+  CAPTURE(iou_grown);
+  CAPTURE(iou_cut);
+  CHECK(iou_grown < 0.96);
+  CHECK(iou_cut > 0.98);
+  CHECK(share_of(b->front().mask, s.labels, 0) < 0.05);
+  // A negative click's region is certain background for the cut: a click on the table
+  // next to the box keeps the table out as before.
+  std::vector<click> both{click{at, true}, click{Eigen::Vector2d(5, 5), false}};
+  const auto c = rp_predict(cut, s, both);
+  REQUIRE(c.has_value());
+  CHECK(region_iou(c->front().mask, s.labels, 1) > 0.9);
+  CHECK(c->front().mask(5, 5) == 0);
 }

@@ -81,6 +81,24 @@
 ///     (pixels not connected to the region's bounding box border through unclaimed pixels)
 ///     are filled unless they are plane pixels or belong to another click's region.
 ///     **Negative clicks** grow competing regions: what they reach first is not in the mask.
+///  5. **The colour cut** (`colour_cut_iterations`, 3 by default; 0 turns it off): the mask
+///     is refined by GrabCut (`colour_cut`, perception/colour_cut.hpp) over a trimap made from
+///     it. Certain foreground: the mask's pixels at least `colour_cut_core_px` inside it
+///     (Chebyshev) and the discs of radius `colour_cut_click_px` around the positive clicks;
+///     probable foreground: the rest of the mask; probable background: the band around the
+///     mask's bounding box (`colour_cut_margin` times its longer side, plus 10 px; inside
+///     the box when given); certain background: everything else, the negative clicks'
+///     regions and discs. The colour models read the band and a ring `colour_cut_context`
+///     times the band's width around it. The mask is then the cut's foreground connected to
+///     a positive click by steps between `connectivity` neighbours that pass the depth test
+///     of step 3' (pixels without depth are stepped through, the next step is checked
+///     against the last pixel with depth), so a part of the same colour behind a depth jump
+///     is not taken. What this adds: the parts of an object the region stopped short of (at
+///     a fold, a print, along its outline) when their colours are the region's and not the
+///     surroundings'. What it cannot do: part two touching objects of the same colours
+///     without a depth jump, or keep out a neighbour the region already leaked into.
+///     When the cut cannot run (the band covers the whole box: no background is left), the
+///     grown mask stays.
 ///
 /// Colour-only frames (no depth or no camera): with `colour_fallback` (the default) the
 /// regions grow by the colour test alone, with `colour_only_from_click` in place of
@@ -94,7 +112,7 @@
 /// (the prediction is a function of the frame and the clicks; refine by adding clicks);
 /// `multimask` is ignored (one mask is returned).
 ///
-/// Score: the share of the mask's boundary (4-neighbour pairs of a mask pixel and a pixel
+/// Score: computed for the grown mask (before step 5): the share of its boundary (4-neighbour pairs of a mask pixel and a pixel
 /// outside it, the image border excluded) that a geometric cue closes — a depth jump, a
 /// concave fold (over patches: the fold test between the two pixels' patches), the plane,
 /// another click's region — rather than colour, missing depth or
@@ -113,7 +131,9 @@
 /// valid depth within `click_search_px`, index = the click; no depth and no
 /// `colour_fallback`).
 ///
-/// Cost: linear in the pixels (a few passes over the image plus the regions), deterministic.
+/// Cost: steps 1-4 are linear in the pixels (a few passes over the image plus the regions);
+/// step 5 adds a minimum cut over the band (tens to hundreds of milliseconds on a 1280 x 720
+/// frame, more for a large or leaking mask; see the README). Deterministic.
 /// Measured in the README (1280 x 720, Release). Thread-safety: `predict` is const and keeps
 /// no state; concurrent calls are safe.
 ///
@@ -128,6 +148,8 @@
 #include "gvla/core/camera.hpp"
 #include "gvla/core/image.hpp"
 #include "gvla/core/result.hpp"
+#include "gvla/geometry/mask_sampling.hpp"
+#include "gvla/perception/colour_cut.hpp"
 #include "gvla/perception/mask_predictor.hpp"
 #include "gvla/perception/object_mask.hpp"
 
@@ -179,6 +201,12 @@ struct region_grow_options {
   int patch_min_points{16};         ///< a patch with fewer points has no normal and is not grown from, in [3, 4096]
   double isolated_extent_m{0.25};   ///< a positive click's depth-connected part off the plane is in the mask when its points' box diagonal is at most this and it holds no negative click (0: off), metres, in [0, 10]
   bool colour_fallback{true};       ///< frames without depth: grow by colour (else `no_valid_depth`)
+  int colour_cut_iterations{3};     ///< step 5, the colour graph cut's iterations (0: off), in [0, 64]
+  double colour_cut_margin{0.25};   ///< step 5's band around the grown mask's bounding box, times its longer side (plus 10 px), in [0, 4]
+  int colour_cut_core_px{4};        ///< step 5: grown-mask pixels this far inside it (Chebyshev) are certain, in [0, 64]
+  int colour_cut_click_px{5};       ///< step 5: the discs of this radius around the clicks are certain, in [0, 64]
+  double colour_cut_context{0.5};   ///< step 5's colour models also read a ring around the band, this times the band's width (the image: 1000), in [0, 1000]
+  double colour_cut_smoothness{50.0};  ///< step 5's pair weight (`colour_cut_options::smoothness`), in (0, 10000]
   int roi_margin_px{128};           ///< first window: the clicks' bounding box and this margin (0: the whole box / image), in [0, 32768]
   std::size_t max_clicks{256};      ///< more clicks are `core_errc::too_large`, in [1, 65535]
   std::size_t max_pixels{std::size_t{1} << 25};  ///< larger images are `core_errc::too_large`, >= 1
@@ -232,6 +260,19 @@ struct region_grow_options {
       return setting_error(code, "region_grow_options::patch_min_points", "must be in [3, 4096]", patch_min_points);
     if (!(isolated_extent_m >= 0.0 && isolated_extent_m <= 10.0))
       return setting_error(code, "region_grow_options::isolated_extent_m", "must be in [0, 10]", isolated_extent_m);
+    if (colour_cut_iterations < 0 || colour_cut_iterations > 64)
+      return setting_error(code, "region_grow_options::colour_cut_iterations", "must be in [0, 64]", colour_cut_iterations);
+    if (!(colour_cut_margin >= 0.0 && colour_cut_margin <= 4.0))
+      return setting_error(code, "region_grow_options::colour_cut_margin", "must be in [0, 4]", colour_cut_margin);
+    if (colour_cut_core_px < 0 || colour_cut_core_px > 64)
+      return setting_error(code, "region_grow_options::colour_cut_core_px", "must be in [0, 64]", colour_cut_core_px);
+    if (colour_cut_click_px < 0 || colour_cut_click_px > 64)
+      return setting_error(code, "region_grow_options::colour_cut_click_px", "must be in [0, 64]", colour_cut_click_px);
+    if (!(colour_cut_context >= 0.0 && colour_cut_context <= 1000.0))
+      return setting_error(code, "region_grow_options::colour_cut_context", "must be in [0, 1000]", colour_cut_context);
+    if (!(colour_cut_smoothness > 0.0 && colour_cut_smoothness <= 10000.0))
+      return setting_error(code, "region_grow_options::colour_cut_smoothness", "must be in (0, 10000]",
+                           colour_cut_smoothness);
     if (roi_margin_px < 0 || roi_margin_px > 32768)
       return setting_error(code, "region_grow_options::roi_margin_px", "must be in [0, 32768]", roi_margin_px);
     if (max_clicks < 1 || max_clicks > 65535)
@@ -459,6 +500,7 @@ class region_grow_predictor {
       if (!*touches || roi == B) break;
       margin = margin > (1 << 14) ? (1 << 15) : 2 * margin;
     }
+    if (options.colour_cut_iterations > 0) colour_refine(f, B, at, w, res);
     return res;
   }
 
@@ -510,6 +552,7 @@ class region_grow_predictor {
     std::vector<Eigen::Vector3f> N;    // unit normals facing the camera (zero: unknown)
     std::vector<std::uint8_t> plane;   // 1 = plane pixel
     std::vector<std::uint16_t> owner;  // 0 = unclaimed, else seed index + 1
+    std::vector<std::uint8_t> seed_positive;  // per seed of the last window
     std::vector<Eigen::Vector3f> a, b, c, d, tmp;  // scratch of the filters
     std::vector<std::uint8_t> hops;     // steps taken through pixels without depth
     std::vector<std::int32_t> anchors;  // for those: the last pixel with depth before them
@@ -571,6 +614,8 @@ class region_grow_predictor {
       s.colour = w.col[static_cast<std::size_t>(*p)];
       seeds.push_back(s);
     }
+    w.seed_positive.clear();
+    for (const seed& s : seeds) w.seed_positive.push_back(s.positive ? 1 : 0);
     res.cuts.fill(0);
     res.plane_pixels = 0;
     for (const std::uint8_t v : w.plane) res.plane_pixels += v;
@@ -1182,18 +1227,140 @@ class region_grow_predictor {
     }
   }
 
+  /// Step 5: the colour graph cut (`colour_cut`) over a trimap made from the grown mask;
+  /// keeps the cut's depth-connected parts that hold a positive click. When the cut fails
+  /// (no background pixel is left: the band covers the whole box) the grown mask stays.
+  void colour_refine(const mask_frame& f, const pixel_box& B, const std::vector<std::pair<pixel, bool>>& at,
+                     const work& w, region_grow_result& res) const {
+    image<std::uint8_t>& m = res.mask.mask;
+    const int W = m.width(), H = m.height();
+    const std::optional<pixel_roi> mb = detail::mask_bounds(binary_mask{m.view()}, W, H);
+    if (!mb) return;
+    const int x0 = mb->x, y0 = mb->y, x1 = mb->x + mb->width - 1, y1 = mb->y + mb->height - 1;
+    const int side = std::max(x1 - x0 + 1, y1 - y0 + 1);
+    const int mg = static_cast<int>(options.colour_cut_margin * side) + 10;
+    const pixel_box band{std::max(B.x0, x0 - mg), std::max(B.y0, y0 - mg), std::min(B.x1, x1 + 1 + mg),
+                         std::min(B.y1, y1 + 1 + mg)};
+    const std::uint8_t bgv = cut_label_value(cut_label::background), fgv = cut_label_value(cut_label::foreground);
+    image<std::uint8_t> tri(W, H, bgv);
+    for (int y = band.y0; y < band.y1; ++y)
+      for (int x = band.x0; x < band.x1; ++x)
+        tri(x, y) = cut_label_value(m(x, y) ? cut_label::probably_foreground : cut_label::probably_background);
+    // The core: mask pixels whose (2r + 1)^2 square lies in the mask (an integral image
+    // over the mask's bounding box; outside it nothing is set).
+    if (const int r = options.colour_cut_core_px; r > 0) {
+      const int bw = x1 - x0 + 1, bh = y1 - y0 + 1;
+      std::vector<std::uint32_t> S(static_cast<std::size_t>(bw + 1) * static_cast<std::size_t>(bh + 1), 0);
+      const auto at_s = [&](int x, int y) -> std::uint32_t& {
+        return S[static_cast<std::size_t>(y) * static_cast<std::size_t>(bw + 1) + static_cast<std::size_t>(x)];
+      };
+      for (int y = 0; y < bh; ++y)
+        for (int x = 0; x < bw; ++x)
+          at_s(x + 1, y + 1) = at_s(x, y + 1) + at_s(x + 1, y) - at_s(x, y) + (m(x0 + x, y0 + y) ? 1u : 0u);
+      const auto full = static_cast<std::uint32_t>((2 * r + 1) * (2 * r + 1));
+      for (int y = r; y < bh - r; ++y)
+        for (int x = r; x < bw - r; ++x) {
+          const std::uint32_t c = at_s(x + r + 1, y + r + 1) - at_s(x - r, y + r + 1) - at_s(x + r + 1, y - r) + at_s(x - r, y - r);
+          if (c == full) tri(x0 + x, y0 + y) = fgv;
+        }
+    }
+    const int cr = options.colour_cut_click_px;
+    const auto disc = [&](const pixel& c, std::uint8_t v, const pixel_box& in) {
+      for (int y = std::max(in.y0, c.y - cr); y < std::min(in.y1, c.y + cr + 1); ++y)
+        for (int x = std::max(in.x0, c.x - cr); x < std::min(in.x1, c.x + cr + 1); ++x)
+          if ((x - c.x) * (x - c.x) + (y - c.y) * (y - c.y) <= cr * cr) tri(x, y) = v;
+    };
+    for (const auto& [c, positive] : at)
+      if (positive) disc(c, fgv, B);
+    // Negative clicks: their regions and their discs are background.
+    for (int y = 0; y < w.H; ++y)
+      for (int x = 0; x < w.W; ++x) {
+        const std::uint16_t o = w.owner[static_cast<std::size_t>(idx(w, x, y))];
+        if (o != 0 && o - 1u < w.seed_positive.size() && !w.seed_positive[o - 1u]) tri(w.ox + x, w.oy + y) = bgv;
+      }
+    for (const auto& [c, positive] : at)
+      if (!positive) disc(c, bgv, pixel_box{0, 0, W, H});
+    for (const auto& [c, positive] : at)
+      if (positive) tri(c.x, c.y) = fgv;
+    colour_cut_options copt;
+    copt.iterations = options.colour_cut_iterations;
+    copt.smoothness = options.colour_cut_smoothness;
+    copt.max_pixels = options.max_pixels;
+    // The colour models see the band and a ring of its width around it (certain background).
+    const int ring = static_cast<int>(options.colour_cut_context * mg);
+    const pixel_box ctx{std::max(0, band.x0 - ring), std::max(0, band.y0 - ring), std::min(W, band.x1 + ring),
+                        std::min(H, band.y1 + ring)};
+    const int cw = ctx.x1 - ctx.x0, ch = ctx.y1 - ctx.y0;
+    auto local = colour_cut(f.rgb.sub(ctx.x0, ctx.y0, cw, ch), tri.view().sub(ctx.x0, ctx.y0, cw, ch), copt);
+    if (!local) return;
+    image<std::uint8_t> cutimg(W, H, 0);
+    for (int y = 0; y < ch; ++y)
+      std::copy_n(local->data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(cw), cw, &cutimg(ctx.x0, ctx.y0 + y));
+    const image<std::uint8_t>* cut = &cutimg;
+    // The parts of the cut's foreground connected to a positive click: steps to the
+    // `connectivity` neighbours that pass the depth test (on frames with depth).
+    const bool geo = f.has_depth();
+    const pinhole K = geo ? f.cam->intrinsics : pinhole{};
+    const float ifx = geo ? static_cast<float>(1.0 / K.fx) : 0.0f, ify = geo ? static_cast<float>(1.0 / K.fy) : 0.0f;
+    const auto cx = static_cast<float>(K.cx), cy = static_cast<float>(K.cy);
+    const auto point = [&](int x, int y) -> Eigen::Vector3f {
+      const float z = f.depth_m(x, y);
+      if (!(z > 0.0f && z < std::numeric_limits<float>::infinity())) return Eigen::Vector3f::Zero();
+      return {(static_cast<float>(x) - cx) * ifx * z, (static_cast<float>(y) - cy) * ify * z, z};
+    };
+    const auto jump = static_cast<float>(options.depth_jump_rel);
+    image<std::uint8_t> keep(W, H, 0);
+    std::vector<std::int32_t> stack;
+    // A pixel without depth is stepped through; steps from it are checked against the
+    // last pixel with depth before it (its anchor).
+    std::vector<std::int32_t> anchor(static_cast<std::size_t>(W) * static_cast<std::size_t>(H), -1);
+    const auto push_from = [&](int x, int y, std::int32_t from) {
+      keep(x, y) = 1;
+      const std::int32_t i = y * W + x;
+      anchor[static_cast<std::size_t>(i)] = (!geo || point(x, y).z() > 0.0f) ? i : from;
+      stack.push_back(i);
+    };
+    const auto push = [&](int x, int y) { push_from(x, y, -1); };
+    for (const auto& [c, positive] : at) {
+      if (!positive) continue;
+      if ((*cut)(c.x, c.y) && !keep(c.x, c.y)) push(c.x, c.y);
+      if (geo && !(point(c.x, c.y).z() > 0.0f)) {  // a click on a hole starts from its disc
+        for (int y = std::max(0, c.y - cr); y < std::min(H, c.y + cr + 1); ++y)
+          for (int x = std::max(0, c.x - cr); x < std::min(W, c.x + cr + 1); ++x)
+            if ((*cut)(x, y) && !keep(x, y) && point(x, y).z() > 0.0f) push(x, y);
+      }
+      while (!stack.empty()) {
+        const std::int32_t p = stack.back();
+        stack.pop_back();
+        const int px = p % W, py = p / W;
+        const std::int32_t a = anchor[static_cast<std::size_t>(p)];
+        const Eigen::Vector3f P = (geo && a >= 0) ? point(a % W, a / W) : Eigen::Vector3f::Zero();
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dx = -1; dx <= 1; ++dx) {
+            if (dx != 0 && dy != 0 && options.connectivity == 4) continue;
+            const int u = px + dx, v = py + dy;
+            if (u < 0 || v < 0 || u >= W || v >= H || keep(u, v) || !(*cut)(u, v)) continue;
+            if (geo) {
+              const Eigen::Vector3f Q = point(u, v);
+              if (Q.z() > 0.0f && P.z() > 0.0f) {
+                const int ax = a % W, ay = a / W;
+                const float steps = static_cast<float>(std::max(std::abs(u - ax), std::abs(v - ay)));
+                const float lim = jump * P.z() * ((dx != 0 && dy != 0) ? 1.41421356f : 1.0f) * steps;
+                if ((Q - P).squaredNorm() > lim * lim) continue;
+              }
+            }
+            push_from(u, v, a);
+          }
+      }
+    }
+    m = std::move(keep);
+  }
+
   void fill_holes(const work& w, const std::vector<seed>& seeds, image<std::uint8_t>& mask) const {
     const int W = w.W, H = w.H;
-    int x0 = W, y0 = H, x1 = -1, y1 = -1;
-    for (int y = 0; y < H; ++y)
-      for (int x = 0; x < W; ++x)
-        if (mask(x, y)) {
-          x0 = std::min(x0, x);
-          x1 = std::max(x1, x);
-          y0 = std::min(y0, y);
-          y1 = std::max(y1, y);
-        }
-    if (x1 < 0) return;
+    const std::optional<pixel_roi> mb = detail::mask_bounds(binary_mask{mask.view()}, W, H);
+    if (!mb) return;
+    const int x0 = mb->x, y0 = mb->y, x1 = mb->x + mb->width - 1, y1 = mb->y + mb->height - 1;
     // Flood the complement from the bounding box's border; what it does not reach is enclosed.
     const int bw = x1 - x0 + 1, bh = y1 - y0 + 1;
     std::vector<std::uint8_t> outside(static_cast<std::size_t>(bw) * bh, 0);
