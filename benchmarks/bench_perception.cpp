@@ -7,7 +7,8 @@
 // The embedded mask predictor (region growing) on the synthetic 1280x720 tabletop: one click
 // per object at its most interior pixel, the call a host writes (`predict(frame, prompt)`),
 // against one owning back-projection of the same frame in the same run (the least a
-// depth-based predictor reads); the IoU against the label mask is a counter.
+// depth-based predictor reads); the IoU against the label mask is a counter. `/3` is the
+// default (with the colour cut), `/0` the grown mask alone.
 #include "gvla/backends/region_predictor.hpp"
 #include "gvla/geometry/backproject.hpp"
 #include "gvla/perception/asm_parser.hpp"
@@ -224,13 +225,15 @@ const region_case& region_scene() {
   return c;
 }
 
+// Arg: the colour cut's iterations (3, the default; 0: the grown mask alone).
 void BM_region_grow_predict(benchmark::State& state) {
   const region_case& c = region_scene();
   gvla::mask_frame f;
   f.rgb = c.scene.rgb.view();
   f.depth_m = c.scene.depth.view();
   f.cam = c.scene.cam;
-  const gvla::region_grow_predictor p;
+  gvla::region_grow_predictor p;
+  p.options.colour_cut_iterations = static_cast<int>(state.range(0));
   std::vector<double> iou(c.clicks.size(), 0.0);
   bool first = true;
   for (auto _ : state) {
@@ -266,7 +269,7 @@ void BM_region_grow_predict(benchmark::State& state) {
                                                       benchmark::Counter::kIsIterationInvariantRate |
                                                           benchmark::Counter::kInvert);
 }
-BENCHMARK(BM_region_grow_predict)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_region_grow_predict)->Arg(3)->Arg(0)->Unit(benchmark::kMillisecond);
 
 /// The reference: one owning back-projection of the same frame (camera frame).
 void BM_region_grow_reference(benchmark::State& state) {

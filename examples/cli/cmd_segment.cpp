@@ -506,6 +506,7 @@ int run_eval(const args& a, const frame_data& fd, const gvla::region_grow_predic
       const auto& m = r->mask;
       const double v = iou(m.mask, o.mask);
       j["cuts"] = cuts_json(*r);
+      j["colour_cut"] = std::string(gvla::to_string(r->colour_cut));
       std::size_t np = 0;
       j["bbox"] = bbox_json(m.mask, np);
       j["iou"] = v;
@@ -611,7 +612,8 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
   json clicks_json = json::array();
   for (const auto& c : clicks) clicks_json.push_back({{"px", {c.px.x(), c.px.y()}}, {"positive", c.positive}});
   json res{{"masks", masks},  {"clicks", clicks_json}, {"ms", ms}, {"plane", plane_json(pred, mf)},
-           {"cuts", cuts_json(*r)}, {"geometric", r->geometric}, {"width", W}, {"height", H}};
+           {"cuts", cuts_json(*r)}, {"colour_cut", std::string(gvla::to_string(r->colour_cut))},
+           {"geometric", r->geometric}, {"width", W}, {"height", H}};
   if (a.has("out")) {
     gvla::image<std::uint8_t> png = r->mask.mask;
     for (auto& v : png.storage()) v = v ? 255 : 0;

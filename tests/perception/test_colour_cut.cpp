@@ -204,6 +204,14 @@ TEST_CASE("colour_cut: bad input and settings are refused with their codes") {
   gvla::colour_cut_options tiny;
   tiny.max_pixels = 47;
   CHECK(gvla::colour_cut(img.view(), tri.view(), tiny).error().code == core_errc::too_large);
+  gvla::colour_cut_options few;
+  few.max_nodes = 45;  // the trimap has 46 probable pixels
+  const auto nodes = gvla::colour_cut(img.view(), tri.view(), few);
+  REQUIRE_FALSE(nodes.has_value());
+  CHECK(nodes.error().code == core_errc::too_large);
+  CHECK(nodes.error().message.find("46 probable pixels") != std::string::npos);
+  few.max_nodes = 46;
+  CHECK(gvla::colour_cut(img.view(), tri.view(), few).has_value());
 
   const auto bad_setting = [&](auto edit, const char* field) {
     gvla::colour_cut_options o;
@@ -220,4 +228,6 @@ TEST_CASE("colour_cut: bad input and settings are refused with their codes") {
   bad_setting([](auto& o) { o.kmeans_samples = 15; }, "colour_cut_options::kmeans_samples");
   bad_setting([](auto& o) { o.kmeans_iterations = 0; }, "colour_cut_options::kmeans_iterations");
   bad_setting([](auto& o) { o.max_pixels = 0; }, "colour_cut_options::max_pixels");
+  bad_setting([](auto& o) { o.max_nodes = 0; }, "colour_cut_options::max_nodes");
+  bad_setting([](auto& o) { o.max_nodes = (std::size_t{1} << 28) + 1; }, "colour_cut_options::max_nodes");
 }

@@ -520,4 +520,30 @@ TEST_CASE("region predictor: the colour cut takes the part of a box the grown re
   REQUIRE(c.has_value());
   CHECK(region_iou(c->front().mask, s.labels, 1) > 0.9);
   CHECK(c->front().mask(5, 5) == 0);
+  // What step 5 did is reported.
+  mask_prompt q;
+  std::vector<click> one{click{at, true}};
+  q.clicks = one;
+  const mask_frame f{s.rgb.view(), s.depth.view(), s.cam};
+  const auto applied = cut.predict_region(f, q);
+  REQUIRE(applied.has_value());
+  CHECK(applied->colour_cut == colour_cut_status::applied);
+  const auto off = grown.predict_region(f, q);
+  REQUIRE(off.has_value());
+  CHECK(off->colour_cut == colour_cut_status::off);
+  CHECK(to_string(colour_cut_status::too_large) == "too_large");
+}
+
+TEST_CASE("region predictor: a mask over the whole image is kept when the colour cut has no background") {
+  // A uniform colour-only frame: the region grows over the whole image, so no pixel is left
+  // for the background model; the grown mask stays and the status says so.
+  image<rgb8> rgb(16, 12, rgb8{90, 90, 90});
+  const region_grow_predictor p;
+  std::vector<click> one{click{Eigen::Vector2d(8, 6), true}};
+  mask_prompt q;
+  q.clicks = one;
+  const auto r = p.predict_region(mask_frame{rgb.view(), {}, std::nullopt}, q);
+  REQUIRE(r.has_value());
+  CHECK(r->colour_cut == colour_cut_status::no_background);
+  for (const std::uint8_t v : r->mask.mask.storage()) CHECK(v != 0);
 }

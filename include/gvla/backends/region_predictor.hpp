@@ -97,8 +97,10 @@
 ///     a fold, a print, along its outline) when their colours are the region's and not the
 ///     surroundings'. What it cannot do: part two touching objects of the same colours
 ///     without a depth jump, or keep out a neighbour the region already leaked into.
-///     When the cut cannot run (the band covers the whole box: no background is left), the
-///     grown mask stays.
+///     When the cut cannot run (the grown mask covers the whole image, so nothing is
+///     background; or the band holds more than `colour_cut_options::max_nodes` = 2^22 pixels,
+///     a bound on its memory), the grown mask stays and `region_grow_result::colour_cut`
+///     says why.
 ///
 /// Colour-only frames (no depth or no camera): with `colour_fallback` (the default) the
 /// regions grow by the colour test alone, with `colour_only_from_click` in place of
@@ -303,6 +305,24 @@ enum class grow_cut : std::uint8_t {
 };
 inline constexpr std::size_t grow_cut_count = 8;
 
+/// @brief What step 5 (the colour cut) did.
+enum class colour_cut_status : std::uint8_t {
+  off,            ///< `colour_cut_iterations` is 0
+  applied,        ///< the mask is the cut's
+  no_background,  ///< skipped, the grown mask stays: it covers the whole image, nothing is background
+  too_large,      ///< skipped, the grown mask stays: more probable pixels than `colour_cut_options::max_nodes`
+};
+
+[[nodiscard]] constexpr std::string_view to_string(colour_cut_status s) noexcept {
+  switch (s) {
+    case colour_cut_status::off: return "off";
+    case colour_cut_status::applied: return "applied";
+    case colour_cut_status::no_background: return "no_background";
+    case colour_cut_status::too_large: return "too_large";
+  }
+  return "unknown";
+}
+
 /// @brief The prediction with what shaped it.
 struct region_grow_result {
   gvla::scored_mask mask;
@@ -310,6 +330,7 @@ struct region_grow_result {
   std::size_t plane_pixels{0};                     ///< pixels of the last window classified as the plane
   std::array<std::size_t, grow_cut_count> cuts{};  ///< refused steps of the positive regions, by `grow_cut`
   bool geometric{false};                           ///< grown over depth (false: colour only)
+  colour_cut_status colour_cut{colour_cut_status::off};  ///< step 5
 };
 
 namespace detail {
@@ -1228,8 +1249,9 @@ class region_grow_predictor {
   }
 
   /// Step 5: the colour graph cut (`colour_cut`) over a trimap made from the grown mask;
-  /// keeps the cut's depth-connected parts that hold a positive click. When the cut fails
-  /// (no background pixel is left: the band covers the whole box) the grown mask stays.
+  /// keeps the cut's depth-connected parts that hold a positive click. When the cut cannot
+  /// run (no pixel is background, or too many are probable) the grown mask stays and
+  /// `res.colour_cut` says why.
   void colour_refine(const mask_frame& f, const pixel_box& B, const std::vector<std::pair<pixel, bool>>& at,
                      const work& w, region_grow_result& res) const {
     image<std::uint8_t>& m = res.mask.mask;
@@ -1292,7 +1314,12 @@ class region_grow_predictor {
                         std::min(H, band.y1 + ring)};
     const int cw = ctx.x1 - ctx.x0, ch = ctx.y1 - ctx.y0;
     auto local = colour_cut(f.rgb.sub(ctx.x0, ctx.y0, cw, ch), tri.view().sub(ctx.x0, ctx.y0, cw, ch), copt);
-    if (!local) return;
+    if (!local) {
+      res.colour_cut = local.error().code == core_errc::too_large ? colour_cut_status::too_large
+                                                                                   : colour_cut_status::no_background;
+      return;
+    }
+    res.colour_cut = colour_cut_status::applied;
     image<std::uint8_t> cutimg(W, H, 0);
     for (int y = 0; y < ch; ++y)
       std::copy_n(local->data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(cw), cw, &cutimg(ctx.x0, ctx.y0 + y));

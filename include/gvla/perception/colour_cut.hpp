@@ -28,8 +28,12 @@
 /// Errors: `core_errc::empty_input` (an empty image, or no foreground or no background
 /// pixel), `core_errc::shape_mismatch` (trimap of another size), `core_errc::invalid_argument`
 /// (a trimap value above 3, naming the first pixel), `core_errc::too_large` (more than
-/// `max_pixels` pixels), `perception_errc::invalid_settings` (the options, naming the
-/// field). Deterministic; thread-safe (no state).
+/// `max_pixels` pixels or `max_nodes` probable ones), `perception_errc::invalid_settings`
+/// (the options, naming the field). Deterministic; thread-safe (no state).
+///
+/// Cost: memory about 170 bytes per probable pixel plus 10 per pixel; time a few passes
+/// over the image per iteration plus the cut (on a 1280 x 720 frame, about 0.3 s per
+/// iteration for 330k probable pixels, see the README).
 ///
 /// Example:
 /// @code
@@ -49,6 +53,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <deque>
 #include <limits>
 #include <random>
 #include <string>
@@ -75,6 +80,9 @@ struct colour_cut_options {
   int kmeans_iterations{10};         ///< Lloyd steps of the k-means start, in [1, 100]
   std::uint32_t seed{42};            ///< k-means++ seeding's `std::mt19937` seed
   std::size_t max_pixels{std::size_t{1} << 25};  ///< larger images are `core_errc::too_large`, >= 1
+  /// More probable pixels (the graph's nodes, about 170 bytes each) are `core_errc::too_large`,
+  /// in [1, 2^28].
+  std::size_t max_nodes{std::size_t{1} << 22};
 
   /// @brief Nothing, or `perception_errc::invalid_settings` naming the first field outside its domain.
   [[nodiscard]] result<void> validate() const {
@@ -87,6 +95,7 @@ struct colour_cut_options {
     if (kmeans_samples < 16 || kmeans_samples > 10000000) return bad("kmeans_samples", "must be in [16, 10^7]");
     if (kmeans_iterations < 1 || kmeans_iterations > 100) return bad("kmeans_iterations", "must be in [1, 100]");
     if (max_pixels < 1) return bad("max_pixels", "must be >= 1");
+    if (max_nodes < 1 || max_nodes > (std::size_t{1} << 28)) return bad("max_nodes", "must be in [1, 2^28]");
     return {};
   }
 };
@@ -240,9 +249,12 @@ class max_flow {
     return none;
   }
 
-  void make_orphan(std::uint32_t i) {
+  // Augmentation's orphans go to the front, adoption's to the back (as in the authors'
+  // implementation): the orphans nearest the saturated arcs are adopted first.
+  void make_orphan(std::uint32_t i, bool front) {
     parent_[i] = orphan;
-    orphans_.push_back(i);
+    if (front) orphans_.push_front(i);
+    else orphans_.push_back(i);
   }
 
   // `bridge` is an arc from a source-tree node to a sink-tree node with residual capacity.
@@ -274,13 +286,13 @@ class max_flow {
         tr_[x] -= b;
         if (!(tr_[x] > 0.0f)) {
           tr_[x] = 0.0f;
-          make_orphan(x);
+          make_orphan(x, true);
         }
         break;
       }
       cap_[pa] += b;
       cap_[pa ^ 1u] -= b;
-      if (!(cap_[pa ^ 1u] > 0.0f)) make_orphan(x);
+      if (!(cap_[pa ^ 1u] > 0.0f)) make_orphan(x, true);
       x = head_[pa];
     }
     for (std::uint32_t x = head_[bridge];;) {
@@ -289,13 +301,13 @@ class max_flow {
         tr_[x] += b;
         if (!(tr_[x] < 0.0f)) {
           tr_[x] = 0.0f;
-          make_orphan(x);
+          make_orphan(x, true);
         }
         break;
       }
       cap_[pa ^ 1u] += b;
       cap_[pa] -= b;
-      if (!(cap_[pa] > 0.0f)) make_orphan(x);
+      if (!(cap_[pa] > 0.0f)) make_orphan(x, true);
       x = head_[pa];
     }
     flow_ += b;
@@ -305,8 +317,8 @@ class max_flow {
   // leave it.
   void adopt() {
     while (!orphans_.empty()) {
-      const std::uint32_t i = orphans_.back();
-      orphans_.pop_back();
+      const std::uint32_t i = orphans_.front();
+      orphans_.pop_front();
       const bool s = sink_[i] != 0;
       std::uint32_t best = none;
       std::uint32_t dmin = far;
@@ -355,7 +367,7 @@ class max_flow {
         const std::uint32_t pj = parent_[j];
         if (pj == none || (sink_[j] != 0) != s) continue;
         if (towards(a ^ 1u, s) > 0.0f) activate(j);
-        if (pj != terminal && pj != orphan && head_[pj] == i) make_orphan(j);
+        if (pj != terminal && pj != orphan && head_[pj] == i) make_orphan(j, false);
       }
       parent_[i] = none;
     }
@@ -372,7 +384,7 @@ class max_flow {
   std::vector<float> cap_, cap0_;  // residual and original arc capacities
   std::vector<std::uint32_t> active_;
   std::size_t head_active_{0};
-  std::vector<std::uint32_t> orphans_;
+  std::deque<std::uint32_t> orphans_;
   std::uint32_t time_{0};
   double flow_{0.0};
 };
@@ -599,6 +611,9 @@ inline void kmeans_start(const std::vector<rgb8>& px, int k, const colour_cut_op
       n_unknown += tr[x] >= 2;
     }
   }
+  if (n_unknown > o.max_nodes)
+    return make_error(core_errc::too_large, "the trimap has " + std::to_string(n_unknown) +
+                                                " probable pixels, more than colour_cut_options::max_nodes");
   if (n_fg == 0) return make_error(core_errc::empty_input, "the trimap has no foreground pixel");
   if (n_bg == 0) return make_error(core_errc::empty_input, "the trimap has no background pixel");
   image<std::uint8_t> out(W, H, 0);
