@@ -520,6 +520,20 @@ TEST_CASE("region predictor: the colour cut takes the part of a box the grown re
   REQUIRE(c.has_value());
   CHECK(region_iou(c->front().mask, s.labels, 1) > 0.9);
   CHECK(c->front().mask(5, 5) == 0);
+  // A negative click next to the positive one: the negative's disc does not swallow the
+  // positive's (it stops at the midline), so the cut keeps about what the grown mask holds
+  // (it was the click's pixel alone).
+  std::vector<click> close{click{at, true}, click{at + Eigen::Vector2d(1, 0), false}};
+  const auto g2 = rp_predict(grown, s, close);
+  const auto c2 = rp_predict(cut, s, close);
+  REQUIRE(g2.has_value());
+  REQUIRE(c2.has_value());
+  const auto count = [](const image<std::uint8_t>& m) {
+    return std::count_if(m.storage().begin(), m.storage().end(), [](std::uint8_t v) { return v != 0; });
+  };
+  CAPTURE(count(g2->front().mask));
+  CHECK(count(g2->front().mask) > 100);
+  CHECK(count(c2->front().mask) * 2 >= count(g2->front().mask));
   // What step 5 did is reported.
   mask_prompt q;
   std::vector<click> one{click{at, true}};

@@ -84,7 +84,8 @@
 ///  5. **The colour cut** (`colour_cut_iterations`, 3 by default; 0 turns it off): the mask
 ///     is refined by GrabCut (`colour_cut`, perception/colour_cut.hpp) over a trimap made from
 ///     it. Certain foreground: the mask's pixels at least `colour_cut_core_px` inside it
-///     (Chebyshev) and the discs of radius `colour_cut_click_px` around the positive clicks;
+///     (Chebyshev) and the discs of radius `colour_cut_click_px` around the positive clicks
+///     (each disc cut at the midline to the nearest click of the other kind);
 ///     probable foreground: the rest of the mask; probable background: the band around the
 ///     mask's bounding box (`colour_cut_margin` times its longer side, plus 10 px; inside
 ///     the box when given); certain background: everything else, the negative clicks'
@@ -1287,13 +1288,21 @@ class region_grow_predictor {
         }
     }
     const int cr = options.colour_cut_click_px;
-    const auto disc = [&](const pixel& c, std::uint8_t v, const pixel_box& in) {
+    // A click's disc, cut at the midline to the nearest click of the other kind (two close
+    // clicks of both kinds share the pixels between them, neither claims the other's).
+    const auto disc = [&](const pixel& c, bool positive, std::uint8_t v, const pixel_box& in) {
       for (int y = std::max(in.y0, c.y - cr); y < std::min(in.y1, c.y + cr + 1); ++y)
-        for (int x = std::max(in.x0, c.x - cr); x < std::min(in.x1, c.x + cr + 1); ++x)
-          if ((x - c.x) * (x - c.x) + (y - c.y) * (y - c.y) <= cr * cr) tri(x, y) = v;
+        for (int x = std::max(in.x0, c.x - cr); x < std::min(in.x1, c.x + cr + 1); ++x) {
+          const int d2 = (x - c.x) * (x - c.x) + (y - c.y) * (y - c.y);
+          if (d2 > cr * cr) continue;
+          const bool nearer_other = std::any_of(at.begin(), at.end(), [&](const std::pair<pixel, bool>& o) {
+            return o.second != positive && (x - o.first.x) * (x - o.first.x) + (y - o.first.y) * (y - o.first.y) <= d2;
+          });
+          if (!nearer_other) tri(x, y) = v;
+        }
     };
     for (const auto& [c, positive] : at)
-      if (positive) disc(c, fgv, B);
+      if (positive) disc(c, true, fgv, B);
     // Negative clicks: their regions and their discs are background.
     for (int y = 0; y < w.H; ++y)
       for (int x = 0; x < w.W; ++x) {
@@ -1301,7 +1310,7 @@ class region_grow_predictor {
         if (o != 0 && o - 1u < w.seed_positive.size() && !w.seed_positive[o - 1u]) tri(w.ox + x, w.oy + y) = bgv;
       }
     for (const auto& [c, positive] : at)
-      if (!positive) disc(c, bgv, pixel_box{0, 0, W, H});
+      if (!positive) disc(c, false, bgv, pixel_box{0, 0, W, H});
     for (const auto& [c, positive] : at)
       if (positive) tri(c.x, c.y) = fgv;
     colour_cut_options copt;
