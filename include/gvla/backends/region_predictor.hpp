@@ -208,7 +208,7 @@ struct region_grow_options {
   double colour_cut_margin{0.25};   ///< step 5's band around the grown mask's bounding box, times its longer side (plus 10 px), in [0, 4]
   int colour_cut_core_px{4};        ///< step 5: grown-mask pixels this far inside it (Chebyshev) are certain, in [0, 64]
   int colour_cut_click_px{5};       ///< step 5: the discs of this radius around the clicks are certain, in [0, 64]
-  double colour_cut_context{0.5};   ///< step 5's colour models also read a ring around the band, this times the band's width (the image: 1000), in [0, 1000]
+  double colour_cut_context{0.5};   ///< step 5's colour models also read a ring around the band, this times the band's margin (1000: the whole image), in [0, 1000]
   double colour_cut_smoothness{50.0};  ///< step 5's pair weight (`colour_cut_options::smoothness`), in (0, 10000]
   int roi_margin_px{128};           ///< first window: the clicks' bounding box and this margin (0: the whole box / image), in [0, 32768]
   std::size_t max_clicks{256};      ///< more clicks are `core_errc::too_large`, in [1, 65535]
@@ -1317,15 +1317,16 @@ class region_grow_predictor {
     copt.iterations = options.colour_cut_iterations;
     copt.smoothness = options.colour_cut_smoothness;
     copt.max_pixels = options.max_pixels;
-    // The colour models see the band and a ring of its width around it (certain background).
+    // The colour models see the band and a ring `colour_cut_context` times its margin
+    // around it (certain background).
     const int ring = static_cast<int>(options.colour_cut_context * mg);
     const pixel_box ctx{std::max(0, band.x0 - ring), std::max(0, band.y0 - ring), std::min(W, band.x1 + ring),
                         std::min(H, band.y1 + ring)};
     const int cw = ctx.x1 - ctx.x0, ch = ctx.y1 - ctx.y0;
     auto local = colour_cut(f.rgb.sub(ctx.x0, ctx.y0, cw, ch), tri.view().sub(ctx.x0, ctx.y0, cw, ch), copt);
     if (!local) {
-      res.colour_cut = local.error().code == core_errc::too_large ? colour_cut_status::too_large
-                                                                                   : colour_cut_status::no_background;
+      res.colour_cut =
+          local.error().code == core_errc::too_large ? colour_cut_status::too_large : colour_cut_status::no_background;
       return;
     }
     res.colour_cut = colour_cut_status::applied;
