@@ -31,7 +31,7 @@
 /// `max_pixels` pixels or `max_nodes` probable ones), `perception_errc::invalid_settings`
 /// (the options, naming the field). Deterministic; thread-safe (no state).
 ///
-/// Cost: memory about 170 bytes per probable pixel plus 10 per pixel; time a few passes
+/// Cost: memory about 170 bytes per probable pixel plus 25 per pixel; time a few passes
 /// over the image per iteration plus the cut (on a 1280 x 720 frame, about 0.3 s per
 /// iteration for 330k probable pixels, see the README).
 ///
