@@ -11,12 +11,12 @@ using gvla::core_errc;
 using gvla::text::json_limits;
 using gvla::text::read_json;
 
-TEST_CASE("read_json: documents parse as nlohmann would, with duplicates, unicode and numbers") {
-  const std::string text = R"( {"a": [1, -2, 3.5, 18446744073709551615, true, null, "x\u00e9\n"], "b": {"c": {}}, "a2": [], "a": 7} )";
+TEST_CASE("read_json: documents parse as nlohmann would, with unicode and numbers") {
+  const std::string text = R"( {"a": [1, -2, 3.5, 18446744073709551615, true, null, "x\u00e9\n"], "b": {"c": {}}, "a2": [], "a\u0000": 7} )";
   auto j = read_json(text);
   REQUIRE(j.has_value());
   CHECK(*j == nlohmann::json::parse(text));
-  CHECK((*j)["a"] == 7);  // the last duplicate wins, as in nlohmann
+  CHECK((*j)[std::string("a\0", 2)] == 7);
   CHECK(read_json("[[[[]]]]")->dump() == "[[[[]]]]");
   CHECK(read_json("\"s\"")->get<std::string>() == "s");
   CHECK(read_json("0")->get<int>() == 0);
@@ -90,4 +90,36 @@ TEST_CASE("read_json: peak memory of a hostile document stays within the documen
   const long grew_kib = after.ru_maxrss - before.ru_maxrss;
   MESSAGE("peak RSS growth: " << grew_kib << " KiB");
   CHECK(grew_kib < 150 * 1024);  // 100 bytes x 1 Mi values + the text, with room for sanitizers
+}
+
+TEST_CASE("read_json: a member name twice in one object is bad_format at the second name") {
+  struct row {
+    std::string text;
+    std::size_t offset;  // of the second name's opening quote
+  };
+  const std::string deep = R"([{"a": 1}, {"b": {"c": [1, {"a": 0, "a": 0}]}}])";
+  const std::string nested = R"({"cam": {"fx": 600, "fy": 600, "fx": 900}})";
+  const std::string escaped = R"({"k\"ey": 1, "x": {"k\"ey": 2}, "k\u0022ey": 3})";  // the same name written two ways
+  for (const row& r : {row{R"({"a": 1, "a": 2})", 9}, row{nested, nested.rfind("\"fx\"")},
+                       row{deep, deep.rfind("\"a\"")}, row{escaped, escaped.rfind("\"k")}}) {
+    CAPTURE(r.text);
+    auto j = read_json(r.text, {}, "camera JSON");
+    REQUIRE_FALSE(j.has_value());
+    CHECK(j.error().code == core_errc::bad_format);
+    CHECK(j.error().offset == r.offset);
+    CHECK(j.error().message.find("camera JSON") == 0);
+    CHECK(j.error().message.find("twice") != std::string::npos);
+  }
+  // The same name in different objects, and strings that look like names, are fine.
+  CHECK(read_json(R"({"a": {"a": 1}, "b": [{"a": 2}, {"a": 3}], "c": "a", "d": ["a", "a"]})").has_value());
+  // A name shown in the message is printable, and bounded.
+  auto u = read_json("{\"\\u0001" + std::string(200, 'x') + "\": 1, \"\\u0001" + std::string(200, 'x') + "\": 2}");
+  REQUIRE_FALSE(u.has_value());
+  CHECK(u.error().message.size() < 200);
+  for (char c : u.error().message) CHECK((static_cast<unsigned char>(c) >= 0x20 && static_cast<unsigned char>(c) < 0x7F));
+  CHECK_FALSE(gvla::text::first_duplicate_member(R"({"a": {"b": 1}, "b": 2})"));
+  const auto d = gvla::text::first_duplicate_member(R"({"a": {"b": 1, "b": 2}})");
+  REQUIRE(d);
+  CHECK(d->first == 15u);
+  CHECK(d->second == "b");
 }

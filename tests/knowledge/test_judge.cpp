@@ -65,6 +65,26 @@ TEST_CASE("parse_judge: the JSON twin") {
   CHECK(has_warning(r.warnings, gvla::warning_kind::case_normalised));
 }
 
+TEST_CASE("parse_judge: a JSON verdict with a field twice is refused, not read last-wins") {
+  using gvla::parse_errc;
+  const std::string pre = "Here it is: ";
+  const std::string twice = pre + R"({"thoughts": "ok", "status": "success", "status": "failure"})";
+  auto a = gvla::parse_judge(twice);
+  REQUIRE_FALSE(a);
+  CHECK(a.error().code == parse_errc::bad_value);
+  CHECK(a.error().offset == twice.rfind("\"status\""));
+  const std::string alias = R"({"thoughts": "ok", "status": "success", "Verdict": "failure"})";
+  auto b = gvla::parse_judge(alias);
+  REQUIRE_FALSE(b);
+  CHECK(b.error().code == parse_errc::bad_value);
+  CHECK(b.error().message.find("Verdict") != std::string::npos);
+  auto c = gvla::parse_judge(R"({"thoughts": "a", "reason": "b", "status": "success"})");
+  REQUIRE_FALSE(c);
+  CHECK(c.error().code == parse_errc::bad_value);
+  // One of each is fine.
+  CHECK(gvla::parse_judge(R"({"reason": "b", "verdict": "success"})"));
+}
+
 TEST_CASE("parse_judge: every bad answer gets its code and offset") {
   using gvla::parse_errc;
   const auto err = [](std::string_view t) { return gvla::parse_judge(t).error(); };

@@ -180,6 +180,20 @@ TEST_CASE("JSON ASM GBNF: admits only schema-valid documents, and the canonical 
   CHECK_FALSE(g.accepts(R"({"objects":[{"label":"green block","points":[[0.1, 0.2], [1, 0], [1.5, 1.0]]}]})"));
 }
 
+TEST_CASE("JSON ASM answers with a member name twice are bad_value at the second name") {
+  const std::string label = R"({"objects": [{"label": "cube", "label": "bowl", "points": [[0.1, 0.2], [0.2, 0.2], [0.3, 0.2]]}]})";
+  auto c = gvla::parse_asm_json(label);
+  REQUIRE_FALSE(c);
+  CHECK(c.error().code == gvla::parse_errc::bad_value);
+  CHECK(c.error().offset == label.rfind("\"label\""));
+  // Strict mode refuses it the same way.
+  gvla::asm_parse_options strict;
+  strict.strict = true;
+  auto s = gvla::parse_asm_json(label, strict);
+  REQUIRE_FALSE(s);
+  CHECK(s.error().code == gvla::parse_errc::bad_value);
+}
+
 TEST_CASE("JSON ASM answers: errors at the offending value; strict = the schema") {
   using gvla::parse_errc;
   auto ok = gvla::parse_asm_json(R"({"objects": [{"label": "cube", "points": [[0.1, 0.2], [0.2, 0.2], [0.3, 0.2]]}]})");

@@ -329,6 +329,20 @@ TEST_CASE("JSON schemas name the same vocabulary and the constraint helper fills
   CHECK(gvla::path_constraint(gvla::output_constraint::kind::none).type == gvla::output_constraint::kind::none);
 }
 
+TEST_CASE("JSON path answers with a member name twice are bad_value at the second name") {
+  using gvla::parse_errc;
+  const std::string steps = "```json\n" + std::string(R"({"steps": [{"point": [0.1, 0.2, 0.3]}], "steps": [{"action": "Grasp"}]})") + "\n```";
+  auto a = gvla::parse_path_json(steps);
+  REQUIRE_FALSE(a);
+  CHECK(a.error().code == parse_errc::bad_value);
+  CHECK(a.error().offset == steps.rfind("\"steps\""));
+  const std::string point = R"({"steps": [{"point": [0.1, 0.2, 0.3], "point": [0.4, 0.5, 0.6]}]})";
+  auto b = gvla::parse_path_json(point);
+  REQUIRE_FALSE(b);
+  CHECK(b.error().code == parse_errc::bad_value);
+  CHECK(b.error().offset == point.rfind("\"point\""));
+}
+
 TEST_CASE("JSON path answers: Grasp, a step with both keys, strict bounds, offsets at the offending value") {
   using gvla::parse_errc;
   auto g = gvla::parse_path_json(R"({"steps":[{"point":[0.1,0.2,0.3]},{"action":"Grasp"}]})");

@@ -9,6 +9,7 @@
 #include "gvla/knowledge/item.hpp"
 #include "gvla/llm/concepts.hpp"
 #include "gvla/text/answer.hpp"
+#include "gvla/text/json_reader.hpp"
 
 #if GVLA_HEADER_BODIES
 #include <nlohmann/json.hpp>
@@ -119,7 +120,9 @@ namespace detail {
 ///  - `parse_errc::unclosed_block` for an unclosed `<think>`;
 ///  - `parse_errc::empty_answer` when nothing is left after the reasoning;
 ///  - `parse_errc::missing_field` when there is no status or no reason;
-///  - `parse_errc::bad_value` when the status is neither success nor failure.
+///  - `parse_errc::bad_value` when the status is neither success nor failure, or the JSON
+///    twin names a member twice or holds two status (or two reason) fields under different
+///    names (`"status"` and `"verdict"`): which one the model meant is unknown.
 [[nodiscard]] GVLA_INLINE result<judge_parse> parse_judge(std::string_view text, const parse_limits& limits = {})
 #if GVLA_HEADER_BODIES
 {
@@ -139,18 +142,33 @@ namespace detail {
     auto j = nlohmann::json::parse(text.begin() + static_cast<std::ptrdiff_t>(p),
                                    text.begin() + static_cast<std::ptrdiff_t>(q + 1), nullptr, false);
     if (j.is_discarded() || !j.is_object()) continue;
+    if (auto dup = text::first_duplicate_member(text.substr(p, q + 1 - p)))
+      return make_error(parse_errc::bad_value,
+                        "the member name \"" + text::detail::printable_key(dup->second) + "\" appears twice in the JSON verdict",
+                        p + dup->first);
     const nlohmann::json* status = nullptr;
     const nlohmann::json* reason = nullptr;
+    std::string status_key, reason_key;
     bool exact_keys = true;
     for (auto it = j.begin(); it != j.end(); ++it) {
       std::string k;
       for (char c : it.key()) k.push_back(text::ascii_lower(c));
       const bool same = k == it.key();
       if (k == "status" || k == "verdict" || k == "outcome") {
+        if (status)
+          return make_error(parse_errc::bad_value, "the JSON verdict has two status fields (\"" +
+                                                       text::detail::printable_key(status_key) + "\" and \"" +
+                                                       text::detail::printable_key(it.key()) + "\")", p);
         status = &it.value();
+        status_key = it.key();
         exact_keys = exact_keys && same && k == "status";
       } else if (k == "thoughts" || k == "thought" || k == "reason" || k == "reasoning") {
+        if (reason)
+          return make_error(parse_errc::bad_value, "the JSON verdict has two reason fields (\"" +
+                                                       text::detail::printable_key(reason_key) + "\" and \"" +
+                                                       text::detail::printable_key(it.key()) + "\")", p);
         reason = &it.value();
+        reason_key = it.key();
         exact_keys = exact_keys && same && k == "thoughts";
       }
     }

@@ -130,7 +130,8 @@ namespace detail {
 /// `bad_tuple`), `missing_field` (no "objects" array, an object without "points" or
 /// with fewer than `options.min_points`, and never fewer than 3), `missing_label`
 /// (no non-empty "label"), `value_out_of_range` (a coordinate outside [0, 1]),
-/// `too_many_items` (objects plus points past `limits.max_items`).
+/// `too_many_items` (objects plus points past `limits.max_items`), `bad_value` (a member
+/// name twice in one object, at the second: which value the model meant is unknown).
 ///
 /// **Strict** (`options.strict`): exactly the documents valid against
 /// `asm_json_schema(options.form)` (JSON whitespace around only): additionally

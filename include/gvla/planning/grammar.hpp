@@ -252,7 +252,7 @@ namespace detail {
 /// being JSON), `bad_number` (a number literal too large for a double, at it; a
 /// coordinate that is not a number), `missing_field` (no "steps", a step with neither
 /// "point" nor "action"), `bad_value` ("steps" not an array; a step with both "point"
-/// and "action"), `empty_answer`, `bad_tuple` (a point not of 3 numbers),
+/// and "action"; a member name twice in one object, at the second), `empty_answer`, `bad_tuple` (a point not of 3 numbers),
 /// `unknown_action`, `too_many_items` (past `limits.max_items`).
 ///
 /// **Strict** (`settings.strict`): the text must be exactly one JSON document valid

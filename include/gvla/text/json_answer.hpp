@@ -12,6 +12,7 @@
 #include "gvla/core/config.hpp"
 #include "gvla/core/result.hpp"
 #include "gvla/text/answer.hpp"
+#include "gvla/text/json_reader.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -199,7 +200,8 @@ GVLA_INLINE void skip_value(std::string_view t, std::size_t& p) noexcept
 /// @param[out] base the document's first byte in `text`.
 /// @return the document, or `too_large` (offset 0), `empty_answer`, `too_deep` (at the
 /// bracket past `limits.max_depth`), `unexpected_character` (at the byte where the text
-/// stops being JSON), `bad_number` (at a number literal too large for a double).
+/// stops being JSON), `bad_number` (at a number literal too large for a double),
+/// `bad_value` (at the second of two equal member names in one object).
 [[nodiscard]] GVLA_INLINE result<nlohmann::json> locate(std::string_view text, const parse_limits& limits,
                                                    std::vector<parse_warning>& warnings, std::size_t& base, bool strict)
 #if GVLA_HEADER_BODIES
@@ -247,6 +249,11 @@ GVLA_INLINE void skip_value(std::string_view t, std::size_t& p) noexcept
     }
     return make_error(parse_errc::unexpected_character, "not valid JSON", b);
   }
+  // Two values under one name: which one the model meant is unknown, so neither is taken.
+  if (auto dup = gvla::text::first_duplicate_member(text.substr(b, e - b)))
+    return make_error(parse_errc::bad_value,
+                      "the member name \"" + gvla::text::detail::printable_key(dup->second) + "\" appears twice in one object",
+                      b + dup->first);
   return j;
 }
 #else

@@ -19,7 +19,10 @@
 ///    deeper than `max_depth` or more than `max_values` values (offset = the bracket or
 ///    comma that went over);
 ///  - `core_errc::bad_format`: not valid JSON (syntax, invalid UTF-8, a number that
-///    overflows a double, trailing text); the message is printable ASCII.
+///    overflows a double, trailing text), or a member name twice in one object (RFC 8259
+///    leaves such a document's meaning open; taking the last value would silently drop the
+///    first, so it is refused, with the offset of the second name); the message is
+///    printable ASCII.
 ///
 /// Bounds, chosen the way SQLite bounds its JSON functions (a fixed depth limit, sizes
 /// limited by the caller): the defaults allow 64 MiB, depth 256 (gvla's documents nest
@@ -37,7 +40,9 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <string>
+#include <utility>
 #include <string_view>
 #include <vector>
 
@@ -71,7 +76,14 @@ class json_dom_builder {
     return true;
   }
   bool key(json::string_t& k) {
-    member_ = &(*stack_.back())[k];
+    ++keys_;
+    json& top = *stack_.back();
+    if (top.contains(k)) {  // a name twice in one object: refused, not last-wins
+      duplicate_key = std::move(k);
+      duplicate_ordinal = keys_;
+      return false;
+    }
+    member_ = &top[k];
     return true;
   }
   bool end_object() {
@@ -97,6 +109,8 @@ class json_dom_builder {
 
   std::size_t error_offset{0};
   std::string error_message;
+  std::string duplicate_key;         ///< the repeated member name, when the parse stopped at one
+  std::size_t duplicate_ordinal{0};  ///< its key's ordinal among all keys of the text (1-based); 0: none
 
  private:
   bool put(json&& v) {
@@ -120,7 +134,33 @@ class json_dom_builder {
   json& root_;
   std::vector<json*> stack_;
   json* member_{nullptr};
+  std::size_t keys_{0};
 };
+
+/// @brief The byte offset of the `n`-th (1-based) member name of a JSON text that is valid
+/// up to it: the `n`-th string followed (after whitespace) by a colon. `npos` if none.
+[[nodiscard]] inline std::size_t nth_key_offset(std::string_view text, std::size_t n) noexcept {
+  std::size_t seen = 0;
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    if (text[i] != '"') continue;
+    const std::size_t start = i;
+    for (++i; i < text.size() && text[i] != '"'; ++i)
+      if (text[i] == '\\') ++i;
+    std::size_t j = i + 1;
+    while (j < text.size() && (text[j] == ' ' || text[j] == '\t' || text[j] == '\n' || text[j] == '\r')) ++j;
+    if (j < text.size() && text[j] == ':' && ++seen == n) return start;
+  }
+  return std::string_view::npos;
+}
+
+/// @brief A member name as it may appear in a message: printable ASCII, at most 64 bytes.
+[[nodiscard]] inline std::string printable_key(std::string_view k) {
+  std::string out;
+  for (const char ch : k.substr(0, 64))
+    out.push_back(static_cast<unsigned char>(ch) < 0x20 || static_cast<unsigned char>(ch) > 0x7E ? '?' : ch);
+  if (k.size() > 64) out += "...";
+  return out;
+}
 
 }  // namespace detail
 
@@ -180,10 +220,31 @@ class json_dom_builder {
   detail::json_dom_builder sax(root);
   const bool ok = nlohmann::json::sax_parse(text.begin(), text.end(), &sax, nlohmann::json::input_format_t::json,
                                             /*strict=*/true);
+  if (!ok && sax.duplicate_ordinal > 0) {
+    const std::size_t at = detail::nth_key_offset(text, sax.duplicate_ordinal);
+    return make_error(core_errc::bad_format,
+                      std::string(what) + ": the member name \"" + detail::printable_key(sax.duplicate_key) +
+                          "\" appears twice in one object (names must be unique)",
+                      at == std::string_view::npos ? 0 : at);
+  }
   if (!ok)
     return make_error(core_errc::bad_format, std::string(what) + " is not valid JSON: " + sax.error_message,
                       sax.error_offset);
   return root;
+}
+
+/// @brief The first member name that appears twice in one object of a valid JSON text, and
+/// the byte offset of its second occurrence; `std::nullopt` when every object's names are
+/// unique (or the text is not valid JSON: check validity first). For parsers that read
+/// JSON with nlohmann directly and must not take the last of two values silently.
+[[nodiscard]] inline std::optional<std::pair<std::size_t, std::string>> first_duplicate_member(std::string_view text) {
+  nlohmann::json root;
+  detail::json_dom_builder sax(root);
+  const bool ok = nlohmann::json::sax_parse(text.begin(), text.end(), &sax, nlohmann::json::input_format_t::json,
+                                            /*strict=*/true);
+  if (ok || sax.duplicate_ordinal == 0) return std::nullopt;
+  const std::size_t at = detail::nth_key_offset(text, sax.duplicate_ordinal);
+  return std::pair<std::size_t, std::string>{at == std::string_view::npos ? 0 : at, std::move(sax.duplicate_key)};
 }
 
 /// @brief `read_json` over bytes.
