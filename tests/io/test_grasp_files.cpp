@@ -203,6 +203,35 @@ TEST_CASE("GraspNet NPY: bad files are errors with specific codes") {
   CHECK(code(std::vector<std::uint8_t>(csv.begin(), csv.end())) == gvla::core_errc::bad_format);
 }
 
+TEST_CASE("GraspNet rows: an object_id that is not an integer is a bad row (no label could match it)") {
+  for (const char* id : {"14.5", "-0.25", "1e12", "3e9"}) {
+    CAPTURE(id);
+    const std::string row = std::string("0.3,0.05,0.02,0.02,0,1,0,0,0,1,1,0,0,0,0,0.5,") + id + "\n";
+    auto e = gvla::io::parse_graspnet_csv(std::string(kRow1) + row);
+    REQUIRE_FALSE(e);
+    CHECK(e.error().code == gvla::grasp_errc::bad_row);
+    CHECK(e.error().index == std::optional<std::size_t>{1});
+    CHECK(e.error().offset == std::string(kRow1).size() + row.rfind(',') + 1);
+    CHECK(e.error().message.find("object_id") != std::string::npos);
+  }
+  for (const char* id : {"0", "-1", "87", "2147483648", "-2147483648", "14.0"}) {
+    CAPTURE(id);
+    CHECK(gvla::io::parse_graspnet_csv(std::string("0.3,0.05,0.02,0.02,0,1,0,0,0,1,1,0,0,0,0,0.5,") + id + "\n"));
+  }
+  std::vector<double> d = two_rows();
+  d[17 + 16] = 2.5;
+  auto e = gvla::io::decode_graspnet_npy(npy("<f8", "(2, 17)", d.size() * 8, d.data()));
+  REQUIRE_FALSE(e);
+  CHECK(e.error().code == gvla::grasp_errc::bad_row);
+  CHECK(e.error().index == std::optional<std::size_t>{1});
+  std::vector<float> f(d.begin(), d.end());
+  f[17 + 16] = 7.0f;
+  CHECK(gvla::io::decode_graspnet_npy(npy("<f4", "(2, 17)", f.size() * 4, f.data())));
+  f[16] = 0.5f;
+  CHECK(gvla::io::decode_graspnet_npy(npy("<f4", "(2, 17)", f.size() * 4, f.data())).error().code ==
+        gvla::grasp_errc::bad_row);
+}
+
 TEST_CASE("grasp files on disk: CSV / NPY by extension, missing file") {
   const std::filesystem::path dir = std::filesystem::path(GVLA_TEST_BINARY_DIR) / "grasp_files_test";
   std::filesystem::create_directories(dir);

@@ -24,7 +24,9 @@
 ///    (truncated or trailing bytes), a CSV line longer than `max_csv_line_bytes`;
 ///  - `grasp_errc::bad_row`: a row without 17 values (`index` = the data row, `offset` = the
 ///    byte offset of its line for CSV), a field that is not a number, a non-finite value, a
-///    header with another column count, a `.npy` shape with another column count;
+///    header with another column count, a `.npy` shape with another column count, an
+///    `object_id` that is not an integer of magnitude at most 2^31 (-1: unknown), which no
+///    label could match;
 ///  - `core_errc::too_large`: more than `max_grasp_rows` rows.
 /// An empty file (no data rows) is not an error: it gives zero rows.
 ///
@@ -89,6 +91,9 @@ struct graspnet_rows {
 };
 
 namespace detail {
+
+/// @brief Whether an object_id value is an integer of magnitude at most 2^31.
+[[nodiscard]] inline bool integral_id(double v) noexcept { return std::abs(v) <= 2147483648.0 && std::floor(v) == v; }
 
 [[nodiscard]] inline std::string_view trim_field(std::string_view s) noexcept {
   while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
@@ -166,6 +171,8 @@ namespace detail {
                           field_offset, row);
       if (!std::isfinite(v))
         return make_error(grasp_errc::bad_row, "CSV column " + std::to_string(k) + " is not finite", field_offset, row);
+      if (k == graspnet_row_size - 1 && !detail::integral_id(v))
+        return make_error(grasp_errc::bad_row, "CSV column 16 (object_id) is not an integer", field_offset, row);
       out.values.push_back(v);
     }
   }
@@ -212,6 +219,9 @@ namespace detail {
     if (!std::isfinite(v))
       return make_error(grasp_errc::bad_row, "column " + std::to_string(i % graspnet_row_size) + " is not finite",
                         h->data_offset + i * item, i / graspnet_row_size);
+    if (i % graspnet_row_size == graspnet_row_size - 1 && !detail::integral_id(v))
+      return make_error(grasp_errc::bad_row, "column 16 (object_id) is not an integer", h->data_offset + i * item,
+                        i / graspnet_row_size);
     out.values[i] = v;
   }
   return out;
