@@ -201,10 +201,19 @@ inline nlohmann::json error_json(const gvla::error& e) {
   return nlohmann::json{{"error", j}};
 }
 
-/// Reports a data error as JSON on `err`; returns exit code 1.
+/// Whether an error is a setting outside its domain: every gvla category names that code
+/// "invalid settings" (`core_errc::invalid_settings`, `perception_errc::invalid_settings`, ...).
+/// The CLI's settings come from its command line (options, `--set`), so such an error is bad
+/// usage, like an option the CLI checks itself.
+inline bool is_settings_error(const gvla::error& e) {
+  return std::string_view(e.code.category().name()).starts_with("gvla.") && e.code.message() == "invalid settings";
+}
+
+/// Reports an error as JSON on `err`; returns exit code 1 (bad data), or 2 for a setting
+/// outside its domain (`is_settings_error`; the JSON keeps the library's category and code).
 inline int fail(std::ostream& err, const gvla::error& e) {
   err << error_json(e).dump(-1, ' ', false, replace_invalid) << "\n";
-  return 1;
+  return is_settings_error(e) ? 2 : 1;
 }
 
 /// Reports a usage error as JSON on `err`; returns exit code 2.

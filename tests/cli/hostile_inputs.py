@@ -232,7 +232,8 @@ run("backproject --frame with --camera", ["backproject", "--frame", path("frame_
 
 # 4. Numeric options outside their documented ranges are errors, not allocations.
 frame = ["--camera", path("cam.json"), "--depth-f32", path("depth.f32")]
-run("backproject --stride 0", ["backproject"] + frame + ["--stride", "0"], expect_code=("gvla.core", "invalid settings"))
+run("backproject --stride 0", ["backproject"] + frame + ["--stride", "0"], expect_code=("gvla.core", "invalid settings"),
+    expect_exit=2)
 run("backproject --min-depth nan", ["backproject"] + frame + ["--min-depth", "nan"], expect_code=("gvla.core", "invalid settings"))
 run("lookup --radius 1e9", ["lookup"] + frame + ["--px", "1,1", "--radius", "1000000000"], expect_code=("gvla.core", "invalid settings"))
 write("mask.png", png(4, 4, rows=zlib.compress(b"\0\xff\xff\xff\xff" * 4)))

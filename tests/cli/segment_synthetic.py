@@ -150,7 +150,8 @@ def main():
     assert e["category"] == "gvla.perception" and e["name"] == "bad feedback", e
     e = error_of(run(gvla, "segment", *frame, "--points", f"{u},{v}", "--box", f"0,0,{W + 1},10", expect=1))
     assert e["category"] == "gvla.core" and e["name"] == "out of range", e
-    e = error_of(run(gvla, "segment", *frame, "--points", f"{u},{v}", "--set", "connectivity=5", expect=1))
+    # A setting outside its domain is bad usage: exit 2, with the library's code.
+    e = error_of(run(gvla, "segment", *frame, "--points", f"{u},{v}", "--set", "connectivity=5", expect=2))
     assert e["category"] == "gvla.perception" and e["name"] == "invalid settings", e
     assert "connectivity" in e["message"], e
     e = error_of(run(gvla, "segment", "--camera", os.path.join(scene, "camera.json"), "--depth",
