@@ -50,18 +50,6 @@ namespace fs = std::filesystem;
 // Small conversions
 // ---------------------------------------------------------------------------------------
 
-/// @brief `d` as a dict whose keys are all in `keys` (`what` names it in messages).
-py::dict strict_dict(const py::handle& o, const char* what, std::initializer_list<const char*> keys) {
-  if (!py::isinstance<py::dict>(o)) throw py::type_error(std::string(what) + " must be a dict, got " + type_name(o));
-  const py::dict d = py::reinterpret_borrow<py::dict>(o);
-  for (const auto& kv : d) {
-    const std::string k = py::str(kv.first);
-    if (std::find_if(keys.begin(), keys.end(), [&k](const char* key) { return k == key; }) == keys.end())
-      throw py::value_error("unknown " + std::string(what) + " key '" + k + "'");
-  }
-  return d;
-}
-
 /// @brief `d[key]`, a `ValueError` naming it when absent.
 py::object required(const py::dict& d, const char* key, const char* what) {
   if (!d.contains(key)) throw py::value_error(std::string(what) + " needs '" + key + "'");

@@ -143,7 +143,8 @@ def run_pipeline(rgb: npt.NDArray[np.uint8], depth: np.ndarray, camera: Camera, 
     proposer.propose(query) -> (poses (N, 4, 4), widths, scores) | rows (N, 17), in
     proposer.convention ('canonical' | 'graspnet' | 'contact_graspnet') and proposer.frame
     ('world' | 'camera'). A backend's exception is the report's failure (a gvla.Error keeps
-    its code). occlusion: 'reject_above_fraction' (default) | 'count_only' | 'off'."""
+    its code); so is a key the answer dicts do not know (a misspelt key is never dropped;
+    dict(text, reasoning) may also carry finish and usage). occlusion: 'reject_above_fraction' (default) | 'count_only' | 'off'."""
     ...
 
 class ParseWarning:

@@ -606,7 +606,7 @@ inline std::vector<click> clicks_arg(const py::handle& o) {
 inline gvla::object_mask segment_arg(const py::handle& item) {
   py::object label, mask, role = py::str("target"), score = py::float_(1.0);
   if (py::isinstance<py::dict>(item)) {
-    const py::dict d = py::reinterpret_borrow<py::dict>(item);
+    const py::dict d = strict_dict(item, "segment", {"label", "mask", "role", "score"});
     if (!d.contains("label") || !d.contains("mask")) throw py::value_error("a segment dict needs label and mask");
     label = d["label"];
     mask = d["mask"];
@@ -709,7 +709,7 @@ struct py_refiner {
       if (out.is_none()) {
         f.done = true;
       } else if (py::isinstance<py::dict>(out)) {
-        const py::dict d = py::reinterpret_borrow<py::dict>(out);
+        const py::dict d = strict_dict(out, "refine() result", {"clicks", "done"});
         if (d.contains("clicks")) f.clicks = clicks_arg(d["clicks"]);
         if (d.contains("done")) f.done = py::cast<bool>(d["done"]);
       } else {
@@ -744,7 +744,7 @@ struct py_retriever {
       const py::object out = borrowed(obj).attr("add")(item_out(item));
       add_report r{item.id, add_action::added};
       if (out.is_none()) return r;
-      const py::dict d = py::cast<py::dict>(out);
+      const py::dict d = strict_dict(out, "add() result", {"id", "action"});
       if (d.contains("id")) r.id = py::cast<std::string>(d["id"]);
       if (d.contains("action")) {
         const std::string a = py::cast<std::string>(d["action"]);
@@ -781,7 +781,9 @@ struct py_llm {
           messages_out(std::vector<chat_message>(msgs.begin(), msgs.end())), o);
       completion c;
       if (py::isinstance<py::dict>(out)) {
-        const py::dict d = py::reinterpret_borrow<py::dict>(out);
+        // The shape of gvla.OpenAIChat.complete's result.
+        const py::dict d = strict_dict(out, "complete() result", {"text", "reasoning", "finish", "usage"});
+        if (!d.contains("text")) throw py::value_error("complete() result needs 'text'");
         c.text = py::cast<std::string>(d["text"]);
         if (d.contains("reasoning")) c.reasoning = py::cast<std::string>(d["reasoning"]);
       } else {
@@ -822,7 +824,7 @@ struct py_locator {
       }
       std::size_t i = 0;
       for (const py::handle item : out) {
-        const py::dict d = py::cast<py::dict>(item);
+        const py::dict d = strict_dict(item, "located object", {"label", "points_n", "role", "negatives_n"});
         if (!d.contains("label") || !d.contains("points_n"))
           throw py::value_error("a located object is dict(label, points_n[, role, negatives_n])");
         located_object o{py::cast<std::string>(d["label"]),

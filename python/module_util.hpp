@@ -22,11 +22,13 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
 #include <exception>
+#include <initializer_list>
 #include <map>
 #include <optional>
 #include <span>
@@ -97,6 +99,22 @@ inline void raise(const error& e) {
 // ---------------------------------------------------------------------------------------
 
 inline std::string type_name(const py::handle& o) { return py::str(py::type::handle_of(o).attr("__name__")); }
+
+/// @brief `o` as a dict whose keys are all in `keys` (`what` names it in messages): a
+/// misspelt key is a `ValueError` naming it and the known ones, never dropped silently.
+inline py::dict strict_dict(const py::handle& o, const char* what, std::initializer_list<const char*> keys) {
+  if (!py::isinstance<py::dict>(o)) throw py::type_error(std::string(what) + " must be a dict, got " + type_name(o));
+  const py::dict d = py::reinterpret_borrow<py::dict>(o);
+  for (const auto& kv : d) {
+    const std::string k = py::str(kv.first);
+    if (std::find_if(keys.begin(), keys.end(), [&k](const char* key) { return k == key; }) == keys.end()) {
+      std::string known;
+      for (const char* key : keys) known += (known.empty() ? "" : ", ") + std::string(key);
+      throw py::value_error("unknown " + std::string(what) + " key '" + k + "' (known: " + known + ")");
+    }
+  }
+  return d;
+}
 
 inline py::array as_array(const py::handle& o, const char* name) {
   if (!py::isinstance<py::array>(o))

@@ -191,6 +191,35 @@ def test_bad_predictor_answers_are_the_perceive_failure(answer, text):
     assert text in r["failure"]["message"]
 
 
+def test_a_misspelt_key_in_a_backends_dict_is_an_error_not_ignored():
+    class L:
+        def locate_objects(self, rgb, instruction):
+            return [dict(label="green block", points_n=[normalised(interior_pixel(1))], negatives=[(0.1, 0.1)])]
+    r = run(locator=L())
+    assert not r["ok"] and r["failed_stage"] == "perceive"
+    assert "unknown located object key 'negatives'" in r["failure"]["message"], r["failure"]
+    assert "negatives_n" in r["failure"]["message"]
+
+    class S:
+        def segment(self, rgb, query):
+            return [dict(label="green block", mask=LABELS == 1, roles="target")]
+    r = run(segmenter=S())
+    assert not r["ok"] and "unknown segment key 'roles'" in r["failure"]["message"], r["failure"]
+
+    class Chat(LLM):
+        def complete(self, messages, options):
+            return dict(txt=super().complete(messages, options))
+    r = run(llm=Chat())
+    assert not r["ok"] and "unknown complete() result key 'txt'" in r["failure"]["message"], r["failure"]
+
+    class Critic:
+        def refine(self, rgb, query, segment, history):
+            return dict(click=[(1.0, 1.0, False)])
+    r = run(segmenter=SloppySegmenter(), refiner=Critic())
+    ref = r["perception"]["refinement"][0]
+    assert ref["stop"] == "refiner_error" and "unknown refine() result key 'click'" in ref["stop_error"]["message"]
+
+
 def test_front_end_argument_errors():
     with pytest.raises(ValueError, match="not both"):
         run(locator=DictLocator(), segmenter=SloppySegmenter())
@@ -325,6 +354,15 @@ def test_bad_retriever_answers_are_the_retrieve_failure(answer):
             return answer
     r = run(retriever=R([]))
     assert not r["ok"] and r["failed_stage"] == "retrieve" and r["failure"]["category"] == "gvla.backend"
+
+
+def test_a_misspelt_key_in_add_results_is_not_ignored():
+    class R(DictBank):
+        def add(self, item):
+            return dict(id="x", actions="skipped")
+    r = run(retriever=R([]), learn=True)
+    assert not r["ok"] and r["failed_stage"] == "learn", r["failure"]
+    assert "unknown add() result key 'actions' (known: id, action)" in r["failure"]["message"]
 
 
 def test_retriever_argument_errors():
