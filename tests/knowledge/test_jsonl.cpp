@@ -110,6 +110,13 @@ TEST_CASE("bad lines: each gets its code") {
       gvla::item_from_json_line(R"({"v":1,"id":"a","title":"t","content":"c","outcome":"success","created_unix_ms":-5})");
   REQUIRE(negative.has_value());
   CHECK(negative->created_unix_ms == -5);  // as stored: what is written is read back
+  // A field twice is a corrupt line (at the second name), not last-wins.
+  const std::string twice = R"({"v":1,"id":"a","title":"t","description":"","content":"c","outcome":"success","description":"x"})";
+  const auto dup = gvla::item_from_json_line(twice);
+  REQUIRE_FALSE(dup.has_value());
+  CHECK(dup.error().code == knowledge_errc::corrupt_line);
+  CHECK(dup.error().offset == twice.rfind("\"description\""));
+  CHECK(dup.error().message.find("description") != std::string::npos);
   gvla::jsonl_options small;
   small.max_line_bytes = 10;
   CHECK(gvla::item_from_json_line(line(make("a")), small).error().code == knowledge_errc::too_large);

@@ -78,9 +78,12 @@ TEST_CASE("parse_judge: a JSON verdict with a field twice is refused, not read l
   REQUIRE_FALSE(b);
   CHECK(b.error().code == parse_errc::bad_value);
   CHECK(b.error().message.find("Verdict") != std::string::npos);
-  auto c = gvla::parse_judge(R"({"thoughts": "a", "reason": "b", "status": "success"})");
+  CHECK(b.error().offset == alias.find("\"Verdict\""));
+  const std::string reasons = R"({"thoughts": "a", "reason": "b", "status": "success"})";
+  auto c = gvla::parse_judge(reasons);
   REQUIRE_FALSE(c);
   CHECK(c.error().code == parse_errc::bad_value);
+  CHECK(c.error().offset == reasons.find("\"reason\""));
   // One of each is fine.
   CHECK(gvla::parse_judge(R"({"reason": "b", "verdict": "success"})"));
 }

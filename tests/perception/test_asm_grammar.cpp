@@ -180,6 +180,19 @@ TEST_CASE("JSON ASM GBNF: admits only schema-valid documents, and the canonical 
   CHECK_FALSE(g.accepts(R"({"objects":[{"label":"green block","points":[[0.1, 0.2], [1, 0], [1.5, 1.0]]}]})"));
 }
 
+TEST_CASE("JSON ASM answers: a key the format does not name is ignored with a warning at its value") {
+  const std::string text = R"({"objects": [{"label": "cube", "colour": "red", "points": [[0.1, 0.2], [0.2, 0.2], [0.3, 0.2]]}], "n": 1})";
+  auto r = gvla::parse_asm_json(text);
+  REQUIRE(r);
+  CHECK(r->objects.size() == 1);
+  REQUIRE(r->warnings.size() == 2);
+  CHECK(r->warnings[0].kind == gvla::warning_kind::unknown_key);
+  CHECK(r->warnings[0].offset == text.rfind('1'));  // at the value, as errors are
+  CHECK(r->warnings[1].kind == gvla::warning_kind::unknown_key);
+  CHECK(r->warnings[1].offset == text.find("\"red\""));
+  CHECK(gvla::to_string(gvla::warning_kind::unknown_key) == "unknown_key");
+}
+
 TEST_CASE("JSON ASM answers with a member name twice are bad_value at the second name") {
   const std::string label = R"({"objects": [{"label": "cube", "label": "bowl", "points": [[0.1, 0.2], [0.2, 0.2], [0.3, 0.2]]}]})";
   auto c = gvla::parse_asm_json(label);

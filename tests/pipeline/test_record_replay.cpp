@@ -132,6 +132,22 @@ TEST_CASE("replay: errors replay as errors, repeated requests replay in order, t
   CHECK(bad.error().index == std::optional<std::size_t>(2));
   CHECK(tape::load(path + ".missing").error().code == core_errc::io_error);
   std::remove(path.c_str());
+
+  // A whole last line (with its newline) that is not a record is an error, not a torn line;
+  // a member name twice is named, with its offset in the line.
+  const std::string one = R"({"v":1,"kind":"llm","key":"x","response":{"text":"t"}})";
+  const std::string dup = R"({"v":1,"kind":"llm","key":"y","key":"x","response":{"text":"t"}})";
+  auto d = tape::from_text(one + "\n" + dup + "\n");
+  REQUIRE_FALSE(d.has_value());
+  CHECK(d.error().code == core_errc::bad_format);
+  CHECK(d.error().index == std::optional<std::size_t>(2));
+  CHECK(d.error().offset == std::optional<std::size_t>(dup.rfind("\"key\"")));
+  CHECK(d.error().message.find("twice") != std::string::npos);
+  CHECK(tape::from_text(one + "\n" + R"({"v":1})" + "\n").error().index == std::optional<std::size_t>(2));
+  // Cut before its newline, the same line is torn and skipped.
+  auto cut = tape::from_text(one + "\n" + dup);
+  REQUIRE(cut.has_value());
+  CHECK((*cut)->size() == 1);
 }
 
 TEST_CASE("replay: mask run-length code round trips and rejects bad codes") {

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include <random>
+#include <set>
 #include <stdexcept>
 
 namespace {
@@ -327,6 +328,21 @@ TEST_CASE("JSON schemas name the same vocabulary and the constraint helper fills
   CHECK(nlohmann::json::parse(j.text) == s);
   CHECK(j.gbnf == gvla::path_json_gbnf());
   CHECK(gvla::path_constraint(gvla::output_constraint::kind::none).type == gvla::output_constraint::kind::none);
+}
+
+TEST_CASE("JSON path answers: a key the format does not name is ignored with a warning at its value") {
+  const std::string text = R"({"steps": [{"point": [0.1, 0.2, 0.3], "note": "above"}, {"action": "Grasp"}], "Steps": []})";
+  auto r = gvla::parse_path_json(text);
+  REQUIRE(r);
+  CHECK(r->steps.size() == 2);
+  REQUIRE(r->warnings.size() == 2);
+  for (const auto& w : r->warnings) CHECK(w.kind == gvla::warning_kind::unknown_key);
+  std::set<std::size_t> at;
+  for (const auto& w : r->warnings) at.insert(w.offset);
+  CHECK(at == std::set<std::size_t>{text.find("\"above\""), text.rfind("[]")});  // at the values, as errors are
+  gvla::path_parse_settings strict;
+  strict.strict = true;
+  CHECK(gvla::parse_path_json(text, strict).error().code == gvla::parse_errc::unexpected_character);
 }
 
 TEST_CASE("JSON path answers with a member name twice are bad_value at the second name") {

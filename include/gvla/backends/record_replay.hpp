@@ -126,9 +126,10 @@ class tape {
 
   /// @brief A tape from its text (JSON Lines). Each line is read with the bounded JSON
   /// reader and must be a record (`kind` and `key` strings, a `response` or an `error`);
-  /// a torn last line (a crash mid-write) is skipped.
-  /// @return `core_errc::bad_format` with the line number in `index` (a line that is not a
-  /// record, or a newer format version).
+  /// a torn last line (a crash mid-write: cut before its newline) is skipped.
+  /// @return `core_errc::bad_format` with the line number in `index` (a line that is not
+  /// JSON, with the reader's message and the offset in the line, e.g. a member name twice;
+  /// a line that is not a record; a newer format version).
   [[nodiscard]] static result<std::shared_ptr<tape>> from_text(std::string_view text) {
     auto t = std::shared_ptr<tape>(new tape());
     std::size_t n = 0;
@@ -138,13 +139,22 @@ class tape {
       text.remove_prefix(eol == std::string_view::npos ? text.size() : eol + 1);
       ++n;
       if (line.empty()) continue;
-      const bool last = text.find_first_not_of('\n') == std::string_view::npos;
+      // A torn line (a crash mid-write) is the last one, cut before its newline: skipped.
+      // A line with its newline was written whole, so a fault in it is an error.
+      const bool torn = eol == std::string_view::npos;
       auto parsed = text::read_json(line, {}, "tape line");  // bounded: depth, size, values
-      nlohmann::json j = parsed ? std::move(*parsed) : nlohmann::json(nlohmann::json::value_t::discarded);
-      if (!parsed || !j.is_object() || !j.contains("kind") || !j.contains("key") || !j["kind"].is_string() ||
+      if (!parsed) {
+        if (torn) break;
+        return make_error(core_errc::bad_format, "tape line " + std::to_string(n) + ": " + parsed.error().message,
+                          parsed.error().offset, n);
+      }
+      nlohmann::json j = std::move(*parsed);
+      if (!j.is_object() || !j.contains("kind") || !j.contains("key") || !j["kind"].is_string() ||
           !j["key"].is_string() || (!j.contains("response") && !j.contains("error"))) {
-        if (last) break;  // a torn last line (a crash mid-write) is skipped
-        return make_error(core_errc::bad_format, "tape line " + std::to_string(n) + " is not a record", std::nullopt, n);
+        if (torn) break;
+        return make_error(core_errc::bad_format,
+                          "tape line " + std::to_string(n) + " is not a record (string \"kind\" and \"key\", and a \"response\" or an \"error\")",
+                          std::nullopt, n);
       }
       if (j.contains("v") && (!j["v"].is_number_integer() || j["v"].get<std::int64_t>() > 1))
         return make_error(core_errc::bad_format, "tape line " + std::to_string(n) + " has a newer format version",
@@ -466,7 +476,7 @@ template <class F>
   if (j.contains("warnings") && j["warnings"].is_array())
     for (const auto& w : j["warnings"]) {
       if (!w.is_object() || !w.contains("kind") || !w["kind"].is_number_unsigned() ||
-          w["kind"].get<std::uint64_t>() > static_cast<std::uint64_t>(warning_kind::trailing_dot))
+          w["kind"].get<std::uint64_t>() > static_cast<std::uint64_t>(warning_kind::unknown_key))
         return bad("a warning without a known kind");
       const auto off = w.contains("offset") && w["offset"].is_number_unsigned() ? w["offset"].get<std::size_t>() : 0;
       const std::string msg = w.contains("message") && w["message"].is_string() ? w["message"].get<std::string>() : "";

@@ -24,6 +24,7 @@
 /// POSIX only (open/flock/pwrite/fsync).
 
 #include "gvla/knowledge/item.hpp"
+#include "gvla/text/json_reader.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -153,7 +154,7 @@ namespace detail {
 /// @brief Parses one line (without its newline) into an item.
 /// @return the item; `unsupported_version` when `"v"` is newer than
 /// `knowledge_format_version`; `too_large` for a line beyond the limits; `corrupt_line`
-/// for anything else (not JSON, a missing or mistyped field, a bad value). Errors carry
+/// for anything else (not JSON, a member name twice, a missing or mistyped field, a bad value). Errors carry
 /// `offset` relative to the line when known.
 /// `batch`, when given, receives the line's `"batch": [k, n]` marker (item k of an n-item
 /// batch; {0, 0} when the line has none or a malformed one).
@@ -164,8 +165,13 @@ namespace detail {
   if (line.size() > opt.max_line_bytes)
     return make_error(knowledge_errc::too_large, "line is " + std::to_string(line.size()) + " bytes");
   if (detail::json_depth(line) > opt.max_depth) return make_error(knowledge_errc::corrupt_line, "nesting too deep");
-  json j = json::parse(line.begin(), line.end(), nullptr, /*allow_exceptions=*/false);
-  if (j.is_discarded()) return make_error(knowledge_errc::corrupt_line, "not a JSON document");
+  json j;
+  const text::detail::dom_parse parsed = text::detail::parse_dom(line, j);
+  if (parsed.duplicate_at != std::string_view::npos)
+    return make_error(knowledge_errc::corrupt_line,
+                      "the member name \"" + text::detail::printable_key(parsed.duplicate_key) + "\" appears twice",
+                      parsed.duplicate_at);
+  if (!parsed.ok) return make_error(knowledge_errc::corrupt_line, "not a JSON document");
   if (!j.is_object()) return make_error(knowledge_errc::corrupt_line, "not a JSON object");
   const auto v = j.find("v");
   if (v == j.end() || !v->is_number_integer()) return make_error(knowledge_errc::corrupt_line, "no integer format version \"v\"");

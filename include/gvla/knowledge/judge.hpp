@@ -15,6 +15,7 @@
 #include <nlohmann/json.hpp>
 #endif
 
+#include <algorithm>
 #include <cstddef>
 #include <optional>
 #include <string>
@@ -149,6 +150,18 @@ namespace detail {
     const nlohmann::json* status = nullptr;
     const nlohmann::json* reason = nullptr;
     std::string status_key, reason_key;
+    // The offset of the later of two member names in the object's text (its opening quote;
+    // the object's brace when a name is written with escapes and is not found as is).
+    const auto later_key = [&](const std::string& a, const std::string& b) {
+      const std::string_view obj = text.substr(p, q + 1 - p);
+      std::size_t best = 0;
+      for (const std::string* k : {&a, &b}) {
+        const std::size_t at = obj.find("\"" + *k + "\"");
+        if (at == std::string_view::npos) return p;
+        best = std::max(best, at);
+      }
+      return p + best;
+    };
     bool exact_keys = true;
     for (auto it = j.begin(); it != j.end(); ++it) {
       std::string k;
@@ -158,7 +171,8 @@ namespace detail {
         if (status)
           return make_error(parse_errc::bad_value, "the JSON verdict has two status fields (\"" +
                                                        text::detail::printable_key(status_key) + "\" and \"" +
-                                                       text::detail::printable_key(it.key()) + "\")", p);
+                                                       text::detail::printable_key(it.key()) + "\")",
+                            later_key(status_key, it.key()));
         status = &it.value();
         status_key = it.key();
         exact_keys = exact_keys && same && k == "status";
@@ -166,7 +180,8 @@ namespace detail {
         if (reason)
           return make_error(parse_errc::bad_value, "the JSON verdict has two reason fields (\"" +
                                                        text::detail::printable_key(reason_key) + "\" and \"" +
-                                                       text::detail::printable_key(it.key()) + "\")", p);
+                                                       text::detail::printable_key(it.key()) + "\")",
+                            later_key(reason_key, it.key()));
         reason = &it.value();
         reason_key = it.key();
         exact_keys = exact_keys && same && k == "thoughts";

@@ -131,7 +131,8 @@ namespace detail {
 /// with fewer than `options.min_points`, and never fewer than 3), `missing_label`
 /// (no non-empty "label"), `value_out_of_range` (a coordinate outside [0, 1]),
 /// `too_many_items` (objects plus points past `limits.max_items`), `bad_value` (a member
-/// name twice in one object, at the second: which value the model meant is unknown).
+/// name twice in one object, at the second: which value the model meant is unknown). A
+/// key the format does not name is ignored with an `unknown_key` warning (at its value).
 ///
 /// **Strict** (`options.strict`): exactly the documents valid against
 /// `asm_json_schema(options.form)` (JSON whitespace around only): additionally
@@ -151,9 +152,13 @@ namespace detail {
   auto at = [&](std::initializer_list<key> path) { return json_answer::offset_of(text, base, path); };
   if (!j.is_object() || !j.contains("objects") || !j["objects"].is_array())
     return make_error(parse_errc::missing_field, "expected an object with an \"objects\" array", base);
-  if (strict)
+  if (strict) {
     if (auto k = json_answer::first_extra_key(j, {"objects"}))
       return make_error(parse_errc::unexpected_character, "strict: unknown key \"" + *k + "\"", at({*k}));
+  } else {
+    json_answer::warn_extra_keys(j, {"objects"}, out.warnings, limits.max_warnings,
+                                 [&](const std::string& k) { return at({k}); });
+  }
   const auto& objs = j["objects"];
   if (objs.empty()) return make_error(parse_errc::empty_answer, "\"objects\" is empty", at({"objects"}));
   if (strict && objs.size() > options.form.max_objects)
@@ -166,6 +171,9 @@ namespace detail {
     const std::string name = "object " + std::to_string(i) + ": ";
     if (!o.is_object() || !o.contains("label") || !o["label"].is_string() || o["label"].get_ref<const std::string&>().empty())
       return make_error(parse_errc::missing_label, name + "needs a non-empty \"label\"", at({"objects", i}), i);
+    if (!strict)
+      json_answer::warn_extra_keys(o, {"label", "points"}, out.warnings, limits.max_warnings,
+                                   [&](const std::string& k) { return at({"objects", i, k}); });
     if (strict) {
       if (auto k = json_answer::first_extra_key(o, {"label", "points"}))
         return make_error(parse_errc::unexpected_character, name + "strict: unknown key \"" + *k + "\"",

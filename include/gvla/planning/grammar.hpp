@@ -253,7 +253,8 @@ namespace detail {
 /// coordinate that is not a number), `missing_field` (no "steps", a step with neither
 /// "point" nor "action"), `bad_value` ("steps" not an array; a step with both "point"
 /// and "action"; a member name twice in one object, at the second), `empty_answer`, `bad_tuple` (a point not of 3 numbers),
-/// `unknown_action`, `too_many_items` (past `limits.max_items`).
+/// `unknown_action`, `too_many_items` (past `limits.max_items`). A key the format does not
+/// name is ignored with an `unknown_key` warning (at its value).
 ///
 /// **Strict** (`settings.strict`): the text must be exactly one JSON document valid
 /// against `path_json_schema(settings.form)` (JSON whitespace around it only; no
@@ -274,9 +275,13 @@ namespace detail {
   auto at = [&](std::initializer_list<key> path) { return json_answer::offset_of(text, base, path); };
   if (!j.is_object() || !j.contains("steps"))
     return make_error(parse_errc::missing_field, "expected an object with \"steps\"", base);
-  if (settings.strict)
+  if (settings.strict) {
     if (auto k = json_answer::first_extra_key(j, {"steps"}))
       return make_error(parse_errc::unexpected_character, "strict: unknown key \"" + *k + "\"", at({*k}));
+  } else {
+    json_answer::warn_extra_keys(j, {"steps"}, out.warnings, settings.limits.max_warnings,
+                                 [&](const std::string& k) { return at({k}); });
+  }
   const auto& steps = j["steps"];
   if (!steps.is_array()) return make_error(parse_errc::bad_value, "\"steps\" must be an array", at({"steps"}));
   if (steps.empty()) return make_error(parse_errc::empty_answer, "\"steps\" is empty", at({"steps"}));
@@ -291,10 +296,14 @@ namespace detail {
     if (has_point && has_action)
       return make_error(parse_errc::bad_value, name + "a step is either a \"point\" or an \"action\", not both",
                         at({"steps", i, "action"}), i);
-    if (settings.strict && (has_point || has_action))
+    if (settings.strict && (has_point || has_action)) {
       if (auto k = json_answer::first_extra_key(s, {has_point ? "point" : "action"}))
         return make_error(parse_errc::unexpected_character, name + "strict: unknown key \"" + *k + "\"",
                           at({"steps", i, *k}), i);
+    } else if (!settings.strict) {
+      json_answer::warn_extra_keys(s, {"point", "action"}, out.warnings, settings.limits.max_warnings,
+                                   [&](const std::string& k) { return at({"steps", i, k}); });
+    }
     if (has_point) {
       const auto& p = s["point"];
       if (!p.is_array() || p.size() != 3)

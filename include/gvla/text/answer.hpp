@@ -123,6 +123,7 @@ enum class warning_kind : std::uint8_t {
   plus_sign,              ///< a number with a leading `+`
   unwrapped_list,         ///< the outer list brackets are missing
   trailing_dot,           ///< a number such as `5.`
+  unknown_key,            ///< JSON answers: a member the format does not name, ignored
 };
 
 [[nodiscard]] constexpr std::string_view to_string(warning_kind k) noexcept {
@@ -148,6 +149,7 @@ enum class warning_kind : std::uint8_t {
     case warning_kind::plus_sign: return "plus_sign";
     case warning_kind::unwrapped_list: return "unwrapped_list";
     case warning_kind::trailing_dot: return "trailing_dot";
+    case warning_kind::unknown_key: return "unknown_key";
   }
   return "unknown";
 }

@@ -191,6 +191,18 @@ GVLA_INLINE void skip_value(std::string_view t, std::size_t& p) noexcept
   return std::nullopt;
 }
 
+/// @brief Tolerant mode: warns `unknown_key` (at `at_key(name)`, the value's offset) for every member of the
+/// object `j` whose name is not in `allowed`; the values are ignored.
+template <class AtKey>
+inline void warn_extra_keys(const nlohmann::json& j, std::initializer_list<std::string_view> allowed,
+                            std::vector<parse_warning>& warnings, std::size_t cap, AtKey&& at_key) {
+  if (!j.is_object()) return;
+  for (const auto& [k, v] : j.items())
+    if (std::find(allowed.begin(), allowed.end(), std::string_view(k)) == allowed.end())
+      gvla::text::push_warning(warnings, cap, warning_kind::unknown_key, at_key(k),
+                               "unknown key \"" + gvla::text::detail::printable_key(k) + "\" ignored");
+}
+
 /// @brief The JSON document inside a model's output.
 ///
 /// Tolerant (`strict` false): after the last `</think>` (warned `reasoning_block`), with
@@ -233,8 +245,17 @@ GVLA_INLINE void skip_value(std::string_view t, std::size_t& p) noexcept
       n.too_deep_at != std::string_view::npos)
     return make_error(parse_errc::too_deep, "JSON nested deeper than " + std::to_string(limits.max_depth), n.too_deep_at);
   base = b;
-  auto j = nlohmann::json::parse(text.substr(b, e - b), nullptr, false);
-  if (j.is_discarded()) {
+  // One parse: the DOM builder of the bounded reader, which also stops at a repeated name.
+  const std::string_view doc = text.substr(b, e - b);
+  nlohmann::json j;
+  const gvla::text::detail::dom_parse parsed = gvla::text::detail::parse_dom(doc, j);
+  // Two values under one name: which one the model meant is unknown, so neither is taken.
+  if (parsed.duplicate_at != std::string_view::npos)
+    return make_error(parse_errc::bad_value,
+                      "the member name \"" + gvla::text::detail::printable_key(parsed.duplicate_key) +
+                          "\" appears twice in one object",
+                      b + parsed.duplicate_at);
+  if (!parsed.ok) {
     // Re-run with exceptions to learn the byte position (nlohmann reports it 1-based).
     try {
       const auto again = nlohmann::json::parse(text.substr(b, e - b));
@@ -249,11 +270,6 @@ GVLA_INLINE void skip_value(std::string_view t, std::size_t& p) noexcept
     }
     return make_error(parse_errc::unexpected_character, "not valid JSON", b);
   }
-  // Two values under one name: which one the model meant is unknown, so neither is taken.
-  if (auto dup = gvla::text::first_duplicate_member(text.substr(b, e - b)))
-    return make_error(parse_errc::bad_value,
-                      "the member name \"" + gvla::text::detail::printable_key(dup->second) + "\" appears twice in one object",
-                      b + dup->first);
   return j;
 }
 #else

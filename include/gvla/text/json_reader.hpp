@@ -77,13 +77,13 @@ class json_dom_builder {
   }
   bool key(json::string_t& k) {
     ++keys_;
-    json& top = *stack_.back();
-    if (top.contains(k)) {  // a name twice in one object: refused, not last-wins
+    auto [it, inserted] = stack_.back()->get_ref<json::object_t&>().try_emplace(k);
+    if (!inserted) {  // a name twice in one object: refused, not last-wins
       duplicate_key = std::move(k);
       duplicate_ordinal = keys_;
       return false;
     }
-    member_ = &top[k];
+    member_ = &it->second;
     return true;
   }
   bool end_object() {
@@ -153,6 +153,34 @@ class json_dom_builder {
   return std::string_view::npos;
 }
 
+/// @brief The outcome of `parse_dom`.
+struct dom_parse {
+  bool ok{false};                                  ///< the text is one valid document with unique names
+  std::size_t duplicate_at{std::string_view::npos};  ///< else: the byte offset of a repeated name, or npos
+  std::string duplicate_key;                       ///< that name
+  std::size_t error_offset{0};                     ///< else: the syntax error's byte offset
+  std::string error_message;                       ///< and its message (printable ASCII)
+};
+
+/// @brief nlohmann's strict SAX parse of `text` into `out` through `json_dom_builder` (no
+/// recursion; a member name twice in one object stops it). No bounds are checked here.
+inline dom_parse parse_dom(std::string_view text, nlohmann::json& out) {
+  json_dom_builder sax(out);
+  dom_parse r;
+  r.ok = nlohmann::json::sax_parse(text.begin(), text.end(), &sax, nlohmann::json::input_format_t::json,
+                                   /*strict=*/true);
+  if (r.ok) return r;
+  if (sax.duplicate_ordinal > 0) {
+    const std::size_t at = nth_key_offset(text, sax.duplicate_ordinal);
+    r.duplicate_at = at == std::string_view::npos ? 0 : at;
+    r.duplicate_key = std::move(sax.duplicate_key);
+  } else {
+    r.error_offset = sax.error_offset;
+    r.error_message = std::move(sax.error_message);
+  }
+  return r;
+}
+
 /// @brief A member name as it may appear in a message: printable ASCII, at most 64 bytes.
 [[nodiscard]] inline std::string printable_key(std::string_view k) {
   std::string out;
@@ -217,19 +245,14 @@ class json_dom_builder {
     return forward_error(std::move(b.error()));
   }
   nlohmann::json root;
-  detail::json_dom_builder sax(root);
-  const bool ok = nlohmann::json::sax_parse(text.begin(), text.end(), &sax, nlohmann::json::input_format_t::json,
-                                            /*strict=*/true);
-  if (!ok && sax.duplicate_ordinal > 0) {
-    const std::size_t at = detail::nth_key_offset(text, sax.duplicate_ordinal);
+  const detail::dom_parse r = detail::parse_dom(text, root);
+  if (r.duplicate_at != std::string_view::npos)
     return make_error(core_errc::bad_format,
-                      std::string(what) + ": the member name \"" + detail::printable_key(sax.duplicate_key) +
+                      std::string(what) + ": the member name \"" + detail::printable_key(r.duplicate_key) +
                           "\" appears twice in one object (names must be unique)",
-                      at == std::string_view::npos ? 0 : at);
-  }
-  if (!ok)
-    return make_error(core_errc::bad_format, std::string(what) + " is not valid JSON: " + sax.error_message,
-                      sax.error_offset);
+                      r.duplicate_at);
+  if (!r.ok)
+    return make_error(core_errc::bad_format, std::string(what) + " is not valid JSON: " + r.error_message, r.error_offset);
   return root;
 }
 
@@ -239,12 +262,9 @@ class json_dom_builder {
 /// JSON with nlohmann directly and must not take the last of two values silently.
 [[nodiscard]] inline std::optional<std::pair<std::size_t, std::string>> first_duplicate_member(std::string_view text) {
   nlohmann::json root;
-  detail::json_dom_builder sax(root);
-  const bool ok = nlohmann::json::sax_parse(text.begin(), text.end(), &sax, nlohmann::json::input_format_t::json,
-                                            /*strict=*/true);
-  if (ok || sax.duplicate_ordinal == 0) return std::nullopt;
-  const std::size_t at = detail::nth_key_offset(text, sax.duplicate_ordinal);
-  return std::pair<std::size_t, std::string>{at == std::string_view::npos ? 0 : at, std::move(sax.duplicate_key)};
+  detail::dom_parse r = detail::parse_dom(text, root);
+  if (r.duplicate_at == std::string_view::npos) return std::nullopt;
+  return std::pair<std::size_t, std::string>{r.duplicate_at, std::move(r.duplicate_key)};
 }
 
 /// @brief `read_json` over bytes.
