@@ -209,11 +209,19 @@ inline bool is_settings_error(const gvla::error& e) {
   return std::string_view(e.code.category().name()).starts_with("gvla.") && e.code.message() == "invalid settings";
 }
 
+/// Reports a library error caused by the command line (a workspace of inverted corners) as
+/// JSON on `err`, with its category and code; returns exit code 2.
+inline int fail_usage(std::ostream& err, const gvla::error& e) {
+  err << error_json(e).dump(-1, ' ', false, replace_invalid) << "\n";
+  return 2;
+}
+
 /// Reports an error as JSON on `err`; returns exit code 1 (bad data), or 2 for a setting
 /// outside its domain (`is_settings_error`; the JSON keeps the library's category and code).
 inline int fail(std::ostream& err, const gvla::error& e) {
+  if (is_settings_error(e)) return fail_usage(err, e);
   err << error_json(e).dump(-1, ' ', false, replace_invalid) << "\n";
-  return is_settings_error(e) ? 2 : 1;
+  return 1;
 }
 
 /// Reports a usage error as JSON on `err`; returns exit code 2.

@@ -699,7 +699,7 @@ int run_demo(const args& a, std::ostream& out, std::ostream& err) {
     }
     if (v.size() != 6) return gvla::cli::usage_error(err, "--workspace takes xmin,ymin,zmin,xmax,ymax,zmax (metres, world)");
     auto ws = gvla::workspace::create({v[0], v[1], v[2]}, {v[3], v[4], v[5]});
-    if (!ws) return gvla::cli::fail(err, ws.error());
+    if (!ws) return gvla::cli::fail_usage(err, ws.error());
     o.workspace = *ws;
   }
   const bool user_frame = a.has("frame") || a.has("camera") || a.has("depth") || a.has("depth-f32") || a.has("rgb");

@@ -22,6 +22,7 @@
 
 #include <Eigen/SVD>
 
+#include <cmath>
 #include <map>
 #include <string>
 #include <vector>
@@ -58,7 +59,7 @@ const char* kUsage =
     "                    \"width\": m, \"score\"?, \"depth\"?}]} or a bare array of those objects\n"
     "  --convention C    graspnet | contact-graspnet | canonical: how the poses are expressed\n"
     "                    (default graspnet for rows, the JSON's \"convention\" or canonical)\n"
-    "  --frame F         camera | world: the frame of the poses (default camera for rows, the\n"
+    "  --pose-frame F    camera | world: the frame of the poses (default camera for rows, the\n"
     "                    JSON's \"frame\" or world)\n"
     "  --object-id N     rows only: keep the rows whose object_id column equals N\n"
     "  --seed N          antipodal proposer seed (default 42)\n"
@@ -206,6 +207,8 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
   if (bad) return gvla::cli::usage_error(err, "--list, --min-points, --seed need integers; --max-opening, --max-depth numbers");
   if (list_n < 0 || min_points < 1 || seed < 0 || seed > 0xFFFFFFFFL)
     return gvla::cli::usage_error(err, "--list >= 0, --min-points >= 1, --seed in [0, 2^32)");
+  if (!(std::isfinite(max_opening) && max_opening > 0.0) || (max_depth && !(*max_depth > 0.0)))
+    return gvla::cli::usage_error(err, "--max-opening must be finite and > 0, --max-depth > 0 (metres)");
   // Depth from --depth / --depth-f32 or a whole frame (--frame FILE); the object's mask from
   // --mask or the frame's labels (--frame FILE --label V).
   const bool has_depth = a.has("depth") || a.has("depth-f32") || a.has("frame");

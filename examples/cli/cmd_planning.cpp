@@ -179,7 +179,7 @@ int run_validate_path(const gvla::cli::args& a, std::ostream& out, std::ostream&
   const auto vmin = parse_vec3(*wmin), vmax = parse_vec3(*wmax);
   if (!vmin || !vmax) return usage_error(err, "--workspace-min/--workspace-max must be X,Y,Z numbers");
   auto ws = gvla::workspace::create(*vmin, *vmax);
-  if (!ws) return gvla::cli::fail(err, ws.error());
+  if (!ws) return gvla::cli::fail_usage(err, ws.error());
 
   gvla::path_validation_settings st;
   bool bad = false;
@@ -192,6 +192,7 @@ int run_validate_path(const gvla::cli::args& a, std::ostream& out, std::ostream&
     return usage_error(err, "--max-points must be >= 1, --tolerance and --clearance >= 0, --max-step > 0");
   st.bounds = a.has("clamp") ? gvla::bounds_policy::clamp : gvla::bounds_policy::reject;
   st.start_open = !a.has("start-closed");
+  if (auto ok = st.validate(); !ok) return gvla::cli::fail(err, ok.error());  // a setting: exit 2
 
   auto ptext = gvla::cli::read_input(*a.get("path"));
   if (!ptext) return gvla::cli::fail(err, ptext.error());

@@ -139,7 +139,11 @@ if os.path.exists(path("no_such_bank.jsonl")):
     failures.append("bank stats created the missing bank file")
 run("validate-path, a workspace whose extent overflows", ["validate-path", "--path", write("vp.json",
     '{"steps":[{"point":[0.1,0.2,0.3]}]}'), "--workspace-min", "-1e308,-1e308,-1e308", "--workspace-max",
-    "1e308,1e308,1e308"], expect_code=("gvla.core", "invalid argument"))
+    "1e308,1e308,1e308"], expect_code=("gvla.core", "invalid argument"), expect_exit=2)
+run("validate-path, inverted workspace", ["validate-path", "--path", path("vp.json"), "--workspace-min", "1,1,1",
+    "--workspace-max", "0,0,0"], expect_code=("gvla.core", "invalid argument"), expect_exit=2)
+run("validate-path --tolerance inf", ["validate-path", "--path", path("vp.json"), "--tolerance", "inf"] + WS,
+    expect_code=("gvla.planning", "invalid settings"), expect_exit=2)
 run("bank search, huge --dim", ["bank", "search", "--bank", path("b.jsonl"), "--query", "q", "--dim", "65536"], expect_exit=2)
 cube = "".join(f"{x * 0.005} {y * 0.005} {z * 0.005}\n" for x in range(-3, 4) for y in range(-3, 4) for z in range(0, 7)
                if x in (-3, 3) or y in (-3, 3) or z in (0, 6))
@@ -152,6 +156,8 @@ run("filter-grasps, deep candidates", fg + ["--candidates", path("deep.json")], 
 run("filter-grasps, deep obstacles", fg + ["--obstacles", path("deep_obj.json")], expect_code="gvla.core")
 write("obst_types.json", '{"boxes": [{"T_world_box": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]], "half_extents": [1,1,1], "name": 7}], "cylinders": 3}')
 run("filter-grasps, obstacles of the wrong types", fg + ["--obstacles", path("obst_types.json")])
+for v in ["0", "-1", "nan", "inf"]:
+    run(f"filter-grasps --max-opening {v}", fg + ["--max-opening", v], expect_code="gvla.cli", expect_exit=2)
 run("validate-path, deep obstacles", ["validate-path", "--path", path("path_1e61.json"), "--obstacles", path("deep.json")] + WS,
     expect_code="gvla.core")
 write("cam_deep.json", '{"width": 4, "height": 4, "fx": 1, "fy": 1, "cx": 1, "cy": 1, "K": ' + deep + "}")
