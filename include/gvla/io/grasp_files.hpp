@@ -172,7 +172,7 @@ namespace detail {
       if (!std::isfinite(v))
         return make_error(grasp_errc::bad_row, "CSV column " + std::to_string(k) + " is not finite", field_offset, row);
       if (k == graspnet_row_size - 1 && !detail::integral_id(v))
-        return make_error(grasp_errc::bad_row, "CSV column 16 (object_id) is not an integer", field_offset, row);
+        return make_error(grasp_errc::bad_row, "CSV column 16 (object_id) is not an integer in [-2^31, 2^31]", field_offset, row);
       out.values.push_back(v);
     }
   }
@@ -220,7 +220,7 @@ namespace detail {
       return make_error(grasp_errc::bad_row, "column " + std::to_string(i % graspnet_row_size) + " is not finite",
                         h->data_offset + i * item, i / graspnet_row_size);
     if (i % graspnet_row_size == graspnet_row_size - 1 && !detail::integral_id(v))
-      return make_error(grasp_errc::bad_row, "column 16 (object_id) is not an integer", h->data_offset + i * item,
+      return make_error(grasp_errc::bad_row, "column 16 (object_id) is not an integer in [-2^31, 2^31]", h->data_offset + i * item,
                         i / graspnet_row_size);
     out.values[i] = v;
   }
