@@ -785,7 +785,7 @@ struct py_llm {
         const py::dict d = strict_dict(out, "complete() result", {"text", "reasoning", "finish", "usage"});
         if (!d.contains("text")) throw py::value_error("complete() result needs 'text'");
         c.text = py::cast<std::string>(d["text"]);
-        if (d.contains("reasoning")) c.reasoning = py::cast<std::string>(d["reasoning"]);
+        if (d.contains("reasoning") && !d["reasoning"].is_none()) c.reasoning = py::cast<std::string>(d["reasoning"]);
       } else {
         c.text = py::cast<std::string>(out);
       }

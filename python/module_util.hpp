@@ -100,6 +100,15 @@ inline void raise(const error& e) {
 
 inline std::string type_name(const py::handle& o) { return py::str(py::type::handle_of(o).attr("__name__")); }
 
+/// @brief A dict key as it may appear in a message: at most 64 bytes, cut at a UTF-8
+/// character boundary.
+inline std::string bounded_key(const std::string& k) {
+  if (k.size() <= 64) return k;
+  std::size_t n = 64;
+  while (n > 0 && (static_cast<unsigned char>(k[n]) & 0xC0) == 0x80) --n;
+  return k.substr(0, n) + "...";
+}
+
 /// @brief `o` as a dict whose keys are all in `keys` (`what` names it in messages): a
 /// misspelt key is a `ValueError` naming it and the known ones, never dropped silently.
 inline py::dict strict_dict(const py::handle& o, const char* what, std::initializer_list<const char*> keys) {
@@ -110,7 +119,7 @@ inline py::dict strict_dict(const py::handle& o, const char* what, std::initiali
     if (std::find_if(keys.begin(), keys.end(), [&k](const char* key) { return k == key; }) == keys.end()) {
       std::string known;
       for (const char* key : keys) known += (known.empty() ? "" : ", ") + std::string(key);
-      throw py::value_error("unknown " + std::string(what) + " key '" + k + "' (known: " + known + ")");
+      throw py::value_error("unknown " + std::string(what) + " key '" + bounded_key(k) + "' (known: " + known + ")");
     }
   }
   return d;
@@ -581,7 +590,11 @@ inline knowledge_item item_arg(const py::handle& o) {
     const std::string k = py::cast<std::string>(kv.first);
     bool known = false;
     for (const char* key : keys) known = known || k == key;
-    if (!known) throw py::value_error("unknown knowledge item key '" + k + "'");
+    if (!known) {
+      std::string names;
+      for (const char* key : keys) names += (names.empty() ? "" : ", ") + std::string(key);
+      throw py::value_error("unknown knowledge item key '" + bounded_key(k) + "' (known: " + names + ")");
+    }
   }
   knowledge_item it;
   const auto str = [&d](const char* k, std::string& out) {

@@ -220,6 +220,14 @@ def test_a_misspelt_key_in_a_backends_dict_is_an_error_not_ignored():
     assert ref["stop"] == "refiner_error" and "unknown refine() result key 'click'" in ref["stop_error"]["message"]
 
 
+def test_an_llm_dict_with_reasoning_none_is_read():
+    class Chat(LLM):
+        def complete(self, messages, options):
+            return dict(text=super().complete(messages, options), reasoning=None, finish="stop", usage={})
+    r = run(llm=Chat())
+    assert r["ok"], r["failure"]
+
+
 def test_front_end_argument_errors():
     with pytest.raises(ValueError, match="not both"):
         run(locator=DictLocator(), segmenter=SloppySegmenter())
@@ -363,6 +371,13 @@ def test_a_misspelt_key_in_add_results_is_not_ignored():
     r = run(retriever=R([]), learn=True)
     assert not r["ok"] and r["failed_stage"] == "learn", r["failure"]
     assert "unknown add() result key 'actions' (known: id, action)" in r["failure"]["message"]
+    long_key = "k" * 1000 + "é"
+    class Long(DictBank):
+        def retrieve(self, query, k):
+            return [{"title": "t", long_key: 1}]
+    r = run(retriever=Long([]))
+    assert not r["ok"] and len(r["failure"]["message"]) < 400, r["failure"]["message"][:100]
+    assert "(known: id, title," in r["failure"]["message"]
 
 
 def test_retriever_argument_errors():
