@@ -9,9 +9,10 @@
 #include "gvla/knowledge/item.hpp"
 #include "gvla/llm/concepts.hpp"
 #include "gvla/text/answer.hpp"
-#include "gvla/text/json_reader.hpp"
 
 #if GVLA_HEADER_BODIES
+#include "gvla/text/json_reader.hpp"
+
 #include <nlohmann/json.hpp>
 #endif
 
