@@ -141,13 +141,14 @@ namespace detail {
        p = text.find('{', p + 1), ++tries) {
     const std::size_t q = text::match_brace(text, p, to, limits.max_depth);
     if (q == std::string_view::npos) continue;
-    auto j = nlohmann::json::parse(text.begin() + static_cast<std::ptrdiff_t>(p),
-                                   text.begin() + static_cast<std::ptrdiff_t>(q + 1), nullptr, false);
-    if (j.is_discarded() || !j.is_object()) continue;
-    if (auto dup = text::first_duplicate_member(text.substr(p, q + 1 - p)))
+    nlohmann::json j;
+    const text::detail::dom_parse parsed = text::detail::parse_dom(text.substr(p, q + 1 - p), j);  // one parse
+    if (parsed.duplicate_at != std::string_view::npos)
       return make_error(parse_errc::bad_value,
-                        "the member name \"" + text::detail::printable_key(dup->second) + "\" appears twice in the JSON verdict",
-                        p + dup->first);
+                        "the member name \"" + text::detail::printable_key(parsed.duplicate_key) +
+                            "\" appears twice in the JSON verdict",
+                        p + parsed.duplicate_at);
+    if (!parsed.ok || !j.is_object()) continue;
     const nlohmann::json* status = nullptr;
     const nlohmann::json* reason = nullptr;
     std::string status_key, reason_key;
