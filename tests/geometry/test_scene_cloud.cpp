@@ -230,6 +230,7 @@ TEST_CASE("scene_cloud: points_seeing holds every stored point inside the box, i
     std::uniform_int_distribution<std::size_t> pick(0, xyz.size() - 1);
     std::uniform_real_distribution<double> half(0.0, 0.15);
     std::size_t narrowed = 0;
+    std::vector<Eigen::Vector3f> reused(7, Eigen::Vector3f::Constant(-1.0f));
     for (int t = 0; t < 300; ++t) {
       // Boxes about scene points (a point exactly on a face when the box is a point).
       const Eigen::Vector3d c = xyz[pick(rng)].cast<double>();
@@ -237,6 +238,9 @@ TEST_CASE("scene_cloud: points_seeing holds every stored point inside the box, i
       if (t % 10 == 0) h.setZero();
       const Eigen::AlignedBox3d box(c - h, c + h);
       const auto seen = scene.points_seeing(box);
+      // The into form gives the same points, into a buffer that held others (the last window).
+      scene.points_seeing_into(box, reused);
+      CHECK(reused == seen);
       // In the scene's order, and a superset of the box's points.
       std::vector<Eigen::Vector3f> inside;
       for (const auto& p : xyz)
@@ -252,13 +256,70 @@ TEST_CASE("scene_cloud: points_seeing holds every stored point inside the box, i
     }
     CHECK(narrowed > 200);  // the window does narrow the scene
     CHECK(scene.points_seeing(Eigen::AlignedBox3d{}).empty());  // an empty box
+    scene.points_seeing_into(Eigen::AlignedBox3d{}, reused);
+    CHECK(reused.empty());
     // A box reaching behind the camera, or not finite: every point.
     const Eigen::Vector3d eye = s.cam.T_world_camera.translation();
     CHECK(scene.points_seeing(Eigen::AlignedBox3d(eye - Eigen::Vector3d::Constant(0.1), eye + Eigen::Vector3d::Constant(0.1))) ==
           xyz);
     const double inf = std::numeric_limits<double>::infinity();
     CHECK(scene.points_seeing(Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-inf), Eigen::Vector3d::Constant(inf))) == xyz);
+    scene.points_seeing_into(Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-inf), Eigen::Vector3d::Constant(inf)), reused);
+    CHECK(reused == xyz);
     const double nan = std::numeric_limits<double>::quiet_NaN();
     CHECK(scene.points_seeing(Eigen::AlignedBox3d(Eigen::Vector3d(nan, 0.0, 0.0), Eigen::Vector3d(0.1, 0.1, nan))) == xyz);
+  }
+}
+
+TEST_CASE("scene_cloud: recreate gives what create gives, reusing the storage; on an error it is left empty") {
+  const auto a = sim::render(sim::scene_config::tabletop(160, 120, 5));
+  const auto b = sim::render(sim::scene_config::tabletop(160, 120, 8));
+  const auto small = sim::render(sim::scene_config::tabletop(64, 48, 2));
+  const auto same = [](const scene_cloud& x, const scene_cloud& y) {
+    if (x.size() != y.size() || x.width() != y.width() || x.height() != y.height() || x.stride() != y.stride()) return false;
+    for (std::size_t i = 0; i < x.size(); ++i)
+      if (x.points().xyz[i] != y.points().xyz[i] || x.points().pixel_index[i] != y.points().pixel_index[i]) return false;
+    // The row offsets, through a view that reads them: every stored point of every row.
+    return x.strided(x.stride()).size() == y.strided(y.stride()).size() &&
+           x.points_seeing(Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-10), Eigen::Vector3d::Constant(10))).size() ==
+               y.points_seeing(Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-10), Eigen::Vector3d::Constant(10))).size();
+  };
+  scene_cloud kept;
+  CHECK(kept.storage_bytes() == 0);
+  for (int stride : {1, 2, 3}) {
+    CAPTURE(stride);
+    for (const auto* s : {&a, &b, &small, &a}) {
+      REQUIRE(kept.recreate(s->depth_view_m(), s->cam, {}, stride).has_value());
+      const auto fresh = scene_cloud::create(s->depth_view_m(), s->cam, {}, stride);
+      REQUIRE(fresh.has_value());
+      CHECK(same(kept, *fresh));
+      REQUIRE(kept.recreate(s->depth_view_mm(), s->cam, {}, stride).has_value());
+      CHECK(same(kept, *scene_cloud::create(s->depth_view_mm(), s->cam, {}, stride)));
+    }
+  }
+  // The storage of the largest frame is kept and reused: no allocation once it has been seen.
+  const std::size_t bytes = kept.storage_bytes();
+  CHECK(bytes >= 160u * 120u * 16u);
+  const Eigen::Vector3f* storage = kept.points().xyz.data();
+  REQUIRE(kept.recreate(b.depth_view_m(), b.cam).has_value());
+  CHECK(kept.points().xyz.data() == storage);
+  CHECK(kept.storage_bytes() == bytes);
+  SUBCASE("a bad stride or range, and a camera of another size, leave it empty") {
+    CHECK(kept.recreate(a.depth_view_m(), a.cam, {}, 0).error().code == core_errc::invalid_argument);
+    CHECK(kept.empty());
+    CHECK(kept.width() == 0);
+    REQUIRE(kept.recreate(a.depth_view_m(), a.cam).has_value());
+    CHECK(kept.recreate(a.depth_view_m(), a.cam, scene_depth_range{1.0f, 0.5f}).error().code == core_errc::invalid_argument);
+    CHECK(kept.empty());
+    REQUIRE(kept.recreate(a.depth_view_m(), a.cam).has_value());
+    camera cam = a.cam;
+    cam.intrinsics.width = 32;
+    CHECK(kept.recreate(a.depth_view_m(), cam).error().code == core_errc::shape_mismatch);
+    CHECK(kept.empty());
+    CHECK(kept.height() == 0);
+    CHECK(kept.strided(2).empty());
+    // And it is usable again after.
+    REQUIRE(kept.recreate(a.depth_view_m(), a.cam).has_value());
+    CHECK(same(kept, *scene_cloud::create(a.depth_view_m(), a.cam)));
   }
 }

@@ -14,6 +14,8 @@
 #include <doctest/doctest.h>
 
 #include <functional>
+#include <limits>
+#include <thread>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -276,6 +278,84 @@ TEST_CASE("pipeline: the target's mask cloud comes from the one scene back-proje
   const auto strided = backproject(f.frame.depth, f.frame.cam,
                                    {.min_depth = 0.05f, .max_depth = 5.0f, .stride = 2, .roi = {}, .frame = cloud_frame::world});
   CHECK(r.grasp.scene_points == strided->size());
+}
+
+TEST_CASE("pipeline: the scene kept between runs is rebuilt for each frame; reports equal a fresh pipeline's") {
+  const sim::scene a = sim::render(sim::scene_config::tabletop(320, 240, 42));
+  const sim::scene b = sim::render(sim::scene_config::tabletop(320, 240, 7));
+  const sim::scene small = sim::render(sim::scene_config::tabletop(160, 120, 42));
+  const auto frame_of = [](const sim::scene& s) { return rgbd_view<float>{s.rgb.view(), s.depth_view_m(), s.cam}; };
+  const auto fresh_run = [&](const sim::scene& s) {
+    default_pipeline q;
+    q.settings.plan.workspace_world = s.suggested_workspace();
+    return q.run(frame_of(s), task);
+  };
+  const auto same = [](const pipeline_report& x, const pipeline_report& y) {
+    if (x.ok() != y.ok() || x.grasp.scene_points != y.grasp.scene_points) return false;
+    if (x.grasp.filter.reasons != y.grasp.filter.reasons) return false;
+    if (x.lifted.clouds_world.size() != y.lifted.clouds_world.size()) return false;
+    for (std::size_t i = 0; i < x.lifted.clouds_world.size(); ++i)
+      if (x.lifted.clouds_world[i].xyz != y.lifted.clouds_world[i].xyz) return false;
+    if (!x.ok()) return x.failure->error.code == y.failure->error.code;
+    if (x.grasp.selection->index != y.grasp.selection->index) return false;
+    if (x.trajectory_world->waypoints.size() != y.trajectory_world->waypoints.size()) return false;
+    for (std::size_t i = 0; i < x.trajectory_world->waypoints.size(); ++i)
+      if (x.trajectory_world->waypoints[i].p_world != y.trajectory_world->waypoints[i].p_world) return false;
+    return true;
+  };
+  const pipeline_report ref_a = fresh_run(a), ref_b = fresh_run(b), ref_small = fresh_run(small);
+  REQUIRE(ref_a.ok());
+  REQUIRE(ref_b.ok());
+
+  default_pipeline p;
+  CHECK(p.scratch.kept_bytes() == 0);
+  const auto run = [&](const sim::scene& s) {
+    p.settings.plan.workspace_world = s.suggested_workspace();
+    return p.run(frame_of(s), task);
+  };
+  CHECK(same(run(a), ref_a));
+  // The stride-2 scene's storage (16 bytes a point) and the filter's window are kept.
+  const std::size_t kept = p.scratch.kept_bytes();
+  CHECK(kept > ref_a.grasp.scene_points * 16);
+  CHECK(same(run(b), ref_b));
+  CHECK(same(run(small), ref_small));
+  CHECK(same(run(a), ref_a));
+  CHECK(p.scratch.kept_bytes() == kept);  // the largest frame's storage, reused
+
+  SUBCASE("a run that fails in the lift leaves nothing wrong for the next") {
+    image<float> nan_depth(320, 240, std::numeric_limits<float>::quiet_NaN());
+    p.settings.plan.workspace_world = a.suggested_workspace();
+    const auto failed = p.run(rgbd_view<float>{a.rgb.view(), depth_view<float>(nan_depth.view()), a.cam}, task);
+    REQUIRE_FALSE(failed.ok());
+    CHECK(failed.failed_stage == stage::lift);
+    CHECK(same(run(a), ref_a));
+  }
+  SUBCASE("a copy starts with nothing kept; release frees") {
+    const default_pipeline copy = p;
+    CHECK(copy.scratch.kept_bytes() == 0);
+    CHECK(p.scratch.kept_bytes() == kept);
+    p.scratch.release();
+    CHECK(p.scratch.kept_bytes() == 0);
+    CHECK(same(run(b), ref_b));
+  }
+  SUBCASE("two threads running one pipeline get the reports of fresh pipelines") {
+    const pipeline_settings settings = p.settings;
+    p.settings.plan.workspace_world = a.suggested_workspace();  // the same workspace for both scenes
+    const pipeline_report wa = fresh_run(a);
+    default_pipeline q;
+    q.settings.plan.workspace_world = a.suggested_workspace();
+    const pipeline_report wb = q.run(frame_of(b), task);
+    bool all_same = true;
+    std::thread other([&] {
+      for (int i = 0; i < 3; ++i) all_same = same(p.run(frame_of(b), task), wb) && all_same;
+    });
+    bool here = true;
+    for (int i = 0; i < 3; ++i) here = same(p.run(frame_of(a), task), wa) && here;
+    other.join();
+    CHECK(here);
+    CHECK(all_same);
+    p.settings = settings;
+  }
 }
 
 TEST_CASE("pipeline: invalid settings are refused before any stage runs, naming the field") {

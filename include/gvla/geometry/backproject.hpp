@@ -232,6 +232,35 @@ template <class DepthT, mask_like M>
   return r.written;
 }
 
+namespace detail {
+/// @brief The owning back-projection into `pc`, reusing its storage: `pc.xyz` and
+/// `pc.pixel_index` are sized for every sampled pixel (no zeroing), filled, and cut to the
+/// valid count; `pc.rgb` is cleared. With `shrink`, the vectors are shrunk to fit when more
+/// than half the pixels are invalid (a fresh cloud; a reused one keeps its capacity). On an
+/// error `pc` is left empty.
+template <class DepthT>
+[[nodiscard]] result<void> backproject_reusing(const depth_view<DepthT>& depth, const camera& cam,
+                                               const backproject_options& opt, point_cloud& pc, bool shrink) {
+  pc.clear();
+  auto plan = detail::make_lift_plan(depth, cam, opt);
+  if (!plan) return forward_error(plan.error());
+  const std::size_t cap = plan->candidates();
+  pc.xyz.resize(cap);  // Eigen::Vector3f's default constructor leaves the floats unwritten
+  pc.pixel_index.resize(cap);  // and index_vector does not zero
+  float* out = pc.xyz.front().data();
+  std::uint32_t* pix = pc.pixel_index.data();
+  const detail::lift_outcome r = plan->world ? detail::lift_dense<DepthT, true, true>(*plan, depth.pixels(), out, pix, cap)
+                                             : detail::lift_dense<DepthT, false, true>(*plan, depth.pixels(), out, pix, cap);
+  pc.xyz.resize(r.written);
+  pc.pixel_index.resize(r.written);
+  if (shrink && r.written < cap / 2) {
+    pc.xyz.shrink_to_fit();
+    pc.pixel_index.shrink_to_fit();
+  }
+  return {};
+}
+}  // namespace detail
+
 /// @brief Owning back-projection: fills `point_cloud::xyz` and `pixel_index` (row-major).
 ///
 /// One pass: the storage is sized for every sampled pixel (left unwritten: `Eigen::Vector3f`
@@ -244,22 +273,8 @@ template <class DepthT, mask_like M>
 template <class DepthT>
 [[nodiscard]] result<point_cloud> backproject(const depth_view<DepthT>& depth, const camera& cam,
                                               const backproject_options& opt = {}) {
-  auto plan = detail::make_lift_plan(depth, cam, opt);
-  if (!plan) return forward_error(plan.error());
-  const std::size_t cap = plan->candidates();
   point_cloud pc;
-  pc.xyz.resize(cap);  // Eigen::Vector3f's default constructor leaves the floats unwritten
-  pc.pixel_index.resize(cap);  // and index_vector does not zero
-  float* out = pc.xyz.front().data();
-  std::uint32_t* pix = pc.pixel_index.data();
-  const detail::lift_outcome r = plan->world ? detail::lift_dense<DepthT, true, true>(*plan, depth.pixels(), out, pix, cap)
-                                             : detail::lift_dense<DepthT, false, true>(*plan, depth.pixels(), out, pix, cap);
-  pc.xyz.resize(r.written);
-  pc.pixel_index.resize(r.written);
-  if (r.written < cap / 2) {
-    pc.xyz.shrink_to_fit();
-    pc.pixel_index.shrink_to_fit();
-  }
+  if (auto ok = detail::backproject_reusing(depth, cam, opt, pc, true); !ok) return forward_error(std::move(ok.error()));
   return pc;
 }
 

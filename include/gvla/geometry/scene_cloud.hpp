@@ -19,7 +19,7 @@
 ///
 /// Memory: 16 bytes per stored point (12 for the point, 4 for its pixel index), e.g.
 /// 14.7 MB for a fully valid 1280 x 720 frame at stride 1, 3.7 MB at stride 2.
-/// Thread-safety: immutable after construction; concurrent reads are safe.
+/// Thread-safety: concurrent reads are safe; `recreate` is a write (no reader may run alongside).
 
 #include "gvla/core/config.hpp"
 #include "gvla/core/camera.hpp"
@@ -73,6 +73,21 @@ class scene_cloud {
   template <class DepthT>
   [[nodiscard]] static result<scene_cloud> create(const depth_view<DepthT>& depth, const camera& cam,
                                                   const scene_depth_range& range = {}, int stride = 1) {
+    scene_cloud s;
+    if (auto ok = s.recreate(depth, cam, range, stride); !ok) return forward_error(std::move(ok.error()));
+    return s;
+  }
+
+  /// @brief As `create`, into this scene, reusing its storage: a scene rebuilt for each
+  /// frame of the same size allocates nothing after the first (what the pipeline does with
+  /// the scene it keeps between runs). The capacity stays that of the largest frame seen.
+  /// @return as `create`; on an error the scene is left empty (size 0, width and height 0).
+  template <class DepthT>
+  [[nodiscard]] result<void> recreate(const depth_view<DepthT>& depth, const camera& cam,
+                                      const scene_depth_range& range = {}, int stride = 1) {
+    points_.clear();
+    row_begin_.clear();
+    width_ = height_ = 0;
     if (auto ok = range.validate(); !ok) return forward_error(ok.error());
     if (stride < 1 || stride > 64)
       return make_error(core_errc::invalid_argument, "scene_cloud stride must be in [1, 64], got " + std::to_string(stride));
@@ -81,30 +96,27 @@ class scene_cloud {
     o.max_depth = range.max_depth;
     o.stride = stride;
     o.frame = cloud_frame::world;
-    auto pc = backproject(depth, cam, o);
-    if (!pc) return forward_error(std::move(pc.error()));
-    scene_cloud s;
-    s.points_ = std::move(*pc);
-    s.width_ = depth.width();
-    s.height_ = depth.height();
-    s.stride_ = stride;
-    s.range_ = range;
-    s.cam_ = cam;
+    if (auto ok = detail::backproject_reusing(depth, cam, o, points_, false); !ok) return forward_error(std::move(ok.error()));
+    width_ = depth.width();
+    height_ = depth.height();
+    stride_ = stride;
+    range_ = range;
+    cam_ = cam;
     // row_begin_[y]: the first point of row y. The points are row-major (pixel indices
     // ascending), so it is the first point whose index is at least y * width: a binary
     // search per row (the height's worth of them, not a walk over every point).
-    const auto h = static_cast<std::size_t>(s.height_);
-    const auto w = static_cast<std::uint64_t>(s.width_);
-    s.row_begin_.assign(h + 1, 0);
-    const index_vector& pix = s.points_.pixel_index;
+    const auto h = static_cast<std::size_t>(height_);
+    const auto w = static_cast<std::uint64_t>(width_);
+    row_begin_.assign(h + 1, 0);
+    const index_vector& pix = points_.pixel_index;
     auto from = pix.begin();
     for (std::size_t y = 0; y <= h; ++y) {
       const std::uint64_t first = y * w;
       from = std::lower_bound(from, pix.end(), first,
                               [](std::uint32_t p, std::uint64_t v) { return static_cast<std::uint64_t>(p) < v; });
-      s.row_begin_[y] = static_cast<std::size_t>(from - pix.begin());
+      row_begin_[y] = static_cast<std::size_t>(from - pix.begin());
     }
-    return s;
+    return {};
   }
 
   /// @brief Every stored point (the valid pixels of the stride), world frame, row-major,
@@ -120,6 +132,11 @@ class scene_cloud {
   [[nodiscard]] bool empty() const noexcept { return points_.empty(); }
   [[nodiscard]] int width() const noexcept { return width_; }
   [[nodiscard]] int height() const noexcept { return height_; }
+  /// @brief The bytes its storage holds (capacity, not size: what `recreate` reuses).
+  [[nodiscard]] std::size_t storage_bytes() const noexcept {
+    return points_.xyz.capacity() * sizeof(Eigen::Vector3f) + points_.rgb.capacity() * sizeof(rgb8) +
+           points_.pixel_index.capacity() * sizeof(std::uint32_t) + row_begin_.capacity() * sizeof(std::size_t);
+  }
 
   /// @brief The stored points whose pixel (x, y) has `x % stride == 0` and `y % stride == 0`
   /// (the stride-`stride` back-projection when `stride` is a multiple of `this->stride()`).
@@ -161,13 +178,22 @@ class scene_cloud {
   /// by two pixels for rounding; every stored point when a corner is not in front of the
   /// camera or the box is not finite, none when the box is empty.
   [[nodiscard]] std::vector<Eigen::Vector3f> points_seeing(const Eigen::AlignedBox3d& box_world) const {
-    if (box_world.isEmpty()) return {};
-    if (!box_world.min().allFinite() || !box_world.max().allFinite() || height_ == 0) return points_.xyz;
+    std::vector<Eigen::Vector3f> out;
+    points_seeing_into(box_world, out);
+    return out;
+  }
+
+  /// @brief As `points_seeing`, into `out` (cleared first; its storage reused).
+  void points_seeing_into(const Eigen::AlignedBox3d& box_world, std::vector<Eigen::Vector3f>& out) const {
+    out.clear();
+    const auto all = [&] { out.assign(points_.xyz.begin(), points_.xyz.end()); };
+    if (box_world.isEmpty()) return;
+    if (!box_world.min().allFinite() || !box_world.max().allFinite() || height_ == 0) return all();
     const Eigen::Isometry3d T_camera_world = cam_.T_world_camera.inverse();
     double u_lo = std::numeric_limits<double>::infinity(), u_hi = -u_lo, v_lo = u_lo, v_hi = -u_lo;
     for (int k = 0; k < 8; ++k) {
       const Eigen::Vector3d p = T_camera_world * box_world.corner(static_cast<Eigen::AlignedBox3d::CornerType>(k));
-      if (!(p.z() > 1e-9)) return points_.xyz;
+      if (!(p.z() > 1e-9)) return all();
       const double u = cam_.intrinsics.fx * (p.x() / p.z()) + cam_.intrinsics.cx;
       const double v = cam_.intrinsics.fy * (p.y() / p.z()) + cam_.intrinsics.cy;
       u_lo = std::min(u_lo, u);
@@ -175,14 +201,13 @@ class scene_cloud {
       v_lo = std::min(v_lo, v);
       v_hi = std::max(v_hi, v);
     }
-    if (!std::isfinite(u_lo) || !std::isfinite(u_hi) || !std::isfinite(v_lo) || !std::isfinite(v_hi)) return points_.xyz;
+    if (!std::isfinite(u_lo) || !std::isfinite(u_hi) || !std::isfinite(v_lo) || !std::isfinite(v_hi)) return all();
     const double w = static_cast<double>(width_), h = static_cast<double>(height_);
     const auto x0 = static_cast<std::uint32_t>(std::clamp(std::floor(u_lo) - 2.0, 0.0, w));
     const auto x1 = static_cast<std::uint32_t>(std::clamp(std::ceil(u_hi) + 3.0, 0.0, w));
     const auto y0 = static_cast<std::size_t>(std::clamp(std::floor(v_lo) - 2.0, 0.0, h));
     const auto y1 = static_cast<std::size_t>(std::clamp(std::ceil(v_hi) + 3.0, 0.0, h));
-    std::vector<Eigen::Vector3f> out;
-    if (x0 >= x1 || y0 >= y1) return out;
+    if (x0 >= x1 || y0 >= y1) return;
     const auto* pix = points_.pixel_index.data();
     const auto W = static_cast<std::uint32_t>(width_);
     for (std::size_t y = y0; y < y1; ++y) {
@@ -191,7 +216,6 @@ class scene_cloud {
       const auto* e = std::lower_bound(b, pix + row_begin_[y + 1], row + x1);
       out.insert(out.end(), points_.xyz.begin() + (b - pix), points_.xyz.begin() + (e - pix));
     }
-    return out;
   }
 
   /// @brief The stored points under `mask` (a `mask_like` of the frame's size), with their
@@ -293,11 +317,15 @@ class scene_cloud {
 };
 
 #if GVLA_INSTANTIATE
-// gvla::compiled carries these two (gvla/core/config.hpp).
+// gvla::compiled carries these four (gvla/core/config.hpp).
 GVLA_EXTERN_TEMPLATE result<scene_cloud> scene_cloud::create<float>(const depth_view<float>&, const camera&,
                                                                     const scene_depth_range&, int);
 GVLA_EXTERN_TEMPLATE result<scene_cloud> scene_cloud::create<std::uint16_t>(const depth_view<std::uint16_t>&, const camera&,
                                                                             const scene_depth_range&, int);
+GVLA_EXTERN_TEMPLATE result<void> scene_cloud::recreate<float>(const depth_view<float>&, const camera&,
+                                                               const scene_depth_range&, int);
+GVLA_EXTERN_TEMPLATE result<void> scene_cloud::recreate<std::uint16_t>(const depth_view<std::uint16_t>&, const camera&,
+                                                                       const scene_depth_range&, int);
 #endif
 
 }  // namespace gvla

@@ -267,6 +267,8 @@ struct grasp_report {
 /// @param scene when `scene_world` is all of this scene cloud's points: the filter reads only
 ///   the points where the candidates' reach can be seen in the image
 ///   (`scene_cloud::points_seeing`), the same answer for less reading
+/// @param window_buffer where those points are copied (its storage reused; nullptr: a
+///   vector of the call's own)
 /// @return the failure, if any
 template <grasp_obstacle_check Obstacle, class DepthT>
 [[nodiscard]] std::optional<stage_failure> filter_and_select(std::span<const grasp_candidate> raw,
@@ -277,7 +279,8 @@ template <grasp_obstacle_check Obstacle, class DepthT>
                                                              const Obstacle& obstacle,
                                                              const grasp_stage_settings& settings,
                                                              std::size_t target_index, grasp_report& report,
-                                                             const scene_cloud* scene = nullptr) {
+                                                             const scene_cloud* scene = nullptr,
+                                                             std::vector<Eigen::Vector3f>* window_buffer = nullptr) {
   if (auto e = graspnet_depth_mismatch(raw, convention)) return stage_failure{"convert", std::move(*e)};
   auto conv = canonicalise_candidates(raw, convention, settings.reorthonormalise_max);
   report.candidates = std::move(conv.candidates);
@@ -294,9 +297,10 @@ template <grasp_obstacle_check Obstacle, class DepthT>
                                        .value()};
   }
   grasp_filter<Obstacle> f{settings.gripper, settings.filter, obstacle};
-  std::vector<Eigen::Vector3f> seen;
+  std::vector<Eigen::Vector3f> own;
+  std::vector<Eigen::Vector3f>& seen = window_buffer != nullptr ? *window_buffer : own;
   if (scene != nullptr && scene->points().xyz.data() == scene_world.data() && scene->size() == scene_world.size()) {
-    seen = scene->points_seeing(reach_of(report.candidates, settings.gripper).scene);
+    scene->points_seeing_into(reach_of(report.candidates, settings.gripper).scene, seen);
     if (!seen.empty()) scene_world = seen;  // else every candidate is invalid or sees nothing: the whole scene
   }
   auto filtered = depth ? f.filter(std::span<const grasp_candidate>(report.candidates), scene_world, object.cloud_world,
@@ -325,12 +329,15 @@ template <grasp_obstacle_check Obstacle, class DepthT>
 /// @param scene the frame's scene cloud
 /// @param target the target (views into the lift report)
 /// @param depth, cam the frame's depth (for the proposer and the occluded-space test) and camera
+/// @param window_buffer storage for the filter's window of the scene, reused (the pipeline
+///   keeps one between runs); nullptr: the stage's own
 /// Example: `auto g = gvla::grasp_stage(gvla::antipodal_proposer{}, gvla::no_obstacle_check{}, scene, target, frame.depth, frame.cam);`
 template <class Proposer, class Obstacle, class DepthT>
 [[nodiscard]] stage_result<grasp_report> grasp_stage(const Proposer& proposer, const Obstacle& obstacle,
                                                      const scene_cloud& scene, const grasp_target& target,
                                                      const depth_view<DepthT>& depth, const camera& cam,
-                                                     const grasp_stage_settings& settings = {}) {
+                                                     const grasp_stage_settings& settings = {},
+                                                     std::vector<Eigen::Vector3f>* window_buffer = nullptr) {
   static_assert(grasp_proposer<Proposer>,
                 "gvla::grasp_stage: the proposer must model gvla::grasp_proposer: a static convention and "
                 "propose(const grasp_query&) -> result<std::vector<grasp_candidate>>");
@@ -372,7 +379,8 @@ template <class Proposer, class Obstacle, class DepthT>
   auto proposed = proposer.propose(q);
   if (!proposed) return std::move(out.fail("propose", std::move(proposed.error())));
   if (auto failed = filter_and_select(std::span<const grasp_candidate>(*proposed), Proposer::convention, filter_scene,
-                                      *object, &depth, cam, obstacle, settings, target.object_index, r, &scene))
+                                      *object, &depth, cam, obstacle, settings, target.object_index, r, &scene,
+                                      window_buffer))
     out.failure = std::move(failed);
   return out;
 }

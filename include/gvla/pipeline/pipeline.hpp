@@ -38,6 +38,11 @@
 /// Thread-safety: `run` is const. One pipeline per thread is always safe; a pipeline
 /// shared by threads is safe when its backends' const members are (the shipped defaults
 /// are). `run_and_learn` and `learn` add to the knowledge bank and are not const.
+///
+/// Memory kept between runs: the frame's scene cloud (16 bytes a point at the filter's
+/// stride: 3.7 MB at 1280 x 720) and the filter's window of it, in `scratch`, which the next
+/// run reuses instead of allocating them again (`pipeline_scratch`; `scratch.release()`
+/// frees them).
 /// The observer is called from one thread at a time (the pipeline serialises the calls).
 
 #include "gvla/core/config.hpp"
@@ -75,6 +80,54 @@
 #include <vector>
 
 namespace gvla {
+
+/// @brief The buffers a pipeline keeps from one run for the next: the frame's scene cloud
+/// (3.7 MB at 1280 x 720, the filter's stride 2), rebuilt in place by the next run
+/// (`scene_cloud::recreate`), and the collision filter's window of it, so a control loop
+/// does not allocate and first-touch them again on every frame. That matters where page
+/// faults are dear: on a virtual machine measured at 8.6 us a fault, glibc's default
+/// allocator handed the freed heap back to the system after each run, and faulting these
+/// back in cost three times the rest of the run.
+///
+/// Thread-safety: a run takes the kept buffers (or, while another run holds them, makes its
+/// own) and gives them back when it ends; the calls are serialised by a mutex. A copy or
+/// move of a pipeline starts with nothing kept. `release()` frees what is kept;
+/// `kept_bytes()` says how much that is.
+class pipeline_scratch {
+ public:
+  /// @brief What one run uses.
+  struct buffers {
+    scene_cloud scene;                     ///< the frame's scene cloud
+    std::vector<Eigen::Vector3f> window;   ///< the filter's window of it
+  };
+
+  pipeline_scratch() = default;
+  pipeline_scratch(const pipeline_scratch&) noexcept {}
+  pipeline_scratch& operator=(const pipeline_scratch&) noexcept { return *this; }
+  ~pipeline_scratch() = default;
+
+  /// @brief The kept buffers (empty ones when none are kept, or another run holds them).
+  [[nodiscard]] buffers take() {
+    std::scoped_lock lock(mutex_);
+    return std::exchange(kept_, buffers{});
+  }
+  /// @brief Keeps `b` for the next run (replacing what is kept).
+  void give(buffers&& b) {
+    std::scoped_lock lock(mutex_);
+    kept_ = std::move(b);
+  }
+  /// @brief Frees what is kept.
+  void release() { (void)take(); }
+  /// @brief The bytes kept (the storage capacity of the buffers).
+  [[nodiscard]] std::size_t kept_bytes() const {
+    std::scoped_lock lock(mutex_);
+    return kept_.scene.storage_bytes() + kept_.window.capacity() * sizeof(Eigen::Vector3f);
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  buffers kept_;
+};
 
 namespace detail {
 
@@ -244,6 +297,8 @@ class pipeline {
   Refiner refiner{};
   Obstacle obstacle{};
   pipeline_settings settings{};
+  /// The buffers kept between runs (see `pipeline_scratch`): `run` is const and reuses them.
+  mutable pipeline_scratch scratch{};
 
   /// @brief Runs every stage but `learn` (see the file doc).
   template <class DepthT>
@@ -269,11 +324,17 @@ class pipeline {
     r.perception = std::move(perceived.report);
     if (!perceived) return failed(std::move(r), stage::perceive, std::move(*perceived.failure));
 
-    std::optional<scene_cloud> scene;
+    // The scene kept from the last run, rebuilt in its storage and kept again when this run
+    // ends (the report holds no reference into it).
+    struct scratch_lease {
+      pipeline_scratch& from;
+      pipeline_scratch::buffers kept;
+      ~scratch_lease() { from.give(std::move(kept)); }
+    } lease{scratch, scratch.take()};
+    const scene_cloud* scene = &lease.kept.scene;
     auto lifted = clock.time(stage::lift, [&] {
-      auto s = scene_cloud::create(frame.depth, frame.cam, settings.scene, settings.grasp.scene_stride);
-      if (!s) return std::move(stage_result<lift_report>{}.fail("scene", std::move(s.error())));
-      scene = std::move(*s);
+      if (auto s = lease.kept.scene.recreate(frame.depth, frame.cam, settings.scene, settings.grasp.scene_stride); !s)
+        return std::move(stage_result<lift_report>{}.fail("scene", std::move(s.error())));
       return lift_stage(frame.depth, frame.cam, *scene, r.perception.segments, settings.lift, settings.depth_band);
     });
     r.lifted = std::move(lifted.report);
@@ -295,7 +356,7 @@ class pipeline {
     };
     auto grasp_branch = [&] {
       return clock.time(stage::grasp, [&] {
-        return grasp_stage(proposer, obstacle, *scene, target, frame.depth, frame.cam, settings.grasp);
+        return grasp_stage(proposer, obstacle, *scene, target, frame.depth, frame.cam, settings.grasp, &lease.kept.window);
       });
     };
     stage_result<plan_report> planned;
@@ -421,10 +482,10 @@ class pipeline {
 // two (gvla/core/config.hpp).
 GVLA_EXTERN_TEMPLATE stage_result<grasp_report> grasp_stage<antipodal_proposer, no_obstacle_check, float>(
     const antipodal_proposer&, const no_obstacle_check&, const scene_cloud&, const grasp_target&, const depth_view<float>&,
-    const camera&, const grasp_stage_settings&);
+    const camera&, const grasp_stage_settings&, std::vector<Eigen::Vector3f>*);
 GVLA_EXTERN_TEMPLATE stage_result<grasp_report> grasp_stage<antipodal_proposer, no_obstacle_check, std::uint16_t>(
     const antipodal_proposer&, const no_obstacle_check&, const scene_cloud&, const grasp_target&,
-    const depth_view<std::uint16_t>&, const camera&, const grasp_stage_settings&);
+    const depth_view<std::uint16_t>&, const camera&, const grasp_stage_settings&, std::vector<Eigen::Vector3f>*);
 #endif
 
 }  // namespace gvla
