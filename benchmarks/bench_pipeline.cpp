@@ -8,13 +8,24 @@
 // Scaling: 1 / 10 / 50 objects x 100 / 1,000 / 10,000 candidates.
 //
 // Per run, in milliseconds of thread CPU time (the machine is shared: wall time would
-// measure the neighbours): `run_ms` the whole `run()`; `backends_ms` the three backends'
-// own calls on the same inputs, timed right after; `overhead_ms` = run - backends (the
-// library). Per stage (`<stage>_ms`, the report's wall timings; `grasp` still includes the
-// proposer's copy) and per kernel of the grasp stage, timed alone on the same inputs:
-// `k_scene_backproject_ms` (the scene at stride 2, world frame), `k_mask_backproject_ms`
-// (the target's mask at stride 1), `k_filter_ms` (the candidates' image window of the scene
-// and the collision filter, grid build included). Use --benchmark_repetitions and the medians.
+// measure the neighbours): `run_ms` the whole `run()`; `backends_ms` the time spent inside
+// the three backends' calls during that `run()` (each backend clocks its own calls);
+// `overhead_ms` = run - backends (the library). Per stage (`<stage>_ms`, the report's wall
+// timings; `grasp` still includes the proposer's copy) and per kernel of the grasp stage,
+// timed alone on the same inputs once the run's report is released (so they start from
+// the same allocator state as the stage does): `k_scene_backproject_ms` (the scene at
+// stride 2, world frame), `k_mask_backproject_ms` (the target's mask at stride 1),
+// `k_filter_ms` (the candidates' image window of the scene and the collision filter, grid
+// build included). Use --benchmark_repetitions and the medians.
+//
+// The backends are clocked inside the run, not called again after it: a second call made
+// while the report still holds its masks needs fresh pages, and on a virtual machine
+// whose page faults are slow (several microseconds each) that copy cost more than the
+// whole run, which made the overhead come out negative. `faults_per_run` counts the minor
+// page faults of `run()` (Linux): near zero once the allocator keeps the memory a run frees
+// for the next one; with glibc's defaults it hands the top of the heap back to the system
+// after each run, and each run faults its buffers in again (see the README, "Performance").
+// `kept_MB`: what the pipeline keeps between runs (`pipeline::scratch`).
 #include "gvla/geometry/scene_cloud.hpp"
 #include "gvla/pipeline/pipeline.hpp"
 
@@ -25,6 +36,9 @@
 
 #include <cmath>
 #include <ctime>
+#if defined(__linux__)
+#include <sys/resource.h>
+#endif
 #include <map>
 #include <optional>
 #include <random>
@@ -39,6 +53,15 @@ double cpu_now() {
   timespec ts{};
   clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+// Minor page faults of this thread so far (0 where the count is not available).
+double minor_faults() {
+#if defined(__linux__)
+  rusage u{};
+  if (getrusage(RUSAGE_THREAD, &u) == 0) return static_cast<double>(u.ru_minflt);
+#endif
+  return 0;
 }
 
 // n boxes on a grid centred in view; object 0 (the target) in the middle row.
@@ -71,8 +94,12 @@ gvla::sim::scene_config scene_config_for(int n) {
 // The segmenter backend: one mask per object from the label image, computed once.
 struct label_mask_segmenter {
   std::vector<gvla::object_mask> segments;
+  mutable double spent_s = 0;  // thread CPU seconds inside this backend's calls
   [[nodiscard]] gvla::result<std::vector<gvla::object_mask>> segment(gvla::image_view<gvla::rgb8>, std::string_view) const {
-    return segments;
+    const double t0 = cpu_now();
+    gvla::result<std::vector<gvla::object_mask>> out = segments;
+    spent_s += cpu_now() - t0;
+    return out;
   }
 };
 
@@ -80,14 +107,18 @@ struct label_mask_segmenter {
 struct fixed_answer_llm {
   gvla::template_llm inner{};
   mutable std::optional<gvla::completion> answer{};
+  mutable double spent_s = 0;
   [[nodiscard]] gvla::result<gvla::completion> complete(std::span<const gvla::chat_message> msgs,
                                                         const gvla::completion_options& opt) const {
+    const double t0 = cpu_now();
     if (!answer) {
       auto a = inner.complete(msgs, opt);
       if (!a) return a;
       answer = std::move(*a);
     }
-    return *answer;
+    gvla::result<gvla::completion> out = *answer;
+    spent_s += cpu_now() - t0;
+    return out;
   }
 };
 
@@ -95,8 +126,12 @@ struct fixed_answer_llm {
 struct fixed_proposer {
   static constexpr gvla::grasp_convention convention = gvla::grasp_convention::canonical;
   std::vector<gvla::grasp_candidate> candidates;
+  mutable double spent_s = 0;
   [[nodiscard]] gvla::result<std::vector<gvla::grasp_candidate>> propose(const gvla::grasp_query&) const {
-    return candidates;
+    const double t0 = cpu_now();
+    gvla::result<std::vector<gvla::grasp_candidate>> out = candidates;
+    spent_s += cpu_now() - t0;
+    return out;
   }
 };
 
@@ -186,29 +221,26 @@ void P1_run(benchmark::State& state) {
     }
   }
   std::map<gvla::stage, double> stage_s;
-  double run_s = 0, backend_s = 0, k_scene = 0, k_mask = 0, k_filter = 0;
+  double run_s = 0, backend_s = 0, k_scene = 0, k_mask = 0, k_filter = 0, faults = 0;
   std::size_t accepted = 0, scene_points = 0;
   std::int64_t runs = 0;
   for (auto _ : state) {
-    const double t0 = cpu_now();
-    const gvla::pipeline_report r = p.run(frame, task);
-    const double t1 = cpu_now();
-    benchmark::DoNotOptimize(r.trajectory_world);
-    // The backends' own time on the same inputs.
-    const double b0 = cpu_now();
+    p.segmenter.spent_s = p.llm.spent_s = p.proposer.spent_s = 0;
+    std::vector<gvla::grasp_candidate> candidates;
     {
-      auto segs = p.segmenter.segment(frame.rgb, task);
-      benchmark::DoNotOptimize(segs);
-      const std::vector<gvla::chat_message> none;
-      for (const auto& a : r.plan.attempts) {
-        (void)a;
-        auto ans = p.llm.complete(none, {});
-        benchmark::DoNotOptimize(ans);
-      }
-      auto cands = p.proposer.propose(gvla::grasp_query{});
-      benchmark::DoNotOptimize(cands);
+      const double f0 = minor_faults();
+      const double t0 = cpu_now();
+      const gvla::pipeline_report r = p.run(frame, task);
+      const double t1 = cpu_now();
+      faults += minor_faults() - f0;
+      benchmark::DoNotOptimize(r.trajectory_world);
+      run_s += t1 - t0;
+      backend_s += p.segmenter.spent_s + p.llm.spent_s + p.proposer.spent_s;
+      for (const auto& t : r.timings) stage_s[t.which] += t.seconds;
+      accepted = r.grasp.filter.accepted.size();
+      scene_points = r.grasp.scene_points;
+      candidates = r.grasp.candidates;
     }
-    const double b1 = cpu_now();
     // The grasp stage's kernels alone, on the same inputs.
     const double s0 = cpu_now();
     auto scene = gvla::scene_cloud::create(frame.depth, frame.cam, p.settings.scene, p.settings.grasp.scene_stride);
@@ -222,18 +254,13 @@ void P1_run(benchmark::State& state) {
     const double s2 = cpu_now();
     gvla::grasp_filter<> f{p.settings.grasp.gripper, p.settings.grasp.filter, {}};
     // As the grasp stage: the scene points in the image window of the candidates' reach.
-    const auto window = scene->points_seeing(gvla::reach_of(r.grasp.candidates, f.gripper).scene);
-    auto filtered = f.filter(r.grasp.candidates, window, object->xyz, frame.depth, frame.cam);
+    const auto window = scene->points_seeing(gvla::reach_of(candidates, f.gripper).scene);
+    auto filtered = f.filter(candidates, window, object->xyz, frame.depth, frame.cam);
     const double s3 = cpu_now();
     benchmark::DoNotOptimize(filtered);
-    run_s += t1 - t0;
-    backend_s += b1 - b0;
     k_scene += s1 - s0;
     k_mask += s2 - s1;
     k_filter += s3 - s2;
-    for (const auto& t : r.timings) stage_s[t.which] += t.seconds;
-    accepted = r.grasp.filter.accepted.size();
-    scene_points = r.grasp.scene_points;
     ++runs;
   }
   const double per = 1e3 / static_cast<double>(runs);
@@ -244,6 +271,8 @@ void P1_run(benchmark::State& state) {
   state.counters["k_scene_backproject_ms"] = k_scene * per;
   state.counters["k_mask_backproject_ms"] = k_mask * per;
   state.counters["k_filter_ms"] = k_filter * per;
+  state.counters["faults_per_run"] = faults / static_cast<double>(runs);
+  state.counters["kept_MB"] = static_cast<double>(p.scratch.kept_bytes()) / 1e6;  // what the pipeline keeps between runs
   state.counters["accepted"] = static_cast<double>(accepted);
   state.counters["scene_points"] = static_cast<double>(scene_points);
 }
