@@ -127,7 +127,17 @@ std::optional<std::string> apply_sets(const args& a, gvla::region_grow_options& 
     const char* e = v.data() + v.size();
     auto r = std::from_chars(b, e, d);
     if (r.ec != std::errc() || r.ptr != e) return "--set " + k + ": '" + v + "' is not a number";
-    const auto as_int = [&](int& f) { f = static_cast<int>(std::clamp(d, -1e9, 1e9)); };
+    // Integers and switches take exactly such values: 12.5, 1e10, -1 for the seed or 2 for a
+    // switch are refused here, not truncated, clamped or wrapped.
+    std::optional<std::string> bad;
+    const auto as_int = [&](int& f) {
+      if (d == std::floor(d) && d >= -2147483648.0 && d <= 2147483647.0) f = static_cast<int>(d);
+      else bad = "--set " + k + ": '" + v + "' is not an integer in [-2^31, 2^31 - 1]";
+    };
+    const auto as_bool = [&](bool& f) {
+      if (d == 0.0 || d == 1.0) f = d == 1.0;
+      else bad = "--set " + k + ": '" + v + "' is not 0 or 1";
+    };
     if (k == "connectivity") as_int(o.connectivity);
     else if (k == "depth_jump_rel") o.depth_jump_rel = d;
     else if (k == "normal_radius_px") as_int(o.normal_radius_px);
@@ -140,15 +150,17 @@ std::optional<std::string> apply_sets(const args& a, gvla::region_grow_options& 
     else if (k == "roi_margin_px") as_int(o.roi_margin_px);
     else if (k == "invalid_hops") as_int(o.invalid_hops);
     else if (k == "click_search_px") as_int(o.click_search_px);
-    else if (k == "remove_plane") o.remove_plane = d != 0;
+    else if (k == "remove_plane") as_bool(o.remove_plane);
     else if (k == "plane_band_m") o.plane_band_m = d;
     else if (k == "plane_normal_deg") o.plane_normal_deg = d;
     else if (k == "plane_min_fraction") o.plane_min_fraction = d;
     else if (k == "plane_iterations") as_int(o.plane_iterations);
     else if (k == "plane_sample_stride_px") as_int(o.plane_sample_stride_px);
-    else if (k == "plane_seed") o.plane_seed = static_cast<std::uint32_t>(std::clamp(d, 0.0, 4294967295.0));
-    else if (k == "colour_fallback") o.colour_fallback = d != 0;
-    else if (k == "surface_patches") o.surface_patches = d != 0;
+    else if (k == "plane_seed") {
+      if (d == std::floor(d) && d >= 0.0 && d <= 4294967295.0) o.plane_seed = static_cast<std::uint32_t>(d);
+      else bad = "--set plane_seed: '" + v + "' is not an integer in [0, 2^32 - 1]";
+    } else if (k == "colour_fallback") as_bool(o.colour_fallback);
+    else if (k == "surface_patches") as_bool(o.surface_patches);
     else if (k == "patch_px") as_int(o.patch_px);
     else if (k == "patch_min_points") as_int(o.patch_min_points);
     else if (k == "patch_fold_deg") o.patch_fold_deg = d;
@@ -162,6 +174,7 @@ std::optional<std::string> apply_sets(const args& a, gvla::region_grow_options& 
     else if (k == "colour_cut_smoothness") o.colour_cut_smoothness = d;
     else if (k == "colour_cut_context") o.colour_cut_context = d;
     else return "--set: unknown field '" + k + "'";
+    if (bad) return bad;
   }
   return std::nullopt;
 }

@@ -257,8 +257,15 @@ run("segment, huge box", ["segment"] + frame + ["--points", "1,1", "--box", "0,0
 run("segment, box beyond int", ["segment"] + frame + ["--points", "1,1", "--box", "0,0,99999999999,1"], expect_exit=2)
 run("segment --set plane_iterations=1e9", ["segment"] + frame + ["--points", "1,1", "--set", "plane_iterations=1e9"],
     expect_code=("gvla.perception", "invalid settings"))
-run("segment --set normal_radius_px=-1e300", ["segment"] + frame + ["--points", "1,1", "--set", "normal_radius_px=-1e300"],
-    expect_code=("gvla.perception", "invalid settings"))
+# Integers, the seed and switches take exactly such values (not truncated, clamped or wrapped).
+for kv in ["normal_radius_px=-1e300", "patch_px=12.5", "plane_iterations=3e9", "plane_seed=-1", "plane_seed=1e20",
+           "plane_seed=4294967296", "remove_plane=2", "surface_patches=0.5", "colour_fallback=nan"]:
+    code, _, err, _ = run("segment --set " + kv, ["segment"] + frame + ["--points", "1,1", "--set", kv],
+                          expect_code=("gvla.cli", "usage"), expect_exit=2)
+    if kv.split("=")[0] not in err.decode("utf-8", "replace"):
+        failures.append("--set " + kv + ": the error does not name the field: " + err.decode("utf-8", "replace"))
+for kv in ["plane_seed=4294967295", "plane_seed=0", "remove_plane=1", "patch_px=12"]:  # in range: the frame's own error
+    run("segment --set " + kv, ["segment"] + frame + ["--points", "1,1", "--set", kv], expect_code=("gvla.core", "no valid depth"))
 run("segment --eval-labels, label PNG bomb", ["segment"] + frame + ["--mask", path("bomb.png"), "--eval-labels"],
     expect_code=("gvla.core", "shape mismatch"), max_rss_mb=60)
 run("segment --frame, colour PNG bomb", ["segment", "--frame", path("frame_bomb_colour.json"), "--points", "1,1"],
