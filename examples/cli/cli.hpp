@@ -34,6 +34,7 @@
 #include <set>
 #include <string>
 #include <string_view>
+#include <type_traits>
 #include <vector>
 
 namespace gvla::cli {
@@ -90,10 +91,21 @@ class args {
     auto [p, ec] = std::from_chars(b, e, v);
     if (ec != std::errc() || p != e) {
       bad = true;
+      if (!number_problem_.empty()) return std::nullopt;  // the first one is told
+      const std::string shown = "'" + (s->size() > 40 ? s->substr(0, 40) + "..." : *s) + "'";
+      if (ec == std::errc::result_out_of_range)
+        number_problem_ = " (--" + k + ": " + shown + " is out of the range of " +
+                          (std::is_same_v<T, float> ? "a float" : std::is_floating_point_v<T> ? "a double" : "its integer type") + ")";
+      else
+        number_problem_ = " (--" + k + ": " + shown + " is not " +
+                          (std::is_floating_point_v<T> ? "a number" : "an integer") + ")";
       return std::nullopt;
     }
     return v;
   }
+  /// Why the first numeric option that `number` refused was refused (" (--k: 'v' is not a
+  /// number)"), or "" when none was: appended to the command's usage message.
+  [[nodiscard]] const std::string& number_problem() const noexcept { return number_problem_; }
   /// Every value of a repeatable option, in command-line order (`get` gives the last).
   [[nodiscard]] std::vector<std::string> all(const std::string& k) const {
     auto it = all_.find(k);
@@ -108,6 +120,7 @@ class args {
   }
 
  private:
+  mutable std::string number_problem_;
   std::map<std::string, std::string> options_;
   std::map<std::string, std::vector<std::string>> all_;
   std::vector<std::string> positional_;

@@ -73,7 +73,7 @@ int run_bank(const args& a, std::ostream& out, std::ostream& err) {
   const auto dim = a.number<long>("dim", bad).value_or(384);
   const auto k = a.number<long>("k", bad).value_or(5);
   const auto threshold = a.number<double>("threshold", bad).value_or(0.95);
-  if (bad) return gvla::cli::usage_error(err, "--dim and --k take integers, --threshold a number");
+  if (bad) return gvla::cli::usage_error(err, "--dim and --k take integers, --threshold a number" + a.number_problem());
   if (dim < 1 || dim > 8192) return gvla::cli::usage_error(err, "--dim must be in [1, 8192]");
   if (k < 0 || k > 100000) return gvla::cli::usage_error(err, "--k must be in [0, 100000]");
   gvla::bank_settings s;

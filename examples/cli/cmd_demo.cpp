@@ -480,7 +480,7 @@ int run_episodes(const args& a, std::ostream& out, std::ostream& err, std::size_
                  int height, const fs::path& dir, const demo_options& o, bool as_json) {
   bool bad = false;
   const long threads_opt = a.number<long>("threads", bad).value_or(0);
-  if (bad || threads_opt < 0 || threads_opt > 256) return gvla::cli::usage_error(err, "--threads must be in [0, 256] (0 = all cores)");
+  if (bad || threads_opt < 0 || threads_opt > 256) return gvla::cli::usage_error(err, "--threads must be in [0, 256] (0 = all cores)" + a.number_problem());
   unsigned threads = threads_opt > 0 ? static_cast<unsigned>(threads_opt) : std::max(1u, std::thread::hardware_concurrency());
   threads = static_cast<unsigned>(std::min<std::size_t>(threads, n));
   auto writer = gvla::dataset_writer::open(dir);
@@ -675,7 +675,7 @@ int run_demo(const args& a, std::ostream& out, std::ostream& err) {
   const long k = a.number<long>("k", bad).value_or(3);
   const long episodes = a.number<long>("episodes", bad).value_or(0);
   const long stride = a.number<long>("ply-stride", bad).value_or(2);
-  if (bad) return gvla::cli::usage_error(err, "--width, --height, --seed, --k, --episodes, --threads and --ply-stride take integers");
+  if (bad) return gvla::cli::usage_error(err, "--width, --height, --seed, --k, --episodes, --threads and --ply-stride take integers" + a.number_problem());
   if (width < 16 || height < 16 || width > 4096 || height > 4096)
     return gvla::cli::usage_error(err, "--width and --height must be in [16, 4096]");
   if (seed < 0 || seed > 0xFFFFFFFFLL) return gvla::cli::usage_error(err, "--seed must be in [0, 2^32)");

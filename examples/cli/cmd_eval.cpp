@@ -400,7 +400,7 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
   bool bad = false;
   const long offset = a.number<long>("label-offset", bad).value_or(1);
   const long seed = a.number<long>("seed", bad).value_or(42);
-  if (bad || seed < 0 || seed > 0xFFFFFFFFL) return gvla::cli::usage_error(err, "--label-offset takes an integer, --seed one in [0, 2^32)");
+  if (bad || seed < 0 || seed > 0xFFFFFFFFL) return gvla::cli::usage_error(err, "--label-offset takes an integer, --seed one in [0, 2^32)" + a.number_problem());
   const std::string proposer = a.get_or("proposer", "antipodal");
   if (proposer != "antipodal" && proposer != "grasps") return gvla::cli::usage_error(err, "--proposer must be antipodal or grasps");
   if (proposer == "grasps" && grasps.empty()) return gvla::cli::usage_error(err, "--proposer grasps needs --grasps FILE");

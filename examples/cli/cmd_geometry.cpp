@@ -42,7 +42,7 @@ int run_backproject(const args& a, std::ostream& out, std::ostream& err) {
   opt.min_depth = a.number<float>("min-depth", bad).value_or(0.0f);
   opt.max_depth = a.number<float>("max-depth", bad).value_or(std::numeric_limits<float>::infinity());
   opt.stride = a.number<int>("stride", bad).value_or(1);
-  if (bad) return gvla::cli::usage_error(err, "--min-depth, --max-depth and --stride take numbers");
+  if (bad) return gvla::cli::usage_error(err, "--min-depth, --max-depth and --stride take numbers" + a.number_problem());
 
   auto cloud = gvla::cli::with_depth(*f, [&](const auto& depth) -> gvla::result<gvla::point_cloud> {
     if (f->mask)
@@ -97,7 +97,7 @@ int run_lookup(const args& a, std::ostream& out, std::ostream& err) {
   gvla::lookup_options opt;
   opt.radius = a.number<int>("radius", bad).value_or(opt.radius);
   opt.min_valid = a.number<int>("min-valid", bad).value_or(opt.min_valid);
-  if (bad) return gvla::cli::usage_error(err, "--radius and --min-valid take integers");
+  if (bad) return gvla::cli::usage_error(err, "--radius and --min-valid take integers" + a.number_problem());
   const auto& K = f->camera.cam.intrinsics;
   json points = json::array();
   std::size_t ok = 0;
@@ -129,7 +129,7 @@ int run_sample(const args& a, std::ostream& out, std::ostream& err) {
   gvla::mask_sampling_options opt;
   const auto k = a.number<long>("k", bad).value_or(3);
   opt.interior_margin = a.number<int>("margin", bad).value_or(opt.interior_margin);
-  if (bad || k < 0) return gvla::cli::usage_error(err, "--k and --margin take non-negative integers");
+  if (bad || k < 0) return gvla::cli::usage_error(err, "--k and --margin take non-negative integers" + a.number_problem());
   opt.k = static_cast<std::size_t>(k);
   const std::string spread = a.get_or("spread", "camera");
   if (spread == "pixel") opt.spread = gvla::mask_sampling_options::space::pixel;

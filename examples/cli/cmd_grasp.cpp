@@ -204,7 +204,7 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
   const auto max_opening = a.number<double>("max-opening", bad).value_or(0.08);
   const auto seed = a.number<long>("seed", bad).value_or(42);
   const auto max_depth = a.number<double>("max-depth", bad);
-  if (bad) return gvla::cli::usage_error(err, "--list, --min-points, --seed need integers; --max-opening, --max-depth numbers");
+  if (bad) return gvla::cli::usage_error(err, "--list, --min-points, --seed need integers; --max-opening, --max-depth numbers" + a.number_problem());
   if (list_n < 0 || min_points < 1 || seed < 0 || seed > 0xFFFFFFFFL)
     return gvla::cli::usage_error(err, "--list >= 0, --min-points >= 1, --seed in [0, 2^32)");
   if (!(std::isfinite(max_opening) && max_opening > 0.0) || (max_depth && !(*max_depth > 0.0)))

@@ -55,7 +55,7 @@ int run_parse_asm(const gvla::cli::args& a, std::ostream& out, std::ostream& err
   const auto width = a.number<int>("width", bad);
   const auto height = a.number<int>("height", bad);
   const auto min_points = a.number<std::size_t>("min-points", bad);
-  if (bad) return gvla::cli::usage_error(err, "--width, --height and --min-points take integers");
+  if (bad) return gvla::cli::usage_error(err, "--width, --height and --min-points take integers" + a.number_problem());
   if (width.has_value() != height.has_value())
     return gvla::cli::usage_error(err, "--width and --height go together");
   if (width && (*width <= 0 || *height <= 0 || *width > gvla::max_image_side || *height > gvla::max_image_side))

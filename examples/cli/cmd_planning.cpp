@@ -187,7 +187,7 @@ int run_validate_path(const gvla::cli::args& a, std::ostream& out, std::ostream&
   if (auto v = a.number<double>("max-step", bad)) st.max_step_m = *v;
   if (auto v = a.number<std::size_t>("max-points", bad)) st.max_points = *v;
   if (auto v = a.number<double>("tolerance", bad)) st.tolerance = *v;
-  if (bad) return usage_error(err, "a numeric option is not a number");
+  if (bad) return usage_error(err, "a numeric option is not a number" + a.number_problem());
   if (st.max_points < 1 || !(st.tolerance >= 0) || !(st.clearance_m >= 0) || !(st.max_step_m > 0))
     return usage_error(err, "--max-points must be >= 1, --tolerance and --clearance >= 0, --max-step > 0");
   st.bounds = a.has("clamp") ? gvla::bounds_policy::clamp : gvla::bounds_policy::reject;

@@ -467,7 +467,7 @@ int run_eval(const args& a, const frame_data& fd, const gvla::region_grow_predic
              std::ostream& err) {
   bool bad = false;
   const long min_pixels = a.number<long>("min-pixels", bad).value_or(50);
-  if (bad || min_pixels < 1 || min_pixels > (1L << 30)) return gvla::cli::usage_error(err, "--min-pixels must be in [1, 2^30]");
+  if (bad || min_pixels < 1 || min_pixels > (1L << 30)) return gvla::cli::usage_error(err, "--min-pixels must be in [1, 2^30]" + a.number_problem());
   std::size_t skipped = 0;
   const auto objects = objects_of(*fd.labels, a.has("components"), static_cast<std::size_t>(min_pixels), skipped);
   const gvla::mask_frame mf{fd.rgb.view(), fd.depth.view(), fd.cam};

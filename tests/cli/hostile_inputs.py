@@ -241,6 +241,14 @@ frame = ["--camera", path("cam.json"), "--depth-f32", path("depth.f32")]
 run("backproject --stride 0", ["backproject"] + frame + ["--stride", "0"], expect_code=("gvla.core", "invalid settings"),
     expect_exit=2)
 run("backproject --min-depth nan", ["backproject"] + frame + ["--min-depth", "nan"], expect_code=("gvla.core", "invalid settings"))
+# A number out of its type's range, or not of its kind, is named with the reason.
+for opt, val, why in [("--min-depth", "1e308", "is out of the range of a float"), ("--min-depth", "abc", "is not a number"),
+                      ("--stride", "2.5", "is not an integer"), ("--stride", "99999999999", "is out of the range of its integer type")]:
+    code, _, err, _ = run("backproject %s %s" % (opt, val), ["backproject"] + frame + [opt, val],
+                          expect_code=("gvla.cli", "usage"), expect_exit=2)
+    text = err.decode("utf-8", "replace")
+    if ("%s: '%s' %s" % (opt, val, why)) not in text:
+        failures.append("backproject %s %s: the error does not say why: %s" % (opt, val, text))
 run("lookup --radius 1e9", ["lookup"] + frame + ["--px", "1,1", "--radius", "1000000000"], expect_code=("gvla.core", "invalid settings"))
 write("mask.png", png(4, 4, rows=zlib.compress(b"\0\xff\xff\xff\xff" * 4)))
 run("sample --k 1e9", ["sample"] + frame + ["--mask", path("mask.png"), "--k", "1000000000"], expect_exit=1, max_rss_mb=60)
