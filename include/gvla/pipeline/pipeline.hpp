@@ -38,12 +38,12 @@
 /// Thread-safety: `run` is const. One pipeline per thread is always safe; a pipeline
 /// shared by threads is safe when its backends' const members are (the shipped defaults
 /// are). `run_and_learn` and `learn` add to the knowledge bank and are not const.
+/// The observer is called from one thread at a time (the pipeline serialises the calls).
 ///
 /// Memory kept between runs: the frame's scene cloud (16 bytes a point at the filter's
 /// stride: 3.7 MB at 1280 x 720) and the filter's window of it, in `scratch`, which the next
 /// run reuses instead of allocating them again (`pipeline_scratch`; `scratch.release()`
 /// frees them).
-/// The observer is called from one thread at a time (the pipeline serialises the calls).
 
 #include "gvla/core/config.hpp"
 #include "gvla/core/rgbd_view.hpp"
