@@ -40,7 +40,8 @@ constexpr const char* parse_path_usage =
     "                  `gvla grammar path --format json-schema`, JSON whitespace around only.\n"
     "  --reasoning     with --strict: also accept the reasoning preamble of\n"
     "                  `gvla grammar path --reasoning`: [<think>] TEXT </think>, then at most two\n"
-    "                  newlines; TEXT holds no '<' and at most 8192 characters\n"
+    "                  newlines; TEXT holds no '<' and at most 8192 characters (not with\n"
+    "                  --json-answer: the JSON forms have no preamble)\n"
     "  --json-answer   the answer is the JSON format {\"steps\": [{\"point\": [x, y, z]}, {\"action\": \"Grasp\"}]}\n"
     "\n"
     "output (stdout, exit 0):\n"
@@ -137,6 +138,9 @@ int run_parse_path(const gvla::cli::args& a, std::ostream& out, std::ostream& er
   gvla::path_parse_settings st;
   st.strict = a.has("strict");
   if (a.has("reasoning") && !st.strict) return gvla::cli::usage_error(err, "--reasoning goes with --strict");
+  if (a.has("reasoning") && a.has("json-answer"))
+    return gvla::cli::usage_error(err, "--reasoning does not go with --json-answer: the strict JSON form has no reasoning "
+                                       "preamble (give the answer's JSON alone)");
   st.form.reasoning = a.has("reasoning");
   auto r = a.has("json-answer") ? gvla::parse_path_json(*text, st) : gvla::parse_path(*text, st);
   if (!r) return gvla::cli::fail(err, r.error());

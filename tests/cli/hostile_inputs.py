@@ -144,6 +144,10 @@ run("validate-path, inverted workspace", ["validate-path", "--path", path("vp.js
     "--workspace-max", "0,0,0"], expect_code=("gvla.core", "invalid argument"), expect_exit=2)
 run("validate-path --tolerance inf", ["validate-path", "--path", path("vp.json"), "--tolerance", "inf"] + WS,
     expect_code=("gvla.planning", "invalid settings"), expect_exit=2)
+# A reasoning preamble has no JSON form: the combination is refused, not silently ignored.
+run("parse-path --strict --reasoning --json-answer", ["parse-path", "--strict", "--reasoning", "--json-answer",
+    "--file", path("vp.json")], expect_code=("gvla.cli", "usage"), expect_exit=2)
+run("parse-path --strict --json-answer", ["parse-path", "--strict", "--json-answer", "--file", path("vp.json")], expect_exit=0)
 run("bank search, huge --dim", ["bank", "search", "--bank", path("b.jsonl"), "--query", "q", "--dim", "65536"], expect_exit=2)
 cube = "".join(f"{x * 0.005} {y * 0.005} {z * 0.005}\n" for x in range(-3, 4) for y in range(-3, 4) for z in range(0, 7)
                if x in (-3, 3) or y in (-3, 3) or z in (0, 6))

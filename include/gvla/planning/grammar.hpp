@@ -258,7 +258,8 @@ namespace detail {
 ///
 /// **Strict** (`settings.strict`): the text must be exactly one JSON document valid
 /// against `path_json_schema(settings.form)` (JSON whitespace around it only; no
-/// reasoning, fences or prose); additionally `value_out_of_range` (a coordinate outside
+/// reasoning, fences or prose: `settings.form.reasoning` does not apply to the JSON form,
+/// whose grammar and schema have no preamble); additionally `value_out_of_range` (a coordinate outside
 /// [0, 1]), `too_many_items` (more than `max_json_steps(form)` steps) and
 /// `unexpected_character` (a key the schema does not name).
 [[nodiscard]] GVLA_INLINE result<parsed_path> parse_path_json(std::string_view text, const path_parse_settings& settings = {})
