@@ -339,6 +339,7 @@ lift_tail_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, in
   // Per lane: X, Y, Z as `lift_one` computes them (no contraction), then packed.
   __m512 c[3];
   if constexpr (World) {
+#pragma GCC unroll 3
     for (int r = 0; r < 3; ++r) {
       const __m512 dir = _mm512_add_ps(no_contract(_mm512_mul_ps(rx, _mm512_set1_ps(p.R[r]))), _mm512_set1_ps(rc.b[r]));
       c[r] = _mm512_maskz_compress_ps(k, _mm512_add_ps(no_contract(_mm512_mul_ps(z, dir)), _mm512_set1_ps(p.t[r])));
@@ -349,6 +350,7 @@ lift_tail_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, in
     c[1] = _mm512_mul_ps(_mm512_set1_ps(rc.ry), c[2]);
   }
   const unsigned cnt = static_cast<unsigned>(__builtin_popcount(static_cast<unsigned>(k))), floats = 3 * cnt;
+#pragma GCC unroll 3
   for (unsigned j = 0; j < 3; ++j) {
     const __m512 v = _mm512_permutex2var_ps(_mm512_permutex2var_ps(c[0], _mm512_loadu_si512(aos16.xy[j]), c[1]),
                                             _mm512_loadu_si512(aos16.z[j]), c[2]);
@@ -389,11 +391,12 @@ lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, in
   __m512i pv = _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(pix_first)), lane);
   const __m512i sixteen_i = _mm512_set1_epi32(16 * step);
   const __m512i evens = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
-  __m512i ixy[3], iz[3];
-  for (int c = 0; c < 3; ++c) {
-    ixy[c] = _mm512_loadu_si512(aos16.xy[c]);
-    iz[c] = _mm512_loadu_si512(aos16.z[c]);
-  }
+  // Written out, not looped: at -O2 GCC 12 keeps a loop over three vectors rolled (the
+  // indices then live in memory), and the kernel ran 1.4-1.6x slower than at -O3.
+  const __m512i ixy0 = _mm512_loadu_si512(aos16.xy[0]), ixy1 = _mm512_loadu_si512(aos16.xy[1]),
+                ixy2 = _mm512_loadu_si512(aos16.xy[2]);
+  const __m512i iz0 = _mm512_loadu_si512(aos16.z[0]), iz1 = _mm512_loadu_si512(aos16.z[1]),
+                iz2 = _mm512_loadu_si512(aos16.z[2]);
   __m512 r0{}, r1{}, r2{}, tx{}, ty{}, tz{};
   if constexpr (World) {
     r0 = _mm512_set1_ps(p.R[0]);
@@ -445,8 +448,9 @@ lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, in
       Y = _mm512_mul_ps(ry, Z);
     }
     float* o = out + 3 * n;
-    for (int c = 0; c < 3; ++c)
-      _mm512_storeu_ps(o + 16 * c, _mm512_permutex2var_ps(_mm512_permutex2var_ps(X, ixy[c], Y), iz[c], Z));
+    _mm512_storeu_ps(o, _mm512_permutex2var_ps(_mm512_permutex2var_ps(X, ixy0, Y), iz0, Z));
+    _mm512_storeu_ps(o + 16, _mm512_permutex2var_ps(_mm512_permutex2var_ps(X, ixy1, Y), iz1, Z));
+    _mm512_storeu_ps(o + 32, _mm512_permutex2var_ps(_mm512_permutex2var_ps(X, ixy2, Y), iz2, Z));
     if constexpr (WithPixel) {
       // Exactly the valid indices (Zen 5), or a full register at the running position.
       if constexpr (CompressStore) _mm512_mask_compressstoreu_epi32(pix + n, k, pv);
