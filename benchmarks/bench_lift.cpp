@@ -54,12 +54,19 @@ const scene& scene_for(int W, int H) {
 // -O2's "very cheap" vectoriser model leaves these loops scalar; ask for -O3's model.
 #define BENCH_CLONES \
   __attribute__((target_clones("avx512f", "avx2", "default"), optimize("vect-cost-model=dynamic")))
+#define BENCH_NOINLINE __attribute__((noinline))
+#elif defined(__clang__) && defined(__x86_64__) && __clang_major__ >= 14
+// Clang's multiversioned functions are called through a resolver (never inlined), and
+// it refuses `noinline` next to `target_clones`.
+#define BENCH_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#define BENCH_NOINLINE
 #else
 #define BENCH_CLONES
+#define BENCH_NOINLINE __attribute__((noinline))
 #endif
 
 // Reads all N input values; writes `count` xyz triples (12 bytes each).
-BENCH_CLONES __attribute__((noinline)) std::uint32_t stream_f32(const float* d, std::size_t N, std::size_t count,
+BENCH_CLONES BENCH_NOINLINE std::uint32_t stream_f32(const float* d, std::size_t N, std::size_t count,
                                                                  float* out) {
   for (std::size_t i = 0; i < count; ++i) {
     const float v = d[i];
@@ -73,7 +80,7 @@ BENCH_CLONES __attribute__((noinline)) std::uint32_t stream_f32(const float* d, 
   return acc;
 }
 
-BENCH_CLONES __attribute__((noinline)) std::uint32_t stream_u16(const std::uint16_t* d, std::size_t N,
+BENCH_CLONES BENCH_NOINLINE std::uint32_t stream_u16(const std::uint16_t* d, std::size_t N,
                                                                  std::size_t count, float* out) {
   for (std::size_t i = 0; i < count; ++i) {
     const float v = static_cast<float>(d[i]);
@@ -87,7 +94,7 @@ BENCH_CLONES __attribute__((noinline)) std::uint32_t stream_u16(const std::uint1
 }
 
 // Reads all N mask bytes and `count` depth values, writes `count` xyz triples.
-BENCH_CLONES __attribute__((noinline)) std::uint32_t stream_mask(const std::uint8_t* m, std::size_t N,
+BENCH_CLONES BENCH_NOINLINE std::uint32_t stream_mask(const std::uint8_t* m, std::size_t N,
                                                                   const float* d, std::size_t count, float* out) {
   std::uint32_t acc = 0;
   for (std::size_t i = 0; i < N; ++i) acc |= m[i];
@@ -109,7 +116,7 @@ __attribute__((noinline)) void stream_memcpy(const void* in, std::size_t in_byte
 }
 
 // One pass per pick: squared distance of every point to a point, min-merged into dist.
-BENCH_CLONES __attribute__((noinline)) void distance_pass(const float* xyz, std::size_t n, const float* q,
+BENCH_CLONES BENCH_NOINLINE void distance_pass(const float* xyz, std::size_t n, const float* q,
                                                           float* dist) {
   const float qx = q[0], qy = q[1], qz = q[2];
   for (std::size_t i = 0; i < n; ++i) {
@@ -363,7 +370,7 @@ BENCHMARK(W1s_scene<std::uint16_t>)->Name("W1s/scene_cloud/u16")->Arg(2)->Arg(1)
 // the AVX2 search and the portable one, next to a streaming read of every mask byte.
 // ------------------------------------------------------------------------------------
 
-BENCH_CLONES __attribute__((noinline)) std::uint32_t stream_bytes(const std::uint8_t* m, std::size_t N) {
+BENCH_CLONES BENCH_NOINLINE std::uint32_t stream_bytes(const std::uint8_t* m, std::size_t N) {
   std::uint32_t acc = 0;
   for (std::size_t i = 0; i < N; ++i) acc |= m[i];
   return acc;

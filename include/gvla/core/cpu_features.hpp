@@ -8,8 +8,11 @@
 /// `GVLA_DETAIL_X86_DISPATCH` is 1 on x86-64 with GCC or Clang (the multi-version kernels
 /// exist), 0 elsewhere (only the baseline loops exist). The queries below are declared on
 /// x86 (32 or 64 bit) with GCC or Clang, where `<immintrin.h>` is included. `GVLA_DETAIL_AVX512` is 1 when the AVX-512
-/// versions are compiled too (GCC only: they need `optimize("fp-contract=off")` so that
-/// their results equal the baseline's bit for bit).
+/// versions are compiled too (x86-64 with GCC or Clang). Their results equal the baseline's
+/// bit for bit: with GCC they carry `optimize("fp-contract=off")`
+/// (`GVLA_DETAIL_NO_FP_CONTRACT`), since AVX-512 targets bring FMA; Clang does not contract
+/// separate intrinsics, and every product that an addition follows passes through an empty
+/// `asm` (`no_contract`), which neither compiler can fuse across.
 ///
 /// The queries read the CPU's feature bits (`__builtin_cpu_supports`): cheap, pure and
 /// thread-safe. They are internal (`gvla::detail`); kernels of any area may use them.
@@ -26,11 +29,23 @@
 #else
 #define GVLA_DETAIL_X86_DISPATCH 0
 #endif
-// The AVX-512 dense kernels need GCC's optimize("fp-contract=off") (AVX-512 targets bring FMA).
-#if GVLA_DETAIL_X86_DISPATCH && !defined(__clang__)
+#if GVLA_DETAIL_X86_DISPATCH
 #define GVLA_DETAIL_AVX512 1
 #else
 #define GVLA_DETAIL_AVX512 0
+#endif
+/// `GVLA_DETAIL_NO_FP_CONTRACT`: the last attribute of a kernel that must round like the
+/// portable code (`[[gnu::target(...), GVLA_DETAIL_NO_FP_CONTRACT]]`; empty with Clang).
+/// `GVLA_DETAIL_FP_CONTRACT_OFF`: the first line of the body of scalar code such a kernel
+/// inlines (Clang's `fp contract(off)` pragma: in a function whose target has FMA, Clang
+/// contracts `a * b + c` written in one expression; empty with GCC, where the kernel's
+/// attribute covers what it inlines).
+#if defined(__clang__)
+#define GVLA_DETAIL_NO_FP_CONTRACT
+#define GVLA_DETAIL_FP_CONTRACT_OFF _Pragma("clang fp contract(off)")
+#else
+#define GVLA_DETAIL_NO_FP_CONTRACT gnu::optimize("fp-contract=off")
+#define GVLA_DETAIL_FP_CONTRACT_OFF
 #endif
 
 /// `GVLA_DETAIL_AVX2_KERNEL`: the attributes of an AVX2 kernel that must round like the

@@ -16,8 +16,8 @@
 /// **Arithmetic.** Points are computed in `float`: `z = value * (1 / depth_scale)`,
 /// `x = ((x_px - cx) * (1 / fx)) * z` (and y alike), the world transform in float.
 /// The result is within a few float ulps of the exact double computation. On x86-64
-/// with GCC or Clang the dense kernels are compiled twice (baseline and AVX2; with GCC
-/// also AVX-512) and the widest version the CPU has is picked at run time; all give
+/// with GCC or Clang the dense kernels are compiled three times (baseline, AVX2 and
+/// AVX-512) and the widest version the CPU has is picked at run time; all give
 /// identical results (no FMA contraction in any of them).
 ///
 /// **Threading.** All functions are pure: concurrent calls on the same inputs are safe;

@@ -285,7 +285,7 @@ crop_packed_avx512(const float* xyz, std::size_t end, const float* lo, const flo
 
 /// @brief 0: portable path, 1: AVX2 with shift compaction, 2: AVX2 with BMI2 `pext`
 /// (not on AMD family 17h, Zen 1/2, whose `pext` is microcoded and slow), 3: AVX-512 with
-/// `pext` (GCC builds on x86-64; Zen 1/2 have no AVX-512).
+/// `pext` (x86-64 GCC and Clang builds; Zen 1/2 have no AVX-512).
 [[nodiscard]] inline int crop_cpu_path() noexcept {
   // Both AVX2 variants are compiled for avx2 + bmi2 + popcnt, so all three are required.
   if (!cpu_has_avx2_bmi2()) return 0;

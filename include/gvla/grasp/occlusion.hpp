@@ -208,7 +208,7 @@ template <class DepthT>
 /// is read with a masked gather (off-image and past-the-row lanes read nothing) when every
 /// pixel's element offset fits an `int`; otherwise, and for `uint16` depth, per sample.
 template <class DepthT>
-[[gnu::target(GVLA_DETAIL_OCCLUSION_AVX512), gnu::optimize("fp-contract=off")]] inline void
+[[gnu::target(GVLA_DETAIL_OCCLUSION_AVX512), GVLA_DETAIL_NO_FP_CONTRACT]] inline void
 occluded_row_avx512(const Eigen::Vector3d& pij, const Eigen::Vector3d& dK, int n, const occlusion_row_consts& c,
                     const depth_view<DepthT>& depth, std::size_t counts[3]) noexcept {
   const __m512d px = _mm512_set1_pd(pij.x()), py = _mm512_set1_pd(pij.y()), pz = _mm512_set1_pd(pij.z());

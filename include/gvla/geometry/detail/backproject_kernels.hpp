@@ -65,6 +65,7 @@ struct row_consts {
 };
 
 [[nodiscard]] inline row_consts make_row_consts(const lift_plan& p, int y) noexcept {
+  GVLA_DETAIL_FP_CONTRACT_OFF
   row_consts rc;
   rc.ry = (static_cast<float>(y) - p.cy) * p.ify;
   if (p.world)
@@ -76,6 +77,7 @@ struct row_consts {
 template <bool World>
 [[gnu::always_inline]] inline void lift_one(const lift_plan& p, const row_consts& rc, float xf, float z,
                                             float* o) noexcept {
+  GVLA_DETAIL_FP_CONTRACT_OFF
   const float rx = (xf - p.cx) * p.ifx;
   if constexpr (World) {
     o[0] = z * (rx * p.R[0] + rc.b[0]) + p.t[0];
@@ -98,6 +100,7 @@ template <class DepthT, bool World, bool WithPixel>
                                                          const DepthT* src, int count, int step, int x_first,
                                                          std::uint32_t pix_first, float* out,
                                                          std::uint32_t* pix) noexcept {
+  GVLA_DETAIL_FP_CONTRACT_OFF
   constexpr int B = 16;
   std::size_t n = 0;
   const float lo = p.range.lo, hi = p.range.hi, inv_scale = p.inv_scale;
@@ -320,7 +323,7 @@ inline constexpr aos16_index aos16 = make_aos16_index();
 /// points. Cheaper than the AVX2 kernel's set-up for a few pixels, which a masked lift
 /// pays once per run of set pixels.
 template <class DepthT, bool World, bool WithPixel>
-[[gnu::target(GVLA_DETAIL_AVX512_TARGET), gnu::optimize("fp-contract=off")]] inline std::size_t
+[[gnu::target(GVLA_DETAIL_AVX512_TARGET), GVLA_DETAIL_NO_FP_CONTRACT]] inline std::size_t
 lift_tail_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, int count, int x_first,
                  std::uint32_t pix_first, float* out, std::uint32_t* pix) noexcept {
   const auto lanes = static_cast<__mmask16>((1u << count) - 1u);
@@ -377,7 +380,7 @@ lift_tail_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, in
 /// picked from two loads (a block runs only when the pixel after its last is in the span,
 /// so nothing past it is read).
 template <class DepthT, bool World, bool WithPixel, bool CompressStore = false>
-[[gnu::target(GVLA_DETAIL_AVX512_TARGET), gnu::optimize("fp-contract=off")]] inline std::size_t
+[[gnu::target(GVLA_DETAIL_AVX512_TARGET), GVLA_DETAIL_NO_FP_CONTRACT]] inline std::size_t
 lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, int count, int step, int x_first,
                  std::uint32_t pix_first, float* out, std::uint32_t* pix) noexcept {
   std::size_t n = 0;
@@ -541,7 +544,7 @@ template <class DepthT, bool World, bool WithPixel>
 
 #if GVLA_DETAIL_AVX512
 template <class DepthT, bool World, bool WithPixel>
-[[nodiscard, gnu::target(GVLA_DETAIL_AVX512_TARGET), gnu::optimize("fp-contract=off")]] inline lift_outcome
+[[nodiscard, gnu::target(GVLA_DETAIL_AVX512_TARGET), GVLA_DETAIL_NO_FP_CONTRACT]] inline lift_outcome
 lift_dense_avx512(const lift_plan& p, const image_view<DepthT>& img, float* out, std::uint32_t* pix, std::size_t cap) noexcept {
   // Two versions for the pixel-index store, chosen once per call (a branch inside the
   // loop measured up to 15 % slower on uint16 depth).
@@ -869,7 +872,7 @@ template <class DepthT, class M, bool World, bool WithPixel>
 
 #if GVLA_DETAIL_AVX512
 template <class DepthT, class M, bool World, bool WithPixel>
-[[nodiscard, gnu::target(GVLA_DETAIL_AVX512_TARGET), gnu::optimize("fp-contract=off")]] inline lift_outcome
+[[nodiscard, gnu::target(GVLA_DETAIL_AVX512_TARGET), GVLA_DETAIL_NO_FP_CONTRACT]] inline lift_outcome
 lift_masked_avx512(const lift_plan& p, const image_view<DepthT>& img, const M& mask, float* out, std::uint32_t* pix,
                    std::size_t cap, std::span<const mask_extent> extents = {}) noexcept {
   if constexpr (WithPixel)
