@@ -216,7 +216,7 @@ bool same_tag(const std::optional<gvla::text::tag_match>& a, const std::optional
 }  // namespace
 
 TEST_CASE("scan_answer_tags finds the tags of the separate searches (random tag soup)") {
-  static const char* pieces[] = {"<ans>", "</ans>", "<ANS>", "</Ans>", "\xE2\x9F\xA8" "ans\xE2\x9F\xA9",
+  static const char* pieces[] = {"<ans>", "</ans>", "<ANS>", "</Ans>", ("\xE2\x9F\xA8" "ans\xE2\x9F\xA9"),
                                  "\xE2\x9F\xA8/ans>", "<ans\xE2\x9F\xA9", "<think>", "</think>", "<Think>",
                                  "\xE2\x9F\xA8/think\xE2\x9F\xA9", "</THINK>", "<", "</", "<a", "<an", "<t", "\xE2",
                                  "\xE2\x9F", "\xE2\x9F\xA8", "x", " [1] ", "<action>", ">", "/", "ans", "think"};
