@@ -39,6 +39,13 @@
 
 namespace gvla::cli {
 
+/// A user's argument as messages echo it: the first 40 bytes of a longer one followed by
+/// "...", so an error line stays short whatever was passed; `quoted_arg` adds quotes.
+[[nodiscard]] inline std::string clipped_arg(std::string_view s) {
+  return std::string(s.substr(0, 40)) + (s.size() > 40 ? "..." : "");
+}
+[[nodiscard]] inline std::string quoted_arg(std::string_view s) { return "'" + clipped_arg(s) + "'"; }
+
 /// Parsed command line: `--key value`, `--flag`, and positional arguments.
 class args {
  public:
@@ -57,7 +64,7 @@ class args {
         } else if (flags.count(key) || key == "help") {
           value = "1";
         } else if (options && !options->count(key)) {
-          err = "unknown option --" + key;
+          err = "unknown option --" + clipped_arg(key);
           return std::nullopt;
         } else if (i + 1 < argc) {
           value = argv[++i];
@@ -92,7 +99,7 @@ class args {
     if (ec != std::errc() || p != e) {
       bad = true;
       if (!number_problem_.empty()) return std::nullopt;  // the first one is told
-      const std::string shown = "'" + (s->size() > 40 ? s->substr(0, 40) + "..." : *s) + "'";
+      const std::string shown = quoted_arg(*s);
       if (ec == std::errc::result_out_of_range)
         number_problem_ = " (--" + k + ": " + shown + " is out of the range of " +
                           (std::is_same_v<T, float> ? "a float" : std::is_floating_point_v<T> ? "a double" : "its integer type") + ")";

@@ -85,7 +85,7 @@ int run_lookup(const args& a, std::ostream& out, std::ostream& err) {
     while (start <= s.size()) {  // also accepts "u,v;u,v"
       const std::size_t semi = std::min(s.find(';', start), s.size());
       auto uv = gvla::cli::parse_uv(s.substr(start, semi - start));
-      if (!uv) return gvla::cli::usage_error(err, "--px takes u,v (continuous pixel coordinates), got '" + s + "'");
+      if (!uv) return gvla::cli::usage_error(err, "--px takes u,v (continuous pixel coordinates), got " + gvla::cli::quoted_arg(s));
       queries.push_back(*uv);
       start = semi + 1;
     }

@@ -60,7 +60,7 @@ int run_parse_asm(const gvla::cli::args& a, std::ostream& out, std::ostream& err
     return gvla::cli::usage_error(err, "--width and --height go together");
   if (width && (*width <= 0 || *height <= 0 || *width > gvla::max_image_side || *height > gvla::max_image_side))
     return gvla::cli::usage_error(err, "--width and --height must be in [1, 32768]");
-  if (!a.positional().empty()) return gvla::cli::usage_error(err, "unexpected argument '" + a.positional()[0] + "'");
+  if (!a.positional().empty()) return gvla::cli::usage_error(err, "unexpected argument " + gvla::cli::quoted_arg(a.positional()[0]));
 
   gvla::asm_parse_options opt;
   if (a.has("grid-1000")) opt.coordinates = gvla::asm_coordinates::grid_1000;

@@ -27,6 +27,8 @@ namespace segment_cmd {
 
 using json = nlohmann::json;
 using gvla::cli::args;
+using gvla::cli::clipped_arg;
+using gvla::cli::quoted_arg;
 
 constexpr const char* usage =
     "usage: gvla segment (--frame F | --camera F --depth F [--rgb F]) --points U,V[;U,V...]\n"
@@ -96,7 +98,7 @@ bool parse_clicks(const std::string& text, bool positive, bool normalised, int W
     if (!item.empty()) {
       auto uv = gvla::cli::parse_uv(item);
       if (!uv) {
-        err = "a click must be 'u,v' (numbers), got '" + item + "'";
+        err = "a click must be 'u,v' (numbers), got " + quoted_arg(item);
         return false;
       }
       gvla::click c;
@@ -120,23 +122,24 @@ bool parse_clicks(const std::string& text, bool positive, bool normalised, int W
 std::optional<std::string> apply_sets(const args& a, gvla::region_grow_options& o) {
   for (const std::string& kv : a.all("set")) {
     const auto eq = kv.find('=');
-    if (eq == std::string::npos) return "--set takes NAME=VALUE, got '" + kv + "'";
+    if (eq == std::string::npos) return "--set takes NAME=VALUE, got " + quoted_arg(kv);
     const std::string k = kv.substr(0, eq), v = kv.substr(eq + 1);
+    const std::string key = clipped_arg(k), val = quoted_arg(v);
     double d = 0;
     const char* b = v.data();
     const char* e = v.data() + v.size();
     auto r = std::from_chars(b, e, d);
-    if (r.ec != std::errc() || r.ptr != e) return "--set " + k + ": '" + v + "' is not a number";
+    if (r.ec != std::errc() || r.ptr != e) return "--set " + key + ": " + val + " is not a number";
     // Integers and switches take exactly such values: 12.5, 1e10, -1 for the seed or 2 for a
     // switch are refused here, not truncated, clamped or wrapped.
     std::optional<std::string> bad;
     const auto as_int = [&](int& f) {
       if (d == std::floor(d) && d >= -2147483648.0 && d <= 2147483647.0) f = static_cast<int>(d);
-      else bad = "--set " + k + ": '" + v + "' is not an integer in [-2^31, 2^31 - 1]";
+      else bad = "--set " + key + ": " + val + " is not an integer in [-2^31, 2^31 - 1]";
     };
     const auto as_bool = [&](bool& f) {
       if (d == 0.0 || d == 1.0) f = d == 1.0;
-      else bad = "--set " + k + ": '" + v + "' is not 0 or 1";
+      else bad = "--set " + key + ": " + val + " is not 0 or 1";
     };
     if (k == "connectivity") as_int(o.connectivity);
     else if (k == "depth_jump_rel") o.depth_jump_rel = d;
@@ -158,7 +161,7 @@ std::optional<std::string> apply_sets(const args& a, gvla::region_grow_options& 
     else if (k == "plane_sample_stride_px") as_int(o.plane_sample_stride_px);
     else if (k == "plane_seed") {
       if (d == std::floor(d) && d >= 0.0 && d <= 4294967295.0) o.plane_seed = static_cast<std::uint32_t>(d);
-      else bad = "--set plane_seed: '" + v + "' is not an integer in [0, 2^32 - 1]";
+      else bad = "--set plane_seed: " + val + " is not an integer in [0, 2^32 - 1]";
     } else if (k == "colour_fallback") as_bool(o.colour_fallback);
     else if (k == "surface_patches") as_bool(o.surface_patches);
     else if (k == "patch_px") as_int(o.patch_px);
@@ -173,7 +176,7 @@ std::optional<std::string> apply_sets(const args& a, gvla::region_grow_options& 
     else if (k == "colour_cut_click_px") as_int(o.colour_cut_click_px);
     else if (k == "colour_cut_smoothness") o.colour_cut_smoothness = d;
     else if (k == "colour_cut_context") o.colour_cut_context = d;
-    else return "--set: unknown field '" + k + "'";
+    else return "--set: unknown field " + quoted_arg(k);
     if (bad) return bad;
   }
   return std::nullopt;
@@ -570,7 +573,7 @@ int run_eval(const args& a, const frame_data& fd, const gvla::region_grow_predic
 }
 
 int run(const args& a, std::ostream& out, std::ostream& err) {
-  if (!a.positional().empty()) return gvla::cli::usage_error(err, "unexpected argument '" + a.positional()[0] + "'");
+  if (!a.positional().empty()) return gvla::cli::usage_error(err, "unexpected argument " + gvla::cli::quoted_arg(a.positional()[0]));
   const bool eval = a.has("eval-labels");
   if (!eval && !a.has("points")) return gvla::cli::usage_error(err, "--points U,V[;U,V...] is required (or --eval-labels)");
   if (eval && (a.has("points") || a.has("negative") || a.has("out") || a.has("box")))

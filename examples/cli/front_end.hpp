@@ -58,7 +58,7 @@ static_assert(gvla::object_locator<any_locator>);
     if (!item.empty()) {
       auto uv = parse_uv(item);
       if (!uv || !uv->allFinite()) {
-        err = "a point must be 'u,v' (finite numbers), got '" + item + "'";
+        err = "a point must be 'u,v' (finite numbers), got " + gvla::cli::quoted_arg(item);
         return std::nullopt;
       }
       out.push_back(*uv);
@@ -67,7 +67,7 @@ static_assert(gvla::object_locator<any_locator>);
     start = end + 1;
   }
   if (out.empty()) {
-    err = "no point in '" + text + "'";
+    err = "no point in " + gvla::cli::quoted_arg(text);
     return std::nullopt;
   }
   return out;

@@ -38,7 +38,7 @@ int main(int argc, char** argv) {
     }
     std::set<std::string> known = c.options;
     known.insert(c.flags.begin(), c.flags.end());
-    if (auto u = a->unknown(known); !u.empty()) return gvla::cli::usage_error(std::cerr, "unknown option --" + u.front());
+    if (auto u = a->unknown(known); !u.empty()) return gvla::cli::usage_error(std::cerr, "unknown option --" + gvla::cli::clipped_arg(u.front()));
     try {
       return c.run(*a, std::cout, std::cerr);
     } catch (const std::bad_alloc&) {
@@ -49,5 +49,5 @@ int main(int argc, char** argv) {
       return 3;
     }
   }
-  return gvla::cli::usage_error(std::cerr, "unknown subcommand '" + name + "' (see gvla --help)");
+  return gvla::cli::usage_error(std::cerr, "unknown subcommand " + gvla::cli::quoted_arg(name) + " (see gvla --help)");
 }

@@ -278,6 +278,23 @@ for kv in ["normal_radius_px=-1e300", "patch_px=12.5", "plane_iterations=3e9", "
         failures.append("--set " + kv + ": the error does not name the field: " + err.decode("utf-8", "replace"))
 for kv in ["plane_seed=4294967295", "plane_seed=0", "remove_plane=1", "patch_px=12"]:  # in range: the frame's own error
     run("segment --set " + kv, ["segment"] + frame + ["--points", "1,1", "--set", kv], expect_code=("gvla.core", "no valid depth"))
+# Long arguments are echoed clipped (40 bytes and "..."), so an error line stays short.
+long = "9" * 100000
+for label, extra in [("--set value", ["--set", "patch_px=" + long + "x"]), ("--set field", ["--set", "q" * 100000 + "=1"]),
+                     ("--set without =", ["--set", "q" * 100000]), ("click", ["--points", "1," + long + "x"]),
+                     ("positional", ["x" * 100000])]:
+    args = ["--points", "1,1"] + extra if label != "click" else extra
+    code, _, err, _ = run("segment, 100 kB " + label, ["segment"] + frame + args, expect_code=("gvla.cli", "usage"),
+                          expect_exit=2)
+    if len(err) > 2000 or b"..." not in err:
+        failures.append("segment, 100 kB %s: the error is %d bytes, not clipped: %r" % (label, len(err), err[:200]))
+for label, argv in [("lookup --px", ["lookup"] + frame + ["--px", "1," + long + "x"]),
+                    ("demo --points", ["demo", "--no-files", "--points", "a=1," + long + "x"]),
+                    ("unknown subcommand", ["x" * 100000]), ("unknown option", ["demo", "--" + "x" * 100000]),
+                    ("unknown last option", ["demo", "--no-files", "--" + "x" * 100000 + "=1"])]:
+    code, _, err, _ = run(label + ", 100 kB", argv, expect_code=("gvla.cli", "usage"), expect_exit=2)
+    if len(err) > 2000 or b"..." not in err:
+        failures.append("%s, 100 kB: the error is %d bytes, not clipped: %r" % (label, len(err), err[:200]))
 run("segment --eval-labels, label PNG bomb", ["segment"] + frame + ["--mask", path("bomb.png"), "--eval-labels"],
     expect_code=("gvla.core", "shape mismatch"), max_rss_mb=60)
 run("segment --frame, colour PNG bomb", ["segment", "--frame", path("frame_bomb_colour.json"), "--points", "1,1"],
