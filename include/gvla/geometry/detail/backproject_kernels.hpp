@@ -395,7 +395,7 @@ lift_span_avx512(const lift_plan& p, const row_consts& rc, const DepthT* src, in
   const __m512i sixteen_i = _mm512_set1_epi32(16 * step);
   const __m512i evens = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
   // Written out, not looped: at -O2 GCC 12 keeps a loop over three vectors rolled (the
-  // indices then live in memory), and the kernel ran 1.4-1.6x slower than at -O3.
+  // indices then live in memory), and the kernel ran 1.2-1.5x slower than at -O3.
   const __m512i ixy0 = _mm512_loadu_si512(aos16.xy[0]), ixy1 = _mm512_loadu_si512(aos16.xy[1]),
                 ixy2 = _mm512_loadu_si512(aos16.xy[2]);
   const __m512i iz0 = _mm512_loadu_si512(aos16.z[0]), iz1 = _mm512_loadu_si512(aos16.z[1]),
