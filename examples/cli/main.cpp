@@ -4,9 +4,28 @@
 #include "cli.hpp"
 
 #include <algorithm>
+#include <cstdlib>
 #include <exception>
 
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
+
 namespace {
+
+/// Keeps freed heap memory in the process. The region predictor and the evaluation build
+/// frame-sized buffers per click; with glibc's dynamic thresholds each run of them past the
+/// trim threshold went back to the system and was faulted in again by the next click, a
+/// third of `gvla segment --eval-labels`' time on a VM whose page faults cost 8.6 us
+/// (56k faults for M2T2's 12 clicks: 1.31 s, 0.88 s with this). A short-lived tool can keep
+/// it; `GLIBC_TUNABLES`, when set, is left to decide.
+void keep_freed_memory() {
+#if defined(__GLIBC__)
+  if (std::getenv("GLIBC_TUNABLES") != nullptr) return;
+  mallopt(M_MMAP_THRESHOLD, 16 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
+#endif
+}
 
 int print_help(std::ostream& out) {
   out << "usage: gvla <subcommand> [options]\n\nsubcommands:\n";
@@ -21,6 +40,7 @@ int print_help(std::ostream& out) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  keep_freed_memory();
   if (argc < 2) {
     print_help(std::cerr);
     return 2;

@@ -138,7 +138,9 @@
 /// step 5 adds a minimum cut over the band (tens to hundreds of milliseconds on a 1280 x 720
 /// frame, more for a large or leaking mask; see the README). Deterministic.
 /// Measured in the README (1280 x 720, Release). Thread-safety: `predict` is const and keeps
-/// no state; concurrent calls are safe.
+/// no state; concurrent calls are safe. Memory: each call allocates its frame-sized buffers
+/// and frees them on return; where page faults are dear (VMs), a loop of calls runs up to a
+/// third faster when the allocator keeps freed memory (README, "Page faults").
 ///
 /// Example:
 /// ```
