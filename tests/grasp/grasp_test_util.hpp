@@ -66,10 +66,15 @@ inline std::vector<grasp_candidate> candidates_around_target(const sim::scene& s
   const Eigen::Vector3d half = s.config.objects[0].size / 2.0;
   std::vector<grasp_candidate> out;
   out.reserve(n);
+  // One draw per statement: the order in which a call's arguments are evaluated is
+  // unspecified (GCC goes right to left, Clang left to right), and the candidates must be
+  // the same with every compiler. This is the order GCC took.
   while (out.size() < n) {
-    const Eigen::Vector3d local(u(rng) * (half.x() + 0.05), u(rng) * (half.y() + 0.05), u(rng) * (half.z() + 0.05));
+    const double lz = u(rng), ly = u(rng), lx = u(rng);
+    const Eigen::Vector3d local(lx * (half.x() + 0.05), ly * (half.y() + 0.05), lz * (half.z() + 0.05));
     const Eigen::Vector3d tcp = c + s.T_world_object(0).linear() * local;
-    Eigen::Vector3d approach(u(rng), u(rng), -std::abs(u(rng)) - 0.2);
+    const double az = u(rng), ay = u(rng), ax = u(rng);
+    Eigen::Vector3d approach(ax, ay, -std::abs(az) - 0.2);
     approach.normalize();
     Eigen::Vector3d closing = approach.unitOrthogonal();
     const double a = u(rng) * 3.14159;
@@ -78,7 +83,9 @@ inline std::vector<grasp_candidate> candidates_around_target(const sim::scene& s
     R.col(0) = closing;
     R.col(1) = approach.cross(closing);
     R.col(2) = approach;
-    out.push_back(make_candidate(R, tcp, uw(rng), 0.5 + 0.5 * u(rng)));
+    const double score = 0.5 + 0.5 * u(rng);
+    const double width = uw(rng);
+    out.push_back(make_candidate(R, tcp, width, score));
   }
   return out;
 }

@@ -128,7 +128,7 @@ TEST_CASE("filter equals brute force on the rendered benchmark scene") {
     REQUIRE(r);
     check_same(*r, want);
     CHECK(r->counts.finger > 50);
-    CHECK(r->counts.accepted >= 20);  // not a degenerate scene: 20 with Clang's rounding of it, more with GCC's
+    CHECK(r->counts.accepted > 20);
   }
 }
 
