@@ -93,6 +93,32 @@ BENCH_CLONES BENCH_NOINLINE std::uint32_t stream_u16(const std::uint16_t* d, std
   return acc;
 }
 
+// As the two above, and also writes each point's index (4 bytes): the bytes the owning
+// call writes (xyz and pixel_index). One body inlined into two multiversioned functions
+// (Clang does not multiversion templates).
+template <class T>
+[[gnu::always_inline]] inline std::uint32_t stream_with_index_body(const T* d, std::size_t N, std::size_t count, float* out,
+                                                                   std::uint32_t* pix) {
+  for (std::size_t i = 0; i < count; ++i) {
+    const float v = static_cast<float>(d[i]);
+    out[3 * i] = v;
+    out[3 * i + 1] = v;
+    out[3 * i + 2] = v;
+    pix[i] = static_cast<std::uint32_t>(i);
+  }
+  std::uint32_t acc = 0;
+  for (std::size_t i = count; i < N; ++i) acc |= static_cast<std::uint32_t>(d[i] != T{});
+  return acc;
+}
+BENCH_CLONES BENCH_NOINLINE std::uint32_t stream_with_index(const float* d, std::size_t N, std::size_t count, float* out,
+                                                            std::uint32_t* pix) {
+  return stream_with_index_body(d, N, count, out, pix);
+}
+BENCH_CLONES BENCH_NOINLINE std::uint32_t stream_with_index(const std::uint16_t* d, std::size_t N, std::size_t count,
+                                                            float* out, std::uint32_t* pix) {
+  return stream_with_index_body(d, N, count, out, pix);
+}
+
 // Reads all N mask bytes and `count` depth values, writes `count` xyz triples.
 BENCH_CLONES BENCH_NOINLINE std::uint32_t stream_mask(const std::uint8_t* m, std::size_t N,
                                                                   const float* d, std::size_t count, float* out) {
@@ -213,6 +239,28 @@ void W1_limit(benchmark::State& state) {
                                                                                benchmark::Counter::kInvert);
 }
 
+// The limit for what the owning call writes: xyz and a 4-byte index per point.
+template <class T>
+void W1_limit_pix(benchmark::State& state) {
+  const scene& s = scene_for(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+  const auto depth = depth_of<T>(s);
+  const std::size_t N = depth.pixels().size();
+  const std::size_t count = N - s.invalid_count;
+  std::vector<Eigen::Vector3f> out(N);
+  std::vector<std::uint32_t> pix(N);
+  for (auto _ : state) {
+    const std::uint32_t r = stream_with_index(depth.pixels().data(), N, count, out.front().data(), pix.data());
+    benchmark::DoNotOptimize(r);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::DoNotOptimize(pix.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["points"] = static_cast<double>(count);
+  state.counters["bytes"] = static_cast<double>(N * sizeof(T) + count * 16);
+  state.counters["ns_per_px"] = benchmark::Counter(static_cast<double>(N), benchmark::Counter::kIsIterationInvariantRate |
+                                                                               benchmark::Counter::kInvert);
+}
+
 template <class T>
 void W1_limit_memcpy(benchmark::State& state) {
   const scene& s = scene_for(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
@@ -235,11 +283,13 @@ void W1_sizes(benchmark::internal::Benchmark* b) {
 }
 
 BENCHMARK(W1_limit<float>)->Name("W1/limit/f32")->Apply(W1_sizes);
+BENCHMARK(W1_limit_pix<float>)->Name("W1/limit_pix/f32")->Apply(W1_sizes);
 BENCHMARK(W1_limit_memcpy<float>)->Name("W1/limit_memcpy/f32")->Apply(W1_sizes);
 BENCHMARK(W1_backproject<float>)->Name("W1/backproject/f32")->Apply(W1_sizes);
 BENCHMARK(W1_backproject_pix<float>)->Name("W1/backproject_pix/f32")->Apply(W1_sizes);
 BENCHMARK(W1o_backproject<float>)->Name("W1o/backproject_owning/f32")->Apply(W1_sizes);
 BENCHMARK(W1_limit<std::uint16_t>)->Name("W1/limit/u16")->Apply(W1_sizes);
+BENCHMARK(W1_limit_pix<std::uint16_t>)->Name("W1/limit_pix/u16")->Apply(W1_sizes);
 BENCHMARK(W1_limit_memcpy<std::uint16_t>)->Name("W1/limit_memcpy/u16")->Apply(W1_sizes);
 BENCHMARK(W1_backproject<std::uint16_t>)->Name("W1/backproject/u16")->Apply(W1_sizes);
 BENCHMARK(W1_backproject_pix<std::uint16_t>)->Name("W1/backproject_pix/u16")->Apply(W1_sizes);
