@@ -26,11 +26,10 @@ void expect_bad(const std::string& text, Code code, std::optional<std::size_t> i
 
 }  // namespace obstacles_json_test
 
-TEST_CASE("parse_obstacles_json: boxes and cylinders in file order, names, unknown keys ignored") {
+TEST_CASE("parse_obstacles_json: boxes and cylinders in file order, names") {
   using namespace obstacles_json_test;
   const std::string text = "{\"boxes\": [" + kBox + ", {\"T_world_box\": [[0,-1,0,0.5],[1,0,0,0],[0,0,1,0],[0,0,0,1]], "
-                           "\"half_extents\": [1, 1, 1], \"name\": \"shelf\"}], \"cylinders\": [" + kCylinder +
-                           "], \"note\": [1, 2], \"meshes\": 3}";
+                           "\"half_extents\": [1, 1, 1], \"name\": \"shelf\"}], \"cylinders\": [" + kCylinder + "]}";
   auto f = gvla::parse_obstacles_json(text);
   REQUIRE(f);
   REQUIRE(f->boxes.size() == 2);
@@ -52,13 +51,40 @@ TEST_CASE("parse_obstacles_json: boxes and cylinders in file order, names, unkno
   auto miss = set->first_hit(gvla::world_box{far, Eigen::Vector3d(0.01, 0.01, 0.01)});
   REQUIRE(miss);
   CHECK_FALSE(miss->has_value());
-  auto none = gvla::read_obstacle_set("{}");
-  REQUIRE(none);
-  CHECK(none->size() == 0);
-  auto named = gvla::parse_obstacles_json("{\"cylinders\": [{\"T_world_cylinder\": " + kIdentity +
-                                          ", \"radius\": 1, \"half_height\": 1, \"name\": 5}]}");
-  REQUIRE(named);
-  CHECK(named->cylinders[0].name.empty());  // a name that is not a string is ignored
+  // Empty lists are an empty set, on purpose.
+  for (const char* empty : {R"({"boxes": []})", R"({"cylinders": []})", R"({"boxes": [], "cylinders": []})"}) {
+    auto none = gvla::read_obstacle_set(empty);
+    REQUIRE(none);
+    CHECK(none->size() == 0);
+  }
+}
+
+TEST_CASE("parse_obstacles_json: nothing passes unnoticed (unknown keys, no obstacle key, a name not a string)") {
+  using namespace obstacles_json_test;
+  using gvla::core_errc;
+  // A misspelt key would otherwise drop every obstacle, and the filter would accept grasps through them.
+  expect_bad("{\"box\": [" + kBox + "]}", core_errc::bad_format);
+  expect_bad("{\"boxes\": [" + kBox + "], \"note\": [1, 2]}", core_errc::bad_format);
+  expect_bad("{}", core_errc::bad_format);
+  // A camera JSON given by mistake.
+  expect_bad(R"({"intrinsics": {"fx": 600, "fy": 600, "cx": 320, "cy": 240, "width": 640, "height": 480}, "depth_scale": 1000})",
+             core_errc::bad_format);
+  // In an obstacle: the index is the obstacle's.
+  expect_bad("{\"boxes\": [" + kBox + ", {\"T_world_box\": " + kIdentity + ", \"half_extents\": [1, 1, 1], \"nmae\": \"x\"}]}",
+             core_errc::bad_format, 1);
+  expect_bad("{\"boxes\": [" + kBox + "], \"cylinders\": [{\"T_world_cylinder\": " + kIdentity +
+                 ", \"radius\": 1, \"half_height\": 1, \"half_extents\": [1, 1, 1]}]}",
+             core_errc::bad_format, 1);
+  expect_bad("{\"cylinders\": [{\"T_world_cylinder\": " + kIdentity + ", \"radius\": 1, \"half_height\": 1, \"name\": 5}]}",
+             core_errc::bad_format, 0);
+  // The message names the key, clipped and printable.
+  auto r = gvla::parse_obstacles_json("{\"boxes\": [], \"" + std::string(5000, 'k') + "\": 1}");
+  REQUIRE_FALSE(r);
+  CHECK(r.error().message.find("kkkk...") != std::string::npos);
+  CHECK(r.error().message.size() < 300);
+  auto typo = gvla::parse_obstacles_json("{\"box\": []}");
+  REQUIRE_FALSE(typo);
+  CHECK(typo.error().message.find("\"box\"") != std::string::npos);
 }
 
 TEST_CASE("parse_obstacles_json: wrong types and missing fields are bad_format with the obstacle index") {

@@ -9,7 +9,10 @@
 /// { "boxes":     [{"T_world_box": 4x4 rows, "half_extents": [x, y, z], "name"?: "shelf"}],
 ///   "cylinders": [{"T_world_cylinder": 4x4 rows, "radius": r, "half_height": h, "name"?: "can"}] }
 /// ```
-/// Metres. Unknown keys are ignored; a `name` that is not a string is ignored. A pose must be
+/// Metres. The file is a safety input, so nothing in it passes unnoticed: a key the format
+/// does not name (a misspelt `"box"`, a camera JSON given by mistake), a document with
+/// neither `boxes` nor `cylinders`, and a `name` that is not a string are `bad_format`
+/// (`{"boxes": []}` is an empty set, on purpose). A pose must be
 /// finite with an orthonormal, right-handed rotation to within 1e-3 (`make_isometry`), a
 /// translation within 1e6 m and a last row (0, 0, 0, 1); it is kept as written (nothing is
 /// re-orthonormalised), so `make_obstacle_set` then refuses a rotation more than 1e-6 from
@@ -25,9 +28,11 @@
 ///    deeper than 16 levels or more than 1 Mi values, checked by the bounded JSON reader
 ///    before any DOM is built;
 ///  - `core_errc::bad_format`: not JSON (with `offset`: a syntax error, a number beyond a
-///    double such as 1e400, NaN), not an object, `boxes` / `cylinders` not arrays, an
-///    obstacle that is not an object, a missing or malformed pose, `half_extents` not 3
-///    numbers, a cylinder without numeric `radius` and `half_height`;
+///    double such as 1e400, NaN), not an object, an unknown key (the message names it; in
+///    an obstacle, with its `index`), neither `boxes` nor `cylinders`, `boxes` /
+///    `cylinders` not arrays, an obstacle that is not an object, a missing or malformed
+///    pose, `half_extents` not 3 numbers, a cylinder without numeric `radius` and
+///    `half_height`, a `name` that is not a string;
 ///  - `core_errc::invalid_argument`: a pose rejected by `make_isometry`;
 ///  - `collision_errc::invalid_shape` / `invalid_pose` (from `make_obstacle_set`): a size
 ///    not finite and > 0, a rotation more than 1e-6 from orthonormal.
@@ -45,6 +50,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <initializer_list>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -113,9 +119,17 @@ namespace detail {
   return iso;
 }
 
-[[nodiscard]] inline std::string obstacle_name(const nlohmann::json& o) {
+/// @brief An obstacle's keys other than its pose and sizes: an unknown key or a `name`
+/// that is not a string is `bad_format`; the name (empty when absent) otherwise.
+[[nodiscard]] inline result<std::string> obstacle_name(const nlohmann::json& o, std::initializer_list<std::string_view> keys,
+                                                       const char* what, std::size_t index) {
+  if (auto k = text::first_unknown_key(o, keys))
+    return forward_error(obstacle_error(core_errc::bad_format,
+                                        std::string(what) + " has an unknown key \"" + text::detail::printable_key(*k) + "\"", index));
   const auto it = o.find("name");
-  return it != o.end() && it->is_string() ? it->get<std::string>() : std::string();
+  if (it == o.end()) return std::string();
+  if (!it->is_string()) return forward_error(obstacle_error(core_errc::bad_format, "\"name\" must be a string", index));
+  return it->get<std::string>();
 }
 
 }  // namespace detail
@@ -123,8 +137,13 @@ namespace detail {
 /// @brief Reads obstacles from a parsed JSON value (see the file doc for keys and errors).
 [[nodiscard]] inline result<obstacles_file> obstacles_from_json(const nlohmann::json& j) {
   if (!j.is_object()) return make_error(core_errc::bad_format, "obstacles JSON is not an object");
+  if (auto k = text::first_unknown_key(j, {"boxes", "cylinders"}))
+    return make_error(core_errc::bad_format,
+                      "obstacles JSON has an unknown key \"" + text::detail::printable_key(*k) + "\" (the keys are \"boxes\" and \"cylinders\")");
   const auto boxes = j.find("boxes");
   const auto cylinders = j.find("cylinders");
+  if (boxes == j.end() && cylinders == j.end())
+    return make_error(core_errc::bad_format, "obstacles JSON has neither \"boxes\" nor \"cylinders\"");
   if ((boxes != j.end() && !boxes->is_array()) || (cylinders != j.end() && !cylinders->is_array()))
     return make_error(core_errc::bad_format, "\"boxes\" and \"cylinders\" must be arrays");
   obstacles_file out;
@@ -139,7 +158,9 @@ namespace detail {
       if (h == b.end() || !h->is_array() || h->size() != 3 || !(*h)[0].is_number() || !(*h)[1].is_number() ||
           !(*h)[2].is_number())
         return forward_error(detail::obstacle_error(core_errc::bad_format, "\"half_extents\" must be 3 numbers", i));
-      out.boxes.push_back({*T, {(*h)[0].get<double>(), (*h)[1].get<double>(), (*h)[2].get<double>()}, detail::obstacle_name(b)});
+      auto name = detail::obstacle_name(b, {"T_world_box", "half_extents", "name"}, "a box", i);
+      if (!name) return forward_error(std::move(name.error()));
+      out.boxes.push_back({*T, {(*h)[0].get<double>(), (*h)[1].get<double>(), (*h)[2].get<double>()}, std::move(*name)});
       ++i;
     }
   }
@@ -153,7 +174,9 @@ namespace detail {
       const auto h = c.find("half_height");
       if (r == c.end() || h == c.end() || !r->is_number() || !h->is_number())
         return forward_error(detail::obstacle_error(core_errc::bad_format, "a cylinder needs numeric radius and half_height", i));
-      out.cylinders.push_back({*T, r->get<double>(), h->get<double>(), detail::obstacle_name(c)});
+      auto name = detail::obstacle_name(c, {"T_world_cylinder", "radius", "half_height", "name"}, "a cylinder", i);
+      if (!name) return forward_error(std::move(name.error()));
+      out.cylinders.push_back({*T, r->get<double>(), h->get<double>(), std::move(*name)});
       ++i;
     }
   }

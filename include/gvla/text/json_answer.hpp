@@ -182,13 +182,10 @@ GVLA_INLINE void skip_value(std::string_view t, std::size_t& p) noexcept
 ;
 #endif
 
-/// @brief The first key of object `j` not in `allowed`, if any.
+/// @brief The first key of object `j` not in `allowed`, if any (`text::first_unknown_key`).
 [[nodiscard]] inline std::optional<std::string> first_extra_key(const nlohmann::json& j,
                                                                 std::initializer_list<std::string_view> allowed) {
-  if (!j.is_object()) return std::nullopt;
-  for (const auto& [k, v] : j.items())
-    if (std::find(allowed.begin(), allowed.end(), std::string_view(k)) == allowed.end()) return k;
-  return std::nullopt;
+  return text::first_unknown_key(j, allowed);
 }
 
 /// @brief Tolerant mode: warns `unknown_key` (at `at_key(name)`, the value's offset) for every member of the

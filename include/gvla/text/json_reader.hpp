@@ -38,8 +38,10 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
+#include <initializer_list>
 #include <optional>
 #include <string>
 #include <utility>
@@ -271,6 +273,17 @@ inline dom_parse parse_dom(std::string_view text, nlohmann::json& out) {
 [[nodiscard]] inline result<nlohmann::json> read_json(const std::vector<std::uint8_t>& bytes,
                                                       const json_limits& limits = {}, std::string_view what = "JSON") {
   return read_json(std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()), limits, what);
+}
+
+/// @brief The first member name of the object `j` that is not in `allowed` (in the
+/// object's order); none when every name is allowed or `j` is not an object. For readers
+/// of files whose misspelt keys must not pass unnoticed (obstacles, grasp candidates).
+[[nodiscard]] inline std::optional<std::string> first_unknown_key(const nlohmann::json& j,
+                                                                  std::initializer_list<std::string_view> allowed) {
+  if (!j.is_object()) return std::nullopt;
+  for (const auto& [k, v] : j.items())
+    if (std::find(allowed.begin(), allowed.end(), std::string_view(k)) == allowed.end()) return k;
+  return std::nullopt;
 }
 
 }  // namespace gvla::text
