@@ -285,7 +285,7 @@ void expect_bad(const std::string& text, gvla::core_errc code, std::optional<std
 TEST_CASE("parse_candidates_json: a bare array, defaults, and the pose kept as written") {
   using namespace candidates_json_test;
   const std::string text = std::string("[{\"T\": ") + kIdentity + ", \"width\": 0.04}, {\"T\": " +
-                           "[[2,0,0,0.1],[0,1,0,0.2],[0,0,1,0.3],[0,0,0,1]], \"width\": 0.05, \"score\": 0.7, \"depth\": 0.02, \"x\": {}}]";
+                           "[[2,0,0,0.1],[0,1,0,0.2],[0,0,1,0.3],[0,0,0,1]], \"width\": 0.05, \"score\": 0.7, \"depth\": 0.02}]";
   auto r = gvla::io::parse_candidates_json(text);
   REQUIRE(r);
   CHECK_FALSE(r->convention);
@@ -341,6 +341,23 @@ TEST_CASE("parse_candidates_json: wrong types and missing fields are bad_format 
   expect_bad(one("\"T\": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0]], \"width\": 0.04"), core_errc::bad_format, 0);
   expect_bad(one("\"T\": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,\"1\"]], \"width\": 0.04"), core_errc::bad_format, 0);
   expect_bad(one("\"T\": 1, \"width\": 0.04"), core_errc::bad_format, 0);
+}
+
+TEST_CASE("parse_candidates_json: an unknown key is bad_format, named (a typo must not change the frame or a default)") {
+  using namespace candidates_json_test;
+  using gvla::core_errc;
+  const std::string T = std::string("\"T\": ") + kIdentity;
+  expect_bad("{\"frme\": \"camera\", \"candidates\": [{" + T + ", \"width\": 0.04}]}", core_errc::bad_format);
+  expect_bad("{\"candidates\": [], \"note\": 1}", core_errc::bad_format);
+  expect_bad("[{" + T + ", \"width\": 0.04}, {" + T + ", \"width\": 0.04, \"depht\": 0.02}]", core_errc::bad_format, 1);
+  expect_bad(one(T + ", \"width\": 0.04, \"x\": {}"), core_errc::bad_format, 0);
+  auto r = gvla::io::parse_candidates_json("{\"frme\": \"camera\", \"candidates\": []}");
+  REQUIRE_FALSE(r);
+  CHECK(r.error().message.find("\"frme\"") != std::string::npos);
+  auto c = gvla::io::parse_candidates_json(one(T + ", \"width\": 0.04, \"scroe\": 1"));
+  REQUIRE_FALSE(c);
+  CHECK(c.error().message.find("\"scroe\"") != std::string::npos);
+  CHECK(c.error().index == 0);
 }
 
 TEST_CASE("parse_candidates_json: syntax, NaN, huge numbers and deep nesting give a code and a byte offset") {

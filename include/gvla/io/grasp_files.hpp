@@ -34,14 +34,16 @@
 /// `{"convention"?: "graspnet" | "contact-graspnet" | "canonical", "frame"?: "camera" | "world",
 /// "candidates": [...]}` or a bare array of candidates; a candidate is an object
 /// `{"T": 4x4 rows (metres), "width": m, "score"?: number (default 0), "depth"?: m (default 0)}`.
-/// Unknown keys are ignored. The pose is kept exactly as written (no check of its rotation
+/// A key the format does not name is `bad_format` (the message names it): a misspelt
+/// `"frme"` would otherwise read camera poses as world poses, and a misspelt `"depht"`
+/// would give every candidate depth 0. The pose is kept exactly as written (no check of its rotation
 /// here: the collision filter rejects, or with `fail_on_invalid` refuses, a candidate whose
 /// rotation is not orthonormal, after re-orthonormalising one within 1e-3). The text is read
 /// by the bounded JSON reader (`candidates_json_limits`): larger than
 /// `max_candidates_json_bytes`, nested deeper than 16 levels or more than 4 Mi values is
 /// `core_errc::too_large` with the byte offset; not JSON (a number beyond a double such as
 /// 1e400, a NaN, trailing text) is `bad_format` with the byte offset; a value of the wrong
-/// type, a missing `T` / `width` / `candidates`, an unknown convention or frame is
+/// type, a missing `T` / `width` / `candidates`, an unknown key, convention or frame is
 /// `bad_format` (with `index` = the candidate for a candidate's fields).
 ///
 /// Thread-safe: no shared state.
@@ -332,6 +334,9 @@ namespace detail {
   candidates_file out;
   const nlohmann::json* list = &j;
   if (j.is_object()) {
+    if (auto k = text::first_unknown_key(j, {"convention", "frame", "candidates"}))
+      return forward_error(detail::candidate_error("unknown key \"" + text::detail::printable_key(*k) +
+                                                   "\" (the keys are \"convention\", \"frame\" and \"candidates\")"));
     if (const auto it = j.find("convention"); it != j.end()) {
       const auto c = it->is_string() ? parse_grasp_convention(it->get_ref<const std::string&>()) : std::nullopt;
       if (!c) return forward_error(detail::candidate_error("\"convention\" must be graspnet, contact-graspnet or canonical"));
@@ -352,6 +357,9 @@ namespace detail {
     const nlohmann::json& o = (*list)[i];
     const auto fail_at = [i](const error& e) { return forward_error(error{e.code, e.message, std::nullopt, i}); };
     if (!o.is_object()) return fail_at(detail::candidate_error("a candidate is an object"));
+    if (auto k = text::first_unknown_key(o, {"T", "width", "score", "depth"}))
+      return fail_at(detail::candidate_error("unknown key \"" + text::detail::printable_key(*k) +
+                                             "\" (a candidate has \"T\", \"width\", \"score\" and \"depth\")"));
     const auto t = o.find("T");
     if (t == o.end()) return fail_at(detail::candidate_error("missing \"T\""));
     auto T = detail::json_pose4(*t, "T");
