@@ -199,6 +199,20 @@ TEST_CASE("load_frame: paths given replace the JSON's; bad frames are errors wit
                               camera_text(s, R"(, "depth_png": "depth.png", "color": "odd.png", "color_camera": {"width": 100, "height": 100, "fx": 90, "fy": 90, "cx": 49.5, "cy": 49.5, "T_depth_colour": [[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]})"))
               .has_value());
   CHECK(has_code(io::load_frame(dir / "badT.json"), core_errc::invalid_argument));
+  // A file key of another type is an error naming it, not a key skipped for the next one
+  // (a number under "depth_npy" would otherwise fall back to "depth_png").
+  for (const char* extra : {R"(, "depth_npy": 5, "depth_png": "depth.png")", R"(, "depth_png": "depth.png", "seg": ["x"])",
+                            R"(, "depth_png": "depth.png", "color": {"file": "rgb.png"})", R"(, "depth_png": true)"}) {
+    CAPTURE(extra);
+    REQUIRE(io::write_file_text(dir / "typed.json", camera_text(s, extra)).has_value());
+    const auto t = io::load_frame(dir / "typed.json");
+    REQUIRE(has_code(t, core_errc::bad_format));
+    CHECK(t.error().message.find("must name a file") != std::string::npos);
+    CHECK(t.error().message.find("typed.json") != std::string::npos);
+  }
+  // null and "" are absent.
+  REQUIRE(io::write_file_text(dir / "nulls.json", camera_text(s, R"(, "depth_npy": null, "seg": "", "depth_png": "depth.png")")).has_value());
+  CHECK(io::load_frame(dir / "nulls.json").has_value());
   // Settings.
   io::frame_load_options bad;
   bad.align.occlusion_margin_m = -1.0f;

@@ -31,7 +31,8 @@
 /// is taken as is; one of the colour image's size is registered like the colour.
 ///
 /// Errors: those of the readers (`io_error` naming the file, `bad_format`, `too_large`),
-/// `bad_format` when no depth file is named, `shape_mismatch` when the depth's size is not
+/// `bad_format` when no depth file is named or a file key is not a string (null and "" are
+/// absent), `shape_mismatch` when the depth's size is not
 /// the camera's or the colour/label sizes fit no rule above, `invalid_argument` for a
 /// 16-bit depth PNG without a `depth_scale`.
 ///
@@ -123,6 +124,19 @@ struct loaded_frame {
 
 namespace detail {
 
+/// @brief Every key of `root` that names a file: each must be a string (null or "" is
+/// taken as absent); another type is `bad_format` naming the key, not a key skipped.
+[[nodiscard]] inline result<void> check_file_keys(const nlohmann::json& root) {
+  for (const char* k : {"depth_npy", "depth_bin", "depth_png", "depth", "color", "colour", "rgb", "seg", "labels", "label",
+                        "mask"}) {
+    const auto it = root.find(k);
+    if (it != root.end() && !it->is_string() && !it->is_null())
+      return make_error(core_errc::bad_format,
+                        std::string("camera JSON key '") + k + "' must name a file (a string), not a " + it->type_name());
+  }
+  return {};
+}
+
 [[nodiscard]] inline std::optional<std::string> json_file_key(const nlohmann::json& root,
                                                               std::initializer_list<const char*> keys) {
   for (const char* k : keys) {
@@ -193,6 +207,7 @@ namespace detail {
 
   loaded_frame out;
   out.camera = std::move(*cam);
+  if (auto ok = in_file(detail::check_file_keys(*root), camera_json); !ok) return forward_error(std::move(ok.error()));
   const pinhole& K = out.camera.cam.intrinsics;
   const std::filesystem::path dir = camera_json.parent_path();
   const auto resolve = [&](const std::string& name) { return dir / std::filesystem::path(name); };
