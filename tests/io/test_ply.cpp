@@ -6,6 +6,8 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <filesystem>
+#include <limits>
 #include <random>
 #include <stdexcept>
 
@@ -81,6 +83,25 @@ TEST_CASE("ply: any cloud type is written through the traits") {
   bad.xyz.resize(2);
   bad.rgb.resize(1);
   CHECK_THROWS_AS((void)io::encode_ply(bad, io::ply_format::ascii), std::invalid_argument);
+}
+
+TEST_CASE("ply: write_ply refuses a non-finite point (read_ply would refuse the file), writing nothing") {
+  gvla::test::temp_dir dir("ply_nonfinite");
+  const float inf = std::numeric_limits<float>::infinity(), nan = std::numeric_limits<float>::quiet_NaN();
+  for (const float bad : {nan, inf, -inf})
+    for (const auto format : {io::ply_format::ascii, io::ply_format::binary_little_endian}) {
+      point_cloud c;
+      c.xyz = {{0, 0, 1}, {0.5f, 0.5f, 1}, {0, bad, 1}};
+      const auto path = dir / "bad.ply";
+      const auto r = io::write_ply(path, c, format);
+      REQUIRE_FALSE(r);
+      CHECK(r.error().code == make_error_code(core_errc::invalid_argument));
+      CHECK(r.error().index == std::size_t{2});
+      CHECK_FALSE(std::filesystem::exists(path));
+      const std::vector<Eigen::Vector3f> v = {{bad, 0, 0}};
+      CHECK_FALSE(io::write_ply(path, v, format));
+      CHECK_FALSE(std::filesystem::exists(path));
+    }
 }
 
 TEST_CASE("ply: foreign files: doubles, extra properties, faces before and after, CRLF, comments") {

@@ -490,16 +490,36 @@ template <point_cloud_like C>
   return encode_ply(cloud.xyz, format, std::span<const rgb8>(cloud.rgb));
 }
 
-/// @brief Writes `encode_ply(cloud, format)` to `path`. @return `io_error` on failure.
+namespace detail {
+/// @brief `invalid_argument` with the index of the first point with a non-finite coordinate:
+/// `read_ply` refuses such a file, so `write_ply` does not write one.
+template <point_cloud_like C>
+[[nodiscard]] result<void> check_finite_for_ply(const C& cloud) {
+  const std::size_t n = traits::size(cloud);
+  for (std::size_t i = 0; i < n; ++i)
+    if (!traits::point(cloud, i).allFinite())
+      return make_error(core_errc::invalid_argument,
+                        "point " + std::to_string(i) + " has a non-finite coordinate (PLY readers, gvla's too, refuse it)",
+                        std::nullopt, i);
+  return {};
+}
+}  // namespace detail
+
+/// @brief Writes `encode_ply(cloud, format)` to `path`.
+/// @return `io_error` on failure; `invalid_argument` (with the point's index, nothing
+///         written) for a point with a NaN or infinite coordinate, which `read_ply` would
+///         refuse (drop such points first, e.g. with `point_cloud::select`).
 [[nodiscard]] inline result<void> write_ply(const std::filesystem::path& path, const point_cloud& cloud,
                                             ply_format format = ply_format::binary_little_endian) {
+  if (auto ok = detail::check_finite_for_ply(cloud.xyz); !ok) return ok;
   return write_file_bytes(path, encode_ply(cloud, format));
 }
 
-/// @brief Writes any cloud (with optional colours) to `path`. @return `io_error` on failure.
+/// @brief Writes any cloud (with optional colours) to `path`. @return as above.
 template <point_cloud_like C>
 [[nodiscard]] result<void> write_ply(const std::filesystem::path& path, const C& cloud, ply_format format,
                                      std::span<const rgb8> rgb = {}) {
+  if (auto ok = detail::check_finite_for_ply(cloud); !ok) return ok;
   return write_file_bytes(path, encode_ply(cloud, format, rgb));
 }
 
