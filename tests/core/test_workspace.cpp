@@ -5,6 +5,7 @@
 
 #include <ostream>
 
+#include <cmath>
 #include <limits>
 #include <random>
 #include <vector>
@@ -42,6 +43,13 @@ TEST_CASE("workspace: creation errors") {
   CHECK(workspace::create({nan, 0, 0}, {1, 1, 1}).error().code == core_errc::invalid_argument);
   CHECK(workspace::create({0, 0, 0}, {1, inf, 1}).error().code == core_errc::invalid_argument);
   CHECK(workspace::create({-1e308, 0, 0}, {1e308, 1, 1}).error().code == core_errc::invalid_argument);  // extent overflows
+  // Sides up to max_workspace_side_m; longer is a box in the wrong unit.
+  CHECK(workspace::create({0, 0, 0}, {max_workspace_side_m, 1, 1}).has_value());
+  CHECK(workspace::create({0, 0, 0}, {1, 1, std::nextafter(max_workspace_side_m, inf)}).error().code ==
+        core_errc::invalid_argument);
+  CHECK(workspace::create({0, 0, 0}, {1e308, 1e308, 1e308}).error().code == core_errc::invalid_argument);
+  CHECK(workspace::bounding(std::vector<Eigen::Vector3d>{{0, 0, 0}, {0, 0, 1e38}}, 0.01).error().code ==
+        core_errc::invalid_argument);
 }
 
 TEST_CASE("workspace::bounding grows by the margin and skips non-finite points") {

@@ -13,6 +13,7 @@
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <functional>
 #include <limits>
 #include <thread>
@@ -57,6 +58,23 @@ TEST_CASE("pipeline: end to end on the built-in scene") {
   for (const auto& wp : r.trajectory_world->waypoints)
     if (wp.kind == waypoint_kind::open) released_on_mat = (wp.p_world.head<2>() - mat.head<2>()).norm() < 0.06;
   CHECK(released_on_mat);
+  for (const auto& w : r.warnings) CHECK(w.rfind("workspace:", 0) == std::string::npos);
+}
+
+TEST_CASE("pipeline: object points outside the workspace are a warning of the run") {
+  fixture f;
+  default_pipeline p;
+  // A box beside the table: every object point is outside it.
+  p.settings.plan.workspace_world = workspace::create({2.0, 2.0, 0.0}, {2.5, 2.5, 0.5}).value();
+  const auto r = p.run(f.frame, "pick up the green block and put it on the red mat");
+  REQUIRE_FALSE(r.plan.outside_workspace.empty());
+  const auto it = std::find_if(r.warnings.begin(), r.warnings.end(),
+                               [](const std::string& w) { return w.rfind("workspace:", 0) == 0; });
+  REQUIRE(it != r.warnings.end());
+  CHECK(it->find(std::to_string(r.plan.outside_workspace.size()) + " object points outside it") != std::string::npos);
+  CHECK(it->find(r.plan.outside_workspace.front()) != std::string::npos);
+  // A box in millimetres is refused where it is made.
+  CHECK(workspace::create({-500, -500, 0}, {500, 500, 500}).error().code == core_errc::invalid_argument);
 }
 
 namespace {

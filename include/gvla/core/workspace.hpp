@@ -16,9 +16,15 @@
 
 namespace gvla {
 
+/// @brief The longest side `workspace::create` accepts: 100 m. The planner speaks the
+/// unit cube with 3 decimals, so a side of 100 m is already 10 cm a step; a longer one is
+/// a box in the wrong unit (millimetres for metres) or a corrupt point.
+inline constexpr double max_workspace_side_m = 100.0;
+
 class workspace {
  public:
-  /// @brief Validated: finite corners and `min < max` on every axis, else `core_errc::invalid_argument`.
+  /// @brief Validated: finite corners, `min < max` on every axis and no side longer than
+  /// `max_workspace_side_m`, else `core_errc::invalid_argument`.
   /// Example: `auto ws = gvla::workspace::create({-0.5, -0.5, 0.0}, {0.5, 0.5, 0.6});`
   [[nodiscard]] static result<workspace> create(const Eigen::Vector3d& min_world, const Eigen::Vector3d& max_world) {
     if (!min_world.allFinite() || !max_world.allFinite())
@@ -29,6 +35,9 @@ class workspace {
     // normalised coordinates the planner sees would all be NaN.
     if (!(max_world - min_world).allFinite())
       return make_error(core_errc::invalid_argument, "workspace extent (max - min) overflows");
+    if ((max_world - min_world).maxCoeff() > max_workspace_side_m)
+      return make_error(core_errc::invalid_argument,
+                        "a workspace side is longer than gvla::max_workspace_side_m (100 m): is the box in metres?");
     workspace w;
     w.min_ = min_world;
     w.max_ = max_world;

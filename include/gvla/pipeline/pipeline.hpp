@@ -202,6 +202,19 @@ GVLA_INLINE void run_concurrently(const std::function<void()>& other, const std:
 ;
 #endif
 
+/// @brief The warning for object points outside the planner's workspace
+/// (`plan_report::outside_workspace`): how many, and the first, in unit coordinates.
+[[nodiscard]] GVLA_INLINE std::string describe_outside_workspace(std::span<const std::string> outside)
+#if GVLA_HEADER_BODIES
+{
+  return "workspace: " + std::to_string(outside.size()) + " object point" + (outside.size() == 1 ? "" : "s") +
+         " outside it, so the planner saw coordinates outside [0, 1] (the first: " + outside.front() +
+         "); check the workspace box (metres, world frame)";
+}
+#else
+;
+#endif
+
 /// @brief The task text of a replan: the instruction, then where the gripper will grasp
 /// (the chosen grasp's TCP in the planner's normalised coordinates) and where the first
 /// path grasped, asking for the `Grasp` point at the former.
@@ -369,6 +382,7 @@ class pipeline {
     }
     r.plan = std::move(planned.report);
     r.grasp = std::move(grasped.report);
+    if (!r.plan.outside_workspace.empty()) r.warnings.push_back(detail::describe_outside_workspace(r.plan.outside_workspace));
     // The plan is reported first, then the grasp: the same order in both modes.
     if (!planned) r.record_failure(stage::plan, std::move(*planned.failure));
     if (!grasped) r.record_failure(stage::grasp, std::move(*grasped.failure));

@@ -123,7 +123,8 @@ struct pipeline_report {
   std::optional<trajectory> trajectory_world{};
   std::optional<learn_report> learned{};
   /// Things a run did not fail on but a user must see: a plan-grasp mismatch ("the path
-  /// grasps at (x, y, z), 0.061 m from the chosen grasp's TCP at (...)", `warn` policy).
+  /// grasps at (x, y, z), 0.061 m from the chosen grasp's TCP at (...)", `warn` policy),
+  /// object points outside the workspace (`plan_report::outside_workspace`).
   std::vector<std::string> warnings;
   std::vector<stage_timing> timings;
   std::optional<stage> failed_stage{};
