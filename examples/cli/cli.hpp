@@ -92,14 +92,20 @@ class args {
   [[nodiscard]] std::optional<T> number(const std::string& k, bool& bad) const {
     auto s = get(k);
     if (!s) return std::nullopt;
+    return number_in<T>(k, *s, bad);
+  }
+  /// One number of the value of option --k, e.g. an element of the list "1,2,3": read,
+  /// refused and told as `number` reads, refuses and tells a whole value.
+  template <class T>
+  [[nodiscard]] std::optional<T> number_in(const std::string& k, std::string_view s, bool& bad) const {
     T v{};
-    const char* b = s->data();
-    const char* e = b + s->size();
+    const char* b = s.data();
+    const char* e = b + s.size();
     auto [p, ec] = std::from_chars(b, e, v);
     if (ec != std::errc() || p != e) {
       bad = true;
       if (!number_problem_.empty()) return std::nullopt;  // the first one is told
-      const std::string shown = quoted_arg(*s);
+      const std::string shown = quoted_arg(s);
       if (ec == std::errc::result_out_of_range)
         number_problem_ = " (--" + k + ": " + shown + " is out of the range of " +
                           (std::is_same_v<T, float> ? "a float" : std::is_floating_point_v<T> ? "a double" : "its integer type") + ")";

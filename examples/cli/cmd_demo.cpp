@@ -692,10 +692,9 @@ int run_demo(const args& a, std::ostream& out, std::ostream& err) {
     std::stringstream ss(*a.get("workspace"));
     std::string part;
     while (std::getline(ss, part, ',')) {
-      double x = 0;
-      auto [p, ec] = std::from_chars(part.data(), part.data() + part.size(), x);
-      if (ec != std::errc() || p != part.data() + part.size()) return gvla::cli::usage_error(err, "--workspace takes 6 numbers");
-      v.push_back(x);
+      const auto x = a.number_in<double>("workspace", part, bad);
+      if (!x) return gvla::cli::usage_error(err, "--workspace takes 6 numbers" + a.number_problem());
+      v.push_back(*x);
     }
     if (v.size() != 6) return gvla::cli::usage_error(err, "--workspace takes xmin,ymin,zmin,xmax,ymax,zmax (metres, world)");
     auto ws = gvla::workspace::create({v[0], v[1], v[2]}, {v[3], v[4], v[5]});

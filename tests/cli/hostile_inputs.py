@@ -253,6 +253,11 @@ for opt, val, why in [("--min-depth", "1e308", "is out of the range of a float")
     text = err.decode("utf-8", "replace")
     if ("%s: '%s' %s" % (opt, val, why)) not in text:
         failures.append("backproject %s %s: the error does not say why: %s" % (opt, val, text))
+# The same in a list of numbers (--workspace of demo).
+code, _, err, _ = run("demo --workspace 1e400", ["demo", "--no-files", "--workspace", "1e400,0,0,1,1,1"],
+                      expect_code=("gvla.cli", "usage"), expect_exit=2)
+if "--workspace: '1e400' is out of the range of a double" not in err.decode("utf-8", "replace"):
+    failures.append("demo --workspace 1e400: the error does not say why: " + err.decode("utf-8", "replace"))
 run("lookup --radius 1e9", ["lookup"] + frame + ["--px", "1,1", "--radius", "1000000000"], expect_code=("gvla.core", "invalid settings"))
 write("mask.png", png(4, 4, rows=zlib.compress(b"\0\xff\xff\xff\xff" * 4)))
 run("sample --k 1e9", ["sample"] + frame + ["--mask", path("mask.png"), "--k", "1000000000"], expect_exit=1, max_rss_mb=60)
