@@ -654,9 +654,9 @@ int run_one(const args& a, std::ostream& out, std::ostream& err, Pipeline& p, co
 /// Runs `f` with a point pipeline whose locator the command line names (--points, --vlm-*);
 /// a bad option is a usage error, an unreadable file or tape a data error.
 template <class F>
-int with_point_pipeline(const args& a, std::ostream& err, int width, int height, const std::string& label, json& header,
+int with_point_pipeline(const args& a, std::ostream& err, const gvla::pinhole& K, const std::string& label, json& header,
                         F&& f) {
-  auto loc = gvla::cli::make_locator(a, width, height, label);
+  auto loc = gvla::cli::make_locator(a, K, label);
   if (!loc) {
     if (loc.error().code == gvla::core_errc::invalid_argument) return gvla::cli::usage_error(err, loc.error().message);
     return gvla::cli::fail(err, loc.error());
@@ -718,8 +718,8 @@ int run_demo(const args& a, std::ostream& out, std::ostream& err) {
   if (user_frame) {
     if (!a.has("rgb") && !a.has("frame"))
       return gvla::cli::usage_error(err, "--rgb FILE (or --frame FILE) is required (the segmenter and the overlay read colours)");
-    if (a.has("name") && !a.has("mask") && !(a.has("frame") && a.has("label")))
-      return gvla::cli::usage_error(err, "--name goes with --mask (or --frame with --label)");
+    if (a.has("name") && !a.has("points") && !a.has("mask") && !(a.has("frame") && a.has("label")))
+      return gvla::cli::usage_error(err, "--name goes with --points or --mask (or --frame with --label)");
     auto f = gvla::cli::load_frame(a);
     if (!f) return gvla::cli::report(err, f.error());
     json header{{"frame", {{"source", "user frame"}, {"depth", gvla::cli::depth_json(*f)}}}};
@@ -733,10 +733,11 @@ int run_demo(const args& a, std::ostream& out, std::ostream& err) {
       const gvla::rgbd_view<D> frame{f->rgb->view(), depth, f->camera.cam};
       if (gvla::cli::wants_point_front_end(a)) {
         if (f->mask) return gvla::cli::usage_error(err, "--points / --vlm-* replace the segmentation: drop --mask / --label");
+        // The target is the first --points' object: its label names it in the default task.
         const std::string name = a.get_or("name", "object");
-        return with_point_pipeline(a, err, frame.rgb.width(), frame.rgb.height(), name, header, [&](point_pipeline& p) {
-          return run_one(a, out, err, p, frame, a.get_or("task", "pick up the " + name), dir, o, as_json, header, nullptr,
-                         static_cast<std::size_t>(k));
+        const std::string point_task = a.get_or("task", "pick up the " + gvla::cli::points_target_label(a, name));
+        return with_point_pipeline(a, err, frame.cam.intrinsics, name, header, [&](point_pipeline& p) {
+          return run_one(a, out, err, p, frame, point_task, dir, o, as_json, header, nullptr, static_cast<std::size_t>(k));
         });
       }
       if (!f->mask) {  // the colour segmenter reads the task's colour words
@@ -774,7 +775,7 @@ int run_demo(const args& a, std::ostream& out, std::ostream& err) {
                 {"invalid_pixels", s.invalid_count}}}};
   const gvla::rgbd_view<std::uint16_t> frame{s.rgb.view(), s.depth_view_mm(), s.cam};
   if (gvla::cli::wants_point_front_end(a)) {
-    return with_point_pipeline(a, err, width, height, a.get_or("name", "green block"), header, [&](point_pipeline& p) {
+    return with_point_pipeline(a, err, s.cam.intrinsics, a.get_or("name", "green block"), header, [&](point_pipeline& p) {
       return run_one(a, out, err, p, frame, task, dir, o, as_json, header, &s, static_cast<std::size_t>(k));
     });
   }
@@ -798,7 +799,8 @@ const gvla::cli::registrar reg_demo{gvla::cli::command{
     "k samples of the target's true mask, each lifted object's distance to its true surface).\n"
     "A failing stage is shown in the table; the error is then also JSON on stderr (exit 1).\n\n"
     "options:\n"
-    "  --task TEXT        the instruction (default \"pick up the green block and put it on the red mat\")\n"
+    "  --task TEXT        the instruction (default \"pick up the green block and put it on the red mat\";\n"
+    "                     on your frame with --mask or --points \"pick up the NAME\", NAME the target's)\n"
     "  --out DIR          output directory (default gvla-demo-out)\n"
     "  --json             one JSON document on stdout instead of the text report\n"
     "  --no-files         write nothing\n"
@@ -828,13 +830,17 @@ const gvla::cli::registrar reg_demo{gvla::cli::command{
     "  --mask FILE        your segmentation instead of the colour segmenter: an 8-bit PNG\n"
     "                     (non-zero = the target) or instance labels with --label V (8 or 16 bit)\n"
     "  --label V          with --mask: the target is the pixels whose label is V\n"
-    "  --name TEXT        with --mask: the target's name in the planner's prompt (default\n"
-    "                     \"object\"; the default task is then \"pick up the TEXT\")\n\n"
+    "  --name TEXT        with --mask, or --points without LABEL=: the target's name in the\n"
+    "                     planner's prompt (default \"object\"; the default task is then \"pick up\n"
+    "                     the TEXT\")\n\n"
     "point front end (a VLM's points or your clicks -> masks by RGB-D region growing), on the\n"
     "built-in scene or your frame; exactly one of --points, --vlm-text, --vlm-file, --vlm-tape:\n"
     "  --points [LABEL=]U,V[;U,V...]  one object's clicks, repeatable (the first is the target,\n"
-    "                     default label --name, or \"green block\" on the built-in scene); pixels\n"
-    "                     (origin top-left), or normalised (origin bottom-left) with --normalised\n"
+    "                     default label --name, or \"green block\" on the built-in scene; on your\n"
+    "                     frame the default task is \"pick up the LABEL\" of the first); pixels\n"
+    "                     (origin top-left, centres at integers: u in [-0.5, W - 0.5), v in\n"
+    "                     [-0.5, H - 0.5), as segment takes), or normalised (origin bottom-left,\n"
+    "                     [0, 1]) with --normalised\n"
     "  --negative U,V[;U,V...]  negative clicks of the target (same units)\n"
     "  --vlm-text TEXT    a VLM's ASM answer, e.g. \"<ans>[[cup, (0.41, 0.52), (0.42, 0.50)]]</ans>\"\n"
     "  --vlm-file FILE    the same, from a file\n"

@@ -23,6 +23,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cstdio>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -48,20 +49,26 @@ static_assert(gvla::object_locator<any_locator>);
   return a.has("points") || a.has("vlm-text") || a.has("vlm-file") || a.has("vlm-tape");
 }
 
+/// One point of a list as given: its coordinates and its text (for messages).
+struct listed_point {
+  Eigen::Vector2d uv;
+  std::string text;
+};
+
 /// "U,V;U,V" -> points; nothing (with `err`) on a malformed list.
-[[nodiscard]] inline std::optional<std::vector<Eigen::Vector2d>> parse_point_list(const std::string& text, std::string& err) {
-  std::vector<Eigen::Vector2d> out;
+[[nodiscard]] inline std::optional<std::vector<listed_point>> parse_point_list(const std::string& text, std::string& err) {
+  std::vector<listed_point> out;
   std::size_t start = 0;
   while (start <= text.size()) {
     const std::size_t end = std::min(text.find(';', start), text.size());
-    const std::string item = text.substr(start, end - start);
+    std::string item = text.substr(start, end - start);
     if (!item.empty()) {
       auto uv = parse_uv(item);
       if (!uv || !uv->allFinite()) {
         err = "a point must be 'u,v' (finite numbers), got " + gvla::cli::quoted_arg(item);
         return std::nullopt;
       }
-      out.push_back(*uv);
+      out.push_back({*uv, std::move(item)});
     }
     if (end == text.size()) break;
     start = end + 1;
@@ -73,11 +80,29 @@ static_assert(gvla::object_locator<any_locator>);
   return out;
 }
 
-/// The locator the options name, for images of `width` x `height`. A usage problem is a
+/// The label of the `index`-th --points option `spec`: its "LABEL=" prefix; without one,
+/// `default_label` for the first (the target) and "object N" for the others.
+[[nodiscard]] inline std::string points_label(const std::string& spec, std::size_t index, const std::string& default_label) {
+  const auto eq = spec.find('=');
+  if (eq != std::string::npos) return spec.substr(0, eq);
+  return index == 0 ? default_label : "object " + std::to_string(index + 1);
+}
+
+/// The target's label of the --points options (the first one's, see `points_label`), or
+/// `default_label` without --points.
+[[nodiscard]] inline std::string points_target_label(const args& a, const std::string& default_label) {
+  const auto specs = a.all("points");
+  return specs.empty() ? default_label : points_label(specs.front(), 0, default_label);
+}
+
+/// The locator the options name, for images of `K`'s size. A usage problem is a
 /// `core_errc::invalid_argument` error (reported as a usage error by the caller), points
-/// off the image `perception_errc::bad_feedback`, an unreadable file or tape its I/O error.
-[[nodiscard]] inline gvla::result<any_locator> make_locator(const args& a, int width, int height,
+/// off the image `perception_errc::bad_feedback` (index = the object; pixels on the image
+/// are `K.in_image`'s, [-0.5, W - 0.5) x [-0.5, H - 0.5), the range `segment`'s predictor
+/// takes), an unreadable file or tape its I/O error.
+[[nodiscard]] inline gvla::result<any_locator> make_locator(const args& a, const gvla::pinhole& K,
                                                             const std::string& default_label) {
+  const int width = K.width, height = K.height;
   const int sources = (a.has("points") ? 1 : 0) + (a.has("vlm-text") ? 1 : 0) + (a.has("vlm-file") ? 1 : 0) +
                       (a.has("vlm-tape") ? 1 : 0);
   if (sources != 1)
@@ -90,45 +115,57 @@ static_assert(gvla::object_locator<any_locator>);
     const bool normalised = a.has("normalised");
     gvla::location_answer ans;
     std::string err;
-    const auto to_n = [&](const Eigen::Vector2d& p) -> gvla::result<Eigen::Vector2d> {
+    // `option` and `object` name the point in a refusal: "--points: the point '600,720'
+    // of 'bottle' is off ...".
+    const auto to_n = [&](const listed_point& lp, const char* option, std::size_t object) -> gvla::result<Eigen::Vector2d> {
+      const Eigen::Vector2d& p = lp.uv;
+      const std::string which = std::string(option) + ": the point " + quoted_arg(lp.text) + " of " +
+                                quoted_arg(ans.objects[object].label) + " is ";
       if (normalised) {
         if (p.x() < 0 || p.x() > 1 || p.y() < 0 || p.y() > 1)
-          return gvla::make_error(gvla::perception_errc::bad_feedback, "a normalised point outside [0, 1]");
+          return gvla::make_error(gvla::perception_errc::bad_feedback, which + "outside [0, 1] (normalised)", std::nullopt,
+                                  object);
         return p;
       }
-      if (p.x() < 0 || p.y() < 0 || p.x() > width - 1 || p.y() > height - 1)
+      if (!K.in_image(p)) {
+        char range[96];
+        std::snprintf(range, sizeof range, "u in [-0.5, %d.5), v in [-0.5, %d.5)", width - 1, height - 1);
         return gvla::make_error(gvla::perception_errc::bad_feedback,
-                                "a point off the " + std::to_string(width) + "x" + std::to_string(height) + " image");
+                                which + "off the " + std::to_string(width) + "x" + std::to_string(height) +
+                                    " image: pixels (centres at integers) take " + range,
+                                std::nullopt, object);
+      }
       return gvla::pixel_to_normalized(p, width, height);
     };
-    for (const std::string& spec : a.all("points")) {
+    const auto specs = a.all("points");
+    for (std::size_t i = 0; i < specs.size(); ++i) {
+      const std::string& spec = specs[i];
       const auto eq = spec.find('=');
       gvla::located_object o;
-      o.label = eq == std::string::npos ? (ans.objects.empty() ? default_label : "object " + std::to_string(ans.objects.size() + 1))
-                                        : spec.substr(0, eq);
+      o.label = points_label(spec, i, default_label);
       if (std::all_of(o.label.begin(), o.label.end(), [](unsigned char ch) { return std::isspace(ch) != 0; }))
         return gvla::make_error(gvla::core_errc::invalid_argument, "--points: an empty label");
       if (std::any_of(o.label.begin(), o.label.end(), [](unsigned char ch) { return ch < 0x20 || ch == 0x7F; }))
         return gvla::make_error(gvla::core_errc::invalid_argument, "--points: a label with a control character");
-      o.role = ans.objects.empty() ? gvla::object_role::target : gvla::object_role::other;
+      o.role = i == 0 ? gvla::object_role::target : gvla::object_role::other;
       auto pts = parse_point_list(eq == std::string::npos ? spec : spec.substr(eq + 1), err);
       if (!pts) return gvla::make_error(gvla::core_errc::invalid_argument, "--points: " + err);
-      for (const auto& p : *pts) {
-        auto n = to_n(p);
-        if (!n) return gvla::forward_error(std::move(n.error()));
-        o.points_n.push_back(*n);
-      }
-      for (const auto& other : ans.objects)
-        if (other.points_n == o.points_n)
-          return gvla::make_error(gvla::core_errc::invalid_argument,
-                                  "--points: '" + other.label + "' and '" + o.label + "' have the same points");
       ans.objects.push_back(std::move(o));
+      for (const auto& p : *pts) {
+        auto n = to_n(p, "--points", i);
+        if (!n) return gvla::forward_error(std::move(n.error()));
+        ans.objects[i].points_n.push_back(*n);
+      }
+      for (std::size_t j = 0; j < i; ++j)
+        if (ans.objects[j].points_n == ans.objects[i].points_n)
+          return gvla::make_error(gvla::core_errc::invalid_argument,
+                                  "--points: '" + ans.objects[j].label + "' and '" + ans.objects[i].label + "' have the same points");
     }
     if (a.has("negative")) {
       auto pts = parse_point_list(*a.get("negative"), err);
       if (!pts) return gvla::make_error(gvla::core_errc::invalid_argument, "--negative: " + err);
       for (const auto& p : *pts) {
-        auto n = to_n(p);
+        auto n = to_n(p, "--negative", 0);
         if (!n) return gvla::forward_error(std::move(n.error()));
         ans.objects[0].negatives_n.push_back(*n);
       }

@@ -86,6 +86,28 @@ check_run(clicks, "clicks")
 norm, _ = run(SCENE + TASK + ["--normalised", "--points", "green block=0.41,0.52", "--points", "red mat=0.63,0.53"], 0)
 check_run(norm, "normalised clicks")
 
+# Clicks take the pixel convention segment takes: centres at integers, the image is
+# [-0.5, W - 0.5) x [-0.5, H - 0.5) (here negative clicks at its corners).
+edges, _ = run(SCENE + TASK + ["--points", "green block=131,115", "--points", "red mat=201,112",
+                               "--negative", "-0.4,239.4;319.4,-0.5"], 0)
+check_run(edges, "negative clicks at the image's corners")
+
+# On a frame of your own: --name names the clicks given without a label, and the default task
+# picks up the target the clicks name.
+syn = os.path.join(OUT, "synthetic")
+p = subprocess.run([GVLA, "eval", "--write-synthetic", syn] + SCENE, capture_output=True, text=True, timeout=300)
+check(p.returncode == 0, f"eval --write-synthetic: {p.stderr}")
+FRAME = ["--frame", os.path.join(syn, "frame.json")]
+for what, args in [("--name", ["--points", "131,115", "--name", "cup"]), ("a labelled click", ["--points", "cup=131,115"]),
+                   ("two objects", ["--points", "cup=131,115", "--points", "mat=201,112"])]:
+    out, _ = run(FRAME + args, 0)
+    if out:
+        r = out["report"]
+        check(r["instruction"] == "pick up the cup", f"{what}: the default task is {r['instruction']!r}")
+        check(r["objects"] and r["objects"][0]["label"] == "cup", f"{what}: the target is {r['objects'][:1]}")
+_, e = run(FRAME + ["--name", "cup", "--vlm-text", VLM], 2)  # a VLM names its objects itself
+check(e is None or e["error"]["name"] == "usage", f"--name with --vlm-text: {e}")
+
 # Errors: data errors exit 1 with the code, usage errors exit 2.
 _, e = run(SCENE + ["--points", "green block=999,5"], 1)
 check(e is None or e["error"]["name"] == "bad feedback", f"a click off the image: {e}")
@@ -108,4 +130,4 @@ for bad in (["--points", "abc"], ["--points", "1,2", "--vlm-text", VLM], ["--neg
 if failures:
     print("\n".join(failures))
     sys.exit(1)
-print("front end demo: record, replay, clicks and 13 error cases ok")
+print("front end demo: record, replay, clicks, your frame's names and 14 error cases ok")

@@ -300,6 +300,15 @@ for label, argv in [("lookup --px", ["lookup"] + frame + ["--px", "1," + long + 
     code, _, err, _ = run(label + ", 100 kB", argv, expect_code=("gvla.cli", "usage"), expect_exit=2)
     if len(err) > 2000 or b"..." not in err:
         failures.append("%s, 100 kB: the error is %d bytes, not clipped: %r" % (label, len(err), err[:200]))
+# demo --points: a click off the image (pixel centres at integers: the image is [-0.5, W - 0.5)
+# x [-0.5, H - 0.5), as segment takes) is refused, and the error names it and its object.
+for label, clicks, want in [("below the image", ["--points", "a=1,1", "--points", "b=5,5;5,239.5"], "'5,239.5' of 'b'"),
+                            ("left of it", ["--points", "a=-0.51,3"], "'-0.51,3' of 'a'"),
+                            ("a negative one", ["--points", "a=1,1", "--negative", "2,2;320,3"], "'320,3' of 'a'")]:
+    code, _, err, _ = run("demo --points, a click " + label, ["demo", "--no-files", "--width", "320", "--height", "240"] + clicks,
+                          expect_code=("gvla.perception", "bad feedback"), expect_exit=1)
+    if want not in err.decode("utf-8", "replace"):
+        failures.append("demo --points, a click %s: the error does not name it (%s): %s" % (label, want, err[:300]))
 run("segment --eval-labels, label PNG bomb", ["segment"] + frame + ["--mask", path("bomb.png"), "--eval-labels"],
     expect_code=("gvla.core", "shape mismatch"), max_rss_mb=60)
 run("segment --frame, colour PNG bomb", ["segment", "--frame", path("frame_bomb_colour.json"), "--points", "1,1"],
