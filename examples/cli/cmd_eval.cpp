@@ -440,7 +440,9 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
     std::string perr;
     const auto fa = args::parse(static_cast<int>(argv.size()), argv.data(), {}, perr);
     if (!fa) return gvla::cli::usage_error(err, perr);
-    auto f = gvla::cli::load_frame(*fa, true);
+    auto f = gvla::cli::load_frame(*fa, true,
+                                   "name one in it as 'seg', or give --camera FILE --depth FILE --mask FILE instead of "
+                                   "--frame (the frame's camera JSON serves as --camera)");
     if (!f) return gvla::cli::report(err, f.error());
     const bool assumed_pose = gvla::cli::assume_looking_down(f->camera);  // before the rows go to the world
     std::optional<frame_truth> truth;

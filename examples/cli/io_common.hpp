@@ -111,7 +111,10 @@ inline bool ends_with(const std::string& s, const std::string& suffix) {
 }
 
 /// Reads the frame named by the options. On failure returns the failure to report.
-[[nodiscard]] inline tl::expected<loaded_frame, load_failure> load_frame(const args& a, bool need_mask = false) {
+/// `without_labels` ends the message for --frame FILE --label V on a frame that names no
+/// label image: what the command takes instead.
+[[nodiscard]] inline tl::expected<loaded_frame, load_failure> load_frame(const args& a, bool need_mask = false,
+                                                                         const char* without_labels = "give --mask FILE") {
   auto usage = [](std::string m) { return tl::unexpected<load_failure>(load_failure{true, error{{}, std::move(m)}}); };
   auto data = [](gvla::error e) { return tl::unexpected<load_failure>(load_failure{false, std::move(e)}); };
   const bool whole_frame = a.has("frame");
@@ -218,9 +221,10 @@ inline bool ends_with(const std::string& s, const std::string& suffix) {
       f.mask = std::move(*m);
     }
   } else if (whole_frame && f.label) {
-    if (!frame_labels) return data(make_error(core_errc::bad_format,
-                                              "the frame's camera JSON names no label image ('seg' or 'labels'): give --mask FILE")
-                                       .value());
+    if (!frame_labels)
+      return data(make_error(core_errc::bad_format,
+                             std::string("the frame's camera JSON names no label image ('seg' or 'labels'): ") + without_labels)
+                      .value());
     if (*f.label > 255) return usage("--label must be in [0, 255] for the frame's 8-bit labels");
     f.mask = std::move(*frame_labels);
   }

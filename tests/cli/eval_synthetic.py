@@ -109,6 +109,19 @@ def main():
     assert "frame.json" in table and "centre_err_mm" in table, table
     run(gvla, "eval", "--camera", os.path.join(scene, "camera.json"), expect=2)
     run(gvla, "eval", *frame, "--proposer", "nothing", expect=2)
+    # A frame that names no label image: the error says what eval takes instead (not --mask
+    # beside --frame, a usage error), and that works: the frame's JSON serves as --camera.
+    unlabelled = json.load(open(os.path.join(scene, "frame.json")))
+    unlabelled.pop("seg", None)
+    unlabelled.pop("labels", None)
+    no_seg = os.path.join(scene, "frame_no_labels.json")  # beside the files it names
+    json.dump(unlabelled, open(no_seg, "w"))
+    p = subprocess.run([gvla, "eval", "--frame", no_seg], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 1, (p.returncode, p.stderr)
+    message = json.loads(p.stderr)["error"]["message"]
+    assert "--camera FILE --depth FILE --mask FILE" in message and "give --mask FILE" not in message, message
+    run(gvla, "eval", "--frame", no_seg, "--mask", os.path.join(scene, "labels.png"), expect=2)
+    run(gvla, "eval", "--camera", no_seg, *frame[2:6], "--json")
     print(f"gvla eval: {len(by_label)} objects checked")
 
 
