@@ -4,6 +4,7 @@
 #include "cli.hpp"
 #include "io_common.hpp"
 
+#include "gvla/backends/mask_segmenter.hpp"
 #include "gvla/geometry/backproject.hpp"
 #include "gvla/grasp/antipodal.hpp"
 #include "gvla/grasp/collision_filter.hpp"
@@ -25,6 +26,8 @@
 #include <cmath>
 #include <map>
 #include <string>
+#include <type_traits>
+#include <variant>
 #include <vector>
 
 namespace {
@@ -232,6 +235,18 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
     cam = c->cam;
   }
   if (has_mask && !frame) return gvla::cli::usage_error(err, "--mask needs --depth and --camera (or --frame)");
+  if (has_mask && frame->label) {
+    // A label no pixel has is told as demo tells it (the given-mask segmenter's check), not
+    // as an object without points.
+    gvla::given_mask_segmenter labelled;
+    auto present = std::visit(
+        [&](const auto& img) {
+          using L = std::decay_t<decltype(img(0, 0))>;
+          return labelled.add_label(img.view(), static_cast<L>(*frame->label), "object", gvla::object_role::target);
+        },
+        *frame->mask);
+    if (!present) return gvla::cli::fail(err, present.error());
+  }
 
   // The scene: the depth back-projected once (gvla::scene_cloud), or a PLY. The object: the
   // mask's scene points within its robust depth band (the lift stage's rule), or a PLY.

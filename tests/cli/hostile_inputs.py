@@ -309,6 +309,14 @@ for label, clicks, want in [("below the image", ["--points", "a=1,1", "--points"
                           expect_code=("gvla.perception", "bad feedback"), expect_exit=1)
     if want not in err.decode("utf-8", "replace"):
         failures.append("demo --points, a click %s: the error does not name it (%s): %s" % (label, want, err[:300]))
+# filter-grasps --label V that no pixel has: told as demo tells it, before any grasp.
+synth = path("synthetic")
+run("eval --write-synthetic", ["eval", "--write-synthetic", synth, "--width", "64", "--height", "48"], expect_exit=0)
+for cmd in (["filter-grasps"], ["demo", "--no-files"]):
+    code, _, err, _ = run(cmd[0] + " --label 200", cmd + ["--frame", os.path.join(synth, "frame.json"), "--label", "200"],
+                          expect_code=("gvla.perception", "empty mask"), expect_exit=1)
+    if "no pixel of the mask has the label 200" not in err.decode("utf-8", "replace"):
+        failures.append("%s --label 200: %s" % (cmd[0], err.decode("utf-8", "replace")))
 run("segment --eval-labels, label PNG bomb", ["segment"] + frame + ["--mask", path("bomb.png"), "--eval-labels"],
     expect_code=("gvla.core", "shape mismatch"), max_rss_mb=60)
 run("segment --frame, colour PNG bomb", ["segment", "--frame", path("frame_bomb_colour.json"), "--points", "1,1"],
