@@ -4,6 +4,7 @@
 
 #include "gvla/knowledge/bank.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <fstream>
 #include <iterator>
@@ -33,14 +34,26 @@ json item_json(const gvla::knowledge_item& it) {
 gvla::result<gvla::knowledge_item> item_from(const json& j, std::size_t index) {
   auto bad = [index](std::string m) { return gvla::make_error(gvla::knowledge_errc::bad_item, std::move(m), std::nullopt, index); };
   if (!j.is_object()) return bad("an item must be a JSON object");
+  // Every key is one of these (a misspelt field is refused, never dropped); "source_task" is
+  // the library's and the Python API's name of the bank file's "task".
+  static constexpr const char* keys[] = {"id",   "title",       "description", "content", "task",
+                                         "source_task", "outcome", "tags",        "created_unix_ms"};
+  for (const auto& [k, v] : j.items())
+    if (std::find(std::begin(keys), std::end(keys), k) == std::end(keys)) {
+      std::string names;
+      for (const char* key : keys) names += (names.empty() ? "" : ", ") + std::string(key);
+      return bad("unknown key " + gvla::cli::quoted_arg(k) + " (the keys: " + names + ")");
+    }
   gvla::knowledge_item it;
-  for (const char* k : {"id", "title", "description", "content", "task", "outcome"})
+  for (const char* k : {"id", "title", "description", "content", "task", "source_task", "outcome"})
     if (j.contains(k) && !j[k].is_string()) return bad(std::string("\"") + k + "\" must be a string");
+  if (j.contains("task") && j.contains("source_task") && j["task"] != j["source_task"])
+    return bad("\"task\" and \"source_task\" name the same field and differ: give one");
   it.id = j.value("id", "");
   it.title = j.value("title", "");
   it.description = j.value("description", "");
   it.content = j.value("content", "");
-  it.source_task = j.value("task", "");
+  it.source_task = j.value("task", j.value("source_task", ""));
   const std::string oc = j.value("outcome", "success");
   if (oc == "success") it.source_outcome = gvla::outcome::success;
   else if (oc == "failure") it.source_outcome = gvla::outcome::failure;
@@ -192,7 +205,9 @@ const gvla::cli::registrar reg{gvla::cli::command{
     "actions:\n"
     "  add      add items: --item JSON (an object or an array of objects), or JSON on stdin.\n"
     "           fields: title, content (required), description, outcome (success|failure),\n"
-    "           task, tags, id, created_unix_ms. Prints {added: [{id, action}], items}.\n"
+    "           task (or source_task, the library's name; not both with different values),\n"
+    "           tags, id, created_unix_ms; any other key is refused (bad item).\n"
+    "           Prints {added: [{id, action}], items}.\n"
     "  search   --query TEXT [--k 5] [--render]: the k most similar items, best first, with\n"
     "           their scores; --render adds the block the planner's prompt injects.\n"
     "  import   --from OTHER.jsonl: add the items of another bank file (ids already present are\n"

@@ -118,6 +118,23 @@ run("bank add, id of the wrong type", ["bank", "add", "--bank", path("b.jsonl"),
 run("bank add, batch", ["bank", "add", "--bank", path("b.jsonl"), "--item",
                         '[{"title": "a", "content": "x"}, {"title": "b", "content": "y"}]'], expect_exit=0)
 run("bank stats", ["bank", "stats", "--bank", path("b.jsonl")], expect_exit=0)
+# An item's keys: "source_task" (the library's name) is "task"; a misspelt or unknown key is
+# refused with the keys it may have, never dropped; "task" and "source_task" that differ too.
+for label, item, want in [("unknown key", '{"title": "t", "content": "c", "contnt": "c"}', "'contnt'"),
+                          ("unknown key in a batch", '[{"title": "t", "content": "c"}, {"title": "u", "content": "c", "tsk": "x"}]', "'tsk'"),
+                          ("task and source_task differ", '{"title": "t", "content": "c", "task": "push", "source_task": "pick up"}',
+                           "source_task")]:
+    code, _, err, _ = run("bank add, " + label, ["bank", "add", "--bank", path("keys.jsonl"), "--item", item],
+                          expect_code=("gvla.knowledge", "bad knowledge item"), expect_exit=1)
+    text = err.decode("utf-8", "replace")
+    if want not in text or (label.startswith("unknown") and "source_task" not in text):
+        failures.append("bank add, %s: the error does not name the key and the accepted keys: %s" % (label, text))
+run("bank add, source_task", ["bank", "add", "--bank", path("keys.jsonl"), "--item",
+                              '{"title": "t", "content": "c", "source_task": "pick up the cup"}'], expect_exit=0)
+_, out, _, _ = run("bank search, the source_task kept", ["bank", "search", "--bank", path("keys.jsonl"), "--query", "cup"],
+                   expect_exit=0)
+if [h["task"] for h in json.loads(out)["hits"]] != ["pick up the cup"]:
+    failures.append("bank add dropped source_task: %s" % out[:300])
 # Reading a bank never changes it: a whole last item without its newline stays (and is read),
 # a FIFO or a device is refused at once, a missing file is not created.
 with open(path("b.jsonl"), "rb") as f:
