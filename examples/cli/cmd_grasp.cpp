@@ -72,7 +72,8 @@ const char* kUsage =
     "  --no-corridor     disable the approach corridor behind the palm\n"
     "  --obstacles FILE  JSON {\"boxes\": [{\"T_world_box\": 4x4, \"half_extents\": [x,y,z]}],\n"
     "                    \"cylinders\": [{\"T_world_cylinder\": 4x4, \"radius\": r, \"half_height\": h}]}\n"
-    "                    tested with FCL against the gripper boxes (rejection reason obstacle)\n"
+    "                    tested with FCL against the gripper boxes (rejection reason obstacle);\n"
+    "                    the output's \"obstacles\" gives the file, the count and the count by kind\n"
     "  --occlusion P     reject | count | off: the occluded-space test against the depth image\n"
     "                    (default reject with --depth: a grasp with more than --max-hidden of its\n"
     "                    gripper volume behind the observed surface is rejected as occluded; off\n"
@@ -358,10 +359,15 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
   // Convert, filter (invalid candidates are rejected, not fatal) and select.
 #ifdef GVLA_CLI_HAS_COLLISION
   gvla::obstacle_set obstacles;
+  json obstacles_j = nullptr;
   if (a.has("obstacles")) {
     auto o = read_obstacles(*a.get("obstacles"));
     if (!o) return gvla::cli::fail(err, o.error());
     obstacles = std::move(*o);
+    // What was loaded: the count, by kind.
+    std::map<std::string, std::size_t> by_kind{{"box", 0}, {"cylinder", 0}, {"mesh", 0}};
+    for (std::size_t i = 0; i < obstacles.size(); ++i) ++by_kind[std::string(gvla::to_string(obstacles.at(i).kind))];
+    obstacles_j = {{"file", *a.get("obstacles")}, {"count", obstacles.size()}, {"by_kind", by_kind}};
   }
   const gvla::fcl_obstacle_check obstacle{&obstacles, gripper, 0.0};
 #else
@@ -384,6 +390,9 @@ int run(const args& a, std::ostream& out, std::ostream& err) {
   json report{{"scene", gvla::cli::cloud_json(scene, "world")},
               {"object", {{"points", n_obj}, {"depth_band_outliers", band_outliers}, {"centre_world", gvla::cli::vec_json(centre)}}},
               {"candidates", source}};
+#ifdef GVLA_CLI_HAS_COLLISION
+  if (!obstacles_j.is_null()) report["obstacles"] = obstacles_j;
+#endif
   const auto& c = g.filter.counts;
   json counts_j = {{"accepted", c.accepted}, {"invalid", c.invalid}, {"finger", c.finger},
                    {"palm", c.palm},         {"corridor", c.corridor}, {"empty", c.empty},

@@ -106,6 +106,11 @@ if(WITH_FCL)
   expect_json(out 1 counts obstacle)
   expect_json(out 0 rejected obstacle 0)
   expect_json(out 2 chosen index)
+  # What was loaded: one box, no cylinder, no mesh.
+  expect_json(out 1 obstacles count)
+  expect_json(out 1 obstacles by_kind box)
+  expect_json(out 0 obstacles by_kind cylinder)
+  expect_json(out 0 obstacles by_kind mesh)
 else()
   run(obstacles_without_fcl 2 --scene ${OUT}/scene.ply --object ${OUT}/object.ply --candidates ${OUT}/candidates.json
       --obstacles ${OUT}/obstacles.json)
