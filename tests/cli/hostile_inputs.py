@@ -118,6 +118,23 @@ run("bank add, id of the wrong type", ["bank", "add", "--bank", path("b.jsonl"),
 run("bank add, batch", ["bank", "add", "--bank", path("b.jsonl"), "--item",
                         '[{"title": "a", "content": "x"}, {"title": "b", "content": "y"}]'], expect_exit=0)
 run("bank stats", ["bank", "stats", "--bank", path("b.jsonl")], expect_exit=0)
+# An item's keys: "source_task" (the library's name) is "task"; a misspelt or unknown key is
+# refused with the keys it may have, never dropped; "task" and "source_task" that differ too.
+for label, item, want in [("unknown key", '{"title": "t", "content": "c", "contnt": "c"}', "'contnt'"),
+                          ("unknown key in a batch", '[{"title": "t", "content": "c"}, {"title": "u", "content": "c", "tsk": "x"}]', "'tsk'"),
+                          ("task and source_task differ", '{"title": "t", "content": "c", "task": "push", "source_task": "pick up"}',
+                           "source_task")]:
+    code, _, err, _ = run("bank add, " + label, ["bank", "add", "--bank", path("keys.jsonl"), "--item", item],
+                          expect_code=("gvla.knowledge", "bad knowledge item"), expect_exit=1)
+    text = err.decode("utf-8", "replace")
+    if want not in text or (label.startswith("unknown") and "source_task" not in text):
+        failures.append("bank add, %s: the error does not name the key and the accepted keys: %s" % (label, text))
+run("bank add, source_task", ["bank", "add", "--bank", path("keys.jsonl"), "--item",
+                              '{"title": "t", "content": "c", "source_task": "pick up the cup"}'], expect_exit=0)
+_, out, _, _ = run("bank search, the source_task kept", ["bank", "search", "--bank", path("keys.jsonl"), "--query", "cup"],
+                   expect_exit=0)
+if [h["task"] for h in json.loads(out)["hits"]] != ["pick up the cup"]:
+    failures.append("bank add dropped source_task: %s" % out[:300])
 # Reading a bank never changes it: a whole last item without its newline stays (and is read),
 # a FIFO or a device is refused at once, a missing file is not created.
 with open(path("b.jsonl"), "rb") as f:
@@ -253,6 +270,11 @@ for opt, val, why in [("--min-depth", "1e308", "is out of the range of a float")
     text = err.decode("utf-8", "replace")
     if ("%s: '%s' %s" % (opt, val, why)) not in text:
         failures.append("backproject %s %s: the error does not say why: %s" % (opt, val, text))
+# The same in a list of numbers (--workspace of demo).
+code, _, err, _ = run("demo --workspace 1e400", ["demo", "--no-files", "--workspace", "1e400,0,0,1,1,1"],
+                      expect_code=("gvla.cli", "usage"), expect_exit=2)
+if "--workspace: '1e400' is out of the range of a double" not in err.decode("utf-8", "replace"):
+    failures.append("demo --workspace 1e400: the error does not say why: " + err.decode("utf-8", "replace"))
 run("lookup --radius 1e9", ["lookup"] + frame + ["--px", "1,1", "--radius", "1000000000"], expect_code=("gvla.core", "invalid settings"))
 write("mask.png", png(4, 4, rows=zlib.compress(b"\0\xff\xff\xff\xff" * 4)))
 run("sample --k 1e9", ["sample"] + frame + ["--mask", path("mask.png"), "--k", "1000000000"], expect_exit=1, max_rss_mb=60)
@@ -295,6 +317,23 @@ for label, argv in [("lookup --px", ["lookup"] + frame + ["--px", "1," + long + 
     code, _, err, _ = run(label + ", 100 kB", argv, expect_code=("gvla.cli", "usage"), expect_exit=2)
     if len(err) > 2000 or b"..." not in err:
         failures.append("%s, 100 kB: the error is %d bytes, not clipped: %r" % (label, len(err), err[:200]))
+# demo --points: a click off the image (pixel centres at integers: the image is [-0.5, W - 0.5)
+# x [-0.5, H - 0.5), as segment takes) is refused, and the error names it and its object.
+for label, clicks, want in [("below the image", ["--points", "a=1,1", "--points", "b=5,5;5,239.5"], "'5,239.5' of 'b'"),
+                            ("left of it", ["--points", "a=-0.51,3"], "'-0.51,3' of 'a'"),
+                            ("a negative one", ["--points", "a=1,1", "--negative", "2,2;320,3"], "'320,3' of 'a'")]:
+    code, _, err, _ = run("demo --points, a click " + label, ["demo", "--no-files", "--width", "320", "--height", "240"] + clicks,
+                          expect_code=("gvla.perception", "bad feedback"), expect_exit=1)
+    if want not in err.decode("utf-8", "replace"):
+        failures.append("demo --points, a click %s: the error does not name it (%s): %s" % (label, want, err[:300]))
+# filter-grasps --label V that no pixel has: told as demo tells it, before any grasp.
+synth = path("synthetic")
+run("eval --write-synthetic", ["eval", "--write-synthetic", synth, "--width", "64", "--height", "48"], expect_exit=0)
+for cmd in (["filter-grasps"], ["demo", "--no-files"]):
+    code, _, err, _ = run(cmd[0] + " --label 200", cmd + ["--frame", os.path.join(synth, "frame.json"), "--label", "200"],
+                          expect_code=("gvla.perception", "empty mask"), expect_exit=1)
+    if "no pixel of the mask has the label 200" not in err.decode("utf-8", "replace"):
+        failures.append("%s --label 200: %s" % (cmd[0], err.decode("utf-8", "replace")))
 run("segment --eval-labels, label PNG bomb", ["segment"] + frame + ["--mask", path("bomb.png"), "--eval-labels"],
     expect_code=("gvla.core", "shape mismatch"), max_rss_mb=60)
 run("segment --frame, colour PNG bomb", ["segment", "--frame", path("frame_bomb_colour.json"), "--points", "1,1"],
