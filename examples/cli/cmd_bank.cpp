@@ -35,11 +35,14 @@ gvla::result<gvla::knowledge_item> item_from(const json& j, std::size_t index) {
   auto bad = [index](std::string m) { return gvla::make_error(gvla::knowledge_errc::bad_item, std::move(m), std::nullopt, index); };
   if (!j.is_object()) return bad("an item must be a JSON object");
   // Every key is one of these (a misspelt field is refused, never dropped); "source_task" is
-  // the library's and the Python API's name of the bank file's "task".
+  // the library's and the Python API's name of the bank file's "task". "rev" and "score",
+  // which `bank search` writes, are read and ignored, so a hit can be added to another bank.
   static constexpr const char* keys[] = {"id",   "title",       "description", "content", "task",
                                          "source_task", "outcome", "tags",        "created_unix_ms"};
+  static constexpr const char* ignored[] = {"rev", "score"};
   for (const auto& [k, v] : j.items())
-    if (std::find(std::begin(keys), std::end(keys), k) == std::end(keys)) {
+    if (std::find(std::begin(keys), std::end(keys), k) == std::end(keys) &&
+        std::find(std::begin(ignored), std::end(ignored), k) == std::end(ignored)) {
       std::string names;
       for (const char* key : keys) names += (names.empty() ? "" : ", ") + std::string(key);
       return bad("unknown key " + gvla::cli::quoted_arg(k) + " (the keys: " + names + ")");
@@ -206,7 +209,8 @@ const gvla::cli::registrar reg{gvla::cli::command{
     "  add      add items: --item JSON (an object or an array of objects), or JSON on stdin.\n"
     "           fields: title, content (required), description, outcome (success|failure),\n"
     "           task (or source_task, the library's name; not both with different values),\n"
-    "           tags, id, created_unix_ms; any other key is refused (bad item).\n"
+    "           tags, id, created_unix_ms; rev and score (a search hit's) are ignored; any\n"
+    "           other key is refused (bad item).\n"
     "           Prints {added: [{id, action}], items}.\n"
     "  search   --query TEXT [--k 5] [--render]: the k most similar items, best first, with\n"
     "           their scores; --render adds the block the planner's prompt injects.\n"

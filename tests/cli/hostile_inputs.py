@@ -135,6 +135,13 @@ _, out, _, _ = run("bank search, the source_task kept", ["bank", "search", "--ba
                    expect_exit=0)
 if [h["task"] for h in json.loads(out)["hits"]] != ["pick up the cup"]:
     failures.append("bank add dropped source_task: %s" % out[:300])
+# A search hit (with its "rev" and "score") adds to another bank as it is.
+hit = json.loads(out)["hits"][0]
+run("bank add, a search hit", ["bank", "add", "--bank", path("keys2.jsonl"), "--item", json.dumps(hit)], expect_exit=0)
+_, out2, _, _ = run("bank search, the hit added", ["bank", "search", "--bank", path("keys2.jsonl"), "--query", "cup"],
+                    expect_exit=0)
+if [(h["title"], h["task"]) for h in json.loads(out2)["hits"]] != [(hit["title"], hit["task"])]:
+    failures.append("bank add of a search hit: %s" % out2[:300])
 # Reading a bank never changes it: a whole last item without its newline stays (and is read),
 # a FIFO or a device is refused at once, a missing file is not created.
 with open(path("b.jsonl"), "rb") as f:
