@@ -444,6 +444,14 @@ TEST_CASE("fixed_locator: pixels checked against the image") {
   CHECK(gvla::fixed_locator::from_pixels({po{"a", {}}}, 10, 10).error().code == gvla::perception_errc::no_points);
   CHECK(gvla::fixed_locator::from_pixels({po{"a", {{10.0, 0.0}}}}, 10, 10).error().code ==
         gvla::perception_errc::bad_feedback);
+  // The image's extent is that of the pixels, centres at integers: [-0.5, 9.5) here.
+  CHECK(gvla::fixed_locator::from_pixels({po{"a", {{9.5, 0.0}}}}, 10, 10).error().code ==
+        gvla::perception_errc::bad_feedback);
+  CHECK(gvla::fixed_locator::from_pixels({po{"a", {{0.0, -0.51}}}}, 10, 10).error().code ==
+        gvla::perception_errc::bad_feedback);
+  const auto edges = gvla::fixed_locator::from_pixels({po{"a", {{-0.5, -0.5}, {9.4, 9.4}}}}, 10, 10);
+  REQUIRE(edges.has_value());
+  CHECK(edges->answer.objects[0].points_n[0] == Eigen::Vector2d(0.0, 1.0));
   CHECK(gvla::fixed_locator::from_pixels({po{"a", {{std::nan(""), 0.0}}}}, 10, 10).error().code ==
         gvla::perception_errc::bad_feedback);
   CHECK(gvla::fixed_locator::from_pixels({po{"a", {{1.0, 1.0}}}}, 0, 10).error().code == gvla::core_errc::invalid_argument);

@@ -63,7 +63,8 @@ struct fixed_locator {
   /// unless its role says otherwise).
   /// @return `core_errc::invalid_argument` (an image side < 1), `perception_errc::no_points`
   /// (no object, or an object without points; index = object), `perception_errc::bad_feedback`
-  /// (a point off the image or not finite; index = object).
+  /// (a point off the image, [-0.5, width - 0.5) x [-0.5, height - 0.5), or not finite;
+  /// index = object).
   [[nodiscard]] static result<fixed_locator> from_pixels(std::vector<pixel_object> objects, int width, int height) {
     if (width < 1 || height < 1) return make_error(core_errc::invalid_argument, "image size must be >= 1 x 1");
     if (objects.empty()) return make_error(perception_errc::no_points, "no object to locate");
@@ -73,8 +74,10 @@ struct fixed_locator {
       if (o.points_px.empty())
         return make_error(perception_errc::no_points, "object '" + o.label + "' has no point", std::nullopt, i);
       located_object lo{std::move(o.label), o.role, {}};
+      // The image's extent, pixel centres at integers: [-0.5, W - 0.5) x [-0.5, H - 0.5)
+      // (`pinhole::in_image`, what the mask predictors take).
       const auto on_image = [&](const Eigen::Vector2d& p) {
-        return p.allFinite() && p.x() >= 0.0 && p.y() >= 0.0 && p.x() <= width - 1 && p.y() <= height - 1;
+        return p.allFinite() && p.x() >= -0.5 && p.y() >= -0.5 && p.x() < width - 0.5 && p.y() < height - 0.5;
       };
       for (const Eigen::Vector2d& p : o.points_px) {
         if (!on_image(p))
