@@ -3,6 +3,7 @@
 
 #include "gvla/backends/color_segmenter.hpp"
 #include "gvla/backends/fixed_locator.hpp"
+#include "gvla/backends/mask_segmenter.hpp"
 #include "gvla/backends/scripted_llm.hpp"
 #include "gvla/backends/template_llm.hpp"
 #include "gvla/grasp/antipodal.hpp"
@@ -58,7 +59,35 @@ TEST_CASE("pipeline: end to end on the built-in scene") {
   for (const auto& wp : r.trajectory_world->waypoints)
     if (wp.kind == waypoint_kind::open) released_on_mat = (wp.p_world.head<2>() - mat.head<2>()).norm() < 0.06;
   CHECK(released_on_mat);
-  for (const auto& w : r.warnings) CHECK(w.rfind("workspace:", 0) == std::string::npos);
+  for (const auto& w : r.warnings) {
+    CHECK(w.rfind("workspace:", 0) == std::string::npos);
+    CHECK(w.rfind("lift:", 0) == std::string::npos);  // the block is not wide
+  }
+}
+
+TEST_CASE("pipeline: a target whose points span the table is a warning of the run") {
+  fixture f;
+  // The whole image as the target's mask: the table's points are in it.
+  pipeline<given_mask_segmenter, template_llm> p;
+  image<std::uint8_t> all(f.scene.rgb.width(), f.scene.rgb.height(), 1);
+  REQUIRE(p.segmenter.add_label(all.view(), std::uint8_t{1}, "bowl", object_role::target));
+  p.settings.plan.workspace_world = f.scene.suggested_workspace();
+  const auto r = p.run(f.frame, "pick up the bowl");
+  REQUIRE(r.lifted.target.has_value());
+  const auto wide = std::find_if(r.warnings.begin(), r.warnings.end(),
+                                 [](const std::string& w) { return w.rfind("lift: the target 'bowl' spans", 0) == 0; });
+  CHECK(wide != r.warnings.end());
+  // Off at +inf; a limit of 0 or NaN is refused.
+  p.settings.target_extent_warn_m = std::numeric_limits<double>::infinity();
+  const auto off = p.run(f.frame, "pick up the bowl");
+  CHECK(std::none_of(off.warnings.begin(), off.warnings.end(), [](const std::string& w) { return w.rfind("lift:", 0) == 0; }));
+  for (const double bad : {0.0, -1.0, std::numeric_limits<double>::quiet_NaN()}) {
+    p.settings.target_extent_warn_m = bad;
+    const auto refused = p.run(f.frame, "pick up the bowl");
+    REQUIRE(refused.failure.has_value());
+    CHECK(refused.failure->error.code == pipeline_errc::invalid_settings);
+    CHECK(refused.failure->error.message.find("target_extent_warn_m") != std::string::npos);
+  }
 }
 
 TEST_CASE("pipeline: object points outside the workspace are a warning of the run") {
@@ -614,6 +643,13 @@ TEST_CASE("pipeline: the point front end (VLM points -> masks) end to end on the
     CHECK(*bad.failed_stage == stage::validate);
     CHECK(bad.failure->error.code == pipeline_errc::invalid_settings);
     CHECK(bad.failure->error.message.find("pipeline_settings.locate") != std::string::npos);
+  }
+  SUBCASE("the front end's warnings are the run's, marked perceive") {
+    p.settings.locate.max_objects = 1;  // the mat is dropped with a warning
+    const auto one = p.run(f.frame, "pick up the green block and put it on the red mat");
+    REQUIRE_FALSE(one.perception.warnings.empty());
+    CHECK(std::find(one.warnings.begin(), one.warnings.end(), "perceive: " + one.perception.warnings.front()) !=
+          one.warnings.end());
   }
   SUBCASE("a VLM answer that does not parse fails perceive at step locate") {
     p.segmenter.locator.text = "I see no block.";

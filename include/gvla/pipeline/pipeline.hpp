@@ -65,7 +65,10 @@
 #include "gvla/planning/plan_stage.hpp"
 #include "gvla/trajectory/assemble_stage.hpp"
 
+#include <Eigen/Geometry>
+
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <functional>
 #if GVLA_HEADER_BODIES
@@ -215,6 +218,28 @@ GVLA_INLINE void run_concurrently(const std::function<void()>& other, const std:
 ;
 #endif
 
+/// @brief The warning for a target whose points span more than `limit_m` (the diagonal of
+/// their box; `pipeline_settings::target_extent_warn_m`), or nothing.
+[[nodiscard]] GVLA_INLINE std::optional<std::string> describe_wide_target(const lift_report& lifted, double limit_m)
+#if GVLA_HEADER_BODIES
+{
+  if (!lifted.target || *lifted.target >= lifted.clouds_world.size() || !std::isfinite(limit_m)) return std::nullopt;
+  const point_cloud& c = lifted.clouds_world[*lifted.target];
+  if (c.empty()) return std::nullopt;
+  Eigen::AlignedBox3f box;
+  for (const Eigen::Vector3f& p : c.xyz) box.extend(p);
+  const double extent = static_cast<double>(box.diagonal().norm());
+  if (!(extent > limit_m)) return std::nullopt;
+  char buf[96];
+  const int n = std::snprintf(buf, sizeof buf, "%.2f m (more than %.2f m)", extent, limit_m);
+  return "lift: the target '" + lifted.objects[*lifted.target].label + "' spans " +
+         (n > 0 && static_cast<std::size_t>(n) < sizeof buf ? std::string(buf) : std::string("too far")) +
+         ": its mask likely holds the supporting surface or the background (a click on the table?)";
+}
+#else
+;
+#endif
+
 /// @brief The task text of a replan: the instruction, then where the gripper will grasp
 /// (the chosen grasp's TCP in the planner's normalised coordinates) and where the first
 /// path grasped, asking for the `Grasp` point at the former.
@@ -335,6 +360,7 @@ class pipeline {
         return perceive_stage(segmenter, refiner, frame.rgb, instruction, settings.refine);
     });
     r.perception = std::move(perceived.report);
+    for (const std::string& w : r.perception.warnings) r.warnings.push_back("perceive: " + w);
     if (!perceived) return failed(std::move(r), stage::perceive, std::move(*perceived.failure));
 
     // The scene kept from the last run, rebuilt in its storage and kept again when this run
@@ -352,6 +378,7 @@ class pipeline {
     });
     r.lifted = std::move(lifted.report);
     if (!lifted) return failed(std::move(r), stage::lift, std::move(*lifted.failure));
+    if (auto w = detail::describe_wide_target(r.lifted, settings.target_extent_warn_m)) r.warnings.push_back(std::move(*w));
 
     auto known = clock.time(stage::retrieve, [&] { return retrieve_stage(knowledge, instruction, settings.knowledge); });
     r.knowledge = std::move(known.report);

@@ -82,6 +82,10 @@ struct pipeline_settings {
   plan_grasp_settings plan_grasp{};   ///< assemble: the path's Grasp point against the chosen grasp (warn / replan / fail)
   learn_options learn{};              ///< learn (run_and_learn only)
   bool concurrent_branches{false};    ///< run the grasp branch on a second thread
+  /// lift: a target whose points (its mask's scene points in its depth band) span more than
+  /// this, metres (the diagonal of their box), is a run warning: its mask likely holds the
+  /// supporting surface or the background (a click on the table). > 0, not NaN; +inf: off.
+  double target_extent_warn_m{0.5};
 
   /// @brief `pipeline_errc::invalid_settings` when a stage's settings are invalid; the
   /// message names the member (`pipeline_settings.grasp: ...`) and carries the stage's own error.
@@ -100,6 +104,9 @@ struct pipeline_settings {
     if (auto ok = trajectory.validate(); !ok) return wrap("trajectory", ok.error());
     if (auto ok = learn.validate(); !ok) return wrap("learn", ok.error());
     if (auto ok = plan_grasp.validate(); !ok) return wrap("plan_grasp", ok.error());
+    if (!(target_extent_warn_m > 0.0))
+      return setting_error(pipeline_errc::invalid_settings, "pipeline_settings::target_extent_warn_m",
+                           "must be > 0 (+inf: off) and not NaN", target_extent_warn_m);
     return {};
   }
 };
