@@ -90,7 +90,7 @@ Eigen::Matrix<double, N, 1> numbers_arg(const py::handle& o, const char* name) {
   if (s.size() != static_cast<std::size_t>(N))
     throw py::value_error(std::string(name) + " must have " + std::to_string(N) + " numbers, got " + std::to_string(s.size()));
   Eigen::Matrix<double, N, 1> v;
-  for (int i = 0; i < N; ++i) v(i) = py::cast<double>(s[static_cast<std::size_t>(i)]);
+  for (int i = 0; i < N; ++i) v(i) = number_value(s[static_cast<std::size_t>(i)], std::string(name) + "[" + std::to_string(i) + "]");
   return v;
 }
 
@@ -189,8 +189,8 @@ py::dict load_frame_py(const fs::path& camera_json, const std::optional<fs::path
 
 /// @brief A depth file in metres: .npy ('<f4' metres, '<u2' units), .png (16-bit units) or
 /// .bin / .raw (float32 metres, with its size).
-py::array_t<float> read_depth_py(const fs::path& path, std::optional<double> depth_scale, std::optional<int> width,
-                                 std::optional<int> height) {
+py::array_t<float> read_depth_py(const fs::path& path, std::optional<double> depth_scale,
+                                 std::optional<int_param<int, "width">> width, std::optional<int_param<int, "height">> height) {
   if (depth_scale && !(std::isfinite(*depth_scale) && *depth_scale > 0.0))
     throw raised_error{error{make_error_code(core_errc::invalid_argument), "depth_scale must be finite and > 0"}};
   std::string ext = path.extension().string();
@@ -440,11 +440,7 @@ demonstration demonstration_arg(const py::handle& o) {
                                                    {episode_outcome::success, episode_outcome::failure, episode_outcome::unknown});
   if (d.contains("outcome_reason")) out.outcome_reason = py::cast<std::string>(d["outcome_reason"]);
   if (d.contains("seed") && !d["seed"].is_none()) {
-    const py::object s = d["seed"];
-    if (!py::isinstance<py::int_>(s) || py::isinstance<py::bool_>(s)) throw py::type_error("demonstration['seed'] must be an int or None");
-    if (PyObject_RichCompareBool(s.ptr(), py::int_(0).ptr(), Py_LT) == 1)
-      throw py::value_error("demonstration['seed'] must be >= 0");
-    out.seed = py::cast<std::uint64_t>(s);
+    out.seed = int_value<std::uint64_t>(d["seed"], "demonstration['seed']");
   }
   if (d.contains("objects"))
     each_dict(d["objects"], "demonstration['objects']", {"label", "role", "points_px", "points_world"},

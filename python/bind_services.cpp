@@ -45,10 +45,10 @@ struct setting {
   std::function<py::object(const S&)> get;
 };
 
-/// @brief A plain field (number, bool, string, optional, map): `py::cast` both ways.
+/// @brief A plain field (number, bool, string, optional, map): read by `value_as`, written by `py::cast`.
 template <class S, class F>
 setting<S> field(const char* name, F member) {
-  return {name, [member](S& s, const py::handle& v) { member(s) = py::cast<std::decay_t<decltype(member(s))>>(v); },
+  return {name, [name, member](S& s, const py::handle& v) { member(s) = value_as<std::decay_t<decltype(member(s))>>(v, name); },
           [member](const S& s) { return py::cast(member(const_cast<S&>(s))); }};
 }
 
@@ -109,8 +109,8 @@ struct bank_config {
 template <std::size_t item_limits::*M>
 setting<bank_config> limit(const char* name) {
   return {name,
-          [](bank_config& c, const py::handle& v) {
-            const auto x = py::cast<std::size_t>(v);
+          [name](bank_config& c, const py::handle& v) {
+            const auto x = int_value<std::size_t>(v, name);
             c.bank.limits.*M = x;
             c.file.limits.*M = x;
           },
@@ -222,17 +222,17 @@ class py_bank {
     return out;
   }
 
-  py::list retrieve(const std::string& query, std::size_t k) const {
+  py::list retrieve(const text_param<"query">& query, size_param<"k"> k) const {
     const auto b = get();
     result<std::vector<scored_item>> r;
     {
       py::gil_scoped_release nogil;
-      r = b->retrieve(query, k);
+      r = b->retrieve(query.value, k);
     }
     return scored_out(unwrap(std::move(r)));
   }
 
-  py::list retrieve_by_vector(const py::handle& q, std::size_t k) const {
+  py::list retrieve_by_vector(const py::handle& q, size_param<"k"> k) const {
     const py::array a = as_array(q, "query");
     const float* p = c_contiguous<float>(a, "query", {-1}, "float32", "(D,)");
     const std::vector<float> v(p, p + a.shape(0));  // a copy: another thread may write the array
@@ -509,7 +509,7 @@ void bind_chat(py::module_& m) {
   py::class_<py_embedder>(m, "OpenAIEmbedder",
                           "An OpenAI-compatible /v1/embeddings client: text -> L2-normalised float32 vector. "
                           "Thread-safe; the GIL is released during the request.")
-      .def(py::init([](const std::string& base_url, std::size_t dimension, const std::optional<std::string>& api_key,
+      .def(py::init([](const std::string& base_url, size_param<"dimension"> dimension, const std::optional<std::string>& api_key,
                        const py::kwargs& kw) {
              auto e = std::make_unique<py_embedder>(base_url, api_key, kw, chat_table(), "OpenAIEmbedder");
              e->client = openai_embedder(e->client.settings, dimension);

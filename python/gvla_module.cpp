@@ -59,6 +59,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include <array>
 #include <cctype>
 #include <cmath>
 #include <cstring>
@@ -232,8 +233,11 @@ inline cloud_frame frame_arg(const std::string& s) {
 
 py::object backproject_py(const py::object& depth, const camera& cam, std::optional<double> depth_scale,
                           const py::object& mask, const py::object& labels, const py::object& label,
-                          const std::string& frame, bool organized, double min_depth, double max_depth, int stride,
-                          const std::optional<std::tuple<int, int, int, int>>& roi, bool return_pixels) {
+                          const std::string& frame, bool organized, double min_depth, double max_depth,
+                          int_param<int, "stride"> stride,
+                          const std::optional<std::tuple<int_param<int, "roi.x">, int_param<int, "roi.y">,
+                                                         int_param<int, "roi.width">, int_param<int, "roi.height">>>& roi,
+                          bool return_pixels) {
   backproject_options opt;
   opt.min_depth = finite_float(min_depth, "min_depth", true);
   opt.max_depth = finite_float(max_depth, "max_depth", true);
@@ -286,8 +290,7 @@ class py_kdtree {
   kdtree<std::vector<Eigen::Vector3f>> tree_;
 };
 
-inline std::unique_ptr<py_kdtree> make_kdtree(const py::object& points, std::size_t leaf_size) {
-  if (leaf_size == 0) throw py::value_error("leaf_size must be at least 1");
+inline std::unique_ptr<py_kdtree> make_kdtree(const py::object& points, size_param<"leaf_size", 1> leaf_size) {
   const auto span = points_arg(points, "points");
   if (span.size() >= std::size_t{0xFFFFFFFEu}) throw py::value_error("more than 2^32 - 2 points");
   std::vector<Eigen::Vector3f> copy(span.begin(), span.end());
@@ -400,16 +403,14 @@ inline parallel_jaw_gripper gripper_arg(const py::object& o) {
   parallel_jaw_gripper g;
   if (o.is_none()) return g;
   if (!py::isinstance<py::dict>(o)) throw py::type_error("gripper must be a dict of parallel_jaw_gripper fields");
-  for (const auto& [k, v] : py::reinterpret_borrow<py::dict>(o)) {
-    const std::string key = py::cast<std::string>(k);
-    bool found = false;
+  static const auto names = [] {
+    std::array<const char*, std::size(gripper_fields)> n{};
+    for (std::size_t i = 0; i < n.size(); ++i) n[i] = gripper_fields[i].first;
+    return n;
+  }();
+  for (const auto& [k, v] : strict_dict(o, "gripper", names))
     for (const auto& [name, member] : gripper_fields)
-      if (key == name) {
-        g.*member = py::cast<double>(v);
-        found = true;
-      }
-    if (!found) throw py::value_error("gripper has no field '" + key + "'");
-  }
+      if (py::str(k).cast<std::string>() == name) g.*member = number_value(v, "gripper['" + std::string(name) + "']");
   unwrap(g.validate());
   return g;
 }
@@ -527,7 +528,8 @@ inline py::dict scene_out(sim::scene&& s) {
   return d;
 }
 
-inline py::dict render_scene(const std::string& kind, int width, int height, std::uint32_t seed) {
+inline py::dict render_scene(const std::string& kind, int_param<int, "width"> width, int_param<int, "height"> height,
+                             int_param<std::uint32_t, "seed"> seed) {
   if (width < 1 || width > 8192 || height < 1 || height > 8192)
     throw raised_error{error{make_error_code(core_errc::invalid_argument), "scene width and height must be in [1, 8192]"}};
   sim::scene_config c;
@@ -596,7 +598,8 @@ inline std::vector<click> clicks_arg(const py::handle& o) {
   for (const py::handle item : o) {
     const py::tuple t = py::cast<py::tuple>(item);
     if (t.size() < 2 || t.size() > 3) throw py::value_error("a click is (u, v) or (u, v, positive)");
-    out.push_back(click{Eigen::Vector2d(py::cast<double>(t[0]), py::cast<double>(t[1])), t.size() < 3 || py::cast<bool>(t[2])});
+    out.push_back(click{Eigen::Vector2d(number_value(t[0], "a click's u"), number_value(t[1], "a click's v")),
+                        t.size() < 3 || py::cast<bool>(t[2])});
   }
   return out;
 }
@@ -620,8 +623,8 @@ inline gvla::object_mask segment_arg(const py::handle& item) {
     if (t.size() > 2) role = t[2];
     if (t.size() > 3) score = t[3];
   }
-  return gvla::object_mask{py::cast<std::string>(label), role_arg(py::cast<std::string>(role)), py::cast<double>(score),
-                           mask_in(mask, "mask")};
+  return gvla::object_mask{text_value(label, "segment label"), role_arg(text_value(role, "segment role")),
+                           number_value(score, "segment score"), mask_in(mask, "mask")};
 }
 
 inline py::dict segment_out(const gvla::object_mask& m) {
@@ -732,7 +735,7 @@ struct py_retriever {
       for (const py::handle item : borrowed(obj).attr("retrieve")(py::str(std::string(query)), k)) {
         scored_item s{item_arg(item), 0.0f};
         const py::dict d = py::reinterpret_borrow<py::dict>(item);
-        if (d.contains("score")) s.score = py::cast<float>(d["score"]);
+        if (d.contains("score")) s.score = static_cast<float>(number_value(d["score"], "retrieve() item's score"));
         out.push_back(std::move(s));
       }
       return out;
@@ -784,10 +787,10 @@ struct py_llm {
         // The shape of gvla.OpenAIChat.complete's result.
         const py::dict d = strict_dict(out, "complete() result", {"text", "reasoning", "finish", "usage"});
         if (!d.contains("text")) throw py::value_error("complete() result needs 'text'");
-        c.text = py::cast<std::string>(d["text"]);
-        if (d.contains("reasoning") && !d["reasoning"].is_none()) c.reasoning = py::cast<std::string>(d["reasoning"]);
+        c.text = text_value(d["text"], "complete() text");
+        if (d.contains("reasoning") && !d["reasoning"].is_none()) c.reasoning = text_value(d["reasoning"], "complete() reasoning");
       } else {
-        c.text = py::cast<std::string>(out);
+        c.text = text_value(out, "complete() result");
       }
       return c;
     });
@@ -800,7 +803,7 @@ inline std::vector<Eigen::Vector2d> points2_arg(const py::handle& o) {
   for (const py::handle row : o) {
     const py::sequence s = py::cast<py::sequence>(row);
     if (s.size() != 2) throw py::value_error("a point is (u, v)");
-    out.emplace_back(py::cast<double>(s[0]), py::cast<double>(s[1]));
+    out.emplace_back(number_value(s[0], "a point's u"), number_value(s[1], "a point's v"));
   }
   return out;
 }
@@ -827,8 +830,8 @@ struct py_locator {
         const py::dict d = strict_dict(item, "located object", {"label", "points_n", "role", "negatives_n"});
         if (!d.contains("label") || !d.contains("points_n"))
           throw py::value_error("a located object is dict(label, points_n[, role, negatives_n])");
-        located_object o{py::cast<std::string>(d["label"]),
-                         d.contains("role") ? role_arg(py::cast<std::string>(d["role"]))
+        located_object o{text_value(d["label"], "located object label"),
+                         d.contains("role") ? role_arg(text_value(d["role"], "located object role"))
                                             : (i == 0 ? object_role::target : object_role::other),
                          points2_arg(d["points_n"])};
         if (d.contains("negatives_n")) o.negatives_n = points2_arg(d["negatives_n"]);
@@ -1041,8 +1044,8 @@ inline std::vector<scene_object> scene_objects_arg(const py::handle& objects) {
     if (!d.contains("label") || !d.contains("points_world"))
       throw py::value_error("objects[" + std::to_string(i) + "] needs label and points_world");
     scene_object o;
-    o.label = py::cast<std::string>(d["label"]);
-    o.role = d.contains("role") ? role_arg(py::cast<std::string>(d["role"])) : object_role::target;
+    o.label = text_value(d["label"], "objects[" + std::to_string(i) + "] label");
+    o.role = d.contains("role") ? role_arg(text_value(d["role"], "objects[" + std::to_string(i) + "] role")) : object_role::target;
     const py::array a = as_array(d["points_world"], "points_world");
     const double* p = c_contiguous<double>(a, "points_world", {-1, 3}, "float64", "(K, 3)");
     for (py::ssize_t k = 0; k < a.shape(0); ++k) o.points_world.emplace_back(p[3 * k], p[3 * k + 1], p[3 * k + 2]);
@@ -1394,7 +1397,7 @@ PYBIND11_MODULE(gvla, m) {
   m.def(
       "lookup_points",
       [](const py::object& depth, const camera& cam, const py::object& uv, std::optional<double> depth_scale,
-         int radius, int min_valid, double min_depth, double max_depth) {
+         int_param<int, "radius"> radius, int_param<int, "min_valid"> min_valid, double min_depth, double max_depth) {
         lookup_options opt;
         opt.radius = radius;
         opt.min_valid = min_valid;
@@ -1423,8 +1426,8 @@ PYBIND11_MODULE(gvla, m) {
       "status: 0 ok, else the core error code: 6 out_of_range, 4 no_valid_depth).");
   m.def(
       "lookup_point",
-      [](const py::object& depth, const camera& cam, double u, double v, std::optional<double> depth_scale, int radius,
-         int min_valid) {
+      [](const py::object& depth, const camera& cam, double u, double v, std::optional<double> depth_scale,
+         int_param<int, "radius"> radius, int_param<int, "min_valid"> min_valid) {
         lookup_options opt;
         opt.radius = radius;
         opt.min_valid = min_valid;
@@ -1441,9 +1444,9 @@ PYBIND11_MODULE(gvla, m) {
   // ----- Mask sampling -------------------------------------------------------------------
   m.def(
       "sample_mask_points",
-      [](const py::object& depth, const py::object& mask, const camera& cam, std::size_t k,
+      [](const py::object& depth, const py::object& mask, const camera& cam, size_param<"k"> k,
          std::optional<double> depth_scale, const py::object& labels, const py::object& label, bool prefer_interior,
-         int interior_margin, double min_depth, double max_depth, const std::string& spread) {
+         int_param<int, "interior_margin"> interior_margin, double min_depth, double max_depth, const std::string& spread) {
         mask_sampling_options opt;
         opt.k = k;
         opt.prefer_interior = prefer_interior;
@@ -1559,7 +1562,7 @@ PYBIND11_MODULE(gvla, m) {
   // ----- Farthest point sampling ---------------------------------------------------------
   m.def(
       "farthest_point_sampling",
-      [](const py::object& points, std::size_t k, std::size_t start) {
+      [](const py::object& points, size_param<"k"> k, size_param<"start"> start) {
         const auto pts = points_arg(points, "points");
         std::vector<std::uint32_t> idx;
         {
@@ -1582,7 +1585,7 @@ PYBIND11_MODULE(gvla, m) {
       .def("__len__", [](const py_kdtree& t) { return t.tree().size(); })
       .def(
           "knn",
-          [](const py_kdtree& t, const py::object& q, std::size_t k) {
+          [](const py_kdtree& t, const py::object& q, size_param<"k"> k) {
             const Eigen::Vector3f qf = query_arg(q);
             std::vector<neighbor> hits;
             {
@@ -1602,9 +1605,9 @@ PYBIND11_MODULE(gvla, m) {
           "float32). A non-finite query gives empty arrays.")
       .def(
           "knn_batch",
-          [](const py_kdtree& t, const py::object& queries, std::size_t k) {
+          [](const py_kdtree& t, const py::object& queries, size_param<"k"> k) {
             const auto q = points_arg(queries, "queries");
-            const std::size_t kk = std::min(k, t.tree().size());
+            const std::size_t kk = std::min<std::size_t>(k, t.tree().size());
             std::vector<std::uint32_t> idx(q.size() * kk, 0xFFFFFFFFu);
             std::vector<float> dist(q.size() * kk, std::numeric_limits<float>::infinity());
             {
@@ -1742,8 +1745,8 @@ PYBIND11_MODULE(gvla, m) {
       .def_readonly("non_finite_object_points", &filter_result::non_finite_object_points);
   m.def(
       "filter_grasps",
-      [](const py_candidates& c, const py::object& scene, const py::object& object, std::size_t min_points,
-         std::size_t min_object_points, const std::string& on_invalid, double cell_m, const py::object& gripper,
+      [](const py_candidates& c, const py::object& scene, const py::object& object, size_param<"min_points"> min_points,
+         size_param<"min_object_points"> min_object_points, const std::string& on_invalid, double cell_m, const py::object& gripper,
          const py::object& depth, const py::object& cam, std::optional<double> depth_scale, const std::string& occlusion,
          double occlusion_margin_m, double occlusion_max_fraction, double occlusion_spacing_m) {
         grasp_filter<> f;
@@ -1830,13 +1833,15 @@ PYBIND11_MODULE(gvla, m) {
   // ----- The pipeline --------------------------------------------------------------------
   m.def(
       "run_pipeline",
-      [](const py::object& rgb, const py::object& depth, const camera& cam, const std::string& instruction,
+      [](const py::object& rgb, const py::object& depth, const camera& cam, const text_param<"instruction">& instruction,
          py::object segmenter, py::object llm, py::object proposer, py::object retriever, py::object refiner,
          py::object locator, py::object predictor, std::optional<double> depth_scale, py::object workspace_lo,
-         py::object workspace_hi, bool concurrent_branches, py::object gripper, std::optional<std::size_t> knowledge_k,
-         bool learn, std::optional<int> refine_iterations, bool zoom, bool multimask, std::optional<std::string> occlusion) {
+         py::object workspace_hi, bool concurrent_branches, py::object gripper,
+         std::optional<size_param<"knowledge_k">> knowledge_k, bool learn,
+         std::optional<int_param<int, "refine_iterations">> refine_iterations, bool zoom, bool multimask,
+         std::optional<std::string> occlusion) {
         gp::pending_interrupt().reset();
-        py::dict report = gp::run_pipeline(rgb, depth, cam, instruction,
+        py::dict report = gp::run_pipeline(rgb, depth, cam, instruction.value,
                                 run_args{std::move(segmenter), std::move(llm), std::move(proposer), std::move(retriever),
                                          std::move(refiner), std::move(locator), std::move(predictor), depth_scale,
                                          std::move(workspace_lo), std::move(workspace_hi), concurrent_branches,
@@ -1928,9 +1933,10 @@ PYBIND11_MODULE(gvla, m) {
   };
   m.def(
       "parse_path",
-      [path_settings](std::string_view text, bool strict, std::size_t max_points, std::size_t max_action_run,
-                      bool reasoning, std::size_t max_input_bytes, std::size_t max_items) {
-        return unwrap(parse_path(text, path_settings(strict, max_points, max_action_run, reasoning, max_input_bytes, max_items)));
+      [path_settings](const text_param<"text">& text, bool strict, size_param<"max_points"> max_points,
+                      size_param<"max_action_run"> max_action_run, bool reasoning,
+                      size_param<"max_input_bytes"> max_input_bytes, size_param<"max_items"> max_items) {
+        return unwrap(parse_path(text.value, path_settings(strict, max_points, max_action_run, reasoning, max_input_bytes, max_items)));
       },
       "text"_a, py::kw_only(), "strict"_a = false, "max_points"_a = 20, "max_action_run"_a = 3, "reasoning"_a = false,
       "max_input_bytes"_a = std::size_t{1} << 20, "max_items"_a = 4096,
@@ -1939,8 +1945,9 @@ PYBIND11_MODULE(gvla, m) {
       "ParseError / PlanningError with the byte offset.");
   m.def(
       "parse_path_json",
-      [path_settings](std::string_view text, bool strict, std::size_t max_points, std::size_t max_action_run) {
-        return unwrap(parse_path_json(text, path_settings(strict, max_points, max_action_run, false, std::size_t{1} << 20, 4096)));
+      [path_settings](const text_param<"text">& text, bool strict, size_param<"max_points"> max_points,
+                      size_param<"max_action_run"> max_action_run) {
+        return unwrap(parse_path_json(text.value, path_settings(strict, max_points, max_action_run, false, std::size_t{1} << 20, 4096)));
       },
       "text"_a, py::kw_only(), "strict"_a = false, "max_points"_a = 20, "max_action_run"_a = 3,
       "The JSON twin of parse_path (the answer of path_json_schema).");
@@ -1958,7 +1965,7 @@ PYBIND11_MODULE(gvla, m) {
       })
       .def(
           "pixels",
-          [](const asm_object& o, int width, int height) {
+          [](const asm_object& o, int_param<int, "width"> width, int_param<int, "height"> height) {
             if (width <= 0 || height <= 0) throw py::value_error("width and height must be positive");
             const auto px = to_pixels(o, width, height);
             py::array_t<double> a({static_cast<py::ssize_t>(px.size()), py::ssize_t{2}});
@@ -1976,9 +1983,9 @@ PYBIND11_MODULE(gvla, m) {
       .def_property_readonly("block", [](const asm_answer& a) { return py::make_tuple(a.block.begin, a.block.end); });
   m.def(
       "parse_asm_answer",
-      [](std::string_view text, const std::string& coordinates, std::size_t min_points, bool strict,
-         std::size_t max_input_bytes, std::size_t max_items) {
-        return unwrap(parse_asm_answer(text, asm_options_arg(coordinates, min_points, strict, max_input_bytes, max_items)));
+      [](const text_param<"text">& text, const std::string& coordinates, size_param<"min_points"> min_points, bool strict,
+         size_param<"max_input_bytes"> max_input_bytes, size_param<"max_items"> max_items) {
+        return unwrap(parse_asm_answer(text.value, asm_options_arg(coordinates, min_points, strict, max_input_bytes, max_items)));
       },
       "text"_a, py::kw_only(), "coordinates"_a = "unit", "min_points"_a = 1, "strict"_a = false,
       "max_input_bytes"_a = std::size_t{1} << 20, "max_items"_a = 4096,
@@ -1986,8 +1993,8 @@ PYBIND11_MODULE(gvla, m) {
       "'grid_1000'). Raises ParseError / PerceptionError with the byte offset.");
   m.def(
       "parse_asm_json",
-      [](std::string_view text, const std::string& coordinates, std::size_t min_points, bool strict) {
-        return unwrap(parse_asm_json(text, asm_options_arg(coordinates, min_points, strict, std::size_t{1} << 20, 4096)));
+      [](const text_param<"text">& text, const std::string& coordinates, size_param<"min_points"> min_points, bool strict) {
+        return unwrap(parse_asm_json(text.value, asm_options_arg(coordinates, min_points, strict, std::size_t{1} << 20, 4096)));
       },
       "text"_a, py::kw_only(), "coordinates"_a = "unit", "min_points"_a = 1, "strict"_a = false,
       "The JSON twin of parse_asm_answer (the answer of asm_json_schema).");
@@ -1997,8 +2004,9 @@ PYBIND11_MODULE(gvla, m) {
       .def_readonly("warnings", &judge_parse::warnings);
   m.def(
       "parse_judge",
-      [](std::string_view text, std::size_t max_input_bytes, std::size_t max_warnings) {
-        return unwrap(parse_judge(text, limits_arg(max_input_bytes, 4096, max_warnings)));
+      [](const text_param<"text">& text, size_param<"max_input_bytes"> max_input_bytes,
+         size_param<"max_warnings"> max_warnings) {
+        return unwrap(parse_judge(text.value, limits_arg(max_input_bytes, 4096, max_warnings)));
       },
       "text"_a, py::kw_only(), "max_input_bytes"_a = std::size_t{1} << 20, "max_warnings"_a = 256,
       "Parses 'Thoughts: ...' / 'Status: success|failure' (or its JSON twin). Raises ParseError (too_large, "
@@ -2013,8 +2021,8 @@ PYBIND11_MODULE(gvla, m) {
       .def_readonly("warnings", &extraction_parse::warnings);
   m.def(
       "parse_extraction",
-      [](std::string_view text, std::size_t max_items, std::size_t max_input_bytes) {
-        return unwrap(parse_extraction(text, max_items, limits_arg(max_input_bytes, 4096, 256)));
+      [](const text_param<"text">& text, size_param<"max_items"> max_items, size_param<"max_input_bytes"> max_input_bytes) {
+        return unwrap(parse_extraction(text.value, max_items, limits_arg(max_input_bytes, 4096, 256)));
       },
       "text"_a, "max_items"_a = 3, py::kw_only(), "max_input_bytes"_a = std::size_t{1} << 20,
       "Parses '# Memory Item N / ## Title / ## Description / ## Content' blocks. Raises ParseError.");
@@ -2022,8 +2030,8 @@ PYBIND11_MODULE(gvla, m) {
   // Prompts
   m.def(
       "build_asm_prompt",
-      [](std::string_view quest, std::optional<std::string> tpl) {
-        return unwrap(tpl ? build_asm_prompt(quest, *tpl) : build_asm_prompt(quest));
+      [](const text_param<"quest">& quest, std::optional<std::string> tpl) {
+        return unwrap(tpl ? build_asm_prompt(quest.value, *tpl) : build_asm_prompt(quest.value));
       },
       "quest"_a, "template"_a = py::none(),
       "The paper's object-query prompt for the VLM with the task inserted ({quest} in the template). Raises "
@@ -2031,8 +2039,9 @@ PYBIND11_MODULE(gvla, m) {
   m.attr("default_asm_template") = std::string(default_asm_template);
   m.def(
       "build_agent_prompt",
-      [](const py::object& objects, const py::object& workspace_lo, const py::object& workspace_hi, std::string_view task,
-         std::string_view knowledge, std::size_t decimals, std::size_t max_points_per_object, std::size_t max_points,
+      [](const py::object& objects, const py::object& workspace_lo, const py::object& workspace_hi,
+         const text_param<"task">& task, const text_param<"knowledge">& knowledge, size_param<"decimals"> decimals,
+         size_param<"max_points_per_object"> max_points_per_object, size_param<"max_points"> max_points,
          const std::string& turn) {
         const std::vector<scene_object> objs = scene_objects_arg(objects);
         const workspace ws =
@@ -2047,7 +2056,8 @@ PYBIND11_MODULE(gvla, m) {
           st.turn = instruction_turn::user;
         else
           throw py::value_error("turn must be 'system' or 'user', got '" + turn + "'");
-        return messages_out(unwrap(build_agent_prompt(std::span<const scene_object>(objs), ws, task, knowledge, st)));
+        return messages_out(
+            unwrap(build_agent_prompt(std::span<const scene_object>(objs), ws, task.value, knowledge.value, st)));
       },
       "objects"_a, "workspace_lo"_a, "workspace_hi"_a, "task"_a, "knowledge"_a = "", py::kw_only(), "decimals"_a = 3,
       "max_points_per_object"_a = 8, "max_points"_a = 20, "turn"_a = "system",
@@ -2057,14 +2067,16 @@ PYBIND11_MODULE(gvla, m) {
       "object, invalid_settings) or CoreError (a bad workspace).");
   m.def(
       "judge_messages",
-      [](std::string task, std::string scene_summary, std::string trajectory) {
-        return messages_out(judge_messages(episode_arg(std::move(task), std::move(scene_summary), std::move(trajectory))));
+      [](const text_param<"task">& task, const text_param<"scene_summary">& scene_summary,
+         const text_param<"trajectory">& trajectory) {
+        return messages_out(judge_messages(episode_arg(task.value, scene_summary.value, trajectory.value)));
       },
       "task"_a, "scene_summary"_a, "trajectory"_a, "The judge's chat: a list of {'role', 'content'} dicts.");
   m.def(
       "extraction_messages",
-      [](std::string task, std::string scene_summary, std::string trajectory, const std::string& status,
-         std::string thoughts, std::size_t max_items) {
+      [](const text_param<"task">& task, const text_param<"scene_summary">& scene_summary,
+         const text_param<"trajectory">& trajectory, const std::string& status, const text_param<"thoughts">& thoughts,
+         size_param<"max_items"> max_items) {
         judge_verdict v;
         if (status == "success")
           v.status = outcome::success;
@@ -2072,32 +2084,34 @@ PYBIND11_MODULE(gvla, m) {
           v.status = outcome::failure;
         else
           throw py::value_error("status must be 'success' or 'failure', got '" + status + "'");
-        v.thoughts = std::move(thoughts);
-        return messages_out(
-            extraction_messages(episode_arg(std::move(task), std::move(scene_summary), std::move(trajectory)), v, max_items));
+        v.thoughts = thoughts.value;
+        return messages_out(extraction_messages(episode_arg(task.value, scene_summary.value, trajectory.value), v, max_items));
       },
       "task"_a, "scene_summary"_a, "trajectory"_a, "status"_a, "thoughts"_a, "max_items"_a = 3,
       "The extractor's chat for a judged episode: a list of {'role', 'content'} dicts.");
 
   // Grammars
-  m.def("path_gbnf", [](std::size_t max_points, std::size_t max_action_run, bool reasoning) {
+  m.def("path_gbnf", [](size_param<"max_points"> max_points, size_param<"max_action_run"> max_action_run, bool reasoning) {
     return path_gbnf(path_form_arg(max_points, max_action_run, reasoning));
   }, py::kw_only(), "max_points"_a = 20, "max_action_run"_a = 3, "reasoning"_a = false,
         "GBNF (llama.cpp) grammar of the canonical path answer.");
-  m.def("path_json_gbnf", [](std::size_t max_points, std::size_t max_action_run) {
+  m.def("path_json_gbnf", [](size_param<"max_points"> max_points, size_param<"max_action_run"> max_action_run) {
     return path_json_gbnf(path_form_arg(max_points, max_action_run, false));
   }, py::kw_only(), "max_points"_a = 20, "max_action_run"_a = 3, "GBNF of the JSON path answer.");
-  m.def("path_json_schema", [](std::size_t max_points, std::size_t max_action_run) {
+  m.def("path_json_schema", [](size_param<"max_points"> max_points, size_param<"max_action_run"> max_action_run) {
     return path_json_schema(path_form_arg(max_points, max_action_run, false)).dump();
   }, py::kw_only(), "max_points"_a = 20, "max_action_run"_a = 3, "JSON Schema (a JSON string) of the JSON path answer.");
-  m.def("asm_gbnf", [](std::size_t max_objects, std::size_t min_points, std::size_t max_points, bool reasoning) {
+  m.def("asm_gbnf", [](size_param<"max_objects"> max_objects, size_param<"min_points"> min_points,
+                       size_param<"max_points"> max_points, bool reasoning) {
     return asm_gbnf(asm_form_arg(max_objects, min_points, max_points, reasoning));
   }, py::kw_only(), "max_objects"_a = 64, "min_points"_a = 3, "max_points"_a = 63, "reasoning"_a = false,
         "GBNF grammar of the canonical object answer.");
-  m.def("asm_json_gbnf", [](std::size_t max_objects, std::size_t min_points, std::size_t max_points) {
+  m.def("asm_json_gbnf", [](size_param<"max_objects"> max_objects, size_param<"min_points"> min_points,
+                            size_param<"max_points"> max_points) {
     return asm_json_gbnf(asm_form_arg(max_objects, min_points, max_points, false));
   }, py::kw_only(), "max_objects"_a = 64, "min_points"_a = 3, "max_points"_a = 63, "GBNF of the JSON object answer.");
-  m.def("asm_json_schema", [](std::size_t max_objects, std::size_t min_points, std::size_t max_points) {
+  m.def("asm_json_schema", [](size_param<"max_objects"> max_objects, size_param<"min_points"> min_points,
+                              size_param<"max_points"> max_points) {
     return asm_json_schema(asm_form_arg(max_objects, min_points, max_points, false)).dump();
   }, py::kw_only(), "max_objects"_a = 64, "min_points"_a = 3, "max_points"_a = 63,
         "JSON Schema (a JSON string) of the JSON object answer.");

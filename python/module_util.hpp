@@ -29,11 +29,13 @@
 #include <cstring>
 #include <exception>
 #include <initializer_list>
+#include <limits>
 #include <map>
 #include <optional>
 #include <span>
 #include <string>
 #include <string_view>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -109,9 +111,11 @@ inline std::string bounded_key(const std::string& k) {
   return k.substr(0, n) + "...";
 }
 
-/// @brief `o` as a dict whose keys are all in `keys` (`what` names it in messages): a
-/// misspelt key is a `ValueError` naming it and the known ones, never dropped silently.
-inline py::dict strict_dict(const py::handle& o, const char* what, std::initializer_list<const char*> keys) {
+/// @brief `o` as a dict whose keys are all in `keys` (`what` names it in messages, "unknown
+/// <what> <noun> 'k'"): a misspelt key is a `ValueError` naming it and the known ones, never
+/// dropped silently.
+inline py::dict strict_dict(const py::handle& o, const char* what, std::span<const char* const> keys,
+                            const char* noun = "key") {
   if (!py::isinstance<py::dict>(o)) throw py::type_error(std::string(what) + " must be a dict, got " + type_name(o));
   const py::dict d = py::reinterpret_borrow<py::dict>(o);
   for (const auto& kv : d) {
@@ -119,11 +123,134 @@ inline py::dict strict_dict(const py::handle& o, const char* what, std::initiali
     if (std::find_if(keys.begin(), keys.end(), [&k](const char* key) { return k == key; }) == keys.end()) {
       std::string known;
       for (const char* key : keys) known += (known.empty() ? "" : ", ") + std::string(key);
-      throw py::value_error("unknown " + std::string(what) + " key '" + bounded_key(k) + "' (known: " + known + ")");
+      throw py::value_error("unknown " + std::string(what) + " " + noun + " '" + bounded_key(k) + "' (known: " + known + ")");
     }
   }
   return d;
 }
+
+inline py::dict strict_dict(const py::handle& o, const char* what, std::initializer_list<const char*> keys,
+                            const char* noun = "key") {
+  return strict_dict(o, what, std::span<const char* const>(keys.begin(), keys.size()), noun);
+}
+
+// ---------------------------------------------------------------------------------------
+// Scalars in
+// ---------------------------------------------------------------------------------------
+
+/// @brief An integer as a message shows it: its digits, or its length in bits when long.
+inline std::string int_repr(const py::handle& v) {
+  const auto bits = py::cast<std::size_t>(v.attr("bit_length")());
+  return bits > 128 ? "an integer of " + std::to_string(bits) + " bits" : std::string(py::str(v));
+}
+
+/// @brief The Python integer `o` (an int or any object with `__index__`, such as
+/// `numpy.int64`) as a `T` in [lo, hi]. A bool, a float or another type is a `TypeError`, a
+/// value outside the range a `ValueError`, each naming `name`.
+template <class T>
+T int_value(const py::handle& o, std::string_view name, T lo = std::numeric_limits<T>::min(),
+            T hi = std::numeric_limits<T>::max()) {
+  static_assert(std::is_integral_v<T> && !std::is_same_v<T, bool>);
+  if (PyBool_Check(o.ptr()) || !PyIndex_Check(o.ptr()))
+    throw py::type_error(std::string(name) + " must be an int, got " + type_name(o));
+  const py::object v = py::reinterpret_steal<py::object>(PyNumber_Index(o.ptr()));
+  if (!v) throw py::error_already_set();
+  int overflow = 0;
+  const long long s = PyLong_AsLongLongAndOverflow(v.ptr(), &overflow);
+  if (s == -1 && PyErr_Occurred()) throw py::error_already_set();
+  unsigned long long u = 0;
+  bool below = overflow < 0, above = false;
+  if (overflow == 0) {
+    below = std::cmp_less(s, lo);
+    above = std::cmp_greater(s, hi);
+  } else if (overflow > 0) {
+    u = PyLong_AsUnsignedLongLong(v.ptr());
+    above = PyErr_Occurred() != nullptr || std::cmp_greater(u, hi);  // an error: beyond 64 bits
+    PyErr_Clear();
+  }
+  if (below || above) {
+    const std::string range = below && hi == std::numeric_limits<T>::max()   ? ">= " + std::to_string(lo)
+                              : above && lo == std::numeric_limits<T>::min() ? "<= " + std::to_string(hi)
+                                  : "in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
+    throw py::value_error(std::string(name) + " must be " + range + ", got " + int_repr(v));
+  }
+  return overflow == 0 ? static_cast<T>(s) : static_cast<T>(u);
+}
+
+/// @brief The number `o` (an int, a float, or any object with `__float__` but a bool or a
+/// str) as a double; another type is a `TypeError` naming `name`. No range or NaN check.
+inline double number_value(const py::handle& o, std::string_view name) {
+  if (PyBool_Check(o.ptr()) || py::isinstance<py::str>(o) || !py::hasattr(o, "__float__"))
+    throw py::type_error(std::string(name) + " must be a number, got " + type_name(o));
+  return py::float_(py::reinterpret_borrow<py::object>(o)).cast<double>();
+}
+
+/// @brief The text `o` as UTF-8: a str (one with a lone surrogate, which has no UTF-8 form,
+/// is a `ValueError`), or bytes taken as they are; another type is a `TypeError`, each
+/// naming `name`.
+inline std::string text_value(const py::handle& o, std::string_view name) {
+  if (PyBytes_Check(o.ptr())) return {PyBytes_AS_STRING(o.ptr()), static_cast<std::size_t>(PyBytes_GET_SIZE(o.ptr()))};
+  if (!PyUnicode_Check(o.ptr())) throw py::type_error(std::string(name) + " must be a str, got " + type_name(o));
+  Py_ssize_t n = 0;
+  const char* p = PyUnicode_AsUTF8AndSize(o.ptr(), &n);
+  if (p == nullptr) {
+    const py::error_already_set e;  // takes the UnicodeEncodeError
+    throw py::value_error(std::string(name) + " is not valid Unicode text (it has no UTF-8 form): " + e.what());
+  }
+  return {p, static_cast<std::size_t>(n)};
+}
+
+/// @brief `o` as a `T` for a field named `name`: integers by `int_value` (the range of `T`),
+/// floating point by `number_value`, strings by `text_value`, None for an empty optional,
+/// anything else by `py::cast`.
+template <class T>
+inline constexpr bool is_optional_v = false;
+template <class T>
+inline constexpr bool is_optional_v<std::optional<T>> = true;
+
+template <class T>
+T value_as(const py::handle& o, std::string_view name) {
+  if constexpr (is_optional_v<T>) {
+    if (o.is_none()) return std::nullopt;
+    return value_as<typename T::value_type>(o, name);
+  } else if constexpr (std::is_integral_v<T> && !std::is_same_v<T, bool>) {
+    return int_value<T>(o, name);
+  } else if constexpr (std::is_floating_point_v<T>) {
+    return static_cast<T>(number_value(o, name));
+  } else if constexpr (std::is_same_v<T, std::string>) {
+    return text_value(o, name);
+  } else {
+    return py::cast<T>(o);
+  }
+}
+
+/// @brief A parameter's name as a template argument, for the messages of its conversion.
+template <std::size_t N>
+struct param_name {
+  char text[N]{};
+  constexpr param_name(const char (&s)[N]) { std::copy_n(s, N, text); }  // NOLINT: implicit by design
+};
+
+/// @brief An integer parameter in [Lo, Hi], read by `int_value` (its type caster is below):
+/// any Python int converts, one out of range is a `ValueError` naming `Name` and the range, a
+/// bool, float or str a `TypeError`. Converts to `T`.
+template <class T, param_name Name, T Lo = std::numeric_limits<T>::min(), T Hi = std::numeric_limits<T>::max()>
+struct int_param {
+  T value{};
+  constexpr operator T() const noexcept { return value; }  // NOLINT: implicit by design
+};
+
+/// @brief A count or size (>= 0).
+template <param_name Name, std::size_t Lo = 0>
+using size_param = int_param<std::size_t, Name, Lo>;
+
+/// @brief A text parameter read by `text_value` (its type caster is below): a str, as UTF-8
+/// (a lone surrogate is a `ValueError` naming `Name`), or bytes as they are.
+template <param_name Name>
+struct text_param {
+  std::string value;
+  operator std::string_view() const noexcept { return value; }  // NOLINT: implicit by design
+};
 
 inline py::array as_array(const py::handle& o, const char* name) {
   if (!py::isinstance<py::array>(o))
@@ -231,17 +358,18 @@ inline Eigen::Matrix4d matrix4_arg(const py::handle& o, const char* name) {
 
 inline Eigen::Vector3d vector3_arg(const py::handle& o, const char* name) {
   // A tuple or list of three numbers (what object_centre returns) as well as a (3,) array.
-  if ((py::isinstance<py::tuple>(o) || py::isinstance<py::list>(o)) && py::len(o) == 3) {
+  if (py::isinstance<py::tuple>(o) || py::isinstance<py::list>(o)) {
     const py::sequence q = py::reinterpret_borrow<py::sequence>(o);
+    if (q.size() != 3)
+      throw py::value_error(std::string(name) + " must have 3 values (x, y, z), got " + std::to_string(q.size()));
     Eigen::Vector3d v;
-    for (int i = 0; i < 3; ++i) {
-      const py::handle x = q[static_cast<std::size_t>(i)];
-      if (py::isinstance<py::bool_>(x) || !py::hasattr(x, "__float__"))
-        throw py::type_error(std::string(name) + "[" + std::to_string(i) + "] must be a number, got " + type_name(x));
-      v[i] = py::float_(py::reinterpret_borrow<py::object>(x)).cast<double>();
-    }
+    for (int i = 0; i < 3; ++i)
+      v[i] = number_value(q[static_cast<std::size_t>(i)], std::string(name) + "[" + std::to_string(i) + "]");
     return v;
   }
+  if (!py::isinstance<py::array>(o))
+    throw py::type_error(std::string(name) + " must be 3 numbers (a tuple, a list or a (3,) numpy.ndarray), got " +
+                         type_name(o));
   const py::array a = as_array(o, name);
   if (has_dtype<float>(a)) {
     const float* p = c_contiguous<float>(a, name, {3}, "float64 or float32", "(3,)");
@@ -336,7 +464,7 @@ inline mask_arg make_mask(const py::object& mask, const py::object& labels, cons
   if (!labels.is_none()) {
     if (label.is_none()) throw py::value_error("labels needs label (the instance id to keep)");
     const py::array a = as_array(labels, "labels");
-    const long long v = py::cast<long long>(label);
+    const auto v = int_value<long long>(label, "label");
     if (has_dtype<std::uint8_t>(a)) {
       if (v < 0 || v > 255) throw py::value_error("label must be in [0, 255] for uint8 labels");
       m.labels8 = label_mask<std::uint8_t>{image_arg<std::uint8_t>(a, "labels"), static_cast<std::uint8_t>(v)};
@@ -360,7 +488,8 @@ auto with_mask(const mask_arg& m, F&& f) {
 }
 
 
-inline camera make_camera(double fx, double fy, double cx, double cy, int width, int height, const py::object& T) {
+inline camera make_camera(double fx, double fy, double cx, double cy, int_param<int, "width"> width,
+                          int_param<int, "height"> height, const py::object& T) {
   camera c;
   c.intrinsics = unwrap(pinhole::create(fx, fy, cx, cy, width, height));
   if (!T.is_none()) c.T_world_camera = unwrap(make_isometry(matrix4_arg(T, "T_world_camera")));
@@ -422,13 +551,9 @@ inline std::vector<chat_message> messages_arg(const py::handle& o) {
   std::vector<chat_message> out;
   for (const py::handle& h : o) {
     if (!py::isinstance<py::dict>(h)) throw py::type_error("a message is a {'role', 'content'} dict, got " + type_name(h));
-    const py::dict d = py::reinterpret_borrow<py::dict>(h);
-    for (const auto& kv : d) {
-      const std::string k = py::cast<std::string>(kv.first);
-      if (k != "role" && k != "content") throw py::value_error("unknown message key '" + k + "'");
-    }
+    const py::dict d = strict_dict(h, "message", {"role", "content"});
     if (!d.contains("role") || !d.contains("content")) throw py::value_error("a message needs 'role' and 'content'");
-    const std::string role = py::cast<std::string>(d["role"]);
+    const std::string role = text_value(d["role"], "message['role']");
     chat_message m;
     if (role == "system")
       m.role = chat_role::system;
@@ -438,7 +563,7 @@ inline std::vector<chat_message> messages_arg(const py::handle& o) {
       m.role = chat_role::assistant;
     else
       throw py::value_error("role must be 'system', 'user' or 'assistant', got '" + role + "'");
-    m.content = py::cast<std::string>(d["content"]);
+    m.content = text_value(d["content"], "message['content']");
     out.push_back(std::move(m));
   }
   return out;
@@ -463,20 +588,15 @@ inline completion_options options_arg(const py::handle& o) {
   completion_options opt;
   if (o.is_none()) return opt;
   if (!py::isinstance<py::dict>(o)) throw py::type_error("options must be a dict, got " + type_name(o));
-  const py::dict d = py::reinterpret_borrow<py::dict>(o);
-  for (const auto& kv : d) {
-    const std::string k = py::cast<std::string>(kv.first);
-    if (k != "temperature" && k != "max_tokens" && k != "stop" && k != "seed" && k != "constraint" &&
-        k != "constraint_text" && k != "constraint_gbnf")
-      throw py::value_error("unknown completion option '" + k + "'");
-  }
+  const py::dict d = strict_dict(o, "completion", {"temperature", "max_tokens", "stop", "seed", "constraint",
+                                                  "constraint_text", "constraint_gbnf"}, "option");
   const auto get = [&d](const char* k) { return d.contains(k) ? py::object(d[k]) : py::object(py::none()); };
-  if (const auto v = get("temperature"); !v.is_none()) opt.temperature = py::cast<double>(v);
-  if (const auto v = get("max_tokens"); !v.is_none()) opt.max_tokens = py::cast<int>(v);
+  opt.temperature = value_as<std::optional<double>>(get("temperature"), "options['temperature']");
+  opt.max_tokens = value_as<std::optional<int>>(get("max_tokens"), "options['max_tokens']");
   if (const auto v = get("stop"); !v.is_none()) opt.stop = py::cast<std::vector<std::string>>(v);
-  if (const auto v = get("seed"); !v.is_none()) opt.seed = py::cast<std::uint64_t>(v);
+  opt.seed = value_as<std::optional<std::uint64_t>>(get("seed"), "options['seed']");
   if (const auto v = get("constraint"); !v.is_none()) {
-    const std::string c = py::cast<std::string>(v);
+    const std::string c = text_value(v, "options['constraint']");
     if (c == "none")
       opt.constraint.type = output_constraint::kind::none;
     else if (c == "gbnf")
@@ -486,8 +606,8 @@ inline completion_options options_arg(const py::handle& o) {
     else
       throw py::value_error("constraint must be 'none', 'gbnf' or 'json_schema', got '" + c + "'");
   }
-  if (const auto v = get("constraint_text"); !v.is_none()) opt.constraint.text = py::cast<std::string>(v);
-  if (const auto v = get("constraint_gbnf"); !v.is_none()) opt.constraint.gbnf = py::cast<std::string>(v);
+  if (const auto v = get("constraint_text"); !v.is_none()) opt.constraint.text = text_value(v, "options['constraint_text']");
+  if (const auto v = get("constraint_gbnf"); !v.is_none()) opt.constraint.gbnf = text_value(v, "options['constraint_gbnf']");
   return opt;
 }
 
@@ -583,30 +703,19 @@ inline py::dict item_out(const knowledge_item& it) {
 /// `ValueError` (a misspelt field is never dropped silently).
 inline knowledge_item item_arg(const py::handle& o) {
   if (!py::isinstance<py::dict>(o)) throw py::type_error("a knowledge item is a dict (title, description, content, ...), got " + type_name(o));
-  const py::dict d = py::reinterpret_borrow<py::dict>(o);
-  static constexpr const char* keys[] = {"id",     "title", "description",     "content",  "outcome", "source_task",
-                                         "tags",   "score", "created_unix_ms", "revision", "embedding"};
-  for (const auto& kv : d) {
-    const std::string k = py::cast<std::string>(kv.first);
-    bool known = false;
-    for (const char* key : keys) known = known || k == key;
-    if (!known) {
-      std::string names;
-      for (const char* key : keys) names += (names.empty() ? "" : ", ") + std::string(key);
-      throw py::value_error("unknown knowledge item key '" + bounded_key(k) + "' (known: " + names + ")");
-    }
-  }
+  const py::dict d = strict_dict(o, "knowledge item", {"id", "title", "description", "content", "outcome", "source_task",
+                                                      "tags", "score", "created_unix_ms", "revision", "embedding"});
   knowledge_item it;
-  const auto str = [&d](const char* k, std::string& out) {
-    if (d.contains(k)) out = py::cast<std::string>(d[k]);
+  const auto field = [&d](const char* k, auto& out) {
+    if (d.contains(k)) out = value_as<std::decay_t<decltype(out)>>(d[k], "knowledge item['" + std::string(k) + "']");
   };
-  str("id", it.id);
-  str("title", it.title);
-  str("description", it.description);
-  str("content", it.content);
-  str("source_task", it.source_task);
+  field("id", it.id);
+  field("title", it.title);
+  field("description", it.description);
+  field("content", it.content);
+  field("source_task", it.source_task);
   if (d.contains("outcome")) {
-    const std::string v = py::cast<std::string>(d["outcome"]);
+    const std::string v = text_value(d["outcome"], "knowledge item['outcome']");
     if (v == "success")
       it.source_outcome = outcome::success;
     else if (v == "failure")
@@ -615,8 +724,8 @@ inline knowledge_item item_arg(const py::handle& o) {
       throw py::value_error("outcome must be 'success' or 'failure', got '" + v + "'");
   }
   if (d.contains("tags")) it.tags = py::cast<std::vector<std::string>>(d["tags"]);
-  if (d.contains("created_unix_ms")) it.created_unix_ms = py::cast<std::int64_t>(d["created_unix_ms"]);
-  if (d.contains("revision")) it.revision = py::cast<std::uint32_t>(d["revision"]);
+  field("created_unix_ms", it.created_unix_ms);
+  field("revision", it.revision);
   if (d.contains("embedding") && !d["embedding"].is_none()) {
     const py::array a = as_array(d["embedding"], "embedding");
     const float* e = c_contiguous<float>(a, "embedding", {-1}, "float32", "(D,)");
@@ -635,3 +744,31 @@ void bind_io(py::module_& m);
 void bind_services(py::module_& m);
 
 }  // namespace gvla::python
+
+namespace pybind11::detail {
+
+/// @brief Python ints to `gvla::python::int_param` (its doc says what is refused, and how).
+template <class T, gvla::python::param_name Name, T Lo, T Hi>
+struct type_caster<gvla::python::int_param<T, Name, Lo, Hi>> {
+  using param_type = gvla::python::int_param<T, Name, Lo, Hi>;
+  PYBIND11_TYPE_CASTER(param_type, const_name("int"));
+  bool load(handle src, bool /*convert*/) {
+    value.value = gvla::python::int_value<T>(src, Name.text, Lo, Hi);
+    return true;
+  }
+  static handle cast(const param_type& v, return_value_policy, handle) { return int_(v.value).release(); }
+};
+
+/// @brief Python str (or bytes) to `gvla::python::text_param`.
+template <gvla::python::param_name Name>
+struct type_caster<gvla::python::text_param<Name>> {
+  using param_type = gvla::python::text_param<Name>;
+  PYBIND11_TYPE_CASTER(param_type, const_name("str"));
+  bool load(handle src, bool /*convert*/) {
+    value.value = gvla::python::text_value(src, Name.text);
+    return true;
+  }
+  static handle cast(const param_type& v, return_value_policy, handle) { return str(v.value).release(); }
+};
+
+}  // namespace pybind11::detail

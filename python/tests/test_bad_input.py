@@ -171,7 +171,7 @@ def test_lookup_and_sampling_bad_options():
     with pytest.raises(gvla.CoreError) as e:
         gvla.sample_mask_points(d, m, CAM, H * W)
     assert e.value.code_name == "too_few_points"
-    with pytest.raises(TypeError):
+    with pytest.raises(ValueError, match="k must be >= 0"):
         gvla.sample_mask_points(d, m, CAM, -1)                   # k is a size
 
 
@@ -264,5 +264,5 @@ def test_text_bad_input():
     # text with NUL and invalid surrogates never crashes
     with pytest.raises(gvla.ParseError):
         gvla.parse_path("<ans>[(0.5,\x00 0.1, 0.1)]</ans>")
-    with pytest.raises(TypeError):                # a lone surrogate has no UTF-8 form
+    with pytest.raises(ValueError, match="text is not valid Unicode"):  # a lone surrogate has no UTF-8 form
         gvla.parse_path("<ans>\ud800</ans>")

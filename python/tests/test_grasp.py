@@ -165,9 +165,11 @@ def test_selection_errors_and_cone():
     # The centre as object_centre returns it (a tuple), or a list, as well as an array.
     assert gvla.select_nearest_centre(cands, f, gvla.object_centre(obj.astype(np.float64)))["index"] in (0, 1)
     assert gvla.select_nearest_centre(cands, f, [0.01, 0, 0.5])["index"] == 1
-    for bad in ([0.01, "x", 0.5], (True, 0.0, 0.5), [0.0, 0.5]):
+    for bad in ([0.01, "x", 0.5], (True, 0.0, 0.5)):
         with pytest.raises(TypeError):
             gvla.select_nearest_centre(cands, f, bad)
+    with pytest.raises(ValueError, match="centre must have 3 values"):
+        gvla.select_nearest_centre(cands, f, [0.0, 0.5])
     s = gvla.select_nearest_centre(cands, f, centre, cone_axis=np.array([0.0, 0.0, 1.0]), cone_half_angle_rad=0.1)
     assert s["index"] == 0 and s["outside_cone"] == 1
     with pytest.raises(gvla.GraspError) as e:

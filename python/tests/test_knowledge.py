@@ -229,7 +229,8 @@ def test_files_the_bank_cannot_read_raise_their_codes(tmp_path):
     (dict(title="t", content="c", tags=[1]), TypeError),
     (dict(title="t", content="c", outcome="meh"), ValueError),
     (dict(title="t", content="c", created_unix_ms="now"), TypeError),
-    (dict(title="t", content="c", revision=-1), TypeError),
+    (dict(title="t", content="c", revision=-1), ValueError),
+    (dict(title="t", content="c", revision=True), TypeError),
     (dict(title="t", content="c", embedding=np.zeros(384)), TypeError),  # float64
     (dict(title="t", content="c", embedding=[0.0] * 384), TypeError),
     (dict(title="t", content="c", embedding=np.zeros((2, 192), np.float32)), ValueError),
@@ -276,7 +277,7 @@ def test_query_vectors_are_checked():
     assert e.value.code_name == "bad_embedding"
     with pytest.raises(TypeError):
         bank.retrieve_by_vector(np.ones(4), 1)
-    with pytest.raises(TypeError):
+    with pytest.raises(ValueError, match="k must be >= 0"):
         bank.retrieve("a", -1)
 
 
@@ -302,7 +303,7 @@ def test_the_settings_are_the_cpp_defaults_and_bad_ones_name_their_field():
             gvla.KnowledgeBank(**kw)
     with pytest.raises(TypeError):
         gvla.KnowledgeBank(dedup_treshold=0.9)                       # a misspelt keyword
-    with pytest.raises(TypeError):
+    with pytest.raises(ValueError, match="dimension must be >= 0"):
         gvla.KnowledgeBank(dimension=-1)
     with pytest.raises(TypeError):
         gvla.KnowledgeBank(dedup_threshold="high")
