@@ -454,7 +454,15 @@ inline episode_summary episode_arg(std::string task, std::string scene_summary, 
   return ep;
 }
 
+/// @brief A form's bound `value` that must be at least `least` (else a `ValueError` naming it).
+inline void check_at_least(std::size_t value, std::size_t least, const char* name) {
+  if (value < least)
+    throw py::value_error(std::string(name) + " must be >= " + std::to_string(least) + ", got " + std::to_string(value));
+}
+
+/// @brief The path form (grammars, schemas and strict parsers): at least one point.
 inline path_form path_form_arg(std::size_t max_points, std::size_t max_action_run, bool reasoning) {
+  check_at_least(max_points, 1, "max_points");
   path_form f;
   f.max_points = max_points;
   f.max_action_run = max_action_run;
@@ -462,7 +470,13 @@ inline path_form path_form_arg(std::size_t max_points, std::size_t max_action_ru
   return f;
 }
 
+/// @brief The object-answer form (grammars and schemas): 1 <= min_points <= max_points, at least one object.
 inline asm_form asm_form_arg(std::size_t max_objects, std::size_t min_points, std::size_t max_points, bool reasoning) {
+  check_at_least(max_objects, 1, "max_objects");
+  check_at_least(min_points, 1, "min_points");
+  if (min_points > max_points)
+    throw py::value_error("min_points must be <= max_points, got min_points=" + std::to_string(min_points) +
+                          " and max_points=" + std::to_string(max_points));
   asm_form f;
   f.max_objects = max_objects;
   f.min_points = min_points;

@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: Apache-2.0
 """Scalar arguments from Python: an integer out of its C++ range, text without a UTF-8 form, a
-value of the wrong type inside a dict. Each is a ValueError or a
+value of the wrong type inside a dict, impossible grammar forms. Each is a ValueError or a
 TypeError that names the argument (never pybind11's "incompatible function arguments")."""
 import numpy as np
 import pytest
@@ -197,3 +197,26 @@ def test_a_three_vector_takes_three_numbers():
     with pytest.raises(ValueError, match="shape"):
         gvla.select_nearest_centre(CANDS, f, np.zeros(2))
 
+
+# ----- Grammar and parser forms -------------------------------------------------------------
+
+@pytest.mark.parametrize("f", [
+    lambda **kw: gvla.path_gbnf(**kw), lambda **kw: gvla.path_json_gbnf(**kw), lambda **kw: gvla.path_json_schema(**kw),
+    lambda **kw: gvla.parse_path("<ans>[(0.5, 0.5, 0.5)]</ans>", strict=True, **kw),
+    lambda **kw: gvla.parse_path_json('{"steps": [{"point": [0.5, 0.1, 0.1]}]}', **kw),
+])
+def test_a_path_form_has_a_point(f):
+    with pytest.raises(ValueError, match=r"^max_points must be >= 1, got 0$"):
+        f(max_points=0)
+    f(max_points=1, max_action_run=0)
+
+
+@pytest.mark.parametrize("f", [gvla.asm_gbnf, gvla.asm_json_gbnf, gvla.asm_json_schema])
+def test_an_object_form_is_possible(f):
+    with pytest.raises(ValueError, match=r"^min_points must be <= max_points, got min_points=10 and max_points=3$"):
+        f(min_points=10, max_points=3)
+    with pytest.raises(ValueError, match=r"^min_points must be >= 1, got 0$"):
+        f(min_points=0)
+    with pytest.raises(ValueError, match=r"^max_objects must be >= 1, got 0$"):
+        f(max_objects=0)
+    assert f(min_points=3, max_points=3)
