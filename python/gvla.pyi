@@ -6,6 +6,11 @@ Units and frames follow the C++ headers: metres, pixel-centre pixel coordinates 
 4x4 transforms named T_target_source. Array arguments are read in place and must already
 have the stated dtype (native byte order) and a positive-stride layout (see the README's
 Python section); results are new arrays that own their memory.
+
+An `int` argument takes any Python integer (numpy integers too; not a bool or a float, which
+are a TypeError); one outside the C++ parameter's range (a count below 0, a C int beyond
+2**31 - 1, ...) is a ValueError naming the argument and the range. A `str` argument of the text
+protocols also takes UTF-8 bytes; a str with a lone surrogate (no UTF-8 form) is a ValueError.
 """
 import os
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
@@ -206,6 +211,8 @@ def build_agent_prompt(objects: List[Dict[str, Any]], workspace_lo: np.ndarray, 
 def judge_messages(task: str, scene_summary: str, trajectory: str) -> List[Dict[str, str]]: ...
 def extraction_messages(task: str, scene_summary: str, trajectory: str, status: str, thoughts: str,
                         max_items: int = 3) -> List[Dict[str, str]]: ...
+# The forms: max_points >= 1 (paths); max_objects >= 1 and 1 <= min_points <= max_points
+# (object answers); else a ValueError naming them, in the grammars, schemas and parsers alike.
 def path_gbnf(*, max_points: int = 20, max_action_run: int = 3, reasoning: bool = False) -> str: ...
 def path_json_gbnf(*, max_points: int = 20, max_action_run: int = 3) -> str: ...
 def path_json_schema(*, max_points: int = 20, max_action_run: int = 3) -> str: ...

@@ -9,9 +9,17 @@
 /// of the documented shape (else `ValueError`), aligned, and laid out with positive strides:
 /// point arrays C-contiguous, images with contiguous rows (a row stride larger than a row,
 /// as from `depth[:, :320]`, is fine; a negative or gapped stride, as from `depth[::-1]` or
-/// `depth[:, ::2]`, is a `ValueError` that names `numpy.ascontiguousarray`). Nothing is cast
-/// or copied: the kernels read the caller's buffer, with the GIL released, so the caller must
-/// not write to it from another thread during the call.
+/// `depth[:, ::2]`, is a `ValueError` that names `numpy.ascontiguousarray`). The images and
+/// clouds are not cast or copied: the kernels read the caller's buffer, with the GIL released,
+/// so the caller must not write to it from another thread during the call. A few small inputs
+/// are read into C++ values and take float32 as well as float64 (a 3-vector, GraspNet rows,
+/// float32 on disk), a widening that loses nothing; any other dtype is still a `TypeError`.
+///
+/// **Scalars in.** An integer argument takes any Python int (numpy integers too, not a bool or
+/// a float: `TypeError`); outside its C++ range it is a `ValueError` naming the argument and
+/// the range (`int_param`). Text takes a str (one with a lone surrogate, which has no UTF-8
+/// form, is a `ValueError`) or UTF-8 bytes; a value of the wrong type inside a dict argument is
+/// a `TypeError` naming the field.
 ///
 /// **Arrays out.** New arrays that own their memory (the C++ result is moved into them).
 ///
