@@ -56,12 +56,10 @@ def test_an_integer_out_of_range_is_a_value_error_naming_the_argument(name, valu
     assert len(str(e.value)) < 200                      # a huge int is shown by its size, not its digits
 
 
-@pytest.mark.parametrize("name", INT_TAKERS)
-@pytest.mark.parametrize("value", ["3", 3.0, True, None, [3]])
+@pytest.mark.parametrize("name, value", [(n, v) for n in INT_TAKERS for v in ("3", 3.0, True, None, [3])
+                                         if not (v is None and n.startswith("run_pipeline"))])  # None = its default
 def test_an_integer_argument_of_another_type_is_a_type_error(name, value):
     f, message = INT_TAKERS[name]
-    if value is None and name.startswith("run_pipeline"):
-        return                                          # None = the default there
     with pytest.raises(TypeError, match=message.replace("must be", "must be an int")):
         f(value)
 
