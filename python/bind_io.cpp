@@ -312,9 +312,8 @@ void write_ply_py(const fs::path& path, const py::object& points, const py::obje
   result<void> r;
   {
     py::gil_scoped_release nogil;
-    r = io::write_file_bytes(path, io::encode_ply(std::vector<Eigen::Vector3f>(xyz.begin(), xyz.end()),
-                                                  binary ? io::ply_format::binary_little_endian : io::ply_format::ascii,
-                                                  colours));
+    r = io::write_ply(path, std::vector<Eigen::Vector3f>(xyz.begin(), xyz.end()),
+                      binary ? io::ply_format::binary_little_endian : io::ply_format::ascii, colours);
   }
   unwrap(r);
 }

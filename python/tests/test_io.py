@@ -356,6 +356,13 @@ def test_ply_round_trip(tmp_path):
     expect_error(gvla.CoreError, "bad_format", gvla.read_ply, tmp_path / "junk.ply")
     expect_error(gvla.CoreError, "io_error", gvla.read_ply, tmp_path / "missing.ply")
     expect_error(gvla.CoreError, "io_error", gvla.write_ply, tmp_path / "no" / "dir.ply", xyz)
+    # A NaN or inf point: read_ply would refuse the file, so none is written.
+    for bad in (np.nan, np.inf):
+        pts = xyz.copy()
+        pts[7, 1] = bad
+        for binary in (True, False):
+            e = expect_error(gvla.CoreError, "invalid_argument", gvla.write_ply, tmp_path / "nan.ply", pts, binary=binary)
+            assert e.index == 7 and not (tmp_path / "nan.ply").exists()
     with pytest.raises(TypeError):
         gvla.write_ply(tmp_path / "x.ply", xyz.astype(np.float64))
     with pytest.raises(ValueError):
