@@ -372,6 +372,25 @@ TEST_CASE("asm_parse_options::validate: every field, and parse_asm_answer return
     CHECK(o.validate());
     o.min_points = 11;
   }
+  SUBCASE("form: one no answer could meet") {
+    SUBCASE("max_objects") {
+      field = "asm_form::max_objects";
+      o.form.max_objects = 0;
+    }
+    SUBCASE("min_points") {
+      field = "asm_form::min_points";
+      o.form.min_points = 0;
+    }
+    SUBCASE("max_points below min_points") {
+      field = "asm_form::max_points";
+      o.form.min_points = 10;
+      o.form.max_points = 3;
+    }
+    SUBCASE("max_label_bytes") {
+      field = "asm_form::max_label_bytes";
+      o.form.max_label_bytes = 0;
+    }
+  }
   SUBCASE("limits.max_input_bytes") {
     field = "asm_parse_options::limits.max_input_bytes";
     o.limits.max_input_bytes = 0;

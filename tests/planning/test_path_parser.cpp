@@ -264,6 +264,10 @@ TEST_CASE("path_parse_settings::validate: every field, and both parsers return t
     field = "path_parse_settings::limits.max_items";
     s.limits.max_items = 0;
   }
+  SUBCASE("form.max_points: no answer has 0 points, tolerant or strict") {
+    field = "path_form::max_points";
+    s.form.max_points = 0;
+  }
   SUBCASE("limits.max_warnings and strict: any value") {
     s.limits.max_warnings = 0;
     s.strict = true;

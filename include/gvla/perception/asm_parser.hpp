@@ -98,6 +98,19 @@ struct asm_form {
   std::size_t max_label_bytes{256};  ///< label length, 1..max_label_bytes (the parser's own bound is 256)
   bool reasoning{false};            ///< admit the reasoning preamble (`canonical::match_preamble`) before `<ans>`
   std::size_t max_reasoning_chars{canonical::default_max_reasoning_chars};  ///< its bound, code points
+
+  /// @brief Nothing, or `perception_errc::invalid_settings` when no answer could meet the
+  /// form: `max_objects`, `min_points` or `max_label_bytes` 0, or `min_points > max_points`.
+  /// `asm_gbnf` and the schema functions take a valid form (@pre).
+  [[nodiscard]] result<void> validate() const {
+    constexpr auto code = perception_errc::invalid_settings;
+    if (max_objects < 1) return setting_error(code, "asm_form::max_objects", "must be >= 1", max_objects);
+    if (min_points < 1) return setting_error(code, "asm_form::min_points", "must be >= 1", min_points);
+    if (max_points < min_points)
+      return setting_error(code, "asm_form::max_points", "must be >= min_points = " + std::to_string(min_points), max_points);
+    if (max_label_bytes < 1) return setting_error(code, "asm_form::max_label_bytes", "must be >= 1", max_label_bytes);
+    return {};
+  }
 };
 
 /// @brief Parser settings.
@@ -116,6 +129,7 @@ struct asm_parse_options {
     if (coordinates != asm_coordinates::unit && coordinates != asm_coordinates::grid_1000)
       return setting_error(code, "asm_parse_options::coordinates", "must be unit or grid_1000", coordinates);
     if (auto ok = limits.validate(code, "asm_parse_options::limits"); !ok) return ok;
+    if (auto ok = form.validate(); !ok) return ok;
     if (min_points > limits.max_items)
       return setting_error(code, "asm_parse_options::min_points",
                            "must be <= limits.max_items = " + std::to_string(limits.max_items), min_points);

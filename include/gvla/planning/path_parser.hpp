@@ -64,6 +64,14 @@ struct path_form {
   std::size_t max_action_run{3};                           ///< actions in a row, at most
   bool reasoning{false};  ///< admit the reasoning preamble (`canonical::match_preamble`) before `<ans>`
   std::size_t max_reasoning_chars{canonical::default_max_reasoning_chars};  ///< its bound, code points
+
+  /// @brief Nothing, or `planning_errc::invalid_settings` when no answer could meet the form
+  /// (`max_points` 0). `path_gbnf` and the schema functions take a valid form (@pre).
+  [[nodiscard]] result<void> validate() const {
+    if (max_points < 1)
+      return setting_error(planning_errc::invalid_settings, "path_form::max_points", "must be >= 1", max_points);
+    return {};
+  }
 };
 
 /// @brief Settings of the path parser.
@@ -91,6 +99,7 @@ struct path_parse_settings {
   /// @brief Nothing, or `planning_errc::invalid_settings` naming the field: the limits'
   /// `max_input_bytes`, `max_depth`, `max_items` must be >= 1 (`strict` has no bad value).
   [[nodiscard]] result<void> validate() const {
+    if (auto ok = form.validate(); !ok) return ok;
     return limits.validate(planning_errc::invalid_settings, "path_parse_settings::limits");
   }
 };
