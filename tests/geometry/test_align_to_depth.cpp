@@ -75,8 +75,21 @@ TEST_CASE("align_to_depth: a colour image at twice the depth resolution (the sam
   REQUIRE(labels.has_value());
   CHECK(labels->outside == 0);
   CHECK(labels->taken + labels->no_depth + labels->occluded == std::size_t{160} * 120);
-  CHECK(labels->occluded < 50);
+  // The same optical centre: nothing is hidden from the colour camera, edges included (the
+  // depth pixels' footprints tile the colour image without overlapping).
+  CHECK(labels->occluded == 0);
   CHECK(label_agreement(*labels, depth_scene) > 0.99);
+  for (const int k : {3, 4}) {
+    CAPTURE(k);
+    const auto colour_k = render_view(160 * k, 120 * k, Eigen::Isometry3d::Identity());
+    const auto Kk = scaled_intrinsics(depth_scene.cam.intrinsics, k);
+    REQUIRE(Kk.has_value());
+    const auto lk = align_to_depth(d, depth_scene.cam.intrinsics, colour_k.labels.view(), *Kk,
+                                   Eigen::Isometry3d::Identity(), std::uint8_t{255});
+    REQUIRE(lk.has_value());
+    CHECK(lk->occluded == 0);
+    CHECK(lk->taken + lk->no_depth == std::size_t{160} * 120);
+  }
 }
 
 TEST_CASE("align_to_depth: a colour camera 6 cm beside the depth camera; occluded and outside pixels are marked") {

@@ -15,7 +15,9 @@
 ///    into the second camera by `T_other_depth` and projected with its intrinsics;
 /// 2. a z-buffer over the second image keeps, per pixel, the nearest depth point that
 ///    lands on it (each point covers the footprint of one depth pixel seen from the second
-///    camera, so a near surface hides what lies behind it even when the second image is finer);
+///    camera: the pixels whose centres lie in that square, so a near surface hides what lies
+///    behind it even when the second image is finer, and neighbouring depth pixels do not
+///    overlap: with the same optical centre nothing is occluded);
 /// 3. a depth pixel takes the value of the pixel it lands on (nearest neighbour, so labels
 ///    stay labels) unless it falls outside the second image or lies more than
 ///    `occlusion_margin_m` behind the nearest point there — the second camera did not see
@@ -140,10 +142,21 @@ template <class D, class P>
       lands[i] = ov * OW + ou;
       const float zo = static_cast<float>(p.z());
       z_other[i] = zo;
-      // The point's footprint in the other image: one depth pixel, scaled by the depth ratio.
-      const int r = static_cast<int>(std::min(16.0, std::floor(foot * double(z) / p.z())));
-      for (int y = std::max(0, ov - r); y <= std::min(OH - 1, ov + r); ++y)
-        for (int x = std::max(0, ou - r); x <= std::min(OW - 1, ou + r); ++x) {
+      // The point's footprint in the other image: the pixels whose centres lie in the depth
+      // pixel's square seen from there (half a side of `foot`, scaled by the depth ratio, at
+      // most 16), so neighbouring depth pixels tile the other image without overlapping: a
+      // colour image at k times the depth's resolution gets k x k pixels from each, and an
+      // edge's near side does not cover its far side's pixels.
+      const double half = std::min(16.0, foot * double(z) / p.z());
+      const int x0 = std::max(0, static_cast<int>(std::ceil(uv->x() - half))),
+                x1 = std::min(OW - 1, static_cast<int>(std::floor(uv->x() + half)));
+      const int y0 = std::max(0, static_cast<int>(std::ceil(uv->y() - half))),
+                y1 = std::min(OH - 1, static_cast<int>(std::floor(uv->y() + half)));
+      // The landing pixel always (a footprint narrower than a pixel may hold no centre).
+      zbuf[static_cast<std::size_t>(ov) * static_cast<std::size_t>(OW) + static_cast<std::size_t>(ou)] =
+          std::min(zbuf[static_cast<std::size_t>(ov) * static_cast<std::size_t>(OW) + static_cast<std::size_t>(ou)], zo);
+      for (int y = y0; y <= y1; ++y)
+        for (int x = x0; x <= x1; ++x) {
           float& b = zbuf[static_cast<std::size_t>(y) * static_cast<std::size_t>(OW) + static_cast<std::size_t>(x)];
           b = std::min(b, zo);
         }
