@@ -92,6 +92,34 @@ TEST_CASE("align_to_depth: a colour image at twice the depth resolution (the sam
   }
 }
 
+TEST_CASE("align_to_depth: k times the resolution from the same optical centre hides nothing, at any edge") {
+  // A checkerboard of 4-pixel squares at 0.5 and 0.6 m (an edge every 4 pixels) seen
+  // through intrinsics whose scaled projections fall on half pixels, rounded either way.
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  const int W = 64, H = 48;
+  image<float> z(W, H, 0.0f);
+  for (int v = 0; v < H; ++v)
+    for (int u = 0; u < W; ++u) z(u, v) = (u / 4 + v / 4) % 2 ? 0.5f : 0.6f;
+  for (int trial = 0; trial < 20; ++trial) {
+    const double f = 50.0 + 20.0 * U(rng);
+    const auto K = pinhole::create(f, f, 30.0 + 3.0 * U(rng), 22.0 + 3.0 * U(rng), W, H);
+    REQUIRE(K.has_value());
+    for (const int k : {2, 3, 4}) {
+      CAPTURE(trial);
+      CAPTURE(k);
+      const auto Kk = scaled_intrinsics(*K, k);
+      REQUIRE(Kk.has_value());
+      const image<std::uint8_t> colour(W * k, H * k, 7);
+      const auto a = align_to_depth(depth_view<float>(z.view()), *K, colour.view(), *Kk, Eigen::Isometry3d::Identity(),
+                                    std::uint8_t{0});
+      REQUIRE(a.has_value());
+      CHECK(a->occluded == 0);
+      CHECK(a->taken == std::size_t{W} * H);
+    }
+  }
+}
+
 TEST_CASE("align_to_depth: a colour camera 6 cm beside the depth camera; occluded and outside pixels are marked") {
   Eigen::Isometry3d offset = Eigen::Isometry3d::Identity();
   offset.translation() = Eigen::Vector3d(0.06, 0.0, 0.0);
