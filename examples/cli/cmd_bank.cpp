@@ -3,6 +3,7 @@
 #include "cli.hpp"
 
 #include "gvla/knowledge/bank.hpp"
+#include "gvla/text/json_reader.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -37,16 +38,10 @@ gvla::result<gvla::knowledge_item> item_from(const json& j, std::size_t index) {
   // Every key is one of these (a misspelt field is refused, never dropped); "source_task" is
   // the library's and the Python API's name of the bank file's "task". "rev" and "score",
   // which `bank search` writes, are read and ignored, so a hit can be added to another bank.
-  static constexpr const char* keys[] = {"id",   "title",       "description", "content", "task",
-                                         "source_task", "outcome", "tags",        "created_unix_ms"};
-  static constexpr const char* ignored[] = {"rev", "score"};
-  for (const auto& [k, v] : j.items())
-    if (std::find(std::begin(keys), std::end(keys), k) == std::end(keys) &&
-        std::find(std::begin(ignored), std::end(ignored), k) == std::end(ignored)) {
-      std::string names;
-      for (const char* key : keys) names += (names.empty() ? "" : ", ") + std::string(key);
-      return bad("unknown key " + gvla::cli::quoted_arg(k) + " (the keys: " + names + ")");
-    }
+  if (auto k = gvla::text::first_unknown_key(j, {"id", "title", "description", "content", "task", "source_task",
+                                                 "outcome", "tags", "created_unix_ms", "rev", "score"}))
+    return bad("unknown key " + gvla::cli::quoted_arg(*k) +
+               " (the keys: id, title, description, content, task, source_task, outcome, tags, created_unix_ms)");
   gvla::knowledge_item it;
   for (const char* k : {"id", "title", "description", "content", "task", "source_task", "outcome"})
     if (j.contains(k) && !j[k].is_string()) return bad(std::string("\"") + k + "\" must be a string");
